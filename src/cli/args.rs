@@ -1,0 +1,139 @@
+//! Raw command-line arguments (clap). Nothing here is validated beyond its type; see
+//! [`crate::cli::config`] for what they resolve into.
+
+use std::path::PathBuf;
+
+use clap::{Args, Parser, Subcommand, ValueEnum};
+
+#[derive(Parser, Debug)]
+#[command(name = "gchain", version, about = "Ensemble simulator for vertical granular chains")]
+pub struct Cli {
+    #[command(subcommand)]
+    pub command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+pub enum Command {
+    /// Integrate one chain or an ensemble (the cartesian product of list-valued parameters).
+    Run(RunArgs),
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MethodArg {
+    Verlet,
+    Rk4,
+    Bs,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum PrecisionArg {
+    F32,
+    F64,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BottomArg {
+    Wall,
+    Free,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendArg {
+    /// A hardware GPU if there is one, else the native CPU integrators.
+    Auto,
+    /// The native CPU integrators.
+    Cpu,
+}
+
+/// Chain parameters; each accepts a comma-separated list, and a run covers every combination.
+#[derive(Args, Debug, Clone)]
+pub struct ChainArgs {
+    /// Number of grains N.
+    #[arg(long, value_delimiter = ',', default_value = "1000")]
+    pub grains: Vec<usize>,
+    /// Initial downward velocity v_i of the kicked grain [program units].
+    #[arg(long, value_delimiter = ',', default_value = "0.1", allow_negative_numbers = true)]
+    pub impulse: Vec<f64>,
+    /// Grain number of the centre of the impurity block.
+    #[arg(long, value_delimiter = ',', default_value = "500")]
+    pub impurity_depth: Vec<usize>,
+    /// Number of impurity grains (0 for none).
+    #[arg(long, value_delimiter = ',', default_value = "5")]
+    pub impurity_count: Vec<usize>,
+    /// Mass of each impurity grain.
+    #[arg(long, value_delimiter = ',', default_value = "0.1", allow_negative_numbers = true)]
+    pub impurity_mass: Vec<f64>,
+    /// Gravitational acceleration (0 = horizontal chain).
+    #[arg(long, value_delimiter = ',', default_value = "1", allow_negative_numbers = true)]
+    pub gravity: Vec<f64>,
+    /// Elastic constant eta.
+    #[arg(long, value_delimiter = ',', default_value = "5657", allow_negative_numbers = true)]
+    pub eta: Vec<f64>,
+    /// Contact exponent p (1.5 = Hertz).
+    #[arg(long, value_delimiter = ',', default_value = "1.5", allow_negative_numbers = true)]
+    pub exponent: Vec<f64>,
+    /// Mass of an ordinary grain.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub grain_mass: f64,
+    /// Grain diameter (enters no equation of motion).
+    #[arg(long, default_value_t = 100.0, allow_negative_numbers = true)]
+    pub diameter: f64,
+    /// Grain that receives the impulse (1 = top).
+    #[arg(long, default_value_t = 1)]
+    pub impulse_grain: usize,
+    /// What is below the last grain.
+    #[arg(long, value_enum, default_value = "wall")]
+    pub bottom: BottomArg,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    #[command(flatten)]
+    pub chain: ChainArgs,
+    /// Integration scheme.
+    #[arg(long, value_enum, default_value = "verlet")]
+    pub method: MethodArg,
+    /// Time step of verlet/rk4; first guess for bs.
+    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
+    pub dt: f64,
+    /// Relative tolerance of bs.
+    #[arg(long, default_value_t = 1e-10, allow_negative_numbers = true)]
+    pub rtol: f64,
+    /// Absolute tolerance of bs [default: rtol * |impulse|].
+    #[arg(long, allow_negative_numbers = true)]
+    pub atol: Option<f64>,
+    /// End time.
+    #[arg(long, default_value_t = 20.0, allow_negative_numbers = true)]
+    pub t_end: f64,
+    /// Probe grain (repeatable or comma-separated).
+    #[arg(long, value_delimiter = ',', default_value = "300")]
+    pub probe: Vec<usize>,
+    /// Sampling interval of probes and energy (a multiple of dt for verlet/rk4).
+    #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
+    pub sample_dt: f64,
+    /// Time of a whole-chain velocity snapshot (repeatable or comma-separated)
+    /// [default: 5,10,15,20, those within --t-end].
+    #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]
+    pub snapshot_at: Vec<f64>,
+    /// Arithmetic precision.
+    #[arg(long, value_enum, default_value = "f64")]
+    pub precision: PrecisionArg,
+    /// Where to run.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendArg,
+    /// Output folder.
+    #[arg(long, default_value = "gchain-out")]
+    pub out: PathBuf,
+    /// Run verlet/rk4 beyond the estimated stability limit of dt.
+    #[arg(long)]
+    pub allow_unstable: bool,
+}
+
+impl Default for RunArgs {
+    fn default() -> Self {
+        match Cli::parse_from(["gchain", "run"]).command {
+            Some(Command::Run(args)) => args,
+            _ => unreachable!("`gchain run` parses into Command::Run"),
+        }
+    }
+}

@@ -1,0 +1,6 @@
+//! The command-line interface: clap argument structs ([`args`]) kept apart from the
+//! validated run configuration they resolve into ([`config`]), and the commands.
+
+pub mod args;
+pub mod config;
+pub mod run;

@@ -1,0 +1,55 @@
+//! The library's error type. Every user-facing error names what is wrong and how to fix it.
+
+use std::path::PathBuf;
+
+/// Errors of the gchain library.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    /// A parameter is out of its physical or numerical range.
+    #[error("invalid {name}: {message}")]
+    InvalidParameter { name: String, message: String },
+
+    /// The integration produced NaN or infinity.
+    #[error(
+        "integration blew up in chain {chain} at t = {time} (grain {grain}): {what}; \
+         results written so far are kept and marked incomplete. Reduce --dt or check the parameters"
+    )]
+    NonFinite { chain: usize, time: f64, grain: usize, what: String },
+
+    /// The GPU could not be used.
+    #[error("GPU: {0}")]
+    Gpu(String),
+
+    /// Reading or writing a file failed.
+    #[error("{path}: {source}")]
+    Io {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+
+    /// Writing CSV failed.
+    #[error("{path}: {source}")]
+    Csv {
+        path: PathBuf,
+        #[source]
+        source: csv::Error,
+    },
+}
+
+impl Error {
+    pub fn invalid(name: &str, message: impl Into<String>) -> Error {
+        Error::InvalidParameter { name: name.to_string(), message: message.into() }
+    }
+
+    pub fn io(path: impl Into<PathBuf>, source: std::io::Error) -> Error {
+        Error::Io { path: path.into(), source }
+    }
+
+    /// True for errors caused by the user's input (exit code 2 on the command line).
+    pub fn is_usage(&self) -> bool {
+        matches!(self, Error::InvalidParameter { .. })
+    }
+}
+
+pub type Result<T, E = Error> = std::result::Result<T, E>;

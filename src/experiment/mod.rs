@@ -1,0 +1,5 @@
+//! Measurements on probe series: peaks (first and second extrema above a noise
+//! threshold, as the paper uses them) and power-law fits in log-log.
+
+pub mod fit;
+pub mod peaks;

@@ -1,0 +1,95 @@
+//! CPU time integrators of the displacement-form equations, generic over [`Real`]:
+//! fixed-step velocity Verlet and classical RK4 (the same arithmetic, in the same order,
+//! as the GPU kernels, so the CPU in f32 reproduces an f32 kernel), and the adaptive
+//! Bulirsch-Stoer reference integrator.
+
+pub mod bulirsch_stoer;
+pub mod rk4;
+pub mod stability;
+pub mod verlet;
+
+use serde::{Deserialize, Serialize};
+
+use crate::model::ChainConstants;
+use crate::real::Real;
+
+pub use bulirsch_stoer::{BulirschStoer, Tolerance};
+pub use rk4::Rk4;
+pub use verlet::Verlet;
+
+/// The state of one chain: displacements from equilibrium and velocities, by grain.
+#[derive(Clone, Debug, PartialEq)]
+pub struct State<T> {
+    pub psi: Vec<T>,
+    pub v: Vec<T>,
+}
+
+impl<T: Real> State<T> {
+    /// Index of the first grain whose displacement or velocity is not finite.
+    pub fn first_non_finite(&self) -> Option<usize> {
+        self.psi.iter().zip(&self.v).position(|(p, v)| !(p.is_finite() && v.is_finite()))
+    }
+}
+
+/// The integration scheme.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Method {
+    /// Velocity Verlet: symplectic, second order, one force evaluation per step.
+    Verlet,
+    /// Classical fourth-order Runge-Kutta: four force evaluations per step.
+    Rk4,
+    /// Adaptive Bulirsch-Stoer (modified midpoint + extrapolation): the reference.
+    Bs,
+}
+
+impl Method {
+    pub fn name(self) -> &'static str {
+        match self {
+            Method::Verlet => "verlet",
+            Method::Rk4 => "rk4",
+            Method::Bs => "bs",
+        }
+    }
+
+    /// Convergence order of the global error.
+    pub fn order(self) -> Option<u32> {
+        match self {
+            Method::Verlet => Some(2),
+            Method::Rk4 => Some(4),
+            Method::Bs => None,
+        }
+    }
+}
+
+impl std::fmt::Display for Method {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// Work done by an integrator.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Stats {
+    /// Accepted steps.
+    pub steps: u64,
+    /// Rejected steps (adaptive methods only).
+    pub rejected: u64,
+    /// Evaluations of all the chain's contact forces.
+    pub force_evaluations: u64,
+}
+
+impl std::ops::AddAssign for Stats {
+    fn add_assign(&mut self, o: Stats) {
+        self.steps += o.steps;
+        self.rejected += o.rejected;
+        self.force_evaluations += o.force_evaluations;
+    }
+}
+
+/// A fixed-step scheme that advances a chain's state by whole steps.
+pub trait FixedStep<T: Real> {
+    /// Advances `state` by `steps` steps of the step size the scheme was built with.
+    fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64);
+    fn stats(&self) -> Stats;
+}

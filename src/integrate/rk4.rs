@@ -1,0 +1,79 @@
+//! Fixed-step classical fourth-order Runge-Kutta for `psi'' = a(psi)`. CPU twin of the
+//! `rk4` kernel: the stage arithmetic below is the kernel's, term for term.
+
+use crate::integrate::{FixedStep, State, Stats};
+use crate::model::ChainConstants;
+use crate::real::Real;
+
+pub struct Rk4<T> {
+    dt: T,
+    half_dt: T,
+    sixth_dt: T,
+    stage_psi: Vec<T>,
+    force: Vec<T>,
+    a: [Vec<T>; 4],
+    stats: Stats,
+}
+
+impl<T: Real> Rk4<T> {
+    pub fn new(chain: &ChainConstants<T>, dt: f64) -> Rk4<T> {
+        let n = chain.grains();
+        let z = || vec![T::zero(); n];
+        Rk4 {
+            dt: T::of(dt),
+            half_dt: T::of(0.5 * dt),
+            sixth_dt: T::of(dt / 6.0),
+            stage_psi: z(),
+            force: z(),
+            a: [z(), z(), z(), z()],
+            stats: Stats::default(),
+        }
+    }
+
+    /// One step. With `k_i = (x_i, a_i)` the stage slopes,
+    /// `x_1 = v, x_2 = v + dt/2 a_1, x_3 = v + dt/2 a_2, x_4 = v + dt a_3`, and
+    /// `psi += dt/6 (x_1 + 2 x_2 + 2 x_3 + x_4)`, `v += dt/6 (a_1 + 2 a_2 + 2 a_3 + a_4)`.
+    pub fn rk4_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>) {
+        let n = chain.grains();
+        let (h, h2, h6) = (self.dt, self.half_dt, self.sixth_dt);
+        let two = T::of(2.0);
+        let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
+        let [a1, a2, a3, a4] = &mut self.a;
+        let sp = &mut self.stage_psi[..n];
+
+        chain.accelerations(psi, &mut self.force, a1);
+        for j in 0..n {
+            sp[j] = psi[j] + h2 * v[j];
+        }
+        chain.accelerations(sp, &mut self.force, a2);
+        for j in 0..n {
+            sp[j] = psi[j] + h2 * (v[j] + h2 * a1[j]);
+        }
+        chain.accelerations(sp, &mut self.force, a3);
+        for j in 0..n {
+            sp[j] = psi[j] + h * (v[j] + h2 * a2[j]);
+        }
+        chain.accelerations(sp, &mut self.force, a4);
+        for j in 0..n {
+            let x2 = v[j] + h2 * a1[j];
+            let x3 = v[j] + h2 * a2[j];
+            let x4 = v[j] + h * a3[j];
+            psi[j] += h6 * (v[j] + two * (x2 + x3) + x4);
+            v[j] += h6 * (a1[j] + two * (a2[j] + a3[j]) + a4[j]);
+        }
+    }
+}
+
+impl<T: Real> FixedStep<T> for Rk4<T> {
+    fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        for _ in 0..steps {
+            self.rk4_step(chain, state);
+        }
+        self.stats.steps += steps;
+        self.stats.force_evaluations += 4 * steps;
+    }
+
+    fn stats(&self) -> Stats {
+        self.stats
+    }
+}

@@ -1,0 +1,55 @@
+//! Stable step sizes of the explicit fixed-step schemes.
+//!
+//! Linearised about a state, the chain is a mass-spring chain with contact stiffnesses
+//! `k = p eta (delta + u)^(p-1)`. By Gershgorin's theorem its highest angular frequency
+//! obeys `omega_max^2 <= max_j 2 (k_{j-1} + k_j) / m_j`. Velocity Verlet is stable for
+//! `omega dt < 2`, classical RK4 for `omega dt < 2.785` (its stability interval on the
+//! imaginary axis is 2 sqrt 2).
+//!
+//! The compression `u` a contact reaches is estimated from the impulse: two grains of the
+//! lightest mass meeting at `v_i` store their relative kinetic energy
+//! `(m/2) v_i^2 / 2 = eta u^(p+1) / (p+1)`. For p > 1 the stiffness grows with
+//! compression, so this bounds the dynamic stiffness of a pulse that does not focus.
+
+use crate::integrate::Method;
+use crate::model::Chain;
+
+/// An upper bound on the chain's highest angular frequency during the run.
+pub fn max_angular_frequency(chain: &Chain) -> f64 {
+    let (p, eta) = (chain.spec.exponent, chain.spec.eta);
+    let m_min = chain.mass.iter().cloned().fold(f64::INFINITY, f64::min);
+    let v = chain.spec.impulse.abs();
+    let kick = ((p + 1.0) * 0.5 * m_min * v * v / (2.0 * eta)).powf(1.0 / (p + 1.0));
+    let stiffness = |k: usize| p * eta * (chain.delta[k] + kick).powf(p - 1.0);
+    let n = chain.grains();
+    let mut omega2: f64 = 0.0;
+    for j in 0..n {
+        let above = if j > 0 { stiffness(j - 1) } else { 0.0 };
+        let below = if j + 1 < n || chain.has_wall() { stiffness(j) } else { 0.0 };
+        omega2 = omega2.max(2.0 * (above + below) / chain.mass[j]);
+    }
+    omega2.sqrt()
+}
+
+/// The largest stable step of a fixed-step `method`, or `None` for adaptive ones.
+pub fn stable_dt_limit(chain: &Chain, method: Method) -> Option<f64> {
+    let bound = match method {
+        Method::Verlet => 2.0,
+        Method::Rk4 => 2.0 * std::f64::consts::SQRT_2,
+        Method::Bs => return None,
+    };
+    Some(bound / max_angular_frequency(chain))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::model::ChainSpec;
+
+    #[test]
+    fn paper_step_is_stable_for_the_default_chain() {
+        let chain = Chain::new(&ChainSpec::default()).unwrap();
+        let limit = stable_dt_limit(&chain, Method::Verlet).unwrap();
+        assert!(limit > 1e-3 && limit < 1e-2, "limit {limit}");
+    }
+}

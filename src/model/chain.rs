@@ -1,0 +1,162 @@
+//! [`Chain`]: a validated [`ChainSpec`] resolved into masses, the exact static equilibrium
+//! and per-contact constants, and [`ChainConstants`], the same in the integration precision.
+
+use crate::error::Result;
+use crate::model::forces::ContactLaw;
+use crate::model::params::{Bottom, ChainSpec};
+use crate::real::Real;
+
+/// A chain ready to integrate, in f64.
+#[derive(Clone, Debug)]
+pub struct Chain {
+    pub spec: ChainSpec,
+    pub law: ContactLaw,
+    /// Mass of grain j at index j-1.
+    pub mass: Vec<f64>,
+    /// Static load of contact k, `L_k = g sum_{j<=k} m_j`, at index k-1 (N entries; the
+    /// last is the wall contact, unused with a free bottom).
+    pub load: Vec<f64>,
+    /// Static overlap `delta_k = (L_k / eta)^(1/p)`.
+    pub delta: Vec<f64>,
+}
+
+impl Chain {
+    /// Validates `spec` and computes its exact static equilibrium.
+    pub fn new(spec: &ChainSpec) -> Result<Chain> {
+        spec.validate()?;
+        let n = spec.grains;
+        let mass: Vec<f64> = (1..=n).map(|j| spec.mass_of(j)).collect();
+        let mut load = Vec::with_capacity(n);
+        let mut above = 0.0;
+        for &m in &mass {
+            above += m;
+            load.push(spec.gravity * above);
+        }
+        let delta = load.iter().map(|&l| (l / spec.eta).powf(1.0 / spec.exponent)).collect();
+        Ok(Chain { spec: spec.clone(), law: ContactLaw::for_exponent(spec.exponent), mass, load, delta })
+    }
+
+    pub fn grains(&self) -> usize {
+        self.mass.len()
+    }
+
+    /// Whether contact N (grain N on the wall) exists.
+    pub fn has_wall(&self) -> bool {
+        self.spec.bottom == Bottom::Wall
+    }
+
+    /// Linear stiffness `p eta delta^(p-1)` of each contact at rest.
+    pub fn static_stiffness(&self) -> impl Iterator<Item = f64> + '_ {
+        let (p, eta) = (self.spec.exponent, self.spec.eta);
+        self.delta.iter().map(move |&d| p * eta * d.powf(p - 1.0))
+    }
+
+    /// The initial state: equilibrium at rest, then the impulse grain kicked downwards.
+    pub fn initial_state<T: Real>(&self) -> (Vec<T>, Vec<T>) {
+        let n = self.grains();
+        let mut v = vec![T::zero(); n];
+        v[self.spec.impulse_grain - 1] = T::of(self.spec.impulse);
+        (vec![T::zero(); n], v)
+    }
+
+    /// The chain's constants in precision `T`.
+    pub fn constants<T: Real>(&self) -> ChainConstants<T> {
+        ChainConstants {
+            law: self.law,
+            wall: self.has_wall(),
+            eta: T::of(self.spec.eta),
+            exponent: T::of(self.spec.exponent),
+            inv_mass: self.mass.iter().map(|&m| T::of(1.0 / m)).collect(),
+            delta: self.delta.iter().map(|&d| T::of(d)).collect(),
+            sqrt_delta: self.delta.iter().map(|&d| T::of(d.sqrt())).collect(),
+            static_force: self.load.iter().map(|&l| T::of(l)).collect(),
+        }
+    }
+}
+
+/// Per-grain and per-contact constants in the integration precision: what a kernel reads.
+#[derive(Clone, Debug)]
+pub struct ChainConstants<T> {
+    pub law: ContactLaw,
+    pub wall: bool,
+    pub eta: T,
+    pub exponent: T,
+    pub inv_mass: Vec<T>,
+    pub delta: Vec<T>,
+    pub sqrt_delta: Vec<T>,
+    /// `eta delta^p`, which equals the static load exactly; stored as the load.
+    pub static_force: Vec<T>,
+}
+
+impl<T: Real> ChainConstants<T> {
+    pub fn grains(&self) -> usize {
+        self.inv_mass.len()
+    }
+
+    /// Dynamic contact forces `g_k` for all N contacts (`g_N = 0` with a free bottom).
+    pub fn contact_forces(&self, psi: &[T], g: &mut [T]) {
+        match self.law {
+            ContactLaw::Hertz => self.contact_forces_with(psi, g, |u, k, c| {
+                crate::model::forces::hertz_force(u, c.delta[k], c.sqrt_delta[k], c.static_force[k], c.eta)
+            }),
+            ContactLaw::HalfInteger { twice_p } => self.contact_forces_with(psi, g, |u, k, c| {
+                crate::model::forces::half_integer_force(
+                    u,
+                    c.delta[k],
+                    c.sqrt_delta[k],
+                    c.static_force[k],
+                    c.eta,
+                    twice_p,
+                )
+            }),
+            ContactLaw::General { .. } => self.contact_forces_with(psi, g, |u, k, c| {
+                crate::model::forces::general_force(u, c.delta[k], c.static_force[k], c.eta, c.exponent)
+            }),
+        }
+    }
+
+    #[inline(always)]
+    fn contact_forces_with(&self, psi: &[T], g: &mut [T], law: impl Fn(T, usize, &Self) -> T) {
+        let n = self.grains();
+        let (psi, g) = (&psi[..n], &mut g[..n]);
+        for k in 0..n - 1 {
+            g[k] = law(psi[k] - psi[k + 1], k, self);
+        }
+        g[n - 1] = if self.wall { law(psi[n - 1], n - 1, self) } else { T::zero() };
+    }
+
+    /// Accelerations `psi_j'' = (g_{j-1} - g_j) / m_j`, using `g` as scratch for the forces.
+    pub fn accelerations(&self, psi: &[T], g: &mut [T], acc: &mut [T]) {
+        self.contact_forces(psi, g);
+        let n = self.grains();
+        let (g, acc, inv_mass) = (&g[..n], &mut acc[..n], &self.inv_mass[..n]);
+        acc[0] = -g[0] * inv_mass[0];
+        for j in 1..n {
+            acc[j] = (g[j - 1] - g[j]) * inv_mass[j];
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn equilibrium_load_is_the_weight_above_each_contact() {
+        let chain = Chain::new(&ChainSpec { grains: 10, ..ChainSpec::default_small() }).unwrap();
+        assert_eq!(chain.load[0], 1.0);
+        assert_eq!(chain.load[9], 10.0);
+        let d = chain.delta[9];
+        assert!((5657.0 * d.powf(1.5) - 10.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rest_state_has_exactly_zero_acceleration() {
+        let chain = Chain::new(&ChainSpec::default()).unwrap();
+        let c = chain.constants::<f32>();
+        let n = chain.grains();
+        let (psi, mut g, mut a) = (vec![0.0f32; n], vec![0.0; n], vec![1.0; n]);
+        c.accelerations(&psi, &mut g, &mut a);
+        assert!(a.iter().all(|&x| x == 0.0));
+    }
+}

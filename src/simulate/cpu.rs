@@ -1,0 +1,110 @@
+//! The native CPU driver: integrates each chain of an ensemble on its own, in parallel
+//! across cores (rayon), stopping at the plan's events to record.
+
+use rayon::prelude::*;
+
+use crate::error::Result;
+use crate::integrate::bulirsch_stoer::BsFailure;
+use crate::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Verlet};
+use crate::model::energy::total_energy;
+use crate::model::{Chain, ChainSpec};
+use crate::real::{Precision, Real};
+use crate::simulate::plan::RunPlan;
+use crate::simulate::record::{ChainRecord, Failure};
+
+/// Validates `specs` against `plan` and resolves them into chains.
+pub fn prepare(specs: &[ChainSpec], plan: &RunPlan) -> Result<Vec<Chain>> {
+    plan.validate()?;
+    specs
+        .iter()
+        .map(|spec| {
+            let chain = Chain::new(spec)?;
+            plan.validate_for(&chain)?;
+            Ok(chain)
+        })
+        .collect()
+}
+
+/// Runs every chain on the CPU, in parallel; records come back in ensemble order.
+pub fn run_ensemble(chains: &[Chain], plan: &RunPlan) -> Vec<ChainRecord> {
+    chains.par_iter().enumerate().map(|(i, chain)| run_chain(chain, plan, i)).collect()
+}
+
+/// Runs one chain in the plan's precision.
+pub fn run_chain(chain: &Chain, plan: &RunPlan, index: usize) -> ChainRecord {
+    match plan.integration.precision {
+        Precision::F32 => run_chain_in::<f32>(chain, plan, index),
+        Precision::F64 => run_chain_in::<f64>(chain, plan, index),
+    }
+}
+
+enum Stepper<T: Real> {
+    Fixed(Box<dyn FixedStep<T> + Send>),
+    Adaptive(Box<BulirschStoer<T>>),
+}
+
+/// Runs one chain in precision `T`.
+pub fn run_chain_in<T: Real>(chain: &Chain, plan: &RunPlan, index: usize) -> ChainRecord {
+    let constants = chain.constants::<T>();
+    let (psi, v) = chain.initial_state::<T>();
+    let mut state = State { psi, v };
+    let integration = &plan.integration;
+    let mut stepper = match integration.method {
+        Method::Verlet => Stepper::Fixed(Box::new(Verlet::new(&constants, &state, integration.dt))),
+        Method::Rk4 => Stepper::Fixed(Box::new(Rk4::new(&constants, integration.dt))),
+        Method::Bs => Stepper::Adaptive(Box::new(BulirschStoer::new(
+            chain.grains(),
+            plan.tolerance(chain.spec.impulse),
+            integration.dt,
+        ))),
+    };
+    let mut record = ChainRecord::new(index, &plan.observation.probes);
+    let (mut step, mut time) = (0u64, 0.0f64);
+    for event in plan.events() {
+        let outcome = match &mut stepper {
+            Stepper::Fixed(s) => {
+                s.advance(&constants, &mut state, event.step - step);
+                step = event.step;
+                time = event.time;
+                match state.first_non_finite() {
+                    Some(grain) => Err(BsFailure::NonFinite { time, grain }),
+                    None => Ok(()),
+                }
+            }
+            Stepper::Adaptive(bs) => bs.integrate_to(&constants, &mut state, &mut time, event.time),
+        };
+        if let Err(failure) = outcome {
+            record.failure = Some(match failure {
+                BsFailure::NonFinite { time, grain } => Failure {
+                    time,
+                    grain: grain + 1,
+                    what: "displacement or velocity became NaN or infinite".into(),
+                },
+                BsFailure::StepUnderflow { time, step } => Failure {
+                    time,
+                    grain: 0,
+                    what: format!("Bulirsch-Stoer step size underflow (h = {step:e})"),
+                },
+            });
+            break;
+        }
+        if event.sample {
+            record.times.push(time);
+            for (i, &g) in plan.observation.probes.iter().enumerate() {
+                record.probe_v[i].push(state.v[g - 1].f64());
+                record.probe_psi[i].push(state.psi[g - 1].f64());
+            }
+            if plan.observation.energy {
+                record.energy.push(total_energy(chain, &state.psi, &state.v));
+            }
+        }
+        if event.snapshot.is_some() {
+            record.snapshots.push((time, state.v.iter().map(|x| x.f64()).collect()));
+        }
+    }
+    record.stats = match &stepper {
+        Stepper::Fixed(s) => s.stats(),
+        Stepper::Adaptive(bs) => bs.stats(),
+    };
+    record
+}

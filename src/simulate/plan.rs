@@ -1,0 +1,213 @@
+//! [`RunPlan`]: how chains are integrated and observed, validated against each chain.
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::{Error, Result};
+use crate::integrate::stability::stable_dt_limit;
+use crate::integrate::{Method, Tolerance};
+use crate::model::Chain;
+use crate::real::Precision;
+
+/// How to integrate.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Integration {
+    /// Scheme. Default velocity Verlet.
+    pub method: Method,
+    /// Arithmetic precision. Default f64.
+    pub precision: Precision,
+    /// Fixed step of Verlet and RK4 [time]; first guess for Bulirsch-Stoer. Default 1e-3.
+    pub dt: f64,
+    /// Tolerances of Bulirsch-Stoer. Default rtol 1e-10, atol = rtol |v_i|.
+    pub rtol: f64,
+    /// Absolute tolerance; `None` means `rtol * |v_i|` of each chain.
+    pub atol: Option<f64>,
+    /// End time [time]. Default 20.
+    pub t_end: f64,
+    /// Run a fixed-step scheme beyond its estimated stability limit. Default false.
+    pub allow_unstable: bool,
+}
+
+impl Default for Integration {
+    fn default() -> Self {
+        Integration {
+            method: Method::Verlet,
+            precision: Precision::F64,
+            dt: 1e-3,
+            rtol: 1e-10,
+            atol: None,
+            t_end: 20.0,
+            allow_unstable: false,
+        }
+    }
+}
+
+/// What to record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Observation {
+    /// Probe grains (1-based): their v and psi are recorded every `sample_dt`.
+    pub probes: Vec<usize>,
+    /// Sampling interval of probes and energy [time]; a multiple of dt. Default 0.01.
+    pub sample_dt: f64,
+    /// Times of whole-chain velocity snapshots [time].
+    pub snapshot_times: Vec<f64>,
+    /// Record the total energy at every sample time. Default true.
+    pub energy: bool,
+}
+
+impl Default for Observation {
+    fn default() -> Self {
+        Observation { probes: vec![300], sample_dt: 0.01, snapshot_times: vec![], energy: true }
+    }
+}
+
+/// A run's integration and observation settings.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct RunPlan {
+    pub integration: Integration,
+    pub observation: Observation,
+}
+
+/// A moment at which the driver stops to record.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Event {
+    /// For fixed-step schemes the step index; the time is `step * dt`.
+    pub step: u64,
+    pub time: f64,
+    pub sample: bool,
+    /// Index into `snapshot_times`, if a snapshot is due.
+    pub snapshot: Option<usize>,
+}
+
+impl RunPlan {
+    /// Steps of a fixed-step scheme per sample interval.
+    pub fn steps_per_sample(&self) -> u64 {
+        (self.observation.sample_dt / self.integration.dt).round() as u64
+    }
+
+    /// Checks the settings on their own (independent of any chain).
+    pub fn validate(&self) -> Result<()> {
+        let i = &self.integration;
+        let o = &self.observation;
+        let positive = |name: &str, x: f64, fix: &str| -> Result<()> {
+            if x.is_finite() && x > 0.0 {
+                Ok(())
+            } else {
+                Err(Error::invalid(name, format!("must be a finite number > 0, got {x}; {fix}")))
+            }
+        };
+        positive("dt", i.dt, "1e-3 is typical for the paper's chains")?;
+        positive("t-end", i.t_end, "the paper's Fig. 1 runs to 20")?;
+        positive("sample-dt", o.sample_dt, "0.01 resolves the paper's velocity curves")?;
+        if i.method == Method::Bs {
+            if !(i.rtol.is_finite() && i.rtol > 0.0 && i.rtol < 1.0) {
+                return Err(Error::invalid("rtol", format!("must lie in (0, 1), got {}; try 1e-10", i.rtol)));
+            }
+            if i.precision == Precision::F32 && i.rtol < 1e-6 {
+                return Err(Error::invalid(
+                    "rtol",
+                    format!("{} is below what f32 can resolve; use --precision f64 or rtol >= 1e-6", i.rtol),
+                ));
+            }
+            if let Some(atol) = i.atol {
+                positive("atol", atol, "it defaults to rtol * |v_i|")?;
+            }
+        } else {
+            let steps = o.sample_dt / i.dt;
+            if steps.round() < 1.0 || (steps - steps.round()).abs() > 1e-6 * steps {
+                return Err(Error::invalid(
+                    "sample-dt",
+                    format!(
+                        "{} is not a whole multiple of dt = {}; choose e.g. --sample-dt {}",
+                        o.sample_dt,
+                        i.dt,
+                        i.dt * steps.round().max(1.0)
+                    ),
+                ));
+            }
+        }
+        for &t in &o.snapshot_times {
+            if !(t.is_finite() && (0.0..=i.t_end).contains(&t)) {
+                return Err(Error::invalid(
+                    "snapshot-at",
+                    format!("time {t} is outside the run 0..{}; choose times within --t-end", i.t_end),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Checks the settings against one chain: probes inside it, a stable step.
+    pub fn validate_for(&self, chain: &Chain) -> Result<()> {
+        let n = chain.grains();
+        for &p in &self.observation.probes {
+            if p < 1 || p > n {
+                return Err(Error::invalid(
+                    "probe",
+                    format!("grain {p} is outside the chain 1..{n}; probes are grain numbers from the top"),
+                ));
+            }
+        }
+        let i = &self.integration;
+        if let Some(limit) = stable_dt_limit(chain, i.method) {
+            if i.dt > limit && !i.allow_unstable {
+                return Err(Error::invalid(
+                    "dt",
+                    format!(
+                        "{} exceeds the estimated stability limit {:.3e} of {} for this chain (stiffest \
+                         contact with the lightest grain {}); use --dt {:.1e} or smaller, or --allow-unstable",
+                        i.dt,
+                        limit,
+                        i.method,
+                        chain.mass.iter().cloned().fold(f64::INFINITY, f64::min),
+                        limit * 0.5
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// The tolerance for a chain kicked with `impulse`.
+    pub fn tolerance(&self, impulse: f64) -> Tolerance {
+        let rtol = self.integration.rtol;
+        let atol = self.integration.atol.unwrap_or(rtol * impulse.abs().max(f64::MIN_POSITIVE));
+        Tolerance { rtol, atol }
+    }
+
+    /// Number of sample times, `0, sample_dt, ...` up to `t_end`.
+    pub fn sample_count(&self) -> usize {
+        let o = &self.observation;
+        (self.integration.t_end / o.sample_dt * (1.0 + 1e-12)).floor() as usize + 1
+    }
+
+    /// The ordered moments to stop at: samples and snapshots, then the end.
+    pub fn events(&self) -> Vec<Event> {
+        let i = &self.integration;
+        let o = &self.observation;
+        let fixed = i.method != Method::Bs;
+        let mut events: Vec<Event> = Vec::new();
+        let stride = self.steps_per_sample();
+        for s in 0..self.sample_count() {
+            let (step, time) = if fixed {
+                (s as u64 * stride, s as f64 * stride as f64 * i.dt)
+            } else {
+                (0, s as f64 * o.sample_dt)
+            };
+            events.push(Event { step, time, sample: true, snapshot: None });
+        }
+        for (idx, &t) in o.snapshot_times.iter().enumerate() {
+            let (step, time) = if fixed {
+                let step = (t / i.dt).round() as u64;
+                (step, step as f64 * i.dt)
+            } else {
+                (0, t)
+            };
+            events.push(Event { step, time, sample: false, snapshot: Some(idx) });
+        }
+        let end_step = (i.t_end / i.dt * (1.0 - 1e-12)).ceil() as u64;
+        let end = if fixed { end_step as f64 * i.dt } else { i.t_end };
+        events.push(Event { step: end_step, time: end, sample: false, snapshot: None });
+        events.sort_by(|a, b| a.time.total_cmp(&b.time).then(b.sample.cmp(&a.sample)));
+        events
+    }
+}

@@ -1,0 +1,56 @@
+//! [`ChainRecord`]: what a run keeps of one chain.
+
+use serde::Serialize;
+
+use crate::integrate::Stats;
+
+/// Why a chain's record stops before the end time.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Failure {
+    pub time: f64,
+    pub grain: usize,
+    pub what: String,
+}
+
+/// Observations of one chain of an ensemble.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct ChainRecord {
+    /// Index of the chain in the ensemble (0-based).
+    pub chain: usize,
+    /// Sample times (shared by all probes and the energy series).
+    pub times: Vec<f64>,
+    /// Probe grain numbers (1-based), in the plan's order.
+    pub probes: Vec<usize>,
+    /// `probe_v[p][s]`: velocity of probe `p` at sample `s`.
+    pub probe_v: Vec<Vec<f64>>,
+    /// `probe_psi[p][s]`: displacement of probe `p` at sample `s`.
+    pub probe_psi: Vec<Vec<f64>>,
+    /// Total energy relative to equilibrium at each sample (empty when not recorded).
+    pub energy: Vec<f64>,
+    /// `(time, v of every grain)` snapshots.
+    pub snapshots: Vec<(f64, Vec<f64>)>,
+    pub stats: Stats,
+    /// Set when the integration stopped early; the series above end there.
+    pub failure: Option<Failure>,
+}
+
+impl ChainRecord {
+    pub fn new(chain: usize, probes: &[usize]) -> ChainRecord {
+        ChainRecord {
+            chain,
+            probes: probes.to_vec(),
+            probe_v: vec![Vec::new(); probes.len()],
+            probe_psi: vec![Vec::new(); probes.len()],
+            ..ChainRecord::default()
+        }
+    }
+
+    pub fn is_complete(&self) -> bool {
+        self.failure.is_none()
+    }
+
+    /// The velocity series of probe grain `grain`, if it was probed.
+    pub fn velocity_of(&self, grain: usize) -> Option<&[f64]> {
+        self.probes.iter().position(|&g| g == grain).map(|i| self.probe_v[i].as_slice())
+    }
+}

@@ -1,0 +1,125 @@
+//! The `gchain` command line as a user meets it: defaults, output files, and a clear
+//! message with exit code 2 for each kind of bad input.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn gchain(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_gchain")).args(args).output().expect("gchain runs")
+}
+
+fn temp_dir(name: &str) -> std::path::PathBuf {
+    let dir = std::env::temp_dir().join(format!("gchain-test-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    dir
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn assert_rejected(args: &[&str], needle: &str) {
+    let dir = temp_dir("bad");
+    let mut full = vec!["run", "--out", dir.to_str().unwrap()];
+    if !args.contains(&"--t-end") {
+        full.extend_from_slice(&["--t-end", "0.1"]);
+    }
+    full.extend_from_slice(args);
+    let o = gchain(&full);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{args:?} should be rejected with exit 2, stderr: {err}");
+    assert!(err.contains(needle), "{args:?}: expected {needle:?} in: {err}");
+}
+
+#[test]
+fn bad_inputs_each_get_their_message() {
+    assert_rejected(&["--grains", "1"], "invalid grains: a chain needs at least 2 grains");
+    assert_rejected(&["--exponent", "0.5"], "invalid exponent: the contact exponent p must be >= 1");
+    assert_rejected(&["--eta", "-3"], "invalid eta: must be a finite number > 0");
+    assert_rejected(&["--eta", "0"], "invalid eta");
+    assert_rejected(&["--dt", "0"], "invalid dt: must be a finite number > 0");
+    assert_rejected(&["--t-end", "-1"], "invalid t-end");
+    assert_rejected(&["--grain-mass", "0"], "invalid grain-mass");
+    assert_rejected(&["--impurity-mass", "-0.1"], "invalid impurity-mass");
+    assert_rejected(
+        &["--impurity-depth", "999"],
+        "invalid impurity-depth: 5 impurities around depth 999 occupy grains 997..1001",
+    );
+    assert_rejected(&["--probe", "1001"], "invalid probe: grain 1001 is outside the chain 1..1000");
+    assert_rejected(&["--probe", "0"], "invalid probe: grain 0 is outside the chain");
+    assert_rejected(&["--gravity", "-1"], "invalid gravity: must be >= 0");
+    assert_rejected(
+        &["--bottom", "free"],
+        "invalid bottom: a chain with a free bottom under gravity has no static equilibrium",
+    );
+    assert_rejected(
+        &["--dt", "0.01", "--sample-dt", "0.01"],
+        "invalid dt: 0.01 exceeds the estimated stability limit",
+    );
+    assert_rejected(&["--sample-dt", "0.0015"], "invalid sample-dt: 0.0015 is not a whole multiple of dt");
+    assert_rejected(&["--snapshot-at", "5"], "invalid snapshot-at: time 5 is outside the run");
+    assert_rejected(&["--method", "bs", "--rtol", "2"], "invalid rtol");
+    assert_rejected(&["--impulse", "nan"], "invalid impulse: must be finite");
+}
+
+#[test]
+fn default_run_writes_every_file_with_its_header() {
+    let dir = temp_dir("default");
+    let o = gchain(&["run", "--out", dir.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let header = |f: &str| {
+        std::fs::read_to_string(dir.join(f)).unwrap().lines().next().unwrap_or_default().to_string()
+    };
+    assert_eq!(header("probes.csv"), "chain,grain,t,v,psi");
+    assert_eq!(header("snapshots.csv"), "chain,t,grain,v");
+    assert_eq!(header("energy.csv"), "chain,t,energy");
+    let probes = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
+    assert_eq!(probes.lines().count(), 1 + 2001, "one row per sample of probe 300 up to t = 20");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(json["complete"], true);
+    assert_eq!(json["chains"][0]["grains"], 1000);
+    assert_eq!(json["chains"][0]["impurities"]["depth"], 500);
+    assert_eq!(json["results"][0]["stats"]["steps"], 20000);
+    let err = stderr(&o);
+    assert!(err.contains("wrote") && err.contains("probes.csv"), "{err}");
+    let snapshots = std::fs::read_to_string(dir.join("snapshots.csv")).unwrap();
+    assert_eq!(snapshots.lines().count(), 1 + 4 * 1000, "Fig. 1's four snapshots of 1000 grains");
+}
+
+#[test]
+fn blow_up_stops_the_run_names_chain_time_and_grain_and_keeps_what_was_written() {
+    let dir = temp_dir("nan");
+    let o = gchain(&[
+        "run",
+        "--out",
+        dir.to_str().unwrap(),
+        "--dt",
+        "0.05",
+        "--sample-dt",
+        "0.05",
+        "--impulse",
+        "5",
+        "--allow-unstable",
+        "--snapshot-at",
+        "0",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("integration blew up in chain 0 at t = "), "{err}");
+    assert!(err.contains("(grain "), "{err}");
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+    assert_eq!(json["complete"], false);
+    assert!(json["results"][0]["failure"]["time"].as_f64().unwrap() > 0.0);
+    let probes = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
+    assert!(probes.lines().count() > 1, "samples before the blow-up are kept");
+    assert!(Path::new(&dir.join("snapshots.csv")).exists());
+}
+
+#[test]
+fn unwritable_output_folder_is_refused_before_work_starts() {
+    let o = gchain(&["run", "--out", "/proc/gchain-cannot-write-here", "--t-end", "0.1"]);
+    assert_ne!(o.status.code(), Some(0));
+    assert!(stderr(&o).contains("/proc/gchain-cannot-write-here"), "{}", stderr(&o));
+}

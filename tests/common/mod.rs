@@ -1,0 +1,56 @@
+//! Helpers shared by the integration tests.
+#![allow(dead_code)]
+
+use gchain::integrate::Method;
+use gchain::model::{Chain, ChainSpec};
+use gchain::simulate::{cpu, ChainRecord, RunPlan};
+use gchain::Precision;
+
+/// A plan for `method` at step `dt` to `t_end`, probing `probes` every `sample_dt`.
+pub fn plan(method: Method, dt: f64, t_end: f64, probes: Vec<usize>, sample_dt: f64) -> RunPlan {
+    let mut plan = RunPlan::default();
+    plan.integration.method = method;
+    plan.integration.dt = dt;
+    plan.integration.t_end = t_end;
+    plan.observation.probes = probes;
+    plan.observation.sample_dt = sample_dt;
+    plan.observation.snapshot_times = vec![];
+    plan.observation.energy = false;
+    plan
+}
+
+pub fn with_precision(mut plan: RunPlan, precision: Precision) -> RunPlan {
+    plan.integration.precision = precision;
+    plan
+}
+
+/// Runs one chain on the CPU and insists it completes.
+pub fn run(spec: &ChainSpec, plan: &RunPlan) -> ChainRecord {
+    let chains = cpu::prepare(std::slice::from_ref(spec), plan).expect("valid test input");
+    let record = cpu::run_chain(&chains[0], plan, 0);
+    assert!(record.is_complete(), "run failed: {:?}", record.failure);
+    record
+}
+
+pub fn chain(spec: &ChainSpec) -> Chain {
+    Chain::new(spec).expect("valid test chain")
+}
+
+/// max |a - b| / max |a|.
+pub fn relative_deviation(a: &[f64], b: &[f64]) -> f64 {
+    assert_eq!(a.len(), b.len());
+    let scale = a.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    a.iter().zip(b).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max) / scale
+}
+
+/// Time of the maximum of `v`, refined by a parabola through the three samples around it.
+pub fn peak_time(times: &[f64], v: &[f64]) -> (f64, f64) {
+    let (i, _) =
+        v.iter().enumerate().fold((0, f64::NEG_INFINITY), |b, (i, &x)| if x > b.1 { (i, x) } else { b });
+    assert!(i > 0 && i + 1 < v.len(), "peak at the edge of the window");
+    let (a, b, c) = (v[i - 1], v[i], v[i + 1]);
+    let denom = a - 2.0 * b + c;
+    let shift = 0.5 * (a - c) / denom;
+    let dt = times[i + 1] - times[i];
+    (times[i] + shift * dt, b - 0.25 * (a - c) * shift)
+}
