@@ -106,7 +106,7 @@ impl<T: Real> BulirschStoer<T> {
             z_cur: z(2 * grains),
             acc0: z(grains),
             acc: z(grains),
-            force: z(grains),
+            force: z(grains + 1),
             stats: Stats::default(),
         }
     }
@@ -117,6 +117,19 @@ impl<T: Real> BulirschStoer<T> {
 
     /// Advances `state` from `*t` to exactly `t_end`, updating `*t`.
     pub fn integrate_to(
+        &mut self,
+        chain: &ChainConstants<T>,
+        state: &mut State<T>,
+        t: &mut f64,
+        t_end: f64,
+    ) -> Result<(), BsFailure> {
+        let mut result = Ok(());
+        crate::integrate::simd::dispatch!(result = self.integrate_to_inner(chain, state, t, t_end));
+        result
+    }
+
+    #[inline(always)]
+    fn integrate_to_inner(
         &mut self,
         chain: &ChainConstants<T>,
         state: &mut State<T>,
@@ -148,6 +161,7 @@ impl<T: Real> BulirschStoer<T> {
     }
 
     /// Gragg's modified midpoint over `big_h` with `steps` substeps, from `y0` into `out`.
+    #[inline(always)]
     fn modified_midpoint(&mut self, chain: &ChainConstants<T>, big_h: f64, steps: usize, out: usize) {
         let n = self.n;
         let h = T::of(big_h / steps as f64);
@@ -174,6 +188,7 @@ impl<T: Real> BulirschStoer<T> {
     }
 
     /// `y = T_{k,k}` from the new row `table[k-1] = T_{k,0}` and the previous best `y`.
+    #[inline(always)]
     fn extrapolate(&mut self, k: usize) {
         for j in (1..k).rev() {
             let c = T::of(self.coeff[k][j]);
@@ -189,6 +204,7 @@ impl<T: Real> BulirschStoer<T> {
     }
 
     /// Scaled max-norm difference between `y` and `table[0]`.
+    #[inline(always)]
     fn error(&self) -> f64 {
         let (rtol, atol) = (self.tol.rtol, self.tol.atol);
         let mut err: f64 = 0.0;
@@ -201,6 +217,7 @@ impl<T: Real> BulirschStoer<T> {
     }
 
     /// One accepted step of at most `h`; returns the step actually taken.
+    #[inline(always)]
     fn step(
         &mut self,
         chain: &ChainConstants<T>,

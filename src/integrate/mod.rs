@@ -5,6 +5,7 @@
 
 pub mod bulirsch_stoer;
 pub mod rk4;
+pub(crate) mod simd;
 pub mod stability;
 pub mod verlet;
 

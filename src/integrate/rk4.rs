@@ -11,7 +11,7 @@ pub struct Rk4<T> {
     sixth_dt: T,
     stage_psi: Vec<T>,
     force: Vec<T>,
-    a: [Vec<T>; 4],
+    a: [Vec<T>; 3],
     stats: Stats,
 }
 
@@ -24,8 +24,8 @@ impl<T: Real> Rk4<T> {
             half_dt: T::of(0.5 * dt),
             sixth_dt: T::of(dt / 6.0),
             stage_psi: z(),
-            force: z(),
-            a: [z(), z(), z(), z()],
+            force: vec![T::zero(); n + 1],
+            a: [z(), z(), z()],
             stats: Stats::default(),
         }
     }
@@ -33,42 +33,58 @@ impl<T: Real> Rk4<T> {
     /// One step. With `k_i = (x_i, a_i)` the stage slopes,
     /// `x_1 = v, x_2 = v + dt/2 a_1, x_3 = v + dt/2 a_2, x_4 = v + dt a_3`, and
     /// `psi += dt/6 (x_1 + 2 x_2 + 2 x_3 + x_4)`, `v += dt/6 (a_1 + 2 a_2 + 2 a_3 + a_4)`.
+    #[inline(always)]
     pub fn rk4_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>) {
         let n = chain.grains();
         let (h, h2, h6) = (self.dt, self.half_dt, self.sixth_dt);
         let two = T::of(2.0);
         let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let [a1, a2, a3, a4] = &mut self.a;
+        let [a1, a2, a3] = &mut self.a;
         let sp = &mut self.stage_psi[..n];
 
-        chain.accelerations(psi, &mut self.force, a1);
+        let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
+
+        let inv_mass = &chain.inv_mass[..n];
+
+        chain.contact_forces(psi, &mut self.force);
+        let g = &self.force[..n + 1];
         for j in 0..n {
+            a1[j] = (g[j] - g[j + 1]) * inv_mass[j];
             sp[j] = psi[j] + h2 * v[j];
         }
-        chain.accelerations(sp, &mut self.force, a2);
+        chain.contact_forces(sp, &mut self.force);
+        let g = &self.force[..n + 1];
         for j in 0..n {
+            a2[j] = (g[j] - g[j + 1]) * inv_mass[j];
             sp[j] = psi[j] + h2 * (v[j] + h2 * a1[j]);
         }
-        chain.accelerations(sp, &mut self.force, a3);
+        chain.contact_forces(sp, &mut self.force);
+        let g = &self.force[..n + 1];
         for j in 0..n {
+            a3[j] = (g[j] - g[j + 1]) * inv_mass[j];
             sp[j] = psi[j] + h * (v[j] + h2 * a2[j]);
         }
-        chain.accelerations(sp, &mut self.force, a4);
+        chain.contact_forces(sp, &mut self.force);
+        let g = &self.force[..n + 1];
         for j in 0..n {
+            let a4 = (g[j] - g[j + 1]) * inv_mass[j];
             let x2 = v[j] + h2 * a1[j];
             let x3 = v[j] + h2 * a2[j];
             let x4 = v[j] + h * a3[j];
             psi[j] += h6 * (v[j] + two * (x2 + x3) + x4);
-            v[j] += h6 * (a1[j] + two * (a2[j] + a3[j]) + a4[j]);
+            v[j] += h6 * (a1[j] + two * (a2[j] + a3[j]) + a4);
         }
     }
 }
 
 impl<T: Real> FixedStep<T> for Rk4<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
-        for _ in 0..steps {
-            self.rk4_step(chain, state);
-        }
+        let run = |rk4: &mut Self, state: &mut State<T>| {
+            for _ in 0..steps {
+                rk4.rk4_step(chain, state);
+            }
+        };
+        crate::integrate::simd::dispatch!(run(self, state));
         self.stats.steps += steps;
         self.stats.force_evaluations += 4 * steps;
     }

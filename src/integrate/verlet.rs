@@ -18,7 +18,7 @@ impl<T: Real> Verlet<T> {
     pub fn new(chain: &ChainConstants<T>, state: &State<T>, dt: f64) -> Verlet<T> {
         let n = chain.grains();
         let mut acc = vec![T::zero(); n];
-        let mut force = vec![T::zero(); n];
+        let mut force = vec![T::zero(); n + 1];
         chain.accelerations(&state.psi, &mut force, &mut acc);
         Verlet {
             dt: T::of(dt),
@@ -30,27 +30,49 @@ impl<T: Real> Verlet<T> {
     }
 
     /// One step: `v += dt/2 a; psi += dt v; a = F(psi)/m; v += dt/2 a`.
-    #[inline]
     pub fn verlet_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>) {
+        self.run(chain, state, 1);
+    }
+
+    /// `steps` steps. Between two steps the closing half kick of one and the opening
+    /// half kick and drift of the next share a pass over the grains; the arithmetic, and
+    /// so every rounding, is that of separate velocity Verlet steps.
+    #[inline(always)]
+    fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        if steps == 0 {
+            return;
+        }
         let n = chain.grains();
         let (psi, v, acc) = (&mut state.psi[..n], &mut state.v[..n], &mut self.acc[..n]);
-        let (dt, half_dt) = (self.dt, self.half_dt);
+        let (dt, h) = (self.dt, self.half_dt);
         for j in 0..n {
-            v[j] += half_dt * acc[j];
+            v[j] += h * acc[j];
             psi[j] += dt * v[j];
         }
-        chain.accelerations(psi, &mut self.force, acc);
+        let inv_mass = &chain.inv_mass[..n];
+        for _ in 1..steps {
+            chain.contact_forces(psi, &mut self.force);
+            let g = &self.force[..n + 1];
+            for j in 0..n {
+                let a = (g[j] - g[j + 1]) * inv_mass[j];
+                let closing = v[j] + h * a;
+                v[j] = closing + h * a;
+                psi[j] += dt * v[j];
+            }
+        }
+        chain.contact_forces(psi, &mut self.force);
+        let g = &self.force[..n + 1];
         for j in 0..n {
-            v[j] += half_dt * acc[j];
+            let a = (g[j] - g[j + 1]) * inv_mass[j];
+            acc[j] = a;
+            v[j] += h * a;
         }
     }
 }
 
 impl<T: Real> FixedStep<T> for Verlet<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
-        for _ in 0..steps {
-            self.verlet_step(chain, state);
-        }
+        crate::integrate::simd::dispatch!(self.run(chain, state, steps));
         self.stats.steps += steps;
         self.stats.force_evaluations += steps;
     }

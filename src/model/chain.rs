@@ -2,7 +2,7 @@
 //! and per-contact constants, and [`ChainConstants`], the same in the integration precision.
 
 use crate::error::Result;
-use crate::model::forces::ContactLaw;
+use crate::model::forces::{ContactLaw, Law};
 use crate::model::params::{Bottom, ChainSpec};
 use crate::real::Real;
 
@@ -93,46 +93,40 @@ impl<T: Real> ChainConstants<T> {
         self.inv_mass.len()
     }
 
-    /// Dynamic contact forces `g_k` for all N contacts (`g_N = 0` with a free bottom).
-    pub fn contact_forces(&self, psi: &[T], g: &mut [T]) {
-        match self.law {
-            ContactLaw::Hertz => self.contact_forces_with(psi, g, |u, k, c| {
-                crate::model::forces::hertz_force(u, c.delta[k], c.sqrt_delta[k], c.static_force[k], c.eta)
-            }),
-            ContactLaw::HalfInteger { twice_p } => self.contact_forces_with(psi, g, |u, k, c| {
-                crate::model::forces::half_integer_force(
-                    u,
-                    c.delta[k],
-                    c.sqrt_delta[k],
-                    c.static_force[k],
-                    c.eta,
-                    twice_p,
-                )
-            }),
-            ContactLaw::General { .. } => self.contact_forces_with(psi, g, |u, k, c| {
-                crate::model::forces::general_force(u, c.delta[k], c.static_force[k], c.eta, c.exponent)
-            }),
-        }
-    }
-
+    /// Dynamic contact forces into `g[1..=N]` (`g[k]` is contact k, 1-based), with
+    /// `g[0] = 0` for the free top and `g[N] = 0` with a free bottom. `g` has N + 1 entries.
     #[inline(always)]
-    fn contact_forces_with(&self, psi: &[T], g: &mut [T], law: impl Fn(T, usize, &Self) -> T) {
-        let n = self.grains();
-        let (psi, g) = (&psi[..n], &mut g[..n]);
-        for k in 0..n - 1 {
-            g[k] = law(psi[k] - psi[k + 1], k, self);
+    pub fn contact_forces(&self, psi: &[T], g: &mut [T]) {
+        use crate::model::forces::{General, HalfInteger, Hertz};
+        match self.law {
+            ContactLaw::Hertz => self.contact_forces_with(psi, g, Hertz),
+            ContactLaw::HalfInteger { twice_p } => self.contact_forces_with(psi, g, HalfInteger(twice_p)),
+            ContactLaw::General { .. } => self.contact_forces_with(psi, g, General(self.exponent)),
         }
-        g[n - 1] = if self.wall { law(psi[n - 1], n - 1, self) } else { T::zero() };
     }
 
-    /// Accelerations `psi_j'' = (g_{j-1} - g_j) / m_j`, using `g` as scratch for the forces.
+    /// Slices are cut to N first so the loop carries no bounds checks and vectorises.
+    #[inline(always)]
+    fn contact_forces_with<L: Law<T>>(&self, psi: &[T], g: &mut [T], law: L) {
+        let n = self.grains();
+        let (psi, g) = (&psi[..n], &mut g[..n + 1]);
+        let (d, sd, sf) = (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n]);
+        let eta = self.eta;
+        g[0] = T::zero();
+        for k in 0..n - 1 {
+            g[k + 1] = law.force(psi[k] - psi[k + 1], d[k], sd[k], sf[k], eta);
+        }
+        g[n] = if self.wall { law.force(psi[n - 1], d[n - 1], sd[n - 1], sf[n - 1], eta) } else { T::zero() };
+    }
+
+    /// Accelerations `psi_j'' = (g_{j-1} - g_j) / m_j`, using `g` (N + 1 entries) as scratch.
+    #[inline(always)]
     pub fn accelerations(&self, psi: &[T], g: &mut [T], acc: &mut [T]) {
         self.contact_forces(psi, g);
         let n = self.grains();
-        let (g, acc, inv_mass) = (&g[..n], &mut acc[..n], &self.inv_mass[..n]);
-        acc[0] = -g[0] * inv_mass[0];
-        for j in 1..n {
-            acc[j] = (g[j - 1] - g[j]) * inv_mass[j];
+        let (g, acc, inv_mass) = (&g[..n + 1], &mut acc[..n], &self.inv_mass[..n]);
+        for j in 0..n {
+            acc[j] = (g[j] - g[j + 1]) * inv_mass[j];
         }
     }
 }
@@ -155,7 +149,7 @@ mod tests {
         let chain = Chain::new(&ChainSpec::default()).unwrap();
         let c = chain.constants::<f32>();
         let n = chain.grains();
-        let (psi, mut g, mut a) = (vec![0.0f32; n], vec![0.0; n], vec![1.0; n]);
+        let (psi, mut g, mut a) = (vec![0.0f32; n], vec![0.0; n + 1], vec![1.0; n]);
         c.accelerations(&psi, &mut g, &mut a);
         assert!(a.iter().all(|&x| x == 0.0));
     }

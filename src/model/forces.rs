@@ -117,6 +117,44 @@ pub fn general_force<T: Real>(u: T, delta: T, static_force: T, eta: T, p: T) -> 
     }
 }
 
+/// A force law as the hot loops see it: `force(u, delta, sqrt(delta), eta delta^p, eta)`.
+pub trait Law<T: Real>: Copy {
+    fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T;
+}
+
+/// p = 3/2, see [`hertz_force`].
+#[derive(Clone, Copy)]
+pub struct Hertz;
+
+/// p = k/2, see [`half_integer_force`].
+#[derive(Clone, Copy)]
+pub struct HalfInteger(pub u32);
+
+/// Any p, see [`general_force`].
+#[derive(Clone, Copy)]
+pub struct General<T>(pub T);
+
+impl<T: Real> Law<T> for Hertz {
+    #[inline(always)]
+    fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T {
+        hertz_force(u, delta, sqrt_delta, static_force, eta)
+    }
+}
+
+impl<T: Real> Law<T> for HalfInteger {
+    #[inline(always)]
+    fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T {
+        half_integer_force(u, delta, sqrt_delta, static_force, eta, self.0)
+    }
+}
+
+impl<T: Real> Law<T> for General<T> {
+    #[inline(always)]
+    fn force(self, u: T, delta: T, _sqrt_delta: T, static_force: T, eta: T) -> T {
+        general_force(u, delta, static_force, eta, self.0)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
