@@ -9,6 +9,7 @@
 //! - [`model`]: chains, their exact static equilibrium, contact forces, energy;
 //! - [`integrate`]: CPU integrators (velocity Verlet, RK4, Bulirsch-Stoer) over [`Real`];
 //! - [`simulate`]: run plans, records and the native CPU ensemble driver;
+//! - [`gpu`]: the wgpu ensemble engine (WGSL kernels in `shaders/`);
 //! - [`output`]: result files (CSV, run.json);
 //! - [`experiment`]: peaks and power-law fits of probe series.
 //!
@@ -16,6 +17,7 @@
 
 pub mod error;
 pub mod experiment;
+pub mod gpu;
 pub mod integrate;
 pub mod model;
 pub mod output;

@@ -131,7 +131,7 @@ pub fn write_run(
     let path = dir.join("energy.csv");
     write_csv(&path, &["chain", "t", "energy"], |w| {
         for r in records {
-            for (t, e) in r.times.iter().zip(&r.energy) {
+            for (t, e) in r.energy_times.iter().zip(&r.energy) {
                 w.write_record(&[r.chain.to_string(), t.to_string(), e.to_string()])?;
             }
         }

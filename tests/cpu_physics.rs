@@ -181,7 +181,7 @@ fn verlet_energy_error_is_bounded_over_a_million_steps_and_scales_as_dt_squared(
 fn bulirsch_stoer_conserves_energy_to_its_tolerance() {
     let spec = ChainSpec::default();
     let mut p = plan(Method::Bs, 1e-3, 20.0, vec![300], 0.05);
-    p.observation.energy = true;
+    p.observation.energy_dt = Some(0.05);
     for rtol in [1e-8, 1e-10] {
         p.integration.rtol = rtol;
         let r = run(&spec, &p);

@@ -111,6 +111,9 @@ pub struct RunArgs {
     /// Sampling interval of probes and energy (a multiple of dt for verlet/rk4).
     #[arg(long, default_value_t = 0.01, allow_negative_numbers = true)]
     pub sample_dt: f64,
+    /// Interval of the energy series (a multiple of dt for verlet/rk4).
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    pub energy_dt: f64,
     /// Time of a whole-chain velocity snapshot (repeatable or comma-separated)
     /// [default: 5,10,15,20, those within --t-end].
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]

@@ -113,7 +113,7 @@ impl RunConfig {
                 } else {
                     a.snapshot_at.clone()
                 },
-                energy: true,
+                energy_dt: Some(a.energy_dt),
             },
         };
         plan.validate()?;

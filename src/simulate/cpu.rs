@@ -94,9 +94,10 @@ pub fn run_chain_in<T: Real>(chain: &Chain, plan: &RunPlan, index: usize) -> Cha
                 record.probe_v[i].push(state.v[g - 1].f64());
                 record.probe_psi[i].push(state.psi[g - 1].f64());
             }
-            if plan.observation.energy {
-                record.energy.push(total_energy(chain, &state.psi, &state.v));
-            }
+        }
+        if event.energy {
+            record.energy_times.push(time);
+            record.energy.push(total_energy(chain, &state.psi, &state.v));
         }
         if event.snapshot.is_some() {
             record.snapshots.push((time, state.v.iter().map(|x| x.f64()).collect()));

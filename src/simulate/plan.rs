@@ -50,14 +50,29 @@ pub struct Observation {
     pub sample_dt: f64,
     /// Times of whole-chain velocity snapshots [time].
     pub snapshot_times: Vec<f64>,
-    /// Record the total energy at every sample time. Default true.
-    pub energy: bool,
+    /// Interval of the total-energy series [time], a multiple of dt for fixed steps;
+    /// `None` records no energy. Default 0.1.
+    pub energy_dt: Option<f64>,
 }
 
 impl Default for Observation {
     fn default() -> Self {
-        Observation { probes: vec![300], sample_dt: 0.01, snapshot_times: vec![], energy: true }
+        Observation { probes: vec![300], sample_dt: 0.01, snapshot_times: vec![], energy_dt: Some(0.1) }
     }
+}
+
+fn whole_multiple(name: &str, interval: f64, dt: f64) -> Result<()> {
+    let steps = interval / dt;
+    if !(steps.round() >= 1.0 && (steps - steps.round()).abs() <= 1e-6 * steps) {
+        return Err(Error::invalid(
+            name,
+            format!(
+                "{interval} is not a whole multiple of dt = {dt}; choose e.g. --{name} {}",
+                dt * steps.round().max(1.0)
+            ),
+        ));
+    }
+    Ok(())
 }
 
 /// A run's integration and observation settings.
@@ -76,6 +91,8 @@ pub struct Event {
     pub sample: bool,
     /// Index into `snapshot_times`, if a snapshot is due.
     pub snapshot: Option<usize>,
+    /// Whether the energy is due.
+    pub energy: bool,
 }
 
 impl RunPlan {
@@ -112,18 +129,13 @@ impl RunPlan {
                 positive("atol", atol, "it defaults to rtol * |v_i|")?;
             }
         } else {
-            let steps = o.sample_dt / i.dt;
-            if steps.round() < 1.0 || (steps - steps.round()).abs() > 1e-6 * steps {
-                return Err(Error::invalid(
-                    "sample-dt",
-                    format!(
-                        "{} is not a whole multiple of dt = {}; choose e.g. --sample-dt {}",
-                        o.sample_dt,
-                        i.dt,
-                        i.dt * steps.round().max(1.0)
-                    ),
-                ));
+            whole_multiple("sample-dt", o.sample_dt, i.dt)?;
+            if let Some(e) = o.energy_dt {
+                whole_multiple("energy-dt", e, i.dt)?;
             }
+        }
+        if let Some(e) = o.energy_dt {
+            positive("energy-dt", e, "0.1 gives 10 energy rows per time unit")?;
         }
         for &t in &o.snapshot_times {
             if !(t.is_finite() && (0.0..=i.t_end).contains(&t)) {
@@ -180,34 +192,55 @@ impl RunPlan {
         (self.integration.t_end / o.sample_dt * (1.0 + 1e-12)).floor() as usize + 1
     }
 
-    /// The ordered moments to stop at: samples and snapshots, then the end.
+    /// The ordered moments to stop at: samples, snapshots, energies and the end, one event
+    /// per distinct time with its flags merged.
     pub fn events(&self) -> Vec<Event> {
         let i = &self.integration;
         let o = &self.observation;
         let fixed = i.method != Method::Bs;
-        let mut events: Vec<Event> = Vec::new();
-        let stride = self.steps_per_sample();
-        for s in 0..self.sample_count() {
-            let (step, time) = if fixed {
-                (s as u64 * stride, s as f64 * stride as f64 * i.dt)
-            } else {
-                (0, s as f64 * o.sample_dt)
-            };
-            events.push(Event { step, time, sample: true, snapshot: None });
-        }
-        for (idx, &t) in o.snapshot_times.iter().enumerate() {
-            let (step, time) = if fixed {
+        let at = |t: f64| -> (u64, f64) {
+            if fixed {
                 let step = (t / i.dt).round() as u64;
                 (step, step as f64 * i.dt)
             } else {
                 (0, t)
+            }
+        };
+        let blank =
+            |(step, time): (u64, f64)| Event { step, time, sample: false, snapshot: None, energy: false };
+        let mut events: Vec<Event> = Vec::new();
+        let stride = self.steps_per_sample();
+        for s in 0..self.sample_count() {
+            let when = if fixed {
+                (s as u64 * stride, s as f64 * stride as f64 * i.dt)
+            } else {
+                at(s as f64 * o.sample_dt)
             };
-            events.push(Event { step, time, sample: false, snapshot: Some(idx) });
+            events.push(Event { sample: true, ..blank(when) });
+        }
+        for (idx, &t) in o.snapshot_times.iter().enumerate() {
+            events.push(Event { snapshot: Some(idx), ..blank(at(t)) });
+        }
+        if let Some(e) = o.energy_dt {
+            let count = (i.t_end / e * (1.0 + 1e-12)).floor() as usize + 1;
+            for k in 0..count {
+                events.push(Event { energy: true, ..blank(at(k as f64 * e)) });
+            }
         }
         let end_step = (i.t_end / i.dt * (1.0 - 1e-12)).ceil() as u64;
-        let end = if fixed { end_step as f64 * i.dt } else { i.t_end };
-        events.push(Event { step: end_step, time: end, sample: false, snapshot: None });
-        events.sort_by(|a, b| a.time.total_cmp(&b.time).then(b.sample.cmp(&a.sample)));
-        events
+        events.push(blank(if fixed { (end_step, end_step as f64 * i.dt) } else { (0, i.t_end) }));
+        events.sort_by(|a, b| a.time.total_cmp(&b.time));
+        let mut merged: Vec<Event> = Vec::with_capacity(events.len());
+        for e in events {
+            match merged.last_mut() {
+                Some(last) if last.step == e.step && (last.time - e.time).abs() <= 1e-12 * e.time.abs() => {
+                    last.sample |= e.sample;
+                    last.energy |= e.energy;
+                    last.snapshot = last.snapshot.or(e.snapshot);
+                }
+                _ => merged.push(e),
+            }
+        }
+        merged
     }
 }

@@ -25,7 +25,9 @@ pub struct ChainRecord {
     pub probe_v: Vec<Vec<f64>>,
     /// `probe_psi[p][s]`: displacement of probe `p` at sample `s`.
     pub probe_psi: Vec<Vec<f64>>,
-    /// Total energy relative to equilibrium at each sample (empty when not recorded).
+    /// Times of the energy series.
+    pub energy_times: Vec<f64>,
+    /// Total energy relative to equilibrium at `energy_times`.
     pub energy: Vec<f64>,
     /// `(time, v of every grain)` snapshots.
     pub snapshots: Vec<(f64, Vec<f64>)>,

@@ -15,7 +15,7 @@ pub fn plan(method: Method, dt: f64, t_end: f64, probes: Vec<usize>, sample_dt: 
     plan.observation.probes = probes;
     plan.observation.sample_dt = sample_dt;
     plan.observation.snapshot_times = vec![];
-    plan.observation.energy = false;
+    plan.observation.energy_dt = None;
     plan
 }
 
@@ -53,4 +53,29 @@ pub fn peak_time(times: &[f64], v: &[f64]) -> (f64, f64) {
     let shift = 0.5 * (a - c) / denom;
     let dt = times[i + 1] - times[i];
     (times[i] + shift * dt, b - 0.25 * (a - c) * shift)
+}
+
+/// Opens a GPU context on any adapter (lavapipe included). Without one the test is
+/// skipped with its reason printed, unless GCHAIN_REQUIRE_GPU is set (as in CI), where
+/// a missing adapter fails the test.
+pub fn gpu() -> Option<gchain::gpu::GpuContext> {
+    match gchain::gpu::GpuContext::open(gchain::gpu::AdapterChoice::Any, None) {
+        Ok(ctx) => {
+            eprintln!("GPU tests on {}", ctx.describe());
+            Some(ctx)
+        }
+        Err(e) if std::env::var_os("GCHAIN_REQUIRE_GPU").is_some() => {
+            panic!("GCHAIN_REQUIRE_GPU is set but no adapter opened: {e}")
+        }
+        Err(e) => {
+            eprintln!("SKIPPED: no wgpu adapter: {e}");
+            None
+        }
+    }
+}
+
+/// max over probes of max |a - b| / max |b|.
+pub fn record_deviation(a: &ChainRecord, b: &ChainRecord) -> f64 {
+    assert_eq!(a.times.len(), b.times.len(), "records of different length");
+    a.probe_v.iter().zip(&b.probe_v).map(|(x, y)| relative_deviation(y, x)).fold(0.0, f64::max)
 }

@@ -1,0 +1,186 @@
+// Shared by every integrator kernel: bindings, the contact force law, the halo exchange
+// and the recording of probes. The engine prepends the constants
+//   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
+// (G grains per thread, WG threads per chain, p = TWICE_P / 2), see src/gpu/shaders.rs.
+//
+// One workgroup integrates one chain. Thread t owns grains t*G .. t*G+G-1 (0-based) and
+// keeps their state and constants in private arrays (registers). Each force evaluation
+// publishes every thread's first and last displacement to workgroup memory, double
+// buffered, so one barrier per evaluation suffices; a thread recomputes the contact
+// above its first grain itself rather than waiting for its neighbour's force.
+
+struct Dispatch {
+    // Steps advanced by this dispatch.
+    steps: u32,
+    // Global index of the step before the first one of this dispatch.
+    first_step: u32,
+    // Probes are recorded after every step whose global index is a multiple of this.
+    sample_stride: u32,
+    // Global index of the first sample this dispatch records (sample s is step s*stride).
+    first_sample: u32,
+    // Sample slots per (chain, probe) in `samples`.
+    sample_capacity: u32,
+    // Probe slots per chain.
+    probes: u32,
+    // Grains per chain in the buffers: WG * G.
+    padded: u32,
+    // u32 entries per chain in `chain_u32`: 2 + probes.
+    chain_u32_stride: u32,
+}
+
+@group(0) @binding(0) var<uniform> run: Dispatch;
+// [dt, dt/2, dt/6]
+@group(0) @binding(1) var<storage, read> coeffs: array<real>;
+// Per chain: [grains, last active contact (0-based), probe grain 0-based or 0xffffffff ...]
+@group(0) @binding(2) var<storage, read> chain_u32: array<u32>;
+// Per chain: eta
+@group(0) @binding(3) var<storage, read> chain_eta: array<real>;
+// [chain][4][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the grain)
+@group(0) @binding(4) var<storage, read> grain_const: array<real>;
+// [chain][3][padded]: psi, v, a
+@group(0) @binding(5) var<storage, read_write> state: array<real>;
+// [chain][probe][sample][2]: v, psi
+@group(0) @binding(6) var<storage, read_write> samples: array<real>;
+// Per chain: smallest 0-based grain whose state is not finite, 0xffffffff when none.
+@group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
+
+var<workgroup> edge_first: array<array<real, WG>, 2>;
+var<workgroup> edge_last: array<array<real, WG>, 2>;
+
+var<private> inv_mass: array<real, G>;
+var<private> delta: array<real, G>;
+var<private> sqrt_delta: array<real, G>;
+var<private> static_force: array<real, G>;
+// Constants of the contact above this thread's first grain.
+var<private> halo_delta: real;
+var<private> halo_sqrt_delta: real;
+var<private> halo_static_force: real;
+var<private> chain_id: u32;
+var<private> thread: u32;
+var<private> first_grain: u32;
+var<private> last_contact: u32;
+var<private> eta: real;
+var<private> exchanges: u32;
+
+// Dynamic force eta [(delta+u)_+^p - delta^p] without cancellation, as in
+// src/model/forces.rs (hertz_force, half_integer_force): with s = sqrt(delta+u),
+// t = sqrt(delta): s^k - t^k = u / (s + t) * sum_{i<k} s^i t^(k-1-i), k = 2p.
+fn contact_force(u: real, d: real, sd: real, sf: real) -> real {
+    let a = d + u;
+    let s = sqrt(max(a, real(0.0)));
+    var increment: real;
+    if (TWICE_P == 3u) {
+        increment = eta * u * (a + s * sd + d) / (s + sd);
+    } else {
+        var sum = real(1.0);
+        var s_pow = s;
+        for (var m = 1u; m < TWICE_P; m++) {
+            sum = s_pow + sd * sum;
+            s_pow = s_pow * s;
+        }
+        increment = eta * u * sum / (s + sd);
+    }
+    return select(-sf, increment, a > real(0.0));
+}
+
+fn is_finite(x: real) -> bool {
+    // WGSL lets compilers assume finite math, so test the exponent bits.
+    return (bitcast<u32>(f32(x)) & 0x7f800000u) != 0x7f800000u;
+}
+
+fn load_chain(chain: u32, t: u32) {
+    chain_id = chain;
+    thread = t;
+    first_grain = t * G;
+    let info = chain * run.chain_u32_stride;
+    last_contact = chain_u32[info + 1u];
+    eta = chain_eta[chain];
+    exchanges = 0u;
+    let c = chain * 4u * run.padded;
+    for (var i = 0u; i < G; i++) {
+        let j = first_grain + i;
+        inv_mass[i] = grain_const[c + j];
+        delta[i] = grain_const[c + run.padded + j];
+        sqrt_delta[i] = grain_const[c + 2u * run.padded + j];
+        static_force[i] = grain_const[c + 3u * run.padded + j];
+    }
+    halo_delta = real(0.0);
+    halo_sqrt_delta = real(0.0);
+    halo_static_force = real(0.0);
+    if (t > 0u) {
+        let j = first_grain - 1u;
+        halo_delta = grain_const[c + run.padded + j];
+        halo_sqrt_delta = grain_const[c + 2u * run.padded + j];
+        halo_static_force = grain_const[c + 3u * run.padded + j];
+    }
+}
+
+// Accelerations of this thread's grains for displacements `psi`; one barrier.
+fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
+    let p = exchanges & 1u;
+    exchanges += 1u;
+    edge_first[p][thread] = (*psi)[0];
+    edge_last[p][thread] = (*psi)[G - 1u];
+    workgroupBarrier();
+    let above = edge_last[p][max(thread, 1u) - 1u];
+    let below = select(real(0.0), edge_first[p][min(thread + 1u, WG - 1u)], thread + 1u < WG);
+    var g_above = real(0.0);
+    if (thread > 0u && first_grain - 1u <= last_contact) {
+        g_above = contact_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force);
+    }
+    for (var i = 0u; i < G; i++) {
+        var next = below;
+        if (i + 1u < G) {
+            next = (*psi)[min(i + 1u, G - 1u)];
+        }
+        var g = real(0.0);
+        if (first_grain + i <= last_contact) {
+            g = contact_force((*psi)[i] - next, delta[i], sqrt_delta[i], static_force[i]);
+        }
+        (*acc)[i] = (g_above - g) * inv_mass[i];
+        g_above = g;
+    }
+}
+
+// Records the probes this thread owns if global step `step` is a sample step.
+fn record(step: u32, psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>) {
+    if (step % run.sample_stride != 0u) {
+        return;
+    }
+    let sample = step / run.sample_stride - run.first_sample;
+    let info = chain_id * run.chain_u32_stride;
+    for (var q = 0u; q < run.probes; q++) {
+        let j = chain_u32[info + 2u + q];
+        if (j >= first_grain && j < first_grain + G) {
+            let out = ((chain_id * run.probes + q) * run.sample_capacity + sample) * 2u;
+            for (var i = 0u; i < G; i++) {
+                if (first_grain + i == j) {
+                    samples[out] = (*v)[i];
+                    samples[out + 1u] = (*psi)[i];
+                }
+            }
+        }
+    }
+}
+
+fn load_state(row: u32, out: ptr<function, array<real, G>>) {
+    let s = (chain_id * 3u + row) * run.padded + first_grain;
+    for (var i = 0u; i < G; i++) {
+        (*out)[i] = state[s + i];
+    }
+}
+
+fn store_state(row: u32, x: ptr<function, array<real, G>>) {
+    let s = (chain_id * 3u + row) * run.padded + first_grain;
+    for (var i = 0u; i < G; i++) {
+        state[s + i] = (*x)[i];
+    }
+}
+
+fn check_finite(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>) {
+    for (var i = 0u; i < G; i++) {
+        if (!is_finite((*psi)[i]) || !is_finite((*v)[i])) {
+            atomicMin(&status[chain_id], first_grain + i);
+        }
+    }
+}

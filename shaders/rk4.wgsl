@@ -1,0 +1,48 @@
+// Classical fourth-order Runge-Kutta, one workgroup per chain. CPU twin: Rk4::rk4_step
+// (src/integrate/rk4.rs), term for term:
+//   a1 = A(psi), a2 = A(psi + dt/2 v), a3 = A(psi + dt/2 (v + dt/2 a1)),
+//   a4 = A(psi + dt (v + dt/2 a2)); with x2 = v + dt/2 a1, x3 = v + dt/2 a2, x4 = v + dt a3:
+//   psi += dt/6 (v + 2 (x2 + x3) + x4),  v += dt/6 (a1 + 2 (a2 + a3) + a4).
+
+@compute @workgroup_size(WG)
+fn rk4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    load_chain(wid.x, lid.x);
+    var psi: array<real, G>;
+    var v: array<real, G>;
+    load_state(0u, &psi);
+    load_state(1u, &v);
+    let h = coeffs[0];
+    let h2 = coeffs[1];
+    let h6 = coeffs[2];
+    var a1: array<real, G>;
+    var a2: array<real, G>;
+    var a3: array<real, G>;
+    var a4: array<real, G>;
+    var sp: array<real, G>;
+    for (var s = 1u; s <= run.steps; s++) {
+        accelerations(&psi, &a1);
+        for (var i = 0u; i < G; i++) {
+            sp[i] = psi[i] + h2 * v[i];
+        }
+        accelerations(&sp, &a2);
+        for (var i = 0u; i < G; i++) {
+            sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
+        }
+        accelerations(&sp, &a3);
+        for (var i = 0u; i < G; i++) {
+            sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
+        }
+        accelerations(&sp, &a4);
+        for (var i = 0u; i < G; i++) {
+            let x2 = v[i] + h2 * a1[i];
+            let x3 = v[i] + h2 * a2[i];
+            let x4 = v[i] + h * a3[i];
+            psi[i] = psi[i] + h6 * (v[i] + real(2.0) * (x2 + x3) + x4);
+            v[i] = v[i] + h6 * (a1[i] + real(2.0) * (a2[i] + a3[i]) + a4[i]);
+        }
+        record(run.first_step + s, &psi, &v);
+    }
+    store_state(0u, &psi);
+    store_state(1u, &v);
+    check_finite(&psi, &v);
+}

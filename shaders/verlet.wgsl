@@ -1,0 +1,31 @@
+// Velocity Verlet, one workgroup per chain. CPU twin: Verlet::verlet_step
+// (src/integrate/verlet.rs), operation for operation:
+//   v += dt/2 a;  psi += dt v;  a = F(psi)/m;  v += dt/2 a.
+
+@compute @workgroup_size(WG)
+fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    load_chain(wid.x, lid.x);
+    var psi: array<real, G>;
+    var v: array<real, G>;
+    var acc: array<real, G>;
+    load_state(0u, &psi);
+    load_state(1u, &v);
+    load_state(2u, &acc);
+    let dt = coeffs[0];
+    let half_dt = coeffs[1];
+    for (var s = 1u; s <= run.steps; s++) {
+        for (var i = 0u; i < G; i++) {
+            v[i] = v[i] + half_dt * acc[i];
+            psi[i] = psi[i] + dt * v[i];
+        }
+        accelerations(&psi, &acc);
+        for (var i = 0u; i < G; i++) {
+            v[i] = v[i] + half_dt * acc[i];
+        }
+        record(run.first_step + s, &psi, &v);
+    }
+    store_state(0u, &psi);
+    store_state(1u, &v);
+    store_state(2u, &acc);
+    check_finite(&psi, &v);
+}

@@ -1,0 +1,172 @@
+//! [`GpuContext`]: the adapter, device and queue, created once, and the compiled
+//! pipelines, cached by [`KernelKey`]. Inner functions take the context (or its device),
+//! so tests can bring their own.
+
+use std::collections::HashMap;
+use std::sync::{Arc, Mutex};
+
+use crate::error::{Error, Result};
+use crate::gpu::shaders::{self, KernelKey};
+
+/// Which adapters may be chosen.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum AdapterChoice {
+    /// Hardware GPUs only (discrete, integrated, virtual); software rasterisers excluded.
+    Hardware,
+    /// Any adapter wgpu offers, Mesa's lavapipe (a Vulkan driver on the CPU) included.
+    Any,
+}
+
+/// A compiled kernel with its bind group layout.
+pub struct Kernel {
+    pub key: KernelKey,
+    pub pipeline: wgpu::ComputePipeline,
+    pub layout: wgpu::BindGroupLayout,
+}
+
+/// Device, queue and pipelines of one adapter.
+pub struct GpuContext {
+    pub adapter: wgpu::Adapter,
+    pub device: wgpu::Device,
+    pub queue: wgpu::Queue,
+    pub info: wgpu::AdapterInfo,
+    kernels: Mutex<HashMap<KernelKey, Arc<Kernel>>>,
+    lost: Arc<Mutex<Option<String>>>,
+}
+
+fn instance() -> wgpu::Instance {
+    // Honours WGPU_BACKEND (e.g. "vulkan", "gl").
+    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+}
+
+/// Every adapter wgpu can see, honouring WGPU_BACKEND.
+pub fn all_adapters() -> Vec<wgpu::Adapter> {
+    let instance = instance();
+    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+}
+
+pub fn is_hardware(info: &wgpu::AdapterInfo) -> bool {
+    matches!(
+        info.device_type,
+        wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu
+    )
+}
+
+fn preference(info: &wgpu::AdapterInfo) -> u32 {
+    match info.device_type {
+        wgpu::DeviceType::DiscreteGpu => 0,
+        wgpu::DeviceType::IntegratedGpu => 1,
+        wgpu::DeviceType::VirtualGpu => 2,
+        wgpu::DeviceType::Cpu => 3,
+        wgpu::DeviceType::Other => 4,
+    }
+}
+
+/// "name (type, backend)".
+pub fn describe(info: &wgpu::AdapterInfo) -> String {
+    format!(
+        "{} ({:?}, {:?}, driver {} {})",
+        info.name, info.device_type, info.backend, info.driver, info.driver_info
+    )
+}
+
+impl GpuContext {
+    /// Opens the best adapter allowed by `choice` whose name contains `name` (or the
+    /// WGPU_ADAPTER_NAME environment variable), case-insensitively.
+    pub fn open(choice: AdapterChoice, name: Option<&str>) -> Result<GpuContext> {
+        let env_name = std::env::var("WGPU_ADAPTER_NAME").ok();
+        let wanted = name.map(str::to_string).or(env_name).map(|s| s.to_lowercase());
+        let mut candidates: Vec<wgpu::Adapter> = all_adapters()
+            .into_iter()
+            .filter(|a| {
+                let info = a.get_info();
+                (choice == AdapterChoice::Any || is_hardware(&info))
+                    && wanted.as_ref().is_none_or(|w| info.name.to_lowercase().contains(w))
+            })
+            .collect();
+        candidates.sort_by_key(|a| preference(&a.get_info()));
+        let Some(adapter) = candidates.into_iter().next() else {
+            let seen: Vec<String> = all_adapters().iter().map(|a| describe(&a.get_info())).collect();
+            return Err(Error::Gpu(format!(
+                "no {}adapter{} found (adapters seen: {}); install a Vulkan driver (for a software one: \
+                 apt-get install mesa-vulkan-drivers) or use --backend cpu",
+                if choice == AdapterChoice::Hardware { "hardware " } else { "" },
+                wanted.map(|w| format!(" matching {w:?}")).unwrap_or_default(),
+                if seen.is_empty() { "none".to_string() } else { seen.join("; ") }
+            )));
+        };
+        GpuContext::from_adapter(adapter)
+    }
+
+    /// Opens a device on `adapter` with its full limits and the features gchain can use.
+    pub fn from_adapter(adapter: wgpu::Adapter) -> Result<GpuContext> {
+        let wanted = wgpu::Features::SHADER_F64 | wgpu::Features::TIMESTAMP_QUERY;
+        let features = adapter.features() & wanted;
+        let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
+            label: Some("gchain"),
+            required_features: features,
+            required_limits: adapter.limits(),
+            experimental_features: wgpu::ExperimentalFeatures::disabled(),
+            memory_hints: wgpu::MemoryHints::Performance,
+            trace: wgpu::Trace::Off,
+        }))
+        .map_err(|e| Error::Gpu(format!("could not open a device on {}: {e}", adapter.get_info().name)))?;
+        let lost = Arc::new(Mutex::new(None));
+        let flag = lost.clone();
+        device.set_device_lost_callback(move |reason, message| {
+            *flag.lock().unwrap() = Some(format!("{reason:?}: {message}"));
+        });
+        let info = adapter.get_info();
+        Ok(GpuContext { adapter, device, queue, info, kernels: Mutex::new(HashMap::new()), lost })
+    }
+
+    pub fn supports_f64(&self) -> bool {
+        self.device.features().contains(wgpu::Features::SHADER_F64)
+    }
+
+    pub fn supports_timestamps(&self) -> bool {
+        self.device.features().contains(wgpu::Features::TIMESTAMP_QUERY)
+    }
+
+    pub fn is_hardware(&self) -> bool {
+        is_hardware(&self.info)
+    }
+
+    pub fn describe(&self) -> String {
+        describe(&self.info)
+    }
+
+    /// Why the device was lost, if it was.
+    pub fn lost(&self) -> Option<String> {
+        self.lost.lock().unwrap().clone()
+    }
+
+    /// The compiled kernel for `key`, compiling it on first use.
+    pub fn kernel(&self, key: KernelKey) -> Result<Arc<Kernel>> {
+        if let Some(k) = self.kernels.lock().unwrap().get(&key) {
+            return Ok(k.clone());
+        }
+        let source = shaders::source(&key);
+        shaders::validate(&source)?;
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some(key.entry_point()),
+            source: wgpu::ShaderSource::Wgsl(source.into()),
+        });
+        let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
+            label: Some(key.entry_point()),
+            layout: None,
+            module: &module,
+            entry_point: Some(key.entry_point()),
+            compilation_options: wgpu::PipelineCompilationOptions::default(),
+            cache: None,
+        });
+        if let Some(err) = pollster::block_on(scope.pop()) {
+            return Err(Error::Gpu(format!("kernel {key:?} failed to compile: {err}")));
+        }
+        let layout = pipeline.get_bind_group_layout(0);
+        let kernel = Arc::new(Kernel { key, pipeline, layout });
+        self.kernels.lock().unwrap().insert(key, kernel.clone());
+        Ok(kernel)
+    }
+}

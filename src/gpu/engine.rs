@@ -1,0 +1,474 @@
+//! The batched GPU ensemble driver.
+//!
+//! Chains are grouped by contact law and by kernel layout (threads per chain and grains
+//! per thread, from the chain length), then split into batches that respect the device's
+//! largest storage binding and workgroup count. Each batch runs as a series of
+//! dispatches, each advancing every chain of the batch by up to
+//! [`GpuRun::max_steps_per_dispatch`] steps with probes recorded on the GPU; the host
+//! reads back the samples and a per-chain finiteness flag after each dispatch, and the
+//! whole state only at snapshot and energy times.
+
+use std::time::Instant;
+
+use bytemuck::{Pod, Zeroable};
+use wgpu::util::DeviceExt;
+
+use crate::error::{Error, Result};
+use crate::gpu::context::GpuContext;
+use crate::gpu::shaders::KernelKey;
+use crate::integrate::Method;
+use crate::model::energy::total_energy;
+use crate::model::{Chain, ContactLaw};
+use crate::real::{Precision, Real};
+use crate::simulate::plan::RunPlan;
+use crate::simulate::record::{ChainRecord, Failure};
+
+const NO_FAILURE: u32 = u32::MAX;
+
+/// Mirrors `struct Dispatch` in shaders/chain_common.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct DispatchParams {
+    steps: u32,
+    first_step: u32,
+    sample_stride: u32,
+    first_sample: u32,
+    sample_capacity: u32,
+    probes: u32,
+    padded: u32,
+    chain_u32_stride: u32,
+}
+
+/// Whether the GPU kernels can run `chain` under `plan` on `ctx`; the error says why not.
+pub fn gpu_supports(ctx: &GpuContext, chain: &Chain, plan: &RunPlan) -> Result<()> {
+    let i = &plan.integration;
+    if i.method == Method::Bs {
+        return Err(Error::invalid(
+            "method",
+            "Bulirsch-Stoer is adaptive and runs on the CPU only; use --method verlet|rk4 on the GPU or --backend cpu",
+        ));
+    }
+    if !chain.law.is_sqrt_only() {
+        return Err(Error::invalid(
+            "exponent",
+            format!(
+                "the GPU kernels need p = k/2 (1, 1.5, 2, 2.5, ...): WGSL's pow/exp/log are 32-bit only and \
+                 would lose the small force increments; p = {} runs with --backend cpu",
+                chain.spec.exponent
+            ),
+        ));
+    }
+    if i.precision == Precision::F64 && !ctx.supports_f64() {
+        return Err(Error::Gpu(format!(
+            "adapter {} has no SHADER_F64: use --precision f32 or --backend cpu",
+            ctx.info.name
+        )));
+    }
+    Ok(())
+}
+
+fn twice_p(law: ContactLaw) -> u32 {
+    match law {
+        ContactLaw::Hertz => 3,
+        ContactLaw::HalfInteger { twice_p } => twice_p,
+        ContactLaw::General { .. } => unreachable!("checked by gpu_supports"),
+    }
+}
+
+/// Time spent by a GPU run.
+#[derive(Clone, Copy, Debug, Default, serde::Serialize)]
+pub struct GpuTimings {
+    /// Kernel execution time from timestamp queries (0 when the adapter has none).
+    pub device_s: f64,
+    /// Wall time including uploads, dispatches and readbacks.
+    pub wall_s: f64,
+    pub dispatches: u64,
+    pub batches: u64,
+}
+
+/// A GPU ensemble run on a context.
+pub struct GpuRun<'a> {
+    pub ctx: &'a GpuContext,
+    /// Most steps one dispatch advances. Bounds each dispatch's duration and the sample
+    /// buffer; more steps per dispatch means less overhead.
+    pub max_steps_per_dispatch: u64,
+    /// Most chains per batch, on top of the device limits (for tests of batching).
+    pub max_chains_per_batch: Option<usize>,
+    pub timings: GpuTimings,
+}
+
+/// Threads per chain and grains per thread for chains of up to `n` grains: about 8 grains
+/// per thread, threads a power of two between 32 and the device's limit.
+pub fn layout_for(n: usize, max_threads: u32) -> (u32, u32) {
+    let threads = (n.div_ceil(8) as u32).next_power_of_two().clamp(32, max_threads.max(1));
+    let g = (n as u32).div_ceil(threads);
+    (threads, g)
+}
+
+impl<'a> GpuRun<'a> {
+    pub fn new(ctx: &'a GpuContext) -> GpuRun<'a> {
+        GpuRun {
+            ctx,
+            max_steps_per_dispatch: 2000,
+            max_chains_per_batch: None,
+            timings: GpuTimings::default(),
+        }
+    }
+
+    /// Runs every chain; records come back in ensemble order.
+    pub fn run(&mut self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
+        for chain in chains {
+            gpu_supports(self.ctx, chain, plan)?;
+        }
+        let start = Instant::now();
+        let records = match plan.integration.precision {
+            Precision::F32 => self.run_in::<f32>(chains, plan),
+            Precision::F64 => self.run_in::<f64>(chains, plan),
+        };
+        self.timings.wall_s += start.elapsed().as_secs_f64();
+        records
+    }
+
+    fn run_in<T: Real>(&mut self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
+        let limits = self.ctx.device.limits();
+        let max_threads =
+            limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+        let mut order: Vec<usize> = (0..chains.len()).collect();
+        order.sort_by_key(|&i| (twice_p(chains[i].law), chains[i].grains()));
+        let key_of = |i: usize| {
+            let (threads, g) = layout_for(chains[i].grains(), max_threads);
+            KernelKey {
+                method: plan.integration.method,
+                precision: T::PRECISION,
+                grains_per_thread: g,
+                workgroup_size: threads,
+                twice_p: twice_p(chains[i].law),
+            }
+        };
+        let size = std::mem::size_of::<T>() as u64;
+        let max_binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let probes = plan.observation.probes.len().max(1) as u64;
+        let stride = plan.steps_per_sample();
+        let sample_capacity = self.max_steps_per_dispatch / stride + 1;
+
+        let mut records: Vec<Option<ChainRecord>> = vec![None; chains.len()];
+        let mut at = 0;
+        while at < order.len() {
+            let key = key_of(order[at]);
+            let padded = key.capacity() as u64;
+            let per_chain = (4 * padded * size).max(probes * sample_capacity * 2 * size);
+            let mut fit =
+                (max_binding / per_chain).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
+            if let Some(cap) = self.max_chains_per_batch {
+                fit = fit.min(cap);
+            }
+            if fit == 0 {
+                return Err(Error::Gpu(format!(
+                    "a chain of {} grains needs {} bytes per buffer, more than the device's largest binding \
+                     ({max_binding} bytes); use --backend cpu",
+                    chains[order[at]].grains(),
+                    per_chain
+                )));
+            }
+            let mut end = at;
+            while end < order.len() && end - at < fit && key_of(order[end]) == key {
+                end += 1;
+            }
+            let batch: Vec<usize> = order[at..end].to_vec();
+            let batch_chains: Vec<&Chain> = batch.iter().map(|&i| &chains[i]).collect();
+            let out = self.run_batch::<T>(key, &batch_chains, &batch, plan)?;
+            for (i, r) in batch.iter().zip(out) {
+                records[*i] = Some(r);
+            }
+            self.timings.batches += 1;
+            at = end;
+        }
+        Ok(records.into_iter().map(|r| r.expect("every chain ran in a batch")).collect())
+    }
+
+    fn storage(&self, label: &str, bytes: &[u8], extra: wgpu::BufferUsages) -> wgpu::Buffer {
+        self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytes,
+            usage: wgpu::BufferUsages::STORAGE | extra,
+        })
+    }
+
+    fn readback(&self, label: &str, size: u64) -> wgpu::Buffer {
+        self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
+    }
+
+    /// Maps `buffer`, waits for it and returns its contents.
+    fn read<P: Pod>(&self, buffer: &wgpu::Buffer) -> Result<Vec<P>> {
+        let slice = buffer.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            let _ = tx.send(r);
+        });
+        self.ctx
+            .device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Gpu(format!("waiting for the device failed: {e}")))?;
+        let mapped = rx.recv().map_err(|_| Error::Gpu("buffer mapping was dropped".into()))?;
+        mapped.map_err(|e| Error::Gpu(format!("could not read back results: {e}")))?;
+        let data = {
+            let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("mapped range: {e}")))?;
+            bytemuck::cast_slice::<u8, P>(&view).to_vec()
+        };
+        buffer.unmap();
+        if let Some(why) = self.ctx.lost() {
+            return Err(Error::Gpu(format!("the device was lost: {why}")));
+        }
+        Ok(data)
+    }
+
+    fn run_batch<T: Real>(
+        &mut self,
+        key: KernelKey,
+        chains: &[&Chain],
+        indices: &[usize],
+        plan: &RunPlan,
+    ) -> Result<Vec<ChainRecord>> {
+        let ctx = self.ctx;
+        let kernel = ctx.kernel(key)?;
+        let nc = chains.len();
+        let np = key.capacity() as usize;
+        let probes = &plan.observation.probes;
+        let slots = probes.len().max(1);
+        let stride = plan.steps_per_sample();
+        let sample_capacity = (self.max_steps_per_dispatch / stride + 1) as usize;
+        let dt = plan.integration.dt;
+        let size = std::mem::size_of::<T>() as u64;
+
+        // Constants and initial state, packed [chain][row][grain].
+        let u32_stride = 2 + slots;
+        let mut chain_u32 = vec![0u32; nc * u32_stride];
+        let mut chain_eta = vec![T::zero(); nc];
+        let mut grain_const = vec![T::zero(); nc * 4 * np];
+        let mut state = vec![T::zero(); nc * 3 * np];
+        for (c, chain) in chains.iter().enumerate() {
+            let n = chain.grains();
+            let k = chain.constants::<T>();
+            let info = &mut chain_u32[c * u32_stride..(c + 1) * u32_stride];
+            info[0] = n as u32;
+            info[1] = if k.wall { n as u32 - 1 } else { n as u32 - 2 };
+            for q in 0..slots {
+                info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
+            }
+            chain_eta[c] = k.eta;
+            let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
+            for (r, row) in rows.iter().enumerate() {
+                grain_const[(c * 4 + r) * np..][..n].copy_from_slice(row);
+            }
+            let (psi, v) = chain.initial_state::<T>();
+            let mut g = vec![T::zero(); n + 1];
+            let mut acc = vec![T::zero(); n];
+            k.accelerations(&psi, &mut g, &mut acc);
+            state[(c * 3) * np..][..n].copy_from_slice(&psi);
+            state[(c * 3 + 1) * np..][..n].copy_from_slice(&v);
+            state[(c * 3 + 2) * np..][..n].copy_from_slice(&acc);
+        }
+        let coeffs = [T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0)];
+
+        let device = &ctx.device;
+        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("dispatch"),
+            size: std::mem::size_of::<DispatchParams>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let none = wgpu::BufferUsages::empty();
+        let coeffs_buf = self.storage("coeffs", bytemuck::cast_slice(&coeffs), none);
+        let chain_u32_buf = self.storage("chain_u32", bytemuck::cast_slice(&chain_u32), none);
+        let eta_buf = self.storage("chain_eta", bytemuck::cast_slice(&chain_eta), none);
+        let const_buf = self.storage("grain_const", bytemuck::cast_slice(&grain_const), none);
+        let state_buf = self.storage("state", bytemuck::cast_slice(&state), wgpu::BufferUsages::COPY_SRC);
+        let samples_bytes = (nc * slots * sample_capacity * 2) as u64 * size;
+        let samples_buf = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("samples"),
+            size: samples_bytes,
+            usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
+            mapped_at_creation: false,
+        });
+        let status_init = vec![NO_FAILURE; nc];
+        let status_buf =
+            self.storage("status", bytemuck::cast_slice(&status_init), wgpu::BufferUsages::COPY_SRC);
+        let samples_read = self.readback("samples readback", samples_bytes);
+        let status_read = self.readback("status readback", (nc * 4) as u64);
+        let state_read = self.readback("state readback", (nc * 3 * np) as u64 * size);
+        let timestamps = ctx.supports_timestamps().then(|| {
+            let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+                label: Some("kernel time"),
+                ty: wgpu::QueryType::Timestamp,
+                count: 2,
+            });
+            let resolve = device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("timestamps"),
+                size: 16,
+                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                mapped_at_creation: false,
+            });
+            (set, resolve, self.readback("timestamps readback", 16))
+        });
+        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("chains"),
+            layout: &kernel.layout,
+            entries: &[
+                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: coeffs_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: chain_u32_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 3, resource: eta_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 4, resource: const_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 5, resource: state_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 6, resource: samples_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 7, resource: status_buf.as_entire_binding() },
+            ],
+        });
+
+        let mut records: Vec<ChainRecord> =
+            indices.iter().map(|&i| ChainRecord::new(i, &plan.observation.probes)).collect();
+        let mut failed_at = vec![false; nc];
+        let mut step: u64 = 0;
+        for event in plan.events() {
+            while step < event.step {
+                let steps = (event.step - step).min(self.max_steps_per_dispatch);
+                let first_sample = step / stride + 1;
+                let last_sample = (step + steps) / stride;
+                let params = DispatchParams {
+                    steps: steps as u32,
+                    first_step: step as u32,
+                    sample_stride: stride as u32,
+                    first_sample: first_sample as u32,
+                    sample_capacity: sample_capacity as u32,
+                    probes: probes.len() as u32,
+                    padded: np as u32,
+                    chain_u32_stride: u32_stride as u32,
+                };
+                ctx.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&params));
+                let mut encoder =
+                    device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+                {
+                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                        label: Some(key.entry_point()),
+                        timestamp_writes: timestamps.as_ref().map(|(set, _, _)| {
+                            wgpu::ComputePassTimestampWrites {
+                                query_set: set,
+                                beginning_of_pass_write_index: Some(0),
+                                end_of_pass_write_index: Some(1),
+                            }
+                        }),
+                    });
+                    pass.set_pipeline(&kernel.pipeline);
+                    pass.set_bind_group(0, &bind_group, &[]);
+                    pass.dispatch_workgroups(nc as u32, 1, 1);
+                }
+                let sampled = last_sample >= first_sample;
+                if sampled {
+                    encoder.copy_buffer_to_buffer(&samples_buf, 0, &samples_read, 0, samples_bytes);
+                }
+                encoder.copy_buffer_to_buffer(&status_buf, 0, &status_read, 0, (nc * 4) as u64);
+                if let Some((set, resolve, read)) = &timestamps {
+                    encoder.resolve_query_set(set, 0..2, resolve, 0);
+                    encoder.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
+                }
+                ctx.queue.submit([encoder.finish()]);
+                let status: Vec<u32> = self.read(&status_read)?;
+                if let Some((_, _, read)) = &timestamps {
+                    let ticks: Vec<u64> = self.read(read)?;
+                    let period = ctx.queue.get_timestamp_period() as f64;
+                    self.timings.device_s += ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9;
+                }
+                self.timings.dispatches += 1;
+                let samples: Vec<T> = if sampled { self.read(&samples_read)? } else { Vec::new() };
+                for (c, record) in records.iter_mut().enumerate() {
+                    if failed_at[c] {
+                        continue;
+                    }
+                    for s in first_sample..=last_sample {
+                        if !sampled {
+                            break;
+                        }
+                        let slot = (s - first_sample) as usize;
+                        let values: Vec<(f64, f64)> = (0..probes.len())
+                            .map(|q| {
+                                let at = ((c * slots + q) * sample_capacity + slot) * 2;
+                                (samples[at].f64(), samples[at + 1].f64())
+                            })
+                            .collect();
+                        if values.iter().any(|(v, p)| !(v.is_finite() && p.is_finite())) {
+                            break;
+                        }
+                        record.times.push((s * stride) as f64 * dt);
+                        for (q, (v, p)) in values.into_iter().enumerate() {
+                            record.probe_v[q].push(v);
+                            record.probe_psi[q].push(p);
+                        }
+                    }
+                    if status[c] != NO_FAILURE {
+                        failed_at[c] = true;
+                        record.failure = Some(Failure {
+                            time: (step + steps) as f64 * dt,
+                            grain: status[c] as usize + 1,
+                            what:
+                                "displacement or velocity became NaN or infinite (detected at the end of a \
+                                   GPU dispatch)"
+                                    .into(),
+                        });
+                    }
+                }
+                step += steps;
+            }
+            let need_state =
+                event.snapshot.is_some() || (event.energy && plan.observation.energy_dt.is_some());
+            if event.sample && event.step == 0 {
+                for (c, record) in records.iter_mut().enumerate() {
+                    let (psi, v) = chains[c].initial_state::<f64>();
+                    record.times.push(0.0);
+                    for (q, &g) in probes.iter().enumerate() {
+                        record.probe_v[q].push(v[g - 1]);
+                        record.probe_psi[q].push(psi[g - 1]);
+                    }
+                }
+            }
+            if need_state {
+                let mut encoder =
+                    device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+                encoder.copy_buffer_to_buffer(&state_buf, 0, &state_read, 0, (nc * 3 * np) as u64 * size);
+                ctx.queue.submit([encoder.finish()]);
+                let state: Vec<T> = self.read(&state_read)?;
+                for (c, record) in records.iter_mut().enumerate() {
+                    if failed_at[c] {
+                        continue;
+                    }
+                    let n = chains[c].grains();
+                    let psi = &state[(c * 3) * np..][..n];
+                    let v = &state[(c * 3 + 1) * np..][..n];
+                    if event.energy {
+                        record.energy_times.push(event.time);
+                        record.energy.push(total_energy(chains[c], psi, v));
+                    }
+                    if event.snapshot.is_some() {
+                        record.snapshots.push((event.time, v.iter().map(|x| x.f64()).collect()));
+                    }
+                }
+            }
+        }
+        for (record, chain) in records.iter_mut().zip(chains) {
+            let steps = match &record.failure {
+                Some(f) => (f.time / dt).round() as u64,
+                None => step,
+            };
+            record.stats.steps = steps;
+            let per_step = if plan.integration.method == Method::Rk4 { 4 } else { 1 };
+            record.stats.force_evaluations =
+                per_step * steps + u64::from(plan.integration.method == Method::Verlet);
+            let _ = chain;
+        }
+        Ok(records)
+    }
+}

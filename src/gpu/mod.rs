@@ -1,0 +1,11 @@
+//! The GPU ensemble engine on wgpu: one small context ([`GpuContext`]: adapter, device,
+//! queue, cached pipelines), the WGSL kernels in `shaders/` assembled for a precision and
+//! size ([`shaders`]), and the batched ensemble driver ([`engine`]) that fills the same
+//! [`crate::simulate::ChainRecord`]s as the CPU driver.
+
+pub mod context;
+pub mod engine;
+pub mod shaders;
+
+pub use context::{AdapterChoice, GpuContext};
+pub use engine::{gpu_supports, GpuRun};

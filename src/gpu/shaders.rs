@@ -1,0 +1,81 @@
+//! WGSL sources and their assembly: one source per integrator (`shaders/verlet.wgsl`,
+//! `shaders/rk4.wgsl`) after the shared `shaders/chain_common.wgsl`, with the real type,
+//! the grains per thread, the workgroup size and the contact exponent substituted as
+//! constants in a short header. Every assembled source can be validated by naga
+//! ([`validate`]) without a GPU.
+
+use crate::error::{Error, Result};
+use crate::integrate::Method;
+use crate::real::Precision;
+
+pub const COMMON: &str = include_str!("../../shaders/chain_common.wgsl");
+pub const VERLET: &str = include_str!("../../shaders/verlet.wgsl");
+pub const RK4: &str = include_str!("../../shaders/rk4.wgsl");
+
+/// What a compiled kernel is specialised for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub struct KernelKey {
+    pub method: Method,
+    pub precision: Precision,
+    /// Grains per thread.
+    pub grains_per_thread: u32,
+    /// Threads per workgroup (= per chain).
+    pub workgroup_size: u32,
+    /// Twice the contact exponent (3 for Hertz).
+    pub twice_p: u32,
+}
+
+impl KernelKey {
+    /// The kernel's entry point, named like its CPU twin.
+    pub fn entry_point(&self) -> &'static str {
+        match self.method {
+            Method::Verlet => "verlet",
+            Method::Rk4 => "rk4",
+            Method::Bs => unreachable!("Bulirsch-Stoer runs on the CPU only"),
+        }
+    }
+
+    /// Grains per chain the kernel can hold.
+    pub fn capacity(&self) -> u32 {
+        self.grains_per_thread * self.workgroup_size
+    }
+
+    /// Workgroup memory the kernel declares: two double-buffered edge arrays.
+    pub fn workgroup_bytes(&self) -> u32 {
+        let size = match self.precision {
+            Precision::F32 => 4,
+            Precision::F64 => 8,
+        };
+        2 * 2 * self.workgroup_size * size
+    }
+}
+
+/// The complete WGSL source of the kernel `key`.
+pub fn source(key: &KernelKey) -> String {
+    let body = match key.method {
+        Method::Verlet => VERLET,
+        Method::Rk4 => RK4,
+        Method::Bs => unreachable!("Bulirsch-Stoer runs on the CPU only"),
+    };
+    format!(
+        "// Assembled by gchain: {method} in {real}, {g} grains per thread, {wg} threads per chain, p = {twice}/2.\n\
+         alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\n{COMMON}\n{body}",
+        method = key.method,
+        real = key.precision.name(),
+        g = key.grains_per_thread,
+        wg = key.workgroup_size,
+        twice = key.twice_p,
+    )
+}
+
+/// Parses and validates `wgsl` with naga, with f64 allowed.
+pub fn validate(wgsl: &str) -> Result<naga::Module> {
+    let module = naga::front::wgsl::parse_str(wgsl)
+        .map_err(|e| Error::Gpu(format!("WGSL does not parse: {}", e.emit_to_string(wgsl))))?;
+    let mut validator =
+        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::FLOAT64);
+    validator
+        .validate(&module)
+        .map_err(|e| Error::Gpu(format!("WGSL does not validate: {}", e.emit_to_string(wgsl))))?;
+    Ok(module)
+}

@@ -1,0 +1,226 @@
+//! The GPU engine against the CPU reference, on whatever adapter wgpu offers (Mesa's
+//! lavapipe in CI). Tolerances are stated per test.
+
+mod common;
+
+use common::*;
+use gchain::gpu::GpuRun;
+use gchain::integrate::Method;
+use gchain::model::{Bottom, Chain, ChainSpec, Impurities};
+use gchain::simulate::{cpu, ChainRecord, RunPlan};
+use gchain::Precision;
+
+fn gpu_run(ctx: &gchain::gpu::GpuContext, chains: &[Chain], plan: &RunPlan) -> Vec<ChainRecord> {
+    let mut run = GpuRun::new(ctx);
+    run.max_steps_per_dispatch = 70; // several dispatches per run, not a multiple of the sampling
+    let records = run.run(chains, plan).expect("GPU run");
+    assert!(run.timings.dispatches > 1);
+    records
+}
+
+fn probes_plan(method: Method, precision: Precision, t_end: f64) -> RunPlan {
+    let mut p = with_precision(plan(method, 1e-3, t_end, vec![1, 100, 300, 499, 700], 0.01), precision);
+    p.observation.snapshot_times = vec![t_end];
+    p
+}
+
+#[test]
+fn gpu_f64_verlet_and_rk4_match_the_cpu_same_scheme_to_1e_12() {
+    let Some(ctx) = gpu() else { return };
+    let spec = ChainSpec { impulse: 1.0, ..ChainSpec::default() };
+    let chains =
+        cpu::prepare(std::slice::from_ref(&spec), &probes_plan(Method::Verlet, Precision::F64, 3.0)).unwrap();
+    for method in [Method::Verlet, Method::Rk4] {
+        let plan = probes_plan(method, Precision::F64, 3.0);
+        let gpu = &gpu_run(&ctx, &chains, &plan)[0];
+        let cpu = cpu::run_chain(&chains[0], &plan, 0);
+        let dev = record_deviation(gpu, &cpu);
+        let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+        println!("{method} f64, 3000 steps: probe deviation {dev:.2e}, snapshot deviation {snap:.2e}");
+        assert!(dev <= 1e-12 && snap <= 1e-12, "{method}: GPU f64 deviates {dev:e} / {snap:e} from the CPU");
+    }
+}
+
+#[test]
+fn gpu_f32_matches_the_cpu_f32_emulation_closely() {
+    let Some(ctx) = gpu() else { return };
+    let spec = ChainSpec { impulse: 1.0, ..ChainSpec::default() };
+    for method in [Method::Verlet, Method::Rk4] {
+        let plan = probes_plan(method, Precision::F32, 3.0);
+        let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+        let gpu = &gpu_run(&ctx, &chains, &plan)[0];
+        let cpu = cpu::run_chain(&chains[0], &plan, 0);
+        let dev = record_deviation(gpu, &cpu);
+        println!("{method} f32, 3000 steps: GPU vs CPU f32 emulation deviates {dev:.2e} of the probe peak");
+        // Same operations in the same order; only contraction into fused multiply-adds by the
+        // driver may differ, a few ulps per step.
+        assert!(dev <= 1e-4, "{method}: GPU f32 deviates {dev:e} from the CPU f32 emulation");
+    }
+}
+
+#[test]
+fn gpu_f32_verlet_agrees_with_bulirsch_stoer_within_its_truncation_error() {
+    let Some(ctx) = gpu() else { return };
+    // Probes the pulse has reached by t = 10 (grain 700 sees only its precursor).
+    let spec = ChainSpec::default();
+    let mut verlet = probes_plan(Method::Verlet, Precision::F32, 10.0);
+    verlet.observation.probes = vec![1, 100, 300, 499];
+    let mut bs = verlet.clone();
+    bs.integration.method = Method::Bs;
+    bs.integration.precision = Precision::F64;
+    bs.integration.rtol = 1e-11;
+    let chains = cpu::prepare(std::slice::from_ref(&spec), &verlet).unwrap();
+    let gpu = &gpu_run(&ctx, &chains, &verlet)[0];
+    let reference = cpu::run_chain(&chains[0], &bs, 0);
+    let scheme = cpu::run_chain(&chains[0], &with_precision(verlet.clone(), Precision::F64), 0);
+    let truncation = record_deviation(&scheme, &reference);
+    let dev = record_deviation(gpu, &reference);
+    println!(
+        "GPU f32 Verlet vs BS: {dev:.3e}; Verlet's own truncation error (CPU f64 vs BS): {truncation:.3e}"
+    );
+    assert!(dev <= 1.5 * truncation, "GPU deviates {dev:e}, truncation error alone is {truncation:e}");
+}
+
+#[test]
+fn heterogeneous_ensemble_chains_each_equal_their_single_chain_cpu_run() {
+    let Some(ctx) = gpu() else { return };
+    let mut specs = Vec::new();
+    for (i, grains) in [120usize, 500, 1000, 1300].into_iter().enumerate() {
+        for impulse in [0.01, 0.3, 2.0, 8.0] {
+            for (count, mass) in [(0usize, 1.0), (1, 0.1), (5, 0.1), (3, 2.5)] {
+                specs.push(ChainSpec {
+                    grains,
+                    impulse,
+                    impurities: Impurities { count, mass, depth: grains / 2 + i },
+                    ..ChainSpec::default()
+                });
+            }
+        }
+    }
+    specs.push(ChainSpec {
+        grains: 300,
+        gravity: 0.0,
+        impulse: 1.0,
+        impurities: Impurities::NONE,
+        ..ChainSpec::default()
+    });
+    specs.push(ChainSpec {
+        grains: 250,
+        gravity: 0.0,
+        impulse: 0.5,
+        bottom: Bottom::Free,
+        ..ChainSpec::default_small()
+    });
+    specs.push(ChainSpec {
+        grains: 400,
+        gravity: 2.0,
+        exponent: 2.0,
+        impulse: 0.5,
+        ..ChainSpec::default_small()
+    });
+    assert!(specs.len() >= 64);
+    let mut plan = with_precision(plan(Method::Verlet, 5e-4, 1.0, vec![1, 50, 100], 0.005), Precision::F64);
+    plan.observation.snapshot_times = vec![0.5];
+    let chains = cpu::prepare(&specs, &plan).unwrap();
+    let mut run = GpuRun::new(&ctx);
+    run.max_chains_per_batch = Some(16);
+    let records = run.run(&chains, &plan).unwrap();
+    assert!(run.timings.batches >= 5, "expected several batches, got {}", run.timings.batches);
+    for (chain, gpu) in chains.iter().zip(&records) {
+        let cpu = cpu::run_chain(chain, &plan, gpu.chain);
+        let dev = record_deviation(gpu, &cpu);
+        let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+        assert!(
+            dev <= 1e-12 && snap <= 1e-12,
+            "chain {} ({:?}): deviation {dev:e} / {snap:e}",
+            gpu.chain,
+            chain.spec
+        );
+    }
+}
+
+#[test]
+fn ensemble_of_4096_chains_of_1000_grains_completes_batched() {
+    let Some(ctx) = gpu() else { return };
+    let specs: Vec<ChainSpec> =
+        (0..4096).map(|i| ChainSpec { impulse: 0.1 + 0.001 * i as f64, ..ChainSpec::default() }).collect();
+    let plan = with_precision(plan(Method::Verlet, 1e-3, 0.05, vec![1, 10], 0.01), Precision::F64);
+    let chains = cpu::prepare(&specs, &plan).unwrap();
+    let mut run = GpuRun::new(&ctx);
+    let records = run.run(&chains, &plan).unwrap();
+    println!("4096 chains x 1000 grains, f64: {} batches, {:?}", run.timings.batches, run.timings);
+    assert_eq!(records.len(), 4096);
+    // Each chain's constants take 4 x 1024 padded grains x 8 bytes; a batch holds what
+    // the device's largest storage binding allows.
+    let limits = ctx.device.limits();
+    let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+    let expected = (4096u64 * 4 * 1024 * 8).div_ceil(binding / (4 * 1024 * 8) * (4 * 1024 * 8));
+    assert_eq!(run.timings.batches, expected, "batches for a {binding}-byte binding");
+    for i in [0, 1234, 4095] {
+        let cpu = cpu::run_chain(&chains[i], &plan, i);
+        assert!(record_deviation(&records[i], &cpu) <= 1e-12, "chain {i}");
+    }
+}
+
+#[test]
+fn rest_state_stays_exactly_at_rest_on_the_gpu() {
+    let Some(ctx) = gpu() else { return };
+    for precision in [Precision::F32, Precision::F64] {
+        for method in [Method::Verlet, Method::Rk4] {
+            let spec = ChainSpec { impulse: 0.0, ..ChainSpec::default() };
+            let mut plan = with_precision(plan(method, 1e-3, 2.0, vec![1, 300, 500, 1000], 0.1), precision);
+            plan.observation.snapshot_times = vec![2.0];
+            let chains = cpu::prepare(&[spec], &plan).unwrap();
+            let r = &gpu_run(&ctx, &chains, &plan)[0];
+            assert!(
+                r.probe_v.iter().chain(&r.probe_psi).flatten().all(|&x| x == 0.0),
+                "{method} {precision}"
+            );
+            assert!(r.snapshots[0].1.iter().all(|&x| x == 0.0), "{method} {precision}");
+        }
+    }
+}
+
+#[test]
+fn non_finite_chain_is_reported_alone_and_does_not_poison_the_others() {
+    let Some(ctx) = gpu() else { return };
+    let specs = vec![
+        ChainSpec { impulse: 0.5, ..ChainSpec::default() },
+        ChainSpec { impulse: 1e30, ..ChainSpec::default() },
+        ChainSpec { impulse: 2.0, ..ChainSpec::default() },
+    ];
+    let mut plan = with_precision(plan(Method::Verlet, 1e-3, 1.0, vec![1, 200], 0.01), Precision::F32);
+    plan.integration.allow_unstable = true;
+    let chains = cpu::prepare(&specs, &plan).unwrap();
+    let records = gpu_run(&ctx, &chains, &plan);
+    let bad = records[1].failure.as_ref().expect("the 1e30 kick overflows");
+    println!("chain 1 failure: {bad:?}");
+    assert!(bad.grain >= 1 && bad.time > 0.0 && bad.time <= 1.0);
+    for i in [0, 2] {
+        assert!(records[i].is_complete(), "chain {i} was poisoned");
+        let cpu = cpu::run_chain(&chains[i], &plan, i);
+        assert!(record_deviation(&records[i], &cpu) <= 1e-4, "chain {i}");
+    }
+}
+
+#[test]
+fn chains_of_5000_grains_run_resident_in_f32_and_f64() {
+    let Some(ctx) = gpu() else { return };
+    let spec = ChainSpec {
+        grains: 5000,
+        impulse: 5.0,
+        impurities: Impurities { depth: 60, ..Impurities::default() },
+        ..ChainSpec::default()
+    };
+    for (precision, tolerance) in [(Precision::F64, 1e-12), (Precision::F32, 1e-4)] {
+        let mut plan =
+            with_precision(plan(Method::Verlet, 1e-3, 0.3, vec![1, 20, 60, 4999], 0.01), precision);
+        plan.observation.snapshot_times = vec![0.3];
+        let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+        let gpu = &gpu_run(&ctx, &chains, &plan)[0];
+        let cpu = cpu::run_chain(&chains[0], &plan, 0);
+        let dev = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+        println!("5000 grains {precision}: snapshot deviation {dev:.2e}");
+        assert!(dev <= tolerance, "{precision}: {dev:e}");
+    }
+}
