@@ -11,6 +11,7 @@
 //! - [`simulate`]: run plans, records and the native CPU ensemble driver;
 //! - [`gpu`]: the wgpu ensemble engine (WGSL kernels in `shaders/`);
 //! - [`output`]: result files (CSV, run.json);
+//! - [`throughput`]: grain-steps per second of each backend, for `gchain bench`;
 //! - [`experiment`]: peaks and power-law fits of probe series.
 //!
 //! The command-line interface (`gchain`) is a thin layer over this library.
@@ -23,6 +24,7 @@ pub mod model;
 pub mod output;
 pub mod real;
 pub mod simulate;
+pub mod throughput;
 
 pub use error::{Error, Result};
 pub use real::{Precision, Real};

@@ -15,6 +15,18 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Some(Command::Run(args)) => run(&args),
+        Some(Command::Verify(args)) => {
+            let mut run_args = args.run.clone();
+            run_args.verify = args.chains.max(1);
+            run(&run_args)
+        }
+        Some(Command::Info) => {
+            cli::info::execute();
+            Ok(ExitCode::SUCCESS)
+        }
+        Some(Command::Bench(args)) => {
+            cli::bench::execute(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+        }
         None => {
             eprintln!("gchain: no command given: running the paper's Fig. 1 setup (`gchain run` defaults)");
             run(&RunArgs::default())
@@ -33,5 +45,5 @@ fn main() -> ExitCode {
 fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
     let config = RunConfig::from_args(args)?;
     let outcome = cli::run::execute(&config)?;
-    Ok(if outcome.complete { ExitCode::SUCCESS } else { ExitCode::from(1) })
+    Ok(if outcome.complete && outcome.verified { ExitCode::SUCCESS } else { ExitCode::from(1) })
 }

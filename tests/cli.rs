@@ -123,3 +123,132 @@ fn unwritable_output_folder_is_refused_before_work_starts() {
     assert_ne!(o.status.code(), Some(0));
     assert!(stderr(&o).contains("/proc/gchain-cannot-write-here"), "{}", stderr(&o));
 }
+
+fn run_json(dir: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
+}
+
+fn has_adapter() -> bool {
+    let o = gchain(&["info"]);
+    let listed = String::from_utf8_lossy(&o.stdout).contains("adapter 0:");
+    if !listed {
+        assert!(
+            std::env::var_os("GCHAIN_REQUIRE_GPU").is_none(),
+            "GCHAIN_REQUIRE_GPU is set but `gchain info` lists no adapter"
+        );
+        eprintln!("SKIPPED: no wgpu adapter");
+    }
+    listed
+}
+
+#[test]
+fn list_valued_parameters_run_their_cartesian_product() {
+    let dir = temp_dir("ensemble");
+    let o = gchain(&[
+        "run",
+        "--out",
+        dir.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--impulse",
+        "0.1,1",
+        "--impurity-depth",
+        "300,500,700",
+        "--t-end",
+        "0.5",
+        "--probe",
+        "100,250",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let chains = std::fs::read_to_string(dir.join("chains.csv")).unwrap();
+    assert_eq!(chains.lines().count(), 1 + 6);
+    assert!(chains.lines().nth(6).unwrap().starts_with("5,1000,1.5,5657,1,1,5,0.1,700,wall,1,1"), "{chains}");
+    let probes = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
+    assert_eq!(probes.lines().count(), 1 + 6 * 2 * 51, "6 chains x 2 probes x 51 samples");
+}
+
+#[test]
+fn auto_backend_without_a_hardware_gpu_says_so_and_uses_the_cpu() {
+    let o = gchain(&["info"]);
+    if String::from_utf8_lossy(&o.stdout).contains("hardware GPU: yes") {
+        eprintln!("SKIPPED: this machine has a hardware GPU, auto picks it");
+        return;
+    }
+    let dir = temp_dir("auto");
+    let o = gchain(&["run", "--out", dir.to_str().unwrap(), "--t-end", "0.2"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(
+        stderr(&o).contains("no hardware GPU adapter; using the native CPU integrators"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(run_json(&dir)["backend"]["backend"], "cpu");
+}
+
+#[test]
+fn gpu_backend_runs_on_any_adapter_and_records_it() {
+    if !has_adapter() {
+        return;
+    }
+    let dir = temp_dir("gpu");
+    let o = gchain(&[
+        "run",
+        "--out",
+        dir.to_str().unwrap(),
+        "--backend",
+        "gpu",
+        "--t-end",
+        "0.5",
+        "--impulse",
+        "1,2",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let json = run_json(&dir);
+    assert_eq!(json["backend"]["backend"], "gpu");
+    let device = json["backend"]["device"].as_str().unwrap().to_string();
+    assert!(stderr(&o).contains(&device), "the adapter is printed to stderr: {}", stderr(&o));
+}
+
+#[test]
+fn gpu_backend_refuses_what_the_kernels_cannot_do() {
+    if !has_adapter() {
+        return;
+    }
+    assert_rejected(
+        &["--backend", "gpu", "--method", "bs"],
+        "invalid method: Bulirsch-Stoer is adaptive and runs on the CPU only",
+    );
+    assert_rejected(
+        &["--backend", "gpu", "--exponent", "1.7"],
+        "invalid exponent: the GPU kernels need p = k/2",
+    );
+}
+
+#[test]
+fn verify_compares_with_bulirsch_stoer_and_passes_on_correct_results() {
+    if !has_adapter() {
+        return;
+    }
+    let dir = temp_dir("verify");
+    let o = gchain(&[
+        "verify",
+        "--chains",
+        "2",
+        "--out",
+        dir.to_str().unwrap(),
+        "--backend",
+        "gpu",
+        "--precision",
+        "f32",
+        "--t-end",
+        "8",
+        "--probe",
+        "100,300",
+        "--impulse",
+        "0.1,3",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = std::fs::read_to_string(dir.join("verify.csv")).unwrap();
+    assert_eq!(table.lines().count(), 3, "{table}");
+    assert!(table.lines().skip(1).all(|l| l.ends_with(",true")), "{table}");
+}

@@ -16,6 +16,63 @@ pub struct Cli {
 pub enum Command {
     /// Integrate one chain or an ensemble (the cartesian product of list-valued parameters).
     Run(RunArgs),
+    /// Run like `run`, then re-run chosen chains on the CPU Bulirsch-Stoer reference and
+    /// compare; exits non-zero when a result is off by more than its scheme allows.
+    Verify(VerifyArgs),
+    /// List the GPU adapters wgpu sees, with their limits and features.
+    Info,
+    /// Measure throughput in grain-steps per second for each backend, precision,
+    /// integrator, chain count and chain length.
+    Bench(BenchArgs),
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct VerifyArgs {
+    #[command(flatten)]
+    pub run: RunArgs,
+    /// Number of chains to check (the first, the last, the strongest impulse, ...).
+    #[arg(long, default_value_t = 3)]
+    pub chains: usize,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct BenchArgs {
+    /// Backends to measure [default: cpu, and gpu where an adapter opens].
+    #[arg(long, value_enum, value_delimiter = ',')]
+    pub backend: Vec<BenchBackend>,
+    /// Precisions to measure.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "f32,f64")]
+    pub precision: Vec<PrecisionArg>,
+    /// Integrators to measure.
+    #[arg(long, value_enum, value_delimiter = ',', default_value = "verlet,rk4")]
+    pub method: Vec<FixedMethodArg>,
+    /// Ensemble sizes.
+    #[arg(long, value_delimiter = ',', default_value = "1,16,256,4096")]
+    pub chains: Vec<usize>,
+    /// Chain lengths.
+    #[arg(long, value_delimiter = ',', default_value = "1000,5000")]
+    pub grains: Vec<usize>,
+    /// Grain-steps per measurement; steps = budget / (chains x grains), between 10 and 20000.
+    #[arg(long, default_value_t = 2e8)]
+    pub budget: f64,
+    /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// CSV file the table is also written to.
+    #[arg(long, default_value = "gchain-bench.csv")]
+    pub out: PathBuf,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchBackend {
+    Cpu,
+    Gpu,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FixedMethodArg {
+    Verlet,
+    Rk4,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -39,10 +96,12 @@ pub enum BottomArg {
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum BackendArg {
-    /// A hardware GPU if there is one, else the native CPU integrators.
+    /// A hardware GPU if there is one (and it can run the plan), else the native CPU integrators.
     Auto,
     /// The native CPU integrators.
     Cpu,
+    /// Any wgpu adapter, Mesa's lavapipe (a Vulkan driver on the CPU) included.
+    Gpu,
 }
 
 /// Chain parameters; each accepts a comma-separated list, and a run covers every combination.
@@ -124,6 +183,15 @@ pub struct RunArgs {
     /// Where to run.
     #[arg(long, value_enum, default_value = "auto")]
     pub backend: BackendArg,
+    /// GPU adapter name substring (also WGPU_ADAPTER_NAME; WGPU_BACKEND picks the API).
+    #[arg(long)]
+    pub adapter: Option<String>,
+    /// Where the adapter lacks f64 shaders, run in f32 instead of refusing.
+    #[arg(long)]
+    pub f32_fallback: bool,
+    /// Re-run this many chains on the CPU Bulirsch-Stoer reference and compare.
+    #[arg(long, default_value_t = 0)]
+    pub verify: usize,
     /// Output folder.
     #[arg(long, default_value = "gchain-out")]
     pub out: PathBuf,

@@ -18,6 +18,7 @@ pub const DEFAULT_SNAPSHOTS: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
 pub enum Backend {
     Auto,
     Cpu,
+    Gpu,
 }
 
 /// A validated `gchain run`.
@@ -26,6 +27,9 @@ pub struct RunConfig {
     pub chains: Vec<ChainSpec>,
     pub plan: RunPlan,
     pub backend: Backend,
+    pub adapter: Option<String>,
+    pub f32_fallback: bool,
+    pub verify: usize,
     pub out: PathBuf,
 }
 
@@ -123,7 +127,11 @@ impl RunConfig {
             backend: match a.backend {
                 BackendArg::Auto => Backend::Auto,
                 BackendArg::Cpu => Backend::Cpu,
+                BackendArg::Gpu => Backend::Gpu,
             },
+            adapter: a.adapter.clone(),
+            f32_fallback: a.f32_fallback,
+            verify: a.verify,
             out: a.out.clone(),
         })
     }

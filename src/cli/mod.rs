@@ -2,5 +2,7 @@
 //! validated run configuration they resolve into ([`config`]), and the commands.
 
 pub mod args;
+pub mod bench;
 pub mod config;
+pub mod info;
 pub mod run;

@@ -334,7 +334,15 @@ impl<'a> GpuRun<'a> {
             indices.iter().map(|&i| ChainRecord::new(i, &plan.observation.probes)).collect();
         let mut failed_at = vec![false; nc];
         let mut step: u64 = 0;
-        for event in plan.events() {
+        // Samples are recorded by the kernel: the host stops only where it must read state.
+        let events = plan.events();
+        let last = events.len() - 1;
+        let stops = events
+            .into_iter()
+            .enumerate()
+            .filter(|(i, e)| *i == last || e.step == 0 || e.energy || e.snapshot.is_some())
+            .map(|(_, e)| e);
+        for event in stops {
             while step < event.step {
                 let steps = (event.step - step).min(self.max_steps_per_dispatch);
                 let first_sample = step / stride + 1;

@@ -5,6 +5,7 @@
 pub mod cpu;
 pub mod plan;
 pub mod record;
+pub mod verify;
 
 pub use plan::{Event, Integration, Observation, RunPlan};
 pub use record::{ChainRecord, Failure};

@@ -1,0 +1,105 @@
+//! `gchain bench`: a throughput table on stdout and in a CSV file.
+
+use gchain::gpu::{AdapterChoice, GpuContext};
+use gchain::integrate::Method;
+use gchain::throughput::{measure_cpu, measure_gpu, Measurement};
+use gchain::{Error, Precision, Result};
+
+use crate::cli::args::{BenchArgs, BenchBackend, FixedMethodArg, PrecisionArg};
+
+pub fn execute(a: &BenchArgs) -> Result<()> {
+    let backends =
+        if a.backend.is_empty() { vec![BenchBackend::Cpu, BenchBackend::Gpu] } else { a.backend.clone() };
+    let ctx = if backends.contains(&BenchBackend::Gpu) {
+        match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
+            Ok(ctx) => Some(ctx),
+            Err(e) if a.backend.is_empty() => {
+                eprintln!("gchain: skipping the GPU: {e}");
+                None
+            }
+            Err(e) => return Err(e),
+        }
+    } else {
+        None
+    };
+    let mut rows: Vec<Measurement> = Vec::new();
+    println!(
+        "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10} {:>14} {:>14}",
+        "backend", "prec", "method", "chains", "grains", "steps", "wall_s", "grain-steps/s", "device gs/s"
+    );
+    for &backend in &backends {
+        for &prec in &a.precision {
+            let precision = match prec {
+                PrecisionArg::F32 => Precision::F32,
+                PrecisionArg::F64 => Precision::F64,
+            };
+            for &m in &a.method {
+                let method = match m {
+                    FixedMethodArg::Verlet => Method::Verlet,
+                    FixedMethodArg::Rk4 => Method::Rk4,
+                };
+                for &chains in &a.chains {
+                    for &grains in &a.grains {
+                        let steps = (a.budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64;
+                        let m = match backend {
+                            BenchBackend::Cpu => measure_cpu(precision, method, chains, grains, steps)?,
+                            BenchBackend::Gpu => match &ctx {
+                                Some(ctx) if precision == Precision::F64 && !ctx.supports_f64() => continue,
+                                Some(ctx) => measure_gpu(ctx, precision, method, chains, grains, steps)?,
+                                None => continue,
+                            },
+                        };
+                        println!(
+                            "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10.4} {:>14.3e} {:>14}",
+                            m.backend,
+                            m.precision.name(),
+                            m.method.name(),
+                            m.chains,
+                            m.grains,
+                            m.steps,
+                            m.wall_s,
+                            m.rate(),
+                            m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into())
+                        );
+                        rows.push(m);
+                    }
+                }
+            }
+        }
+    }
+    let path = &a.out;
+    let mut w = csv::Writer::from_path(path).map_err(|e| Error::Csv { path: path.clone(), source: e })?;
+    w.write_record([
+        "backend",
+        "device",
+        "precision",
+        "method",
+        "chains",
+        "grains",
+        "steps",
+        "wall_s",
+        "device_s",
+        "grain_steps_per_s",
+        "device_grain_steps_per_s",
+    ])
+    .map_err(|e| Error::Csv { path: path.clone(), source: e })?;
+    for m in &rows {
+        w.write_record([
+            m.backend.clone(),
+            m.device.clone(),
+            m.precision.name().to_string(),
+            m.method.name().to_string(),
+            m.chains.to_string(),
+            m.grains.to_string(),
+            m.steps.to_string(),
+            m.wall_s.to_string(),
+            m.device_s.map(|s| s.to_string()).unwrap_or_default(),
+            m.rate().to_string(),
+            m.device_rate().map(|r| r.to_string()).unwrap_or_default(),
+        ])
+        .map_err(|e| Error::Csv { path: path.clone(), source: e })?;
+    }
+    w.flush().map_err(|e| Error::io(path, e))?;
+    eprintln!("gchain: wrote {}", path.display());
+    Ok(())
+}

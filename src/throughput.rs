@@ -1,0 +1,143 @@
+//! Throughput measurements in grain-steps per second, for `gchain bench`: the native CPU
+//! integrators over an ensemble (rayon) and the GPU engine, on identical chains.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+use serde::Serialize;
+
+use crate::error::Result;
+use crate::gpu::{GpuContext, GpuRun};
+use crate::integrate::{FixedStep, Method, Rk4, State, Verlet};
+use crate::model::{Chain, ChainSpec};
+use crate::real::{Precision, Real};
+use crate::simulate::{cpu, RunPlan};
+
+/// One measured configuration.
+#[derive(Clone, Debug, Serialize)]
+pub struct Measurement {
+    pub backend: String,
+    pub device: String,
+    pub precision: Precision,
+    pub method: Method,
+    pub chains: usize,
+    pub grains: usize,
+    pub steps: u64,
+    /// End-to-end wall time of the timed run [s].
+    pub wall_s: f64,
+    /// Kernel time from GPU timestamp queries [s]; `None` on the CPU or without timestamps.
+    pub device_s: Option<f64>,
+}
+
+impl Measurement {
+    pub fn grain_steps(&self) -> f64 {
+        self.chains as f64 * self.grains as f64 * self.steps as f64
+    }
+
+    /// Grain-steps per second of wall time (GPU: including uploads and readback).
+    pub fn rate(&self) -> f64 {
+        self.grain_steps() / self.wall_s
+    }
+
+    /// Grain-steps per second of kernel time, where measured.
+    pub fn device_rate(&self) -> Option<f64> {
+        self.device_s.filter(|&s| s > 0.0).map(|s| self.grain_steps() / s)
+    }
+}
+
+/// The chain every benchmark integrates: the paper's, kicked hard enough that the pulse
+/// (and every branch of the force law) is busy from the first step.
+pub fn bench_spec(grains: usize) -> ChainSpec {
+    ChainSpec {
+        grains,
+        impulse: 1.0,
+        impurities: crate::model::Impurities { depth: grains / 2, ..Default::default() },
+        ..ChainSpec::default()
+    }
+}
+
+fn cpu_in<T: Real>(chain: &Chain, method: Method, chains: usize, steps: u64) -> f64 {
+    let c = chain.constants::<T>();
+    let (psi, v) = chain.initial_state::<T>();
+    let mut work: Vec<(State<T>, Box<dyn FixedStep<T> + Send>)> = (0..chains)
+        .map(|_| {
+            let s = State { psi: psi.clone(), v: v.clone() };
+            let stepper: Box<dyn FixedStep<T> + Send> = match method {
+                Method::Rk4 => Box::new(Rk4::new(&c, 1e-3)),
+                _ => Box::new(Verlet::new(&c, &s, 1e-3)),
+            };
+            (s, stepper)
+        })
+        .collect();
+    work.par_iter_mut().for_each(|(s, st)| st.advance(&c, s, steps.min(10)));
+    let start = Instant::now();
+    work.par_iter_mut().for_each(|(s, st)| st.advance(&c, s, steps));
+    start.elapsed().as_secs_f64()
+}
+
+/// Native CPU integrators, `chains` copies of a `grains`-grain chain across all threads.
+pub fn measure_cpu(
+    precision: Precision,
+    method: Method,
+    chains: usize,
+    grains: usize,
+    steps: u64,
+) -> Result<Measurement> {
+    let chain = Chain::new(&bench_spec(grains))?;
+    let wall_s = match precision {
+        Precision::F32 => cpu_in::<f32>(&chain, method, chains, steps),
+        Precision::F64 => cpu_in::<f64>(&chain, method, chains, steps),
+    };
+    Ok(Measurement {
+        backend: "cpu".into(),
+        device: format!("native CPU, {} threads", rayon::current_num_threads()),
+        precision,
+        method,
+        chains,
+        grains,
+        steps,
+        wall_s,
+        device_s: None,
+    })
+}
+
+/// The GPU engine on `ctx`: one dispatch of `steps` steps per batch, one probe.
+pub fn measure_gpu(
+    ctx: &GpuContext,
+    precision: Precision,
+    method: Method,
+    chains: usize,
+    grains: usize,
+    steps: u64,
+) -> Result<Measurement> {
+    let mut plan = RunPlan::default();
+    plan.integration.method = method;
+    plan.integration.precision = precision;
+    plan.integration.t_end = steps as f64 * plan.integration.dt;
+    plan.observation.probes = vec![1];
+    plan.observation.sample_dt = plan.integration.t_end;
+    plan.observation.energy_dt = None;
+    let specs = vec![bench_spec(grains); chains];
+    let prepared = cpu::prepare(&specs, &plan)?;
+    // Warm-up: compiles the kernel and touches every buffer path.
+    let mut warm = plan.clone();
+    warm.integration.t_end = 10.0 * warm.integration.dt;
+    warm.observation.sample_dt = warm.integration.t_end;
+    GpuRun::new(ctx).run(&prepared, &warm)?;
+    let mut run = GpuRun::new(ctx);
+    run.max_steps_per_dispatch = steps;
+    let start = Instant::now();
+    run.run(&prepared, &plan)?;
+    let wall_s = start.elapsed().as_secs_f64();
+    Ok(Measurement {
+        backend: "gpu".into(),
+        device: ctx.describe(),
+        precision,
+        method,
+        chains,
+        grains,
+        steps,
+        wall_s,
+        device_s: ctx.supports_timestamps().then_some(run.timings.device_s),
+    })
+}
