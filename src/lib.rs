@@ -10,12 +10,14 @@
 //! - [`integrate`]: CPU integrators (velocity Verlet, RK4, Bulirsch-Stoer) over [`Real`];
 //! - [`simulate`]: run plans, records and the native CPU ensemble driver;
 //! - [`gpu`]: the wgpu ensemble engine (WGSL kernels in `shaders/`);
+//! - [`backend`]: the choice between the CPU driver and the GPU engine;
 //! - [`output`]: result files (CSV, run.json);
 //! - [`throughput`]: grain-steps per second of each backend, for `gchain bench`;
 //! - [`experiment`]: peaks and power-law fits of probe series.
 //!
 //! The command-line interface (`gchain`) is a thin layer over this library.
 
+pub mod backend;
 pub mod error;
 pub mod experiment;
 pub mod gpu;

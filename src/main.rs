@@ -20,6 +20,13 @@ fn main() -> ExitCode {
             run_args.verify = args.chains.max(1);
             run(&run_args)
         }
+        Some(Command::Scatter(args)) => {
+            cli::scatter::execute(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+        }
+        Some(Command::Fit(args)) => cli::scatter::fit(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into),
+        Some(Command::Reproduce(args)) => {
+            cli::reproduce::execute(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+        }
         Some(Command::Info) => {
             cli::info::execute();
             Ok(ExitCode::SUCCESS)

@@ -19,6 +19,12 @@ pub enum Command {
     /// Run like `run`, then re-run chosen chains on the CPU Bulirsch-Stoer reference and
     /// compare; exits non-zero when a result is off by more than its scheme allows.
     Verify(VerifyArgs),
+    /// Scattering sweep: reflection off impurities at depth d_imp, measured at grain d_imp - d.
+    Scatter(ScatterArgs),
+    /// Power-law fits ratio ~ d_imp^-beta of a scatter.csv, per (d, v_i, ratio).
+    Fit(FitArgs),
+    /// Reproduce the paper's measurements and figures into one folder with a report.
+    Reproduce(ReproduceArgs),
     /// List the GPU adapters wgpu sees, with their limits and features.
     Info,
     /// Measure throughput in grain-steps per second for each backend, precision,
@@ -33,6 +39,100 @@ pub struct VerifyArgs {
     /// Number of chains to check (the first, the last, the strongest impulse, ...).
     #[arg(long, default_value_t = 3)]
     pub chains: usize,
+}
+
+/// Where and how to integrate, shared by the experiment commands.
+#[derive(Args, Debug, Clone)]
+pub struct EngineArgs {
+    /// Integration scheme (fixed step).
+    #[arg(long, value_enum, default_value = "verlet")]
+    pub method: FixedMethodArg,
+    /// Time step.
+    #[arg(long, default_value_t = 1e-3, allow_negative_numbers = true)]
+    pub dt: f64,
+    /// Arithmetic precision.
+    #[arg(long, value_enum, default_value = "f64")]
+    pub precision: PrecisionArg,
+    /// Where to run.
+    #[arg(long, value_enum, default_value = "auto")]
+    pub backend: BackendArg,
+    /// GPU adapter name substring.
+    #[arg(long)]
+    pub adapter: Option<String>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ScatterArgs {
+    /// Impurity depths: values and ranges START:STOP:STEP, comma-separated.
+    #[arg(long, default_value = "300:1100:100")]
+    pub impurity_depth: String,
+    /// Probe distances d above the impurity centre (probe grain d_imp - d).
+    #[arg(long, default_value = "200")]
+    pub probe_distance: String,
+    /// Impulses v_i.
+    #[arg(long, value_delimiter = ',', default_value = "1", allow_negative_numbers = true)]
+    pub impulse: Vec<f64>,
+    /// Impurity masses.
+    #[arg(long, value_delimiter = ',', default_value = "0.1", allow_negative_numbers = true)]
+    pub impurity_mass: Vec<f64>,
+    /// Impurity counts.
+    #[arg(long, value_delimiter = ',', default_value = "5")]
+    pub impurity_count: Vec<usize>,
+    /// Contact exponents.
+    #[arg(long, value_delimiter = ',', default_value = "1.5", allow_negative_numbers = true)]
+    pub exponent: Vec<f64>,
+    /// How incident and reflected pulses are separated at the probe.
+    #[arg(long, value_enum, default_value = "twin")]
+    pub separation: SeparationArg,
+    /// Chain length for every point [default: chosen so the wall echo stays out of the window].
+    #[arg(long)]
+    pub grains: Option<usize>,
+    /// End time for every point [default: from the reflected pulse's estimated arrival].
+    #[arg(long, allow_negative_numbers = true)]
+    pub t_end: Option<f64>,
+    /// Peak threshold, as a fraction of the largest magnitude in the window.
+    #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
+    pub noise: f64,
+    /// Probe sampling interval (a multiple of dt).
+    #[arg(long, default_value_t = 0.005, allow_negative_numbers = true)]
+    pub sample_dt: f64,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Output folder.
+    #[arg(long, default_value = "gchain-scatter")]
+    pub out: PathBuf,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SeparationArg {
+    /// Impurity-free twin chain; the scattered wave is the difference of the two series.
+    Twin,
+    /// The paper's split of one series into incident and reflected windows.
+    Raw,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct FitArgs {
+    /// A scatter.csv written by `gchain scatter`.
+    pub scatter: PathBuf,
+    /// Fit only rows with d_imp at least this.
+    #[arg(long, default_value_t = 0)]
+    pub min_depth: usize,
+    /// Where to write the fits [default: fit.csv beside the input].
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ReproduceArgs {
+    /// A reduced sweep that finishes in a few minutes on a 2-core machine without a GPU.
+    #[arg(long)]
+    pub quick: bool,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Output folder.
+    #[arg(long, default_value = "gchain-reproduce")]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Debug, Clone)]

@@ -3,6 +3,7 @@
 
 use std::path::PathBuf;
 
+use gchain::backend::BackendChoice;
 use gchain::integrate::Method;
 use gchain::model::{Bottom, ChainSpec, Impurities};
 use gchain::simulate::{Integration, Observation, RunPlan};
@@ -13,20 +14,12 @@ use crate::cli::args::{BackendArg, BottomArg, ChainArgs, MethodArg, PrecisionArg
 /// Snapshot times when none are given: the four panels of the paper's Fig. 1.
 pub const DEFAULT_SNAPSHOTS: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
 
-/// Where chains run.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
-pub enum Backend {
-    Auto,
-    Cpu,
-    Gpu,
-}
-
 /// A validated `gchain run`.
 #[derive(Clone, Debug)]
 pub struct RunConfig {
     pub chains: Vec<ChainSpec>,
     pub plan: RunPlan,
-    pub backend: Backend,
+    pub backend: BackendChoice,
     pub adapter: Option<String>,
     pub f32_fallback: bool,
     pub verify: usize,
@@ -89,6 +82,14 @@ pub fn ensemble(a: &ChainArgs) -> Result<Vec<ChainSpec>> {
     Ok(out)
 }
 
+pub fn backend_choice(b: BackendArg) -> BackendChoice {
+    match b {
+        BackendArg::Auto => BackendChoice::Auto,
+        BackendArg::Cpu => BackendChoice::Cpu,
+        BackendArg::Gpu => BackendChoice::Gpu,
+    }
+}
+
 impl RunConfig {
     pub fn from_args(a: &RunArgs) -> Result<RunConfig> {
         let chains = ensemble(&a.chain)?;
@@ -124,11 +125,7 @@ impl RunConfig {
         Ok(RunConfig {
             chains,
             plan,
-            backend: match a.backend {
-                BackendArg::Auto => Backend::Auto,
-                BackendArg::Cpu => Backend::Cpu,
-                BackendArg::Gpu => Backend::Gpu,
-            },
+            backend: backend_choice(a.backend),
             adapter: a.adapter.clone(),
             f32_fallback: a.f32_fallback,
             verify: a.verify,

@@ -5,4 +5,6 @@ pub mod args;
 pub mod bench;
 pub mod config;
 pub mod info;
+pub mod reproduce;
 pub mod run;
+pub mod scatter;

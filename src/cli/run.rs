@@ -3,14 +3,14 @@
 
 use std::time::Instant;
 
-use gchain::gpu::{gpu_supports, AdapterChoice, GpuContext, GpuRun};
+use gchain::backend::Backend;
 use gchain::model::Chain;
-use gchain::output::{self, BackendInfo};
+use gchain::output;
 use gchain::simulate::verify::{pick_chains, verify_chain, Verification};
-use gchain::simulate::{cpu, ChainRecord, RunPlan};
-use gchain::{Error, Precision, Result};
+use gchain::simulate::{cpu, ChainRecord};
+use gchain::{Error, Result};
 
-use crate::cli::config::{Backend, RunConfig};
+use crate::cli::config::RunConfig;
 
 /// What a finished run reports back to `main`.
 pub struct RunOutcome {
@@ -18,65 +18,13 @@ pub struct RunOutcome {
     pub verified: bool,
 }
 
-/// Where the chains will run, decided before any work starts.
-enum Engine {
-    Cpu,
-    Gpu(Box<GpuContext>),
-}
-
-/// Picks the engine; may lower the plan to f32 where the user allowed it.
-fn choose_engine(config: &RunConfig, chains: &[Chain], plan: &mut RunPlan) -> Result<Engine> {
-    let check = |ctx: &GpuContext, plan: &mut RunPlan| -> Result<()> {
-        if plan.integration.precision == Precision::F64 && !ctx.supports_f64() && config.f32_fallback {
-            eprintln!(
-                "gchain: warning: {} has no f64 shaders; running in f32 (--f32-fallback)",
-                ctx.info.name
-            );
-            plan.integration.precision = Precision::F32;
-        }
-        chains.iter().try_for_each(|c| gpu_supports(ctx, c, plan))
-    };
-    match config.backend {
-        Backend::Cpu => Ok(Engine::Cpu),
-        Backend::Gpu => {
-            let ctx = GpuContext::open(AdapterChoice::Any, config.adapter.as_deref())?;
-            check(&ctx, plan)?;
-            Ok(Engine::Gpu(Box::new(ctx)))
-        }
-        Backend::Auto => match GpuContext::open(AdapterChoice::Hardware, config.adapter.as_deref()) {
-            Ok(ctx) => match check(&ctx, plan) {
-                Ok(()) => Ok(Engine::Gpu(Box::new(ctx))),
-                Err(why) => {
-                    eprintln!(
-                        "gchain: {} cannot run this plan ({why}); using the native CPU integrators",
-                        ctx.info.name
-                    );
-                    Ok(Engine::Cpu)
-                }
-            },
-            Err(_) => {
-                eprintln!(
-                    "gchain: no hardware GPU adapter; using the native CPU integrators (faster here than a \
-                     software Vulkan adapter; --backend gpu forces one)"
-                );
-                Ok(Engine::Cpu)
-            }
-        },
-    }
-}
-
 pub fn execute(config: &RunConfig) -> Result<RunOutcome> {
     let mut plan = config.plan.clone();
     let chains = cpu::prepare(&config.chains, &plan)?;
     output::prepare_dir(&config.out)?;
-    let engine = choose_engine(config, &chains, &mut plan)?;
-    let backend = match &engine {
-        Engine::Cpu => BackendInfo {
-            backend: "cpu".into(),
-            device: format!("native CPU integrators, {} threads", rayon::current_num_threads()),
-        },
-        Engine::Gpu(ctx) => BackendInfo { backend: "gpu".into(), device: ctx.describe() },
-    };
+    let engine =
+        Backend::choose(config.backend, config.adapter.as_deref(), config.f32_fallback, &chains, &mut plan)?;
+    let backend = engine.info();
     let i = &plan.integration;
     eprintln!(
         "gchain: {} chain(s), {} {} dt={} t_end={} on {}: {}",
@@ -89,18 +37,7 @@ pub fn execute(config: &RunConfig) -> Result<RunOutcome> {
         backend.device
     );
     let start = Instant::now();
-    let records: Vec<ChainRecord> = match &engine {
-        Engine::Cpu => cpu::run_ensemble(&chains, &plan),
-        Engine::Gpu(ctx) => {
-            let mut run = GpuRun::new(ctx);
-            let records = run.run(&chains, &plan)?;
-            eprintln!(
-                "gchain: GPU: {} batch(es), {} dispatches, kernel time {:.3} s",
-                run.timings.batches, run.timings.dispatches, run.timings.device_s
-            );
-            records
-        }
-    };
+    let records = engine.run(&chains, &plan)?;
     let wall = start.elapsed().as_secs_f64();
     let files = output::write_run(&config.out, &config.chains, &plan, &records, &backend, wall)?;
     summarise(config, &chains, &records, wall);

@@ -63,3 +63,106 @@ mod tests {
         assert!((fit.prefactor - 3.0).abs() < 1e-10);
     }
 }
+
+use crate::experiment::scatter::ScatterRow;
+
+/// (d, v_i, m_imp, n_imp, exponent, method) of a scatter row, floats by their bits.
+type GroupKey = (usize, u64, u64, usize, u64, String);
+
+/// Which ratio of scatter.csv a fit is about.
+pub const RATIOS: [&str; 3] = ["r11", "r22", "r21"];
+
+/// One fitted power law of a table: ratio ~ d_imp^-beta for one (d, v_i, ...) group.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct FitRow {
+    pub ratio: &'static str,
+    pub d: usize,
+    pub v_i: f64,
+    pub m_imp: f64,
+    pub n_imp: usize,
+    pub exponent: f64,
+    pub method: String,
+    pub beta: f64,
+    pub beta_error: f64,
+    pub points: usize,
+    pub d_imp_min: f64,
+    pub d_imp_max: f64,
+}
+
+/// Fits every ratio of every (d, v_i, m_imp, n_imp, exponent, method) group of `rows`,
+/// over rows with `min_depth <= d_imp` whose ratio was measured and whose windows did
+/// not overlap. Sorted by ratio, d, v_i.
+pub fn fit_table(rows: &[ScatterRow], min_depth: usize) -> Vec<FitRow> {
+    use std::collections::BTreeMap;
+    let mut groups: BTreeMap<GroupKey, Vec<&ScatterRow>> = BTreeMap::new();
+    for r in rows {
+        let key = (r.d, r.v_i.to_bits(), r.m_imp.to_bits(), r.n_imp, r.exponent.to_bits(), r.method.clone());
+        groups.entry(key).or_default().push(r);
+    }
+    let mut out = Vec::new();
+    for ratio in RATIOS {
+        for rows in groups.values() {
+            let usable: Vec<(f64, f64)> = rows
+                .iter()
+                .filter(|r| r.d_imp >= min_depth && !r.flags.contains("overlap"))
+                .filter_map(|r| {
+                    let y = match ratio {
+                        "r11" => r.r11,
+                        "r22" => r.r22,
+                        _ => r.r21,
+                    }?;
+                    Some((r.d_imp as f64, y))
+                })
+                .collect();
+            let (x, y): (Vec<f64>, Vec<f64>) = usable.into_iter().unzip();
+            if let Some(law) = power_law(&x, &y) {
+                let r = rows[0];
+                out.push(FitRow {
+                    ratio,
+                    d: r.d,
+                    v_i: r.v_i,
+                    m_imp: r.m_imp,
+                    n_imp: r.n_imp,
+                    exponent: r.exponent,
+                    method: r.method.clone(),
+                    beta: law.beta,
+                    beta_error: law.beta_error,
+                    points: law.points,
+                    d_imp_min: law.x_min,
+                    d_imp_max: law.x_max,
+                });
+            }
+        }
+    }
+    out.sort_by(|a, b| (a.ratio, a.d).cmp(&(b.ratio, b.d)).then(a.v_i.total_cmp(&b.v_i)));
+    out
+}
+
+#[cfg(test)]
+mod synthetic {
+    use super::*;
+
+    #[test]
+    fn known_exponent_and_its_standard_error_are_recovered_from_noisy_data() {
+        // y = 2 x^-0.2 e^(eps), eps alternating +-s: the slope's standard error is known in
+        // closed form for this design, sigma_beta = s sqrt(n/(n-2)) / sqrt(sum (ln x - mean)^2).
+        let x: Vec<f64> = (3..=12).map(|k| 100.0 * k as f64).collect();
+        let s = 0.01;
+        let eps: Vec<f64> = (0..x.len()).map(|i| if i % 2 == 0 { s } else { -s }).collect();
+        let y: Vec<f64> = x.iter().zip(&eps).map(|(x, e)| 2.0 * x.powf(-0.2) * e.exp()).collect();
+        let fit = power_law(&x, &y).unwrap();
+        let lx: Vec<f64> = x.iter().map(|x| x.ln()).collect();
+        let n = x.len() as f64;
+        let mean = lx.iter().sum::<f64>() / n;
+        let sxx: f64 = lx.iter().map(|l| (l - mean) * (l - mean)).sum();
+        let sxy: f64 = lx.iter().zip(&eps).map(|(l, e)| (l - mean) * e).sum();
+        let slope_shift = sxy / sxx;
+        assert!((fit.beta - (0.2 - slope_shift)).abs() < 1e-12, "beta {}", fit.beta);
+        let resid: f64 =
+            lx.iter().zip(&eps).map(|(l, e)| e - slope_shift * (l - mean)).map(|r| r * r).sum::<f64>()
+                - (eps.iter().sum::<f64>() / n).powi(2) * n;
+        let expected = (resid / (n - 2.0) / sxx).sqrt();
+        assert!((fit.beta_error / expected - 1.0).abs() < 1e-9, "{} vs {}", fit.beta_error, expected);
+        assert!((fit.beta - 0.2).abs() < 3.0 * fit.beta_error + 1e-3);
+    }
+}

@@ -34,15 +34,22 @@ pub struct GpuContext {
     lost: Arc<Mutex<Option<String>>>,
 }
 
-fn instance() -> wgpu::Instance {
-    // Honours WGPU_BACKEND (e.g. "vulkan", "gl").
-    wgpu::Instance::new(wgpu::InstanceDescriptor::new_without_display_handle_from_env())
+/// The APIs searched: Vulkan, Metal, DX12 (wgpu's primary backends, all with compute and
+/// f64 where the driver has it), or what WGPU_BACKEND names (e.g. "vulkan", "gl").
+fn backends() -> wgpu::Backends {
+    wgpu::Backends::from_env().unwrap_or(wgpu::Backends::PRIMARY)
 }
 
-/// Every adapter wgpu can see, honouring WGPU_BACKEND.
+fn instance() -> wgpu::Instance {
+    let mut desc = wgpu::InstanceDescriptor::new_without_display_handle_from_env();
+    desc.backends = backends();
+    wgpu::Instance::new(desc)
+}
+
+/// Every adapter wgpu can see on the searched backends.
 pub fn all_adapters() -> Vec<wgpu::Adapter> {
     let instance = instance();
-    pollster::block_on(instance.enumerate_adapters(wgpu::Backends::all()))
+    pollster::block_on(instance.enumerate_adapters(backends()))
 }
 
 pub fn is_hardware(info: &wgpu::AdapterInfo) -> bool {

@@ -150,6 +150,11 @@ impl RunPlan {
 
     /// Checks the settings against one chain: probes inside it, a stable step.
     pub fn validate_for(&self, chain: &Chain) -> Result<()> {
+        self.validate_probes(chain)?;
+        self.validate_for_stability(chain)
+    }
+
+    fn validate_probes(&self, chain: &Chain) -> Result<()> {
         let n = chain.grains();
         for &p in &self.observation.probes {
             if p < 1 || p > n {
@@ -159,6 +164,11 @@ impl RunPlan {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Checks that the fixed step is stable for `chain` (unless allowed otherwise).
+    pub fn validate_for_stability(&self, chain: &Chain) -> Result<()> {
         let i = &self.integration;
         if let Some(limit) = stable_dt_limit(chain, i.method) {
             if i.dt > limit && !i.allow_unstable {

@@ -1,0 +1,101 @@
+//! Where an ensemble runs: the native CPU integrators or the GPU engine, chosen once
+//! ([`Backend::choose`]) and then used by `run`, `verify` and the experiments alike.
+
+use crate::error::Result;
+use crate::gpu::{gpu_supports, AdapterChoice, GpuContext, GpuRun};
+use crate::model::Chain;
+use crate::output::BackendInfo;
+use crate::real::Precision;
+use crate::simulate::{cpu, ChainRecord, RunPlan};
+
+/// What the user asked for.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BackendChoice {
+    /// A hardware GPU when one can run the plan, else the native CPU integrators.
+    Auto,
+    Cpu,
+    /// Any wgpu adapter, software ones included.
+    Gpu,
+}
+
+/// A chosen backend.
+pub enum Backend {
+    Cpu,
+    Gpu(Box<GpuContext>),
+}
+
+impl Backend {
+    /// Opens the backend for `choice`. `auto` explains on stderr why it uses the CPU.
+    /// With `f32_fallback`, a plan in f64 is lowered to f32 where the adapter lacks f64.
+    pub fn choose(
+        choice: BackendChoice,
+        adapter: Option<&str>,
+        f32_fallback: bool,
+        chains: &[Chain],
+        plan: &mut RunPlan,
+    ) -> Result<Backend> {
+        let check = |ctx: &GpuContext, plan: &mut RunPlan| -> Result<()> {
+            if plan.integration.precision == Precision::F64 && !ctx.supports_f64() && f32_fallback {
+                eprintln!(
+                    "gchain: warning: {} has no f64 shaders; running in f32 (--f32-fallback)",
+                    ctx.info.name
+                );
+                plan.integration.precision = Precision::F32;
+            }
+            chains.iter().try_for_each(|c| gpu_supports(ctx, c, plan))
+        };
+        match choice {
+            BackendChoice::Cpu => Ok(Backend::Cpu),
+            BackendChoice::Gpu => {
+                let ctx = GpuContext::open(AdapterChoice::Any, adapter)?;
+                check(&ctx, plan)?;
+                Ok(Backend::Gpu(Box::new(ctx)))
+            }
+            BackendChoice::Auto => match GpuContext::open(AdapterChoice::Hardware, adapter) {
+                Ok(ctx) => match check(&ctx, plan) {
+                    Ok(()) => Ok(Backend::Gpu(Box::new(ctx))),
+                    Err(why) => {
+                        eprintln!(
+                            "gchain: {} cannot run this plan ({why}); using the native CPU integrators",
+                            ctx.info.name
+                        );
+                        Ok(Backend::Cpu)
+                    }
+                },
+                Err(_) => {
+                    eprintln!(
+                        "gchain: no hardware GPU adapter; using the native CPU integrators (faster here than a \
+                         software Vulkan adapter; --backend gpu forces one)"
+                    );
+                    Ok(Backend::Cpu)
+                }
+            },
+        }
+    }
+
+    pub fn info(&self) -> BackendInfo {
+        match self {
+            Backend::Cpu => BackendInfo {
+                backend: "cpu".into(),
+                device: format!("native CPU integrators, {} threads", rayon::current_num_threads()),
+            },
+            Backend::Gpu(ctx) => BackendInfo { backend: "gpu".into(), device: ctx.describe() },
+        }
+    }
+
+    /// Runs `chains` under `plan`; records in ensemble order.
+    pub fn run(&self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
+        match self {
+            Backend::Cpu => Ok(cpu::run_ensemble(chains, plan)),
+            Backend::Gpu(ctx) => {
+                let mut run = GpuRun::new(ctx);
+                let records = run.run(chains, plan)?;
+                eprintln!(
+                    "gchain: GPU: {} batch(es), {} dispatches, kernel time {:.3} s",
+                    run.timings.batches, run.timings.dispatches, run.timings.device_s
+                );
+                Ok(records)
+            }
+        }
+    }
+}

@@ -1,0 +1,381 @@
+//! `gchain reproduce`: the seed paper's measurements, figures and a report, in one folder.
+//!
+//! Sweeps (full / `--quick`):
+//! - d = 100 and d = 200, d_imp = 300..1100 (step 100 / 200), v_i over 0.01..20
+//!   (18 / 7 values), twin separation: ratios, fits, Figs. 2, 3, 5;
+//! - d = 200, v_i = 4 and 6, d_imp = 600..2000 (step 50 / 100), raw separation: Fig. 6;
+//! - d = 100, v_i = 0.1, d_imp = 600, 800, 1000, 1100, twin: Fig. 7;
+//! - the default chain with four snapshots: Fig. 1; d_imp = 300, d = 200, v_i = 15: Fig. 4.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crate::backend::Backend;
+use crate::error::{Error, Result};
+use crate::experiment::figures::{figure, Mark, Panel, Series};
+use crate::experiment::files::{write_fits, write_sweep};
+use crate::experiment::fit::{fit_table, FitRow};
+use crate::experiment::scatter::{ScatterRow, Separation};
+use crate::experiment::sweep::{Sweep, SweepOutput};
+use crate::model::{Chain, ChainSpec};
+use crate::simulate::{Integration, Observation, RunPlan};
+
+/// What to reproduce and how.
+#[derive(Clone, Debug)]
+pub struct Reproduction {
+    pub quick: bool,
+    pub integration: Integration,
+    pub out: PathBuf,
+}
+
+fn impulses(quick: bool) -> Vec<f64> {
+    if quick {
+        vec![0.01, 0.1, 1.0, 3.0, 5.0, 10.0, 15.0]
+    } else {
+        vec![0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0, 8.0, 10.0, 12.0, 15.0, 20.0]
+    }
+}
+
+fn run_sweep(sweep: &Sweep, backend: &Backend, dir: &Path) -> Result<SweepOutput> {
+    let out = sweep.run(backend)?;
+    write_sweep(dir, &out)?;
+    Ok(out)
+}
+
+fn ratio_of(r: &ScatterRow, ratio: &str) -> Option<f64> {
+    match ratio {
+        "r11" => r.r11,
+        "r22" => r.r22,
+        _ => r.r21,
+    }
+}
+
+fn fit_of<'a>(fits: &'a [FitRow], ratio: &str, d: usize, v_i: f64) -> Option<&'a FitRow> {
+    fits.iter().find(|f| f.ratio == ratio && f.d == d && f.v_i == v_i)
+}
+
+fn ratio_panel(
+    title: &str,
+    rows: &[ScatterRow],
+    fits: &[FitRow],
+    d: usize,
+    v_i: f64,
+    ratios: &[(&str, &str)],
+) -> Panel {
+    let mut panel =
+        Panel::new(title, "impurity depth d_imp [grains]", "reflection ratio |v_ref / v_inc|").log_log();
+    for &(ratio, name) in ratios {
+        let pts: Vec<(f64, f64)> = rows
+            .iter()
+            .filter(|r| r.d == d && r.v_i == v_i && !r.flags.contains("overlap"))
+            .filter_map(|r| ratio_of(r, ratio).map(|y| (r.d_imp as f64, y)))
+            .collect();
+        panel = panel.with(Series::new(name, pts, Mark::Points));
+        if let Some(f) = fit_of(fits, ratio, d, v_i) {
+            let a = rows
+                .iter()
+                .filter(|r| r.d == d && r.v_i == v_i)
+                .filter_map(|r| ratio_of(r, ratio).map(|y| y * (r.d_imp as f64).powf(f.beta)))
+                .map(f64::ln)
+                .sum::<f64>()
+                / f.points as f64;
+            let line = [f.d_imp_min, f.d_imp_max].iter().map(|&x| (x, a.exp() * x.powf(-f.beta))).collect();
+            panel = panel.with(Series::new(
+                format!("fit: beta = {:.3} +- {:.3}", f.beta, f.beta_error),
+                line,
+                Mark::Line,
+            ));
+        }
+    }
+    panel
+}
+
+fn beta_panel(title: &str, fits: &[FitRow], ratio: &str, ds: &[usize], symbol: &str) -> Panel {
+    let mut panel =
+        Panel::new(title, "impulse v_i [program velocity units] (log)", format!("exponent {symbol}"));
+    panel.log_x = true;
+    for &d in ds {
+        let pts: Vec<(f64, f64)> =
+            fits.iter().filter(|f| f.ratio == ratio && f.d == d).map(|f| (f.v_i, f.beta)).collect();
+        panel = panel.with(Series::new(format!("d = {d}"), pts, Mark::LineAndPoints));
+    }
+    panel
+}
+
+fn series_panel(title: &str, out: &SweepOutput, i: usize, show_twin: bool) -> Panel {
+    let s = &out.series[i];
+    let mut panel = Panel::new(title, "time t [program time units]", "probe velocity v_n [program units]");
+    panel.legend_upper_left = true;
+    if let (true, Some(tw)) = (show_twin, &s.twin) {
+        panel = panel.with(Series::new(
+            "impurity-free twin (incident alone)",
+            s.times.iter().cloned().zip(tw.iter().cloned()).collect(),
+            Mark::Line,
+        ));
+    }
+    panel.with(Series::new(
+        "with impurities",
+        s.times.iter().cloned().zip(s.with_impurities.iter().cloned()).collect(),
+        Mark::Line,
+    ))
+}
+
+/// Runs everything into `r.out`; returns the files written.
+pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
+    let dir = &r.out;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let mut files = Vec::new();
+    let base = Sweep { integration: r.integration.clone(), ..Sweep::default() };
+    let step = if r.quick { 200 } else { 100 };
+    let v = impulses(r.quick);
+
+    // Figs. 2, 3, 5: twin sweeps at d = 100 and 200.
+    let main = Sweep {
+        d_imp: (300..=1100).step_by(step).collect(),
+        d: vec![100, 200],
+        v_i: v.clone(),
+        ..base.clone()
+    };
+    let main_out = run_sweep(&main, backend, &dir.join("sweep-ratios"))?;
+    let fits = fit_table(&main_out.rows, 0);
+    write_fits(&dir.join("sweep-ratios").join("fit.csv"), &fits)?;
+
+    // Fig. 6: raw method at large depth.
+    let raw_step = if r.quick { 100 } else { 50 };
+    let raw = Sweep {
+        d_imp: (600..=2000).step_by(raw_step).collect(),
+        d: vec![200],
+        v_i: vec![4.0, 6.0],
+        separation: Separation::Raw,
+        ..base.clone()
+    };
+    let raw_out = run_sweep(&raw, backend, &dir.join("sweep-raw"))?;
+    let raw_twin = Sweep { separation: Separation::Twin, ..raw.clone() };
+    let raw_twin_out = run_sweep(&raw_twin, backend, &dir.join("sweep-raw-twin"))?;
+
+    // Fig. 7: overlapping incident tail and reflection at d = 100.
+    let fig7 = Sweep { d_imp: vec![600, 800, 1000, 1100], d: vec![100], v_i: vec![0.1], ..base.clone() };
+    let fig7_out = run_sweep(&fig7, backend, &dir.join("sweep-fig7"))?;
+
+    // Fig. 4: a strong impulse.
+    let fig4 = Sweep { d_imp: vec![300], d: vec![200], v_i: vec![15.0], ..base.clone() };
+    let fig4_out = run_sweep(&fig4, backend, &dir.join("sweep-fig4"))?;
+
+    // Fig. 1: snapshots of the default chain.
+    let spec = ChainSpec::default();
+    let snapshot_times = vec![6.0, 10.0, 13.0, 16.0];
+    let plan = RunPlan {
+        integration: Integration { t_end: 16.0, ..r.integration.clone() },
+        observation: Observation {
+            probes: vec![300],
+            sample_dt: 0.01,
+            snapshot_times: snapshot_times.clone(),
+            energy_dt: None,
+        },
+    };
+    let chain = crate::simulate::cpu::prepare(std::slice::from_ref(&spec), &plan)?;
+    let fig1 = backend.run(&chain, &plan)?.remove(0);
+    let _ = Chain::new(&spec)?;
+
+    let labels = ["(a)", "(b)", "(c)", "(d)"];
+    let fig1_panels: Vec<Panel> = fig1
+        .snapshots
+        .iter()
+        .zip(labels)
+        .map(|((t, v), l)| {
+            Panel::new(
+                format!("Fig. 1{l}: t = {t}, impurities at 498-502, v_i = 0.1"),
+                "grain number (depth)",
+                "velocity v [program units]",
+            )
+            .with(Series::new(
+                "",
+                v.iter().enumerate().map(|(j, &x)| ((j + 1) as f64, x)).collect(),
+                Mark::Line,
+            ))
+        })
+        .collect();
+    files.extend(figure(&dir.join("fig1_snapshots"), &fig1_panels)?);
+    files.extend(figure(
+        &dir.join("fig2_ratios"),
+        &[
+            ratio_panel(
+                "Fig. 2(a): d = 200, v_i = 1",
+                &main_out.rows,
+                &fits,
+                200,
+                1.0,
+                &[("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2")],
+            ),
+            ratio_panel(
+                "Fig. 2(b): d = 200, v_i = 5",
+                &main_out.rows,
+                &fits,
+                200,
+                5.0,
+                &[("r21", "v_ref2/v_inc1")],
+            ),
+        ],
+    )?);
+    files.extend(figure(
+        &dir.join("fig3_beta"),
+        &[beta_panel("Fig. 3: exponent of v_ref2/v_inc2 vs v_i", &fits, "r22", &[100, 200], "beta")],
+    )?);
+    files.extend(figure(
+        &dir.join("fig5_beta_prime"),
+        &[beta_panel("Fig. 5: exponent of v_ref2/v_inc1 vs v_i", &fits, "r21", &[200], "beta'")],
+    )?);
+    files.extend(figure(
+        &dir.join("fig4_strong_impulse"),
+        &[series_panel("Fig. 4: d_imp = 300, n = 100, v_i = 15", &fig4_out, 0, true)],
+    )?);
+    let fig6_panels: Vec<Panel> = [6.0, 4.0]
+        .iter()
+        .zip(["(a)", "(b)"])
+        .map(|(&vi, l)| {
+            let pts = |rows: &[ScatterRow]| -> Vec<(f64, f64)> {
+                rows.iter()
+                    .filter(|r| r.v_i == vi)
+                    .filter_map(|r| r.r11.map(|y| (r.d_imp as f64, y)))
+                    .collect()
+            };
+            Panel::new(
+                format!("Fig. 6{l}: v_ref1/v_inc1, d = 200, v_i = {vi}"),
+                "impurity depth d_imp [grains]",
+                "v_ref1 / v_inc1",
+            )
+            .log_log()
+            .with(Series::new("raw (paper's method)", pts(&raw_out.rows), Mark::LineAndPoints))
+            .with(Series::new("twin", pts(&raw_twin_out.rows), Mark::LineAndPoints))
+        })
+        .collect();
+    files.extend(figure(&dir.join("fig6_raw_large_depth"), &fig6_panels)?);
+    let fig7_panels: Vec<Panel> = (0..4)
+        .map(|i| {
+            series_panel(
+                &format!("Fig. 7{}: d_imp = {}, n = d_imp - 100, v_i = 0.1", labels[i], fig7.d_imp[i]),
+                &fig7_out,
+                i,
+                true,
+            )
+        })
+        .collect();
+    files.extend(figure(&dir.join("fig7_overlap"), &fig7_panels)?);
+
+    let report = report(r, &main_out, &fits, &raw_out, &raw_twin_out, &fig4_out, &fig7_out);
+    let path = dir.join("report.md");
+    std::fs::write(&path, report).map_err(|e| Error::io(&path, e))?;
+    files.push(path);
+    Ok(files)
+}
+
+fn fmt_fit(f: Option<&FitRow>) -> String {
+    f.map(|f| format!("{:.3} +- {:.3}", f.beta, f.beta_error)).unwrap_or_else(|| "-".into())
+}
+
+fn report(
+    r: &Reproduction,
+    main: &SweepOutput,
+    fits: &[FitRow],
+    raw: &SweepOutput,
+    raw_twin: &SweepOutput,
+    fig4: &SweepOutput,
+    fig7: &SweepOutput,
+) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "# gchain reproduction of Xu, impulse scattering off light impurities\n");
+    let _ = writeln!(
+        s,
+        "{} run, {} {} at dt = {}. Peaks: first and second extrema above 5% of the window's largest magnitude. \
+         Ratios with the twin method unless stated. Every number here was measured by this run.\n",
+        if r.quick { "Quick (`--quick`)" } else { "Full" },
+        r.integration.method,
+        r.integration.precision,
+        r.integration.dt
+    );
+    let _ = writeln!(s, "## Exponents (Figs. 3 and 5)\n");
+    let _ = writeln!(s, "Paper: beta = 0.19 +- 0.01 (d = 100) and 0.23 +- 0.01 (d = 200) for small v_i; beta' ~ 0.2; beta peaks near v_i = 5 (d = 100) and 10 (d = 200).\n");
+    let _ = writeln!(
+        s,
+        "| v_i | beta (r22), d = 100 | beta (r22), d = 200 | beta' (r21), d = 200 | beta (r11), d = 200 |"
+    );
+    let _ = writeln!(s, "| --- | --- | --- | --- | --- |");
+    for &v in &impulses(r.quick) {
+        let _ = writeln!(
+            s,
+            "| {v} | {} | {} | {} | {} |",
+            fmt_fit(fit_of(fits, "r22", 100, v)),
+            fmt_fit(fit_of(fits, "r22", 200, v)),
+            fmt_fit(fit_of(fits, "r21", 200, v)),
+            fmt_fit(fit_of(fits, "r11", 200, v))
+        );
+    }
+    let flagged: Vec<String> = main
+        .rows
+        .iter()
+        .filter(|r| !r.flags.is_empty())
+        .map(|r| format!("d = {}, v_i = {}, d_imp = {}: {}", r.d, r.v_i, r.d_imp, r.flags))
+        .collect();
+    let _ = writeln!(
+        s,
+        "\nRows without a usable peak ({}): {}\n",
+        flagged.len(),
+        if flagged.is_empty() { "none".into() } else { flagged.join("; ") }
+    );
+    let _ = writeln!(s, "![Fig. 3](fig3_beta.png) ![Fig. 5](fig5_beta_prime.png)\n");
+    let _ = writeln!(s, "## Fig. 2: ratios against depth\n\n![Fig. 2](fig2_ratios.png)\n");
+    if let Some(f4) = fig4.rows.first() {
+        let _ = writeln!(s, "## Fig. 4: a strong impulse (d_imp = 300, n = 100, v_i = 15)\n");
+        let _ = writeln!(
+            s,
+            "Paper: incident peak near t = 2, reflected impulse within 9 < t < 10. gchain: incident leading peak {:.3} at t = {:.3}; \
+             reflected first peak {:+.3} at t = {:.3}, second {:+.3} at t = {:.3}; incident second peak: {}.\n",
+            f4.inc1.unwrap_or(f64::NAN),
+            f4.inc1_t.unwrap_or(f64::NAN),
+            f4.ref1.unwrap_or(f64::NAN),
+            f4.ref1_t.unwrap_or(f64::NAN),
+            f4.ref2.unwrap_or(f64::NAN),
+            f4.ref2_t.unwrap_or(f64::NAN),
+            f4.inc2.map(|v| format!("{v:+.3}")).unwrap_or_else(|| "below the noise threshold (the paper: no evident second peak)".into())
+        );
+        let _ = writeln!(s, "![Fig. 4](fig4_strong_impulse.png)\n");
+    }
+    let _ = writeln!(s, "## Figs. 6 and 7: raw windows at large depth\n");
+    let overlaps = raw.rows.iter().filter(|r| r.flags.contains("overlap")).count();
+    let _ = writeln!(
+        s,
+        "Raw method, d = 200, v_i = 4 and 6, d_imp = 600..2000: {overlaps} of {} rows flagged `overlap` (incident tail still \
+         above the noise threshold where the reflection arrives). The twin method measures all {} of them; ratio r11 by \
+         both methods is in Fig. 6.\n",
+        raw.rows.len(),
+        raw_twin.rows.iter().filter(|r| r.r11.is_some()).count()
+    );
+    let _ = writeln!(s, "| d_imp | v_i | raw r11 | raw flags | twin r11 |\n| --- | --- | --- | --- | --- |");
+    for (a, b) in raw.rows.iter().zip(&raw_twin.rows) {
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} |",
+            a.d_imp,
+            a.v_i,
+            a.r11.map(|x| format!("{x:.4}")).unwrap_or("-".into()),
+            a.flags,
+            b.r11.map(|x| format!("{x:.4}")).unwrap_or("-".into())
+        );
+    }
+    let _ = writeln!(s, "\n![Fig. 6](fig6_raw_large_depth.png)\n");
+    let _ = writeln!(s, "Fig. 7 (d = 100, v_i = 0.1): probe series with and without impurities; where the twin's tail is still ringing when the reflection arrives, the paper's raw windows overlap.\n");
+    for r in &fig7.rows {
+        let _ = writeln!(
+            s,
+            "- d_imp = {}: reflected first peak {:+.3e} at t = {:.2} (estimated arrival {:.2}), r11 = {:.4}",
+            r.d_imp,
+            r.ref1.unwrap_or(f64::NAN),
+            r.ref1_t.unwrap_or(f64::NAN),
+            r.t_ref_estimate,
+            r.r11.unwrap_or(f64::NAN)
+        );
+    }
+    let _ =
+        writeln!(s, "\n![Fig. 7](fig7_overlap.png)\n\n## Fig. 1: snapshots\n\n![Fig. 1](fig1_snapshots.png)");
+    s
+}
