@@ -3,8 +3,10 @@
 use std::path::Path;
 
 use gchain::backend::Backend;
+use gchain::experiment::figures::figure;
 use gchain::experiment::files::{read_scatter, write_fits, write_sweep};
 use gchain::experiment::fit::{fit_table, FitRow};
+use gchain::experiment::reproduce::ratio_panel;
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{Sweep, SweepOutput};
 use gchain::integrate::Method;
@@ -128,6 +130,25 @@ pub fn execute(a: &ScatterArgs) -> Result<()> {
         info.device
     );
     let out = run_sweep(&sweep, &backend, &a.out)?;
+    let fits = fit_table(&out.rows, 0);
+    write_fits(&a.out.join("fit.csv"), &fits)?;
+    let mut panels = Vec::new();
+    for &d in &sweep.d {
+        for &v in &sweep.v_i {
+            let title = format!("d = {d}, v_i = {v}, {} separation", sweep.separation.name());
+            panels.push(ratio_panel(
+                &title,
+                &out.rows,
+                &fits,
+                d,
+                v,
+                &[("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2"), ("r21", "v_ref2/v_inc1")],
+            ));
+        }
+    }
+    for f in figure(&a.out.join("ratios"), &panels)? {
+        eprintln!("gchain: wrote {}", f.display());
+    }
     let flagged = out.rows.iter().filter(|r| !r.flags.is_empty()).count();
     eprintln!("gchain: {} rows, {} flagged (see the flags column)", out.rows.len(), flagged);
     Ok(())

@@ -54,7 +54,8 @@ fn fit_of<'a>(fits: &'a [FitRow], ratio: &str, d: usize, v_i: f64) -> Option<&'a
     fits.iter().find(|f| f.ratio == ratio && f.d == d && f.v_i == v_i)
 }
 
-fn ratio_panel(
+/// Ratios of `rows` at (d, v_i) against depth in log-log, each with its fitted power law.
+pub fn ratio_panel(
     title: &str,
     rows: &[ScatterRow],
     fits: &[FitRow],

@@ -1,0 +1,161 @@
+//! Scattering experiments: the paper's measurements come out of `gchain scatter`.
+
+mod common;
+
+use std::process::Command;
+
+use gchain::backend::Backend;
+use gchain::experiment::arrival::Arrivals;
+use gchain::experiment::peaks::leading_peak;
+use gchain::experiment::scatter::Separation;
+use gchain::experiment::sweep::Sweep;
+use gchain::model::{ChainSpec, Impurities};
+
+#[test]
+fn ratios_are_independent_of_impulse_in_the_linear_regime() {
+    let sweep = |v: f64| {
+        Sweep { d_imp: vec![300, 600], v_i: vec![v], ..Sweep::default() }.run(&Backend::Cpu).unwrap()
+    };
+    let (a, b, c) = (sweep(0.1), sweep(0.01), sweep(0.001));
+    let worst = |x: &gchain::experiment::sweep::SweepOutput, y: &gchain::experiment::sweep::SweepOutput| {
+        let mut worst: f64 = 0.0;
+        for (p, q) in x.rows.iter().zip(&y.rows) {
+            for (u, w) in [(p.r11, q.r11), (p.r22, q.r22), (p.r21, q.r21)] {
+                worst = worst.max((u.unwrap() / w.unwrap() - 1.0).abs());
+            }
+        }
+        worst
+    };
+    let (coarse, fine) = (worst(&a, &b), worst(&b, &c));
+    println!("largest relative ratio change: v_i 0.1 vs 0.01: {coarse:.4}, 0.01 vs 0.001: {fine:.5}");
+    // Nonlinear corrections are O(u/delta) = O(v_i), largest at the top where delta is
+    // smallest (the top contact opens at v_i = 0.1): a few per cent at 0.1, ten times less
+    // at 0.01. The ratios converge to impulse-independent values as v_i -> 0.
+    assert!(coarse < 0.05, "v_i = 0.1 vs 0.01: {coarse}");
+    assert!(fine < 0.006, "v_i = 0.01 vs 0.001: {fine}");
+    assert!(fine < 0.2 * coarse, "no convergence: {coarse} then {fine}");
+}
+
+#[test]
+fn paper_fig4_timing_incident_near_2_reflected_within_9_and_10() {
+    let out = Sweep { d_imp: vec![300], d: vec![200], v_i: vec![15.0], ..Sweep::default() }
+        .run(&Backend::Cpu)
+        .unwrap();
+    let r = &out.rows[0];
+    println!("{r:?}");
+    assert_eq!(r.probe, 100);
+    let inc = r.inc1_t.unwrap();
+    assert!((1.8..2.2).contains(&inc), "incident peak at t = {inc}");
+    for t in [r.ref1_t.unwrap(), r.ref2_t.unwrap()] {
+        assert!((9.0..10.0).contains(&t), "reflected peak at t = {t}");
+    }
+    assert!(r.flags.contains("no-inc2"), "a quasisolitary pulse has no evident second peak: {}", r.flags);
+}
+
+#[test]
+fn raw_method_flags_overlapping_windows_that_the_twin_method_resolves() {
+    // The paper's Fig. 7: d = 100 and deep impurities, the incident tail still rings when
+    // the reflection arrives.
+    let base = Sweep { d_imp: vec![400, 1100], d: vec![100], v_i: vec![0.1], ..Sweep::default() };
+    let raw = Sweep { separation: Separation::Raw, ..base.clone() }.run(&Backend::Cpu).unwrap();
+    let twin = base.run(&Backend::Cpu).unwrap();
+    assert_eq!(raw.rows[0].flags, "", "shallow impurities separate cleanly");
+    assert!(raw.rows[1].flags.contains("overlap"), "raw at d_imp 1100: {:?}", raw.rows[1]);
+    assert_eq!(twin.rows[1].flags, "", "twin at d_imp 1100: {:?}", twin.rows[1]);
+    // Where the raw windows are clean both methods agree.
+    let (a, b) = (raw.rows[0].r22.unwrap(), twin.rows[0].r22.unwrap());
+    assert!((a / b - 1.0).abs() < 0.02, "raw {a} vs twin {b}");
+    // The twin measurement at d_imp = 1100 continues the trend from shallower depths.
+    let deep = twin.rows[1].r22.unwrap();
+    assert!(deep < b && deep > 0.5 * b, "twin r22 at 1100 = {deep}, at 400 = {b}");
+}
+
+#[test]
+fn arrival_estimates_match_simulated_leading_peaks() {
+    let spec =
+        ChainSpec { grains: 1500, impulse: 1e-3, impurities: Impurities::NONE, ..ChainSpec::default() };
+    let probes = vec![100, 400, 1000];
+    let mut plan = common::plan(gchain::integrate::Method::Verlet, 1e-3, 20.0, probes.clone(), 0.005);
+    plan.observation.snapshot_times.clear();
+    let r = common::run(&spec, &plan);
+    let arrivals = Arrivals::new(&spec, 1500);
+    for (i, &p) in probes.iter().enumerate() {
+        let v = &r.probe_v[i];
+        let peak = leading_peak(&r.times, v, 0.1 * v.iter().fold(0.0f64, |m, x| m.max(x.abs()))).unwrap();
+        let est = arrivals.incident(p);
+        println!("grain {p}: leading peak at {:.3}, estimate {est:.3}", peak.time);
+        assert!((peak.time / est - 1.0).abs() < 0.03, "grain {p}: {} vs {est}", peak.time);
+    }
+}
+
+fn png_size(path: &std::path::Path) -> (u32, u32) {
+    let bytes = std::fs::read(path).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n", "{} is not a PNG", path.display());
+    assert_eq!(&bytes[12..16], b"IHDR");
+    let be = |b: &[u8]| u32::from_be_bytes([b[0], b[1], b[2], b[3]]);
+    (be(&bytes[16..20]), be(&bytes[20..24]))
+}
+
+#[test]
+fn scatter_fit_and_figures_end_to_end_on_a_tiny_sweep() {
+    let dir = std::env::temp_dir().join(format!("gchain-scatter-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let gchain = env!("CARGO_BIN_EXE_gchain");
+    let o = Command::new(gchain)
+        .args(["scatter", "--impurity-depth", "300:500:100", "--impulse", "0.1", "--backend", "cpu", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for f in ["scatter.csv", "series.csv", "run.json", "fit.csv", "ratios.png", "ratios.svg"] {
+        assert!(dir.join(f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} missing or empty");
+    }
+    let header = std::fs::read_to_string(dir.join("scatter.csv")).unwrap();
+    assert!(header.starts_with(
+        "d_imp,d,v_i,m_imp,n_imp,exponent,grains,t_end,method,inc1,inc1_t,inc2,inc2_t,ref1,ref1_t,ref2,ref2_t,r11,r22,r21,flags"
+    ));
+    assert_eq!(header.lines().count(), 4);
+    assert_eq!(png_size(&dir.join("ratios.png")), gchain::experiment::figures::PNG_SIZE);
+    assert!(std::fs::read_to_string(dir.join("ratios.svg")).unwrap().contains("<svg"));
+    let o = Command::new(gchain)
+        .arg("fit")
+        .arg(dir.join("scatter.csv"))
+        .arg("--out")
+        .arg(dir.join("refit.csv"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = String::from_utf8_lossy(&o.stdout);
+    assert!(table.lines().filter(|l| l.starts_with("r")).count() >= 3, "{table}");
+    assert_eq!(std::fs::read_to_string(dir.join("refit.csv")).unwrap().lines().count(), 1 + 3);
+}
+
+#[test]
+fn reproduce_quick_writes_every_figure_and_the_report() {
+    let dir = std::env::temp_dir().join(format!("gchain-reproduce-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
+        .args(["reproduce", "--quick", "--backend", "cpu", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    for stem in [
+        "fig1_snapshots",
+        "fig2_ratios",
+        "fig3_beta",
+        "fig4_strong_impulse",
+        "fig5_beta_prime",
+        "fig6_raw_large_depth",
+        "fig7_overlap",
+    ] {
+        let (w, h) = png_size(&dir.join(format!("{stem}.png")));
+        assert_eq!(w, gchain::experiment::figures::PNG_SIZE.0, "{stem}");
+        assert!(h >= gchain::experiment::figures::PNG_SIZE.1, "{stem}");
+        assert!(dir.join(format!("{stem}.svg")).exists(), "{stem}.svg");
+    }
+    let report = std::fs::read_to_string(dir.join("report.md")).unwrap();
+    for needle in ["## Exponents (Figs. 3 and 5)", "## Fig. 4", "![Fig. 7](fig7_overlap.png)"] {
+        assert!(report.contains(needle), "report lacks {needle}");
+    }
+}
