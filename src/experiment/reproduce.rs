@@ -28,6 +28,9 @@ pub struct Reproduction {
     pub out: PathBuf,
 }
 
+/// Smallest depth of the second set of fits: the paper fits where "d_imp is large enough".
+pub const DEEP_FIT_FROM: usize = 600;
+
 fn impulses(quick: bool) -> Vec<f64> {
     if quick {
         vec![0.01, 0.1, 1.0, 3.0, 5.0, 10.0, 15.0]
@@ -140,6 +143,8 @@ pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
     let main_out = run_sweep(&main, backend, &dir.join("sweep-ratios"))?;
     let fits = fit_table(&main_out.rows, 0);
     write_fits(&dir.join("sweep-ratios").join("fit.csv"), &fits)?;
+    let deep_fits = fit_table(&main_out.rows, DEEP_FIT_FROM);
+    write_fits(&dir.join("sweep-ratios").join(format!("fit-from-{DEEP_FIT_FROM}.csv")), &deep_fits)?;
 
     // Fig. 6: raw method at large depth.
     let raw_step = if r.quick { 100 } else { 50 };
@@ -263,7 +268,16 @@ pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
         .collect();
     files.extend(figure(&dir.join("fig7_overlap"), &fig7_panels)?);
 
-    let report = report(r, &main_out, &fits, &raw_out, &raw_twin_out, &fig4_out, &fig7_out);
+    let measured = Measured {
+        main: &main_out,
+        fits: &fits,
+        deep_fits: &deep_fits,
+        raw: &raw_out,
+        raw_twin: &raw_twin_out,
+        fig4: &fig4_out,
+        fig7: &fig7_out,
+    };
+    let report = report(r, &measured);
     let path = dir.join("report.md");
     std::fs::write(&path, report).map_err(|e| Error::io(&path, e))?;
     files.push(path);
@@ -274,15 +288,19 @@ fn fmt_fit(f: Option<&FitRow>) -> String {
     f.map(|f| format!("{:.3} +- {:.3}", f.beta, f.beta_error)).unwrap_or_else(|| "-".into())
 }
 
-fn report(
-    r: &Reproduction,
-    main: &SweepOutput,
-    fits: &[FitRow],
-    raw: &SweepOutput,
-    raw_twin: &SweepOutput,
-    fig4: &SweepOutput,
-    fig7: &SweepOutput,
-) -> String {
+/// Everything the report draws on.
+struct Measured<'a> {
+    main: &'a SweepOutput,
+    fits: &'a [FitRow],
+    deep_fits: &'a [FitRow],
+    raw: &'a SweepOutput,
+    raw_twin: &'a SweepOutput,
+    fig4: &'a SweepOutput,
+    fig7: &'a SweepOutput,
+}
+
+fn report(r: &Reproduction, m: &Measured) -> String {
+    let Measured { main, fits, deep_fits, raw, raw_twin, fig4, fig7 } = *m;
     let mut s = String::new();
     let _ = writeln!(s, "# gchain reproduction of Xu, impulse scattering off light impurities\n");
     let _ = writeln!(
@@ -296,20 +314,23 @@ fn report(
     );
     let _ = writeln!(s, "## Exponents (Figs. 3 and 5)\n");
     let _ = writeln!(s, "Paper: beta = 0.19 +- 0.01 (d = 100) and 0.23 +- 0.01 (d = 200) for small v_i; beta' ~ 0.2; beta peaks near v_i = 5 (d = 100) and 10 (d = 200).\n");
-    let _ = writeln!(
-        s,
-        "| v_i | beta (r22), d = 100 | beta (r22), d = 200 | beta' (r21), d = 200 | beta (r11), d = 200 |"
-    );
-    let _ = writeln!(s, "| --- | --- | --- | --- | --- |");
-    for &v in &impulses(r.quick) {
-        let _ = writeln!(
-            s,
-            "| {v} | {} | {} | {} | {} |",
-            fmt_fit(fit_of(fits, "r22", 100, v)),
-            fmt_fit(fit_of(fits, "r22", 200, v)),
-            fmt_fit(fit_of(fits, "r21", 200, v)),
-            fmt_fit(fit_of(fits, "r11", 200, v))
-        );
+    for (table, range) in
+        [(fits, "all depths 300-1100".to_string()), (deep_fits, format!("d_imp >= {DEEP_FIT_FROM}"))]
+    {
+        let _ = writeln!(s, "Fits over {range}:\n");
+        let _ = writeln!(s, "| v_i | beta (r22), d = 100 | beta (r22), d = 200 | beta' (r21), d = 200 | beta (r11), d = 200 |");
+        let _ = writeln!(s, "| --- | --- | --- | --- | --- |");
+        for &v in &impulses(r.quick) {
+            let _ = writeln!(
+                s,
+                "| {v} | {} | {} | {} | {} |",
+                fmt_fit(fit_of(table, "r22", 100, v)),
+                fmt_fit(fit_of(table, "r22", 200, v)),
+                fmt_fit(fit_of(table, "r21", 200, v)),
+                fmt_fit(fit_of(table, "r11", 200, v))
+            );
+        }
+        let _ = writeln!(s);
     }
     let flagged: Vec<String> = main
         .rows
