@@ -43,6 +43,8 @@ struct Dispatch {
 @group(0) @binding(6) var<storage, read_write> samples: array<real>;
 // Per chain: smallest 0-based grain whose state is not finite, 0xffffffff when none.
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
+// Global-memory kernels only: [chain][4][padded] stage displacements and slopes.
+@group(0) @binding(8) var<storage, read_write> scratch: array<real>;
 
 var<workgroup> edge_first: array<array<real, WG>, 2>;
 var<workgroup> edge_last: array<array<real, WG>, 2>;
@@ -181,6 +183,77 @@ fn check_finite(psi: ptr<function, array<real, G>>, v: ptr<function, array<real,
     for (var i = 0u; i < G; i++) {
         if (!is_finite((*psi)[i]) || !is_finite((*v)[i])) {
             atomicMin(&status[chain_id], first_grain + i);
+        }
+    }
+}
+
+// ---- Global-memory variant -------------------------------------------------------
+// For chains too long to keep in registers: the state stays in `state`, thread t handles
+// grains t, t + WG, t + 2 WG, ..., and storageBarrier() orders the workgroup's accesses
+// between phases. A grain's acceleration reads its neighbours' displacements, so every
+// contact is evaluated by both of its grains; the values are identical to the CPU's.
+
+// Acceleration of grain j of the current chain for displacements in `buf[base ..]`.
+fn global_acceleration(j: u32, n: u32, from_scratch: bool, base: u32) -> real {
+    let c = chain_id * 4u * run.padded;
+    var here: real;
+    var above = real(0.0);
+    var below = real(0.0);
+    if (from_scratch) {
+        here = scratch[base + j];
+        if (j > 0u) { above = scratch[base + j - 1u]; }
+        if (j + 1u < n) { below = scratch[base + j + 1u]; }
+    } else {
+        here = state[base + j];
+        if (j > 0u) { above = state[base + j - 1u]; }
+        if (j + 1u < n) { below = state[base + j + 1u]; }
+    }
+    var g_above = real(0.0);
+    if (j > 0u && j - 1u <= last_contact) {
+        let k = j - 1u;
+        g_above = contact_force(above - here, grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
+                                grain_const[c + 3u * run.padded + k]);
+    }
+    var g_below = real(0.0);
+    if (j <= last_contact) {
+        g_below = contact_force(here - below, grain_const[c + run.padded + j], grain_const[c + 2u * run.padded + j],
+                                grain_const[c + 3u * run.padded + j]);
+    }
+    return (g_above - g_below) * grain_const[c + j];
+}
+
+fn load_chain_global(chain: u32, t: u32) -> u32 {
+    chain_id = chain;
+    thread = t;
+    let info = chain * run.chain_u32_stride;
+    last_contact = chain_u32[info + 1u];
+    eta = chain_eta[chain];
+    return chain_u32[info];
+}
+
+// Records probes owned by this thread (grain j with j % WG == thread) at sample steps.
+fn record_global(step: u32) {
+    if (step % run.sample_stride != 0u) {
+        return;
+    }
+    let sample = step / run.sample_stride - run.first_sample;
+    let info = chain_id * run.chain_u32_stride;
+    let psi0 = chain_id * 3u * run.padded;
+    for (var q = 0u; q < run.probes; q++) {
+        let j = chain_u32[info + 2u + q];
+        if (j != 0xffffffffu && j % WG == thread) {
+            let out = ((chain_id * run.probes + q) * run.sample_capacity + sample) * 2u;
+            samples[out] = state[psi0 + run.padded + j];
+            samples[out + 1u] = state[psi0 + j];
+        }
+    }
+}
+
+fn check_finite_global(n: u32) {
+    let psi0 = chain_id * 3u * run.padded;
+    for (var j = thread; j < n; j += WG) {
+        if (!is_finite(state[psi0 + j]) || !is_finite(state[psi0 + run.padded + j])) {
+            atomicMin(&status[chain_id], j);
         }
     }
 }

@@ -29,3 +29,29 @@ fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
     store_state(2u, &acc);
     check_finite(&psi, &v);
 }
+
+// The same scheme on a chain kept in global memory (see chain_common.wgsl).
+@compute @workgroup_size(WG)
+fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
+    let n = load_chain_global(wid.x, lid.x);
+    let psi0 = chain_id * 3u * run.padded;
+    let v0 = psi0 + run.padded;
+    let a0 = v0 + run.padded;
+    let dt = coeffs[0];
+    let half_dt = coeffs[1];
+    for (var s = 1u; s <= run.steps; s++) {
+        for (var j = thread; j < n; j += WG) {
+            state[v0 + j] = state[v0 + j] + half_dt * state[a0 + j];
+            state[psi0 + j] = state[psi0 + j] + dt * state[v0 + j];
+        }
+        storageBarrier();
+        for (var j = thread; j < n; j += WG) {
+            let a = global_acceleration(j, n, false, psi0);
+            state[a0 + j] = a;
+            state[v0 + j] = state[v0 + j] + half_dt * a;
+        }
+        storageBarrier();
+        record_global(run.first_step + s);
+    }
+    check_finite_global(n);
+}

@@ -224,3 +224,56 @@ fn chains_of_5000_grains_run_resident_in_f32_and_f64() {
         assert!(dev <= tolerance, "{precision}: {dev:e}");
     }
 }
+
+#[test]
+fn global_memory_kernels_match_the_cpu_like_the_resident_ones() {
+    let Some(ctx) = gpu() else { return };
+    let specs = vec![
+        ChainSpec { grains: 700, impulse: 2.0, ..ChainSpec::default() },
+        ChainSpec {
+            grains: 1000,
+            impulse: 0.3,
+            bottom: Bottom::Free,
+            gravity: 0.0,
+            ..ChainSpec::default_small()
+        },
+    ];
+    for method in [Method::Verlet, Method::Rk4] {
+        let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
+        plan.observation.snapshot_times = vec![1.0];
+        let chains = cpu::prepare(&specs, &plan).unwrap();
+        let mut run = GpuRun::new(&ctx);
+        run.force_global = true;
+        run.max_steps_per_dispatch = 300;
+        let records = run.run(&chains, &plan).unwrap();
+        for (chain, gpu) in chains.iter().zip(&records) {
+            let cpu = cpu::run_chain(chain, &plan, gpu.chain);
+            let dev = record_deviation(gpu, &cpu);
+            let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+            println!("{method} global, chain {}: deviation {dev:.2e} / {snap:.2e}", gpu.chain);
+            assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
+        }
+    }
+}
+
+#[test]
+fn chains_too_long_for_registers_run_on_the_global_memory_kernel() {
+    let Some(ctx) = gpu() else { return };
+    let limits = ctx.device.limits();
+    let threads = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+    let grains = (threads * gchain::gpu::engine::MAX_RESIDENT_GRAINS_PER_THREAD) as usize + 100;
+    let spec = ChainSpec {
+        grains,
+        impulse: 1.0,
+        impurities: Impurities { depth: 30, ..Impurities::default() },
+        ..ChainSpec::default()
+    };
+    let mut plan = with_precision(plan(Method::Verlet, 1e-3, 0.2, vec![1, 30, grains], 0.01), Precision::F32);
+    plan.observation.snapshot_times = vec![0.2];
+    let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+    let gpu = &GpuRun::new(&ctx).run(&chains, &plan).unwrap()[0];
+    let cpu = cpu::run_chain(&chains[0], &plan, 0);
+    let dev = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+    println!("{grains} grains on the global-memory kernel, f32: snapshot deviation {dev:.2e}");
+    assert!(dev <= 1e-4, "{dev:e}");
+}

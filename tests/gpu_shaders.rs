@@ -10,9 +10,12 @@ fn every_kernel_variant_validates_with_naga() {
     let mut count = 0;
     for method in [Method::Verlet, Method::Rk4] {
         for precision in [Precision::F32, Precision::F64] {
-            for (workgroup_size, grains_per_thread) in [(32, 1), (128, 8), (1024, 5), (256, 20)] {
+            for (workgroup_size, grains_per_thread, resident) in
+                [(32, 1, true), (128, 8, true), (1024, 5, true), (256, 20, true), (256, 1, false)]
+            {
                 for twice_p in [2, 3, 4, 5] {
-                    let key = KernelKey { method, precision, grains_per_thread, workgroup_size, twice_p };
+                    let key =
+                        KernelKey { method, precision, grains_per_thread, workgroup_size, twice_p, resident };
                     let src = shaders::source(&key);
                     let module = shaders::validate(&src).unwrap_or_else(|e| panic!("{key:?}: {e}"));
                     assert!(
@@ -24,7 +27,7 @@ fn every_kernel_variant_validates_with_naga() {
             }
         }
     }
-    assert_eq!(count, 64);
+    assert_eq!(count, 80);
 }
 
 #[test]
@@ -37,6 +40,7 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         grains_per_thread: 5,
         workgroup_size: 1024,
         twice_p: 3,
+        resident: true,
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
 }

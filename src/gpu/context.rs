@@ -121,8 +121,13 @@ impl GpuContext {
         let lost = Arc::new(Mutex::new(None));
         let flag = lost.clone();
         device.set_device_lost_callback(move |reason, message| {
-            *flag.lock().unwrap() = Some(format!("{reason:?}: {message}"));
+            *flag.lock().unwrap() = Some(format!("device lost ({reason:?}): {message}"));
         });
+        // Without a handler wgpu panics on an error; record it and fail the run instead.
+        let flag = lost.clone();
+        device.on_uncaptured_error(Arc::new(move |error: wgpu::Error| {
+            flag.lock().unwrap().get_or_insert_with(|| format!("device error: {error}"));
+        }));
         let info = adapter.get_info();
         Ok(GpuContext { adapter, device, queue, info, kernels: Mutex::new(HashMap::new()), lost })
     }
@@ -143,7 +148,7 @@ impl GpuContext {
         describe(&self.info)
     }
 
-    /// Why the device was lost, if it was.
+    /// Why the device was lost or failed, if it was.
     pub fn lost(&self) -> Option<String> {
         self.lost.lock().unwrap().clone()
     }

@@ -94,8 +94,13 @@ pub struct GpuRun<'a> {
     pub max_steps_per_dispatch: u64,
     /// Most chains per batch, on top of the device limits (for tests of batching).
     pub max_chains_per_batch: Option<usize>,
+    /// Use the global-memory kernels even for chains that fit in registers.
+    pub force_global: bool,
     pub timings: GpuTimings,
 }
+
+/// Most grains a thread keeps in registers; longer chains use the global-memory kernels.
+pub const MAX_RESIDENT_GRAINS_PER_THREAD: u32 = 32;
 
 /// Threads per chain and grains per thread for chains of up to `n` grains: about 8 grains
 /// per thread, threads a power of two between 32 and the device's limit.
@@ -111,6 +116,7 @@ impl<'a> GpuRun<'a> {
             ctx,
             max_steps_per_dispatch: 2000,
             max_chains_per_batch: None,
+            force_global: false,
             timings: GpuTimings::default(),
         }
     }
@@ -135,14 +141,17 @@ impl<'a> GpuRun<'a> {
             limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
         let mut order: Vec<usize> = (0..chains.len()).collect();
         order.sort_by_key(|&i| (twice_p(chains[i].law), chains[i].grains()));
+        let force_global = self.force_global;
         let key_of = |i: usize| {
             let (threads, g) = layout_for(chains[i].grains(), max_threads);
+            let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
                 method: plan.integration.method,
                 precision: T::PRECISION,
-                grains_per_thread: g,
-                workgroup_size: threads,
+                grains_per_thread: if resident { g } else { 1 },
+                workgroup_size: if resident { threads } else { max_threads.min(256) },
                 twice_p: twice_p(chains[i].law),
+                resident,
             }
         };
         let size = std::mem::size_of::<T>() as u64;
@@ -155,24 +164,32 @@ impl<'a> GpuRun<'a> {
         let mut at = 0;
         while at < order.len() {
             let key = key_of(order[at]);
-            let padded = key.capacity() as u64;
-            let per_chain = (4 * padded * size).max(probes * sample_capacity * 2 * size);
-            let mut fit =
-                (max_binding / per_chain).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
-            if let Some(cap) = self.max_chains_per_batch {
-                fit = fit.min(cap);
+            // Chains are sorted by length, so the last one added is the longest of the batch.
+            let per_chain = |n: usize| {
+                // The largest per-chain bindings: constants (and RK4's global scratch), 4 rows each.
+                let padded = key.padded(n) as u64;
+                (4 * padded * size).max(probes * sample_capacity * 2 * size)
+            };
+            let mut end = at;
+            while end < order.len() && key_of(order[end]) == key {
+                let need = per_chain(chains[order[end]].grains());
+                let mut fit =
+                    (max_binding / need).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
+                if let Some(cap) = self.max_chains_per_batch {
+                    fit = fit.min(cap);
+                }
+                if end - at + 1 > fit {
+                    break;
+                }
+                end += 1;
             }
-            if fit == 0 {
+            if end == at {
                 return Err(Error::Gpu(format!(
                     "a chain of {} grains needs {} bytes per buffer, more than the device's largest binding \
                      ({max_binding} bytes); use --backend cpu",
                     chains[order[at]].grains(),
-                    per_chain
+                    per_chain(chains[order[at]].grains())
                 )));
-            }
-            let mut end = at;
-            while end < order.len() && end - at < fit && key_of(order[end]) == key {
-                end += 1;
             }
             let batch: Vec<usize> = order[at..end].to_vec();
             let batch_chains: Vec<&Chain> = batch.iter().map(|&i| &chains[i]).collect();
@@ -222,7 +239,9 @@ impl<'a> GpuRun<'a> {
         };
         buffer.unmap();
         if let Some(why) = self.ctx.lost() {
-            return Err(Error::Gpu(format!("the device was lost: {why}")));
+            return Err(Error::Gpu(format!(
+                "{why}; no results of this batch are kept, rerun with --backend cpu"
+            )));
         }
         Ok(data)
     }
@@ -237,7 +256,7 @@ impl<'a> GpuRun<'a> {
         let ctx = self.ctx;
         let kernel = ctx.kernel(key)?;
         let nc = chains.len();
-        let np = key.capacity() as usize;
+        let np = key.padded(chains.iter().map(|c| c.grains()).max().unwrap_or(1)) as usize;
         let probes = &plan.observation.probes;
         let slots = probes.len().max(1);
         let stride = plan.steps_per_sample();
@@ -315,19 +334,32 @@ impl<'a> GpuRun<'a> {
             });
             (set, resolve, self.readback("timestamps readback", 16))
         });
+        let scratch_buf = key.uses_scratch().then(|| {
+            device.create_buffer(&wgpu::BufferDescriptor {
+                label: Some("scratch"),
+                // Only RK4 uses its rows; Verlet's global kernel merely binds it.
+                size: if key.method == Method::Rk4 { (nc * 4 * np) as u64 * size } else { 16 },
+                usage: wgpu::BufferUsages::STORAGE,
+                mapped_at_creation: false,
+            })
+        });
+        let mut entries = vec![
+            wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 1, resource: coeffs_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 2, resource: chain_u32_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 3, resource: eta_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 4, resource: const_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 5, resource: state_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 6, resource: samples_buf.as_entire_binding() },
+            wgpu::BindGroupEntry { binding: 7, resource: status_buf.as_entire_binding() },
+        ];
+        if let Some(scratch) = &scratch_buf {
+            entries.push(wgpu::BindGroupEntry { binding: 8, resource: scratch.as_entire_binding() });
+        }
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("chains"),
             layout: &kernel.layout,
-            entries: &[
-                wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: coeffs_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: chain_u32_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 3, resource: eta_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 4, resource: const_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 5, resource: state_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 6, resource: samples_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 7, resource: status_buf.as_entire_binding() },
-            ],
+            entries: &entries,
         });
 
         let mut records: Vec<ChainRecord> =

@@ -23,21 +23,36 @@ pub struct KernelKey {
     pub workgroup_size: u32,
     /// Twice the contact exponent (3 for Hertz).
     pub twice_p: u32,
+    /// Chains kept in registers (`verlet`, `rk4`) or in global memory (`verlet_global`,
+    /// `rk4_global`, for chains too long to keep resident; `grains_per_thread` is then 1).
+    pub resident: bool,
 }
 
 impl KernelKey {
     /// The kernel's entry point, named like its CPU twin.
     pub fn entry_point(&self) -> &'static str {
-        match self.method {
-            Method::Verlet => "verlet",
-            Method::Rk4 => "rk4",
-            Method::Bs => unreachable!("Bulirsch-Stoer runs on the CPU only"),
+        match (self.method, self.resident) {
+            (Method::Verlet, true) => "verlet",
+            (Method::Verlet, false) => "verlet_global",
+            (Method::Rk4, true) => "rk4",
+            (Method::Rk4, false) => "rk4_global",
+            (Method::Bs, _) => unreachable!("Bulirsch-Stoer runs on the CPU only"),
         }
     }
 
-    /// Grains per chain the kernel can hold.
-    pub fn capacity(&self) -> u32 {
-        self.grains_per_thread * self.workgroup_size
+    /// Grains per chain in the buffers for chains of up to `n` grains.
+    pub fn padded(&self, n: usize) -> u32 {
+        if self.resident {
+            self.grains_per_thread * self.workgroup_size
+        } else {
+            (n as u32).div_ceil(self.workgroup_size) * self.workgroup_size
+        }
+    }
+
+    /// Whether the kernel binds the `scratch` buffer (binding 8): the global-memory
+    /// kernels do (only RK4 reads or writes it).
+    pub fn uses_scratch(&self) -> bool {
+        !self.resident
     }
 
     /// Workgroup memory the kernel declares: two double-buffered edge arrays.
