@@ -18,6 +18,7 @@
 //! The command-line interface (`gchain`) is a thin layer over this library.
 
 pub mod backend;
+pub mod config;
 pub mod error;
 pub mod experiment;
 pub mod gpu;

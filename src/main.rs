@@ -6,13 +6,28 @@ mod cli;
 
 use std::process::ExitCode;
 
-use clap::Parser;
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use clap::{CommandFactory, FromArgMatches};
 
 use cli::args::{Cli, Command, RunArgs};
 use cli::config::RunConfig;
 
 fn main() -> ExitCode {
-    let cli = Cli::parse();
+    let matches = Cli::command().get_matches();
+    let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
+    let level = if cli.quiet { "error" } else { ["warn", "info", "debug"][usize::from(cli.verbose).min(2)] };
+    env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(level))
+        .target(env_logger::Target::Stderr)
+        .init();
+    // Ctrl-C: finish the group in flight, save, and print how to resume.
+    let stop: &'static AtomicBool = Box::leak(Box::new(AtomicBool::new(false)));
+    let _ = ctrlc::set_handler(move || {
+        if stop.swap(true, Ordering::SeqCst) {
+            std::process::exit(130);
+        }
+        eprintln!("gchain: stopping after the current group (Ctrl-C again to abort)");
+    });
     let result = match cli.command {
         Some(Command::Run(args)) => run(&args),
         Some(Command::Verify(args)) => {
@@ -21,7 +36,17 @@ fn main() -> ExitCode {
             run(&run_args)
         }
         Some(Command::Scatter(args)) => {
-            cli::scatter::execute(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            let sub = matches.subcommand_matches("scatter").expect("the scatter subcommand was parsed");
+            let explicit = |id: &str| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine);
+            cli::scatter::execute(&args, &explicit, cli.quiet, stop)
+                .map(|o| match o {
+                    cli::scatter::ScatterOutcome::Done => ExitCode::SUCCESS,
+                    cli::scatter::ScatterOutcome::Interrupted => ExitCode::from(130),
+                })
+                .map_err(Into::into)
+        }
+        Some(Command::Merge(args)) => {
+            cli::scatter::merge(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Fit(args)) => cli::scatter::fit(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into),
         Some(Command::Reproduce(args)) => {

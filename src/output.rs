@@ -37,6 +37,7 @@ struct ChainSummary<'a> {
 #[derive(Serialize)]
 struct RunJson<'a> {
     gchain_version: &'static str,
+    git_commit: &'static str,
     complete: bool,
     backend: &'a BackendInfo,
     plan: &'a RunPlan,
@@ -186,6 +187,7 @@ pub fn write_run(
     names.push(path.display().to_string());
     let json = RunJson {
         gchain_version: env!("CARGO_PKG_VERSION"),
+        git_commit: env!("GCHAIN_GIT_COMMIT"),
         complete: records.iter().all(|r| r.is_complete()),
         backend,
         plan,
@@ -208,4 +210,12 @@ pub fn write_run(
     })?;
     files.push(path);
     Ok(files)
+}
+
+/// Writes `value` as pretty JSON to `path`, atomically.
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    write_atomically(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, value).map_err(|e| Error::io(path, e.into()))?;
+        w.write_all(b"\n").map_err(|e| Error::io(path, e))
+    })
 }

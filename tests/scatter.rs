@@ -107,7 +107,17 @@ fn scatter_fit_and_figures_end_to_end_on_a_tiny_sweep() {
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    for f in ["scatter.csv", "series.csv", "run.json", "fit.csv", "ratios.png", "ratios.svg"] {
+    for f in [
+        "scatter.csv",
+        "series/point-0.csv",
+        "results.jsonl",
+        "sweep.toml",
+        "manifest.json",
+        "run.json",
+        "fit.csv",
+        "ratios.png",
+        "ratios.svg",
+    ] {
         assert!(dir.join(f).metadata().map(|m| m.len() > 0).unwrap_or(false), "{f} missing or empty");
     }
     let header = std::fs::read_to_string(dir.join("scatter.csv")).unwrap();

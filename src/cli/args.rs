@@ -8,6 +8,12 @@ use clap::{Args, Parser, Subcommand, ValueEnum};
 #[derive(Parser, Debug)]
 #[command(name = "gchain", version, about = "Ensemble simulator for vertical granular chains")]
 pub struct Cli {
+    /// Only errors on stderr (no summaries, no progress bar).
+    #[arg(short, long, global = true)]
+    pub quiet: bool,
+    /// More log messages on stderr (-v info, -vv debug); RUST_LOG overrides.
+    #[arg(short, long, global = true, action = clap::ArgAction::Count)]
+    pub verbose: u8,
     #[command(subcommand)]
     pub command: Option<Command>,
 }
@@ -23,6 +29,8 @@ pub enum Command {
     Scatter(ScatterArgs),
     /// Power-law fits ratio ~ d_imp^-beta of a scatter.csv, per (d, v_i, ratio).
     Fit(FitArgs),
+    /// Combine the folders of a sharded sweep into one, checking that none is missing or duplicated.
+    Merge(MergeArgs),
     /// Reproduce the paper's measurements and figures into one folder with a report.
     Reproduce(ReproduceArgs),
     /// List the GPU adapters wgpu sees, with their limits and features.
@@ -63,6 +71,17 @@ pub struct EngineArgs {
 
 #[derive(Args, Debug, Clone)]
 pub struct ScatterArgs {
+    /// A TOML sweep file (keys as these flags; see src/config.rs and examples/). Flags given
+    /// on the command line override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Continue the sweep in --out, skipping points already finished.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run shard I of N (points whose index is I modulo N) [default: from
+    /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, else the whole sweep].
+    #[arg(long)]
+    pub shard: Option<String>,
     /// Impurity depths: values and ranges START:STOP:STEP, comma-separated.
     #[arg(long, default_value = "300:1100:100")]
     pub impurity_depth: String,
@@ -109,6 +128,16 @@ pub enum SeparationArg {
     Twin,
     /// The paper's split of one series into incident and reflected windows.
     Raw,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct MergeArgs {
+    /// Shard folders written by `gchain scatter --shard I/N`.
+    #[arg(required = true)]
+    pub shards: Vec<PathBuf>,
+    /// Folder for the merged scatter.csv and sweep.toml.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Debug, Clone)]

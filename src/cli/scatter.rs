@@ -1,20 +1,25 @@
 //! `gchain scatter` and `gchain fit`.
 
-use std::path::Path;
+use std::io::IsTerminal;
+use std::sync::atomic::AtomicBool;
 
 use gchain::backend::Backend;
+use gchain::config;
 use gchain::experiment::figures::figure;
-use gchain::experiment::files::{read_scatter, write_fits, write_sweep};
+use gchain::experiment::files::{read_scatter, write_fits};
 use gchain::experiment::fit::{fit_table, FitRow};
+use gchain::experiment::production::{self, Production, Shard};
 use gchain::experiment::reproduce::ratio_panel;
 use gchain::experiment::scatter::Separation;
-use gchain::experiment::sweep::{Sweep, SweepOutput};
+use gchain::experiment::sweep::Sweep;
 use gchain::integrate::Method;
 use gchain::model::Chain;
 use gchain::simulate::{Integration, RunPlan};
 use gchain::{Error, Precision, Result};
 
-use crate::cli::args::{EngineArgs, FitArgs, FixedMethodArg, PrecisionArg, ScatterArgs, SeparationArg};
+use crate::cli::args::{
+    BackendArg, EngineArgs, FitArgs, FixedMethodArg, MergeArgs, PrecisionArg, ScatterArgs, SeparationArg,
+};
 use crate::cli::config::backend_choice;
 
 /// Parses "300,500" and "300:1100:100" (inclusive) lists of grain numbers.
@@ -96,61 +101,191 @@ pub fn open_backend(e: &EngineArgs, sweep: &Sweep) -> Result<Backend> {
     Backend::choose(backend_choice(e.backend), e.adapter.as_deref(), false, &chains, &mut plan)
 }
 
-/// Runs a sweep and writes scatter.csv, series.csv and run.json into `dir`.
-pub fn run_sweep(sweep: &Sweep, backend: &Backend, dir: &Path) -> Result<SweepOutput> {
-    gchain::output::prepare_dir(dir)?;
-    let start = std::time::Instant::now();
-    let out = sweep.run(backend)?;
-    let files = write_sweep(dir, &out)?;
-    let path = dir.join("run.json");
-    let json = serde_json::json!({
-        "gchain_version": env!("CARGO_PKG_VERSION"),
-        "backend": backend.info(),
-        "sweep": sweep,
-        "setups": out.setups,
-        "wall_time_s": start.elapsed().as_secs_f64(),
-    });
-    std::fs::write(&path, serde_json::to_string_pretty(&json).expect("json serialises"))
-        .map_err(|e| Error::io(&path, e))?;
-    for f in files.iter().chain([&path]) {
-        eprintln!("gchain: wrote {}", f.display());
-    }
-    Ok(out)
+/// What `gchain scatter` ended with.
+pub enum ScatterOutcome {
+    Done,
+    /// Stopped by a signal after saving every finished group.
+    Interrupted,
 }
 
-pub fn execute(a: &ScatterArgs) -> Result<()> {
-    let sweep = sweep_from(a)?;
-    let backend = open_backend(&a.engine, &sweep)?;
-    let info = backend.info();
-    eprintln!(
-        "gchain: scatter sweep of {} point(s) ({} separation) on {}: {}",
-        sweep.points()?.len(),
-        sweep.separation.name(),
-        info.backend,
-        info.device
-    );
-    let out = run_sweep(&sweep, &backend, &a.out)?;
-    let fits = fit_table(&out.rows, 0);
-    write_fits(&a.out.join("fit.csv"), &fits)?;
-    let mut panels = Vec::new();
-    for &d in &sweep.d {
-        for &v in &sweep.v_i {
-            let title = format!("d = {d}, v_i = {v}, {} separation", sweep.separation.name());
-            panels.push(ratio_panel(
-                &title,
-                &out.rows,
-                &fits,
-                d,
-                v,
-                &[("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2"), ("r21", "v_ref2/v_inc1")],
-            ));
+/// The sweep of `a`: the config file (if any) with the flags given on the command line
+/// on top, or the flags alone.
+pub fn resolve_sweep(
+    a: &ScatterArgs,
+    explicit: &dyn Fn(&str) -> bool,
+) -> Result<(Sweep, EngineArgs, std::path::PathBuf)> {
+    let from_flags = sweep_from(a)?;
+    let Some(path) = &a.config else {
+        return Ok((from_flags, a.engine.clone(), a.out.clone()));
+    };
+    let (mut sweep, run) = config::load(path, Sweep::default())?;
+    macro_rules! flag {
+        ($id:literal, $field:ident) => {
+            if explicit($id) {
+                sweep.$field = from_flags.$field.clone();
+            }
+        };
+    }
+    flag!("impurity_depth", d_imp);
+    flag!("probe_distance", d);
+    flag!("impulse", v_i);
+    flag!("impurity_mass", m_imp);
+    flag!("impurity_count", n_imp);
+    flag!("exponent", exponent);
+    flag!("separation", separation);
+    flag!("grains", grains);
+    flag!("t_end", t_end);
+    flag!("noise", noise);
+    flag!("sample_dt", sample_dt);
+    if explicit("method") {
+        sweep.integration.method = from_flags.integration.method;
+    }
+    if explicit("dt") {
+        sweep.integration.dt = from_flags.integration.dt;
+    }
+    if explicit("precision") {
+        sweep.integration.precision = from_flags.integration.precision;
+    }
+    let mut engine = a.engine.clone();
+    if !explicit("backend") {
+        if let Some(b) = &run.backend {
+            engine.backend = match b.as_str() {
+                "auto" => BackendArg::Auto,
+                "cpu" => BackendArg::Cpu,
+                "gpu" => BackendArg::Gpu,
+                other => {
+                    return Err(Error::invalid(
+                        "backend",
+                        format!("{}: {other:?}: use auto, cpu or gpu", path.display()),
+                    ))
+                }
+            };
         }
     }
-    for f in figure(&a.out.join("ratios"), &panels)? {
-        eprintln!("gchain: wrote {}", f.display());
+    if !explicit("adapter") && run.adapter.is_some() {
+        engine.adapter = run.adapter.clone();
     }
-    let flagged = out.rows.iter().filter(|r| !r.flags.is_empty()).count();
-    eprintln!("gchain: {} rows, {} flagged (see the flags column)", out.rows.len(), flagged);
+    let out = if explicit("out") { a.out.clone() } else { run.out.clone().unwrap_or_else(|| a.out.clone()) };
+    Ok((sweep, engine, out))
+}
+
+pub fn execute(
+    a: &ScatterArgs,
+    explicit: &dyn Fn(&str) -> bool,
+    quiet: bool,
+    stop: &AtomicBool,
+) -> Result<ScatterOutcome> {
+    let (sweep, engine, out) = resolve_sweep(a, explicit)?;
+    let shard = match &a.shard {
+        Some(s) => Shard::parse(s)?,
+        None => Shard::from_slurm()?.unwrap_or(Shard::WHOLE),
+    };
+    let backend = open_backend(&engine, &sweep)?;
+    let info = backend.info();
+    let points = sweep.points()?.len();
+    if !quiet {
+        eprintln!(
+            "gchain: scatter sweep of {points} point(s){} ({} separation) on {}: {}",
+            if shard == Shard::WHOLE {
+                String::new()
+            } else {
+                format!(", shard {}/{}", shard.index, shard.count)
+            },
+            sweep.separation.name(),
+            info.backend,
+            info.device
+        );
+    }
+    let start = std::time::Instant::now();
+    let production = Production {
+        sweep: &sweep,
+        dir: out.clone(),
+        resume: a.resume,
+        shard,
+        stop: Some(stop),
+        progress: !quiet && std::io::stderr().is_terminal(),
+    };
+    let outcome = production.run(&backend)?;
+    let path = out.join("run.json");
+    let json = serde_json::json!({
+        "gchain_version": env!("CARGO_PKG_VERSION"),
+        "git_commit": env!("GCHAIN_GIT_COMMIT"),
+        "backend": info,
+        "precision": sweep.integration.precision,
+        "manifest": outcome.manifest,
+        "sweep": sweep,
+        "points_done": outcome.done,
+        "points_in_shard": outcome.in_shard,
+        "points_resumed": outcome.skipped,
+        "complete": !outcome.interrupted,
+        "wall_time_s": start.elapsed().as_secs_f64(),
+    });
+    gchain::output::write_json(&path, &json)?;
+    if outcome.interrupted {
+        let mut resume: Vec<String> = std::env::args().collect();
+        if !resume.iter().any(|a| a == "--resume") {
+            resume.push("--resume".into());
+        }
+        eprintln!(
+            "gchain: interrupted: {} of {} point(s) of this shard are saved in {}; continue with:\n  {}",
+            outcome.done,
+            outcome.in_shard,
+            out.display(),
+            resume.join(" ")
+        );
+        return Ok(ScatterOutcome::Interrupted);
+    }
+    if shard == Shard::WHOLE {
+        let rows = gchain::experiment::files::read_scatter(&out.join("scatter.csv"))?;
+        let fits = fit_table(&rows, 0);
+        write_fits(&out.join("fit.csv"), &fits)?;
+        let mut panels = Vec::new();
+        for &d in &sweep.d {
+            for &v in &sweep.v_i {
+                let title = format!("d = {d}, v_i = {v}, {} separation", sweep.separation.name());
+                panels.push(ratio_panel(
+                    &title,
+                    &rows,
+                    &fits,
+                    d,
+                    v,
+                    &[("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2"), ("r21", "v_ref2/v_inc1")],
+                ));
+            }
+        }
+        if panels.len() <= 12 {
+            figure(&out.join("ratios"), &panels)?;
+        }
+        let flagged = rows.iter().filter(|r| !r.flags.is_empty()).count();
+        if !quiet {
+            eprintln!(
+                "gchain: {} rows ({} resumed), {} flagged (see the flags column); wrote {}",
+                rows.len(),
+                outcome.skipped,
+                flagged,
+                out.display()
+            );
+        }
+    } else if !quiet {
+        eprintln!(
+            "gchain: shard {}/{} done: {} point(s) in {}; combine shards with `gchain merge`",
+            shard.index,
+            shard.count,
+            outcome.done,
+            out.display()
+        );
+    }
+    Ok(ScatterOutcome::Done)
+}
+
+pub fn merge(a: &MergeArgs) -> Result<()> {
+    let rows = production::merge(&a.shards, &a.out)?;
+    eprintln!(
+        "gchain: merged {} shard(s), {} rows, into {}",
+        a.shards.len(),
+        rows.len(),
+        a.out.join("scatter.csv").display()
+    );
     Ok(())
 }
 

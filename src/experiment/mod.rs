@@ -6,6 +6,7 @@ pub mod figures;
 pub mod files;
 pub mod fit;
 pub mod peaks;
+pub mod production;
 pub mod reproduce;
 pub mod scatter;
 pub mod sweep;

@@ -14,6 +14,10 @@ use crate::experiment::scatter::{
 use crate::model::{Chain, ChainSpec};
 use crate::simulate::{cpu, Integration, Observation, RunPlan};
 
+/// Names of the sweep axes, as in sweep files and `zip` groups.
+pub const AXES: [&str; 6] =
+    ["exponent", "impurity_count", "impurity_mass", "probe_distance", "impulse", "impurity_depth"];
+
 /// A sweep: lists of parameters and how to run and measure them.
 #[derive(Clone, Debug, Serialize)]
 pub struct Sweep {
@@ -23,6 +27,9 @@ pub struct Sweep {
     pub m_imp: Vec<f64>,
     pub n_imp: Vec<usize>,
     pub exponent: Vec<f64>,
+    /// Groups of axes (names from [`AXES`]) that vary together instead of spanning a
+    /// product; the axes of a group have equal lengths.
+    pub zip: Vec<Vec<String>>,
     pub separation: Separation,
     /// Chain length and end time; `None` chooses them from the physics.
     pub grains: Option<usize>,
@@ -47,6 +54,7 @@ impl Default for Sweep {
             m_imp: vec![0.1],
             n_imp: vec![5],
             exponent: vec![1.5],
+            zip: vec![],
             separation: Separation::Twin,
             grains: None,
             t_end: None,
@@ -74,42 +82,81 @@ pub struct SweepOutput {
 }
 
 impl Sweep {
-    /// Every point of the sweep, in a fixed order (exponent, n_imp, m_imp, d, v_i, d_imp; last fastest).
+    /// Every point of the sweep, in a fixed order: the product over axes (and zipped
+    /// groups) in the order of [`AXES`], the last fastest.
     pub fn points(&self) -> Result<Vec<ScatterPoint>> {
-        for (name, empty) in [
-            ("impurity-depth", self.d_imp.is_empty()),
-            ("probe-distance", self.d.is_empty()),
-            ("impulse", self.v_i.is_empty()),
-            ("impurity-mass", self.m_imp.is_empty()),
-            ("impurity-count", self.n_imp.is_empty()),
-            ("exponent", self.exponent.is_empty()),
-        ] {
-            if empty {
+        let lens = [
+            self.exponent.len(),
+            self.n_imp.len(),
+            self.m_imp.len(),
+            self.d.len(),
+            self.v_i.len(),
+            self.d_imp.len(),
+        ];
+        for (name, &len) in AXES.iter().zip(&lens) {
+            if len == 0 {
                 return Err(Error::invalid(name, "the list is empty; give at least one value"));
             }
         }
         if !(self.noise > 0.0 && self.noise < 1.0) {
             return Err(Error::invalid("noise", format!("must lie in (0, 1), got {}", self.noise)));
         }
-        let mut out = Vec::new();
-        for &exponent in &self.exponent {
-            for &n_imp in &self.n_imp {
-                if n_imp == 0 {
-                    return Err(Error::invalid(
-                        "impurity-count",
-                        "a scattering run needs at least one impurity",
-                    ));
+        if self.n_imp.contains(&0) {
+            return Err(Error::invalid("impurity-count", "a scattering run needs at least one impurity"));
+        }
+        // Each axis joins a group: its own, or the zip group naming it.
+        let mut group = [0usize, 1, 2, 3, 4, 5];
+        for (g, names) in self.zip.iter().enumerate() {
+            for name in names {
+                let Some(a) = AXES.iter().position(|x| x == name) else {
+                    return Err(Error::invalid("zip", format!("{name:?} is not an axis; axes are {AXES:?}")));
+                };
+                if group[a] != a {
+                    return Err(Error::invalid("zip", format!("axis {name:?} appears in two zip groups")));
                 }
-                for &m_imp in &self.m_imp {
-                    for &d in &self.d {
-                        for &v_i in &self.v_i {
-                            for &d_imp in &self.d_imp {
-                                out.push(ScatterPoint { d_imp, d, v_i, m_imp, n_imp, exponent });
-                            }
-                        }
+                group[a] = 6 + g;
+            }
+            let len = names
+                .iter()
+                .filter_map(|n| AXES.iter().position(|x| x == n))
+                .map(|a| lens[a])
+                .collect::<Vec<_>>();
+            if len.windows(2).any(|w| w[0] != w[1]) {
+                return Err(Error::invalid(
+                    "zip",
+                    format!("zipped axes {names:?} have different lengths {len:?}"),
+                ));
+            }
+        }
+        // Odometer over the distinct groups, in axis order.
+        let mut order: Vec<usize> = Vec::new();
+        for &g in &group {
+            if !order.contains(&g) {
+                order.push(g);
+            }
+        }
+        let size = |g: usize| lens[group.iter().position(|&x| x == g).expect("every group has an axis")];
+        let total: usize = order.iter().map(|&g| size(g)).product();
+        let mut out = Vec::with_capacity(total);
+        for mut k in 0..total {
+            let mut index = [0usize; 6];
+            for &g in order.iter().rev() {
+                let i = k % size(g);
+                k /= size(g);
+                for a in 0..6 {
+                    if group[a] == g {
+                        index[a] = i;
                     }
                 }
             }
+            out.push(ScatterPoint {
+                exponent: self.exponent[index[0]],
+                n_imp: self.n_imp[index[1]],
+                m_imp: self.m_imp[index[2]],
+                d: self.d[index[3]],
+                v_i: self.v_i[index[4]],
+                d_imp: self.d_imp[index[5]],
+            });
         }
         Ok(out)
     }
@@ -137,15 +184,40 @@ impl Sweep {
     /// Runs the sweep on `backend`, reporting progress on stderr.
     pub fn run(&self, backend: &Backend) -> Result<SweepOutput> {
         let setups = self.setups()?;
+        let all: Vec<usize> = (0..setups.len()).collect();
+        let mut found: Vec<Option<(ScatterRow, PointSeries)>> = vec![None; setups.len()];
+        self.run_points(backend, &setups, &all, None, |done| {
+            for (i, row, series) in done {
+                found[i] = Some((row, series));
+            }
+            Ok(())
+        })?;
+        let (rows, series) = found.into_iter().map(|x| x.expect("every point ran")).unzip();
+        Ok(SweepOutput { setups, rows, series })
+    }
+
+    /// Runs the points `indices` of `setups`, one ensemble per (t_end, probe) group, and
+    /// hands each finished group to `done` before starting the next. Stops between
+    /// groups once `stop` is set; returns whether every group ran.
+    pub fn run_points(
+        &self,
+        backend: &Backend,
+        setups: &[ScatterSetup],
+        indices: &[usize],
+        stop: Option<&std::sync::atomic::AtomicBool>,
+        mut done: impl FnMut(Vec<(usize, ScatterRow, PointSeries)>) -> Result<()>,
+    ) -> Result<bool> {
         let twin = self.separation == Separation::Twin;
-        // Group points that share (t_end, probe): one ensemble each.
         let mut groups: BTreeMap<(u64, usize), Vec<usize>> = BTreeMap::new();
-        for (i, s) in setups.iter().enumerate() {
+        for &i in indices {
+            let s = &setups[i];
             groups.entry((s.t_end.to_bits(), s.probe)).or_default().push(i);
         }
-        let mut series: Vec<Option<PointSeries>> = vec![None; setups.len()];
         let total = groups.len();
         for (g, ((t_end, probe), members)) in groups.into_iter().enumerate() {
+            if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst)) {
+                return Ok(false);
+            }
             let plan = self.plan(f64::from_bits(t_end), probe);
             let mut specs: Vec<ChainSpec> = Vec::new();
             for &i in &members {
@@ -155,8 +227,8 @@ impl Sweep {
                 }
             }
             let chains: Vec<Chain> = cpu::prepare(&specs, &plan)?;
-            eprintln!(
-                "gchain: scatter group {}/{}: {} chain(s), probe {}, t_end {:.2}",
+            log::info!(
+                "scatter group {}/{}: {} chain(s), probe {}, t_end {:.2}",
                 g + 1,
                 total,
                 chains.len(),
@@ -174,30 +246,33 @@ impl Sweep {
                 });
             }
             let per = if twin { 2 } else { 1 };
-            for (k, &i) in members.iter().enumerate() {
-                let r = &records[per * k];
-                series[i] = Some(PointSeries {
-                    times: r.times.clone(),
-                    with_impurities: r.probe_v[0].clone(),
-                    twin: twin.then(|| records[per * k + 1].probe_v[0].clone()),
-                });
-            }
+            let finished = members
+                .iter()
+                .enumerate()
+                .map(|(k, &i)| {
+                    let r = &records[per * k];
+                    let series = PointSeries {
+                        times: r.times.clone(),
+                        with_impurities: r.probe_v[0].clone(),
+                        twin: twin.then(|| records[per * k + 1].probe_v[0].clone()),
+                    };
+                    (i, self.measure(&setups[i], &series), series)
+                })
+                .collect();
+            done(finished)?;
         }
-        let series: Vec<PointSeries> = series.into_iter().map(|s| s.expect("every point ran")).collect();
-        let rows = setups
-            .iter()
-            .zip(&series)
-            .map(|(setup, s)| {
-                let separated = match &s.twin {
-                    Some(tw) => separate_twin(&s.times, &s.with_impurities, tw, self.noise),
-                    None => {
-                        let width = 0.05 * (setup.t_ref - setup.t_inc) + 5.0 * self.sample_dt;
-                        separate_raw(&s.times, &s.with_impurities, setup.t_split, width, self.noise)
-                    }
-                };
-                ScatterRow::new(setup, self.separation, separated)
-            })
-            .collect();
-        Ok(SweepOutput { setups, rows, series })
+        Ok(true)
+    }
+
+    /// The row of one point from its probe series.
+    pub fn measure(&self, setup: &ScatterSetup, s: &PointSeries) -> ScatterRow {
+        let separated = match &s.twin {
+            Some(tw) => separate_twin(&s.times, &s.with_impurities, tw, self.noise),
+            None => {
+                let width = 0.05 * (setup.t_ref - setup.t_inc) + 5.0 * self.sample_dt;
+                separate_raw(&s.times, &s.with_impurities, setup.t_split, width, self.noise)
+            }
+        };
+        ScatterRow::new(setup, self.separation, separated)
     }
 }

@@ -1,0 +1,430 @@
+//! Sweep files: TOML whose keys mirror `gchain scatter`'s flags.
+//!
+//! ```toml
+//! [sweep]                                  # axes: a number, a list, or a range
+//! impurity_depth = { start = 300, stop = 1100, step = 100 }
+//! probe_distance = [100, 200]
+//! impulse = { start = 0.01, stop = 20, points = 12, log = true }
+//! impurity_mass = 0.1
+//! impurity_count = 5
+//! exponent = 1.5
+//! zip = [["impulse", "probe_distance"]]    # axes that vary together (equal lengths)
+//!
+//! [chain]                                  # eta, gravity, grain_mass; grains, t_end override
+//! [measure]                                # separation ("twin" | "raw"), noise, sample_dt
+//! [integrator]                             # method ("verlet" | "rk4"), dt, precision
+//! [run]                                    # backend, adapter, out
+//! ```
+//!
+//! Unknown keys, wrong types and impossible values are errors naming the key, the file
+//! and the line. [`ResolvedConfig`] is the fully expanded configuration that a run writes
+//! next to its results; it parses back as a sweep file.
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use toml::Spanned;
+
+use crate::error::{Error, Result};
+use crate::experiment::scatter::Separation;
+use crate::experiment::sweep::{Sweep, AXES};
+use crate::integrate::Method;
+use crate::real::Precision;
+
+/// One sweep axis as written in a file.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(
+    untagged,
+    expecting = "a number, a list of numbers, {start, stop, step} or {start, stop, points, log}"
+)]
+pub enum Axis {
+    One(f64),
+    List(Vec<f64>),
+    Step {
+        start: f64,
+        stop: f64,
+        step: f64,
+    },
+    Points {
+        start: f64,
+        stop: f64,
+        points: usize,
+        #[serde(default)]
+        log: bool,
+    },
+}
+
+impl Axis {
+    /// The values, or why there are none.
+    pub fn values(&self) -> std::result::Result<Vec<f64>, String> {
+        let finite = |x: f64| if x.is_finite() { Ok(x) } else { Err(format!("{x} is not a finite number")) };
+        match *self {
+            Axis::One(x) => Ok(vec![finite(x)?]),
+            Axis::List(ref v) if v.is_empty() => Err("the list is empty; give at least one value".into()),
+            Axis::List(ref v) => v.iter().map(|&x| finite(x)).collect(),
+            Axis::Step { start, stop, step } => {
+                let (start, stop, step) = (finite(start)?, finite(stop)?, finite(step)?);
+                if step <= 0.0 || stop < start {
+                    return Err(format!(
+                        "range {start}..{stop} by {step} is empty; need step > 0 and stop >= start"
+                    ));
+                }
+                let n = ((stop - start) / step * (1.0 + 1e-12)).floor() as usize + 1;
+                if n > 1_000_000 {
+                    return Err(format!("range has {n} values; at most 1000000"));
+                }
+                Ok((0..n).map(|k| start + k as f64 * step).collect())
+            }
+            Axis::Points { start, stop, points, log } => {
+                let (start, stop) = (finite(start)?, finite(stop)?);
+                if points == 0 || points > 1_000_000 {
+                    return Err(format!("points = {points}; need 1 to 1000000"));
+                }
+                if log && !(start > 0.0 && stop > 0.0) {
+                    return Err("a log range needs start > 0 and stop > 0".into());
+                }
+                let at = |k: usize| {
+                    let f = if points == 1 { 0.0 } else { k as f64 / (points - 1) as f64 };
+                    if log {
+                        (start.ln() + f * (stop.ln() - start.ln())).exp()
+                    } else {
+                        start + f * (stop - start)
+                    }
+                };
+                Ok((0..points).map(at).collect())
+            }
+        }
+    }
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepSection {
+    pub impurity_depth: Option<Spanned<Axis>>,
+    pub probe_distance: Option<Spanned<Axis>>,
+    pub impulse: Option<Spanned<Axis>>,
+    pub impurity_mass: Option<Spanned<Axis>>,
+    pub impurity_count: Option<Spanned<Axis>>,
+    pub exponent: Option<Spanned<Axis>>,
+    pub zip: Option<Spanned<Vec<Vec<String>>>>,
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ChainSection {
+    pub eta: Option<Spanned<f64>>,
+    pub gravity: Option<Spanned<f64>>,
+    pub grain_mass: Option<Spanned<f64>>,
+    pub grains: Option<Spanned<i64>>,
+    pub t_end: Option<Spanned<f64>>,
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeasureSection {
+    pub separation: Option<Spanned<String>>,
+    pub noise: Option<Spanned<f64>>,
+    pub sample_dt: Option<Spanned<f64>>,
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct IntegratorSection {
+    pub method: Option<Spanned<String>>,
+    pub dt: Option<Spanned<f64>>,
+    pub precision: Option<Spanned<String>>,
+}
+
+#[derive(Clone, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    pub backend: Option<String>,
+    pub adapter: Option<String>,
+    pub out: Option<PathBuf>,
+}
+
+/// A sweep file as written.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SweepFile {
+    #[serde(default)]
+    pub sweep: SweepSection,
+    #[serde(default)]
+    pub chain: ChainSection,
+    #[serde(default)]
+    pub measure: MeasureSection,
+    #[serde(default)]
+    pub integrator: IntegratorSection,
+    #[serde(default)]
+    pub run: RunSection,
+}
+
+/// Where in the file a value stood, for messages.
+struct Source<'a> {
+    path: &'a Path,
+    text: &'a str,
+}
+
+impl Source<'_> {
+    fn line(&self, offset: usize) -> usize {
+        self.text[..offset.min(self.text.len())].matches('\n').count() + 1
+    }
+
+    fn err<T>(&self, key: &str, span: std::ops::Range<usize>, why: impl std::fmt::Display) -> Result<T> {
+        Err(Error::invalid(key, format!("{}:{}: {why}", self.path.display(), self.line(span.start))))
+    }
+}
+
+/// Parses a sweep file; syntax and type errors name the file, the line and (quoting the
+/// line) the key.
+pub fn parse(path: &Path, text: &str) -> Result<SweepFile> {
+    toml::from_str(text).map_err(|e| {
+        let (line, quoted) = match e.span() {
+            Some(span) => {
+                let start = span.start.min(text.len());
+                let line = text[..start].matches('\n').count() + 1;
+                let content = text.lines().nth(line - 1).unwrap_or("").trim();
+                (line.to_string(), format!(" in `{content}`"))
+            }
+            None => ("?".into(), String::new()),
+        };
+        Error::invalid("config", format!("{}:{line}: {}{quoted}", path.display(), e.message().trim()))
+    })
+}
+
+/// Reads `path`, parses it and applies it on top of `base`.
+pub fn load(path: &Path, base: Sweep) -> Result<(Sweep, RunSection)> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let file = parse(path, &text)?;
+    apply(&file, path, &text, base)
+}
+
+/// Applies a parsed file on top of `base`; impossible values name key, file and line.
+pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Result<(Sweep, RunSection)> {
+    let src = Source { path, text };
+    let axis = |key: &str, a: &Option<Spanned<Axis>>| -> Result<Option<(Vec<f64>, std::ops::Range<usize>)>> {
+        match a {
+            None => Ok(None),
+            Some(s) => match s.get_ref().values() {
+                Ok(v) => Ok(Some((v, s.span()))),
+                Err(why) => src.err(key, s.span(), why),
+            },
+        }
+    };
+    let whole =
+        |key: &str, (v, span): (Vec<f64>, std::ops::Range<usize>), min: usize| -> Result<Vec<usize>> {
+            v.iter()
+                .map(|&x| {
+                    if x.fract() == 0.0 && x >= min as f64 && x <= u32::MAX as f64 {
+                        Ok(x as usize)
+                    } else {
+                        src.err(key, span.clone(), format!("{x} is not a whole number >= {min}"))
+                    }
+                })
+                .collect()
+        };
+    let s = &file.sweep;
+    if let Some(v) = axis("impurity_depth", &s.impurity_depth)? {
+        sweep.d_imp = whole("impurity_depth", v, 1)?;
+    }
+    if let Some(v) = axis("probe_distance", &s.probe_distance)? {
+        sweep.d = whole("probe_distance", v, 1)?;
+    }
+    if let Some(v) = axis("impurity_count", &s.impurity_count)? {
+        sweep.n_imp = whole("impurity_count", v, 1)?;
+    }
+    if let Some((v, span)) = axis("impulse", &s.impulse)? {
+        sweep.v_i = v;
+        let _ = span;
+    }
+    if let Some((v, span)) = axis("impurity_mass", &s.impurity_mass)? {
+        if let Some(bad) = v.iter().find(|&&m| m <= 0.0) {
+            return src.err("impurity_mass", span, format!("{bad}: masses must be > 0"));
+        }
+        sweep.m_imp = v;
+    }
+    if let Some((v, span)) = axis("exponent", &s.exponent)? {
+        if let Some(bad) = v.iter().find(|&&p| p < 1.0) {
+            return src.err("exponent", span, format!("{bad}: the contact exponent must be >= 1"));
+        }
+        sweep.exponent = v;
+    }
+    if let Some(z) = &s.zip {
+        for group in z.get_ref() {
+            for name in group {
+                if !AXES.contains(&name.as_str()) {
+                    return src.err("zip", z.span(), format!("{name:?} is not an axis; axes are {AXES:?}"));
+                }
+            }
+        }
+        sweep.zip = z.get_ref().clone();
+        if let Err(why) = sweep.points() {
+            return src.err("zip", z.span(), why);
+        }
+    }
+    let positive = |key: &str, v: &Option<Spanned<f64>>, zero_ok: bool| -> Result<Option<f64>> {
+        match v {
+            None => Ok(None),
+            Some(x) => {
+                let val = *x.get_ref();
+                if val.is_finite() && (val > 0.0 || (zero_ok && val == 0.0)) {
+                    Ok(Some(val))
+                } else {
+                    src.err(key, x.span(), format!("{val} must be {} 0", if zero_ok { ">=" } else { ">" }))
+                }
+            }
+        }
+    };
+    let c = &file.chain;
+    if let Some(x) = positive("eta", &c.eta, false)? {
+        sweep.base.eta = x;
+    }
+    if let Some(x) = positive("gravity", &c.gravity, true)? {
+        sweep.base.gravity = x;
+    }
+    if let Some(x) = positive("grain_mass", &c.grain_mass, false)? {
+        sweep.base.grain_mass = x;
+    }
+    if let Some(n) = &c.grains {
+        if *n.get_ref() < 2 {
+            return src.err("grains", n.span(), format!("{} grains: a chain needs at least 2", n.get_ref()));
+        }
+        sweep.grains = Some(*n.get_ref() as usize);
+    }
+    if let Some(x) = positive("t_end", &c.t_end, false)? {
+        sweep.t_end = Some(x);
+    }
+    let m = &file.measure;
+    if let Some(sep) = &m.separation {
+        sweep.separation = match sep.get_ref().as_str() {
+            "twin" => Separation::Twin,
+            "raw" => Separation::Raw,
+            other => return src.err("separation", sep.span(), format!("{other:?}: use \"twin\" or \"raw\"")),
+        };
+    }
+    if let Some(x) = positive("noise", &m.noise, false)? {
+        if x >= 1.0 {
+            return src.err("noise", m.noise.as_ref().unwrap().span(), format!("{x} must be below 1"));
+        }
+        sweep.noise = x;
+    }
+    if let Some(x) = positive("sample_dt", &m.sample_dt, false)? {
+        sweep.sample_dt = x;
+    }
+    let i = &file.integrator;
+    if let Some(method) = &i.method {
+        sweep.integration.method = match method.get_ref().as_str() {
+            "verlet" => Method::Verlet,
+            "rk4" => Method::Rk4,
+            other => {
+                return src.err(
+                    "method",
+                    method.span(),
+                    format!("{other:?}: sweeps use \"verlet\" or \"rk4\""),
+                )
+            }
+        };
+    }
+    if let Some(x) = positive("dt", &i.dt, false)? {
+        sweep.integration.dt = x;
+    }
+    if let Some(p) = &i.precision {
+        sweep.integration.precision = match p.get_ref().as_str() {
+            "f32" => Precision::F32,
+            "f64" => Precision::F64,
+            other => return src.err("precision", p.span(), format!("{other:?}: use \"f32\" or \"f64\"")),
+        };
+    }
+    Ok((sweep, file.run.clone()))
+}
+
+/// The fully expanded configuration of a sweep: what a run writes next to its results
+/// (`sweep.toml`) and hashes to recognise its own results. It parses back as a sweep file.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedConfig {
+    pub sweep: ResolvedAxes,
+    pub chain: ResolvedChain,
+    pub measure: ResolvedMeasure,
+    pub integrator: ResolvedIntegrator,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedAxes {
+    pub impurity_depth: Vec<f64>,
+    pub probe_distance: Vec<f64>,
+    pub impulse: Vec<f64>,
+    pub impurity_mass: Vec<f64>,
+    pub impurity_count: Vec<f64>,
+    pub exponent: Vec<f64>,
+    pub zip: Vec<Vec<String>>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedChain {
+    pub eta: f64,
+    pub gravity: f64,
+    pub grain_mass: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grains: Option<i64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t_end: Option<f64>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedMeasure {
+    pub separation: String,
+    pub noise: f64,
+    pub sample_dt: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedIntegrator {
+    pub method: String,
+    pub dt: f64,
+    pub precision: String,
+}
+
+impl ResolvedConfig {
+    pub fn of(s: &Sweep) -> ResolvedConfig {
+        let f = |v: &[usize]| v.iter().map(|&x| x as f64).collect();
+        ResolvedConfig {
+            sweep: ResolvedAxes {
+                impurity_depth: f(&s.d_imp),
+                probe_distance: f(&s.d),
+                impulse: s.v_i.clone(),
+                impurity_mass: s.m_imp.clone(),
+                impurity_count: f(&s.n_imp),
+                exponent: s.exponent.clone(),
+                zip: s.zip.clone(),
+            },
+            chain: ResolvedChain {
+                eta: s.base.eta,
+                gravity: s.base.gravity,
+                grain_mass: s.base.grain_mass,
+                grains: s.grains.map(|n| n as i64),
+                t_end: s.t_end,
+            },
+            measure: ResolvedMeasure {
+                separation: s.separation.name().into(),
+                noise: s.noise,
+                sample_dt: s.sample_dt,
+            },
+            integrator: ResolvedIntegrator {
+                method: s.integration.method.name().into(),
+                dt: s.integration.dt,
+                precision: s.integration.precision.name().into(),
+            },
+        }
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("the resolved configuration serialises")
+    }
+
+    /// A stable hash of the configuration (SHA-256 of its TOML, hex).
+    pub fn hash(&self) -> String {
+        use sha2::{Digest, Sha256};
+        let digest = Sha256::digest(self.to_toml().as_bytes());
+        digest.iter().map(|b| format!("{b:02x}")).collect()
+    }
+}

@@ -1,0 +1,211 @@
+//! Production sweeps: sweep files, durable and resumable output, shards and merge.
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn gchain() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_gchain"));
+    c.env_remove("SLURM_ARRAY_TASK_ID").env_remove("SLURM_ARRAY_TASK_COUNT");
+    c
+}
+
+fn dir(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("gchain-prod-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    d
+}
+
+fn ok(o: Output) -> Output {
+    assert!(o.status.success(), "gchain failed: {}", String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+const SWEEP: [&str; 6] = ["--impulse", "0.1", "--backend", "cpu", "--sample-dt", "0.01"];
+
+fn scatter(out: &Path, extra: &[&str]) -> Command {
+    let mut c = gchain();
+    c.arg("scatter").args(SWEEP).arg("--out").arg(out).args(extra);
+    if !extra.contains(&"--impurity-depth") {
+        c.args(["--impurity-depth", "300:1500:100"]);
+    }
+    c
+}
+
+fn lines(path: &Path) -> usize {
+    std::fs::read_to_string(path).map(|t| t.lines().count()).unwrap_or(0)
+}
+
+#[test]
+fn killed_sweep_resumes_to_the_same_results_as_an_uninterrupted_one() {
+    let whole = dir("whole");
+    ok(scatter(&whole, &[]).output().unwrap());
+    let total = lines(&whole.join("results.jsonl"));
+    assert_eq!(total, 13);
+
+    let killed = dir("killed");
+    let mut child = scatter(&killed, &[]).stderr(Stdio::null()).spawn().unwrap();
+    let start = Instant::now();
+    while lines(&killed.join("results.jsonl")) < 2 {
+        assert!(start.elapsed() < Duration::from_secs(120), "no results appeared");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    child.kill().unwrap(); // SIGKILL
+    child.wait().unwrap();
+    let saved = lines(&killed.join("results.jsonl"));
+    assert!(saved < total, "the sweep finished before the kill ({saved} lines); enlarge it");
+    // A record torn by the crash must be tolerated.
+    std::fs::OpenOptions::new()
+        .append(true)
+        .open(killed.join("results.jsonl"))
+        .and_then(|mut f| std::io::Write::write_all(&mut f, b"{\"index\": 7, \"hash\": \"ab"))
+        .unwrap();
+    let o = ok(scatter(&killed, &["--resume"]).output().unwrap());
+    assert!(stderr(&o).contains(&format!("({saved} resumed)")), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(killed.join("scatter.csv")).unwrap(),
+        std::fs::read_to_string(whole.join("scatter.csv")).unwrap(),
+        "resumed results differ from the uninterrupted run"
+    );
+    assert_eq!(lines(&killed.join("results.jsonl")), total);
+}
+
+#[test]
+fn resume_against_a_changed_configuration_is_refused() {
+    let out = dir("changed");
+    ok(scatter(&out, &["--impurity-depth", "300,400"]).output().unwrap());
+    let o = scatter(&out, &["--impurity-depth", "300,400", "--resume", "--noise", "0.1"]).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("refusing to resume"), "{}", stderr(&o));
+    let o = scatter(&out, &["--impurity-depth", "300,400"]).output().unwrap();
+    assert!(stderr(&o).contains("already holds sweep results; pass --resume"), "{}", stderr(&o));
+}
+
+#[test]
+fn three_shards_merged_equal_the_unsharded_sweep_and_gaps_are_reported() {
+    let whole = dir("unsharded");
+    ok(scatter(&whole, &[]).output().unwrap());
+    let shards: Vec<PathBuf> = (0..3).map(|i| dir(&format!("shard{i}"))).collect();
+    let children: Vec<_> = shards
+        .iter()
+        .enumerate()
+        .map(|(i, d)| scatter(d, &["--shard", &format!("{i}/3")]).stderr(Stdio::piped()).spawn().unwrap())
+        .collect();
+    for c in children {
+        ok(c.wait_with_output().unwrap());
+    }
+    let merged = dir("merged");
+    let mut m = gchain();
+    m.arg("merge").args(&shards).arg("--out").arg(&merged);
+    ok(m.output().unwrap());
+    assert_eq!(
+        std::fs::read_to_string(merged.join("scatter.csv")).unwrap(),
+        std::fs::read_to_string(whole.join("scatter.csv")).unwrap()
+    );
+    let o =
+        gchain().arg("merge").arg(&shards[0]).arg(&shards[2]).arg("--out").arg(dir("gap")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("points are missing") && stderr(&o).contains("1/3"), "{}", stderr(&o));
+    let o =
+        gchain().arg("merge").args(&shards).arg(&shards[1]).arg("--out").arg(dir("dup")).output().unwrap();
+    assert!(stderr(&o).contains("duplicated points"), "{}", stderr(&o));
+}
+
+#[test]
+fn slurm_array_variables_choose_the_shard() {
+    let out = dir("slurm");
+    ok(scatter(&out, &[])
+        .env("SLURM_ARRAY_TASK_ID", "2")
+        .env("SLURM_ARRAY_TASK_COUNT", "4")
+        .output()
+        .unwrap());
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("manifest.json")).unwrap()).unwrap();
+    assert_eq!(manifest["shard"]["index"], 2);
+    assert_eq!(manifest["shard"]["count"], 4);
+    assert_eq!(lines(&out.join("results.jsonl")), 3, "points 2, 6, 10 of 13");
+}
+
+fn config_error(text: &str) -> String {
+    let d = dir("config");
+    std::fs::create_dir_all(&d).unwrap();
+    let path = d.join("bad.toml");
+    std::fs::write(&path, text).unwrap();
+    let o =
+        gchain().arg("scatter").arg("--config").arg(&path).arg("--out").arg(d.join("out")).output().unwrap();
+    assert_eq!(o.status.code(), Some(2), "accepted: {text}");
+    stderr(&o)
+}
+
+#[test]
+fn malformed_sweep_files_name_the_key_file_and_line() {
+    let head = "# a sweep\n[sweep]\nimpurity_depth = [300, 400]\n";
+    let e = config_error(&format!("{head}impulse = \"strong\"\n"));
+    assert!(e.contains("bad.toml:4") && e.contains("impulse"), "{e}");
+    let e = config_error(&format!("{head}[chain]\nwheels = 4\n"));
+    assert!(e.contains("bad.toml:5") && e.contains("unknown field `wheels`"), "{e}");
+    let e = config_error(&format!("{head}impulse = []\n"));
+    assert!(e.contains("invalid impulse") && e.contains("bad.toml:4") && e.contains("empty"), "{e}");
+    let e = config_error(&format!("{head}impurity_mass = [0.1, -0.5]\n"));
+    assert!(
+        e.contains("invalid impurity_mass") && e.contains("bad.toml:4") && e.contains("must be > 0"),
+        "{e}"
+    );
+    let e = config_error(&format!("{head}\n\n[integrator]\ndt = 0\n"));
+    assert!(e.contains("invalid dt") && e.contains("bad.toml:7"), "{e}");
+    let e = config_error(&format!("{head}zip = [[\"impulse\", \"impurity_depth\"]]\nimpulse = [1, 2, 3]\n"));
+    assert!(e.contains("invalid zip") && e.contains("different lengths"), "{e}");
+}
+
+#[test]
+fn command_line_flags_override_the_sweep_file_and_the_resolved_file_is_written() {
+    let out = dir("override");
+    let cfg = out.with_extension("toml");
+    std::fs::write(&cfg, "[sweep]\nimpurity_depth = [300, 400]\nimpulse = 1\n[measure]\nnoise = 0.1\n")
+        .unwrap();
+    ok(gchain()
+        .arg("scatter")
+        .arg("--config")
+        .arg(&cfg)
+        .args(["--impulse", "0.2", "--backend", "cpu", "--out"])
+        .arg(&out)
+        .output()
+        .unwrap());
+    let resolved = std::fs::read_to_string(out.join("sweep.toml")).unwrap();
+    assert!(resolved.contains("impulse = [0.2]"), "{resolved}");
+    assert!(resolved.contains("noise = 0.1"), "{resolved}");
+    // The resolved file is itself a valid sweep file that reproduces the run.
+    let again = dir("override-again");
+    ok(gchain()
+        .arg("scatter")
+        .arg("--config")
+        .arg(out.join("sweep.toml"))
+        .args(["--backend", "cpu", "--out"])
+        .arg(&again)
+        .output()
+        .unwrap());
+    assert_eq!(
+        std::fs::read_to_string(again.join("scatter.csv")).unwrap(),
+        std::fs::read_to_string(out.join("scatter.csv")).unwrap()
+    );
+}
+
+#[test]
+fn every_example_sweep_file_parses() {
+    let examples = Path::new(env!("CARGO_MANIFEST_DIR")).join("examples");
+    let mut n = 0;
+    for entry in std::fs::read_dir(&examples).unwrap() {
+        let path = entry.unwrap().path();
+        if path.extension().is_some_and(|e| e == "toml") {
+            let (sweep, _) =
+                gchain::config::load(&path, Default::default()).unwrap_or_else(|e| panic!("{e}"));
+            sweep.setups().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            n += 1;
+        }
+    }
+    assert!(n >= 5, "{n} example files");
+}
