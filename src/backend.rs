@@ -1,7 +1,7 @@
 //! Where an ensemble runs: the native CPU integrators or the GPU engine, chosen once
 //! ([`Backend::choose`]) and then used by `run`, `verify` and the experiments alike.
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::gpu::{gpu_supports, AdapterChoice, GpuContext, GpuRun};
 use crate::model::Chain;
 use crate::output::BackendInfo;
@@ -21,7 +21,8 @@ pub enum BackendChoice {
 /// A chosen backend.
 pub enum Backend {
     Cpu,
-    Gpu(Box<GpuContext>),
+    /// The GPU, and whether it has failed for good (the rest then runs on the CPU).
+    Gpu(Box<GpuContext>, std::sync::atomic::AtomicBool),
 }
 
 impl Backend {
@@ -49,11 +50,11 @@ impl Backend {
             BackendChoice::Gpu => {
                 let ctx = GpuContext::open(AdapterChoice::Any, adapter)?;
                 check(&ctx, plan)?;
-                Ok(Backend::Gpu(Box::new(ctx)))
+                Ok(Backend::Gpu(Box::new(ctx), Default::default()))
             }
             BackendChoice::Auto => match GpuContext::open(AdapterChoice::Hardware, adapter) {
                 Ok(ctx) => match check(&ctx, plan) {
-                    Ok(()) => Ok(Backend::Gpu(Box::new(ctx))),
+                    Ok(()) => Ok(Backend::Gpu(Box::new(ctx), Default::default())),
                     Err(why) => {
                         eprintln!(
                             "gchain: {} cannot run this plan ({why}); using the native CPU integrators",
@@ -79,7 +80,7 @@ impl Backend {
                 backend: "cpu".into(),
                 device: format!("native CPU integrators, {} threads", rayon::current_num_threads()),
             },
-            Backend::Gpu(ctx) => BackendInfo { backend: "gpu".into(), device: ctx.describe() },
+            Backend::Gpu(ctx, _) => BackendInfo { backend: "gpu".into(), device: ctx.describe() },
         }
     }
 
@@ -87,14 +88,43 @@ impl Backend {
     pub fn run(&self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
         match self {
             Backend::Cpu => Ok(cpu::run_ensemble(chains, plan)),
-            Backend::Gpu(ctx) => {
-                let mut run = GpuRun::new(ctx);
-                let records = run.run(chains, plan)?;
-                eprintln!(
-                    "gchain: GPU: {} batch(es), {} dispatches, kernel time {:.3} s",
-                    run.timings.batches, run.timings.dispatches, run.timings.device_s
-                );
-                Ok(records)
+            Backend::Gpu(_, failed) if failed.load(std::sync::atomic::Ordering::SeqCst) => {
+                Ok(cpu::run_ensemble(chains, plan))
+            }
+            Backend::Gpu(ctx, failed) => {
+                // A GPU fault (out of memory, a lost device) is retried once with batches
+                // half as large, then the chains run on the CPU; nothing finished is lost,
+                // since results are only handed on once a whole ensemble has run.
+                let mut cap: Option<usize> = None;
+                for attempt in 0..2 {
+                    let mut run = GpuRun::new(ctx);
+                    run.max_chains_per_batch = cap;
+                    match run.run(chains, plan) {
+                        Ok(records) => {
+                            log::info!(
+                                "GPU: {} batch(es), {} dispatches, kernel time {:.3} s",
+                                run.timings.batches,
+                                run.timings.dispatches,
+                                run.timings.device_s
+                            );
+                            return Ok(records);
+                        }
+                        Err(e @ Error::Gpu(_)) => {
+                            let smaller = (chains.len() / 2).max(1);
+                            if attempt == 0 {
+                                log::warn!("{e}; retrying with at most {smaller} chains per batch");
+                                cap = Some(smaller);
+                            } else {
+                                log::warn!(
+                                    "{e}; running these and all further chains on the native CPU integrators"
+                                );
+                                failed.store(true, std::sync::atomic::Ordering::SeqCst);
+                            }
+                        }
+                        Err(e) => return Err(e),
+                    }
+                }
+                Ok(cpu::run_ensemble(chains, plan))
             }
         }
     }

@@ -25,13 +25,16 @@ fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-const SWEEP: [&str; 6] = ["--impulse", "0.1", "--backend", "cpu", "--sample-dt", "0.01"];
+const SWEEP: [&str; 4] = ["--impulse", "0.1", "--sample-dt", "0.01"];
 
 fn scatter(out: &Path, extra: &[&str]) -> Command {
     let mut c = gchain();
     c.arg("scatter").args(SWEEP).arg("--out").arg(out).args(extra);
     if !extra.contains(&"--impurity-depth") {
         c.args(["--impurity-depth", "300:1500:100"]);
+    }
+    if !extra.contains(&"--backend") {
+        c.args(["--backend", "cpu"]);
     }
     c
 }
@@ -208,4 +211,114 @@ fn every_example_sweep_file_parses() {
         }
     }
     assert!(n >= 5, "{n} example files");
+}
+
+#[test]
+fn ctrl_c_stops_after_the_current_group_saves_and_prints_the_resume_command() {
+    let whole = dir("int-whole");
+    ok(scatter(&whole, &[]).output().unwrap());
+    let out = dir("interrupted");
+    let child = scatter(&out, &[]).stderr(Stdio::piped()).spawn().unwrap();
+    let start = Instant::now();
+    while lines(&out.join("results.jsonl")) < 1 {
+        assert!(start.elapsed() < Duration::from_secs(120), "no results appeared");
+        std::thread::sleep(Duration::from_millis(5));
+    }
+    let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let o = child.wait_with_output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted:") && err.contains("--resume"), "{err}");
+    let saved = lines(&out.join("results.jsonl"));
+    assert!((1..13).contains(&saved), "{saved} points saved");
+    ok(scatter(&out, &["--resume"]).output().unwrap());
+    assert_eq!(
+        std::fs::read_to_string(out.join("scatter.csv")).unwrap(),
+        std::fs::read_to_string(whole.join("scatter.csv")).unwrap()
+    );
+}
+
+#[test]
+fn gpu_faults_retry_smaller_then_fall_back_to_the_cpu_without_losing_results() {
+    let o = gchain().arg("info").output().unwrap();
+    if !String::from_utf8_lossy(&o.stdout).contains("adapter 0:") {
+        assert!(std::env::var_os("GCHAIN_REQUIRE_GPU").is_none(), "GCHAIN_REQUIRE_GPU is set but no adapter");
+        eprintln!("SKIPPED: no wgpu adapter");
+        return;
+    }
+    let cpu = dir("fault-cpu");
+    ok(scatter(&cpu, &["--impurity-depth", "300,500"]).output().unwrap());
+    for (faults, expect) in
+        [("1", "retrying with at most"), ("99", "all further chains on the native CPU integrators")]
+    {
+        let out = dir(&format!("fault-{faults}"));
+        let o = ok(scatter(&out, &["--impurity-depth", "300,500", "--backend", "gpu"])
+            .env("GCHAIN_INJECT_GPU_FAULTS", faults)
+            .output()
+            .unwrap());
+        assert!(stderr(&o).contains(expect), "{}", stderr(&o));
+        let rows = |d: &Path| -> Vec<String> {
+            std::fs::read_to_string(d.join("scatter.csv"))
+                .unwrap()
+                .lines()
+                .map(|l| l.split(',').take(21).collect::<Vec<_>>().join(","))
+                .collect()
+        };
+        assert_eq!(rows(&out), rows(&cpu), "results after {faults} injected fault(s)");
+    }
+}
+
+/// Mounts a tmpfs with `options`; `None` (with the reason printed) where mounting is not allowed.
+fn tmpfs(name: &str, options: &str) -> Option<(PathBuf, impl Drop)> {
+    struct Unmount(PathBuf);
+    impl Drop for Unmount {
+        fn drop(&mut self) {
+            let _ = Command::new("umount").arg(&self.0).status();
+        }
+    }
+    let d = dir(name);
+    std::fs::create_dir_all(&d).unwrap();
+    let o = Command::new("mount").args(["-t", "tmpfs", "-o", options, "tmpfs"]).arg(&d).output();
+    match o {
+        Ok(o) if o.status.success() => Some((d.clone(), Unmount(d))),
+        other => {
+            eprintln!(
+                "SKIPPED: cannot mount a tmpfs here ({other:?}); this test needs root in a mount namespace"
+            );
+            None
+        }
+    }
+}
+
+#[test]
+fn read_only_output_folder_is_refused_before_work_starts() {
+    let Some((d, _guard)) = tmpfs("readonly", "ro") else { return };
+    let start = Instant::now();
+    let o = scatter(&d.join("out"), &[]).output().unwrap();
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert!(stderr(&o).contains("Read-only file system") && stderr(&o).contains("out"), "{}", stderr(&o));
+    assert!(start.elapsed() < Duration::from_secs(5), "work started before the check");
+}
+
+#[test]
+fn full_disk_fails_clearly_and_leaves_no_corrupt_results() {
+    let Some((d, _guard)) = tmpfs("full", "size=400k") else { return };
+    let out = d.join("out");
+    let o = scatter(&out, &[]).output().unwrap();
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "a 400 KiB disk cannot hold this sweep: {err}");
+    assert!(err.contains("No space left on device"), "{err}");
+    // Whatever was written is whole: scatter.csv parses, every intact results line too.
+    if let Ok(text) = std::fs::read_to_string(out.join("scatter.csv")) {
+        let mut r = csv::Reader::from_reader(text.as_bytes());
+        for row in r.records() {
+            assert_eq!(row.unwrap().len(), 24, "a torn row in scatter.csv");
+        }
+    }
+    let results = std::fs::read_to_string(out.join("results.jsonl")).unwrap_or_default();
+    let complete_lines = results.split_inclusive('\n').filter(|l| l.ends_with('\n'));
+    for line in complete_lines {
+        serde_json::from_str::<serde_json::Value>(line).expect("an intact results line parses");
+    }
 }

@@ -14,6 +14,9 @@ use crate::experiment::scatter::{
 use crate::model::{Chain, ChainSpec};
 use crate::simulate::{cpu, Integration, Observation, RunPlan};
 
+/// Most parameter sets one sweep may hold.
+pub const MAX_POINTS: usize = 10_000_000;
+
 /// Names of the sweep axes, as in sweep files and `zip` groups.
 pub const AXES: [&str; 6] =
     ["exponent", "impurity_count", "impurity_mass", "probe_distance", "impulse", "impurity_depth"];
@@ -136,7 +139,13 @@ impl Sweep {
             }
         }
         let size = |g: usize| lens[group.iter().position(|&x| x == g).expect("every group has an axis")];
-        let total: usize = order.iter().map(|&g| size(g)).product();
+        let total = order.iter().try_fold(1usize, |acc, &g| acc.checked_mul(size(g))).unwrap_or(usize::MAX);
+        if total > MAX_POINTS {
+            return Err(Error::invalid(
+                "sweep",
+                format!("{total} points is more than {MAX_POINTS}; split the sweep or zip axes together"),
+            ));
+        }
         let mut out = Vec::with_capacity(total);
         for mut k in 0..total {
             let mut index = [0usize; 6];

@@ -126,6 +126,15 @@ impl<'a> GpuRun<'a> {
         for chain in chains {
             gpu_supports(self.ctx, chain, plan)?;
         }
+        // Fault injection for tests of the recovery paths: GCHAIN_INJECT_GPU_FAULTS=N fails
+        // the first N runs of this process as a lost device would.
+        if let Ok(n) = std::env::var("GCHAIN_INJECT_GPU_FAULTS") {
+            use std::sync::atomic::{AtomicUsize, Ordering};
+            static INJECTED: AtomicUsize = AtomicUsize::new(0);
+            if INJECTED.fetch_add(1, Ordering::SeqCst) < n.parse().unwrap_or(0) {
+                return Err(Error::Gpu("injected fault (GCHAIN_INJECT_GPU_FAULTS)".into()));
+            }
+        }
         let start = Instant::now();
         let records = match plan.integration.precision {
             Precision::F32 => self.run_in::<f32>(chains, plan),
