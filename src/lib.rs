@@ -19,6 +19,7 @@
 
 pub mod backend;
 pub mod config;
+pub mod durable;
 pub mod error;
 pub mod experiment;
 pub mod gpu;

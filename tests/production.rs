@@ -85,7 +85,7 @@ fn resume_against_a_changed_configuration_is_refused() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("refusing to resume"), "{}", stderr(&o));
     let o = scatter(&out, &["--impurity-depth", "300,400"]).output().unwrap();
-    assert!(stderr(&o).contains("already holds sweep results; pass --resume"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("already holds results; pass --resume"), "{}", stderr(&o));
 }
 
 #[test]

@@ -5,10 +5,11 @@ use std::sync::atomic::AtomicBool;
 
 use gchain::backend::Backend;
 use gchain::config;
+use gchain::durable::Shard;
 use gchain::experiment::figures::figure;
 use gchain::experiment::files::{read_scatter, write_fits};
 use gchain::experiment::fit::{fit_table, FitRow};
-use gchain::experiment::production::{self, Production, Shard};
+use gchain::experiment::production::{self, Production};
 use gchain::experiment::reproduce::ratio_panel;
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::Sweep;
@@ -176,10 +177,7 @@ pub fn execute(
     stop: &AtomicBool,
 ) -> Result<ScatterOutcome> {
     let (sweep, engine, out) = resolve_sweep(a, explicit)?;
-    let shard = match &a.shard {
-        Some(s) => Shard::parse(s)?,
-        None => Shard::from_slurm()?.unwrap_or(Shard::WHOLE),
-    };
+    let shard = Shard::resolve(a.shard.as_deref())?;
     let backend = open_backend(&engine, &sweep)?;
     let info = backend.info();
     let points = sweep.points()?.len();

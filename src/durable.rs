@@ -1,0 +1,287 @@
+//! Durable, resumable, shardable result folders, shared by `run` ensembles and
+//! `scatter` sweeps.
+//!
+//! A folder holds the resolved configuration (`config_file`), a `manifest.json` (kind,
+//! configuration hash, shard, item count, version and commit) and `results.jsonl`, an
+//! append-only log with one line per finished item (`index`, `hash`, `item`), synced after
+//! every append. A torn last line, from a crash mid-write, is ignored and cut before the
+//! next append. A resumed run skips items whose line is there with a matching hash, and a
+//! folder written by another configuration or shard is refused. [`merge`] combines shard
+//! folders, checking that they share one configuration and that no item is missing or
+//! duplicated.
+
+use std::collections::BTreeMap;
+use std::fs::{self, OpenOptions};
+use std::io::Write;
+use std::path::{Path, PathBuf};
+
+use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::error::{Error, Result};
+use crate::output::write_atomically;
+
+/// SHA-256 of `bytes`, hex.
+pub fn hash_hex(bytes: &[u8]) -> String {
+    Sha256::digest(bytes).iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// Which part of a sweep or ensemble a process runs: items whose index is `index` modulo `count`.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Shard {
+    pub index: usize,
+    pub count: usize,
+}
+
+impl Shard {
+    pub const WHOLE: Shard = Shard { index: 0, count: 1 };
+
+    /// Parses "I/N" (0 <= I < N).
+    pub fn parse(text: &str) -> Result<Shard> {
+        let bad = || Error::invalid("shard", format!("{text:?}: write I/N with 0 <= I < N, e.g. 0/3"));
+        let (i, n) = text.split_once('/').ok_or_else(bad)?;
+        let (index, count) = (i.trim().parse().map_err(|_| bad())?, n.trim().parse().map_err(|_| bad())?);
+        if count == 0 || index >= count {
+            return Err(bad());
+        }
+        Ok(Shard { index, count })
+    }
+
+    /// The shard of a Slurm array task, from SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT.
+    pub fn from_slurm() -> Result<Option<Shard>> {
+        let (Ok(id), Ok(count)) =
+            (std::env::var("SLURM_ARRAY_TASK_ID"), std::env::var("SLURM_ARRAY_TASK_COUNT"))
+        else {
+            return Ok(None);
+        };
+        let min =
+            std::env::var("SLURM_ARRAY_TASK_MIN").ok().and_then(|m| m.parse::<usize>().ok()).unwrap_or(0);
+        let id: usize = id
+            .parse()
+            .map_err(|_| Error::invalid("shard", format!("SLURM_ARRAY_TASK_ID={id} is not a number")))?;
+        Shard::parse(&format!("{}/{count}", id.saturating_sub(min))).map(Some)
+    }
+
+    /// `--shard` if given, else Slurm's array task, else everything.
+    pub fn resolve(flag: Option<&str>) -> Result<Shard> {
+        match flag {
+            Some(s) => Shard::parse(s),
+            None => Ok(Shard::from_slurm()?.unwrap_or(Shard::WHOLE)),
+        }
+    }
+
+    pub fn contains(&self, item: usize) -> bool {
+        item % self.count == self.index
+    }
+}
+
+/// What a folder holds.
+#[derive(Clone, Debug, Serialize, Deserialize, PartialEq)]
+pub struct Manifest {
+    /// "scatter" or "run".
+    pub kind: String,
+    pub config_hash: String,
+    pub shard: Shard,
+    pub total_items: usize,
+    pub gchain_version: String,
+    pub git_commit: String,
+}
+
+impl Manifest {
+    pub fn new(kind: &str, resolved_config: &str, shard: Shard, total_items: usize) -> Manifest {
+        Manifest {
+            kind: kind.into(),
+            config_hash: hash_hex(resolved_config.as_bytes()),
+            shard,
+            total_items,
+            gchain_version: env!("CARGO_PKG_VERSION").into(),
+            git_commit: env!("GCHAIN_GIT_COMMIT").into(),
+        }
+    }
+}
+
+/// One finished item of the log.
+#[derive(Clone, Debug, Serialize, Deserialize)]
+pub struct Line<R> {
+    pub index: usize,
+    pub hash: String,
+    pub item: R,
+}
+
+fn read_log<R: DeserializeOwned>(path: &Path) -> Result<(Vec<Line<R>>, u64)> {
+    let text = match fs::read(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((vec![], 0)),
+        Err(e) => return Err(Error::io(path, e)),
+    };
+    let mut out = Vec::new();
+    let mut intact = 0u64;
+    for chunk in text.split_inclusive(|&b| b == b'\n') {
+        if !chunk.ends_with(b"\n") {
+            break;
+        }
+        match serde_json::from_slice::<Line<R>>(chunk) {
+            Ok(line) => out.push(line),
+            Err(_) => break,
+        }
+        intact += chunk.len() as u64;
+    }
+    Ok((out, intact))
+}
+
+fn read_manifest(dir: &Path) -> Result<Option<Manifest>> {
+    let path = dir.join("manifest.json");
+    match fs::read_to_string(&path) {
+        Ok(t) => serde_json::from_str(&t).map(Some).map_err(|e| Error::io(&path, e.into())),
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => Ok(None),
+        Err(e) => Err(Error::io(&path, e)),
+    }
+}
+
+/// An open result folder.
+pub struct Folder {
+    pub dir: PathBuf,
+    pub manifest: Manifest,
+    log_path: PathBuf,
+}
+
+impl Folder {
+    /// Opens `dir` for `manifest`: refuses foreign results, writes the configuration and
+    /// manifest, and returns the items already finished.
+    pub fn open<R: DeserializeOwned>(
+        dir: &Path,
+        manifest: Manifest,
+        config_file: &str,
+        resolved_config: &str,
+        resume: bool,
+    ) -> Result<(Folder, Vec<Line<R>>)> {
+        crate::output::prepare_dir(dir)?;
+        match read_manifest(dir)? {
+            Some(_) if !resume => {
+                return Err(Error::invalid(
+                    "out",
+                    format!(
+                        "{} already holds results; pass --resume to continue them, or choose another --out",
+                        dir.display()
+                    ),
+                ))
+            }
+            Some(old) if old.config_hash != manifest.config_hash || old.shard != manifest.shard || old.kind != manifest.kind => {
+                return Err(Error::invalid(
+                    "resume",
+                    format!(
+                        "refusing to resume: {} holds results of a different configuration or shard (config {}, shard {}/{}; \
+                         now config {}, shard {}/{}); use another --out",
+                        dir.display(),
+                        &old.config_hash[..12],
+                        old.shard.index,
+                        old.shard.count,
+                        &manifest.config_hash[..12],
+                        manifest.shard.index,
+                        manifest.shard.count
+                    ),
+                ))
+            }
+            _ => {}
+        }
+        let config_path = dir.join(config_file);
+        write_atomically(&config_path, |w| {
+            w.write_all(resolved_config.as_bytes()).map_err(|e| Error::io(&config_path, e))
+        })?;
+        let manifest_path = dir.join("manifest.json");
+        write_atomically(&manifest_path, |w| {
+            serde_json::to_writer_pretty(&mut *w, &manifest).map_err(|e| Error::io(&manifest_path, e.into()))
+        })?;
+        let log_path = dir.join("results.jsonl");
+        let (lines, intact) = read_log(&log_path)?;
+        let file = OpenOptions::new()
+            .create(true)
+            .write(true)
+            .truncate(false)
+            .open(&log_path)
+            .map_err(|e| Error::io(&log_path, e))?;
+        file.set_len(intact).map_err(|e| Error::io(&log_path, e))?;
+        Ok((Folder { dir: dir.to_path_buf(), manifest, log_path }, lines))
+    }
+
+    /// Appends finished items and syncs them to disk.
+    pub fn append<R: Serialize>(&self, lines: &[Line<R>]) -> Result<()> {
+        let mut text = String::new();
+        for line in lines {
+            text.push_str(&serde_json::to_string(line).map_err(|e| Error::io(&self.log_path, e.into()))?);
+            text.push('\n');
+        }
+        let mut log =
+            OpenOptions::new().append(true).open(&self.log_path).map_err(|e| Error::io(&self.log_path, e))?;
+        log.write_all(text.as_bytes())
+            .and_then(|()| log.sync_data())
+            .map_err(|e| Error::io(&self.log_path, e))
+    }
+}
+
+/// The items of shard folders `dirs` of one `kind`, by index, with the shared manifest.
+pub fn merge<R: DeserializeOwned>(dirs: &[PathBuf], kind: &str) -> Result<(Manifest, BTreeMap<usize, R>)> {
+    if dirs.is_empty() {
+        return Err(Error::invalid("merge", "name at least one shard folder"));
+    }
+    let mut manifests = Vec::new();
+    for d in dirs {
+        let m = read_manifest(d)?.ok_or_else(|| {
+            Error::invalid("merge", format!("{} holds no manifest.json: not a result folder", d.display()))
+        })?;
+        if m.kind != kind {
+            return Err(Error::invalid(
+                "merge",
+                format!("{} holds {} results, not {kind}", d.display(), m.kind),
+            ));
+        }
+        manifests.push(m);
+    }
+    let first = manifests[0].clone();
+    for (d, m) in dirs.iter().zip(&manifests) {
+        if m.config_hash != first.config_hash || m.total_items != first.total_items {
+            return Err(Error::invalid(
+                "merge",
+                format!(
+                    "{} comes from a different configuration ({} vs {})",
+                    d.display(),
+                    &m.config_hash[..12],
+                    &first.config_hash[..12]
+                ),
+            ));
+        }
+    }
+    let mut by_index: BTreeMap<usize, (R, PathBuf)> = BTreeMap::new();
+    let mut duplicated = Vec::new();
+    for d in dirs {
+        let (lines, _) = read_log::<R>(&d.join("results.jsonl"))?;
+        for line in lines {
+            if let Some((_, other)) = by_index.get(&line.index) {
+                duplicated.push(format!("item {} in {} and {}", line.index, other.display(), d.display()));
+            } else {
+                by_index.insert(line.index, (line.item, d.clone()));
+            }
+        }
+    }
+    if !duplicated.is_empty() {
+        return Err(Error::invalid("merge", format!("duplicated points: {}", duplicated.join("; "))));
+    }
+    let missing: Vec<usize> = (0..first.total_items).filter(|i| !by_index.contains_key(i)).collect();
+    if !missing.is_empty() {
+        let count = first.shard.count;
+        let shards: std::collections::BTreeSet<String> =
+            missing.iter().map(|&i| format!("{}/{count}", i % count)).collect();
+        return Err(Error::invalid(
+            "merge",
+            format!(
+                "{} of {} points are missing (first: {:?}); shards without them: {}",
+                missing.len(),
+                first.total_items,
+                &missing[..missing.len().min(8)],
+                shards.into_iter().collect::<Vec<_>>().join(", ")
+            ),
+        ));
+    }
+    Ok((first, by_index.into_iter().map(|(i, (r, _))| (i, r)).collect()))
+}
