@@ -428,3 +428,221 @@ impl ResolvedConfig {
         digest.iter().map(|b| format!("{b:02x}")).collect()
     }
 }
+
+// ---- Run files -------------------------------------------------------------------
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSweepSection {
+    pub grains: Option<Spanned<Axis>>,
+    pub exponent: Option<Spanned<Axis>>,
+    pub eta: Option<Spanned<Axis>>,
+    pub gravity: Option<Spanned<Axis>>,
+    pub impurity_count: Option<Spanned<Axis>>,
+    pub impurity_mass: Option<Spanned<Axis>>,
+    pub impurity_depth: Option<Spanned<Axis>>,
+    pub impulse: Option<Spanned<Axis>>,
+    pub zip: Option<Spanned<Vec<Vec<String>>>>,
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunChainSection {
+    pub grain_mass: Option<Spanned<f64>>,
+    pub diameter: Option<Spanned<f64>>,
+    pub impulse_grain: Option<Spanned<i64>>,
+    pub bottom: Option<Spanned<String>>,
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunIntegratorSection {
+    pub method: Option<Spanned<String>>,
+    pub dt: Option<Spanned<f64>>,
+    pub rtol: Option<Spanned<f64>>,
+    pub atol: Option<Spanned<f64>>,
+    pub t_end: Option<Spanned<f64>>,
+    pub precision: Option<Spanned<String>>,
+    pub allow_unstable: Option<bool>,
+}
+
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObserveSection {
+    pub probe: Option<Spanned<Axis>>,
+    pub sample_dt: Option<Spanned<f64>>,
+    pub energy_dt: Option<Spanned<f64>>,
+    pub snapshot_at: Option<Spanned<Axis>>,
+}
+
+/// A run file: an ensemble (`[sweep]` axes as for `gchain run`'s list flags, with `zip`),
+/// its chains, integrator, observations and where to run.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunFile {
+    #[serde(default)]
+    pub sweep: RunSweepSection,
+    #[serde(default)]
+    pub chain: RunChainSection,
+    #[serde(default)]
+    pub integrator: RunIntegratorSection,
+    #[serde(default)]
+    pub observe: ObserveSection,
+    #[serde(default)]
+    pub run: RunSection,
+}
+
+/// Reads a run file and applies it on top of `ensemble` and `plan`.
+pub fn load_run(
+    path: &Path,
+    mut ensemble: crate::ensemble::EnsembleSpec,
+    mut plan: crate::simulate::RunPlan,
+) -> Result<(crate::ensemble::EnsembleSpec, crate::simulate::RunPlan, RunSection)> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    let file: RunFile = toml::from_str(&text).map_err(|e| {
+        let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
+        let content = line.and_then(|l| text.lines().nth(l - 1)).unwrap_or("").trim().to_string();
+        Error::invalid(
+            "config",
+            format!("{}:{}: {} in `{content}`", path.display(), line.unwrap_or(0), e.message().trim()),
+        )
+    })?;
+    let src = Source { path, text: &text };
+    let values =
+        |key: &str, a: &Option<Spanned<Axis>>| -> Result<Option<(Vec<f64>, std::ops::Range<usize>)>> {
+            match a {
+                None => Ok(None),
+                Some(s) => match s.get_ref().values() {
+                    Ok(v) => Ok(Some((v, s.span()))),
+                    Err(why) => src.err(key, s.span(), why),
+                },
+            }
+        };
+    let check = |key: &str,
+                 v: &Option<Spanned<Axis>>,
+                 ok: &dyn Fn(f64) -> bool,
+                 need: &str|
+     -> Result<Option<Vec<f64>>> {
+        match values(key, v)? {
+            None => Ok(None),
+            Some((vals, span)) => match vals.iter().find(|&&x| !ok(x)) {
+                Some(bad) => src.err(key, span, format!("{bad}: {need}")),
+                None => Ok(Some(vals)),
+            },
+        }
+    };
+    let whole = |x: f64| x.fract() == 0.0 && x >= 0.0 && x <= u32::MAX as f64;
+    let s = &file.sweep;
+    if let Some(v) = check("grains", &s.grains, &|x| whole(x) && x >= 2.0, "must be a whole number >= 2")? {
+        ensemble.grains = v.iter().map(|&x| x as usize).collect();
+    }
+    if let Some(v) = check("exponent", &s.exponent, &|x| x >= 1.0, "the contact exponent must be >= 1")? {
+        ensemble.exponent = v;
+    }
+    if let Some(v) = check("eta", &s.eta, &|x| x > 0.0, "must be > 0")? {
+        ensemble.eta = v;
+    }
+    if let Some(v) = check("gravity", &s.gravity, &|x| x >= 0.0, "must be >= 0")? {
+        ensemble.gravity = v;
+    }
+    if let Some(v) = check("impurity_count", &s.impurity_count, &whole, "must be a whole number >= 0")? {
+        ensemble.impurity_count = v.iter().map(|&x| x as usize).collect();
+    }
+    if let Some(v) = check("impurity_mass", &s.impurity_mass, &|x| x > 0.0, "masses must be > 0")? {
+        ensemble.impurity_mass = v;
+    }
+    if let Some(v) =
+        check("impurity_depth", &s.impurity_depth, &|x| whole(x) && x >= 1.0, "must be a grain number >= 1")?
+    {
+        ensemble.impurity_depth = v.iter().map(|&x| x as usize).collect();
+    }
+    if let Some(v) = check("impulse", &s.impulse, &|_| true, "")? {
+        ensemble.impulse = v;
+    }
+    if let Some(z) = &s.zip {
+        ensemble.zip = z.get_ref().clone();
+        if let Err(e) = ensemble.chains() {
+            return src.err("zip", z.span(), e);
+        }
+    }
+    let positive = |key: &str, v: &Option<Spanned<f64>>| -> Result<Option<f64>> {
+        match v {
+            None => Ok(None),
+            Some(x) if x.get_ref().is_finite() && *x.get_ref() > 0.0 => Ok(Some(*x.get_ref())),
+            Some(x) => src.err(key, x.span(), format!("{} must be > 0", x.get_ref())),
+        }
+    };
+    let c = &file.chain;
+    if let Some(x) = positive("grain_mass", &c.grain_mass)? {
+        ensemble.base.grain_mass = x;
+    }
+    if let Some(x) = positive("diameter", &c.diameter)? {
+        ensemble.base.diameter = x;
+    }
+    if let Some(g) = &c.impulse_grain {
+        if *g.get_ref() < 1 {
+            return src.err("impulse_grain", g.span(), "grains are numbered from 1");
+        }
+        ensemble.base.impulse_grain = *g.get_ref() as usize;
+    }
+    if let Some(b) = &c.bottom {
+        ensemble.base.bottom = match b.get_ref().as_str() {
+            "wall" => crate::model::Bottom::Wall,
+            "free" => crate::model::Bottom::Free,
+            other => return src.err("bottom", b.span(), format!("{other:?}: use \"wall\" or \"free\"")),
+        };
+    }
+    let i = &file.integrator;
+    if let Some(m) = &i.method {
+        plan.integration.method = match m.get_ref().as_str() {
+            "verlet" => Method::Verlet,
+            "rk4" => Method::Rk4,
+            "bs" => Method::Bs,
+            other => {
+                return src.err("method", m.span(), format!("{other:?}: use \"verlet\", \"rk4\" or \"bs\""))
+            }
+        };
+    }
+    if let Some(x) = positive("dt", &i.dt)? {
+        plan.integration.dt = x;
+    }
+    if let Some(x) = positive("rtol", &i.rtol)? {
+        plan.integration.rtol = x;
+    }
+    if let Some(x) = positive("atol", &i.atol)? {
+        plan.integration.atol = Some(x);
+    }
+    if let Some(x) = positive("t_end", &i.t_end)? {
+        plan.integration.t_end = x;
+    }
+    if let Some(p) = &i.precision {
+        plan.integration.precision = match p.get_ref().as_str() {
+            "f32" => Precision::F32,
+            "f64" => Precision::F64,
+            other => return src.err("precision", p.span(), format!("{other:?}: use \"f32\" or \"f64\"")),
+        };
+    }
+    if let Some(a) = i.allow_unstable {
+        plan.integration.allow_unstable = a;
+    }
+    let o = &file.observe;
+    if let Some(v) = check("probe", &o.probe, &|x| whole(x) && x >= 1.0, "probes are grain numbers >= 1")? {
+        plan.observation.probes = v.iter().map(|&x| x as usize).collect();
+    }
+    if let Some(x) = positive("sample_dt", &o.sample_dt)? {
+        plan.observation.sample_dt = x;
+    }
+    if let Some(x) = positive("energy_dt", &o.energy_dt)? {
+        plan.observation.energy_dt = Some(x);
+    }
+    // An empty list means no snapshots.
+    if o.snapshot_at.as_ref().is_some_and(|s| matches!(s.get_ref(), Axis::List(v) if v.is_empty())) {
+        plan.observation.snapshot_times.clear();
+    } else if let Some(v) = check("snapshot_at", &o.snapshot_at, &|x| x >= 0.0, "times must be >= 0")? {
+        plan.observation.snapshot_times = v;
+    }
+    if let Err(e) = plan.validate() {
+        return Err(Error::invalid("config", format!("{}: {e}", path.display())));
+    }
+    Ok((ensemble, plan, file.run))
+}

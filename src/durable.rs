@@ -157,13 +157,34 @@ impl Folder {
         resume: bool,
     ) -> Result<(Folder, Vec<Line<R>>)> {
         crate::output::prepare_dir(dir)?;
-        match read_manifest(dir)? {
-            Some(_) if !resume => {
+        let log_path = dir.join("results.jsonl");
+        let old = read_manifest(dir)?;
+        // The complete results of this very configuration are simply reused.
+        let same = |m: &Manifest| {
+            m.kind == manifest.kind && m.config_hash == manifest.config_hash && m.shard == manifest.shard
+        };
+        let complete = old.as_ref().is_some_and(same) && {
+            let in_shard = (0..manifest.total_items).filter(|&i| manifest.shard.contains(i)).count();
+            read_log::<serde::de::IgnoredAny>(&log_path)?.0.len() >= in_shard
+        };
+        match old {
+            Some(ref m) if !resume && !complete && same(m) => {
                 return Err(Error::invalid(
                     "out",
                     format!(
                         "{} already holds results; pass --resume to continue them, or choose another --out",
                         dir.display()
+                    ),
+                ))
+            }
+            Some(ref m) if !resume && !same(m) => {
+                return Err(Error::invalid(
+                    "out",
+                    format!(
+                        "{} holds the results of another configuration or shard (config {}); choose another --out, \
+                         or remove the folder to start over",
+                        dir.display(),
+                        &m.config_hash[..12]
                     ),
                 ))
             }
@@ -193,7 +214,6 @@ impl Folder {
         write_atomically(&manifest_path, |w| {
             serde_json::to_writer_pretty(&mut *w, &manifest).map_err(|e| Error::io(&manifest_path, e.into()))
         })?;
-        let log_path = dir.join("results.jsonl");
         let (lines, intact) = read_log(&log_path)?;
         let file = OpenOptions::new()
             .create(true)
@@ -218,6 +238,13 @@ impl Folder {
             .and_then(|()| log.sync_data())
             .map_err(|e| Error::io(&self.log_path, e))
     }
+}
+
+/// What kind of results `dir` holds ("run" or "scatter").
+pub fn kind_of(dir: &Path) -> Result<String> {
+    read_manifest(dir)?.map(|m| m.kind).ok_or_else(|| {
+        Error::invalid("merge", format!("{} holds no manifest.json: not a result folder", dir.display()))
+    })
 }
 
 /// The items of shard folders `dirs` of one `kind`, by index, with the shared manifest.

@@ -17,9 +17,11 @@
 //!
 //! The command-line interface (`gchain`) is a thin layer over this library.
 
+pub mod axes;
 pub mod backend;
 pub mod config;
 pub mod durable;
+pub mod ensemble;
 pub mod error;
 pub mod experiment;
 pub mod gpu;

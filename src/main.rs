@@ -29,11 +29,25 @@ fn main() -> ExitCode {
         eprintln!("gchain: stopping after the current group (Ctrl-C again to abort)");
     });
     let result = match cli.command {
-        Some(Command::Run(args)) => run(&args),
+        Some(Command::Run(args)) => {
+            let sub = matches.subcommand_matches("run").expect("the run subcommand was parsed");
+            run(
+                &args,
+                &|id| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine),
+                cli.quiet,
+                stop,
+            )
+        }
         Some(Command::Verify(args)) => {
+            let sub = matches.subcommand_matches("verify").expect("the verify subcommand was parsed");
             let mut run_args = args.run.clone();
             run_args.verify = args.chains.max(1);
-            run(&run_args)
+            run(
+                &run_args,
+                &|id| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine),
+                cli.quiet,
+                stop,
+            )
         }
         Some(Command::Scatter(args)) => {
             let sub = matches.subcommand_matches("scatter").expect("the scatter subcommand was parsed");
@@ -61,7 +75,7 @@ fn main() -> ExitCode {
         }
         None => {
             eprintln!("gchain: no command given: running the paper's Fig. 1 setup (`gchain run` defaults)");
-            run(&RunArgs::default())
+            run(&RunArgs::default(), &|_| false, cli.quiet, stop)
         }
     };
     match result {
@@ -74,8 +88,19 @@ fn main() -> ExitCode {
     }
 }
 
-fn run(args: &RunArgs) -> anyhow::Result<ExitCode> {
-    let config = RunConfig::from_args(args)?;
-    let outcome = cli::run::execute(&config)?;
-    Ok(if outcome.complete && outcome.verified { ExitCode::SUCCESS } else { ExitCode::from(1) })
+fn run(
+    args: &RunArgs,
+    explicit: &dyn Fn(&str) -> bool,
+    quiet: bool,
+    stop: &AtomicBool,
+) -> anyhow::Result<ExitCode> {
+    let config = RunConfig::from_args(args, explicit)?;
+    let outcome = cli::run::execute(&config, quiet, stop)?;
+    Ok(if outcome.interrupted {
+        ExitCode::from(130)
+    } else if outcome.complete && outcome.verified {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }

@@ -67,6 +67,8 @@ fn killed_sweep_resumes_to_the_same_results_as_an_uninterrupted_one() {
         .open(killed.join("results.jsonl"))
         .and_then(|mut f| std::io::Write::write_all(&mut f, b"{\"index\": 7, \"hash\": \"ab"))
         .unwrap();
+    let o = scatter(&killed, &[]).output().unwrap();
+    assert!(stderr(&o).contains("already holds results; pass --resume"), "{}", stderr(&o));
     let o = ok(scatter(&killed, &["--resume"]).output().unwrap());
     assert!(stderr(&o).contains(&format!("({saved} resumed)")), "{}", stderr(&o));
     assert_eq!(
@@ -84,8 +86,9 @@ fn resume_against_a_changed_configuration_is_refused() {
     let o = scatter(&out, &["--impurity-depth", "300,400", "--resume", "--noise", "0.1"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("refusing to resume"), "{}", stderr(&o));
-    let o = scatter(&out, &["--impurity-depth", "300,400"]).output().unwrap();
-    assert!(stderr(&o).contains("already holds results; pass --resume"), "{}", stderr(&o));
+    // The complete results of the same configuration are reused, not recomputed.
+    let o = ok(scatter(&out, &["--impurity-depth", "300,400"]).output().unwrap());
+    assert!(stderr(&o).contains("(2 resumed)"), "{}", stderr(&o));
 }
 
 #[test]
@@ -204,9 +207,16 @@ fn every_example_sweep_file_parses() {
     for entry in std::fs::read_dir(&examples).unwrap() {
         let path = entry.unwrap().path();
         if path.extension().is_some_and(|e| e == "toml") {
-            let (sweep, _) =
-                gchain::config::load(&path, Default::default()).unwrap_or_else(|e| panic!("{e}"));
-            sweep.setups().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            if path.file_name().unwrap().to_string_lossy().starts_with("run_") {
+                let (ensemble, _, _) =
+                    gchain::config::load_run(&path, Default::default(), Default::default())
+                        .unwrap_or_else(|e| panic!("{e}"));
+                ensemble.chains().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            } else {
+                let (sweep, _) =
+                    gchain::config::load(&path, Default::default()).unwrap_or_else(|e| panic!("{e}"));
+                sweep.setups().unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+            }
             n += 1;
         }
     }
@@ -320,5 +330,113 @@ fn full_disk_fails_clearly_and_leaves_no_corrupt_results() {
     let complete_lines = results.split_inclusive('\n').filter(|l| l.ends_with('\n'));
     for line in complete_lines {
         serde_json::from_str::<serde_json::Value>(line).expect("an intact results line parses");
+    }
+}
+
+// ---- run ensembles -----------------------------------------------------------------
+
+fn run_ensemble(out: &Path, extra: &[&str]) -> Command {
+    let mut c = gchain();
+    c.args([
+        "run",
+        "--backend",
+        "cpu",
+        "--impulse",
+        "0.1,0.5,1,2",
+        "--impurity-depth",
+        "200,300,400",
+        "--t-end",
+        "4",
+    ])
+    .args(["--probe", "50,150", "--batch", "2", "--out"])
+    .arg(out)
+    .args(extra);
+    c
+}
+
+const RUN_FILES: [&str; 4] = ["probes.csv", "snapshots.csv", "energy.csv", "chains.csv"];
+
+fn same_run_files(a: &Path, b: &Path) {
+    for f in RUN_FILES {
+        assert_eq!(
+            std::fs::read_to_string(a.join(f)).unwrap(),
+            std::fs::read_to_string(b.join(f)).unwrap(),
+            "{f} differs"
+        );
+    }
+}
+
+#[test]
+fn killed_run_ensemble_resumes_to_the_same_files() {
+    let whole = dir("run-whole");
+    ok(run_ensemble(&whole, &[]).output().unwrap());
+    assert_eq!(lines(&whole.join("results.jsonl")), 12);
+    let killed = dir("run-killed");
+    let mut child = run_ensemble(&killed, &[]).stderr(Stdio::null()).spawn().unwrap();
+    let start = Instant::now();
+    while lines(&killed.join("results.jsonl")) < 2 {
+        assert!(start.elapsed() < Duration::from_secs(120), "no results appeared");
+        std::thread::sleep(Duration::from_millis(2));
+    }
+    child.kill().unwrap();
+    child.wait().unwrap();
+    let saved = lines(&killed.join("results.jsonl"));
+    assert!(saved < 12, "the run finished before the kill; enlarge it");
+    let o = ok(run_ensemble(&killed, &["--resume"]).output().unwrap());
+    assert!(stderr(&o).contains(&format!("{saved} chain(s) were already finished")), "{}", stderr(&o));
+    same_run_files(&killed, &whole);
+}
+
+#[test]
+fn run_ensemble_shards_merge_to_the_unsharded_run() {
+    let whole = dir("run-unsharded");
+    ok(run_ensemble(&whole, &[]).output().unwrap());
+    let shards: Vec<PathBuf> = (0..3).map(|i| dir(&format!("run-shard{i}"))).collect();
+    for (i, d) in shards.iter().enumerate() {
+        ok(run_ensemble(d, &["--shard", &format!("{i}/3")]).output().unwrap());
+    }
+    let merged = dir("run-merged");
+    ok(gchain().arg("merge").args(&shards).arg("--out").arg(&merged).output().unwrap());
+    same_run_files(&merged, &whole);
+    let o = gchain().arg("merge").arg(&shards[1]).arg("--out").arg(dir("run-gap")).output().unwrap();
+    assert!(stderr(&o).contains("points are missing"), "{}", stderr(&o));
+}
+
+#[test]
+fn run_files_set_the_ensemble_and_name_bad_keys_with_their_line() {
+    let d = dir("runfile");
+    std::fs::create_dir_all(&d).unwrap();
+    let good = d.join("good.toml");
+    std::fs::write(&good, "[sweep]\nimpulse = [0.1, 1]\ngrains = 300\nimpurity_depth = 100\n[integrator]\nt_end = 1\n[observe]\nprobe = [20]\nsnapshot_at = []\n").unwrap();
+    let out = d.join("out");
+    ok(gchain()
+        .args(["run", "--backend", "cpu", "--config"])
+        .arg(&good)
+        .arg("--out")
+        .arg(&out)
+        .arg("--impulse")
+        .arg("0.3,0.4,0.5")
+        .output()
+        .unwrap());
+    let chains = std::fs::read_to_string(out.join("chains.csv")).unwrap();
+    assert_eq!(chains.lines().count(), 4, "the --impulse flag overrides the file's list: {chains}");
+    assert!(chains.lines().nth(1).unwrap().starts_with("0,300,"), "{chains}");
+    let bad = d.join("bad.toml");
+    for (text, needle) in [
+        ("[sweep]\nimpulse = [0.1]\nimpurity_mass = -1\n", "bad.toml:3"),
+        ("[observe]\n\nprobe = \"top\"\n", "bad.toml:3"),
+        ("[integrator]\nsteps = 4\n", "unknown field `steps`"),
+        ("[sweep]\ngrains = []\n", "invalid grains"),
+    ] {
+        std::fs::write(&bad, text).unwrap();
+        let o = gchain()
+            .args(["run", "--config"])
+            .arg(&bad)
+            .arg("--out")
+            .arg(d.join("bad-out"))
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{text}");
+        assert!(stderr(&o).contains(needle), "{text}: {}", stderr(&o));
     }
 }

@@ -276,6 +276,20 @@ pub struct ChainArgs {
 
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
+    /// A TOML run file (sections sweep, chain, integrator, observe, run; see src/config.rs).
+    /// Flags given on the command line override it.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Continue the run in --out, skipping chains already finished.
+    #[arg(long)]
+    pub resume: bool,
+    /// Run shard I of N (chains whose index is I modulo N) [default: from
+    /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, else every chain].
+    #[arg(long)]
+    pub shard: Option<String>,
+    /// Chains per batch; each finished batch is saved before the next starts.
+    #[arg(long, default_value_t = 256)]
+    pub batch: usize,
     #[command(flatten)]
     pub chain: ChainArgs,
     /// Integration scheme.

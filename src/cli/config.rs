@@ -4,8 +4,11 @@
 use std::path::PathBuf;
 
 use gchain::backend::BackendChoice;
+use gchain::config;
+use gchain::durable::Shard;
+use gchain::ensemble::EnsembleSpec;
 use gchain::integrate::Method;
-use gchain::model::{Bottom, ChainSpec, Impurities};
+use gchain::model::{Bottom, ChainSpec};
 use gchain::simulate::{Integration, Observation, RunPlan};
 use gchain::{Error, Precision, Result};
 
@@ -18,6 +21,10 @@ pub const DEFAULT_SNAPSHOTS: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
 #[derive(Clone, Debug)]
 pub struct RunConfig {
     pub chains: Vec<ChainSpec>,
+    pub ensemble: EnsembleSpec,
+    pub resume: bool,
+    pub shard: Shard,
+    pub batch: usize,
     pub plan: RunPlan,
     pub backend: BackendChoice,
     pub adapter: Option<String>,
@@ -26,60 +33,29 @@ pub struct RunConfig {
     pub out: PathBuf,
 }
 
-fn non_empty<T>(name: &str, v: &[T]) -> Result<()> {
-    if v.is_empty() {
-        return Err(Error::invalid(name, "the list is empty; give at least one value"));
+/// The ensemble of the list-valued chain flags.
+pub fn ensemble(a: &ChainArgs) -> EnsembleSpec {
+    EnsembleSpec {
+        grains: a.grains.clone(),
+        exponent: a.exponent.clone(),
+        eta: a.eta.clone(),
+        gravity: a.gravity.clone(),
+        impurity_count: a.impurity_count.clone(),
+        impurity_mass: a.impurity_mass.clone(),
+        impurity_depth: a.impurity_depth.clone(),
+        impulse: a.impulse.clone(),
+        zip: vec![],
+        base: ChainSpec {
+            grain_mass: a.grain_mass,
+            diameter: a.diameter,
+            impulse_grain: a.impulse_grain,
+            bottom: match a.bottom {
+                BottomArg::Wall => Bottom::Wall,
+                BottomArg::Free => Bottom::Free,
+            },
+            ..ChainSpec::default()
+        },
     }
-    Ok(())
-}
-
-/// The cartesian product of the list-valued chain parameters, in a fixed order
-/// (grains, exponent, eta, gravity, impurity count, mass, depth, impulse; last fastest).
-pub fn ensemble(a: &ChainArgs) -> Result<Vec<ChainSpec>> {
-    non_empty("grains", &a.grains)?;
-    non_empty("exponent", &a.exponent)?;
-    non_empty("eta", &a.eta)?;
-    non_empty("gravity", &a.gravity)?;
-    non_empty("impurity-count", &a.impurity_count)?;
-    non_empty("impurity-mass", &a.impurity_mass)?;
-    non_empty("impurity-depth", &a.impurity_depth)?;
-    non_empty("impulse", &a.impulse)?;
-    let bottom = match a.bottom {
-        BottomArg::Wall => Bottom::Wall,
-        BottomArg::Free => Bottom::Free,
-    };
-    let mut out = Vec::new();
-    for &grains in &a.grains {
-        for &exponent in &a.exponent {
-            for &eta in &a.eta {
-                for &gravity in &a.gravity {
-                    for &count in &a.impurity_count {
-                        for &mass in &a.impurity_mass {
-                            for &depth in &a.impurity_depth {
-                                for &impulse in &a.impulse {
-                                    let spec = ChainSpec {
-                                        grains,
-                                        exponent,
-                                        eta,
-                                        diameter: a.diameter,
-                                        gravity,
-                                        grain_mass: a.grain_mass,
-                                        impurities: Impurities { count, mass, depth },
-                                        bottom,
-                                        impulse_grain: a.impulse_grain,
-                                        impulse,
-                                    };
-                                    spec.validate()?;
-                                    out.push(spec);
-                                }
-                            }
-                        }
-                    }
-                }
-            }
-        }
-    }
-    Ok(out)
 }
 
 pub fn backend_choice(b: BackendArg) -> BackendChoice {
@@ -91,9 +67,11 @@ pub fn backend_choice(b: BackendArg) -> BackendChoice {
 }
 
 impl RunConfig {
-    pub fn from_args(a: &RunArgs) -> Result<RunConfig> {
-        let chains = ensemble(&a.chain)?;
-        let plan = RunPlan {
+    /// Resolves the flags, on top of the run file when `--config` is given (only flags
+    /// given on the command line, as `explicit` tells, override the file).
+    pub fn from_args(a: &RunArgs, explicit: &dyn Fn(&str) -> bool) -> Result<RunConfig> {
+        let flags_ensemble = ensemble(&a.chain);
+        let flags_plan = RunPlan {
             integration: Integration {
                 method: match a.method {
                     MethodArg::Verlet => Method::Verlet,
@@ -121,15 +99,82 @@ impl RunConfig {
                 energy_dt: Some(a.energy_dt),
             },
         };
+        let mut backend = backend_choice(a.backend);
+        let mut adapter = a.adapter.clone();
+        let mut out = a.out.clone();
+        let (ensemble, plan) = match &a.config {
+            None => (flags_ensemble, flags_plan),
+            Some(path) => {
+                let (mut e, mut p, run) =
+                    config::load_run(path, EnsembleSpec::default(), RunPlan::default())?;
+                macro_rules! over {
+                    ($($id:literal => $dst:expr, $src:expr;)*) => {$(if explicit($id) { $dst = $src.clone(); })*};
+                }
+                over! {
+                    "grains" => e.grains, flags_ensemble.grains;
+                    "exponent" => e.exponent, flags_ensemble.exponent;
+                    "eta" => e.eta, flags_ensemble.eta;
+                    "gravity" => e.gravity, flags_ensemble.gravity;
+                    "impurity_count" => e.impurity_count, flags_ensemble.impurity_count;
+                    "impurity_mass" => e.impurity_mass, flags_ensemble.impurity_mass;
+                    "impurity_depth" => e.impurity_depth, flags_ensemble.impurity_depth;
+                    "impulse" => e.impulse, flags_ensemble.impulse;
+                    "grain_mass" => e.base.grain_mass, flags_ensemble.base.grain_mass;
+                    "diameter" => e.base.diameter, flags_ensemble.base.diameter;
+                    "impulse_grain" => e.base.impulse_grain, flags_ensemble.base.impulse_grain;
+                    "bottom" => e.base.bottom, flags_ensemble.base.bottom;
+                    "method" => p.integration.method, flags_plan.integration.method;
+                    "precision" => p.integration.precision, flags_plan.integration.precision;
+                    "dt" => p.integration.dt, flags_plan.integration.dt;
+                    "rtol" => p.integration.rtol, flags_plan.integration.rtol;
+                    "atol" => p.integration.atol, flags_plan.integration.atol;
+                    "t_end" => p.integration.t_end, flags_plan.integration.t_end;
+                    "allow_unstable" => p.integration.allow_unstable, flags_plan.integration.allow_unstable;
+                    "probe" => p.observation.probes, flags_plan.observation.probes;
+                    "sample_dt" => p.observation.sample_dt, flags_plan.observation.sample_dt;
+                    "energy_dt" => p.observation.energy_dt, flags_plan.observation.energy_dt;
+                    "snapshot_at" => p.observation.snapshot_times, flags_plan.observation.snapshot_times;
+                }
+                if !explicit("backend") {
+                    if let Some(b) = &run.backend {
+                        backend = match b.as_str() {
+                            "auto" => BackendChoice::Auto,
+                            "cpu" => BackendChoice::Cpu,
+                            "gpu" => BackendChoice::Gpu,
+                            other => {
+                                return Err(Error::invalid(
+                                    "backend",
+                                    format!("{}: {other:?}: use auto, cpu or gpu", path.display()),
+                                ))
+                            }
+                        };
+                    }
+                }
+                if !explicit("adapter") && run.adapter.is_some() {
+                    adapter = run.adapter.clone();
+                }
+                if !explicit("out") {
+                    if let Some(o) = &run.out {
+                        out = o.clone();
+                    }
+                }
+                (e, p)
+            }
+        };
         plan.validate()?;
+        let chains = ensemble.chains()?;
         Ok(RunConfig {
             chains,
+            ensemble,
             plan,
-            backend: backend_choice(a.backend),
-            adapter: a.adapter.clone(),
+            backend,
+            adapter,
             f32_fallback: a.f32_fallback,
             verify: a.verify,
-            out: a.out.clone(),
+            out,
+            resume: a.resume,
+            shard: Shard::resolve(a.shard.as_deref())?,
+            batch: a.batch,
         })
     }
 }

@@ -4,8 +4,10 @@
 use std::time::Instant;
 
 use gchain::backend::Backend;
-use gchain::model::Chain;
-use gchain::output;
+use std::io::IsTerminal;
+use std::sync::atomic::AtomicBool;
+
+use gchain::ensemble::{DurableRun, ResolvedRun};
 use gchain::simulate::verify::{pick_chains, verify_chain, Verification};
 use gchain::simulate::{cpu, ChainRecord};
 use gchain::{Error, Result};
@@ -16,31 +18,70 @@ use crate::cli::config::RunConfig;
 pub struct RunOutcome {
     pub complete: bool,
     pub verified: bool,
+    pub interrupted: bool,
 }
 
-pub fn execute(config: &RunConfig) -> Result<RunOutcome> {
+pub fn execute(config: &RunConfig, quiet: bool, stop: &AtomicBool) -> Result<RunOutcome> {
     let mut plan = config.plan.clone();
     let chains = cpu::prepare(&config.chains, &plan)?;
-    output::prepare_dir(&config.out)?;
+    gchain::output::prepare_dir(&config.out)?;
     let engine =
         Backend::choose(config.backend, config.adapter.as_deref(), config.f32_fallback, &chains, &mut plan)?;
     let backend = engine.info();
     let i = &plan.integration;
-    eprintln!(
-        "gchain: {} chain(s), {} {} dt={} t_end={} on {}: {}",
-        chains.len(),
-        i.method,
-        i.precision,
-        i.dt,
-        i.t_end,
-        backend.backend,
-        backend.device
-    );
+    if !quiet {
+        eprintln!(
+            "gchain: {} chain(s), {} {} dt={} t_end={} on {}: {}",
+            chains.len(),
+            i.method,
+            i.precision,
+            i.dt,
+            i.t_end,
+            backend.backend,
+            backend.device
+        );
+    }
     let start = Instant::now();
-    let records = engine.run(&chains, &plan)?;
+    let resolved = ResolvedRun { ensemble: config.ensemble.clone(), plan: plan.clone() };
+    let durable = DurableRun {
+        resolved: &resolved,
+        chains: &config.chains,
+        dir: config.out.clone(),
+        resume: config.resume,
+        shard: config.shard,
+        batch: config.batch,
+        stop: Some(stop),
+        progress: !quiet && std::io::stderr().is_terminal(),
+    };
+    let done = durable.run(&engine, &backend)?;
     let wall = start.elapsed().as_secs_f64();
-    let files = output::write_run(&config.out, &config.chains, &plan, &records, &backend, wall)?;
-    summarise(config, &chains, &records, wall);
+    let (records, files) = (done.records, done.files);
+    if !quiet {
+        if done.resumed > 0 {
+            eprintln!(
+                "gchain: {} chain(s) were already finished in {} and reused",
+                done.resumed,
+                config.out.display()
+            );
+        }
+        summarise(config, &records, done.grain_steps, wall);
+    }
+    if done.interrupted {
+        let mut resume: Vec<String> = std::env::args().collect();
+        if resume.len() == 1 {
+            resume.push("run".into());
+        }
+        if !resume.iter().any(|a| a == "--resume") {
+            resume.push("--resume".into());
+        }
+        eprintln!(
+            "gchain: interrupted: {} chain(s) are saved in {}; continue with:\n  {}",
+            records.len(),
+            config.out.display(),
+            resume.join(" ")
+        );
+        return Ok(RunOutcome { complete: false, verified: true, interrupted: true });
+    }
 
     let mut verified = true;
     if config.verify > 0 {
@@ -80,21 +121,23 @@ pub fn execute(config: &RunConfig) -> Result<RunOutcome> {
             eprintln!("gchain: error: verification failed: results deviate from the reference more than the scheme allows");
         }
     }
-    for f in &files {
-        eprintln!("gchain: wrote {}", f.display());
+    if !quiet {
+        for f in &files {
+            eprintln!("gchain: wrote {}", f.display());
+        }
     }
-    Ok(RunOutcome { complete: records.iter().all(|r| r.is_complete()), verified })
+    Ok(RunOutcome { complete: records.iter().all(|r| r.is_complete()), verified, interrupted: false })
 }
 
-fn summarise(config: &RunConfig, chains: &[Chain], records: &[ChainRecord], wall: f64) {
-    let grain_steps: f64 =
-        records.iter().zip(chains).map(|(r, c)| r.stats.steps as f64 * c.grains() as f64).sum();
-    eprintln!(
-        "gchain: integrated in {:.3} s ({:.3e} grain-steps/s, {} force evaluations)",
-        wall,
-        grain_steps / wall,
-        records.iter().map(|r| r.stats.force_evaluations).sum::<u64>()
-    );
+fn summarise(config: &RunConfig, records: &[ChainRecord], grain_steps: f64, wall: f64) {
+    if grain_steps > 0.0 {
+        eprintln!(
+            "gchain: integrated in {:.3} s ({:.3e} grain-steps/s, {} force evaluations)",
+            wall,
+            grain_steps / wall,
+            records.iter().map(|r| r.stats.force_evaluations).sum::<u64>()
+        );
+    }
     let shown = 8;
     for r in records.iter().take(shown) {
         let chain = &config.chains[r.chain];

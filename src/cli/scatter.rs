@@ -276,14 +276,26 @@ pub fn execute(
     Ok(ScatterOutcome::Done)
 }
 
+/// `gchain merge`: scatter sweeps and run ensembles alike, by what the folders hold.
 pub fn merge(a: &MergeArgs) -> Result<()> {
-    let rows = production::merge(&a.shards, &a.out)?;
-    eprintln!(
-        "gchain: merged {} shard(s), {} rows, into {}",
-        a.shards.len(),
-        rows.len(),
-        a.out.join("scatter.csv").display()
-    );
+    let first = a.shards.first().ok_or_else(|| Error::invalid("merge", "name at least one shard folder"))?;
+    if gchain::durable::kind_of(first)? == "run" {
+        let files = gchain::ensemble::merge(&a.shards, &a.out)?;
+        eprintln!(
+            "gchain: merged {} shard(s) of a run into {} ({} files)",
+            a.shards.len(),
+            a.out.display(),
+            files.len()
+        );
+    } else {
+        let rows = production::merge(&a.shards, &a.out)?;
+        eprintln!(
+            "gchain: merged {} shard(s), {} rows, into {}",
+            a.shards.len(),
+            rows.len(),
+            a.out.join("scatter.csv").display()
+        );
+    }
     Ok(())
 }
 

@@ -96,78 +96,25 @@ impl Sweep {
             self.v_i.len(),
             self.d_imp.len(),
         ];
-        for (name, &len) in AXES.iter().zip(&lens) {
-            if len == 0 {
-                return Err(Error::invalid(name, "the list is empty; give at least one value"));
-            }
-        }
         if !(self.noise > 0.0 && self.noise < 1.0) {
             return Err(Error::invalid("noise", format!("must lie in (0, 1), got {}", self.noise)));
         }
         if self.n_imp.contains(&0) {
             return Err(Error::invalid("impurity-count", "a scattering run needs at least one impurity"));
         }
-        // Each axis joins a group: its own, or the zip group naming it.
-        let mut group = [0usize, 1, 2, 3, 4, 5];
-        for (g, names) in self.zip.iter().enumerate() {
-            for name in names {
-                let Some(a) = AXES.iter().position(|x| x == name) else {
-                    return Err(Error::invalid("zip", format!("{name:?} is not an axis; axes are {AXES:?}")));
-                };
-                if group[a] != a {
-                    return Err(Error::invalid("zip", format!("axis {name:?} appears in two zip groups")));
-                }
-                group[a] = 6 + g;
-            }
-            let len = names
-                .iter()
-                .filter_map(|n| AXES.iter().position(|x| x == n))
-                .map(|a| lens[a])
-                .collect::<Vec<_>>();
-            if len.windows(2).any(|w| w[0] != w[1]) {
-                return Err(Error::invalid(
-                    "zip",
-                    format!("zipped axes {names:?} have different lengths {len:?}"),
-                ));
-            }
-        }
-        // Odometer over the distinct groups, in axis order.
-        let mut order: Vec<usize> = Vec::new();
-        for &g in &group {
-            if !order.contains(&g) {
-                order.push(g);
-            }
-        }
-        let size = |g: usize| lens[group.iter().position(|&x| x == g).expect("every group has an axis")];
-        let total = order.iter().try_fold(1usize, |acc, &g| acc.checked_mul(size(g))).unwrap_or(usize::MAX);
-        if total > MAX_POINTS {
-            return Err(Error::invalid(
-                "sweep",
-                format!("{total} points is more than {MAX_POINTS}; split the sweep or zip axes together"),
-            ));
-        }
-        let mut out = Vec::with_capacity(total);
-        for mut k in 0..total {
-            let mut index = [0usize; 6];
-            for &g in order.iter().rev() {
-                let i = k % size(g);
-                k /= size(g);
-                for a in 0..6 {
-                    if group[a] == g {
-                        index[a] = i;
-                    }
-                }
-            }
-            out.push(ScatterPoint {
-                exponent: self.exponent[index[0]],
-                n_imp: self.n_imp[index[1]],
-                m_imp: self.m_imp[index[2]],
-                d: self.d[index[3]],
-                v_i: self.v_i[index[4]],
-                d_imp: self.d_imp[index[5]],
-            });
-        }
-        Ok(out)
+        let indices = crate::axes::product(&lens, &AXES, &self.zip, MAX_POINTS)
+            .map_err(|(k, why)| Error::invalid(&k, why))?;
+        Ok(indices
+            .into_iter()
+            .map(|i| ScatterPoint {
+                exponent: self.exponent[i[0]],
+                n_imp: self.n_imp[i[1]],
+                m_imp: self.m_imp[i[2]],
+                d: self.d[i[3]],
+                v_i: self.v_i[i[4]],
+                d_imp: self.d_imp[i[5]],
+            })
+            .collect())
     }
 
     /// Sizes every point; errors name the offending parameter.

@@ -1,11 +1,11 @@
 //! [`ChainRecord`]: what a run keeps of one chain.
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use crate::integrate::Stats;
 
 /// Why a chain's record stops before the end time.
-#[derive(Clone, Debug, PartialEq, Serialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Failure {
     pub time: f64,
     pub grain: usize,
@@ -13,7 +13,7 @@ pub struct Failure {
 }
 
 /// Observations of one chain of an ensemble.
-#[derive(Clone, Debug, Default, Serialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct ChainRecord {
     /// Index of the chain in the ensemble (0-based).
     pub chain: usize,
