@@ -9,7 +9,7 @@ use serde::Serialize;
 use crate::error::Result;
 use crate::gpu::{GpuContext, GpuRun};
 use crate::integrate::{FixedStep, Method, Rk4, State, Verlet};
-use crate::model::{Chain, ChainSpec};
+use crate::model::{Chain, ChainConstants, ChainSpec};
 use crate::real::{Precision, Real};
 use crate::simulate::{cpu, RunPlan};
 
@@ -139,5 +139,107 @@ pub fn measure_gpu(
         steps,
         wall_s,
         device_s: ctx.supports_timestamps().then_some(run.timings.device_s),
+    })
+}
+
+/// The same velocity Verlet step written as the plain loop a user would write, for the
+/// baseline of `gchain bench --compare`: one pass per step over the grains, the contact
+/// force carried from grain to grain, compiled for baseline x86-64 without gchain's
+/// vector dispatch. Same arithmetic as [`Verlet`] (results agree bit for bit).
+#[inline(never)]
+#[allow(clippy::needless_range_loop)] // indexed on purpose: this is the loop as users write it
+pub fn plain_verlet_steps<T: Real>(
+    c: &ChainConstants<T>,
+    s: &mut State<T>,
+    acc: &mut [T],
+    dt: f64,
+    steps: u64,
+) {
+    let n = c.grains();
+    let (dt, h) = (T::of(dt), T::of(0.5 * dt));
+    for _ in 0..steps {
+        for j in 0..n {
+            s.v[j] += h * acc[j];
+            s.psi[j] += dt * s.v[j];
+        }
+        let mut g_above = T::zero();
+        for j in 0..n {
+            let u = s.psi[j] - if j + 1 < n { s.psi[j + 1] } else { T::zero() };
+            let g = if j + 1 < n || c.wall {
+                crate::model::forces::hertz_force(u, c.delta[j], c.sqrt_delta[j], c.static_force[j], c.eta)
+            } else {
+                T::zero()
+            };
+            acc[j] = (g_above - g) * c.inv_mass[j];
+            s.v[j] += h * acc[j];
+            g_above = g;
+        }
+    }
+}
+
+/// Grain-steps per second of [`plain_verlet_steps`] on one core.
+pub fn measure_plain(precision: Precision, grains: usize, steps: u64) -> Result<Measurement> {
+    fn go<T: Real>(chain: &Chain, steps: u64) -> f64 {
+        let c = chain.constants::<T>();
+        let (psi, v) = chain.initial_state::<T>();
+        let mut s = State { psi, v };
+        let mut acc = vec![T::zero(); chain.grains()];
+        plain_verlet_steps(&c, &mut s, &mut acc, 1e-3, 10);
+        let start = Instant::now();
+        plain_verlet_steps(&c, &mut s, &mut acc, 1e-3, steps);
+        start.elapsed().as_secs_f64()
+    }
+    let chain = Chain::new(&bench_spec(grains))?;
+    let wall_s = match precision {
+        Precision::F32 => go::<f32>(&chain, steps),
+        Precision::F64 => go::<f64>(&chain, steps),
+    };
+    Ok(Measurement {
+        backend: "plain-loop".into(),
+        device: "one core, plain scalar loop".into(),
+        precision,
+        method: Method::Verlet,
+        chains: 1,
+        grains,
+        steps,
+        wall_s,
+        device_s: None,
+    })
+}
+
+/// The native CPU ensemble path on `threads` threads (lanes across chains for Verlet).
+pub fn measure_cpu_ensemble(
+    precision: Precision,
+    method: Method,
+    chains: usize,
+    grains: usize,
+    steps: u64,
+    threads: usize,
+) -> Result<Measurement> {
+    let mut plan = RunPlan::default();
+    plan.integration.method = method;
+    plan.integration.precision = precision;
+    plan.integration.t_end = steps as f64 * plan.integration.dt;
+    plan.observation.probes = vec![1];
+    plan.observation.sample_dt = plan.integration.t_end;
+    plan.observation.energy_dt = None;
+    plan.observation.snapshot_times.clear();
+    let prepared = cpu::prepare(&vec![bench_spec(grains); chains], &plan)?;
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool starts");
+    let wall_s = pool.install(|| {
+        let start = Instant::now();
+        cpu::run_ensemble(&prepared, &plan);
+        start.elapsed().as_secs_f64()
+    });
+    Ok(Measurement {
+        backend: "cpu".into(),
+        device: format!("native CPU, {threads} thread(s)"),
+        precision,
+        method,
+        chains,
+        grains,
+        steps,
+        wall_s,
+        device_s: None,
     })
 }

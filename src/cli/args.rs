@@ -190,6 +190,13 @@ pub struct BenchArgs {
     /// CSV file the table is also written to.
     #[arg(long, default_value = "gchain-bench.csv")]
     pub out: PathBuf,
+    /// Side by side on this machine: the plain scalar loop, the native CPU path (one
+    /// thread and all), and the GPU kernels, with ratios; appended to --results.
+    #[arg(long)]
+    pub compare: bool,
+    /// Where --compare appends its rows (created with a header when missing).
+    #[arg(long, default_value = "bench/results.csv")]
+    pub results: PathBuf,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]

@@ -8,6 +8,9 @@ use gchain::{Error, Precision, Result};
 use crate::cli::args::{BenchArgs, BenchBackend, FixedMethodArg, PrecisionArg};
 
 pub fn execute(a: &BenchArgs) -> Result<()> {
+    if a.compare {
+        return crate::cli::compare::execute(a);
+    }
     let backends =
         if a.backend.is_empty() { vec![BenchBackend::Cpu, BenchBackend::Gpu] } else { a.backend.clone() };
     let ctx = if backends.contains(&BenchBackend::Gpu) {

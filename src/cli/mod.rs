@@ -3,6 +3,7 @@
 
 pub mod args;
 pub mod bench;
+pub mod compare;
 pub mod config;
 pub mod info;
 pub mod reproduce;

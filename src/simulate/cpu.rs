@@ -9,7 +9,7 @@ use crate::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Verlet};
 use crate::model::energy::total_energy;
 use crate::model::{Chain, ChainSpec};
 use crate::real::{Precision, Real};
-use crate::simulate::plan::RunPlan;
+use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{ChainRecord, Failure};
 
 /// Validates `specs` against `plan` and resolves them into chains.
@@ -28,6 +28,31 @@ pub fn prepare(specs: &[ChainSpec], plan: &RunPlan) -> Result<Vec<Chain>> {
 /// Runs every chain on the CPU, in parallel; records come back in ensemble order.
 pub fn run_ensemble(chains: &[Chain], plan: &RunPlan) -> Vec<ChainRecord> {
     chains.par_iter().enumerate().map(|(i, chain)| run_chain(chain, plan, i)).collect()
+}
+
+/// Records what `event` asks for of one chain's `state` at `time`.
+fn record_event<T: Real>(
+    record: &mut ChainRecord,
+    chain: &Chain,
+    state: &State<T>,
+    event: &Event,
+    time: f64,
+    plan: &RunPlan,
+) {
+    if event.sample {
+        record.times.push(time);
+        for (i, &g) in plan.observation.probes.iter().enumerate() {
+            record.probe_v[i].push(state.v[g - 1].f64());
+            record.probe_psi[i].push(state.psi[g - 1].f64());
+        }
+    }
+    if event.energy {
+        record.energy_times.push(time);
+        record.energy.push(total_energy(chain, &state.psi, &state.v));
+    }
+    if event.snapshot.is_some() {
+        record.snapshots.push((time, state.v.iter().map(|x| x.f64()).collect()));
+    }
 }
 
 /// Runs one chain in the plan's precision.
@@ -88,20 +113,7 @@ pub fn run_chain_in<T: Real>(chain: &Chain, plan: &RunPlan, index: usize) -> Cha
             });
             break;
         }
-        if event.sample {
-            record.times.push(time);
-            for (i, &g) in plan.observation.probes.iter().enumerate() {
-                record.probe_v[i].push(state.v[g - 1].f64());
-                record.probe_psi[i].push(state.psi[g - 1].f64());
-            }
-        }
-        if event.energy {
-            record.energy_times.push(time);
-            record.energy.push(total_energy(chain, &state.psi, &state.v));
-        }
-        if event.snapshot.is_some() {
-            record.snapshots.push((time, state.v.iter().map(|x| x.f64()).collect()));
-        }
+        record_event(&mut record, chain, &state, &event, time, plan);
     }
     record.stats = match &stepper {
         Stepper::Fixed(s) => s.stats(),

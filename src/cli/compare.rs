@@ -1,0 +1,147 @@
+//! `gchain bench --compare`: the plain scalar loop, the native CPU path and the GPU
+//! kernels measured side by side on one machine, with ratios, appended to a results file.
+
+use std::io::Write;
+
+use gchain::gpu::{AdapterChoice, GpuContext};
+use gchain::integrate::Method;
+use gchain::throughput::{measure_cpu_ensemble, measure_gpu, measure_plain, Measurement};
+use gchain::{Error, Precision, Result};
+
+use crate::cli::args::BenchArgs;
+
+fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
+}
+
+pub fn execute(a: &BenchArgs) -> Result<()> {
+    let threads = rayon::current_num_threads();
+    let gpu = match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
+        Ok(ctx) => Some(ctx),
+        Err(e) => {
+            eprintln!("gchain: no GPU in the comparison: {e}");
+            None
+        }
+    };
+    let machine = format!("{}, {} threads", cpu_model(), threads);
+    let card = gpu.as_ref().map(|g| g.describe()).unwrap_or_else(|| "none".into());
+    let grains = 1000;
+    let steps = |chains: usize, g: usize| (a.budget / (chains * g) as f64).clamp(10.0, 20000.0) as u64;
+    let mut rows: Vec<(Measurement, Option<f64>, Option<f64>)> = Vec::new();
+    println!("machine: {machine}\ncard: {card}\n");
+    println!(
+        "{:10} {:4} {:6} {:>6} {:>6} {:>14} {:>14} {:>12} {:>11}",
+        "path",
+        "prec",
+        "method",
+        "chains",
+        "grains",
+        "grain-steps/s",
+        "device gs/s",
+        "x plain loop",
+        "x cpu (all)"
+    );
+    for precision in [Precision::F32, Precision::F64] {
+        let plain = measure_plain(precision, grains, steps(1, grains))?;
+        let base = plain.rate();
+        let mut set = vec![plain];
+        for method in [Method::Verlet, Method::Rk4] {
+            set.push(measure_cpu_ensemble(precision, method, 4 * 8, grains, steps(32, grains), 1)?);
+            set.push(measure_cpu_ensemble(
+                precision,
+                method,
+                64 * threads,
+                grains,
+                steps(64 * threads, grains),
+                threads,
+            )?);
+            if let Some(ctx) = &gpu {
+                if precision == Precision::F32 || ctx.supports_f64() {
+                    for (chains, g) in [(256, 1000), (4096, 2000)] {
+                        set.push(measure_gpu(ctx, precision, method, chains, g, steps(chains, g))?);
+                    }
+                }
+            }
+        }
+        // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
+        // threads with the same scheme.
+        let all_threads = |method: Method| {
+            set.iter()
+                .find(|m| {
+                    m.backend == "cpu"
+                        && m.method == method
+                        && m.device.contains(&format!("{threads} thread"))
+                })
+                .map(|m| m.rate())
+        };
+        let cpu_all = [all_threads(Method::Verlet), all_threads(Method::Rk4)];
+        for m in set {
+            let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
+            let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
+            let path = match m.backend.as_str() {
+                "cpu" => format!(
+                    "cpu x{}",
+                    if m.device.contains(&format!("{threads} thread")) { threads } else { 1 }
+                ),
+                other => other.to_string(),
+            };
+            let f = |x: Option<f64>| x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
+            println!(
+                "{:10} {:4} {:6} {:>6} {:>6} {:>14.3e} {:>14} {:>12} {:>11}",
+                path,
+                m.precision.name(),
+                m.method.name(),
+                m.chains,
+                m.grains,
+                m.rate(),
+                m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into()),
+                f(to_plain),
+                f(to_cpu)
+            );
+            rows.push((m, to_plain, to_cpu));
+        }
+    }
+    let path = &a.results;
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let new = !path.exists();
+    let mut f =
+        std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
+    let mut text = String::new();
+    if new {
+        text.push_str("date,commit,machine,card,path,device,precision,method,chains,grains,steps,grain_steps_per_s,device_grain_steps_per_s,ratio_to_plain_loop,ratio_to_cpu_all_threads\n");
+    }
+    let date = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
+    let quote = |s: &str| format!("\"{}\"", s.replace('"', "'"));
+    let opt = |x: &Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
+    for (m, to_plain, to_cpu) in &rows {
+        text.push_str(&format!(
+            "{date},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            env!("GCHAIN_GIT_COMMIT"),
+            quote(&machine),
+            quote(&card),
+            m.backend,
+            quote(&m.device),
+            m.precision.name(),
+            m.method.name(),
+            m.chains,
+            m.grains,
+            m.steps,
+            m.rate(),
+            m.device_rate().map(|r| r.to_string()).unwrap_or_default(),
+            opt(to_plain),
+            opt(to_cpu)
+        ));
+    }
+    f.write_all(text.as_bytes()).and_then(|()| f.sync_data()).map_err(|e| Error::io(path, e))?;
+    eprintln!("gchain: appended {} rows to {}", rows.len(), path.display());
+    Ok(())
+}
