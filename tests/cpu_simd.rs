@@ -42,3 +42,16 @@ fn vectorised_cpu_path_matches_scalar_bit_for_bit_f32() {
 fn vectorised_cpu_path_matches_scalar_bit_for_bit_f64() {
     compare::<f64>();
 }
+
+#[test]
+fn plain_loop_baseline_computes_the_same_step_bit_for_bit() {
+    let spec = ChainSpec { grains: 500, impulse: 1.5, ..ChainSpec::default() };
+    let chain = common::chain(&spec);
+    let c = chain.constants::<f64>();
+    let (psi, v) = chain.initial_state::<f64>();
+    let (mut a, mut b) = (State { psi: psi.clone(), v: v.clone() }, State { psi, v });
+    Verlet::new(&c, &a, 1e-3).advance(&c, &mut a, 2000);
+    let mut acc = vec![0.0; chain.grains()];
+    gchain::throughput::plain_verlet_steps(&c, &mut b, &mut acc, 1e-3, 2000);
+    assert_eq!(a, b, "the benchmark baseline integrates a different step");
+}
