@@ -45,7 +45,12 @@ fn vectorised_cpu_path_matches_scalar_bit_for_bit_f64() {
 
 #[test]
 fn plain_loop_baseline_computes_the_same_step_bit_for_bit() {
-    let spec = ChainSpec { grains: 500, impulse: 1.5, ..ChainSpec::default() };
+    let spec = ChainSpec {
+        grains: 500,
+        impulse: 1.5,
+        impurities: gchain::model::Impurities { depth: 250, ..Default::default() },
+        ..ChainSpec::default()
+    };
     let chain = common::chain(&spec);
     let c = chain.constants::<f64>();
     let (psi, v) = chain.initial_state::<f64>();
