@@ -173,11 +173,46 @@ impl Source<'_> {
     fn err<T>(&self, key: &str, span: std::ops::Range<usize>, why: impl std::fmt::Display) -> Result<T> {
         Err(Error::invalid(key, format!("{}:{}: {why}", self.path.display(), self.line(span.start))))
     }
+
+    /// The values of an axis, with its span.
+    fn axis(
+        &self,
+        key: &str,
+        a: &Option<Spanned<Axis>>,
+    ) -> Result<Option<(Vec<f64>, std::ops::Range<usize>)>> {
+        match a {
+            None => Ok(None),
+            Some(s) => match s.get_ref().values() {
+                Ok(v) => Ok(Some((v, s.span()))),
+                Err(why) => self.err(key, s.span(), why),
+            },
+        }
+    }
+
+    /// A finite number > 0 (or >= 0 with `zero_ok`).
+    fn positive(&self, key: &str, v: &Option<Spanned<f64>>, zero_ok: bool) -> Result<Option<f64>> {
+        match v {
+            None => Ok(None),
+            Some(x) => {
+                let val = *x.get_ref();
+                if val.is_finite() && (val > 0.0 || (zero_ok && val == 0.0)) {
+                    Ok(Some(val))
+                } else {
+                    self.err(key, x.span(), format!("{val} must be {} 0", if zero_ok { ">=" } else { ">" }))
+                }
+            }
+        }
+    }
 }
 
 /// Parses a sweep file; syntax and type errors name the file, the line and (quoting the
 /// line) the key.
 pub fn parse(path: &Path, text: &str) -> Result<SweepFile> {
+    parse_as(path, text)
+}
+
+/// Parses any of the file kinds, with errors that name file, line and the line's text.
+fn parse_as<F: serde::de::DeserializeOwned>(path: &Path, text: &str) -> Result<F> {
     toml::from_str(text).map_err(|e| {
         let (line, quoted) = match e.span() {
             Some(span) => {
@@ -202,15 +237,7 @@ pub fn load(path: &Path, base: Sweep) -> Result<(Sweep, RunSection)> {
 /// Applies a parsed file on top of `base`; impossible values name key, file and line.
 pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Result<(Sweep, RunSection)> {
     let src = Source { path, text };
-    let axis = |key: &str, a: &Option<Spanned<Axis>>| -> Result<Option<(Vec<f64>, std::ops::Range<usize>)>> {
-        match a {
-            None => Ok(None),
-            Some(s) => match s.get_ref().values() {
-                Ok(v) => Ok(Some((v, s.span()))),
-                Err(why) => src.err(key, s.span(), why),
-            },
-        }
-    };
+    let axis = |key: &str, a: &Option<Spanned<Axis>>| src.axis(key, a);
     let whole =
         |key: &str, (v, span): (Vec<f64>, std::ops::Range<usize>), min: usize| -> Result<Vec<usize>> {
             v.iter()
@@ -262,19 +289,7 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
             return src.err("zip", z.span(), why);
         }
     }
-    let positive = |key: &str, v: &Option<Spanned<f64>>, zero_ok: bool| -> Result<Option<f64>> {
-        match v {
-            None => Ok(None),
-            Some(x) => {
-                let val = *x.get_ref();
-                if val.is_finite() && (val > 0.0 || (zero_ok && val == 0.0)) {
-                    Ok(Some(val))
-                } else {
-                    src.err(key, x.span(), format!("{val} must be {} 0", if zero_ok { ">=" } else { ">" }))
-                }
-            }
-        }
-    };
+    let positive = |key: &str, v: &Option<Spanned<f64>>, zero_ok: bool| src.positive(key, v, zero_ok);
     let c = &file.chain;
     if let Some(x) = positive("eta", &c.eta, false)? {
         sweep.base.eta = x;
@@ -565,13 +580,7 @@ pub fn load_run(
             return src.err("zip", z.span(), e);
         }
     }
-    let positive = |key: &str, v: &Option<Spanned<f64>>| -> Result<Option<f64>> {
-        match v {
-            None => Ok(None),
-            Some(x) if x.get_ref().is_finite() && *x.get_ref() > 0.0 => Ok(Some(*x.get_ref())),
-            Some(x) => src.err(key, x.span(), format!("{} must be > 0", x.get_ref())),
-        }
-    };
+    let positive = |key: &str, v: &Option<Spanned<f64>>| src.positive(key, v, false);
     let c = &file.chain;
     if let Some(x) = positive("grain_mass", &c.grain_mass)? {
         ensemble.base.grain_mass = x;

@@ -101,6 +101,19 @@ pub fn measure_cpu(
     })
 }
 
+/// A plan of `steps` steps with one probe sampled at the end and nothing else recorded.
+fn bench_plan(precision: Precision, method: Method, steps: u64) -> RunPlan {
+    let mut plan = RunPlan::default();
+    plan.integration.method = method;
+    plan.integration.precision = precision;
+    plan.integration.t_end = steps as f64 * plan.integration.dt;
+    plan.observation.probes = vec![1];
+    plan.observation.sample_dt = plan.integration.t_end;
+    plan.observation.energy_dt = None;
+    plan.observation.snapshot_times.clear();
+    plan
+}
+
 /// The GPU engine on `ctx`: one dispatch of `steps` steps per batch, one probe.
 pub fn measure_gpu(
     ctx: &GpuContext,
@@ -110,13 +123,7 @@ pub fn measure_gpu(
     grains: usize,
     steps: u64,
 ) -> Result<Measurement> {
-    let mut plan = RunPlan::default();
-    plan.integration.method = method;
-    plan.integration.precision = precision;
-    plan.integration.t_end = steps as f64 * plan.integration.dt;
-    plan.observation.probes = vec![1];
-    plan.observation.sample_dt = plan.integration.t_end;
-    plan.observation.energy_dt = None;
+    let plan = bench_plan(precision, method, steps);
     let specs = vec![bench_spec(grains); chains];
     let prepared = cpu::prepare(&specs, &plan)?;
     // Warm-up: compiles the kernel and touches every buffer path.
@@ -207,7 +214,7 @@ pub fn measure_plain(precision: Precision, grains: usize, steps: u64) -> Result<
     })
 }
 
-/// The native CPU ensemble path on `threads` threads (lanes across chains for Verlet).
+/// The native CPU ensemble path on `threads` threads.
 pub fn measure_cpu_ensemble(
     precision: Precision,
     method: Method,
@@ -216,14 +223,7 @@ pub fn measure_cpu_ensemble(
     steps: u64,
     threads: usize,
 ) -> Result<Measurement> {
-    let mut plan = RunPlan::default();
-    plan.integration.method = method;
-    plan.integration.precision = precision;
-    plan.integration.t_end = steps as f64 * plan.integration.dt;
-    plan.observation.probes = vec![1];
-    plan.observation.sample_dt = plan.integration.t_end;
-    plan.observation.energy_dt = None;
-    plan.observation.snapshot_times.clear();
+    let plan = bench_plan(precision, method, steps);
     let prepared = cpu::prepare(&vec![bench_spec(grains); chains], &plan)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool starts");
     let wall_s = pool.install(|| {

@@ -58,6 +58,13 @@ pub fn ensemble(a: &ChainArgs) -> EnsembleSpec {
     }
 }
 
+/// The backend a config file's `[run] backend = "..."` names.
+pub fn backend_named(path: &std::path::Path, name: &str) -> Result<BackendArg> {
+    use clap::ValueEnum;
+    BackendArg::from_str(name, false)
+        .map_err(|_| Error::invalid("backend", format!("{}: {name:?}: use auto, cpu or gpu", path.display())))
+}
+
 pub fn backend_choice(b: BackendArg) -> BackendChoice {
     match b {
         BackendArg::Auto => BackendChoice::Auto,
@@ -137,17 +144,7 @@ impl RunConfig {
                 }
                 if !explicit("backend") {
                     if let Some(b) = &run.backend {
-                        backend = match b.as_str() {
-                            "auto" => BackendChoice::Auto,
-                            "cpu" => BackendChoice::Cpu,
-                            "gpu" => BackendChoice::Gpu,
-                            other => {
-                                return Err(Error::invalid(
-                                    "backend",
-                                    format!("{}: {other:?}: use auto, cpu or gpu", path.display()),
-                                ))
-                            }
-                        };
+                        backend = backend_choice(backend_named(path, b)?);
                     }
                 }
                 if !explicit("adapter") && run.adapter.is_some() {

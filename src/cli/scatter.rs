@@ -19,7 +19,7 @@ use gchain::simulate::{Integration, RunPlan};
 use gchain::{Error, Precision, Result};
 
 use crate::cli::args::{
-    BackendArg, EngineArgs, FitArgs, FixedMethodArg, MergeArgs, PrecisionArg, ScatterArgs, SeparationArg,
+    EngineArgs, FitArgs, FixedMethodArg, MergeArgs, PrecisionArg, ScatterArgs, SeparationArg,
 };
 use crate::cli::config::backend_choice;
 
@@ -150,17 +150,7 @@ pub fn resolve_sweep(
     let mut engine = a.engine.clone();
     if !explicit("backend") {
         if let Some(b) = &run.backend {
-            engine.backend = match b.as_str() {
-                "auto" => BackendArg::Auto,
-                "cpu" => BackendArg::Cpu,
-                "gpu" => BackendArg::Gpu,
-                other => {
-                    return Err(Error::invalid(
-                        "backend",
-                        format!("{}: {other:?}: use auto, cpu or gpu", path.display()),
-                    ))
-                }
-            };
+            engine.backend = crate::cli::config::backend_named(path, b)?;
         }
     }
     if !explicit("adapter") && run.adapter.is_some() {
