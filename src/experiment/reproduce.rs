@@ -94,14 +94,26 @@ pub fn ratio_panel(
     panel
 }
 
-fn beta_panel(title: &str, fits: &[FitRow], ratio: &str, ds: &[usize], symbol: &str) -> Panel {
+fn beta_panel(
+    title: &str,
+    fits: &[FitRow],
+    deep_fits: &[FitRow],
+    ratio: &str,
+    ds: &[usize],
+    symbol: &str,
+) -> Panel {
     let mut panel =
         Panel::new(title, "impulse v_i [program velocity units] (log)", format!("exponent {symbol}"));
     panel.log_x = true;
+    panel.legend_upper_left = true;
     for &d in ds {
-        let pts: Vec<(f64, f64)> =
-            fits.iter().filter(|f| f.ratio == ratio && f.d == d).map(|f| (f.v_i, f.beta)).collect();
-        panel = panel.with(Series::new(format!("d = {d}"), pts, Mark::LineAndPoints));
+        for (table, range) in
+            [(fits, "300 <= d_imp <= 1100".to_string()), (deep_fits, format!("d_imp >= {DEEP_FIT_FROM}"))]
+        {
+            let pts: Vec<(f64, f64)> =
+                table.iter().filter(|f| f.ratio == ratio && f.d == d).map(|f| (f.v_i, f.beta)).collect();
+            panel = panel.with(Series::new(format!("d = {d}, fit over {range}"), pts, Mark::LineAndPoints));
+        }
     }
     panel
 }
@@ -225,11 +237,18 @@ pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
     )?);
     files.extend(figure(
         &dir.join("fig3_beta"),
-        &[beta_panel("Fig. 3: exponent of v_ref2/v_inc2 vs v_i", &fits, "r22", &[100, 200], "beta")],
+        &[beta_panel(
+            "Fig. 3: exponent of v_ref2/v_inc2 vs v_i",
+            &fits,
+            &deep_fits,
+            "r22",
+            &[100, 200],
+            "beta",
+        )],
     )?);
     files.extend(figure(
         &dir.join("fig5_beta_prime"),
-        &[beta_panel("Fig. 5: exponent of v_ref2/v_inc1 vs v_i", &fits, "r21", &[200], "beta'")],
+        &[beta_panel("Fig. 5: exponent of v_ref2/v_inc1 vs v_i", &fits, &deep_fits, "r21", &[200], "beta'")],
     )?);
     files.extend(figure(
         &dir.join("fig4_strong_impulse"),
