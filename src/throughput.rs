@@ -3,12 +3,11 @@
 
 use std::time::Instant;
 
-use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::error::Result;
 use crate::gpu::{GpuContext, GpuRun};
-use crate::integrate::{FixedStep, Method, Rk4, State, Verlet};
+use crate::integrate::{Method, State};
 use crate::model::{Chain, ChainConstants, ChainSpec};
 use crate::real::{Precision, Real};
 use crate::simulate::{cpu, RunPlan};
@@ -30,6 +29,28 @@ pub struct Measurement {
 }
 
 impl Measurement {
+    fn new(
+        backend: &str,
+        device: String,
+        precision: Precision,
+        method: Method,
+        (chains, grains, steps): (usize, usize, u64),
+        wall_s: f64,
+        device_s: Option<f64>,
+    ) -> Measurement {
+        Measurement {
+            backend: backend.into(),
+            device,
+            precision,
+            method,
+            chains,
+            grains,
+            steps,
+            wall_s,
+            device_s,
+        }
+    }
+
     pub fn grain_steps(&self) -> f64 {
         self.chains as f64 * self.grains as f64 * self.steps as f64
     }
@@ -54,51 +75,6 @@ pub fn bench_spec(grains: usize) -> ChainSpec {
         impurities: crate::model::Impurities { depth: grains / 2, ..Default::default() },
         ..ChainSpec::default()
     }
-}
-
-fn cpu_in<T: Real>(chain: &Chain, method: Method, chains: usize, steps: u64) -> f64 {
-    let c = chain.constants::<T>();
-    let (psi, v) = chain.initial_state::<T>();
-    let mut work: Vec<(State<T>, Box<dyn FixedStep<T> + Send>)> = (0..chains)
-        .map(|_| {
-            let s = State { psi: psi.clone(), v: v.clone() };
-            let stepper: Box<dyn FixedStep<T> + Send> = match method {
-                Method::Rk4 => Box::new(Rk4::new(&c, 1e-3)),
-                _ => Box::new(Verlet::new(&c, &s, 1e-3)),
-            };
-            (s, stepper)
-        })
-        .collect();
-    work.par_iter_mut().for_each(|(s, st)| st.advance(&c, s, steps.min(10)));
-    let start = Instant::now();
-    work.par_iter_mut().for_each(|(s, st)| st.advance(&c, s, steps));
-    start.elapsed().as_secs_f64()
-}
-
-/// Native CPU integrators, `chains` copies of a `grains`-grain chain across all threads.
-pub fn measure_cpu(
-    precision: Precision,
-    method: Method,
-    chains: usize,
-    grains: usize,
-    steps: u64,
-) -> Result<Measurement> {
-    let chain = Chain::new(&bench_spec(grains))?;
-    let wall_s = match precision {
-        Precision::F32 => cpu_in::<f32>(&chain, method, chains, steps),
-        Precision::F64 => cpu_in::<f64>(&chain, method, chains, steps),
-    };
-    Ok(Measurement {
-        backend: "cpu".into(),
-        device: format!("native CPU, {} threads", rayon::current_num_threads()),
-        precision,
-        method,
-        chains,
-        grains,
-        steps,
-        wall_s,
-        device_s: None,
-    })
 }
 
 /// A plan of `steps` steps with one probe sampled at the end and nothing else recorded.
@@ -136,17 +112,8 @@ pub fn measure_gpu(
     let start = Instant::now();
     run.run(&prepared, &plan)?;
     let wall_s = start.elapsed().as_secs_f64();
-    Ok(Measurement {
-        backend: "gpu".into(),
-        device: ctx.describe(),
-        precision,
-        method,
-        chains,
-        grains,
-        steps,
-        wall_s,
-        device_s: ctx.supports_timestamps().then_some(run.timings.device_s),
-    })
+    let device_s = ctx.supports_timestamps().then_some(run.timings.device_s);
+    Ok(Measurement::new("gpu", ctx.describe(), precision, method, (chains, grains, steps), wall_s, device_s))
 }
 
 /// The same velocity Verlet step written as the plain loop a user would write, for the
@@ -201,17 +168,8 @@ pub fn measure_plain(precision: Precision, grains: usize, steps: u64) -> Result<
         Precision::F32 => go::<f32>(&chain, steps),
         Precision::F64 => go::<f64>(&chain, steps),
     };
-    Ok(Measurement {
-        backend: "plain-loop".into(),
-        device: "one core, plain scalar loop".into(),
-        precision,
-        method: Method::Verlet,
-        chains: 1,
-        grains,
-        steps,
-        wall_s,
-        device_s: None,
-    })
+    let device = "one core, plain scalar loop".to_string();
+    Ok(Measurement::new("plain-loop", device, precision, Method::Verlet, (1, grains, steps), wall_s, None))
 }
 
 /// The native CPU ensemble path on `threads` threads.
@@ -231,15 +189,6 @@ pub fn measure_cpu_ensemble(
         cpu::run_ensemble(&prepared, &plan);
         start.elapsed().as_secs_f64()
     });
-    Ok(Measurement {
-        backend: "cpu".into(),
-        device: format!("native CPU, {threads} thread(s)"),
-        precision,
-        method,
-        chains,
-        grains,
-        steps,
-        wall_s,
-        device_s: None,
-    })
+    let device = format!("native CPU, {threads} thread(s)");
+    Ok(Measurement::new("cpu", device, precision, method, (chains, grains, steps), wall_s, None))
 }

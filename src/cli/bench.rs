@@ -2,7 +2,7 @@
 
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
-use gchain::throughput::{measure_cpu, measure_gpu, Measurement};
+use gchain::throughput::{measure_cpu_ensemble, measure_gpu, Measurement};
 use gchain::{Error, Precision, Result};
 
 use crate::cli::args::{BenchArgs, BenchBackend, FixedMethodArg, PrecisionArg};
@@ -45,7 +45,14 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                     for &grains in &a.grains {
                         let steps = (a.budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64;
                         let m = match backend {
-                            BenchBackend::Cpu => measure_cpu(precision, method, chains, grains, steps)?,
+                            BenchBackend::Cpu => measure_cpu_ensemble(
+                                precision,
+                                method,
+                                chains,
+                                grains,
+                                steps,
+                                rayon::current_num_threads(),
+                            )?,
                             BenchBackend::Gpu => match &ctx {
                                 Some(ctx) if precision == Precision::F64 && !ctx.supports_f64() => continue,
                                 Some(ctx) => measure_gpu(ctx, precision, method, chains, grains, steps)?,
