@@ -354,7 +354,7 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
 }
 
 /// The fully expanded configuration of a sweep: what a run writes next to its results
-/// (`sweep.toml`) and hashes to recognise its own results. It parses back as a sweep file.
+/// (`sweep.toml`); its TOML's hash (in the manifest) recognises the folder's own results. It parses back as a sweep file.
 #[derive(Clone, Debug, Serialize, PartialEq)]
 pub struct ResolvedConfig {
     pub sweep: ResolvedAxes,
@@ -434,13 +434,6 @@ impl ResolvedConfig {
 
     pub fn to_toml(&self) -> String {
         toml::to_string(self).expect("the resolved configuration serialises")
-    }
-
-    /// A stable hash of the configuration (SHA-256 of its TOML, hex).
-    pub fn hash(&self) -> String {
-        use sha2::{Digest, Sha256};
-        let digest = Sha256::digest(self.to_toml().as_bytes());
-        digest.iter().map(|b| format!("{b:02x}")).collect()
     }
 }
 
