@@ -29,30 +29,14 @@ fn main() -> ExitCode {
         eprintln!("gchain: stopping after the current group (Ctrl-C again to abort)");
     });
     let result = match cli.command {
-        Some(Command::Run(args)) => {
-            let sub = matches.subcommand_matches("run").expect("the run subcommand was parsed");
-            run(
-                &args,
-                &|id| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine),
-                cli.quiet,
-                stop,
-            )
-        }
+        Some(Command::Run(args)) => run(&args, &explicit_in(&matches, "run"), cli.quiet, stop),
         Some(Command::Verify(args)) => {
-            let sub = matches.subcommand_matches("verify").expect("the verify subcommand was parsed");
             let mut run_args = args.run.clone();
             run_args.verify = args.chains.max(1);
-            run(
-                &run_args,
-                &|id| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine),
-                cli.quiet,
-                stop,
-            )
+            run(&run_args, &explicit_in(&matches, "verify"), cli.quiet, stop)
         }
         Some(Command::Scatter(args)) => {
-            let sub = matches.subcommand_matches("scatter").expect("the scatter subcommand was parsed");
-            let explicit = |id: &str| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine);
-            cli::scatter::execute(&args, &explicit, cli.quiet, stop)
+            cli::scatter::execute(&args, &explicit_in(&matches, "scatter"), cli.quiet, stop)
                 .map(|o| match o {
                     cli::scatter::ScatterOutcome::Done => ExitCode::SUCCESS,
                     cli::scatter::ScatterOutcome::Interrupted => ExitCode::from(130),
@@ -86,6 +70,13 @@ fn main() -> ExitCode {
             ExitCode::from(if usage { 2 } else { 1 })
         }
     }
+}
+
+/// Whether a flag of `subcommand` was given on the command line (not defaulted), so
+/// that it overrides a config file.
+fn explicit_in<'a>(matches: &'a clap::ArgMatches, subcommand: &str) -> impl Fn(&str) -> bool + 'a {
+    let sub = matches.subcommand_matches(subcommand).expect("the subcommand was parsed");
+    move |id| sub.value_source(id) == Some(clap::parser::ValueSource::CommandLine)
 }
 
 fn run(
