@@ -1,6 +1,7 @@
 // Shared by every integrator kernel: bindings, the contact force law, the halo exchange
 // and the recording of probes. The engine prepends the constants
 //   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
+//   const TINY: real;
 // (G grains per thread, WG threads per chain, p = TWICE_P / 2), see src/gpu/shaders.rs.
 //
 // One workgroup integrates one chain. Thread t owns grains t*G .. t*G+G-1 (0-based) and
@@ -83,6 +84,12 @@ fn contact_force(u: real, d: real, sd: real, sf: real) -> real {
         increment = eta * u * sum / (s + sd);
     }
     return select(-sf, increment, a > real(0.0));
+}
+
+// Zero for |x| < TINY, the square root of the smallest normal number, as
+// Real::flush_tiny on the CPU: keeps the precursor's tail out of subnormal range.
+fn flush_tiny(x: real) -> real {
+    return select(x, real(0.0), abs(x) < TINY);
 }
 
 fn is_finite(x: real) -> bool {

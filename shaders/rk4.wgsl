@@ -2,7 +2,8 @@
 // (src/integrate/rk4.rs), term for term:
 //   a1 = A(psi), a2 = A(psi + dt/2 v), a3 = A(psi + dt/2 (v + dt/2 a1)),
 //   a4 = A(psi + dt (v + dt/2 a2)); with x2 = v + dt/2 a1, x3 = v + dt/2 a2, x4 = v + dt a3:
-//   psi += dt/6 (v + 2 (x2 + x3) + x4),  v += dt/6 (a1 + 2 (a2 + a3) + a4).
+//   psi += dt/6 (v + 2 (x2 + x3) + x4),  v += dt/6 (a1 + 2 (a2 + a3) + a4),
+// each then flushed to zero below TINY (flush_tiny).
 
 @compute @workgroup_size(WG)
 fn rk4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -37,8 +38,8 @@ fn rk4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid:
             let x2 = v[i] + h2 * a1[i];
             let x3 = v[i] + h2 * a2[i];
             let x4 = v[i] + h * a3[i];
-            psi[i] = psi[i] + h6 * (v[i] + real(2.0) * (x2 + x3) + x4);
-            v[i] = v[i] + h6 * (a1[i] + real(2.0) * (a2[i] + a3[i]) + a4[i]);
+            psi[i] = flush_tiny(psi[i] + h6 * (v[i] + real(2.0) * (x2 + x3) + x4));
+            v[i] = flush_tiny(v[i] + h6 * (a1[i] + real(2.0) * (a2[i] + a3[i]) + a4[i]));
         }
         record(run.first_step + s, &psi, &v);
     }
@@ -89,8 +90,8 @@ fn rk4_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
             let x2 = v + h2 * scratch[a1 + j];
             let x3 = v + h2 * scratch[a2 + j];
             let x4 = v + h * scratch[a3 + j];
-            state[psi0 + j] = state[psi0 + j] + h6 * (v + real(2.0) * (x2 + x3) + x4);
-            state[v0 + j] = v + h6 * (scratch[a1 + j] + real(2.0) * (scratch[a2 + j] + scratch[a3 + j]) + a4);
+            state[psi0 + j] = flush_tiny(state[psi0 + j] + h6 * (v + real(2.0) * (x2 + x3) + x4));
+            state[v0 + j] = flush_tiny(v + h6 * (scratch[a1 + j] + real(2.0) * (scratch[a2 + j] + scratch[a3 + j]) + a4));
         }
         storageBarrier();
         record_global(run.first_step + s);

@@ -1,6 +1,6 @@
 // Velocity Verlet, one workgroup per chain. CPU twin: Verlet::verlet_step
 // (src/integrate/verlet.rs), operation for operation:
-//   v += dt/2 a;  psi += dt v;  a = F(psi)/m;  v += dt/2 a.
+//   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
 
 @compute @workgroup_size(WG)
 fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
@@ -16,7 +16,7 @@ fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
     for (var s = 1u; s <= run.steps; s++) {
         for (var i = 0u; i < G; i++) {
             v[i] = v[i] + half_dt * acc[i];
-            psi[i] = psi[i] + dt * v[i];
+            psi[i] = flush_tiny(psi[i] + dt * v[i]);
         }
         accelerations(&psi, &acc);
         for (var i = 0u; i < G; i++) {
@@ -42,7 +42,7 @@ fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     for (var s = 1u; s <= run.steps; s++) {
         for (var j = thread; j < n; j += WG) {
             state[v0 + j] = state[v0 + j] + half_dt * state[a0 + j];
-            state[psi0 + j] = state[psi0 + j] + dt * state[v0 + j];
+            state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * state[v0 + j]);
         }
         storageBarrier();
         for (var j = thread; j < n; j += WG) {

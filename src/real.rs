@@ -25,6 +25,30 @@ pub trait Real:
     /// The precision, as the user names it.
     const PRECISION: Precision;
 
+    /// The square root of the smallest normal number: 2^-63 in f32, 2^-511 in f64.
+    ///
+    /// The fixed-step schemes set state values smaller than this to zero after each step
+    /// ([`Real::flush_tiny`]), on the CPU and in the GPU kernels alike. Ahead of a pulse
+    /// the displacements fall off faster than exponentially with distance, so without the
+    /// flush a band of grains holds subnormal numbers, which x86 processors compute
+    /// through microcode assists: measured on a 1000-grain chain, Verlet ran 34% (f64) and
+    /// 60% (f32) faster with the flush, RK4 30% and 65% (BENCHMARKS.md). Products of
+    /// values above `TINY` are normal, so the band does not reappear. Zeroing a value this
+    /// far below the pulse (10^150 below in f64) changes f64 results only in values of
+    /// about 10^-130 and less; in f32 it perturbs the trajectory at the level of f32's
+    /// own rounding error, as any reordering of the arithmetic would (tests/cpu_simd.rs).
+    const TINY: Self;
+
+    /// `self`, or zero where `|self| < TINY`. NaN stays NaN.
+    #[inline(always)]
+    fn flush_tiny(self) -> Self {
+        if self.abs() < Self::TINY {
+            Self::zero()
+        } else {
+            self
+        }
+    }
+
     /// Converts from f64, rounding to nearest.
     #[inline(always)]
     fn of(x: f64) -> Self {
@@ -40,10 +64,12 @@ pub trait Real:
 
 impl Real for f32 {
     const PRECISION: Precision = Precision::F32;
+    const TINY: f32 = 1.0842022e-19;
 }
 
 impl Real for f64 {
     const PRECISION: Precision = Precision::F64;
+    const TINY: f64 = 1.4916681462400413e-154;
 }
 
 /// Arithmetic precision of an integration.
@@ -75,5 +101,31 @@ impl Precision {
 impl std::fmt::Display for Precision {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tiny_is_the_square_root_of_the_smallest_normal_number() {
+        assert_eq!(f32::TINY, f32::MIN_POSITIVE.sqrt());
+        assert_eq!(f64::TINY, f64::MIN_POSITIVE.sqrt());
+        assert_eq!(f32::TINY, 2f32.powi(-63));
+        assert_eq!(f64::TINY, 2f64.powi(-511));
+        assert!((f64::TINY * f64::TINY).is_normal() && (f32::TINY * f32::TINY).is_normal());
+    }
+
+    #[test]
+    fn flush_tiny_zeroes_only_values_below_tiny_and_keeps_nan() {
+        assert_eq!(1e-160f64.flush_tiny(), 0.0);
+        assert_eq!((-1e-160f64).flush_tiny(), 0.0);
+        assert_eq!(f64::TINY.flush_tiny(), f64::TINY);
+        assert_eq!(1e-150f64.flush_tiny(), 1e-150);
+        assert_eq!(1e-20f32.flush_tiny(), 0.0);
+        assert_eq!(1e-18f32.flush_tiny(), 1e-18);
+        assert!(f64::NAN.flush_tiny().is_nan());
+        assert_eq!(f32::INFINITY.flush_tiny(), f32::INFINITY);
     }
 }

@@ -119,10 +119,12 @@ pub fn measure_gpu(
 /// The same velocity Verlet step written as the plain loop a user would write, for the
 /// baseline of `gchain bench --compare`: one pass per step over the grains, the contact
 /// force carried from grain to grain, compiled for baseline x86-64 without gchain's
-/// vector dispatch. Same arithmetic as [`Verlet`] (results agree bit for bit).
+/// vector dispatch. With `FLUSH` it is [`Verlet`]'s arithmetic, flush included (results
+/// agree bit for bit); without, it is the loop as users write it, which computes the
+/// pulse's subnormal precursor through slow processor assists (see [`Real::TINY`]).
 #[inline(never)]
 #[allow(clippy::needless_range_loop)] // indexed on purpose: this is the loop as users write it
-pub fn plain_verlet_steps<T: Real>(
+pub fn plain_verlet_steps<T: Real, const FLUSH: bool>(
     c: &ChainConstants<T>,
     s: &mut State<T>,
     acc: &mut [T],
@@ -134,7 +136,8 @@ pub fn plain_verlet_steps<T: Real>(
     for _ in 0..steps {
         for j in 0..n {
             s.v[j] += h * acc[j];
-            s.psi[j] += dt * s.v[j];
+            let psi = s.psi[j] + dt * s.v[j];
+            s.psi[j] = if FLUSH { psi.flush_tiny() } else { psi };
         }
         let mut g_above = T::zero();
         for j in 0..n {
@@ -151,25 +154,31 @@ pub fn plain_verlet_steps<T: Real>(
     }
 }
 
-/// Grain-steps per second of [`plain_verlet_steps`] on one core.
-pub fn measure_plain(precision: Precision, grains: usize, steps: u64) -> Result<Measurement> {
-    fn go<T: Real>(chain: &Chain, steps: u64) -> f64 {
+/// Grain-steps per second of [`plain_verlet_steps`] on one core, with or without the flush.
+pub fn measure_plain(precision: Precision, grains: usize, steps: u64, flush: bool) -> Result<Measurement> {
+    fn go<T: Real, const FLUSH: bool>(chain: &Chain, steps: u64) -> f64 {
         let c = chain.constants::<T>();
         let (psi, v) = chain.initial_state::<T>();
         let mut s = State { psi, v };
         let mut acc = vec![T::zero(); chain.grains()];
-        plain_verlet_steps(&c, &mut s, &mut acc, 1e-3, 10);
+        plain_verlet_steps::<T, FLUSH>(&c, &mut s, &mut acc, 1e-3, 10);
         let start = Instant::now();
-        plain_verlet_steps(&c, &mut s, &mut acc, 1e-3, steps);
+        plain_verlet_steps::<T, FLUSH>(&c, &mut s, &mut acc, 1e-3, steps);
         start.elapsed().as_secs_f64()
     }
     let chain = Chain::new(&bench_spec(grains))?;
-    let wall_s = match precision {
-        Precision::F32 => go::<f32>(&chain, steps),
-        Precision::F64 => go::<f64>(&chain, steps),
+    let wall_s = match (precision, flush) {
+        (Precision::F32, true) => go::<f32, true>(&chain, steps),
+        (Precision::F32, false) => go::<f32, false>(&chain, steps),
+        (Precision::F64, true) => go::<f64, true>(&chain, steps),
+        (Precision::F64, false) => go::<f64, false>(&chain, steps),
     };
-    let device = "one core, plain scalar loop".to_string();
-    Ok(Measurement::new("plain-loop", device, precision, Method::Verlet, (1, grains, steps), wall_s, None))
+    let (backend, device) = if flush {
+        ("plain-loop", "one core, plain scalar loop")
+    } else {
+        ("plain-noflush", "one core, plain scalar loop without the flush")
+    };
+    Ok(Measurement::new(backend, device.into(), precision, Method::Verlet, (1, grains, steps), wall_s, None))
 }
 
 /// The native CPU ensemble path on `threads` threads.

@@ -1,5 +1,6 @@
 //! The vector-dispatched CPU path (`FixedStep::advance`) matches the baseline scalar
-//! step functions bit for bit.
+//! step functions bit for bit, and the flush of values below `Real::TINY` keeps
+//! subnormal numbers out of the state at no cost in accuracy.
 
 mod common;
 
@@ -57,6 +58,88 @@ fn plain_loop_baseline_computes_the_same_step_bit_for_bit() {
     let (mut a, mut b) = (State { psi: psi.clone(), v: v.clone() }, State { psi, v });
     Verlet::new(&c, &a, 1e-3).advance(&c, &mut a, 2000);
     let mut acc = vec![0.0; chain.grains()];
-    gchain::throughput::plain_verlet_steps(&c, &mut b, &mut acc, 1e-3, 2000);
+    gchain::throughput::plain_verlet_steps::<f64, true>(&c, &mut b, &mut acc, 1e-3, 2000);
     assert_eq!(a, b, "the benchmark baseline integrates a different step");
+}
+
+/// The benchmark chain (1000 grains, v_i = 1, impurities at depth 500), as `gchain bench`.
+fn bench_chain() -> gchain::model::Chain {
+    common::chain(&gchain::throughput::bench_spec(1000))
+}
+
+fn subnormals<T: Real>(s: &State<T>) -> usize {
+    s.psi.iter().chain(&s.v).filter(|x| x.is_subnormal()).count()
+}
+
+/// `steps` Verlet steps without the flush (the loop as users write it).
+fn unflushed_verlet<T: Real>(chain: &gchain::model::Chain, steps: u64) -> State<T> {
+    let c = chain.constants::<T>();
+    let (psi, v) = chain.initial_state::<T>();
+    let mut s = State { psi, v };
+    let mut acc = vec![T::zero(); chain.grains()];
+    gchain::throughput::plain_verlet_steps::<T, false>(&c, &mut s, &mut acc, 1e-3, steps);
+    s
+}
+
+fn flushed_verlet<T: Real>(chain: &gchain::model::Chain, steps: u64) -> State<T> {
+    let c = chain.constants::<T>();
+    let (psi, v) = chain.initial_state::<T>();
+    let mut s = State { psi, v };
+    Verlet::new(&c, &s, 1e-3).advance(&c, &mut s, steps);
+    s
+}
+
+fn flushed_state_holds_no_subnormals<T: Real>() {
+    let chain = bench_chain();
+    // The band is there without the flush (else this test would show nothing)...
+    assert!(subnormals(&unflushed_verlet::<T>(&chain, 2500)) > 0);
+    // ... and absent with it, for both schemes, mid-flight.
+    assert_eq!(subnormals(&flushed_verlet::<T>(&chain, 2500)), 0, "Verlet {}", T::PRECISION);
+    let c = chain.constants::<T>();
+    let (psi, v) = chain.initial_state::<T>();
+    let mut s = State { psi, v };
+    Rk4::new(&c, 4e-3).advance(&c, &mut s, 600);
+    assert!(s.v.iter().any(|&x| x != T::zero()));
+    assert_eq!(subnormals(&s), 0, "RK4 {}", T::PRECISION);
+}
+
+#[test]
+fn flushed_state_holds_no_subnormal_numbers_f32() {
+    flushed_state_holds_no_subnormals::<f32>();
+}
+
+#[test]
+fn flushed_state_holds_no_subnormal_numbers_f64() {
+    flushed_state_holds_no_subnormals::<f64>();
+}
+
+#[test]
+fn flush_changes_f64_results_only_in_values_below_1e_120() {
+    // Measured: at most 7e-136 (2000 steps) and 2e-131 (10000 steps) differ.
+    let chain = bench_chain();
+    for steps in [2000, 10000] {
+        let (a, b) = (flushed_verlet::<f64>(&chain, steps), unflushed_verlet::<f64>(&chain, steps));
+        let pairs = a.psi.iter().chain(&a.v).zip(b.psi.iter().chain(&b.v));
+        let worst = pairs.filter(|(x, y)| x != y).map(|(x, y)| x.abs().max(y.abs())).fold(0.0, f64::max);
+        assert!(worst < 1e-120, "{steps} steps: a value of {worst:e} changed with the flush");
+        assert!(a.v.iter().any(|&x| x.abs() > 0.1), "the pulse is in the chain");
+    }
+}
+
+#[test]
+fn flush_keeps_f32_within_its_own_rounding_error() {
+    // In f32 any perturbation reaches the pulse at the level of f32 rounding, as a change
+    // in the order of the arithmetic would; the flush must not make f32 less accurate.
+    // Measured largest velocity error against f64 after 10000 steps: 6.5e-6 flushed,
+    // 7.1e-6 unflushed (peak velocity 0.2).
+    let chain = bench_chain();
+    let steps = 10000;
+    let reference = flushed_verlet::<f64>(&chain, steps);
+    let error = |s: &State<f32>| {
+        s.v.iter().zip(&reference.v).map(|(&x, &y)| (x as f64 - y).abs()).fold(0.0, f64::max)
+    };
+    let (flushed, unflushed) =
+        (error(&flushed_verlet(&chain, steps)), error(&unflushed_verlet(&chain, steps)));
+    assert!(unflushed > 0.0 && unflushed < 1e-4, "unflushed f32 error {unflushed:e}");
+    assert!(flushed <= 1.5 * unflushed, "flushed f32 error {flushed:e} vs unflushed {unflushed:e}");
 }

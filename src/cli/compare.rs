@@ -37,7 +37,7 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
     let mut rows: Vec<(Measurement, Option<f64>, Option<f64>)> = Vec::new();
     println!("machine: {machine}\ncard: {card}\n");
     println!(
-        "{:10} {:4} {:6} {:>6} {:>6} {:>14} {:>14} {:>12} {:>11}",
+        "{:13} {:4} {:6} {:>6} {:>6} {:>14} {:>14} {:>12} {:>11}",
         "path",
         "prec",
         "method",
@@ -49,9 +49,11 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         "x cpu (all)"
     );
     for precision in [Precision::F32, Precision::F64] {
-        let plain = measure_plain(precision, grains, steps(1, grains))?;
+        // The baseline is the plain loop of the same step, flush included; the loop as
+        // users write it (no flush) is shown beside it.
+        let plain = measure_plain(precision, grains, steps(1, grains), true)?;
         let base = plain.rate();
-        let mut set = vec![plain];
+        let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain];
         for method in [Method::Verlet, Method::Rk4] {
             set.push(measure_cpu_ensemble(precision, method, 4 * 8, grains, steps(32, grains), 1)?);
             set.push(measure_cpu_ensemble(
@@ -94,7 +96,7 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
             };
             let f = |x: Option<f64>| x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
             println!(
-                "{:10} {:4} {:6} {:>6} {:>6} {:>14.3e} {:>14} {:>12} {:>11}",
+                "{:13} {:4} {:6} {:>6} {:>6} {:>14.3e} {:>14} {:>12} {:>11}",
                 path,
                 m.precision.name(),
                 m.method.name(),

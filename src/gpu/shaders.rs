@@ -6,7 +6,7 @@
 
 use crate::error::{Error, Result};
 use crate::integrate::Method;
-use crate::real::Precision;
+use crate::real::{Precision, Real};
 
 pub const COMMON: &str = include_str!("../../shaders/chain_common.wgsl");
 pub const VERLET: &str = include_str!("../../shaders/verlet.wgsl");
@@ -74,12 +74,17 @@ pub fn source(key: &KernelKey) -> String {
     };
     format!(
         "// Assembled by gchain: {method} in {real}, {g} grains per thread, {wg} threads per chain, p = {twice}/2.\n\
-         alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\n{COMMON}\n{body}",
+         alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\
+         const TINY: real = {tiny};\n\n{COMMON}\n{body}",
         method = key.method,
         real = key.precision.name(),
         g = key.grains_per_thread,
         wg = key.workgroup_size,
         twice = key.twice_p,
+        tiny = match key.precision {
+            Precision::F32 => format!("{:e}", f32::TINY),
+            Precision::F64 => format!("{:e}", f64::TINY),
+        },
     )
 }
 

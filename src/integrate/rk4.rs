@@ -71,8 +71,8 @@ impl<T: Real> Rk4<T> {
             let x2 = v[j] + h2 * a1[j];
             let x3 = v[j] + h2 * a2[j];
             let x4 = v[j] + h * a3[j];
-            psi[j] += h6 * (v[j] + two * (x2 + x3) + x4);
-            v[j] += h6 * (a1[j] + two * (a2[j] + a3[j]) + a4);
+            psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
+            v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
         }
     }
 }

@@ -47,7 +47,7 @@ impl<T: Real> Verlet<T> {
         let (dt, h) = (self.dt, self.half_dt);
         for j in 0..n {
             v[j] += h * acc[j];
-            psi[j] += dt * v[j];
+            psi[j] = (psi[j] + dt * v[j]).flush_tiny();
         }
         let inv_mass = &chain.inv_mass[..n];
         for _ in 1..steps {
@@ -57,7 +57,7 @@ impl<T: Real> Verlet<T> {
                 let a = (g[j] - g[j + 1]) * inv_mass[j];
                 let closing = v[j] + h * a;
                 v[j] = closing + h * a;
-                psi[j] += dt * v[j];
+                psi[j] = (psi[j] + dt * v[j]).flush_tiny();
             }
         }
         chain.contact_forces(psi, &mut self.force);
