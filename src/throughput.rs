@@ -26,6 +26,8 @@ pub struct Measurement {
     pub wall_s: f64,
     /// Kernel time from GPU timestamp queries [s]; `None` on the CPU or without timestamps.
     pub device_s: Option<f64>,
+    /// GPU dispatches of the timed run (0 on the CPU).
+    pub dispatches: u64,
 }
 
 impl Measurement {
@@ -48,6 +50,7 @@ impl Measurement {
             steps,
             wall_s,
             device_s,
+            dispatches: 0,
         }
     }
 
@@ -58,6 +61,12 @@ impl Measurement {
     /// Grain-steps per second of wall time (GPU: including uploads and readback).
     pub fn rate(&self) -> f64 {
         self.grain_steps() / self.wall_s
+    }
+
+    /// The fraction of wall time the kernels did not run: uploads, dispatch, readback and
+    /// the host's work on the results. Where kernel time is measured.
+    pub fn overhead(&self) -> Option<f64> {
+        self.device_s.filter(|_| self.wall_s > 0.0).map(|d| 1.0 - d / self.wall_s)
     }
 
     /// Grain-steps per second of kernel time, where measured.
@@ -90,14 +99,14 @@ fn bench_plan(precision: Precision, method: Method, steps: u64) -> RunPlan {
     plan
 }
 
-/// The GPU engine on `ctx`: one dispatch of `steps` steps per batch, one probe.
+/// The GPU engine on `ctx` as a run uses it: `steps` steps in dispatches of at most
+/// `steps_per_dispatch`, one probe read back after each.
 pub fn measure_gpu(
     ctx: &GpuContext,
     precision: Precision,
     method: Method,
-    chains: usize,
-    grains: usize,
-    steps: u64,
+    (chains, grains, steps): (usize, usize, u64),
+    steps_per_dispatch: u64,
 ) -> Result<Measurement> {
     let plan = bench_plan(precision, method, steps);
     let specs = vec![bench_spec(grains); chains];
@@ -108,12 +117,15 @@ pub fn measure_gpu(
     warm.observation.sample_dt = warm.integration.t_end;
     GpuRun::new(ctx).run(&prepared, &warm)?;
     let mut run = GpuRun::new(ctx);
-    run.max_steps_per_dispatch = steps;
+    run.max_steps_per_dispatch = steps_per_dispatch.max(1);
     let start = Instant::now();
     run.run(&prepared, &plan)?;
     let wall_s = start.elapsed().as_secs_f64();
     let device_s = ctx.supports_timestamps().then_some(run.timings.device_s);
-    Ok(Measurement::new("gpu", ctx.describe(), precision, method, (chains, grains, steps), wall_s, device_s))
+    let mut m =
+        Measurement::new("gpu", ctx.describe(), precision, method, (chains, grains, steps), wall_s, device_s);
+    m.dispatches = run.timings.dispatches;
+    Ok(m)
 }
 
 /// The same velocity Verlet step written as the plain loop a user would write, for the

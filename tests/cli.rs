@@ -1,6 +1,8 @@
 //! The `gchain` command line as a user meets it: defaults, output files, and a clear
 //! message with exit code 2 for each kind of bad input.
 
+mod common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -251,4 +253,56 @@ fn verify_compares_with_bulirsch_stoer_and_passes_on_correct_results() {
     let table = std::fs::read_to_string(dir.join("verify.csv")).unwrap();
     assert_eq!(table.lines().count(), 3, "{table}");
     assert!(table.lines().skip(1).all(|l| l.ends_with(",true")), "{table}");
+}
+
+#[test]
+fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
+    if common::gpu().is_none() {
+        return;
+    }
+    let dir = temp_dir("bench");
+    std::fs::create_dir_all(&dir).unwrap();
+    let out = dir.join("bench.csv");
+    let o = gchain(&[
+        "bench",
+        "--backend",
+        "cpu,gpu",
+        "--precision",
+        "f32",
+        "--method",
+        "verlet,rk4",
+        "--chains",
+        "4",
+        "--grains",
+        "100",
+        "--budget",
+        "1e5",
+        "--steps-per-dispatch",
+        "100",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut reader = csv::Reader::from_path(&out).unwrap();
+    let header = reader.headers().unwrap().clone();
+    let col =
+        |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert_eq!(rows.len(), 4, "cpu and gpu, verlet and rk4");
+    for row in &rows {
+        assert_eq!(&row[col("steps")], "250", "1e5 grain-steps over 4 x 100 grains");
+        let rate: f64 = row[col("grain_steps_per_s")].parse().unwrap();
+        assert!(rate.is_finite() && rate > 0.0);
+        let (dispatches, overhead) = (&row[col("dispatches")], &row[col("overhead")]);
+        if &row[col("backend")] == "gpu" {
+            assert_eq!(dispatches, "3", "250 steps in dispatches of at most 100");
+            if !row[col("device_s")].is_empty() {
+                let overhead: f64 = overhead.parse().unwrap();
+                assert!((0.0..1.0).contains(&overhead), "overhead {overhead}");
+            }
+        } else {
+            assert_eq!((dispatches, overhead), ("0", ""), "the CPU has no dispatches");
+        }
+    }
+    let _ = std::fs::remove_dir_all(&dir);
 }

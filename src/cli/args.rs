@@ -184,6 +184,10 @@ pub struct BenchArgs {
     /// Grain-steps per measurement; steps = budget / (chains x grains), between 10 and 20000.
     #[arg(long, default_value_t = 2e8)]
     pub budget: f64,
+    /// Most steps per GPU dispatch, as in a run (the samples and status are read back
+    /// after each dispatch, overlapped with the next).
+    #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
+    pub steps_per_dispatch: u64,
     /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
     #[arg(long)]
     pub adapter: Option<String>,

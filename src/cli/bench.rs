@@ -27,8 +27,18 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
     };
     let mut rows: Vec<Measurement> = Vec::new();
     println!(
-        "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10} {:>14} {:>14}",
-        "backend", "prec", "method", "chains", "grains", "steps", "wall_s", "grain-steps/s", "device gs/s"
+        "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10} {:>14} {:>14} {:>10} {:>8}",
+        "backend",
+        "prec",
+        "method",
+        "chains",
+        "grains",
+        "steps",
+        "wall_s",
+        "grain-steps/s",
+        "device gs/s",
+        "dispatches",
+        "overhead"
     );
     for &backend in &backends {
         for &prec in &a.precision {
@@ -55,12 +65,18 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                             )?,
                             BenchBackend::Gpu => match &ctx {
                                 Some(ctx) if precision == Precision::F64 && !ctx.supports_f64() => continue,
-                                Some(ctx) => measure_gpu(ctx, precision, method, chains, grains, steps)?,
+                                Some(ctx) => measure_gpu(
+                                    ctx,
+                                    precision,
+                                    method,
+                                    (chains, grains, steps),
+                                    a.steps_per_dispatch,
+                                )?,
                                 None => continue,
                             },
                         };
                         println!(
-                            "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10.4} {:>14.3e} {:>14}",
+                            "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10.4} {:>14.3e} {:>14} {:>10} {:>8}",
                             m.backend,
                             m.precision.name(),
                             m.method.name(),
@@ -69,7 +85,9 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                             m.steps,
                             m.wall_s,
                             m.rate(),
-                            m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into())
+                            m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into()),
+                            m.dispatches,
+                            m.overhead().map(|o| format!("{:.1}%", 100.0 * o)).unwrap_or_else(|| "-".into())
                         );
                         rows.push(m);
                     }
@@ -91,6 +109,8 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         "device_s",
         "grain_steps_per_s",
         "device_grain_steps_per_s",
+        "dispatches",
+        "overhead",
     ])
     .map_err(|e| Error::Csv { path: path.clone(), source: e })?;
     for m in &rows {
@@ -106,6 +126,8 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
             m.device_s.map(|s| s.to_string()).unwrap_or_default(),
             m.rate().to_string(),
             m.device_rate().map(|r| r.to_string()).unwrap_or_default(),
+            m.dispatches.to_string(),
+            m.overhead().map(|o| o.to_string()).unwrap_or_default(),
         ])
         .map_err(|e| Error::Csv { path: path.clone(), source: e })?;
     }

@@ -67,7 +67,8 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
             if let Some(ctx) = &gpu {
                 if precision == Precision::F32 || ctx.supports_f64() {
                     for (chains, g) in [(256, 1000), (4096, 2000)] {
-                        set.push(measure_gpu(ctx, precision, method, chains, g, steps(chains, g))?);
+                        let shape = (chains, g, steps(chains, g));
+                        set.push(measure_gpu(ctx, precision, method, shape, a.steps_per_dispatch)?);
                     }
                 }
             }
@@ -119,14 +120,14 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
     let mut text = String::new();
     if new {
-        text.push_str("date,commit,machine,card,path,device,precision,method,chains,grains,steps,grain_steps_per_s,device_grain_steps_per_s,ratio_to_plain_loop,ratio_to_cpu_all_threads\n");
+        text.push_str("date,commit,machine,card,path,device,precision,method,chains,grains,steps,grain_steps_per_s,device_grain_steps_per_s,ratio_to_plain_loop,ratio_to_cpu_all_threads,dispatches,overhead\n");
     }
     let date = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
     let quote = |s: &str| format!("\"{}\"", s.replace('"', "'"));
     let opt = |x: &Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
     for (m, to_plain, to_cpu) in &rows {
         text.push_str(&format!(
-            "{date},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            "{date},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
             env!("GCHAIN_GIT_COMMIT"),
             quote(&machine),
             quote(&card),
@@ -140,7 +141,9 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
             m.rate(),
             m.device_rate().map(|r| r.to_string()).unwrap_or_default(),
             opt(to_plain),
-            opt(to_cpu)
+            opt(to_cpu),
+            m.dispatches,
+            opt(&m.overhead())
         ));
     }
     f.write_all(text.as_bytes()).and_then(|()| f.sync_data()).map_err(|e| Error::io(path, e))?;

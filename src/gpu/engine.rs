@@ -4,9 +4,10 @@
 //! per thread, from the chain length), then split into batches that respect the device's
 //! largest storage binding and workgroup count. Each batch runs as a series of
 //! dispatches, each advancing every chain of the batch by up to
-//! [`GpuRun::max_steps_per_dispatch`] steps with probes recorded on the GPU; the host
-//! reads back the samples and a per-chain finiteness flag after each dispatch, and the
-//! whole state only at snapshot and energy times.
+//! [`GpuRun::max_steps_per_dispatch`] steps with probes recorded on the GPU. The host
+//! reads back each dispatch's samples and per-chain finiteness flag while the next
+//! dispatch runs (a ring of two readback slots, so the device does not wait for the
+//! host), and the whole state only at snapshot and energy times.
 
 use std::time::Instant;
 
@@ -73,6 +74,36 @@ fn twice_p(law: ContactLaw) -> u32 {
         ContactLaw::HalfInteger { twice_p } => twice_p,
         ContactLaw::General { .. } => unreachable!("checked by gpu_supports"),
     }
+}
+
+/// Dispatches in flight at once: one runs while the host reads back the one before.
+const RING: usize = 2;
+
+/// One slot of the readback ring: a dispatch's parameters, and where its samples,
+/// status and kernel time are copied for the host.
+struct Slot {
+    uniform: wgpu::Buffer,
+    bind_group: wgpu::BindGroup,
+    samples: wgpu::Buffer,
+    status: wgpu::Buffer,
+    timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
+}
+
+/// A dispatch submitted and not yet read back: steps `step + 1 ..= step + steps`.
+struct InFlight {
+    slot: usize,
+    submission: wgpu::SubmissionIndex,
+    step: u64,
+    steps: u64,
+}
+
+/// Where the kernel puts a sample: `((chain * slots + probe) * capacity + sample) * 2`.
+struct SampleLayout {
+    stride: u64,
+    dt: f64,
+    slots: usize,
+    capacity: usize,
+    probes: usize,
 }
 
 /// Time spent by a GPU run.
@@ -229,30 +260,108 @@ impl<'a> GpuRun<'a> {
         })
     }
 
-    /// Maps `buffer`, waits for it and returns its contents.
-    fn read<P: Pod>(&self, buffer: &wgpu::Buffer) -> Result<Vec<P>> {
-        let slice = buffer.slice(..);
+    /// Maps `buffers` for reading and waits until `submission` (which fills them) is done.
+    fn map_all(&self, buffers: &[&wgpu::Buffer], submission: wgpu::SubmissionIndex) -> Result<()> {
         let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            let _ = tx.send(r);
-        });
+        for buffer in buffers {
+            let tx = tx.clone();
+            buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+        }
         self.ctx
             .device
-            .poll(wgpu::PollType::wait_indefinitely())
+            .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
             .map_err(|e| Error::Gpu(format!("waiting for the device failed: {e}")))?;
-        let mapped = rx.recv().map_err(|_| Error::Gpu("buffer mapping was dropped".into()))?;
-        mapped.map_err(|e| Error::Gpu(format!("could not read back results: {e}")))?;
-        let data = {
-            let view = slice.get_mapped_range().map_err(|e| Error::Gpu(format!("mapped range: {e}")))?;
-            bytemuck::cast_slice::<u8, P>(&view).to_vec()
-        };
-        buffer.unmap();
+        for _ in buffers {
+            let mapped = rx.recv().map_err(|_| Error::Gpu("buffer mapping was dropped".into()))?;
+            mapped.map_err(|e| Error::Gpu(format!("could not read back results: {e}")))?;
+        }
         if let Some(why) = self.ctx.lost() {
+            for buffer in buffers {
+                buffer.unmap();
+            }
             return Err(Error::Gpu(format!(
                 "{why}; no results of this batch are kept, rerun with --backend cpu"
             )));
         }
+        Ok(())
+    }
+
+    /// The contents of a buffer mapped by [`GpuRun::map_all`], which it unmaps.
+    fn take<P: Pod>(buffer: &wgpu::Buffer) -> Result<Vec<P>> {
+        let data = {
+            let view =
+                buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("mapped range: {e}")))?;
+            bytemuck::cast_slice::<u8, P>(&view).to_vec()
+        };
+        buffer.unmap();
         Ok(data)
+    }
+
+    /// Reads back the finished dispatch `done` from `slot` into the records.
+    fn collect<T: Real>(
+        &mut self,
+        slot: &Slot,
+        done: &InFlight,
+        layout: &SampleLayout,
+        records: &mut [ChainRecord],
+        failed_at: &mut [bool],
+    ) -> Result<()> {
+        let first_sample = done.step / layout.stride + 1;
+        let last_sample = (done.step + done.steps) / layout.stride;
+        let sampled = last_sample >= first_sample;
+        let mut buffers = vec![&slot.status];
+        if sampled {
+            buffers.push(&slot.samples);
+        }
+        if let Some((_, _, read)) = &slot.timestamps {
+            buffers.push(read);
+        }
+        self.map_all(&buffers, done.submission.clone())?;
+        let status: Vec<u32> = Self::take(&slot.status)?;
+        let samples: Vec<T> = if sampled { Self::take(&slot.samples)? } else { Vec::new() };
+        if let Some((_, _, read)) = &slot.timestamps {
+            let ticks: Vec<u64> = Self::take(read)?;
+            let period = self.ctx.queue.get_timestamp_period() as f64;
+            self.timings.device_s += ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9;
+        }
+        for (c, record) in records.iter_mut().enumerate() {
+            if failed_at[c] {
+                continue;
+            }
+            for s in first_sample..=last_sample {
+                if !sampled {
+                    break;
+                }
+                let at_sample = (s - first_sample) as usize;
+                let values: Vec<(f64, f64)> = (0..layout.probes)
+                    .map(|q| {
+                        let at = ((c * layout.slots + q) * layout.capacity + at_sample) * 2;
+                        (samples[at].f64(), samples[at + 1].f64())
+                    })
+                    .collect();
+                if values.iter().any(|(v, p)| !(v.is_finite() && p.is_finite())) {
+                    break;
+                }
+                record.times.push((s * layout.stride) as f64 * layout.dt);
+                for (q, (v, p)) in values.into_iter().enumerate() {
+                    record.probe_v[q].push(v);
+                    record.probe_psi[q].push(p);
+                }
+            }
+            if status[c] != NO_FAILURE {
+                failed_at[c] = true;
+                record.failure = Some(Failure {
+                    time: (done.step + done.steps) as f64 * layout.dt,
+                    grain: status[c] as usize + 1,
+                    what: "displacement or velocity became NaN or infinite (detected at the end of a GPU \
+                           dispatch)"
+                        .into(),
+                });
+            }
+        }
+        Ok(())
     }
 
     fn run_batch<T: Real>(
@@ -267,14 +376,14 @@ impl<'a> GpuRun<'a> {
         let nc = chains.len();
         let np = key.padded(chains.iter().map(|c| c.grains()).max().unwrap_or(1)) as usize;
         let probes = &plan.observation.probes;
-        let slots = probes.len().max(1);
+        let probe_slots = probes.len().max(1);
         let stride = plan.steps_per_sample();
         let sample_capacity = (self.max_steps_per_dispatch / stride + 1) as usize;
         let dt = plan.integration.dt;
         let size = std::mem::size_of::<T>() as u64;
 
         // Constants and initial state, packed [chain][row][grain].
-        let u32_stride = 2 + slots;
+        let u32_stride = 2 + probe_slots;
         let mut chain_u32 = vec![0u32; nc * u32_stride];
         let mut chain_eta = vec![T::zero(); nc];
         let mut grain_const = vec![T::zero(); nc * 4 * np];
@@ -285,7 +394,7 @@ impl<'a> GpuRun<'a> {
             let info = &mut chain_u32[c * u32_stride..(c + 1) * u32_stride];
             info[0] = n as u32;
             info[1] = if k.wall { n as u32 - 1 } else { n as u32 - 2 };
-            for q in 0..slots {
+            for q in 0..probe_slots {
                 info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
             }
             chain_eta[c] = k.eta;
@@ -304,19 +413,13 @@ impl<'a> GpuRun<'a> {
         let coeffs = [T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0)];
 
         let device = &ctx.device;
-        let uniform = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("dispatch"),
-            size: std::mem::size_of::<DispatchParams>() as u64,
-            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        });
         let none = wgpu::BufferUsages::empty();
         let coeffs_buf = self.storage("coeffs", bytemuck::cast_slice(&coeffs), none);
         let chain_u32_buf = self.storage("chain_u32", bytemuck::cast_slice(&chain_u32), none);
         let eta_buf = self.storage("chain_eta", bytemuck::cast_slice(&chain_eta), none);
         let const_buf = self.storage("grain_const", bytemuck::cast_slice(&grain_const), none);
         let state_buf = self.storage("state", bytemuck::cast_slice(&state), wgpu::BufferUsages::COPY_SRC);
-        let samples_bytes = (nc * slots * sample_capacity * 2) as u64 * size;
+        let samples_bytes = (nc * probe_slots * sample_capacity * 2) as u64 * size;
         let samples_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("samples"),
             size: samples_bytes,
@@ -326,23 +429,7 @@ impl<'a> GpuRun<'a> {
         let status_init = vec![NO_FAILURE; nc];
         let status_buf =
             self.storage("status", bytemuck::cast_slice(&status_init), wgpu::BufferUsages::COPY_SRC);
-        let samples_read = self.readback("samples readback", samples_bytes);
-        let status_read = self.readback("status readback", (nc * 4) as u64);
         let state_read = self.readback("state readback", (nc * 3 * np) as u64 * size);
-        let timestamps = ctx.supports_timestamps().then(|| {
-            let set = device.create_query_set(&wgpu::QuerySetDescriptor {
-                label: Some("kernel time"),
-                ty: wgpu::QueryType::Timestamp,
-                count: 2,
-            });
-            let resolve = device.create_buffer(&wgpu::BufferDescriptor {
-                label: Some("timestamps"),
-                size: 16,
-                usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-                mapped_at_creation: false,
-            });
-            (set, resolve, self.readback("timestamps readback", 16))
-        });
         let scratch_buf = key.uses_scratch().then(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("scratch"),
@@ -352,24 +439,55 @@ impl<'a> GpuRun<'a> {
                 mapped_at_creation: false,
             })
         });
-        let mut entries = vec![
-            wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 1, resource: coeffs_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 2, resource: chain_u32_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 3, resource: eta_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 4, resource: const_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 5, resource: state_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 6, resource: samples_buf.as_entire_binding() },
-            wgpu::BindGroupEntry { binding: 7, resource: status_buf.as_entire_binding() },
-        ];
-        if let Some(scratch) = &scratch_buf {
-            entries.push(wgpu::BindGroupEntry { binding: 8, resource: scratch.as_entire_binding() });
-        }
-        let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("chains"),
-            layout: &kernel.layout,
-            entries: &entries,
-        });
+        let slots: Vec<Slot> = (0..RING)
+            .map(|_| {
+                let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("dispatch"),
+                    size: std::mem::size_of::<DispatchParams>() as u64,
+                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
+                let mut entries = vec![
+                    wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 1, resource: coeffs_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 2, resource: chain_u32_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 3, resource: eta_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 4, resource: const_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 5, resource: state_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 6, resource: samples_buf.as_entire_binding() },
+                    wgpu::BindGroupEntry { binding: 7, resource: status_buf.as_entire_binding() },
+                ];
+                if let Some(scratch) = &scratch_buf {
+                    entries.push(wgpu::BindGroupEntry { binding: 8, resource: scratch.as_entire_binding() });
+                }
+                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+                    label: Some("chains"),
+                    layout: &kernel.layout,
+                    entries: &entries,
+                });
+                let timestamps = ctx.supports_timestamps().then(|| {
+                    let set = device.create_query_set(&wgpu::QuerySetDescriptor {
+                        label: Some("kernel time"),
+                        ty: wgpu::QueryType::Timestamp,
+                        count: 2,
+                    });
+                    let resolve = device.create_buffer(&wgpu::BufferDescriptor {
+                        label: Some("timestamps"),
+                        size: 16,
+                        usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                        mapped_at_creation: false,
+                    });
+                    (set, resolve, self.readback("timestamps readback", 16))
+                });
+                Slot {
+                    uniform,
+                    bind_group,
+                    samples: self.readback("samples readback", samples_bytes),
+                    status: self.readback("status readback", (nc * 4) as u64),
+                    timestamps,
+                }
+            })
+            .collect();
 
         let mut records: Vec<ChainRecord> =
             indices.iter().map(|&i| ChainRecord::new(i, &plan.observation.probes)).collect();
@@ -383,9 +501,15 @@ impl<'a> GpuRun<'a> {
             .enumerate()
             .filter(|(i, e)| *i == last || e.step == 0 || e.energy || e.snapshot.is_some())
             .map(|(_, e)| e);
+        let layout =
+            SampleLayout { stride, dt, slots: probe_slots, capacity: sample_capacity, probes: probes.len() };
+        // The host reads a dispatch's results while the next one runs: a ring of RING
+        // slots, each with its own parameters and readback buffers.
+        let mut in_flight: Option<InFlight> = None;
         for event in stops {
             while step < event.step {
                 let steps = (event.step - step).min(self.max_steps_per_dispatch);
+                let slot = &slots[self.timings.dispatches as usize % RING];
                 let first_sample = step / stride + 1;
                 let last_sample = (step + steps) / stride;
                 let params = DispatchParams {
@@ -398,13 +522,13 @@ impl<'a> GpuRun<'a> {
                     padded: np as u32,
                     chain_u32_stride: u32_stride as u32,
                 };
-                ctx.queue.write_buffer(&uniform, 0, bytemuck::bytes_of(&params));
+                ctx.queue.write_buffer(&slot.uniform, 0, bytemuck::bytes_of(&params));
                 let mut encoder =
                     device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
                 {
                     let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                         label: Some(key.entry_point()),
-                        timestamp_writes: timestamps.as_ref().map(|(set, _, _)| {
+                        timestamp_writes: slot.timestamps.as_ref().map(|(set, _, _)| {
                             wgpu::ComputePassTimestampWrites {
                                 query_set: set,
                                 beginning_of_pass_write_index: Some(0),
@@ -413,64 +537,28 @@ impl<'a> GpuRun<'a> {
                         }),
                     });
                     pass.set_pipeline(&kernel.pipeline);
-                    pass.set_bind_group(0, &bind_group, &[]);
+                    pass.set_bind_group(0, &slot.bind_group, &[]);
                     pass.dispatch_workgroups(nc as u32, 1, 1);
                 }
-                let sampled = last_sample >= first_sample;
-                if sampled {
-                    encoder.copy_buffer_to_buffer(&samples_buf, 0, &samples_read, 0, samples_bytes);
+                if last_sample >= first_sample {
+                    encoder.copy_buffer_to_buffer(&samples_buf, 0, &slot.samples, 0, samples_bytes);
                 }
-                encoder.copy_buffer_to_buffer(&status_buf, 0, &status_read, 0, (nc * 4) as u64);
-                if let Some((set, resolve, read)) = &timestamps {
+                encoder.copy_buffer_to_buffer(&status_buf, 0, &slot.status, 0, (nc * 4) as u64);
+                if let Some((set, resolve, read)) = &slot.timestamps {
                     encoder.resolve_query_set(set, 0..2, resolve, 0);
                     encoder.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
                 }
-                ctx.queue.submit([encoder.finish()]);
-                let status: Vec<u32> = self.read(&status_read)?;
-                if let Some((_, _, read)) = &timestamps {
-                    let ticks: Vec<u64> = self.read(read)?;
-                    let period = ctx.queue.get_timestamp_period() as f64;
-                    self.timings.device_s += ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9;
-                }
+                let submission = ctx.queue.submit([encoder.finish()]);
+                let this =
+                    InFlight { slot: self.timings.dispatches as usize % RING, submission, step, steps };
                 self.timings.dispatches += 1;
-                let samples: Vec<T> = if sampled { self.read(&samples_read)? } else { Vec::new() };
-                for (c, record) in records.iter_mut().enumerate() {
-                    if failed_at[c] {
-                        continue;
-                    }
-                    for s in first_sample..=last_sample {
-                        if !sampled {
-                            break;
-                        }
-                        let slot = (s - first_sample) as usize;
-                        let values: Vec<(f64, f64)> = (0..probes.len())
-                            .map(|q| {
-                                let at = ((c * slots + q) * sample_capacity + slot) * 2;
-                                (samples[at].f64(), samples[at + 1].f64())
-                            })
-                            .collect();
-                        if values.iter().any(|(v, p)| !(v.is_finite() && p.is_finite())) {
-                            break;
-                        }
-                        record.times.push((s * stride) as f64 * dt);
-                        for (q, (v, p)) in values.into_iter().enumerate() {
-                            record.probe_v[q].push(v);
-                            record.probe_psi[q].push(p);
-                        }
-                    }
-                    if status[c] != NO_FAILURE {
-                        failed_at[c] = true;
-                        record.failure = Some(Failure {
-                            time: (step + steps) as f64 * dt,
-                            grain: status[c] as usize + 1,
-                            what:
-                                "displacement or velocity became NaN or infinite (detected at the end of a \
-                                   GPU dispatch)"
-                                    .into(),
-                        });
-                    }
+                if let Some(done) = in_flight.replace(this) {
+                    self.collect::<T>(&slots[done.slot], &done, &layout, &mut records, &mut failed_at)?;
                 }
                 step += steps;
+            }
+            if let Some(done) = in_flight.take() {
+                self.collect::<T>(&slots[done.slot], &done, &layout, &mut records, &mut failed_at)?;
             }
             let need_state =
                 event.snapshot.is_some() || (event.energy && plan.observation.energy_dt.is_some());
@@ -488,8 +576,9 @@ impl<'a> GpuRun<'a> {
                 let mut encoder =
                     device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
                 encoder.copy_buffer_to_buffer(&state_buf, 0, &state_read, 0, (nc * 3 * np) as u64 * size);
-                ctx.queue.submit([encoder.finish()]);
-                let state: Vec<T> = self.read(&state_read)?;
+                let submission = ctx.queue.submit([encoder.finish()]);
+                self.map_all(&[&state_read], submission)?;
+                let state: Vec<T> = Self::take(&state_read)?;
                 for (c, record) in records.iter_mut().enumerate() {
                     if failed_at[c] {
                         continue;
