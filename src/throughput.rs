@@ -28,6 +28,24 @@ pub struct Measurement {
     pub device_s: Option<f64>,
     /// GPU dispatches of the timed run (0 on the CPU).
     pub dispatches: u64,
+    /// The GPU kernel layout (see `KernelKey::layout_name`); empty on the CPU.
+    pub layout: String,
+}
+
+/// How the GPU engine is driven in a measurement.
+#[derive(Clone, Copy, Debug)]
+pub struct GpuTuning {
+    /// Most steps per dispatch ([`GpuRun::max_steps_per_dispatch`]).
+    pub steps_per_dispatch: u64,
+    /// Target grains per thread ([`GpuRun::grains_per_thread`]); `None`: the engine's
+    /// default for the adapter.
+    pub grains_per_thread: Option<u32>,
+}
+
+impl Default for GpuTuning {
+    fn default() -> GpuTuning {
+        GpuTuning { steps_per_dispatch: crate::gpu::engine::STEPS_PER_DISPATCH, grains_per_thread: None }
+    }
 }
 
 impl Measurement {
@@ -51,6 +69,7 @@ impl Measurement {
             wall_s,
             device_s,
             dispatches: 0,
+            layout: String::new(),
         }
     }
 
@@ -100,13 +119,13 @@ fn bench_plan(precision: Precision, method: Method, steps: u64) -> RunPlan {
 }
 
 /// The GPU engine on `ctx` as a run uses it: `steps` steps in dispatches of at most
-/// `steps_per_dispatch`, one probe read back after each.
+/// `tuning.steps_per_dispatch`, one probe read back after each.
 pub fn measure_gpu(
     ctx: &GpuContext,
     precision: Precision,
     method: Method,
     (chains, grains, steps): (usize, usize, u64),
-    steps_per_dispatch: u64,
+    tuning: GpuTuning,
 ) -> Result<Measurement> {
     let plan = bench_plan(precision, method, steps);
     let specs = vec![bench_spec(grains); chains];
@@ -115,9 +134,16 @@ pub fn measure_gpu(
     let mut warm = plan.clone();
     warm.integration.t_end = 10.0 * warm.integration.dt;
     warm.observation.sample_dt = warm.integration.t_end;
-    GpuRun::new(ctx).run(&prepared, &warm)?;
-    let mut run = GpuRun::new(ctx);
-    run.max_steps_per_dispatch = steps_per_dispatch.max(1);
+    let tuned = || {
+        let mut run = GpuRun::new(ctx);
+        if let Some(g) = tuning.grains_per_thread {
+            run.grains_per_thread = g.max(1);
+        }
+        run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
+        run
+    };
+    tuned().run(&prepared, &warm)?;
+    let mut run = tuned();
     let start = Instant::now();
     run.run(&prepared, &plan)?;
     let wall_s = start.elapsed().as_secs_f64();
@@ -125,6 +151,7 @@ pub fn measure_gpu(
     let mut m =
         Measurement::new("gpu", ctx.describe(), precision, method, (chains, grains, steps), wall_s, device_s);
     m.dispatches = run.timings.dispatches;
+    m.layout = run.kernels.first().map(|k| k.layout_name()).unwrap_or_default();
     Ok(m)
 }
 

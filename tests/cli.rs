@@ -274,11 +274,13 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
         "--chains",
         "4",
         "--grains",
-        "100",
+        "600",
         "--budget",
-        "1e5",
+        "6e5",
         "--steps-per-dispatch",
         "100",
+        "--grains-per-thread",
+        "3,5",
         "--out",
         out.to_str().unwrap(),
     ]);
@@ -288,9 +290,12 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
     let col =
         |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
     let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
-    assert_eq!(rows.len(), 4, "cpu and gpu, verlet and rk4");
+    assert_eq!(rows.len(), 6, "cpu, and gpu in two layouts, for verlet and rk4");
+    let layouts: Vec<&str> = rows.iter().map(|r| &r[col("layout")]).collect();
+    // 600 grains at about 3 and 5 per thread: 256 and 128 threads (powers of two).
+    assert_eq!(layouts, ["", "", "256x3", "128x5", "256x3", "128x5"]);
     for row in &rows {
-        assert_eq!(&row[col("steps")], "250", "1e5 grain-steps over 4 x 100 grains");
+        assert_eq!(&row[col("steps")], "250", "6e5 grain-steps over 4 x 600 grains");
         let rate: f64 = row[col("grain_steps_per_s")].parse().unwrap();
         assert!(rate.is_finite() && rate > 0.0);
         let (dispatches, overhead) = (&row[col("dispatches")], &row[col("overhead")]);

@@ -42,6 +42,38 @@ fn gpu_f64_verlet_and_rk4_match_the_cpu_same_scheme_to_1e_12() {
 }
 
 #[test]
+fn gpu_results_do_not_depend_on_the_kernel_layout() {
+    // Each grain's arithmetic is the same whatever the threads per chain and grains per
+    // thread. The driver may still fuse multiply-adds differently in differently unrolled
+    // loops (SPIR-V from WGSL allows contraction), so layouts are held to the engine's
+    // f64 bound against the CPU, 1e-12 relative (measured on lavapipe: Verlet identical,
+    // RK4 within 4e-15).
+    let Some(ctx) = gpu() else { return };
+    let spec = ChainSpec { grains: 700, impulse: 1.0, ..ChainSpec::default() };
+    for method in [Method::Verlet, Method::Rk4] {
+        let plan = probes_plan(method, Precision::F64, 0.5);
+        let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+        let runs: Vec<(String, ChainRecord)> = [3, 8, 16, 32]
+            .into_iter()
+            .map(|g| {
+                let mut run = GpuRun::new(&ctx);
+                run.grains_per_thread = g;
+                let record = run.run(&chains, &plan).expect("GPU run").remove(0);
+                (run.kernels[0].layout_name(), record)
+            })
+            .collect();
+        let layouts: Vec<&str> = runs.iter().map(|(l, _)| l.as_str()).collect();
+        assert_eq!(layouts, ["256x3", "128x6", "64x11", "32x22"], "{method}");
+        for (layout, record) in &runs[1..] {
+            let dev = record_deviation(record, &runs[0].1);
+            let snap = relative_deviation(&runs[0].1.snapshots[0].1, &record.snapshots[0].1);
+            println!("{method} f64, layout {layout} vs 256x3: probes {dev:.2e}, snapshot {snap:.2e}");
+            assert!(dev <= 1e-12 && snap <= 1e-12, "{method}: layout {layout} deviates {dev:e} / {snap:e}");
+        }
+    }
+}
+
+#[test]
 fn gpu_f32_matches_the_cpu_f32_emulation_closely() {
     let Some(ctx) = gpu() else { return };
     let spec = ChainSpec { impulse: 1.0, ..ChainSpec::default() };

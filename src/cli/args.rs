@@ -188,6 +188,11 @@ pub struct BenchArgs {
     /// after each dispatch, overlapped with the next).
     #[arg(long, default_value_t = 2000, value_parser = clap::value_parser!(u64).range(1..))]
     pub steps_per_dispatch: u64,
+    /// Target grains per GPU thread, a list to sweep the kernel layout (threads per
+    /// chain follow from the chain length; --compare uses the first) [default: 8 on a
+    /// GPU, 16 on a CPU adapter such as lavapipe].
+    #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u32).range(1..=32))]
+    pub grains_per_thread: Vec<u32>,
     /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
     #[arg(long)]
     pub adapter: Option<String>,

@@ -2,7 +2,7 @@
 
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
-use gchain::throughput::{measure_cpu_ensemble, measure_gpu, Measurement};
+use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
 use gchain::{Error, Precision, Result};
 
 use crate::cli::args::{BenchArgs, BenchBackend, FixedMethodArg, PrecisionArg};
@@ -25,15 +25,21 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
     } else {
         None
     };
+    let targets: Vec<Option<u32>> = if a.grains_per_thread.is_empty() {
+        vec![None]
+    } else {
+        a.grains_per_thread.iter().map(|&g| Some(g)).collect()
+    };
     let mut rows: Vec<Measurement> = Vec::new();
     println!(
-        "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10} {:>14} {:>14} {:>10} {:>8}",
+        "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10} {:>14} {:>14} {:>10} {:>8}",
         "backend",
         "prec",
         "method",
         "chains",
         "grains",
         "steps",
+        "layout",
         "wall_s",
         "grain-steps/s",
         "device gs/s",
@@ -54,42 +60,48 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                 for &chains in &a.chains {
                     for &grains in &a.grains {
                         let steps = (a.budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64;
-                        let m = match backend {
-                            BenchBackend::Cpu => measure_cpu_ensemble(
+                        let measured: Vec<Measurement> = match backend {
+                            BenchBackend::Cpu => vec![measure_cpu_ensemble(
                                 precision,
                                 method,
                                 chains,
                                 grains,
                                 steps,
                                 rayon::current_num_threads(),
-                            )?,
+                            )?],
                             BenchBackend::Gpu => match &ctx {
                                 Some(ctx) if precision == Precision::F64 && !ctx.supports_f64() => continue,
-                                Some(ctx) => measure_gpu(
-                                    ctx,
-                                    precision,
-                                    method,
-                                    (chains, grains, steps),
-                                    a.steps_per_dispatch,
-                                )?,
+                                Some(ctx) => targets
+                                    .iter()
+                                    .map(|&g| {
+                                        let tuning = GpuTuning {
+                                            steps_per_dispatch: a.steps_per_dispatch,
+                                            grains_per_thread: g,
+                                        };
+                                        measure_gpu(ctx, precision, method, (chains, grains, steps), tuning)
+                                    })
+                                    .collect::<Result<_>>()?,
                                 None => continue,
                             },
                         };
-                        println!(
-                            "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>10.4} {:>14.3e} {:>14} {:>10} {:>8}",
-                            m.backend,
-                            m.precision.name(),
-                            m.method.name(),
-                            m.chains,
-                            m.grains,
-                            m.steps,
-                            m.wall_s,
-                            m.rate(),
-                            m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into()),
-                            m.dispatches,
-                            m.overhead().map(|o| format!("{:.1}%", 100.0 * o)).unwrap_or_else(|| "-".into())
-                        );
-                        rows.push(m);
+                        for m in measured {
+                            println!(
+                                "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10.4} {:>14.3e} {:>14} {:>10} {:>8}",
+                                m.backend,
+                                m.precision.name(),
+                                m.method.name(),
+                                m.chains,
+                                m.grains,
+                                m.steps,
+                                if m.layout.is_empty() { "-" } else { &m.layout },
+                                m.wall_s,
+                                m.rate(),
+                                m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into()),
+                                m.dispatches,
+                                m.overhead().map(|o| format!("{:.1}%", 100.0 * o)).unwrap_or_else(|| "-".into())
+                            );
+                            rows.push(m);
+                        }
                     }
                 }
             }
@@ -105,6 +117,7 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         "chains",
         "grains",
         "steps",
+        "layout",
         "wall_s",
         "device_s",
         "grain_steps_per_s",
@@ -122,6 +135,7 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
             m.chains.to_string(),
             m.grains.to_string(),
             m.steps.to_string(),
+            m.layout.clone(),
             m.wall_s.to_string(),
             m.device_s.map(|s| s.to_string()).unwrap_or_default(),
             m.rate().to_string(),

@@ -5,7 +5,7 @@ use std::io::Write;
 
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
-use gchain::throughput::{measure_cpu_ensemble, measure_gpu, measure_plain, Measurement};
+use gchain::throughput::{measure_cpu_ensemble, measure_gpu, measure_plain, GpuTuning, Measurement};
 use gchain::{Error, Precision, Result};
 
 use crate::cli::args::BenchArgs;
@@ -68,7 +68,11 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                 if precision == Precision::F32 || ctx.supports_f64() {
                     for (chains, g) in [(256, 1000), (4096, 2000)] {
                         let shape = (chains, g, steps(chains, g));
-                        set.push(measure_gpu(ctx, precision, method, shape, a.steps_per_dispatch)?);
+                        let tuning = GpuTuning {
+                            steps_per_dispatch: a.steps_per_dispatch,
+                            grains_per_thread: a.grains_per_thread.first().copied(),
+                        };
+                        set.push(measure_gpu(ctx, precision, method, shape, tuning)?);
                     }
                 }
             }

@@ -127,16 +127,45 @@ pub struct GpuRun<'a> {
     pub max_chains_per_batch: Option<usize>,
     /// Use the global-memory kernels even for chains that fit in registers.
     pub force_global: bool,
+    /// About how many grains each thread keeps in registers (a tuning knob: fewer means
+    /// more threads per chain and more halo exchange, more means more registers).
+    pub grains_per_thread: u32,
     pub timings: GpuTimings,
+    /// The kernel of each batch run so far.
+    pub kernels: Vec<KernelKey>,
 }
 
 /// Most grains a thread keeps in registers; longer chains use the global-memory kernels.
 pub const MAX_RESIDENT_GRAINS_PER_THREAD: u32 = 32;
 
-/// Threads per chain and grains per thread for chains of up to `n` grains: about 8 grains
-/// per thread, threads a power of two between 32 and the device's limit.
-pub fn layout_for(n: usize, max_threads: u32) -> (u32, u32) {
-    let threads = (n.div_ceil(8) as u32).next_power_of_two().clamp(32, max_threads.max(1));
+/// The default of [`GpuRun::max_steps_per_dispatch`].
+pub const STEPS_PER_DISPATCH: u64 = 2000;
+
+/// The default of [`GpuRun::grains_per_thread`] on a hardware GPU (to be tuned on one:
+/// `gchain bench --grains-per-thread 4,8,16`).
+pub const GRAINS_PER_THREAD: u32 = 8;
+
+/// The default of [`GpuRun::grains_per_thread`] on a CPU adapter such as lavapipe, where
+/// invocations are vector lanes and fewer of them per chain pay less for the halo
+/// exchange. Measured on lavapipe, 256 chains x 2000 grains, Verlet, f32 (f64), in
+/// grain-steps/s: 2 per thread 1.8e8 (1.4e8), 4: 2.7e8 (2.1e8), 8: 3.7e8 (2.8e8),
+/// 16: 4.4e8 (3.2e8), 32: 2.8e8 (2.3e8).
+pub const CPU_ADAPTER_GRAINS_PER_THREAD: u32 = 16;
+
+/// The default grains per thread for the adapter of `ctx`.
+pub fn default_grains_per_thread(ctx: &GpuContext) -> u32 {
+    if ctx.info.device_type == wgpu::DeviceType::Cpu {
+        CPU_ADAPTER_GRAINS_PER_THREAD
+    } else {
+        GRAINS_PER_THREAD
+    }
+}
+
+/// Threads per chain and grains per thread for chains of up to `n` grains: about
+/// `target` grains per thread, threads a power of two between 32 and the device's limit.
+pub fn layout_for(n: usize, max_threads: u32, target: u32) -> (u32, u32) {
+    let threads =
+        (n.div_ceil(target.max(1) as usize) as u32).next_power_of_two().clamp(32, max_threads.max(1));
     let g = (n as u32).div_ceil(threads);
     (threads, g)
 }
@@ -145,10 +174,12 @@ impl<'a> GpuRun<'a> {
     pub fn new(ctx: &'a GpuContext) -> GpuRun<'a> {
         GpuRun {
             ctx,
-            max_steps_per_dispatch: 2000,
+            max_steps_per_dispatch: STEPS_PER_DISPATCH,
             max_chains_per_batch: None,
             force_global: false,
+            grains_per_thread: default_grains_per_thread(ctx),
             timings: GpuTimings::default(),
+            kernels: Vec::new(),
         }
     }
 
@@ -181,9 +212,9 @@ impl<'a> GpuRun<'a> {
             limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
         let mut order: Vec<usize> = (0..chains.len()).collect();
         order.sort_by_key(|&i| (twice_p(chains[i].law), chains[i].grains()));
-        let force_global = self.force_global;
+        let (force_global, target) = (self.force_global, self.grains_per_thread);
         let key_of = |i: usize| {
-            let (threads, g) = layout_for(chains[i].grains(), max_threads);
+            let (threads, g) = layout_for(chains[i].grains(), max_threads, target);
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
                 method: plan.integration.method,
@@ -234,6 +265,7 @@ impl<'a> GpuRun<'a> {
             let batch: Vec<usize> = order[at..end].to_vec();
             let batch_chains: Vec<&Chain> = batch.iter().map(|&i| &chains[i]).collect();
             let out = self.run_batch::<T>(key, &batch_chains, &batch, plan)?;
+            self.kernels.push(key);
             for (i, r) in batch.iter().zip(out) {
                 records[*i] = Some(r);
             }

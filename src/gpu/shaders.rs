@@ -29,6 +29,16 @@ pub struct KernelKey {
 }
 
 impl KernelKey {
+    /// Threads per chain x grains per thread (`256x8`), or `global/256` for the
+    /// global-memory kernels.
+    pub fn layout_name(&self) -> String {
+        if self.resident {
+            format!("{}x{}", self.workgroup_size, self.grains_per_thread)
+        } else {
+            format!("global/{}", self.workgroup_size)
+        }
+    }
+
     /// The kernel's entry point, named like its CPU twin.
     pub fn entry_point(&self) -> &'static str {
         match (self.method, self.resident) {
