@@ -22,9 +22,9 @@ pub struct Measurement {
     pub chains: usize,
     pub grains: usize,
     pub steps: u64,
-    /// End-to-end wall time of the timed run [s].
+    /// End-to-end wall time of the timed run \[s\].
     pub wall_s: f64,
-    /// Kernel time from GPU timestamp queries [s]; `None` on the CPU or without timestamps.
+    /// Kernel time from GPU timestamp queries \[s\]; `None` on the CPU or without timestamps.
     pub device_s: Option<f64>,
     /// GPU dispatches of the timed run (0 on the CPU).
     pub dispatches: u64,
@@ -158,7 +158,7 @@ pub fn measure_gpu(
 /// The same velocity Verlet step written as the plain loop a user would write, for the
 /// baseline of `gchain bench --compare`: one pass per step over the grains, the contact
 /// force carried from grain to grain, compiled for baseline x86-64 without gchain's
-/// vector dispatch. With `FLUSH` it is [`Verlet`]'s arithmetic, flush included (results
+/// vector dispatch. With `FLUSH` it is [`Verlet`](crate::integrate::Verlet)'s arithmetic, flush included (results
 /// agree bit for bit); without, it is the loop as users write it, which computes the
 /// pulse's subnormal precursor through slow processor assists (see [`Real::TINY`]).
 #[inline(never)]
@@ -218,6 +218,38 @@ pub fn measure_plain(precision: Precision, grains: usize, steps: u64, flush: boo
         ("plain-noflush", "one core, plain scalar loop without the flush")
     };
     Ok(Measurement::new(backend, device.into(), precision, Method::Verlet, (1, grains, steps), wall_s, None))
+}
+
+/// The rate at which one core can do the only work a Hertz contact cannot share: one
+/// square root and one division (`u / (sqrt(delta + u) + sqrt(delta))`), over 1000-grain
+/// arrays with the same vector dispatch as the integrators. Every grain-step needs one
+/// of each, so this bounds any correct step from above: the CPU's ceiling.
+pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measurement {
+    fn go<T: Real>(passes: u64) -> f64 {
+        let n = 1000;
+        let chain = crate::model::Chain::new(&bench_spec(n)).expect("the benchmark chain is valid");
+        let c = chain.constants::<T>();
+        let u: Vec<T> = (0..n).map(|k| T::of(1e-6 * (k as f64 + 1.0))).collect();
+        let mut out = vec![T::zero(); n];
+        let pass = |out: &mut [T]| {
+            let (d, sd, out) = (&c.delta[..n], &c.sqrt_delta[..n], &mut out[..n]);
+            for k in 0..n {
+                out[k] = u[k] / ((d[k] + u[k]).sqrt() + sd[k]);
+            }
+        };
+        let start = Instant::now();
+        for _ in 0..passes {
+            crate::integrate::simd::dispatch!(pass(&mut out));
+            std::hint::black_box(&mut out);
+        }
+        start.elapsed().as_secs_f64()
+    }
+    let wall_s = match precision {
+        Precision::F32 => go::<f32>(passes),
+        Precision::F64 => go::<f64>(passes),
+    };
+    let device = "one core, one sqrt and one division per grain only".to_string();
+    Measurement::new("ceiling", device, precision, Method::Verlet, (1, 1000, passes), wall_s, None)
 }
 
 /// The native CPU ensemble path on `threads` threads.

@@ -143,3 +143,48 @@ fn flush_keeps_f32_within_its_own_rounding_error() {
     assert!(unflushed > 0.0 && unflushed < 1e-4, "unflushed f32 error {unflushed:e}");
     assert!(flushed <= 1.5 * unflushed, "flushed f32 error {flushed:e} vs unflushed {unflushed:e}");
 }
+
+/// RK4 as the textbook writes it: whole-chain stages, one after another.
+fn textbook_rk4<T: Real>(c: &gchain::model::ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
+    let n = c.grains();
+    let (h, h2, h6, two) = (T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0), T::of(2.0));
+    let mut g = vec![T::zero(); n + 1];
+    let [mut a1, mut a2, mut a3, mut a4] = std::array::from_fn(|_| vec![T::zero(); n]);
+    for _ in 0..steps {
+        c.accelerations(&s.psi, &mut g, &mut a1);
+        let sp: Vec<T> = (0..n).map(|j| s.psi[j] + h2 * s.v[j]).collect();
+        c.accelerations(&sp, &mut g, &mut a2);
+        let sp: Vec<T> = (0..n).map(|j| s.psi[j] + h2 * (s.v[j] + h2 * a1[j])).collect();
+        c.accelerations(&sp, &mut g, &mut a3);
+        let sp: Vec<T> = (0..n).map(|j| s.psi[j] + h * (s.v[j] + h2 * a2[j])).collect();
+        c.accelerations(&sp, &mut g, &mut a4);
+        for j in 0..n {
+            let (x2, x3, x4) = (s.v[j] + h2 * a1[j], s.v[j] + h2 * a2[j], s.v[j] + h * a3[j]);
+            s.psi[j] = (s.psi[j] + h6 * (s.v[j] + two * (x2 + x3) + x4)).flush_tiny();
+            s.v[j] = (s.v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4[j])).flush_tiny();
+        }
+    }
+}
+
+fn rk4_matches_textbook<T: Real>() {
+    for bottom in [gchain::model::Bottom::Wall, gchain::model::Bottom::Free] {
+        let gravity = if bottom == gchain::model::Bottom::Free { 0.0 } else { 1.0 };
+        let impurities = gchain::model::Impurities { depth: 150, ..Default::default() };
+        let spec =
+            ChainSpec { grains: 301, impulse: 1.5, bottom, gravity, impurities, ..ChainSpec::default() };
+        let chain = common::chain(&spec);
+        let c = chain.constants::<T>();
+        let (psi, v) = chain.initial_state::<T>();
+        let (mut a, mut b) = (State { psi: psi.clone(), v: v.clone() }, State { psi, v });
+        Rk4::new(&c, 2e-3).advance(&c, &mut a, 800);
+        textbook_rk4(&c, &mut b, 2e-3, 800);
+        assert_eq!(a, b, "RK4 {} ({bottom:?} bottom): fused passes differ from the textbook", T::PRECISION);
+        assert!(a.v.iter().any(|&x| x != T::zero()));
+    }
+}
+
+#[test]
+fn rk4_fused_passes_equal_the_textbook_stage_order_bit_for_bit() {
+    rk4_matches_textbook::<f32>();
+    rk4_matches_textbook::<f64>();
+}

@@ -5,7 +5,9 @@ use std::io::Write;
 
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
-use gchain::throughput::{measure_cpu_ensemble, measure_gpu, measure_plain, GpuTuning, Measurement};
+use gchain::throughput::{
+    measure_cpu_ensemble, measure_gpu, measure_plain, measure_sqrt_div_ceiling, GpuTuning, Measurement,
+};
 use gchain::{Error, Precision, Result};
 
 use crate::cli::args::BenchArgs;
@@ -53,7 +55,10 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         // users write it (no flush) is shown beside it.
         let plain = measure_plain(precision, grains, steps(1, grains), true)?;
         let base = plain.rate();
-        let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain];
+        // The ceiling: one core doing nothing but each grain-step's sqrt and division.
+        let ceiling = measure_sqrt_div_ceiling(precision, steps(1, grains));
+        let per_core_ceiling = ceiling.rate();
+        let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling];
         for method in [Method::Verlet, Method::Rk4] {
             set.push(measure_cpu_ensemble(precision, method, 4 * 8, grains, steps(32, grains), 1)?);
             set.push(measure_cpu_ensemble(
@@ -89,6 +94,10 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                 .map(|m| m.rate())
         };
         let cpu_all = [all_threads(Method::Verlet), all_threads(Method::Rk4)];
+        let one_thread_verlet = set
+            .iter()
+            .find(|m| m.backend == "cpu" && m.method == Method::Verlet && m.device.contains("1 thread"))
+            .map(|m| m.rate());
         for m in set {
             let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
             let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
@@ -113,6 +122,12 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                 f(to_cpu)
             );
             rows.push((m, to_plain, to_cpu));
+        }
+        if let Some(r) = one_thread_verlet {
+            println!(
+                "{precision}: native Verlet on one thread reaches {:.0}% of the one-core sqrt+division ceiling\n",
+                100.0 * r / per_core_ceiling
+            );
         }
     }
     let path = &a.results;

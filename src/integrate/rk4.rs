@@ -2,6 +2,7 @@
 //! `rk4` kernel: the stage arithmetic below is the kernel's, term for term.
 
 use crate::integrate::{FixedStep, State, Stats};
+use crate::model::forces::Law;
 use crate::model::ChainConstants;
 use crate::real::Real;
 
@@ -10,7 +11,6 @@ pub struct Rk4<T> {
     half_dt: T,
     sixth_dt: T,
     stage_psi: Vec<T>,
-    force: Vec<T>,
     a: [Vec<T>; 3],
     stats: Stats,
 }
@@ -24,7 +24,6 @@ impl<T: Real> Rk4<T> {
             half_dt: T::of(0.5 * dt),
             sixth_dt: T::of(dt / 6.0),
             stage_psi: z(),
-            force: vec![T::zero(); n + 1],
             a: [z(), z(), z()],
             stats: Stats::default(),
         }
@@ -44,37 +43,82 @@ impl<T: Real> Rk4<T> {
 
         let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
 
-        let inv_mass = &chain.inv_mass[..n];
-
-        chain.contact_forces(psi, &mut self.force);
-        let g = &self.force[..n + 1];
-        for j in 0..n {
-            a1[j] = (g[j] - g[j + 1]) * inv_mass[j];
-            sp[j] = psi[j] + h2 * v[j];
-        }
-        chain.contact_forces(sp, &mut self.force);
-        let g = &self.force[..n + 1];
-        for j in 0..n {
-            a2[j] = (g[j] - g[j + 1]) * inv_mass[j];
-            sp[j] = psi[j] + h2 * (v[j] + h2 * a1[j]);
-        }
-        chain.contact_forces(sp, &mut self.force);
-        let g = &self.force[..n + 1];
-        for j in 0..n {
-            a3[j] = (g[j] - g[j + 1]) * inv_mass[j];
-            sp[j] = psi[j] + h * (v[j] + h2 * a2[j]);
-        }
-        chain.contact_forces(sp, &mut self.force);
-        let g = &self.force[..n + 1];
-        for j in 0..n {
-            let a4 = (g[j] - g[j + 1]) * inv_mass[j];
-            let x2 = v[j] + h2 * a1[j];
-            let x3 = v[j] + h2 * a2[j];
-            let x4 = v[j] + h * a3[j];
-            psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
-            v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
+        use crate::model::forces::{General, HalfInteger, Hertz};
+        use crate::model::ContactLaw;
+        let coefficients = (h, h2, h6, two);
+        match chain.law {
+            ContactLaw::Hertz => fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, Hertz),
+            ContactLaw::HalfInteger { twice_p } => {
+                fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, HalfInteger(twice_p))
+            }
+            ContactLaw::General { .. } => {
+                fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, General(chain.exponent))
+            }
         }
     }
+}
+
+type Rows<'a, T> = (&'a mut [T], &'a mut [T], &'a mut [T], &'a mut [T]);
+
+/// One RK4 step in four passes, one per force evaluation: each pass computes the
+/// accelerations of its stage and, for every grain once the contact below it is done,
+/// the displacement the next stage sees (or the step's update in the last pass).
+#[inline(always)]
+fn fused_step<T: Real, L: Law<T>>(
+    chain: &ChainConstants<T>,
+    (psi, v): (&mut [T], &mut [T]),
+    (a1, a2, a3, sp): Rows<'_, T>,
+    (h, h2, h6, two): (T, T, T, T),
+    law: L,
+) {
+    let n = chain.grains();
+    let (psi, v, a1, a2, a3, sp) =
+        (&mut psi[..n], &mut v[..n], &mut a1[..n], &mut a2[..n], &mut a3[..n], &mut sp[..n]);
+    for_each_acceleration(chain, psi, law, |j, a, psi_j| {
+        a1[j] = a;
+        sp[j] = *psi_j + h2 * v[j];
+    });
+    for_each_acceleration(chain, sp, law, |j, a, sp_j| {
+        a2[j] = a;
+        *sp_j = psi[j] + h2 * (v[j] + h2 * a1[j]);
+    });
+    for_each_acceleration(chain, sp, law, |j, a, sp_j| {
+        a3[j] = a;
+        *sp_j = psi[j] + h * (v[j] + h2 * a2[j]);
+    });
+    for_each_acceleration(chain, sp, law, |j, a4, _| {
+        let x2 = v[j] + h2 * a1[j];
+        let x3 = v[j] + h2 * a2[j];
+        let x4 = v[j] + h * a3[j];
+        psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
+        v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
+    });
+}
+
+/// Calls `then(j, a_j, &mut x[j])` for each grain j in order with its acceleration for
+/// displacements `x`, right after the contact below j is evaluated: `then` may overwrite
+/// `x[j]`, which no later contact reads.
+#[inline(always)]
+fn for_each_acceleration<T: Real, L: Law<T>>(
+    chain: &ChainConstants<T>,
+    x: &mut [T],
+    law: L,
+    mut then: impl FnMut(usize, T, &mut T),
+) {
+    let n = chain.grains();
+    let x = &mut x[..n];
+    let (d, sd, sf, inv_mass) =
+        (&chain.delta[..n], &chain.sqrt_delta[..n], &chain.static_force[..n], &chain.inv_mass[..n]);
+    let eta = chain.eta;
+    let mut g_above = T::zero();
+    for j in 0..n - 1 {
+        let g = law.force(x[j] - x[j + 1], d[j], sd[j], sf[j], eta);
+        then(j, (g_above - g) * inv_mass[j], &mut x[j]);
+        g_above = g;
+    }
+    let last = n - 1;
+    let g = if chain.wall { law.force(x[last], d[last], sd[last], sf[last], eta) } else { T::zero() };
+    then(last, (g_above - g) * inv_mass[last], &mut x[last]);
 }
 
 impl<T: Real> FixedStep<T> for Rk4<T> {

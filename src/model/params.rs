@@ -73,13 +73,13 @@ pub struct ChainSpec {
     pub exponent: f64,
     /// Elastic constant eta [mass length^(1-p) time^-2]. Default 5657.
     pub eta: f64,
-    /// Grain diameter D0 [length]. Default 100. Enters no equation of motion in displacement
+    /// Grain diameter D0 \[length\]. Default 100. Enters no equation of motion in displacement
     /// form; kept for absolute positions in output and for the record.
     pub diameter: f64,
     /// Gravitational acceleration g >= 0 [length time^-2], pointing down. Default 1.
     /// g = 0 is the horizontal chain: no precompression, grains just touching.
     pub gravity: f64,
-    /// Mass of an ordinary grain [mass]. Default 1.
+    /// Mass of an ordinary grain \[mass\]. Default 1.
     pub grain_mass: f64,
     /// The impurity block. Default: 5 grains of mass 0.1 around depth 500.
     pub impurities: Impurities,

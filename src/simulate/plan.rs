@@ -15,13 +15,13 @@ pub struct Integration {
     pub method: Method,
     /// Arithmetic precision. Default f64.
     pub precision: Precision,
-    /// Fixed step of Verlet and RK4 [time]; first guess for Bulirsch-Stoer. Default 1e-3.
+    /// Fixed step of Verlet and RK4 \[time\]; first guess for Bulirsch-Stoer. Default 1e-3.
     pub dt: f64,
     /// Tolerances of Bulirsch-Stoer. Default rtol 1e-10, atol = rtol |v_i|.
     pub rtol: f64,
     /// Absolute tolerance; `None` means `rtol * |v_i|` of each chain.
     pub atol: Option<f64>,
-    /// End time [time]. Default 20.
+    /// End time \[time\]. Default 20.
     pub t_end: f64,
     /// Run a fixed-step scheme beyond its estimated stability limit. Default false.
     pub allow_unstable: bool,
@@ -46,11 +46,11 @@ impl Default for Integration {
 pub struct Observation {
     /// Probe grains (1-based): their v and psi are recorded every `sample_dt`.
     pub probes: Vec<usize>,
-    /// Sampling interval of probes and energy [time]; a multiple of dt. Default 0.01.
+    /// Sampling interval of probes and energy \[time\]; a multiple of dt. Default 0.01.
     pub sample_dt: f64,
-    /// Times of whole-chain velocity snapshots [time].
+    /// Times of whole-chain velocity snapshots \[time\].
     pub snapshot_times: Vec<f64>,
-    /// Interval of the total-energy series [time], a multiple of dt for fixed steps;
+    /// Interval of the total-energy series \[time\], a multiple of dt for fixed steps;
     /// `None` records no energy. Default 0.1.
     pub energy_dt: Option<f64>,
 }
