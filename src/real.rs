@@ -33,10 +33,14 @@ pub trait Real:
     /// flush a band of grains holds subnormal numbers, which x86 processors compute
     /// through microcode assists: measured on a 1000-grain chain, Verlet ran 34% (f64) and
     /// 60% (f32) faster with the flush, RK4 30% and 65% (BENCHMARKS.md). Products of
-    /// values above `TINY` are normal, so the band does not reappear. Zeroing a value this
-    /// far below the pulse (10^150 below in f64) changes f64 results only in values of
-    /// about 10^-130 and less; in f32 it perturbs the trajectory at the level of f32's
-    /// own rounding error, as any reordering of the arithmetic would (tests/cpu_simd.rs).
+    /// values above `TINY` are normal, so the band does not reappear. Zeroing values this
+    /// far below the pulse changes results only at the level of the precision's own
+    /// rounding error, as any reordering of the arithmetic would (tests/cpu_simd.rs).
+    /// Measured in f64: over 10000 steps of the benchmark chain only values below 1e-130
+    /// changed; over one 22500-step point of the reproduction, velocities by 1.4e-13 of
+    /// their peak; over all of `gchain reproduce`, reflection ratios by at most 4e-13 and
+    /// fitted exponents by 1.5e-12, relative.
+    /// In f32 the error against f64 stayed the same size (6.5e-6 against 7.1e-6).
     const TINY: Self;
 
     /// `self`, or zero where `|self| < TINY`. NaN stays NaN.

@@ -115,7 +115,9 @@ fn flushed_state_holds_no_subnormal_numbers_f64() {
 
 #[test]
 fn flush_changes_f64_results_only_in_values_below_1e_120() {
-    // Measured: at most 7e-136 (2000 steps) and 2e-131 (10000 steps) differ.
+    // On this chain and up to 10000 steps; measured: at most 7e-136 (2000 steps) and
+    // 2e-131 (10000 steps) differ. Longer runs can carry the change into the signal at
+    // the level of f64 rounding (see `flush_keeps_f64_within_rounding_over_long_runs`).
     let chain = bench_chain();
     for steps in [2000, 10000] {
         let (a, b) = (flushed_verlet::<f64>(&chain, steps), unflushed_verlet::<f64>(&chain, steps));
@@ -124,6 +126,26 @@ fn flush_changes_f64_results_only_in_values_below_1e_120() {
         assert!(worst < 1e-120, "{steps} steps: a value of {worst:e} changed with the flush");
         assert!(a.v.iter().any(|&x| x.abs() > 0.1), "the pulse is in the chain");
     }
+}
+
+#[test]
+fn flush_keeps_f64_within_rounding_over_long_runs() {
+    // The first point of the reproduction whose ratios moved (d_imp = 1000, v_i = 0.01,
+    // 1300 grains), over the 22500 steps that point runs.
+    let spec = ChainSpec {
+        grains: 1300,
+        impulse: 0.01,
+        impurities: gchain::model::Impurities { depth: 1000, ..Default::default() },
+        ..ChainSpec::default()
+    };
+    let chain = common::chain(&spec);
+    let (a, b) = (flushed_verlet::<f64>(&chain, 22500), unflushed_verlet::<f64>(&chain, 22500));
+    let peak = b.v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let worst = a.v.iter().zip(&b.v).map(|(x, y)| (x - y).abs()).fold(0.0, f64::max);
+    println!("22500 steps: largest velocity change {worst:e}, peak {peak:e}");
+    assert!(worst > 0.0, "the flush changed nothing here: the test shows nothing");
+    // Measured: 2.0e-16 against a peak of 1.4e-3, 1.4e-13 of it.
+    assert!(worst <= 1e-12 * peak, "the flush moved a velocity by {worst:e} (peak {peak:e})");
 }
 
 #[test]
