@@ -44,3 +44,30 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
 }
+
+#[test]
+fn kernel_flush_threshold_is_exactly_the_cpu_one() {
+    use gchain::Real;
+    for precision in [Precision::F32, Precision::F64] {
+        let key = KernelKey {
+            method: Method::Verlet,
+            precision,
+            grains_per_thread: 8,
+            workgroup_size: 128,
+            twice_p: 3,
+            resident: true,
+        };
+        let module = shaders::validate(&shaders::source(&key)).unwrap();
+        let (_, tiny) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some("TINY")).unwrap();
+        let value = match module.global_expressions[tiny.init] {
+            naga::Expression::Literal(naga::Literal::F32(x)) => x as f64,
+            naga::Expression::Literal(naga::Literal::F64(x)) => x,
+            ref other => panic!("TINY is {other:?}"),
+        };
+        let want = match precision {
+            Precision::F32 => f32::TINY as f64,
+            Precision::F64 => f64::TINY,
+        };
+        assert_eq!(value, want, "{precision}: the kernels flush below a different threshold");
+    }
+}

@@ -6,7 +6,7 @@
 
 use crate::error::{Error, Result};
 use crate::integrate::Method;
-use crate::real::{Precision, Real};
+use crate::real::Precision;
 
 pub const COMMON: &str = include_str!("../../shaders/chain_common.wgsl");
 pub const VERLET: &str = include_str!("../../shaders/verlet.wgsl");
@@ -91,9 +91,10 @@ pub fn source(key: &KernelKey) -> String {
         g = key.grains_per_thread,
         wg = key.workgroup_size,
         twice = key.twice_p,
+        // Exact hexadecimal literals of `Real::TINY` (tests/gpu_shaders.rs).
         tiny = match key.precision {
-            Precision::F32 => format!("{:e}", f32::TINY),
-            Precision::F64 => format!("{:e}", f64::TINY),
+            Precision::F32 => "0x1p-63f",
+            Precision::F64 => "0x1p-511lf",
         },
     )
 }
