@@ -40,11 +40,18 @@ pub struct GpuTuning {
     /// Target grains per thread ([`GpuRun::grains_per_thread`]); `None`: the engine's
     /// default for the adapter.
     pub grains_per_thread: Option<u32>,
+    /// The global-memory kernels even where the chain fits in registers
+    /// ([`GpuRun::force_global`]).
+    pub force_global: bool,
 }
 
 impl Default for GpuTuning {
     fn default() -> GpuTuning {
-        GpuTuning { steps_per_dispatch: crate::gpu::engine::STEPS_PER_DISPATCH, grains_per_thread: None }
+        GpuTuning {
+            steps_per_dispatch: crate::gpu::engine::STEPS_PER_DISPATCH,
+            grains_per_thread: None,
+            force_global: false,
+        }
     }
 }
 
@@ -140,6 +147,7 @@ pub fn measure_gpu(
             run.grains_per_thread = g.max(1);
         }
         run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
+        run.force_global = tuning.force_global;
         run
     };
     tuned().run(&prepared, &warm)?;

@@ -270,19 +270,24 @@ fn global_memory_kernels_match_the_cpu_like_the_resident_ones() {
             ..ChainSpec::default_small()
         },
     ];
-    for method in [Method::Verlet, Method::Rk4] {
+    // Dispatches of 300 and of 301 steps: global Verlet alternates its displacement
+    // buffers once per step, so both parities must end with the state in place.
+    for (method, per_dispatch) in [(Method::Verlet, 300), (Method::Verlet, 301), (Method::Rk4, 300)] {
         let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
         plan.observation.snapshot_times = vec![1.0];
         let chains = cpu::prepare(&specs, &plan).unwrap();
         let mut run = GpuRun::new(&ctx);
         run.force_global = true;
-        run.max_steps_per_dispatch = 300;
+        run.max_steps_per_dispatch = per_dispatch;
         let records = run.run(&chains, &plan).unwrap();
         for (chain, gpu) in chains.iter().zip(&records) {
             let cpu = cpu::run_chain(chain, &plan, gpu.chain);
             let dev = record_deviation(gpu, &cpu);
             let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
-            println!("{method} global, chain {}: deviation {dev:.2e} / {snap:.2e}", gpu.chain);
+            println!(
+                "{method} global, {per_dispatch} steps per dispatch, chain {}: {dev:.2e} / {snap:.2e}",
+                gpu.chain
+            );
             assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
         }
     }

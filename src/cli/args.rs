@@ -193,6 +193,10 @@ pub struct BenchArgs {
     /// GPU, 16 on a CPU adapter such as lavapipe].
     #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u32).range(1..=32))]
     pub grains_per_thread: Vec<u32>,
+    /// Measure the global-memory kernels (made for chains too long to keep in registers)
+    /// on every chain length.
+    #[arg(long)]
+    pub global_kernel: bool,
     /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
     #[arg(long)]
     pub adapter: Option<String>,

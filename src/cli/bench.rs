@@ -77,6 +77,7 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                                         let tuning = GpuTuning {
                                             steps_per_dispatch: a.steps_per_dispatch,
                                             grains_per_thread: g,
+                                            force_global: a.global_kernel,
                                         };
                                         measure_gpu(ctx, precision, method, (chains, grains, steps), tuning)
                                     })

@@ -76,6 +76,7 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
                         let tuning = GpuTuning {
                             steps_per_dispatch: a.steps_per_dispatch,
                             grains_per_thread: a.grains_per_thread.first().copied(),
+                            force_global: a.global_kernel,
                         };
                         set.push(measure_gpu(ctx, precision, method, shape, tuning)?);
                     }
