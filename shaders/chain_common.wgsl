@@ -199,8 +199,6 @@ fn check_finite(psi: ptr<function, array<real, G>>, v: ptr<function, array<real,
 // grains t, t + WG, t + 2 WG, ..., and storageBarrier() orders the workgroup's accesses
 // between phases. A grain's acceleration reads its neighbours' displacements, so every
 // contact is evaluated by both of its grains; the values are identical to the CPU's.
-// Each phase reads the displacements of one buffer and writes the next ones into
-// another (rows of `scratch`), so one barrier per force evaluation suffices.
 
 // Acceleration of grain j of the current chain for displacements in `buf[base ..]`.
 fn global_acceleration(j: u32, n: u32, from_scratch: bool, base: u32) -> real {
@@ -240,29 +238,22 @@ fn load_chain_global(chain: u32, t: u32) -> u32 {
     return chain_u32[info];
 }
 
-// Records grain j's velocity and displacement at global step `step` if it is a sample
-// step and j is probed; called by the thread that owns j.
-fn record_global(step: u32, j: u32, v: real, psi: real) {
+// Records probes owned by this thread (grain j with j % WG == thread) at sample steps.
+fn record_global(step: u32) {
     if (step % run.sample_stride != 0u) {
         return;
     }
     let sample = step / run.sample_stride - run.first_sample;
     let info = chain_id * run.chain_u32_stride;
+    let psi0 = chain_id * 3u * run.padded;
     for (var q = 0u; q < run.probes; q++) {
-        if (chain_u32[info + 2u + q] == j) {
+        let j = chain_u32[info + 2u + q];
+        if (j != 0xffffffffu && j % WG == thread) {
             let out = ((chain_id * run.probes + q) * run.sample_capacity + sample) * 2u;
-            samples[out] = v;
-            samples[out + 1u] = psi;
+            samples[out] = state[psi0 + run.padded + j];
+            samples[out + 1u] = state[psi0 + j];
         }
     }
-}
-
-// Displacement of grain j in `buf[base ..]`, `buf` being `scratch` or `state`.
-fn global_displacement(j: u32, from_scratch: bool, base: u32) -> real {
-    if (from_scratch) {
-        return scratch[base + j];
-    }
-    return state[base + j];
 }
 
 fn check_finite_global(n: u32) {

@@ -48,17 +48,15 @@ fn rk4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid:
     check_finite(&psi, &v);
 }
 
-// The same scheme on a chain kept in global memory, one phase and one barrier per
-// stage. `scratch` rows: two stage-displacement buffers X and Y, then a1, a2, a3. Each
-// phase reads one displacement buffer and writes the other, as in Rk4's fused passes.
+// The same scheme on a chain kept in global memory. `scratch` rows: stage displacements,
+// a1, a2, a3. Phases that read neighbours' stage displacements never write them.
 @compute @workgroup_size(WG)
 fn rk4_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let n = load_chain_global(wid.x, lid.x);
     let psi0 = chain_id * 3u * run.padded;
     let v0 = psi0 + run.padded;
-    let x0 = chain_id * 5u * run.padded;
-    let y0 = x0 + run.padded;
-    let a1 = y0 + run.padded;
+    let sp0 = chain_id * 4u * run.padded;
+    let a1 = sp0 + run.padded;
     let a2 = a1 + run.padded;
     let a3 = a2 + run.padded;
     let h = coeffs[0];
@@ -67,32 +65,36 @@ fn rk4_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_i
     for (var s = 1u; s <= run.steps; s++) {
         for (var j = thread; j < n; j += WG) {
             scratch[a1 + j] = global_acceleration(j, n, false, psi0);
-            scratch[x0 + j] = state[psi0 + j] + h2 * state[v0 + j];
+            scratch[sp0 + j] = state[psi0 + j] + h2 * state[v0 + j];
         }
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
-            scratch[a2 + j] = global_acceleration(j, n, true, x0);
-            scratch[y0 + j] = state[psi0 + j] + h2 * (state[v0 + j] + h2 * scratch[a1 + j]);
+            scratch[a2 + j] = global_acceleration(j, n, true, sp0);
         }
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
-            scratch[a3 + j] = global_acceleration(j, n, true, y0);
-            scratch[x0 + j] = state[psi0 + j] + h * (state[v0 + j] + h2 * scratch[a2 + j]);
+            scratch[sp0 + j] = state[psi0 + j] + h2 * (state[v0 + j] + h2 * scratch[a1 + j]);
         }
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
-            let a4 = global_acceleration(j, n, true, x0);
+            scratch[a3 + j] = global_acceleration(j, n, true, sp0);
+        }
+        storageBarrier();
+        for (var j = thread; j < n; j += WG) {
+            scratch[sp0 + j] = state[psi0 + j] + h * (state[v0 + j] + h2 * scratch[a2 + j]);
+        }
+        storageBarrier();
+        for (var j = thread; j < n; j += WG) {
+            let a4 = global_acceleration(j, n, true, sp0);
             let v = state[v0 + j];
             let x2 = v + h2 * scratch[a1 + j];
             let x3 = v + h2 * scratch[a2 + j];
             let x4 = v + h * scratch[a3 + j];
-            let psi = flush_tiny(state[psi0 + j] + h6 * (v + real(2.0) * (x2 + x3) + x4));
-            let v_next = flush_tiny(v + h6 * (scratch[a1 + j] + real(2.0) * (scratch[a2 + j] + scratch[a3 + j]) + a4));
-            state[psi0 + j] = psi;
-            state[v0 + j] = v_next;
-            record_global(run.first_step + s, j, v_next, psi);
+            state[psi0 + j] = flush_tiny(state[psi0 + j] + h6 * (v + real(2.0) * (x2 + x3) + x4));
+            state[v0 + j] = flush_tiny(v + h6 * (scratch[a1 + j] + real(2.0) * (scratch[a2 + j] + scratch[a3 + j]) + a4));
         }
         storageBarrier();
+        record_global(run.first_step + s);
     }
     check_finite_global(n);
 }

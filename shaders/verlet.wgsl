@@ -30,56 +30,28 @@ fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
     check_finite(&psi, &v);
 }
 
-// The same scheme on a chain kept in global memory (see chain_common.wgsl), in the
-// order of the CPU's fused steps (Verlet::run): the opening half kick and drift of the
-// first step; then per step one phase of force, closing kick, opening kick and drift,
-// reading the displacements from one buffer and writing them to the other (`state` row
-// or `scratch` row); then the last closing kick. One barrier per step.
+// The same scheme on a chain kept in global memory (see chain_common.wgsl).
 @compute @workgroup_size(WG)
 fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let n = load_chain_global(wid.x, lid.x);
     let psi0 = chain_id * 3u * run.padded;
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;
-    let alt0 = chain_id * run.padded;
     let dt = coeffs[0];
     let half_dt = coeffs[1];
-    for (var j = thread; j < n; j += WG) {
-        state[v0 + j] = state[v0 + j] + half_dt * state[a0 + j];
-        state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * state[v0 + j]);
-    }
-    storageBarrier();
-    var in_scratch = false;
-    for (var s = 1u; s < run.steps; s++) {
-        let base = select(psi0, alt0, in_scratch);
+    for (var s = 1u; s <= run.steps; s++) {
         for (var j = thread; j < n; j += WG) {
-            let a = global_acceleration(j, n, in_scratch, base);
-            let psi = global_displacement(j, in_scratch, base);
-            let closing = state[v0 + j] + half_dt * a;
-            record_global(run.first_step + s, j, closing, psi);
-            let v = closing + half_dt * a;
-            state[v0 + j] = v;
-            let next = flush_tiny(psi + dt * v);
-            if (in_scratch) {
-                state[psi0 + j] = next;
-            } else {
-                scratch[alt0 + j] = next;
-            }
+            state[v0 + j] = state[v0 + j] + half_dt * state[a0 + j];
+            state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * state[v0 + j]);
         }
         storageBarrier();
-        in_scratch = !in_scratch;
-    }
-    let base = select(psi0, alt0, in_scratch);
-    for (var j = thread; j < n; j += WG) {
-        let a = global_acceleration(j, n, in_scratch, base);
-        let psi = global_displacement(j, in_scratch, base);
-        state[a0 + j] = a;
-        let v = state[v0 + j] + half_dt * a;
-        state[v0 + j] = v;
-        record_global(run.first_step + run.steps, j, v, psi);
-        if (in_scratch) {
-            state[psi0 + j] = psi;
+        for (var j = thread; j < n; j += WG) {
+            let a = global_acceleration(j, n, false, psi0);
+            state[a0 + j] = a;
+            state[v0 + j] = state[v0 + j] + half_dt * a;
         }
+        storageBarrier();
+        record_global(run.first_step + s);
     }
     check_finite_global(n);
 }

@@ -270,8 +270,9 @@ fn global_memory_kernels_match_the_cpu_like_the_resident_ones() {
             ..ChainSpec::default_small()
         },
     ];
-    // Dispatches of 300 and of 301 steps: global Verlet alternates its displacement
-    // buffers once per step, so both parities must end with the state in place.
+    // Dispatches of 300 and of 301 steps, so that dispatch boundaries fall on both even
+    // and odd steps (a kernel that alternates buffers per step must end either way with
+    // the state in place).
     for (method, per_dispatch) in [(Method::Verlet, 300), (Method::Verlet, 301), (Method::Rk4, 300)] {
         let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
         plan.observation.snapshot_times = vec![1.0];

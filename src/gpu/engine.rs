@@ -237,11 +237,9 @@ impl<'a> GpuRun<'a> {
             let key = key_of(order[at]);
             // Chains are sorted by length, so the last one added is the longest of the batch.
             let per_chain = |n: usize| {
-                // The largest per-chain bindings: constants (4 rows), the global kernels'
-                // scratch, and the samples.
+                // The largest per-chain bindings: constants (and RK4's global scratch), 4 rows each.
                 let padded = key.padded(n) as u64;
-                let rows = 4.max(key.scratch_rows()) as u64;
-                (rows * padded * size).max(probes * sample_capacity * 2 * size)
+                (4 * padded * size).max(probes * sample_capacity * 2 * size)
             };
             let mut end = at;
             while end < order.len() && key_of(order[end]) == key {
@@ -467,7 +465,8 @@ impl<'a> GpuRun<'a> {
         let scratch_buf = key.uses_scratch().then(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("scratch"),
-                size: (nc * key.scratch_rows() as usize * np) as u64 * size,
+                // Only RK4 uses its rows; Verlet's global kernel merely binds it.
+                size: if key.method == Method::Rk4 { (nc * 4 * np) as u64 * size } else { 16 },
                 usage: wgpu::BufferUsages::STORAGE,
                 mapped_at_creation: false,
             })

@@ -60,19 +60,9 @@ impl KernelKey {
     }
 
     /// Whether the kernel binds the `scratch` buffer (binding 8): the global-memory
-    /// kernels do.
+    /// kernels do (only RK4 reads or writes it).
     pub fn uses_scratch(&self) -> bool {
         !self.resident
-    }
-
-    /// Rows of `padded` values per chain in `scratch`: Verlet's second displacement
-    /// buffer; RK4's two stage-displacement buffers and three stage accelerations.
-    pub fn scratch_rows(&self) -> u32 {
-        match (self.resident, self.method) {
-            (true, _) => 0,
-            (false, Method::Rk4) => 5,
-            (false, _) => 1,
-        }
     }
 
     /// Workgroup memory the kernel declares: two double-buffered edge arrays.
