@@ -2,8 +2,10 @@
 # The GPU check of issue 6, run once on a lent device machine from the repository root
 # with `.dev` and `.gl` carried (prepared by scripts/device-prepare.sh):
 #   device run: bash scripts/device-check.sh   (carry: .dev, .gl; timeout about 540 s)
-# Writes everything under $OUT: the adapter, the GPU test log, a layout sweep of
-# `gchain bench` and one `gchain bench --compare`. About 6 minutes on an H100.
+# Writes seven files under $OUT (the device returns at most eight): the adapter, the GPU
+# test log, a layout sweep of `gchain bench` (table and CSV), the global-memory kernels
+# old and new, and one `gchain bench --compare` (table and CSV). About 6 minutes on an
+# H100 (estimated: no card has run it yet).
 # BUDGET and COMPARE_BUDGET (grain-steps per measurement) shrink it for a trial run on
 # lavapipe.
 set -uo pipefail
@@ -23,9 +25,15 @@ G=.dev/gchain
 { nvidia-smi --query-gpu=name,driver_version,clocks.max.sm,memory.total --format=csv || true; $G info; } 2>&1 |
     tee "$OUT/adapter.txt"
 for t in gpu_shaders gpu_engine; do
-    timeout 120 .dev/$t --test-threads 1 2>&1 | tee "$OUT/test-$t.log" | tail -3
+    timeout 75 .dev/$t --test-threads 1 2>&1 | tee -a "$OUT/tests.log" | tail -3
 done
-timeout 240 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 \
+timeout 200 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 \
     --chains 256,4096 --grains 2000,5000 --grains-per-thread 4,8,16 --budget "$BUDGET" \
     --out "$OUT/bench.csv" 2>&1 | tee "$OUT/bench.txt"
-timeout 150 $G bench --compare --budget "$COMPARE_BUDGET" --results "$OUT/results.csv" 2>&1 | tee "$OUT/compare.txt"
+# The global-memory kernels, current (two barriers per step) and one-barrier (a35f6f3).
+for g in $G .dev/gchain-one-barrier; do
+    timeout 40 $g bench --backend gpu --precision f32,f64 --method verlet,rk4 --chains 256 \
+        --grains 5000 --global-kernel --budget "$BUDGET" --out "/tmp/global-$(basename $g).csv" 2>&1 |
+        tee -a "$OUT/global.txt"
+done
+timeout 100 $G bench --compare --budget "$COMPARE_BUDGET" --results "$OUT/results.csv" 2>&1 | tee "$OUT/compare.txt"

@@ -7,9 +7,21 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-cargo build --release
 rm -rf .dev && mkdir -p .dev
+touch src/lib.rs # target/release/gchain may be a worktree's from an earlier run of this
+cargo build --release
 cp target/release/gchain .dev/
+# The one-barrier global-memory kernels of commit a35f6f3, to measure against the current
+# ones on the card (BENCHMARKS.md). Built in a worktree sharing the target folder, which
+# leaves its binary in target/release; the touch makes cargo put this tree's back.
+rm -rf /tmp/gchain-one-barrier
+git worktree add -q --detach /tmp/gchain-one-barrier a35f6f3
+(cd /tmp/gchain-one-barrier && CARGO_TARGET_DIR="$OLDPWD/target" cargo build --release)
+cp target/release/gchain .dev/gchain-one-barrier
+git worktree remove --force /tmp/gchain-one-barrier
+touch src/lib.rs
+cargo build --release
+
 for t in gpu_engine gpu_shaders; do
     exe=$(cargo test --release --no-run --message-format=json --test "$t" 2>/dev/null |
         python3 -c 'import json,sys
