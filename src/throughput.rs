@@ -247,7 +247,7 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
         };
         let start = Instant::now();
         for _ in 0..passes {
-            crate::integrate::simd::dispatch!(pass(&mut out));
+            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, pass(&mut out));
             std::hint::black_box(&mut out);
         }
         start.elapsed().as_secs_f64()

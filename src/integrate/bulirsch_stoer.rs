@@ -124,7 +124,7 @@ impl<T: Real> BulirschStoer<T> {
         t_end: f64,
     ) -> Result<(), BsFailure> {
         let mut result = Ok(());
-        crate::integrate::simd::dispatch!(result = self.integrate_to_inner(chain, state, t, t_end));
+        crate::integrate::simd::dispatch!(false, result = self.integrate_to_inner(chain, state, t, t_end));
         result
     }
 

@@ -128,7 +128,7 @@ impl<T: Real> FixedStep<T> for Rk4<T> {
                 rk4.rk4_step(chain, state);
             }
         };
-        crate::integrate::simd::dispatch!(run(self, state));
+        crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, run(self, state));
         self.stats.steps += steps;
         self.stats.force_evaluations += 4 * steps;
     }

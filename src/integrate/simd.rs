@@ -3,20 +3,30 @@
 //! The loops are plain Rust that LLVM vectorises; compiled for baseline x86-64 they use
 //! 2-wide SSE2. [`dispatch!`] runs an expression inside a function compiled with AVX2
 //! when the processor has it, so the inlined loops use 4-wide (f64) or 8-wide (f32)
-//! vectors. Results are bit-identical: Rust never contracts `a * b + c` into a fused
-//! multiply-add, and vector add, multiply, divide and square root are correctly rounded
-//! IEEE operations like their scalar forms.
+//! vectors, or with AVX-512 (8 f64, 16 f32) where the caller's precision gains from it
+//! ([`Real::PREFERS_512_BIT_VECTORS`](crate::Real::PREFERS_512_BIT_VECTORS)). Results
+//! are bit-identical: Rust never contracts `a * b + c` into a fused multiply-add, and
+//! vector add, multiply, divide and square root are correctly rounded IEEE operations
+//! like their scalar forms.
 
-/// Evaluates `$e` (a `()` expression) with AVX2 code generation where available.
+/// Evaluates `$e` (a `()` expression) with AVX2 code generation where available, or
+/// AVX-512 where available and `$wide` is true.
 macro_rules! dispatch {
-    ($e:expr) => {{
+    ($wide:expr, $e:expr) => {{
         #[cfg(target_arch = "x86_64")]
         {
             #[target_feature(enable = "avx2")]
             fn with_avx2(f: impl FnOnce()) {
                 f()
             }
-            if std::arch::is_x86_feature_detected!("avx2") {
+            #[target_feature(enable = "avx512f")]
+            fn with_avx512(f: impl FnOnce()) {
+                f()
+            }
+            if $wide && std::arch::is_x86_feature_detected!("avx512f") {
+                // SAFETY: the processor supports AVX-512F, checked just above.
+                unsafe { with_avx512(|| $e) }
+            } else if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the processor supports AVX2, checked just above.
                 unsafe { with_avx2(|| $e) }
             } else {
@@ -25,6 +35,7 @@ macro_rules! dispatch {
         }
         #[cfg(not(target_arch = "x86_64"))]
         {
+            let _ = $wide;
             $e
         }
     }};

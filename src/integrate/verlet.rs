@@ -78,7 +78,7 @@ impl<T: Real> Verlet<T> {
 
 impl<T: Real> FixedStep<T> for Verlet<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
-        crate::integrate::simd::dispatch!(self.run(chain, state, steps));
+        crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, self.run(chain, state, steps));
         self.stats.steps += steps;
         self.stats.force_evaluations += steps;
     }
