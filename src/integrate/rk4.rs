@@ -43,18 +43,8 @@ impl<T: Real> Rk4<T> {
 
         let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
 
-        use crate::model::forces::{General, HalfInteger, Hertz};
-        use crate::model::ContactLaw;
         let coefficients = (h, h2, h6, two);
-        match chain.law {
-            ContactLaw::Hertz => fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, Hertz),
-            ContactLaw::HalfInteger { twice_p } => {
-                fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, HalfInteger(twice_p))
-            }
-            ContactLaw::General { .. } => {
-                fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, General(chain.exponent))
-            }
-        }
+        crate::model::forces::with_law!(chain, law => fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, law))
     }
 }
 
@@ -74,51 +64,25 @@ fn fused_step<T: Real, L: Law<T>>(
     let n = chain.grains();
     let (psi, v, a1, a2, a3, sp) =
         (&mut psi[..n], &mut v[..n], &mut a1[..n], &mut a2[..n], &mut a3[..n], &mut sp[..n]);
-    for_each_acceleration(chain, psi, law, |j, a, psi_j| {
+    chain.for_each_acceleration(psi, law, |j, a, psi_j| {
         a1[j] = a;
         sp[j] = *psi_j + h2 * v[j];
     });
-    for_each_acceleration(chain, sp, law, |j, a, sp_j| {
+    chain.for_each_acceleration(sp, law, |j, a, sp_j| {
         a2[j] = a;
         *sp_j = psi[j] + h2 * (v[j] + h2 * a1[j]);
     });
-    for_each_acceleration(chain, sp, law, |j, a, sp_j| {
+    chain.for_each_acceleration(sp, law, |j, a, sp_j| {
         a3[j] = a;
         *sp_j = psi[j] + h * (v[j] + h2 * a2[j]);
     });
-    for_each_acceleration(chain, sp, law, |j, a4, _| {
+    chain.for_each_acceleration(sp, law, |j, a4, _| {
         let x2 = v[j] + h2 * a1[j];
         let x3 = v[j] + h2 * a2[j];
         let x4 = v[j] + h * a3[j];
         psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
         v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
     });
-}
-
-/// Calls `then(j, a_j, &mut x[j])` for each grain j in order with its acceleration for
-/// displacements `x`, right after the contact below j is evaluated: `then` may overwrite
-/// `x[j]`, which no later contact reads.
-#[inline(always)]
-fn for_each_acceleration<T: Real, L: Law<T>>(
-    chain: &ChainConstants<T>,
-    x: &mut [T],
-    law: L,
-    mut then: impl FnMut(usize, T, &mut T),
-) {
-    let n = chain.grains();
-    let x = &mut x[..n];
-    let (d, sd, sf, inv_mass) =
-        (&chain.delta[..n], &chain.sqrt_delta[..n], &chain.static_force[..n], &chain.inv_mass[..n]);
-    let eta = chain.eta;
-    let mut g_above = T::zero();
-    for j in 0..n - 1 {
-        let g = law.force(x[j] - x[j + 1], d[j], sd[j], sf[j], eta);
-        then(j, (g_above - g) * inv_mass[j], &mut x[j]);
-        g_above = g;
-    }
-    let last = n - 1;
-    let g = if chain.wall { law.force(x[last], d[last], sd[last], sf[last], eta) } else { T::zero() };
-    then(last, (g_above - g) * inv_mass[last], &mut x[last]);
 }
 
 impl<T: Real> FixedStep<T> for Rk4<T> {

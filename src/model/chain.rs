@@ -97,12 +97,7 @@ impl<T: Real> ChainConstants<T> {
     /// `g[0] = 0` for the free top and `g[N] = 0` with a free bottom. `g` has N + 1 entries.
     #[inline(always)]
     pub fn contact_forces(&self, psi: &[T], g: &mut [T]) {
-        use crate::model::forces::{General, HalfInteger, Hertz};
-        match self.law {
-            ContactLaw::Hertz => self.contact_forces_with(psi, g, Hertz),
-            ContactLaw::HalfInteger { twice_p } => self.contact_forces_with(psi, g, HalfInteger(twice_p)),
-            ContactLaw::General { .. } => self.contact_forces_with(psi, g, General(self.exponent)),
-        }
+        crate::model::forces::with_law!(self, law => self.contact_forces_with(psi, g, law))
     }
 
     /// Slices are cut to N first so the loop carries no bounds checks and vectorises.
@@ -117,6 +112,34 @@ impl<T: Real> ChainConstants<T> {
             g[k + 1] = law.force(psi[k] - psi[k + 1], d[k], sd[k], sf[k], eta);
         }
         g[n] = if self.wall { law.force(psi[n - 1], d[n - 1], sd[n - 1], sf[n - 1], eta) } else { T::zero() };
+    }
+
+    /// Calls `then(j, a_j, &mut x[j])` for each grain j in order, with its acceleration
+    /// for displacements `x`, right after the contact below j is evaluated: `then` may
+    /// overwrite `x[j]`, which no later contact reads. The single-pass form of
+    /// [`ChainConstants::accelerations`], with the same arithmetic: LLVM vectorises it,
+    /// the force carried from grain to grain as a first-order recurrence.
+    #[inline(always)]
+    pub fn for_each_acceleration<L: Law<T>>(
+        &self,
+        x: &mut [T],
+        law: L,
+        mut then: impl FnMut(usize, T, &mut T),
+    ) {
+        let n = self.grains();
+        let x = &mut x[..n];
+        let (d, sd, sf, inv_mass) =
+            (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.inv_mass[..n]);
+        let eta = self.eta;
+        let mut g_above = T::zero();
+        for j in 0..n - 1 {
+            let g = law.force(x[j] - x[j + 1], d[j], sd[j], sf[j], eta);
+            then(j, (g_above - g) * inv_mass[j], &mut x[j]);
+            g_above = g;
+        }
+        let last = n - 1;
+        let g = if self.wall { law.force(x[last], d[last], sd[last], sf[last], eta) } else { T::zero() };
+        then(last, (g_above - g) * inv_mass[last], &mut x[last]);
     }
 
     /// Accelerations `psi_j'' = (g_{j-1} - g_j) / m_j`, using `g` (N + 1 entries) as scratch.

@@ -117,6 +117,29 @@ pub fn general_force<T: Real>(u: T, delta: T, static_force: T, eta: T, p: T) -> 
     }
 }
 
+/// Evaluates `$body` with `$law` bound to the [`Law`] of `$chain` (a `ChainConstants`),
+/// so that hot loops are compiled once per law.
+macro_rules! with_law {
+    ($chain:expr, $law:ident => $body:expr) => {
+        match $chain.law {
+            $crate::model::ContactLaw::Hertz => {
+                let $law = $crate::model::forces::Hertz;
+                $body
+            }
+            $crate::model::ContactLaw::HalfInteger { twice_p } => {
+                let $law = $crate::model::forces::HalfInteger(twice_p);
+                $body
+            }
+            $crate::model::ContactLaw::General { .. } => {
+                let $law = $crate::model::forces::General($chain.exponent);
+                $body
+            }
+        }
+    };
+}
+
+pub(crate) use with_law;
+
 /// A force law as the hot loops see it: `force(u, delta, sqrt(delta), eta delta^p, eta)`.
 pub trait Law<T: Real>: Copy {
     fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T;
