@@ -159,7 +159,7 @@ pub fn measure_gpu(
     let mut m =
         Measurement::new("gpu", ctx.describe(), precision, method, (chains, grains, steps), wall_s, device_s);
     m.dispatches = run.timings.dispatches;
-    m.layout = run.kernels.first().map(|k| k.layout_name()).unwrap_or_default();
+    m.layout = run.batches.first().map(|(k, _)| k.layout_name()).unwrap_or_default();
     Ok(m)
 }
 

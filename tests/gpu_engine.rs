@@ -59,7 +59,7 @@ fn gpu_results_do_not_depend_on_the_kernel_layout() {
                 let mut run = GpuRun::new(&ctx);
                 run.grains_per_thread = g;
                 let record = run.run(&chains, &plan).expect("GPU run").remove(0);
-                (run.kernels[0].layout_name(), record)
+                (run.batches[0].0.layout_name(), record)
             })
             .collect();
         let layouts: Vec<&str> = runs.iter().map(|(l, _)| l.as_str()).collect();
@@ -155,9 +155,17 @@ fn heterogeneous_ensemble_chains_each_equal_their_single_chain_cpu_run() {
     plan.observation.snapshot_times = vec![0.5];
     let chains = cpu::prepare(&specs, &plan).unwrap();
     let mut run = GpuRun::new(&ctx);
-    run.max_chains_per_batch = Some(16);
+    run.max_chains_per_batch = Some(12);
     let records = run.run(&chains, &plan).unwrap();
     assert!(run.timings.batches >= 5, "expected several batches, got {}", run.timings.batches);
+    // Within each kernel's group of chains, batches are as equal as they can be: the
+    // groups of 16 chains run as 8 + 8, not 12 + 4.
+    for (key, _) in &run.batches {
+        let sizes: Vec<usize> = run.batches.iter().filter(|(k, _)| k == key).map(|&(_, n)| n).collect();
+        let (min, max) = (sizes.iter().min().unwrap(), sizes.iter().max().unwrap());
+        println!("{}: batches of {sizes:?}", key.layout_name());
+        assert!(max <= &12 && max - min <= 1, "{key:?}: batches of {sizes:?} chains");
+    }
     for (chain, gpu) in chains.iter().zip(&records) {
         let cpu = cpu::run_chain(chain, &plan, gpu.chain);
         let dev = record_deviation(gpu, &cpu);

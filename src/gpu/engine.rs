@@ -131,8 +131,8 @@ pub struct GpuRun<'a> {
     /// more threads per chain and more halo exchange, more means more registers).
     pub grains_per_thread: u32,
     pub timings: GpuTimings,
-    /// The kernel of each batch run so far.
-    pub kernels: Vec<KernelKey>,
+    /// The kernel and the number of chains of each batch run so far.
+    pub batches: Vec<(KernelKey, usize)>,
 }
 
 /// Most grains a thread keeps in registers; longer chains use the global-memory kernels.
@@ -179,7 +179,7 @@ impl<'a> GpuRun<'a> {
             force_global: false,
             grains_per_thread: default_grains_per_thread(ctx),
             timings: GpuTimings::default(),
-            kernels: Vec::new(),
+            batches: Vec::new(),
         }
     }
 
@@ -234,43 +234,39 @@ impl<'a> GpuRun<'a> {
         let mut records: Vec<Option<ChainRecord>> = vec![None; chains.len()];
         let mut at = 0;
         while at < order.len() {
+            // One group per kernel; chains are sorted by length, so the group's last chain
+            // is its longest and sets what each chain may need.
             let key = key_of(order[at]);
-            // Chains are sorted by length, so the last one added is the longest of the batch.
-            let per_chain = |n: usize| {
-                // The largest per-chain bindings: constants (and RK4's global scratch), 4 rows each.
-                let padded = key.padded(n) as u64;
-                (4 * padded * size).max(probes * sample_capacity * 2 * size)
-            };
-            let mut end = at;
-            while end < order.len() && key_of(order[end]) == key {
-                let need = per_chain(chains[order[end]].grains());
-                let mut fit =
-                    (max_binding / need).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
-                if let Some(cap) = self.max_chains_per_batch {
-                    fit = fit.min(cap);
-                }
-                if end - at + 1 > fit {
-                    break;
-                }
-                end += 1;
+            let group_end = (at..order.len()).find(|&i| key_of(order[i]) != key).unwrap_or(order.len());
+            let longest = chains[order[group_end - 1]].grains();
+            // The largest per-chain bindings: constants (and RK4's global scratch), 4 rows
+            // each, and the samples.
+            let need = (4 * key.padded(longest) as u64 * size).max(probes * sample_capacity * 2 * size);
+            let mut fit =
+                (max_binding / need).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
+            if let Some(cap) = self.max_chains_per_batch {
+                fit = fit.min(cap);
             }
-            if end == at {
+            if fit == 0 {
                 return Err(Error::Gpu(format!(
-                    "a chain of {} grains needs {} bytes per buffer, more than the device's largest binding \
-                     ({max_binding} bytes); use --backend cpu",
-                    chains[order[at]].grains(),
-                    per_chain(chains[order[at]].grains())
+                    "a chain of {longest} grains needs {need} bytes per buffer, more than the device's largest \
+                     binding ({max_binding} bytes); use --backend cpu"
                 )));
             }
-            let batch: Vec<usize> = order[at..end].to_vec();
-            let batch_chains: Vec<&Chain> = batch.iter().map(|&i| &chains[i]).collect();
-            let out = self.run_batch::<T>(key, &batch_chains, &batch, plan)?;
-            self.kernels.push(key);
-            for (i, r) in batch.iter().zip(out) {
-                records[*i] = Some(r);
+            // Batches of equal size: a last batch of a few chains would take as long on the
+            // device as a full one.
+            let group = group_end - at;
+            let per_batch = group.div_ceil(group.div_ceil(fit));
+            for batch in order[at..group_end].chunks(per_batch) {
+                let batch_chains: Vec<&Chain> = batch.iter().map(|&i| &chains[i]).collect();
+                let out = self.run_batch::<T>(key, &batch_chains, batch, plan)?;
+                self.batches.push((key, batch.len()));
+                for (i, r) in batch.iter().zip(out) {
+                    records[*i] = Some(r);
+                }
+                self.timings.batches += 1;
             }
-            self.timings.batches += 1;
-            at = end;
+            at = group_end;
         }
         Ok(records.into_iter().map(|r| r.expect("every chain ran in a batch")).collect())
     }
@@ -420,28 +416,36 @@ impl<'a> GpuRun<'a> {
         let mut chain_eta = vec![T::zero(); nc];
         let mut grain_const = vec![T::zero(); nc * 4 * np];
         let mut state = vec![T::zero(); nc * 3 * np];
-        for (c, chain) in chains.iter().enumerate() {
-            let n = chain.grains();
-            let k = chain.constants::<T>();
-            let info = &mut chain_u32[c * u32_stride..(c + 1) * u32_stride];
-            info[0] = n as u32;
-            info[1] = if k.wall { n as u32 - 1 } else { n as u32 - 2 };
-            for q in 0..probe_slots {
-                info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
-            }
-            chain_eta[c] = k.eta;
-            let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
-            for (r, row) in rows.iter().enumerate() {
-                grain_const[(c * 4 + r) * np..][..n].copy_from_slice(row);
-            }
-            let (psi, v) = chain.initial_state::<T>();
-            let mut g = vec![T::zero(); n + 1];
-            let mut acc = vec![T::zero(); n];
-            k.accelerations(&psi, &mut g, &mut acc);
-            state[(c * 3) * np..][..n].copy_from_slice(&psi);
-            state[(c * 3 + 1) * np..][..n].copy_from_slice(&v);
-            state[(c * 3 + 2) * np..][..n].copy_from_slice(&acc);
-        }
+        // On all cores: for thousands of long chains this packing would otherwise take
+        // as long as the kernels.
+        use rayon::prelude::*;
+        chains
+            .par_iter()
+            .zip(chain_u32.par_chunks_mut(u32_stride))
+            .zip(chain_eta.par_iter_mut())
+            .zip(grain_const.par_chunks_mut(4 * np))
+            .zip(state.par_chunks_mut(3 * np))
+            .for_each(|((((chain, info), eta), constants), state)| {
+                let n = chain.grains();
+                let k = chain.constants::<T>();
+                info[0] = n as u32;
+                info[1] = if k.wall { n as u32 - 1 } else { n as u32 - 2 };
+                for q in 0..probe_slots {
+                    info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
+                }
+                *eta = k.eta;
+                let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
+                for (r, row) in rows.iter().enumerate() {
+                    constants[r * np..][..n].copy_from_slice(row);
+                }
+                let (psi, v) = chain.initial_state::<T>();
+                let mut g = vec![T::zero(); n + 1];
+                let mut acc = vec![T::zero(); n];
+                k.accelerations(&psi, &mut g, &mut acc);
+                state[..n].copy_from_slice(&psi);
+                state[np..][..n].copy_from_slice(&v);
+                state[2 * np..][..n].copy_from_slice(&acc);
+            });
         let coeffs = [T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0)];
 
         let device = &ctx.device;
