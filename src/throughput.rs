@@ -201,7 +201,14 @@ pub fn plain_verlet_steps<T: Real, const FLUSH: bool>(
     }
 }
 
-/// Grain-steps per second of [`plain_verlet_steps`] on one core, with or without the flush.
+/// The shortest of `runs` timings: on a shared machine noise only ever adds time, and
+/// the one-core measurements are short (a tenth of a second).
+fn fastest_of(runs: usize, mut time: impl FnMut() -> f64) -> f64 {
+    (0..runs).map(|_| time()).fold(f64::INFINITY, f64::min)
+}
+
+/// Grain-steps per second of [`plain_verlet_steps`] on one core, with or without the
+/// flush: the fastest of three runs from the same initial state.
 pub fn measure_plain(precision: Precision, grains: usize, steps: u64, flush: bool) -> Result<Measurement> {
     fn go<T: Real, const FLUSH: bool>(chain: &Chain, steps: u64) -> f64 {
         let c = chain.constants::<T>();
@@ -214,12 +221,13 @@ pub fn measure_plain(precision: Precision, grains: usize, steps: u64, flush: boo
         start.elapsed().as_secs_f64()
     }
     let chain = Chain::new(&bench_spec(grains))?;
-    let wall_s = match (precision, flush) {
+    let once = || match (precision, flush) {
         (Precision::F32, true) => go::<f32, true>(&chain, steps),
         (Precision::F32, false) => go::<f32, false>(&chain, steps),
         (Precision::F64, true) => go::<f64, true>(&chain, steps),
         (Precision::F64, false) => go::<f64, false>(&chain, steps),
     };
+    let wall_s = fastest_of(3, once);
     let (backend, device) = if flush {
         ("plain-loop", "one core, plain scalar loop")
     } else {
@@ -231,7 +239,8 @@ pub fn measure_plain(precision: Precision, grains: usize, steps: u64, flush: boo
 /// The rate at which one core can do the only work a Hertz contact cannot share: one
 /// square root and one division (`u / (sqrt(delta + u) + sqrt(delta))`), over 1000-grain
 /// arrays with the same vector dispatch as the integrators. Every grain-step needs one
-/// of each, so this bounds any correct step from above: the CPU's ceiling.
+/// of each, so this bounds any correct step from above: the CPU's ceiling. The fastest
+/// of three runs.
 pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measurement {
     fn go<T: Real>(passes: u64) -> f64 {
         let n = 1000;
@@ -252,10 +261,10 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
         }
         start.elapsed().as_secs_f64()
     }
-    let wall_s = match precision {
+    let wall_s = fastest_of(3, || match precision {
         Precision::F32 => go::<f32>(passes),
         Precision::F64 => go::<f64>(passes),
-    };
+    });
     let device = "one core, one sqrt and one division per grain only".to_string();
     Measurement::new("ceiling", device, precision, Method::Verlet, (1, 1000, passes), wall_s, None)
 }
