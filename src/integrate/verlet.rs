@@ -10,7 +10,6 @@ pub struct Verlet<T> {
     dt: T,
     half_dt: T,
     acc: Vec<T>,
-    force: Vec<T>,
     stats: Stats,
 }
 
@@ -18,13 +17,11 @@ impl<T: Real> Verlet<T> {
     pub fn new(chain: &ChainConstants<T>, state: &State<T>, dt: f64) -> Verlet<T> {
         let n = chain.grains();
         let mut acc = vec![T::zero(); n];
-        let mut force = vec![T::zero(); n + 1];
-        chain.accelerations(&state.psi, &mut force, &mut acc);
+        chain.accelerations(&state.psi, &mut vec![T::zero(); n + 1], &mut acc);
         Verlet {
             dt: T::of(dt),
             half_dt: T::of(0.5 * dt),
             acc,
-            force,
             stats: Stats { force_evaluations: 1, ..Stats::default() },
         }
     }
@@ -36,10 +33,10 @@ impl<T: Real> Verlet<T> {
 
     /// `steps` steps. Between two steps the closing half kick of one and the opening
     /// half kick and drift of the next share one pass over the grains with the force
-    /// evaluation ([`ChainConstants::for_each_acceleration`]); the arithmetic, and so every rounding, is that of
-    /// separate velocity Verlet steps (tests/cpu_simd.rs). One pass keeps the divide and
-    /// square-root unit busy while the kicks and drifts run beside it: f64 went from
-    /// 5.4e8 to 6.7e8 grain-steps/s per core (BENCHMARKS.md).
+    /// evaluation ([`ChainConstants::for_each_acceleration`]); the arithmetic, and so
+    /// every rounding, is that of separate velocity Verlet steps (tests/cpu_simd.rs). One
+    /// pass keeps the divide and square-root unit busy while the kicks and drifts run
+    /// beside it: f64 went from 5.4e8 to 6.7e8 grain-steps/s per core (BENCHMARKS.md).
     #[inline(always)]
     fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         if steps == 0 {
@@ -52,9 +49,6 @@ impl<T: Real> Verlet<T> {
             v[j] += h * acc[j];
             psi[j] = (psi[j] + dt * v[j]).flush_tiny();
         }
-        let inv_mass = &chain.inv_mass[..n];
-        // Between two steps, one pass: the closing half kick of one, the opening half kick
-        // and drift of the next.
         crate::model::forces::with_law!(chain, law => {
             for _ in 1..steps {
                 chain.for_each_acceleration(psi, law, |j, a, psi_j| {
@@ -63,14 +57,12 @@ impl<T: Real> Verlet<T> {
                     *psi_j = (*psi_j + dt * v[j]).flush_tiny();
                 });
             }
+            // The last step's closing half kick, keeping the accelerations for the next call.
+            chain.for_each_acceleration(psi, law, |j, a, _| {
+                acc[j] = a;
+                v[j] += h * a;
+            });
         });
-        chain.contact_forces(psi, &mut self.force);
-        let g = &self.force[..n + 1];
-        for j in 0..n {
-            let a = (g[j] - g[j + 1]) * inv_mass[j];
-            acc[j] = a;
-            v[j] += h * a;
-        }
     }
 }
 
