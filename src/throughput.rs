@@ -269,6 +269,11 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
     Measurement::new("ceiling", device, precision, Method::Verlet, (1, 1000, passes), wall_s, None)
 }
 
+/// How [`measure_cpu_ensemble`] names the native CPU on `threads` threads.
+pub fn cpu_device(threads: usize) -> String {
+    format!("native CPU, {threads} thread(s)")
+}
+
 /// The native CPU ensemble path on `threads` threads.
 pub fn measure_cpu_ensemble(
     precision: Precision,
@@ -286,6 +291,6 @@ pub fn measure_cpu_ensemble(
         cpu::run_ensemble(&prepared, &plan);
         start.elapsed().as_secs_f64()
     });
-    let device = format!("native CPU, {threads} thread(s)");
+    let device = cpu_device(threads);
     Ok(Measurement::new("cpu", device, precision, method, (chains, grains, steps), wall_s, None))
 }

@@ -6,7 +6,8 @@ use std::io::Write;
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::throughput::{
-    measure_cpu_ensemble, measure_gpu, measure_plain, measure_sqrt_div_ceiling, GpuTuning, Measurement,
+    cpu_device, measure_cpu_ensemble, measure_gpu, measure_plain, measure_sqrt_div_ceiling, GpuTuning,
+    Measurement,
 };
 use gchain::{Error, Precision, Result};
 
@@ -85,28 +86,18 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         }
         // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
         // threads with the same scheme.
-        let all_threads = |method: Method| {
+        let cpu_rate = |method: Method, n: usize| {
             set.iter()
-                .find(|m| {
-                    m.backend == "cpu"
-                        && m.method == method
-                        && m.device.contains(&format!("{threads} thread"))
-                })
+                .find(|m| m.backend == "cpu" && m.method == method && m.device == cpu_device(n))
                 .map(|m| m.rate())
         };
-        let cpu_all = [all_threads(Method::Verlet), all_threads(Method::Rk4)];
-        let one_thread_verlet = set
-            .iter()
-            .find(|m| m.backend == "cpu" && m.method == Method::Verlet && m.device.contains("1 thread"))
-            .map(|m| m.rate());
+        let cpu_all = [cpu_rate(Method::Verlet, threads), cpu_rate(Method::Rk4, threads)];
+        let one_thread_verlet = cpu_rate(Method::Verlet, 1);
         for m in set {
             let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
             let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
             let path = match m.backend.as_str() {
-                "cpu" => format!(
-                    "cpu x{}",
-                    if m.device.contains(&format!("{threads} thread")) { threads } else { 1 }
-                ),
+                "cpu" => format!("cpu x{}", if m.device == cpu_device(threads) { threads } else { 1 }),
                 other => other.to_string(),
             };
             let f = |x: Option<f64>| x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
