@@ -44,18 +44,20 @@ fn main() -> ExitCode {
                 .map_err(Into::into)
         }
         Some(Command::Merge(args)) => {
-            cli::scatter::merge(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::scatter::merge(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
-        Some(Command::Fit(args)) => cli::scatter::fit(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into),
+        Some(Command::Fit(args)) => {
+            cli::scatter::fit(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+        }
         Some(Command::Reproduce(args)) => {
-            cli::reproduce::execute(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::reproduce::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Info) => {
             cli::info::execute();
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Bench(args)) => {
-            cli::bench::execute(&args).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::bench::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         None => {
             eprintln!("gchain: no command given: running the paper's Fig. 1 setup (`gchain run` defaults)");

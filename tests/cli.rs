@@ -311,3 +311,57 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
     }
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn quiet_leaves_stderr_empty_on_success_but_still_reports_errors() {
+    let dir = temp_dir("quiet");
+    std::fs::create_dir_all(&dir).unwrap();
+    let (run_out, bench_out) = (dir.join("run"), dir.join("bench.csv"));
+    let (run_out, bench_out) = (run_out.to_str().unwrap(), bench_out.to_str().unwrap());
+    let run: &[&str] = &[
+        "-q",
+        "run",
+        "--backend",
+        "cpu",
+        "--grains",
+        "60",
+        "--impurity-depth",
+        "30",
+        "--probe",
+        "10",
+        "--t-end",
+        "0.5",
+        "--verify",
+        "1",
+        "--out",
+        run_out,
+    ];
+    let bench: &[&str] = &[
+        "-q",
+        "bench",
+        "--backend",
+        "cpu",
+        "--precision",
+        "f32",
+        "--method",
+        "verlet",
+        "--chains",
+        "1",
+        "--grains",
+        "100",
+        "--budget",
+        "1e5",
+        "--out",
+        bench_out,
+    ];
+    for args in [run, bench] {
+        let o = gchain(args);
+        assert!(o.status.success(), "{args:?}: {}", stderr(&o));
+        assert_eq!(stderr(&o), "", "{args:?} under --quiet");
+    }
+    assert!(Path::new(run_out).join("verify.csv").exists() && Path::new(bench_out).exists());
+    let o = gchain(&["-q", "run", "--grains", "1", "--out", run_out]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("invalid grains"), "{}", stderr(&o));
+    let _ = std::fs::remove_dir_all(&dir);
+}

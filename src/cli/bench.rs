@@ -7,9 +7,9 @@ use gchain::{Error, Precision, Result};
 
 use crate::cli::args::{BenchArgs, BenchBackend, FixedMethodArg, PrecisionArg};
 
-pub fn execute(a: &BenchArgs) -> Result<()> {
+pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     if a.compare {
-        return crate::cli::compare::execute(a);
+        return crate::cli::compare::execute(a, quiet);
     }
     let backends =
         if a.backend.is_empty() { vec![BenchBackend::Cpu, BenchBackend::Gpu] } else { a.backend.clone() };
@@ -17,7 +17,7 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
             Ok(ctx) => Some(ctx),
             Err(e) if a.backend.is_empty() => {
-                eprintln!("gchain: skipping the GPU: {e}");
+                crate::cli::summary(quiet, format_args!("skipping the GPU: {e}"));
                 None
             }
             Err(e) => return Err(e),
@@ -147,6 +147,6 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         .map_err(|e| Error::Csv { path: path.clone(), source: e })?;
     }
     w.flush().map_err(|e| Error::io(path, e))?;
-    eprintln!("gchain: wrote {}", path.display());
+    crate::cli::summary(quiet, format_args!("wrote {}", path.display()));
     Ok(())
 }

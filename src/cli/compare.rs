@@ -24,12 +24,12 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| std::env::consts::ARCH.to_string())
 }
 
-pub fn execute(a: &BenchArgs) -> Result<()> {
+pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     let threads = rayon::current_num_threads();
     let gpu = match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
         Ok(ctx) => Some(ctx),
         Err(e) => {
-            eprintln!("gchain: no GPU in the comparison: {e}");
+            crate::cli::summary(quiet, format_args!("no GPU in the comparison: {e}"));
             None
         }
     };
@@ -158,6 +158,6 @@ pub fn execute(a: &BenchArgs) -> Result<()> {
         ));
     }
     f.write_all(text.as_bytes()).and_then(|()| f.sync_data()).map_err(|e| Error::io(path, e))?;
-    eprintln!("gchain: appended {} rows to {}", rows.len(), path.display());
+    crate::cli::summary(quiet, format_args!("appended {} rows to {}", rows.len(), path.display()));
     Ok(())
 }

@@ -7,7 +7,7 @@ use gchain::Result;
 use crate::cli::args::ReproduceArgs;
 use crate::cli::scatter::{integration, open_backend};
 
-pub fn execute(a: &ReproduceArgs) -> Result<()> {
+pub fn execute(a: &ReproduceArgs, quiet: bool) -> Result<()> {
     let r = Reproduction { quick: a.quick, integration: integration(&a.engine), out: a.out.clone() };
     gchain::output::prepare_dir(&r.out)?;
     let probe = Sweep {
@@ -21,12 +21,15 @@ pub fn execute(a: &ReproduceArgs) -> Result<()> {
     let start = std::time::Instant::now();
     let files = reproduce(&r, &backend)?;
     for f in &files {
-        eprintln!("gchain: wrote {}", f.display());
+        crate::cli::summary(quiet, format_args!("wrote {}", f.display()));
     }
-    eprintln!(
-        "gchain: reproduction finished in {:.1} s; open {}",
-        start.elapsed().as_secs_f64(),
-        r.out.join("report.md").display()
+    crate::cli::summary(
+        quiet,
+        format_args!(
+            "reproduction finished in {:.1} s; open {}",
+            start.elapsed().as_secs_f64(),
+            r.out.join("report.md").display()
+        ),
     );
     Ok(())
 }

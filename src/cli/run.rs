@@ -86,17 +86,19 @@ pub fn execute(config: &RunConfig, quiet: bool, stop: &AtomicBool) -> Result<Run
     let mut verified = true;
     if config.verify > 0 {
         let picks = pick_chains(&chains, config.verify);
-        eprintln!(
-            "gchain: verifying {} chain(s) against Bulirsch-Stoer (rtol 1e-11) on the CPU",
-            picks.len()
+        crate::cli::summary(
+            quiet,
+            format_args!("verifying {} chain(s) against Bulirsch-Stoer (rtol 1e-11) on the CPU", picks.len()),
         );
         let results: Vec<Verification> =
             picks.iter().map(|&c| verify_chain(&chains[c], &plan, &records[c])).collect();
-        eprintln!(
-            "  chain  deviation  expected(same scheme, {})  truncation(f64)  allowed  probes  result",
-            plan.integration.precision
-        );
-        for v in &results {
+        if !quiet {
+            eprintln!(
+                "  chain  deviation  expected(same scheme, {})  truncation(f64)  allowed  probes  result",
+                plan.integration.precision
+            );
+        }
+        for v in results.iter().filter(|_| !quiet) {
             eprintln!(
                 "  {:5}  {:9.3e}  {:25.3e}  {:15.3e}  {:7.1e}  {:6}  {}",
                 v.chain,
@@ -115,7 +117,7 @@ pub fn execute(config: &RunConfig, quiet: bool, stop: &AtomicBool) -> Result<Run
             w.serialize(v).map_err(|e| Error::Csv { path: path.clone(), source: e })?;
         }
         w.flush().map_err(|e| Error::io(&path, e))?;
-        eprintln!("gchain: wrote {}", path.display());
+        crate::cli::summary(quiet, format_args!("wrote {}", path.display()));
         verified = results.iter().all(|v| v.pass);
         if !verified {
             eprintln!("gchain: error: verification failed: results deviate from the reference more than the scheme allows");

@@ -267,23 +267,29 @@ pub fn execute(
 }
 
 /// `gchain merge`: scatter sweeps and run ensembles alike, by what the folders hold.
-pub fn merge(a: &MergeArgs) -> Result<()> {
+pub fn merge(a: &MergeArgs, quiet: bool) -> Result<()> {
     let first = a.shards.first().ok_or_else(|| Error::invalid("merge", "name at least one shard folder"))?;
     if gchain::durable::kind_of(first)? == "run" {
         let files = gchain::ensemble::merge(&a.shards, &a.out)?;
-        eprintln!(
-            "gchain: merged {} shard(s) of a run into {} ({} files)",
-            a.shards.len(),
-            a.out.display(),
-            files.len()
+        crate::cli::summary(
+            quiet,
+            format_args!(
+                "merged {} shard(s) of a run into {} ({} files)",
+                a.shards.len(),
+                a.out.display(),
+                files.len()
+            ),
         );
     } else {
         let rows = production::merge(&a.shards, &a.out)?;
-        eprintln!(
-            "gchain: merged {} shard(s), {} rows, into {}",
-            a.shards.len(),
-            rows.len(),
-            a.out.join("scatter.csv").display()
+        crate::cli::summary(
+            quiet,
+            format_args!(
+                "merged {} shard(s), {} rows, into {}",
+                a.shards.len(),
+                rows.len(),
+                a.out.join("scatter.csv").display()
+            ),
         );
     }
     Ok(())
@@ -302,12 +308,12 @@ pub fn print_fits(fits: &[FitRow]) {
     }
 }
 
-pub fn fit(a: &FitArgs) -> Result<()> {
+pub fn fit(a: &FitArgs, quiet: bool) -> Result<()> {
     let rows = read_scatter(&a.scatter)?;
     let fits = fit_table(&rows, a.min_depth);
     print_fits(&fits);
     let out = a.out.clone().unwrap_or_else(|| a.scatter.with_file_name("fit.csv"));
     write_fits(&out, &fits)?;
-    eprintln!("gchain: wrote {}", out.display());
+    crate::cli::summary(quiet, format_args!("wrote {}", out.display()));
     Ok(())
 }
