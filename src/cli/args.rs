@@ -6,7 +6,11 @@ use std::path::PathBuf;
 use clap::{Args, Parser, Subcommand, ValueEnum};
 
 #[derive(Parser, Debug)]
-#[command(name = "gchain", version, about = "Ensemble simulator for vertical granular chains")]
+#[command(
+    name = "gchain",
+    version = concat!(env!("CARGO_PKG_VERSION"), " (commit ", env!("GCHAIN_GIT_COMMIT"), ")"),
+    about = "Ensemble simulator for vertical granular chains"
+)]
 pub struct Cli {
     /// Only errors on stderr (no summaries, no progress bar).
     #[arg(short, long, global = true)]
