@@ -224,6 +224,21 @@ fn gpu_backend_refuses_what_the_kernels_cannot_do() {
         &["--backend", "gpu", "--exponent", "1.7"],
         "invalid exponent: the GPU kernels need p = k/2",
     );
+    assert_rejected(
+        &[
+            "--backend",
+            "gpu",
+            "--t-end",
+            "5e6",
+            "--sample-dt",
+            "1e5",
+            "--energy-dt",
+            "1e5",
+            "--snapshot-at",
+            "0",
+        ],
+        "invalid t-end: t-end / dt = 5000000000 steps, and the GPU kernels number steps in 32 bits",
+    );
 }
 
 #[test]

@@ -71,3 +71,62 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
         assert_eq!(value, want, "{precision}: the kernels flush below a different threshold");
     }
 }
+
+/// The kernels are compiled without naga's injected loop bounds (`GpuContext::kernel`), so
+/// every loop must end by construction: each is a `for` over a counter, up to a count fixed
+/// before the dispatch, and no loop body assigns its counter. `run.steps` is below
+/// u32::MAX (`gpu_supports` refuses longer runs) and `n`, a chain's grains, is far below it.
+#[test]
+fn loops_in_kernels_are_bounded_by_counts() {
+    const BOUNDS: [&str; 5] = ["G", "TWICE_P", "run.probes", "run.steps", "n"];
+    for method in [Method::Verlet, Method::Rk4] {
+        for resident in [true, false] {
+            let key = KernelKey {
+                method,
+                precision: Precision::F64,
+                grains_per_thread: if resident { 8 } else { 1 },
+                workgroup_size: 128,
+                twice_p: 5,
+                resident,
+            };
+            let src = shaders::source(&key);
+            let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
+            assert!(
+                !code
+                    .iter()
+                    .any(|l| l.starts_with("loop") || l.starts_with("while") || l.contains(" loop {")),
+                "{key:?}: only `for` loops are allowed"
+            );
+            let mut counters = Vec::new();
+            let mut loops = 0;
+            for line in code.iter().filter(|l| l.starts_with("for (")) {
+                let header = &line["for (".len()..line.rfind(')').unwrap()];
+                let parts: Vec<&str> = header.split(';').map(str::trim).collect();
+                let [init, cond, step] = parts[..] else { panic!("{key:?}: odd loop {line}") };
+                let counter = init.strip_prefix("var ").and_then(|r| r.split(" = ").next()).unwrap();
+                let bound = cond
+                    .strip_prefix(&format!("{counter} < "))
+                    .or_else(|| cond.strip_prefix(&format!("{counter} <= ")))
+                    .unwrap_or_else(|| panic!("{key:?}: {line}: the condition must compare the counter"));
+                assert!(BOUNDS.contains(&bound), "{key:?}: {line}: unbounded by a known count");
+                assert!(
+                    step == format!("{counter}++") || step == format!("{counter} += WG"),
+                    "{key:?}: {line}: the counter must step up by 1 or WG"
+                );
+                counters.push(counter.to_string());
+                loops += 1;
+            }
+            assert!(loops >= 3, "{key:?}: the check found only {loops} loops");
+            for line in &code {
+                for c in &counters {
+                    for op in [" = ", " += ", " -= "] {
+                        assert!(
+                            !line.starts_with(&format!("{c}{op}")),
+                            "{key:?}: `{line}` assigns the loop counter {c}"
+                        );
+                    }
+                }
+            }
+        }
+    }
+}

@@ -161,10 +161,20 @@ impl GpuContext {
         let source = shaders::source(&key);
         shaders::validate(&source)?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let module = self.device.create_shader_module(wgpu::ShaderModuleDescriptor {
+        let desc = wgpu::ShaderModuleDescriptor {
             label: Some(key.entry_point()),
             source: wgpu::ShaderSource::Wgsl(source.into()),
-        });
+        };
+        // Buffer bounds checks stay on. Loop bounding is off: naga would put a counter and an
+        // exit test in every loop, the per-grain loops over G included, and that cost 5-18%
+        // of the resident kernels' throughput on lavapipe (BENCHMARKS.md).
+        let mut checks = wgpu::ShaderRuntimeChecks::checked();
+        checks.force_loop_bounding = false;
+        // SAFETY: without loop bounding the driver may assume that every loop ends. Every
+        // loop in shaders/ runs over the constant G, the workgroup's share of the chain's
+        // grains, the probes, or the dispatch's steps, each a count fixed before the
+        // dispatch (`loops_in_kernels_are_bounded_by_counts` in tests/gpu_shaders.rs).
+        let module = unsafe { self.device.create_shader_module_trusted(desc, checks) };
         let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(key.entry_point()),
             layout: None,

@@ -59,6 +59,17 @@ pub fn gpu_supports(ctx: &GpuContext, chain: &Chain, plan: &RunPlan) -> Result<(
             ),
         ));
     }
+    if plan.end_step() >= u64::from(u32::MAX) {
+        return Err(Error::invalid(
+            "t-end",
+            format!(
+                "t-end / dt = {} steps, and the GPU kernels number steps in 32 bits (at most {}); use a \
+                 shorter --t-end, a larger --dt, or --backend cpu",
+                plan.end_step(),
+                u32::MAX - 1
+            ),
+        ));
+    }
     if i.precision == Precision::F64 && !ctx.supports_f64() {
         return Err(Error::Gpu(format!(
             "adapter {} has no SHADER_F64: use --precision f32 or --backend cpu",
@@ -183,6 +194,12 @@ impl<'a> GpuRun<'a> {
         }
     }
 
+    /// The most steps one dispatch of `plan` runs: no more than the run has, so the
+    /// samples buffer is sized by the run, not by a large `max_steps_per_dispatch`.
+    fn steps_per_dispatch(&self, plan: &RunPlan) -> u64 {
+        self.max_steps_per_dispatch.clamp(1, plan.end_step().max(1))
+    }
+
     /// Runs every chain; records come back in ensemble order.
     pub fn run(&mut self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
         for chain in chains {
@@ -229,7 +246,7 @@ impl<'a> GpuRun<'a> {
         let max_binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let probes = plan.observation.probes.len().max(1) as u64;
         let stride = plan.steps_per_sample();
-        let sample_capacity = self.max_steps_per_dispatch / stride + 1;
+        let sample_capacity = self.steps_per_dispatch(plan) / stride + 1;
 
         let mut records: Vec<Option<ChainRecord>> = vec![None; chains.len()];
         let mut at = 0;
@@ -406,7 +423,7 @@ impl<'a> GpuRun<'a> {
         let probes = &plan.observation.probes;
         let probe_slots = probes.len().max(1);
         let stride = plan.steps_per_sample();
-        let sample_capacity = (self.max_steps_per_dispatch / stride + 1) as usize;
+        let sample_capacity = (self.steps_per_dispatch(plan) / stride + 1) as usize;
         let dt = plan.integration.dt;
         let size = std::mem::size_of::<T>() as u64;
 
@@ -544,7 +561,7 @@ impl<'a> GpuRun<'a> {
         let mut in_flight: Option<InFlight> = None;
         for event in stops {
             while step < event.step {
-                let steps = (event.step - step).min(self.max_steps_per_dispatch);
+                let steps = (event.step - step).min(self.steps_per_dispatch(plan));
                 let slot = &slots[self.timings.dispatches as usize % RING];
                 let first_sample = step / stride + 1;
                 let last_sample = (step + steps) / stride;

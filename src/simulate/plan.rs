@@ -197,6 +197,11 @@ impl RunPlan {
     }
 
     /// Number of sample times, `0, sample_dt, ...` up to `t_end`.
+    /// The step a fixed-step scheme ends on: t_end / dt, rounded up past rounding noise.
+    pub fn end_step(&self) -> u64 {
+        (self.integration.t_end / self.integration.dt * (1.0 - 1e-12)).ceil() as u64
+    }
+
     pub fn sample_count(&self) -> usize {
         let o = &self.observation;
         (self.integration.t_end / o.sample_dt * (1.0 + 1e-12)).floor() as usize + 1
@@ -237,7 +242,7 @@ impl RunPlan {
                 events.push(Event { energy: true, ..blank(at(k as f64 * e)) });
             }
         }
-        let end_step = (i.t_end / i.dt * (1.0 - 1e-12)).ceil() as u64;
+        let end_step = self.end_step();
         events.push(blank(if fixed { (end_step, end_step as f64 * i.dt) } else { (0, i.t_end) }));
         events.sort_by(|a, b| a.time.total_cmp(&b.time));
         let mut merged: Vec<Event> = Vec::with_capacity(events.len());
