@@ -3,9 +3,9 @@
 # with `.dev` and `.gl` carried (prepared by scripts/device-prepare.sh):
 #   device run: bash scripts/device-check.sh   (carry: .dev, .gl; timeout about 540 s)
 # Writes seven files under $OUT (the device returns at most eight): the adapter, the GPU
-# test log, a layout sweep of `gchain bench` (table and CSV), the global-memory kernels
-# old and new, and one `gchain bench --compare` (table and CSV). About 6 minutes on an
-# H100 (estimated: no card has run it yet).
+# test log, a layout sweep of `gchain bench` (table and CSV), the current kernels against
+# two earlier variants (global.txt), and one `gchain bench --compare` (table and CSV).
+# The timeouts add up to 540 s; no card has run it yet.
 # BUDGET and COMPARE_BUDGET (grain-steps per measurement) shrink it for a trial run on
 # lavapipe.
 set -uo pipefail
@@ -25,7 +25,7 @@ G=.dev/gchain
 { nvidia-smi --query-gpu=name,driver_version,clocks.max.sm,memory.total --format=csv || true; $G info; } 2>&1 |
     tee "$OUT/adapter.txt"
 for t in gpu_shaders gpu_engine; do
-    timeout 75 .dev/$t --test-threads 1 2>&1 | tee -a "$OUT/tests.log" | tail -3
+    timeout 60 .dev/$t --test-threads 1 2>&1 | tee -a "$OUT/tests.log" | tail -3
 done
 timeout 200 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 \
     --chains 256,4096 --grains 2000,5000 --grains-per-thread 4,8,16 --budget "$BUDGET" \
@@ -36,4 +36,7 @@ for g in $G .dev/gchain-one-barrier; do
         --grains 5000 --global-kernel --budget "$BUDGET" --out "/tmp/global-$(basename $g).csv" 2>&1 |
         tee -a "$OUT/global.txt"
 done
+# The resident kernels with naga's loop bounds (5bb6d2c), against the current ones above.
+timeout 40 .dev/gchain-loop-bounded bench --backend gpu --precision f32,f64 --method verlet,rk4 \
+    --chains 4096 --grains 2000 --budget "$BUDGET" --out /tmp/loop-bounded.csv 2>&1 | tee -a "$OUT/global.txt"
 timeout 100 $G bench --compare --budget "$COMPARE_BUDGET" --results "$OUT/results.csv" 2>&1 | tee "$OUT/compare.txt"

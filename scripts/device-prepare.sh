@@ -8,18 +8,24 @@ set -euo pipefail
 cd "$(dirname "$0")/.."
 
 rm -rf .dev && mkdir -p .dev
-touch src/lib.rs # target/release/gchain may be a worktree's from an earlier run of this
+touch build.rs src/lib.rs # target/release/gchain may be a worktree's, from an earlier run of this script
 cargo build --release
 cp target/release/gchain .dev/
-# The one-barrier global-memory kernels of commit a35f6f3, to measure against the current
-# ones on the card (BENCHMARKS.md). Built in a worktree sharing the target folder, which
-# leaves its binary in target/release; the touch makes cargo put this tree's back.
-rm -rf /tmp/gchain-one-barrier
-git worktree add -q --detach /tmp/gchain-one-barrier a35f6f3
-(cd /tmp/gchain-one-barrier && CARGO_TARGET_DIR="$OLDPWD/target" cargo build --release)
-cp target/release/gchain .dev/gchain-one-barrier
-git worktree remove --force /tmp/gchain-one-barrier
-touch src/lib.rs
+# Earlier commits' kernels, to measure against the current ones on the card
+# (BENCHMARKS.md): a35f6f3 has one-barrier global-memory kernels, 5bb6d2c compiles the
+# kernels with naga's loop bounds. Each is built in a worktree sharing the target folder,
+# which leaves its binary (and its build script's commit) in target/release, because cargo
+# hashes units independently of the source path; the touch makes cargo put this tree's back.
+build_at() {
+    rm -rf "/tmp/gchain-$2"
+    git worktree add -q --detach "/tmp/gchain-$2" "$1"
+    (cd "/tmp/gchain-$2" && CARGO_TARGET_DIR="$OLDPWD/target" cargo build --release)
+    cp target/release/gchain ".dev/gchain-$2"
+    git worktree remove --force "/tmp/gchain-$2"
+}
+build_at a35f6f3 one-barrier
+build_at 5bb6d2c loop-bounded
+touch build.rs src/lib.rs
 cargo build --release
 
 for t in gpu_engine gpu_shaders; do

@@ -166,8 +166,8 @@ impl GpuContext {
             source: wgpu::ShaderSource::Wgsl(source.into()),
         };
         // Buffer bounds checks stay on. Loop bounding is off: naga would put a counter and an
-        // exit test in every loop, the per-grain loops over G included, and that cost 5-18%
-        // of the resident kernels' throughput on lavapipe (BENCHMARKS.md).
+        // exit test in every loop, the per-grain loops over G included, and on lavapipe that
+        // made the resident Verlet kernels 7-29% slower (RK4: within 4%; BENCHMARKS.md).
         let mut checks = wgpu::ShaderRuntimeChecks::checked();
         checks.force_loop_bounding = false;
         // SAFETY: without loop bounding the driver may assume that every loop ends. Every
