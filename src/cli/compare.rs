@@ -61,7 +61,16 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         let per_core_ceiling = ceiling.rate();
         let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling];
         for method in [Method::Verlet, Method::Rk4] {
-            set.push(measure_cpu_ensemble(precision, method, 4 * 8, grains, steps(32, grains), 1)?);
+            // The one-thread row is the numerator of the per-core ratio: timed like its
+            // denominator, the plain loop, as the fastest of three runs.
+            let mut one_thread = measure_cpu_ensemble(precision, method, 32, grains, steps(32, grains), 1)?;
+            for _ in 0..2 {
+                let again = measure_cpu_ensemble(precision, method, 32, grains, steps(32, grains), 1)?;
+                if again.wall_s < one_thread.wall_s {
+                    one_thread = again;
+                }
+            }
+            set.push(one_thread);
             set.push(measure_cpu_ensemble(
                 precision,
                 method,
