@@ -163,6 +163,32 @@ pub fn measure_gpu(
     Ok(m)
 }
 
+/// The card's sqrt+division ceiling ([`crate::gpu::ceiling`]) in the layout the engine
+/// gives `chains` chains of `grains` grains: one workgroup per chain, each grain doing
+/// only a square root and a division per step. Counts the padded grains it computes.
+pub fn measure_gpu_ceiling(
+    ctx: &GpuContext,
+    precision: Precision,
+    (chains, grains, steps): (usize, usize, u64),
+    tuning: GpuTuning,
+) -> Result<Measurement> {
+    let limits = ctx.device.limits();
+    let max_threads = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+    let target =
+        tuning.grains_per_thread.unwrap_or_else(|| crate::gpu::engine::default_grains_per_thread(ctx));
+    let (threads, g) = crate::gpu::engine::layout_for(grains, max_threads, target);
+    let workgroups = u32::try_from(chains).unwrap_or(u32::MAX);
+    let steps = u32::try_from(steps).unwrap_or(u32::MAX);
+    let run = crate::gpu::ceiling::measure(ctx, precision, workgroups, (threads, g), steps)?;
+    let device = format!("{}, one sqrt and one division per grain only", ctx.describe());
+    let shape = (chains, (threads * g) as usize, u64::from(steps));
+    let mut m =
+        Measurement::new("gpu-ceiling", device, precision, Method::Verlet, shape, run.wall_s, run.device_s);
+    m.dispatches = 1;
+    m.layout = format!("{threads}x{g}");
+    Ok(m)
+}
+
 /// The same velocity Verlet step written as the plain loop a user would write, for the
 /// baseline of `gchain bench --compare`: one pass per step over the grains, the contact
 /// force carried from grain to grain, compiled for baseline x86-64 without gchain's

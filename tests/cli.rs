@@ -380,3 +380,49 @@ fn quiet_leaves_stderr_empty_on_success_but_still_reports_errors() {
     assert!(stderr(&o).contains("invalid grains"), "{}", stderr(&o));
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
+    let Some(ctx) = common::gpu() else { return };
+    let dir = temp_dir("compare");
+    let results = dir.join("nested").join("results.csv");
+    let o = gchain(&["bench", "--compare", "--budget", "1e6", "--results", results.to_str().unwrap()]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let table = String::from_utf8_lossy(&o.stdout);
+    for line in [
+        "f32: native Verlet on one thread reaches",
+        "f32: the Verlet kernel at 4096 x 2000 reaches",
+        "f64: native Verlet on one thread reaches",
+    ] {
+        assert!(table.contains(line), "no {line:?} in:\n{table}");
+    }
+    let mut reader = csv::Reader::from_path(&results).unwrap();
+    let header = reader.headers().unwrap().clone();
+    let col =
+        |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    let paths = |precision: &str| -> Vec<String> {
+        rows.iter()
+            .filter(|r| &r[col("precision")] == precision)
+            .map(|r| r[col("path")].to_string())
+            .collect()
+    };
+    let mut expected: Vec<&str> = vec!["plain-noflush", "plain-loop", "ceiling"];
+    for _ in ["verlet", "rk4"] {
+        expected.extend(["cpu", "cpu", "gpu", "gpu"]);
+    }
+    expected.push("gpu-ceiling");
+    assert_eq!(paths("f32"), expected);
+    if ctx.supports_f64() {
+        assert_eq!(paths("f64"), expected);
+    }
+    for row in &rows {
+        assert_eq!(&row[col("card")], ctx.describe(), "every row names the card");
+        assert!(!row[col("commit")].is_empty() && !row[col("date")].is_empty());
+        let rate: f64 = row[col("grain_steps_per_s")].parse().unwrap();
+        assert!(rate.is_finite() && rate > 0.0, "{row:?}");
+    }
+    let ceiling = rows.iter().find(|r| &r[col("path")] == "gpu-ceiling").unwrap();
+    assert_eq!((&ceiling[col("chains")], &ceiling[col("grains")]), ("4096", "2048"), "4096 chains, padded");
+    let _ = std::fs::remove_dir_all(&dir);
+}

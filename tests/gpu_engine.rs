@@ -323,3 +323,34 @@ fn chains_too_long_for_registers_run_on_the_global_memory_kernel() {
     println!("{grains} grains on the global-memory kernel, f32: snapshot deviation {dev:.2e}");
     assert!(dev <= 1e-4, "{dev:e}");
 }
+
+/// The ceiling kernel of `gchain bench --compare` must do the work it is timed for: every
+/// grain's value after its steps is the CPU twin's, and far from where it started. Vulkan
+/// lets a division and a square root each be off by 2.5 ulp, and the map's slope is at
+/// most 1 / (1 + 2 sqrt(1e-3)) = 0.94, so rounding errors add up to at most 17 x 5 ulp:
+/// the bounds are 6e-6 (f32) and 1e-14 (f64), relative.
+#[test]
+fn ceiling_kernel_does_the_work_of_its_cpu_twin() {
+    use gchain::gpu::ceiling::{grain_inputs, measure, sqrt_div_ceiling};
+    let Some(ctx) = gpu() else { return };
+    for (precision, bound) in [(Precision::F32, 6e-6), (Precision::F64, 1e-14)] {
+        if precision == Precision::F64 && !ctx.supports_f64() {
+            continue;
+        }
+        let (workgroups, threads, g, steps) = (3, 32, 5, 40);
+        let run = measure(&ctx, precision, workgroups, (threads, g), steps).unwrap();
+        assert_eq!(run.grains, (workgroups * threads * g) as usize);
+        let mut worst: f64 = 0.0;
+        for (k, &gpu) in run.values.iter().enumerate() {
+            let (x, d, sd) = grain_inputs(k);
+            let cpu = match precision {
+                Precision::F32 => sqrt_div_ceiling(x as f32, d as f32, sd as f32, steps) as f64,
+                Precision::F64 => sqrt_div_ceiling(x, d, sd, steps),
+            };
+            assert!(cpu > 100.0 * x, "grain {k}: {x} -> {cpu} moved too little to tell");
+            worst = worst.max((gpu - cpu).abs() / cpu);
+        }
+        println!("{precision}: ceiling kernel against its CPU twin, worst {worst:.1e}");
+        assert!(worst <= bound, "{precision}: the ceiling kernel deviates {worst:e} from its twin");
+    }
+}

@@ -28,6 +28,11 @@ fn every_kernel_variant_validates_with_naga() {
         }
     }
     assert_eq!(count, 80);
+    for precision in [Precision::F32, Precision::F64] {
+        let src = gchain::gpu::ceiling::source(precision, 8, 128);
+        let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
+        assert!(module.entry_points.iter().any(|e| e.name == gchain::gpu::ceiling::ENTRY_POINT));
+    }
 }
 
 #[test]
@@ -78,7 +83,8 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
 /// u32::MAX (`gpu_supports` refuses longer runs) and `n`, a chain's grains, is far below it.
 #[test]
 fn loops_in_kernels_are_bounded_by_counts() {
-    const BOUNDS: [&str; 5] = ["G", "TWICE_P", "run.probes", "run.steps", "n"];
+    const BOUNDS: [&str; 6] = ["G", "TWICE_P", "run.probes", "run.steps", "n", "params.steps"];
+    let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
     for method in [Method::Verlet, Method::Rk4] {
         for resident in [true, false] {
             let key = KernelKey {
@@ -89,42 +95,42 @@ fn loops_in_kernels_are_bounded_by_counts() {
                 twice_p: 5,
                 resident,
             };
-            let src = shaders::source(&key);
-            let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
+            sources.push((format!("{key:?}"), shaders::source(&key)));
+        }
+    }
+    for (key, src) in &sources {
+        let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
+        assert!(
+            !code.iter().any(|l| l.starts_with("loop") || l.starts_with("while") || l.contains(" loop {")),
+            "{key:?}: only `for` loops are allowed"
+        );
+        let mut counters = Vec::new();
+        let mut loops = 0;
+        for line in code.iter().filter(|l| l.starts_with("for (")) {
+            let header = &line["for (".len()..line.rfind(')').unwrap()];
+            let parts: Vec<&str> = header.split(';').map(str::trim).collect();
+            let [init, cond, step] = parts[..] else { panic!("{key:?}: odd loop {line}") };
+            let counter = init.strip_prefix("var ").and_then(|r| r.split(" = ").next()).unwrap();
+            let bound = cond
+                .strip_prefix(&format!("{counter} < "))
+                .or_else(|| cond.strip_prefix(&format!("{counter} <= ")))
+                .unwrap_or_else(|| panic!("{key:?}: {line}: the condition must compare the counter"));
+            assert!(BOUNDS.contains(&bound), "{key:?}: {line}: unbounded by a known count");
             assert!(
-                !code
-                    .iter()
-                    .any(|l| l.starts_with("loop") || l.starts_with("while") || l.contains(" loop {")),
-                "{key:?}: only `for` loops are allowed"
+                step == format!("{counter}++") || step == format!("{counter} += WG"),
+                "{key:?}: {line}: the counter must step up by 1 or WG"
             );
-            let mut counters = Vec::new();
-            let mut loops = 0;
-            for line in code.iter().filter(|l| l.starts_with("for (")) {
-                let header = &line["for (".len()..line.rfind(')').unwrap()];
-                let parts: Vec<&str> = header.split(';').map(str::trim).collect();
-                let [init, cond, step] = parts[..] else { panic!("{key:?}: odd loop {line}") };
-                let counter = init.strip_prefix("var ").and_then(|r| r.split(" = ").next()).unwrap();
-                let bound = cond
-                    .strip_prefix(&format!("{counter} < "))
-                    .or_else(|| cond.strip_prefix(&format!("{counter} <= ")))
-                    .unwrap_or_else(|| panic!("{key:?}: {line}: the condition must compare the counter"));
-                assert!(BOUNDS.contains(&bound), "{key:?}: {line}: unbounded by a known count");
-                assert!(
-                    step == format!("{counter}++") || step == format!("{counter} += WG"),
-                    "{key:?}: {line}: the counter must step up by 1 or WG"
-                );
-                counters.push(counter.to_string());
-                loops += 1;
-            }
-            assert!(loops >= 3, "{key:?}: the check found only {loops} loops");
-            for line in &code {
-                for c in &counters {
-                    for op in [" = ", " += ", " -= "] {
-                        assert!(
-                            !line.starts_with(&format!("{c}{op}")),
-                            "{key:?}: `{line}` assigns the loop counter {c}"
-                        );
-                    }
+            counters.push(counter.to_string());
+            loops += 1;
+        }
+        assert!(loops >= 3, "{key:?}: the check found only {loops} loops");
+        for line in &code {
+            for c in &counters {
+                for op in [" = ", " += ", " -= "] {
+                    assert!(
+                        !line.starts_with(&format!("{c}{op}")),
+                        "{key:?}: `{line}` assigns the loop counter {c}"
+                    );
                 }
             }
         }

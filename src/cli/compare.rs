@@ -6,8 +6,8 @@ use std::io::Write;
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::throughput::{
-    cpu_device, measure_cpu_ensemble, measure_gpu, measure_plain, measure_sqrt_div_ceiling, GpuTuning,
-    Measurement,
+    cpu_device, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
+    measure_sqrt_div_ceiling, GpuTuning, Measurement,
 };
 use gchain::{Error, Precision, Result};
 
@@ -60,6 +60,12 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         let ceiling = measure_sqrt_div_ceiling(precision, steps(1, grains));
         let per_core_ceiling = ceiling.rate();
         let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling];
+        let gpu = gpu.as_ref().filter(|ctx| precision == Precision::F32 || ctx.supports_f64());
+        let tuning = GpuTuning {
+            steps_per_dispatch: a.steps_per_dispatch,
+            grains_per_thread: a.grains_per_thread.first().copied(),
+            force_global: a.global_kernel,
+        };
         for method in [Method::Verlet, Method::Rk4] {
             // The one-thread row is the numerator of the per-core ratio: timed like its
             // denominator, the plain loop, as the fastest of three runs.
@@ -79,20 +85,27 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
                 steps(64 * threads, grains),
                 threads,
             )?);
-            if let Some(ctx) = &gpu {
-                if precision == Precision::F32 || ctx.supports_f64() {
-                    for (chains, g) in [(256, 1000), (4096, 2000)] {
-                        let shape = (chains, g, steps(chains, g));
-                        let tuning = GpuTuning {
-                            steps_per_dispatch: a.steps_per_dispatch,
-                            grains_per_thread: a.grains_per_thread.first().copied(),
-                            force_global: a.global_kernel,
-                        };
-                        set.push(measure_gpu(ctx, precision, method, shape, tuning)?);
-                    }
+            if let Some(ctx) = gpu {
+                for (chains, g) in [(256, 1000), (4096, 2000)] {
+                    set.push(measure_gpu(ctx, precision, method, (chains, g, steps(chains, g)), tuning)?);
                 }
             }
         }
+        // The card's ceiling in the layout of the largest ensemble: the sqrt and division
+        // of each grain-step, and nothing else.
+        let gpu_ceiling = match gpu {
+            Some(ctx) => {
+                let m = measure_gpu_ceiling(ctx, precision, (4096, 2000, steps(4096, 2000)), tuning)?;
+                let rate = m.device_rate().unwrap_or(m.rate());
+                set.push(m);
+                Some(rate)
+            }
+            None => None,
+        };
+        let gpu_verlet = set
+            .iter()
+            .find(|m| m.backend == "gpu" && m.method == Method::Verlet && m.chains == 4096)
+            .map(|m| (m.device_rate().unwrap_or(m.rate()), m.device_rate().is_some()));
         // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
         // threads with the same scheme.
         let cpu_rate = |method: Method, n: usize| {
@@ -126,10 +139,18 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         }
         if let Some(r) = one_thread_verlet {
             println!(
-                "{precision}: native Verlet on one thread reaches {:.0}% of the one-core sqrt+division ceiling\n",
+                "{precision}: native Verlet on one thread reaches {:.0}% of the one-core sqrt+division ceiling",
                 100.0 * r / per_core_ceiling
             );
         }
+        if let (Some(ceiling), Some((r, timed))) = (gpu_ceiling, gpu_verlet) {
+            println!(
+                "{precision}: the Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
+                100.0 * r / ceiling,
+                if timed { "kernel time" } else { "wall time" }
+            );
+        }
+        println!();
     }
     let path = &a.results;
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {

@@ -5,6 +5,8 @@
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
+use bytemuck::Pod;
+
 use crate::error::{Error, Result};
 use crate::gpu::shaders::{self, KernelKey};
 
@@ -158,11 +160,24 @@ impl GpuContext {
         if let Some(k) = self.kernels.lock().unwrap().get(&key) {
             return Ok(k.clone());
         }
-        let source = shaders::source(&key);
-        shaders::validate(&source)?;
+        let (pipeline, layout) = self
+            .compile(key.entry_point(), &shaders::source(&key))
+            .map_err(|e| Error::Gpu(format!("kernel {key:?} failed to compile: {e}")))?;
+        let kernel = Arc::new(Kernel { key, pipeline, layout });
+        self.kernels.lock().unwrap().insert(key, kernel.clone());
+        Ok(kernel)
+    }
+
+    /// Validates `source` with naga and compiles its `entry_point` into a pipeline.
+    pub fn compile(
+        &self,
+        entry_point: &str,
+        source: &str,
+    ) -> Result<(wgpu::ComputePipeline, wgpu::BindGroupLayout)> {
+        shaders::validate(source)?;
         let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let desc = wgpu::ShaderModuleDescriptor {
-            label: Some(key.entry_point()),
+            label: Some(entry_point),
             source: wgpu::ShaderSource::Wgsl(source.into()),
         };
         // Buffer bounds checks stay on. Loop bounding is off: naga would put a counter and an
@@ -176,19 +191,55 @@ impl GpuContext {
         // dispatch (`loops_in_kernels_are_bounded_by_counts` in tests/gpu_shaders.rs).
         let module = unsafe { self.device.create_shader_module_trusted(desc, checks) };
         let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
-            label: Some(key.entry_point()),
+            label: Some(entry_point),
             layout: None,
             module: &module,
-            entry_point: Some(key.entry_point()),
+            entry_point: Some(entry_point),
             compilation_options: wgpu::PipelineCompilationOptions::default(),
             cache: None,
         });
         if let Some(err) = pollster::block_on(scope.pop()) {
-            return Err(Error::Gpu(format!("kernel {key:?} failed to compile: {err}")));
+            return Err(Error::Gpu(err.to_string()));
         }
         let layout = pipeline.get_bind_group_layout(0);
-        let kernel = Arc::new(Kernel { key, pipeline, layout });
-        self.kernels.lock().unwrap().insert(key, kernel.clone());
-        Ok(kernel)
+        Ok((pipeline, layout))
+    }
+
+    /// Maps `buffers` for reading and waits until `submission` (which fills them) is done.
+    pub fn map_all(&self, buffers: &[&wgpu::Buffer], submission: wgpu::SubmissionIndex) -> Result<()> {
+        let (tx, rx) = std::sync::mpsc::channel();
+        for buffer in buffers {
+            let tx = tx.clone();
+            buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
+                let _ = tx.send(r);
+            });
+        }
+        self.device
+            .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
+            .map_err(|e| Error::Gpu(format!("waiting for the device failed: {e}")))?;
+        for _ in buffers {
+            let mapped = rx.recv().map_err(|_| Error::Gpu("buffer mapping was dropped".into()))?;
+            mapped.map_err(|e| Error::Gpu(format!("could not read back results: {e}")))?;
+        }
+        if let Some(why) = self.lost() {
+            for buffer in buffers {
+                buffer.unmap();
+            }
+            return Err(Error::Gpu(format!(
+                "{why}; no results of this batch are kept, rerun with --backend cpu"
+            )));
+        }
+        Ok(())
+    }
+
+    /// The contents of a buffer mapped by [`GpuContext::map_all`], which it unmaps.
+    pub fn take<P: Pod>(buffer: &wgpu::Buffer) -> Result<Vec<P>> {
+        let data = {
+            let view =
+                buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("mapped range: {e}")))?;
+            bytemuck::cast_slice::<u8, P>(&view).to_vec()
+        };
+        buffer.unmap();
+        Ok(data)
     }
 }

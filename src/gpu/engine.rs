@@ -305,45 +305,6 @@ impl<'a> GpuRun<'a> {
         })
     }
 
-    /// Maps `buffers` for reading and waits until `submission` (which fills them) is done.
-    fn map_all(&self, buffers: &[&wgpu::Buffer], submission: wgpu::SubmissionIndex) -> Result<()> {
-        let (tx, rx) = std::sync::mpsc::channel();
-        for buffer in buffers {
-            let tx = tx.clone();
-            buffer.slice(..).map_async(wgpu::MapMode::Read, move |r| {
-                let _ = tx.send(r);
-            });
-        }
-        self.ctx
-            .device
-            .poll(wgpu::PollType::Wait { submission_index: Some(submission), timeout: None })
-            .map_err(|e| Error::Gpu(format!("waiting for the device failed: {e}")))?;
-        for _ in buffers {
-            let mapped = rx.recv().map_err(|_| Error::Gpu("buffer mapping was dropped".into()))?;
-            mapped.map_err(|e| Error::Gpu(format!("could not read back results: {e}")))?;
-        }
-        if let Some(why) = self.ctx.lost() {
-            for buffer in buffers {
-                buffer.unmap();
-            }
-            return Err(Error::Gpu(format!(
-                "{why}; no results of this batch are kept, rerun with --backend cpu"
-            )));
-        }
-        Ok(())
-    }
-
-    /// The contents of a buffer mapped by [`GpuRun::map_all`], which it unmaps.
-    fn take<P: Pod>(buffer: &wgpu::Buffer) -> Result<Vec<P>> {
-        let data = {
-            let view =
-                buffer.slice(..).get_mapped_range().map_err(|e| Error::Gpu(format!("mapped range: {e}")))?;
-            bytemuck::cast_slice::<u8, P>(&view).to_vec()
-        };
-        buffer.unmap();
-        Ok(data)
-    }
-
     /// Reads back the finished dispatch `done` from `slot` into the records.
     fn collect<T: Real>(
         &mut self,
@@ -363,11 +324,11 @@ impl<'a> GpuRun<'a> {
         if let Some((_, _, read)) = &slot.timestamps {
             buffers.push(read);
         }
-        self.map_all(&buffers, done.submission.clone())?;
-        let status: Vec<u32> = Self::take(&slot.status)?;
-        let samples: Vec<T> = if sampled { Self::take(&slot.samples)? } else { Vec::new() };
+        self.ctx.map_all(&buffers, done.submission.clone())?;
+        let status: Vec<u32> = GpuContext::take(&slot.status)?;
+        let samples: Vec<T> = if sampled { GpuContext::take(&slot.samples)? } else { Vec::new() };
         if let Some((_, _, read)) = &slot.timestamps {
-            let ticks: Vec<u64> = Self::take(read)?;
+            let ticks: Vec<u64> = GpuContext::take(read)?;
             let period = self.ctx.queue.get_timestamp_period() as f64;
             self.timings.device_s += ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9;
         }
@@ -630,8 +591,8 @@ impl<'a> GpuRun<'a> {
                     device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
                 encoder.copy_buffer_to_buffer(&state_buf, 0, &state_read, 0, (nc * 3 * np) as u64 * size);
                 let submission = ctx.queue.submit([encoder.finish()]);
-                self.map_all(&[&state_read], submission)?;
-                let state: Vec<T> = Self::take(&state_read)?;
+                self.ctx.map_all(&[&state_read], submission)?;
+                let state: Vec<T> = GpuContext::take(&state_read)?;
                 for (c, record) in records.iter_mut().enumerate() {
                     if failed_at[c] {
                         continue;
