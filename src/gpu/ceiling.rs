@@ -10,7 +10,7 @@ use std::time::Instant;
 use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
-use crate::gpu::context::GpuContext;
+use crate::gpu::context::{GpuContext, KernelTimer};
 use crate::real::{Precision, Real};
 
 pub const CEILING: &str = include_str!("../../shaders/ceiling.wgsl");
@@ -144,20 +144,7 @@ fn measure_in<T: Real>(
         })
     };
     let values_read = readback("ceiling values readback", bytes);
-    let timestamps = ctx.supports_timestamps().then(|| {
-        let set = device.create_query_set(&wgpu::QuerySetDescriptor {
-            label: Some("ceiling time"),
-            ty: wgpu::QueryType::Timestamp,
-            count: 2,
-        });
-        let resolve = device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some("ceiling timestamps"),
-            size: 16,
-            usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-            mapped_at_creation: false,
-        });
-        (set, resolve, readback("ceiling timestamps readback", 16))
-    });
+    let timer = KernelTimer::new(ctx);
     let run = |steps: u32| -> Result<(f64, Option<f64>)> {
         // The uniform is padded to the 16 bytes a uniform binding may need.
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
@@ -178,37 +165,25 @@ fn measure_in<T: Real>(
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(ENTRY_POINT),
-                timestamp_writes: timestamps.as_ref().map(|(set, _, _)| wgpu::ComputePassTimestampWrites {
-                    query_set: set,
-                    beginning_of_pass_write_index: Some(0),
-                    end_of_pass_write_index: Some(1),
-                }),
+                timestamp_writes: timer.as_ref().map(KernelTimer::pass_writes),
             });
             pass.set_pipeline(&pipeline);
             pass.set_bind_group(0, &bind_group, &[]);
             pass.dispatch_workgroups(workgroups, 1, 1);
         }
         encoder.copy_buffer_to_buffer(&values_buf, 0, &values_read, 0, bytes);
-        if let Some((set, resolve, read)) = &timestamps {
-            encoder.resolve_query_set(set, 0..2, resolve, 0);
-            encoder.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
+        if let Some(timer) = &timer {
+            timer.resolve(&mut encoder);
         }
         let started = Instant::now();
         let submission = ctx.queue.submit([encoder.finish()]);
         let mut mapped = vec![&values_read];
-        if let Some((_, _, read)) = &timestamps {
-            mapped.push(read);
+        if let Some(timer) = &timer {
+            mapped.push(&timer.read);
         }
         ctx.map_all(&mapped, submission)?;
         let wall_s = started.elapsed().as_secs_f64();
-        let device_s = match &timestamps {
-            Some((_, _, read)) => {
-                let ticks: Vec<u64> = GpuContext::take(read)?;
-                let period = ctx.queue.get_timestamp_period() as f64;
-                Some(ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9)
-            }
-            None => None,
-        };
+        let device_s = timer.as_ref().map(|t| t.seconds(ctx)).transpose()?;
         Ok((wall_s, device_s))
     };
     run(1)?;

@@ -243,3 +243,65 @@ impl GpuContext {
         Ok(data)
     }
 }
+
+/// Timestamp queries at the start and end of one compute pass, and where they are read
+/// back: the kernel time of a dispatch.
+pub struct KernelTimer {
+    set: wgpu::QuerySet,
+    resolve: wgpu::Buffer,
+    /// Mapped by the caller (with [`GpuContext::map_all`]) before [`KernelTimer::seconds`].
+    pub read: wgpu::Buffer,
+}
+
+impl KernelTimer {
+    /// A timer on `ctx`, where its adapter has timestamp queries.
+    pub fn new(ctx: &GpuContext) -> Option<KernelTimer> {
+        ctx.supports_timestamps().then(|| {
+            let buffer = |label, usage| {
+                ctx.device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some(label),
+                    size: 16,
+                    usage,
+                    mapped_at_creation: false,
+                })
+            };
+            KernelTimer {
+                set: ctx.device.create_query_set(&wgpu::QuerySetDescriptor {
+                    label: Some("kernel time"),
+                    ty: wgpu::QueryType::Timestamp,
+                    count: 2,
+                }),
+                resolve: buffer(
+                    "timestamps",
+                    wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
+                ),
+                read: buffer(
+                    "timestamps readback",
+                    wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+                ),
+            }
+        })
+    }
+
+    /// The timestamp writes of the pass to time.
+    pub fn pass_writes(&self) -> wgpu::ComputePassTimestampWrites<'_> {
+        wgpu::ComputePassTimestampWrites {
+            query_set: &self.set,
+            beginning_of_pass_write_index: Some(0),
+            end_of_pass_write_index: Some(1),
+        }
+    }
+
+    /// Copies the timestamps to [`KernelTimer::read`], after the pass in `encoder`.
+    pub fn resolve(&self, encoder: &mut wgpu::CommandEncoder) {
+        encoder.resolve_query_set(&self.set, 0..2, &self.resolve, 0);
+        encoder.copy_buffer_to_buffer(&self.resolve, 0, &self.read, 0, 16);
+    }
+
+    /// The pass's duration in seconds, from the mapped [`KernelTimer::read`] (unmapped).
+    pub fn seconds(&self, ctx: &GpuContext) -> Result<f64> {
+        let ticks: Vec<u64> = GpuContext::take(&self.read)?;
+        let period = ctx.queue.get_timestamp_period() as f64;
+        Ok(ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9)
+    }
+}

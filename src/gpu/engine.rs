@@ -15,7 +15,7 @@ use bytemuck::{Pod, Zeroable};
 use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
-use crate::gpu::context::GpuContext;
+use crate::gpu::context::{GpuContext, KernelTimer};
 use crate::gpu::shaders::KernelKey;
 use crate::integrate::Method;
 use crate::model::energy::total_energy;
@@ -97,7 +97,7 @@ struct Slot {
     bind_group: wgpu::BindGroup,
     samples: wgpu::Buffer,
     status: wgpu::Buffer,
-    timestamps: Option<(wgpu::QuerySet, wgpu::Buffer, wgpu::Buffer)>,
+    timer: Option<KernelTimer>,
 }
 
 /// A dispatch submitted and not yet read back: steps `step + 1 ..= step + steps`.
@@ -321,16 +321,14 @@ impl<'a> GpuRun<'a> {
         if sampled {
             buffers.push(&slot.samples);
         }
-        if let Some((_, _, read)) = &slot.timestamps {
-            buffers.push(read);
+        if let Some(timer) = &slot.timer {
+            buffers.push(&timer.read);
         }
         self.ctx.map_all(&buffers, done.submission.clone())?;
         let status: Vec<u32> = GpuContext::take(&slot.status)?;
         let samples: Vec<T> = if sampled { GpuContext::take(&slot.samples)? } else { Vec::new() };
-        if let Some((_, _, read)) = &slot.timestamps {
-            let ticks: Vec<u64> = GpuContext::take(read)?;
-            let period = self.ctx.queue.get_timestamp_period() as f64;
-            self.timings.device_s += ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9;
+        if let Some(timer) = &slot.timer {
+            self.timings.device_s += timer.seconds(self.ctx)?;
         }
         for (c, record) in records.iter_mut().enumerate() {
             if failed_at[c] {
@@ -479,26 +477,12 @@ impl<'a> GpuRun<'a> {
                     layout: &kernel.layout,
                     entries: &entries,
                 });
-                let timestamps = ctx.supports_timestamps().then(|| {
-                    let set = device.create_query_set(&wgpu::QuerySetDescriptor {
-                        label: Some("kernel time"),
-                        ty: wgpu::QueryType::Timestamp,
-                        count: 2,
-                    });
-                    let resolve = device.create_buffer(&wgpu::BufferDescriptor {
-                        label: Some("timestamps"),
-                        size: 16,
-                        usage: wgpu::BufferUsages::QUERY_RESOLVE | wgpu::BufferUsages::COPY_SRC,
-                        mapped_at_creation: false,
-                    });
-                    (set, resolve, self.readback("timestamps readback", 16))
-                });
                 Slot {
                     uniform,
                     bind_group,
                     samples: self.readback("samples readback", samples_bytes),
                     status: self.readback("status readback", (nc * 4) as u64),
-                    timestamps,
+                    timer: KernelTimer::new(ctx),
                 }
             })
             .collect();
@@ -542,13 +526,7 @@ impl<'a> GpuRun<'a> {
                 {
                     let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                         label: Some(key.entry_point()),
-                        timestamp_writes: slot.timestamps.as_ref().map(|(set, _, _)| {
-                            wgpu::ComputePassTimestampWrites {
-                                query_set: set,
-                                beginning_of_pass_write_index: Some(0),
-                                end_of_pass_write_index: Some(1),
-                            }
-                        }),
+                        timestamp_writes: slot.timer.as_ref().map(KernelTimer::pass_writes),
                     });
                     pass.set_pipeline(&kernel.pipeline);
                     pass.set_bind_group(0, &slot.bind_group, &[]);
@@ -558,9 +536,8 @@ impl<'a> GpuRun<'a> {
                     encoder.copy_buffer_to_buffer(&samples_buf, 0, &slot.samples, 0, samples_bytes);
                 }
                 encoder.copy_buffer_to_buffer(&status_buf, 0, &slot.status, 0, (nc * 4) as u64);
-                if let Some((set, resolve, read)) = &slot.timestamps {
-                    encoder.resolve_query_set(set, 0..2, resolve, 0);
-                    encoder.copy_buffer_to_buffer(resolve, 0, read, 0, 16);
+                if let Some(timer) = &slot.timer {
+                    timer.resolve(&mut encoder);
                 }
                 let submission = ctx.queue.submit([encoder.finish()]);
                 let this =
