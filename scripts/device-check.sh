@@ -6,11 +6,12 @@
 # test log, a layout sweep of `gchain bench` (table and CSV), the current kernels against
 # two earlier variants (global.txt), and one `gchain bench --compare` (table and CSV).
 # The timeouts add up to 540 s; no card has run it yet.
-# BUDGET and COMPARE_BUDGET (grain-steps per measurement) shrink it for a trial run on
-# lavapipe.
+# BUDGET, GLOBAL_BUDGET and COMPARE_BUDGET (grain-steps per measurement) shrink it for a
+# trial run on lavapipe.
 set -uo pipefail
 OUT=${OUT:-out}
 BUDGET=${BUDGET:-2e11}
+GLOBAL_BUDGET=${GLOBAL_BUDGET:-5e10}
 COMPARE_BUDGET=${COMPARE_BUDGET:-2e10}
 mkdir -p "$OUT"
 if ! ldconfig -p | grep -q 'libvulkan.so.1 '; then
@@ -30,10 +31,12 @@ done
 timeout 200 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 \
     --chains 256,4096 --grains 2000,5000 --grains-per-thread 4,8,16 --budget "$BUDGET" \
     --out "$OUT/bench.csv" 2>&1 | tee "$OUT/bench.txt"
-# The global-memory kernels, current (two barriers per step) and one-barrier (a35f6f3).
+# The global-memory kernels, current (two barriers per step) and one-barrier (a35f6f3),
+# on 4096 chains of 5000 grains: 0.6 GB of state and constants in f32, far more than the
+# card's L2, so the figures can be held against its memory bandwidth (BENCHMARKS.md).
 for g in $G .dev/gchain-one-barrier; do
-    timeout 40 $g bench --backend gpu --precision f32,f64 --method verlet,rk4 --chains 256 \
-        --grains 5000 --global-kernel --budget "$BUDGET" --out "/tmp/global-$(basename $g).csv" 2>&1 |
+    timeout 40 $g bench --backend gpu --precision f32,f64 --method verlet,rk4 --chains 4096 \
+        --grains 5000 --global-kernel --budget "$GLOBAL_BUDGET" --out "/tmp/global-$(basename $g).csv" 2>&1 |
         tee -a "$OUT/global.txt"
 done
 # The resident kernels with naga's loop bounds (5bb6d2c), against the current ones above.
