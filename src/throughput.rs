@@ -233,6 +233,19 @@ fn fastest_of(runs: usize, mut time: impl FnMut() -> f64) -> f64 {
     (0..runs).map(|_| time()).fold(f64::INFINITY, f64::min)
 }
 
+/// The fastest of `runs` measurements (the least wall time), for the same reason as
+/// [`fastest_of`].
+pub fn fastest(runs: usize, mut measure: impl FnMut() -> Result<Measurement>) -> Result<Measurement> {
+    let mut best = measure()?;
+    for _ in 1..runs {
+        let again = measure()?;
+        if again.wall_s < best.wall_s {
+            best = again;
+        }
+    }
+    Ok(best)
+}
+
 /// Grain-steps per second of [`plain_verlet_steps`] on one core, with or without the
 /// flush: the fastest of three runs from the same initial state.
 pub fn measure_plain(precision: Precision, grains: usize, steps: u64, flush: bool) -> Result<Measurement> {

@@ -6,7 +6,7 @@ use std::io::Write;
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::throughput::{
-    cpu_device, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
+    cpu_device, fastest, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
     measure_sqrt_div_ceiling, GpuTuning, Measurement,
 };
 use gchain::{Error, Precision, Result};
@@ -69,14 +69,9 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         for method in [Method::Verlet, Method::Rk4] {
             // The one-thread row is the numerator of the per-core ratio: timed like its
             // denominator, the plain loop, as the fastest of three runs.
-            let mut one_thread = measure_cpu_ensemble(precision, method, 32, grains, steps(32, grains), 1)?;
-            for _ in 0..2 {
-                let again = measure_cpu_ensemble(precision, method, 32, grains, steps(32, grains), 1)?;
-                if again.wall_s < one_thread.wall_s {
-                    one_thread = again;
-                }
-            }
-            set.push(one_thread);
+            set.push(fastest(3, || {
+                measure_cpu_ensemble(precision, method, 32, grains, steps(32, grains), 1)
+            })?);
             set.push(measure_cpu_ensemble(
                 precision,
                 method,

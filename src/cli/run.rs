@@ -97,18 +97,18 @@ pub fn execute(config: &RunConfig, quiet: bool, stop: &AtomicBool) -> Result<Run
                 "  chain  deviation  expected(same scheme, {})  truncation(f64)  allowed  probes  result",
                 plan.integration.precision
             );
-        }
-        for v in results.iter().filter(|_| !quiet) {
-            eprintln!(
-                "  {:5}  {:9.3e}  {:25.3e}  {:15.3e}  {:7.1e}  {:6}  {}",
-                v.chain,
-                v.deviation,
-                v.expected,
-                v.truncation,
-                v.allowed,
-                v.probes_compared,
-                if v.pass { "ok" } else { "FAILED" }
-            );
+            for v in &results {
+                eprintln!(
+                    "  {:5}  {:9.3e}  {:25.3e}  {:15.3e}  {:7.1e}  {:6}  {}",
+                    v.chain,
+                    v.deviation,
+                    v.expected,
+                    v.truncation,
+                    v.allowed,
+                    v.probes_compared,
+                    if v.pass { "ok" } else { "FAILED" }
+                );
+            }
         }
         let path = config.out.join("verify.csv");
         let mut w =
