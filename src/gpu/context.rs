@@ -1,6 +1,7 @@
-//! [`GpuContext`]: the adapter, device and queue, created once, and the compiled
-//! pipelines, cached by [`KernelKey`]. Inner functions take the context (or its device),
-//! so tests can bring their own.
+//! [`GpuContext`]: the adapter, device and queue, created once, the compiled pipelines,
+//! cached by [`KernelKey`], and the readback every kernel's results go through
+//! ([`GpuContext::map_all`], [`KernelTimer`]). Inner functions take the context (or its
+//! device), so tests can bring their own.
 
 use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
