@@ -233,8 +233,8 @@ fn fastest_of(runs: usize, mut time: impl FnMut() -> f64) -> f64 {
     (0..runs).map(|_| time()).fold(f64::INFINITY, f64::min)
 }
 
-/// The fastest of `runs` measurements (the least wall time), for the same reason as
-/// [`fastest_of`].
+/// The fastest of `runs` measurements (the least wall time): on a shared machine noise
+/// only ever adds time.
 pub fn fastest(runs: usize, mut measure: impl FnMut() -> Result<Measurement>) -> Result<Measurement> {
     let mut best = measure()?;
     for _ in 1..runs {
