@@ -78,7 +78,11 @@ impl KernelKey {
 /// The complete WGSL source of the kernel `key`.
 pub fn source(key: &KernelKey) -> String {
     let body = match key.method {
-        Method::Verlet => VERLET,
+        Method::Verlet => &*Box::leak(
+            VERLET
+                .replace("KSTEPS", &format!("{}u", std::env::var("GCHAIN_K").unwrap_or("2".into())))
+                .into_boxed_str(),
+        ),
         Method::Rk4 => RK4,
         Method::Bs => unreachable!("Bulirsch-Stoer runs on the CPU only"),
     };
