@@ -78,11 +78,7 @@ impl KernelKey {
 /// The complete WGSL source of the kernel `key`.
 pub fn source(key: &KernelKey) -> String {
     let body = match key.method {
-        Method::Verlet => &*Box::leak(
-            VERLET
-                .replace("KSTEPS", &format!("{}u", std::env::var("GCHAIN_K").unwrap_or("2".into())))
-                .into_boxed_str(),
-        ),
+        Method::Verlet => VERLET,
         Method::Rk4 => RK4,
         Method::Bs => unreachable!("Bulirsch-Stoer runs on the CPU only"),
     };
