@@ -197,8 +197,9 @@ fn check_finite(psi: ptr<function, array<real, G>>, v: ptr<function, array<real,
 // ---- Global-memory variant -------------------------------------------------------
 // For chains too long to keep in registers: the state stays in `state`, thread t handles
 // grains t, t + WG, t + 2 WG, ..., and storageBarrier() orders the workgroup's accesses
-// between phases. A grain's acceleration reads its neighbours' displacements, so every
-// contact is evaluated by both of its grains; the values are identical to the CPU's.
+// between phases. Verlet computes each contact force once, into `scratch`
+// (verlet_global); RK4's accelerations read the neighbours' displacements, so there every
+// contact is evaluated by both of its grains. The values are identical to the CPU's.
 
 // Acceleration of grain j of the current chain for displacements in `buf[base ..]`.
 fn global_acceleration(j: u32, n: u32, from_scratch: bool, base: u32) -> real {

@@ -445,8 +445,8 @@ impl<'a> GpuRun<'a> {
         let scratch_buf = key.uses_scratch().then(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("scratch"),
-                // Only RK4 uses its rows; Verlet's global kernel merely binds it.
-                size: if key.method == Method::Rk4 { (nc * 4 * np) as u64 * size } else { 16 },
+                // RK4: stage displacements and three accelerations; Verlet: contact forces.
+                size: (nc * if key.method == Method::Rk4 { 4 } else { 1 } * np) as u64 * size,
                 usage: wgpu::BufferUsages::STORAGE,
                 mapped_at_creation: false,
             })

@@ -60,7 +60,7 @@ impl KernelKey {
     }
 
     /// Whether the kernel binds the `scratch` buffer (binding 8): the global-memory
-    /// kernels do (only RK4 reads or writes it).
+    /// kernels do (RK4 for its stages, Verlet for its contact forces).
     pub fn uses_scratch(&self) -> bool {
         !self.resident
     }
