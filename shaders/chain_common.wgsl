@@ -196,38 +196,40 @@ fn check_finite(psi: ptr<function, array<real, G>>, v: ptr<function, array<real,
 
 // ---- Global-memory variant -------------------------------------------------------
 // For chains too long to keep in registers: the state stays in `state`, thread t handles
-// grains t, t + WG, t + 2 WG, ..., and storageBarrier() orders the workgroup's accesses
-// between phases. Verlet computes each contact force once, into `scratch`
-// (verlet_global); RK4's accelerations read the neighbours' displacements, so there every
-// contact is evaluated by both of its grains. The values are identical to the CPU's.
+// grains and contacts t, t + WG, t + 2 WG, ..., and storageBarrier() orders the
+// workgroup's accesses between phases. Each contact force is computed once, into a
+// `scratch` row, and read by both of its grains. The values are identical to the CPU's.
 
-// Acceleration of grain j of the current chain for displacements in `buf[base ..]`.
-fn global_acceleration(j: u32, n: u32, from_scratch: bool, base: u32) -> real {
+// Contact forces of the current chain for displacements at `base` in `state`
+// (from_scratch false) or `scratch` (true), into scratch[g0 + k].
+fn global_contact_forces(n: u32, from_scratch: bool, base: u32, g0: u32) {
     let c = chain_id * 4u * run.padded;
-    var here: real;
-    var above = real(0.0);
-    var below = real(0.0);
-    if (from_scratch) {
-        here = scratch[base + j];
-        if (j > 0u) { above = scratch[base + j - 1u]; }
-        if (j + 1u < n) { below = scratch[base + j + 1u]; }
-    } else {
-        here = state[base + j];
-        if (j > 0u) { above = state[base + j - 1u]; }
-        if (j + 1u < n) { below = state[base + j + 1u]; }
+    for (var k = thread; k < n; k += WG) {
+        var g = real(0.0);
+        if (k <= last_contact) {
+            var here: real;
+            var below = real(0.0);
+            if (from_scratch) {
+                here = scratch[base + k];
+                if (k + 1u < n) { below = scratch[base + k + 1u]; }
+            } else {
+                here = state[base + k];
+                if (k + 1u < n) { below = state[base + k + 1u]; }
+            }
+            g = contact_force(here - below, grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
+                              grain_const[c + 3u * run.padded + k]);
+        }
+        scratch[g0 + k] = g;
     }
+}
+
+// Acceleration of grain j of the current chain from the contact forces at scratch[g0 ..].
+fn global_acceleration(j: u32, g0: u32) -> real {
     var g_above = real(0.0);
-    if (j > 0u && j - 1u <= last_contact) {
-        let k = j - 1u;
-        g_above = contact_force(above - here, grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
-                                grain_const[c + 3u * run.padded + k]);
+    if (j > 0u) {
+        g_above = scratch[g0 + j - 1u];
     }
-    var g_below = real(0.0);
-    if (j <= last_contact) {
-        g_below = contact_force(here - below, grain_const[c + run.padded + j], grain_const[c + 2u * run.padded + j],
-                                grain_const[c + 3u * run.padded + j]);
-    }
-    return (g_above - g_below) * grain_const[c + j];
+    return (g_above - scratch[g0 + j]) * grain_const[chain_id * 4u * run.padded + j];
 }
 
 fn load_chain_global(chain: u32, t: u32) -> u32 {

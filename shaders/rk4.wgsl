@@ -48,44 +48,48 @@ fn rk4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid:
     check_finite(&psi, &v);
 }
 
-// The same scheme on a chain kept in global memory. `scratch` rows: stage displacements,
-// a1, a2, a3. Phases that read neighbours' stage displacements never write them.
+// The same scheme on a chain kept in global memory. `scratch` rows, 5 per chain: stage
+// displacements, a1, a2, a3 and the contact forces. Two barriers per force evaluation:
+// one after the forces, one after the grains' updates.
 @compute @workgroup_size(WG)
 fn rk4_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let n = load_chain_global(wid.x, lid.x);
     let psi0 = chain_id * 3u * run.padded;
     let v0 = psi0 + run.padded;
-    let sp0 = chain_id * 4u * run.padded;
+    let sp0 = chain_id * 5u * run.padded;
     let a1 = sp0 + run.padded;
     let a2 = a1 + run.padded;
     let a3 = a2 + run.padded;
+    let g0 = a3 + run.padded;
     let h = coeffs[0];
     let h2 = coeffs[1];
     let h6 = coeffs[2];
     for (var s = 1u; s <= run.steps; s++) {
+        global_contact_forces(n, false, psi0, g0);
+        storageBarrier();
         for (var j = thread; j < n; j += WG) {
-            scratch[a1 + j] = global_acceleration(j, n, false, psi0);
+            scratch[a1 + j] = global_acceleration(j, g0);
             scratch[sp0 + j] = state[psi0 + j] + h2 * state[v0 + j];
         }
         storageBarrier();
-        for (var j = thread; j < n; j += WG) {
-            scratch[a2 + j] = global_acceleration(j, n, true, sp0);
-        }
+        global_contact_forces(n, true, sp0, g0);
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
+            scratch[a2 + j] = global_acceleration(j, g0);
             scratch[sp0 + j] = state[psi0 + j] + h2 * (state[v0 + j] + h2 * scratch[a1 + j]);
         }
         storageBarrier();
-        for (var j = thread; j < n; j += WG) {
-            scratch[a3 + j] = global_acceleration(j, n, true, sp0);
-        }
+        global_contact_forces(n, true, sp0, g0);
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
+            scratch[a3 + j] = global_acceleration(j, g0);
             scratch[sp0 + j] = state[psi0 + j] + h * (state[v0 + j] + h2 * scratch[a2 + j]);
         }
         storageBarrier();
+        global_contact_forces(n, true, sp0, g0);
+        storageBarrier();
         for (var j = thread; j < n; j += WG) {
-            let a4 = global_acceleration(j, n, true, sp0);
+            let a4 = global_acceleration(j, g0);
             let v = state[v0 + j];
             let x2 = v + h2 * scratch[a1 + j];
             let x3 = v + h2 * scratch[a2 + j];

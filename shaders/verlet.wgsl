@@ -30,10 +30,9 @@ fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
     check_finite(&psi, &v);
 }
 
-// The same scheme on a chain kept in global memory (see chain_common.wgsl). Each contact
-// force is computed once, into `scratch` row `chain`, and read by both of its grains:
-// thread t handles grains and contacts t, t + WG, ... Two barriers per step: one after
-// the forces, one after the kicks. The closing half kick of a step and the opening half
+// The same scheme on a chain kept in global memory (see chain_common.wgsl), with its
+// contact forces in `scratch` row `chain`. Two barriers per step: one after the forces,
+// one after the kicks. The closing half kick of a step and the opening half
 // kick and drift of the next run in one pass, except at sample steps and the dispatch's
 // last step, where the state must be whole.
 @compute @workgroup_size(WG)
@@ -43,7 +42,6 @@ fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;
     let g0 = chain_id * run.padded;
-    let c = chain_id * 4u * run.padded;
     let dt = coeffs[0];
     let half_dt = coeffs[1];
     for (var j = thread; j < n; j += WG) {
@@ -53,27 +51,12 @@ fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     }
     storageBarrier();
     for (var s = 1u; s <= run.steps; s++) {
-        for (var k = thread; k < n; k += WG) {
-            var g = real(0.0);
-            if (k <= last_contact) {
-                var below = real(0.0);
-                if (k + 1u < n) {
-                    below = state[psi0 + k + 1u];
-                }
-                g = contact_force(state[psi0 + k] - below, grain_const[c + run.padded + k],
-                                  grain_const[c + 2u * run.padded + k], grain_const[c + 3u * run.padded + k]);
-            }
-            scratch[g0 + k] = g;
-        }
+        global_contact_forces(n, false, psi0, g0);
         storageBarrier();
         let step = run.first_step + s;
         let whole = step % run.sample_stride == 0u || s == run.steps;
         for (var j = thread; j < n; j += WG) {
-            var g_above = real(0.0);
-            if (j > 0u) {
-                g_above = scratch[g0 + j - 1u];
-            }
-            let a = (g_above - scratch[g0 + j]) * grain_const[c + j];
+            let a = global_acceleration(j, g0);
             let v = state[v0 + j] + half_dt * a;
             if (whole) {
                 state[v0 + j] = v;

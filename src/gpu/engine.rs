@@ -256,9 +256,10 @@ impl<'a> GpuRun<'a> {
             let key = key_of(order[at]);
             let group_end = (at..order.len()).find(|&i| key_of(order[i]) != key).unwrap_or(order.len());
             let longest = chains[order[group_end - 1]].grains();
-            // The largest per-chain bindings: constants (and RK4's global scratch), 4 rows
-            // each, and the samples.
-            let need = (4 * key.padded(longest) as u64 * size).max(probes * sample_capacity * 2 * size);
+            // The largest per-chain bindings: the constants (4 rows), the global kernels'
+            // scratch, and the samples.
+            let rows = key.scratch_rows().max(4) as u64;
+            let need = (rows * key.padded(longest) as u64 * size).max(probes * sample_capacity * 2 * size);
             let mut fit =
                 (max_binding / need).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
             if let Some(cap) = self.max_chains_per_batch {
@@ -445,8 +446,7 @@ impl<'a> GpuRun<'a> {
         let scratch_buf = key.uses_scratch().then(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("scratch"),
-                // RK4: stage displacements and three accelerations; Verlet: contact forces.
-                size: (nc * if key.method == Method::Rk4 { 4 } else { 1 } * np) as u64 * size,
+                size: (nc * key.scratch_rows() as usize * np) as u64 * size,
                 usage: wgpu::BufferUsages::STORAGE,
                 mapped_at_creation: false,
             })

@@ -60,9 +60,19 @@ impl KernelKey {
     }
 
     /// Whether the kernel binds the `scratch` buffer (binding 8): the global-memory
-    /// kernels do (RK4 for its stages, Verlet for its contact forces).
+    /// kernels do.
     pub fn uses_scratch(&self) -> bool {
         !self.resident
+    }
+
+    /// Rows of `padded` values per chain in `scratch`: the global-memory kernels keep
+    /// their contact forces there, and RK4 also its stage displacements and a1, a2, a3.
+    pub fn scratch_rows(&self) -> u32 {
+        match (self.resident, self.method) {
+            (true, _) => 0,
+            (false, Method::Rk4) => 5,
+            (false, _) => 1,
+        }
     }
 
     /// Workgroup memory the kernel declares: two double-buffered edge arrays.
