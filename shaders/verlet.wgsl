@@ -32,9 +32,19 @@ fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) l
 
 // The same scheme on a chain kept in global memory (see chain_common.wgsl), with its
 // contact forces in `scratch` row `chain`. Two barriers per step: one after the forces,
-// one after the kicks. The closing half kick of a step and the opening half
-// kick and drift of the next run in one pass, except at sample steps and the dispatch's
-// last step, where the state must be whole.
+// one after the kicks. The closing half kick of a step and the opening half kick and
+// drift of the next run in one pass, except at sample steps and the dispatch's last
+// step, where the state must be whole.
+
+// The opening half kick and drift of a step, from the accelerations in `state`.
+fn global_open(n: u32, psi0: u32, v0: u32, a0: u32) {
+    for (var j = thread; j < n; j += WG) {
+        let v = state[v0 + j] + coeffs[1] * state[a0 + j];
+        state[v0 + j] = v;
+        state[psi0 + j] = flush_tiny(state[psi0 + j] + coeffs[0] * v);
+    }
+}
+
 @compute @workgroup_size(WG)
 fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
     let n = load_chain_global(wid.x, lid.x);
@@ -44,11 +54,7 @@ fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
     let g0 = chain_id * run.padded;
     let dt = coeffs[0];
     let half_dt = coeffs[1];
-    for (var j = thread; j < n; j += WG) {
-        let v = state[v0 + j] + half_dt * state[a0 + j];
-        state[v0 + j] = v;
-        state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * v);
-    }
+    global_open(n, psi0, v0, a0);
     storageBarrier();
     for (var s = 1u; s <= run.steps; s++) {
         global_contact_forces(n, false, psi0, g0);
@@ -70,11 +76,7 @@ fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocatio
         if (whole) {
             record_global(step);
             if (s < run.steps) {
-                for (var j = thread; j < n; j += WG) {
-                    let v = state[v0 + j] + half_dt * state[a0 + j];
-                    state[v0 + j] = v;
-                    state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * v);
-                }
+                global_open(n, psi0, v0, a0);
             }
         }
         storageBarrier();
