@@ -90,6 +90,39 @@ fn gpu_f32_matches_the_cpu_f32_emulation_closely() {
     }
 }
 
+/// Pins a miscompilation: with naga's index clamps on private arrays, lavapipe (Mesa
+/// 22.3) computed wrong values at 26 or more grains per thread once the chain had run a
+/// few hundred steps (RK4 from about 400 steps, Verlet by 2000), at every workgroup size
+/// tried. So the kernels are compiled without those clamps (`GpuContext::compile`). This
+/// runs the largest layout the engine may choose, 32 grains per thread, past that point,
+/// with gaps opening under the hard kick. Tolerances as in the tests above: the engine's
+/// f64 bound, and for f32 a few ulps per step of differently fused multiply-adds.
+#[test]
+fn resident_kernels_at_the_largest_grains_per_thread_match_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let max = gchain::gpu::engine::MAX_RESIDENT_GRAINS_PER_THREAD;
+    let spec = ChainSpec { grains: 32 * max as usize, impulse: 1.0, ..ChainSpec::default() };
+    for precision in [Precision::F32, Precision::F64] {
+        for method in [Method::Verlet, Method::Rk4] {
+            let plan = probes_plan(method, precision, 2.5);
+            let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+            let mut run = GpuRun::new(&ctx);
+            run.grains_per_thread = max;
+            let gpu = run.run(&chains, &plan).unwrap().remove(0);
+            assert_eq!(run.batches[0].0.layout_name(), format!("32x{max}"), "{method} {precision}");
+            let cpu = cpu::run_chain(&chains[0], &plan, 0);
+            let dev = record_deviation(&gpu, &cpu);
+            let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+            println!("{method} {precision}, 32 x {max}, 2500 steps: probes {dev:.2e}, snapshot {snap:.2e}");
+            let bound = match precision {
+                Precision::F32 => 1e-4,
+                Precision::F64 => 1e-12,
+            };
+            assert!(dev <= bound && snap <= bound, "{method} {precision}: deviates {dev:e} / {snap:e}");
+        }
+    }
+}
+
 #[test]
 fn gpu_f32_verlet_agrees_with_bulirsch_stoer_within_its_truncation_error() {
     let Some(ctx) = gpu() else { return };

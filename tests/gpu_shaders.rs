@@ -136,3 +136,122 @@ fn loops_in_kernels_are_bounded_by_counts() {
         }
     }
 }
+
+/// The kernels are also compiled without naga's index clamps (`GpuContext::compile`), so an
+/// index past the end of a private, function or workgroup array would be undefined
+/// behaviour. Every such index must be in bounds by construction: a counter of a loop up to
+/// the array's length (`i < G`), a constant, or clamped in the source itself. Buffer
+/// accesses are not checked here: the driver's robust buffer access bounds those.
+#[test]
+fn array_indices_in_kernels_are_in_bounds_by_construction() {
+    // Arrays of G values, and the edge arrays [2][WG] of the halo exchange.
+    const G_INDICES: [&str; 4] = ["i", "0", "G - 1u", "min(i + 1u, G - 1u)"];
+    const PARITY_INDICES: [&str; 1] = ["p"];
+    const THREAD_INDICES: [&str; 3] = ["thread", "max(thread, 1u) - 1u", "min(thread + 1u, WG - 1u)"];
+    let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
+    for method in [Method::Verlet, Method::Rk4] {
+        for resident in [true, false] {
+            let key = KernelKey {
+                method,
+                precision: Precision::F64,
+                grains_per_thread: if resident { 8 } else { 1 },
+                workgroup_size: 128,
+                twice_p: 5,
+                resident,
+            };
+            sources.push((format!("{key:?}"), shaders::source(&key)));
+        }
+    }
+    for (key, src) in &sources {
+        let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
+        // Non-buffer arrays: module-scope private and workgroup ones, function locals, and
+        // pointer parameters to function arrays (indexed as `(*name)[..]`).
+        let mut arrays: Vec<(String, Vec<&[&str]>)> = Vec::new();
+        for line in code.iter().filter(|l| !l.contains("var<storage") && !l.contains("var<uniform")) {
+            for (at, _) in line.match_indices(": ") {
+                let name_start =
+                    line[..at].rfind(|c: char| !(c.is_ascii_alphanumeric() || c == '_')).map_or(0, |i| i + 1);
+                let (name, ty) = (&line[name_start..at], &line[at + 2..]);
+                if ty.starts_with("array<real, G>") {
+                    arrays.push((name.to_string(), vec![&G_INDICES]));
+                } else if ty.starts_with("array<array<real, WG>, 2>") {
+                    arrays.push((name.to_string(), vec![&PARITY_INDICES, &THREAD_INDICES]));
+                } else if ty.starts_with("ptr<function, array<real, G>>") {
+                    arrays.push((format!("(*{name})"), vec![&G_INDICES]));
+                } else {
+                    assert!(
+                        !ty.starts_with("array<") && !ty.starts_with("ptr<function, array<"),
+                        "{key}: `{line}`: an array the check does not know"
+                    );
+                }
+            }
+        }
+        assert!(arrays.len() >= 3, "{key}: the check found only {} arrays", arrays.len());
+        // The indices it allows are in bounds because `i` counts only up to G, `p` is a
+        // parity and `thread` is the local invocation index, below WG.
+        for line in &code {
+            if let Some(counter) = line.strip_prefix("for (var ") {
+                let name = counter.split(" = ").next().unwrap();
+                assert!(
+                    name != "i" || counter.contains("i < G; i++"),
+                    "{key}: `{line}`: the counter i must run up to G"
+                );
+            }
+            assert!(!line.starts_with("i = ") && !line.contains("let i ") && !line.contains("var i:"));
+            for (name, value) in [("p", "exchanges & 1u"), ("thread", "t")] {
+                if let Some(rest) = line.strip_prefix(&format!("let {name} = ")) {
+                    assert_eq!(rest, format!("{value};"), "{key}: `{line}`");
+                }
+                if let Some(rest) = line.strip_prefix(&format!("{name} = ")) {
+                    assert_eq!(rest, format!("{value};"), "{key}: `{line}`");
+                }
+            }
+        }
+        assert!(
+            code.iter().filter(|l| l.starts_with("load_chain")).all(|l| l.contains("(wid.x, lid.x)")),
+            "{key}: `thread` must come from the local invocation id"
+        );
+        let mut checked = 0;
+        for line in &code {
+            for (name, dims) in &arrays {
+                let mut rest = *line;
+                while let Some(at) = rest.find(&format!("{name}[")) {
+                    let before = rest[..at].chars().last();
+                    rest = &rest[at + name.len()..];
+                    if before.is_some_and(|c| c.is_ascii_alphanumeric() || c == '_' || c == '.') {
+                        continue;
+                    }
+                    for allowed in dims {
+                        let close = matching_bracket(rest).unwrap_or_else(|| panic!("{key}: `{line}`"));
+                        let index = &rest[1..close];
+                        assert!(
+                            allowed.contains(&index),
+                            "{key}: `{line}`: index `{index}` into {name} is not in bounds by construction"
+                        );
+                        rest = &rest[close + 1..];
+                        checked += 1;
+                    }
+                }
+            }
+        }
+        assert!(checked >= 5, "{key}: the check found only {checked} indices");
+    }
+}
+
+/// Offset of the `]` closing the `[` that `s` starts with.
+fn matching_bracket(s: &str) -> Option<usize> {
+    let mut depth = 0;
+    for (at, c) in s.char_indices() {
+        match c {
+            '[' => depth += 1,
+            ']' => {
+                depth -= 1;
+                if depth == 0 {
+                    return Some(at);
+                }
+            }
+            _ => {}
+        }
+    }
+    None
+}

@@ -181,15 +181,23 @@ impl GpuContext {
             label: Some(entry_point),
             source: wgpu::ShaderSource::Wgsl(source.into()),
         };
-        // Buffer bounds checks stay on. Loop bounding is off: naga would put a counter and an
-        // exit test in every loop, the per-grain loops over G included, and on lavapipe that
-        // made the resident Verlet kernels 7-29% slower (RK4: within 4%; BENCHMARKS.md).
-        let mut checks = wgpu::ShaderRuntimeChecks::checked();
-        checks.force_loop_bounding = false;
+        // Neither naga's loop bounds nor its index clamps. The loop bounds put a counter and
+        // an exit test in every loop, the per-grain loops over G included: on lavapipe that
+        // made the resident Verlet kernels 7-29% slower (RK4: within 4%; BENCHMARKS.md). The
+        // index clamps, a `min(i, G - 1)` on every access to a private array, made lavapipe
+        // (Mesa 22.3) compute wrong values with 26 or more grains per thread, once the chain
+        // had run a few hundred steps (`resident_kernels_at_the_largest_grains_per_thread_
+        // match_the_cpu` in tests/gpu_engine.rs). Buffer accesses stay bounded by the
+        // driver's robust buffer access, which wgpu enables wherever the device offers it.
+        let checks = wgpu::ShaderRuntimeChecks::unchecked();
         // SAFETY: without loop bounding the driver may assume that every loop ends. Every
         // loop in shaders/ runs over the constant G, the workgroup's share of the chain's
         // grains, the probes, or the dispatch's steps, each a count fixed before the
         // dispatch (`loops_in_kernels_are_bounded_by_counts` in tests/gpu_shaders.rs).
+        // Without index clamps an index past an array's end is undefined behaviour. Every
+        // index into a private or workgroup array is a loop counter below the array's
+        // length, a constant, or clamped in the source itself
+        // (`array_indices_in_kernels_are_in_bounds_by_construction`, same file).
         let module = unsafe { self.device.create_shader_module_trusted(desc, checks) };
         let pipeline = self.device.create_compute_pipeline(&wgpu::ComputePipelineDescriptor {
             label: Some(entry_point),

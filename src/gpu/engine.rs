@@ -147,6 +147,9 @@ pub struct GpuRun<'a> {
 }
 
 /// Most grains a thread keeps in registers; longer chains use the global-memory kernels.
+/// It is also the most lavapipe (Mesa 22.3) computes correctly: at 36 grains per thread
+/// its resident kernels went wrong after a few thousand steps even without naga's index
+/// clamps (which broke them from 26 on; see `GpuContext::compile`).
 pub const MAX_RESIDENT_GRAINS_PER_THREAD: u32 = 32;
 
 /// The default of [`GpuRun::max_steps_per_dispatch`].
