@@ -172,11 +172,10 @@ pub fn measure_gpu_ceiling(
     (chains, grains, steps): (usize, usize, u64),
     tuning: GpuTuning,
 ) -> Result<Measurement> {
-    let limits = ctx.device.limits();
-    let max_threads = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
     let target =
         tuning.grains_per_thread.unwrap_or_else(|| crate::gpu::engine::default_grains_per_thread(ctx));
-    let (threads, g) = crate::gpu::engine::layout_for(grains, max_threads, target);
+    let range = crate::gpu::engine::threads_per_chain(ctx);
+    let (threads, g) = crate::gpu::engine::layout_for(grains, range, target);
     let workgroups = u32::try_from(chains).unwrap_or(u32::MAX);
     let steps = u32::try_from(steps).unwrap_or(u32::MAX);
     let run = crate::gpu::ceiling::measure(ctx, precision, workgroups, (threads, g), steps)?;

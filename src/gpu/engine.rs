@@ -175,11 +175,25 @@ pub fn default_grains_per_thread(ctx: &GpuContext) -> u32 {
     }
 }
 
+/// The fewest and the most threads a chain's workgroup may have on the device of `ctx`.
+/// The fewest is one subgroup, the lanes that run in lockstep (a warp of 32 on NVIDIA, 8
+/// vector lanes on lavapipe), but no more than 32: fewer threads would leave lanes idle,
+/// and on lavapipe each further subgroup adds a switch at every barrier. Measured there,
+/// 4096 chains, Verlet f32 (f64), grain-steps/s: 128 grains as 8x16 5.4e8 (3.7e8)
+/// against 32x4 3.1e8 (2.0e8); 256 grains as 16x16 5.4e8 (3.6e8) against 32x8 3.1e8
+/// (3.0e8).
+pub fn threads_per_chain(ctx: &GpuContext) -> (u32, u32) {
+    let limits = ctx.device.limits();
+    let most = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x).max(1);
+    (ctx.info.subgroup_max_size.clamp(1, 32).min(most), most)
+}
+
 /// Threads per chain and grains per thread for chains of up to `n` grains: about
-/// `target` grains per thread, threads a power of two between 32 and the device's limit.
-pub fn layout_for(n: usize, max_threads: u32, target: u32) -> (u32, u32) {
+/// `target` grains per thread, threads a power of two within `(fewest, most)`
+/// ([`threads_per_chain`]).
+pub fn layout_for(n: usize, (fewest, most): (u32, u32), target: u32) -> (u32, u32) {
     let threads =
-        (n.div_ceil(target.max(1) as usize) as u32).next_power_of_two().clamp(32, max_threads.max(1));
+        (n.div_ceil(target.max(1) as usize) as u32).next_power_of_two().clamp(fewest, most.max(fewest));
     let g = (n as u32).div_ceil(threads);
     (threads, g)
 }
@@ -228,13 +242,13 @@ impl<'a> GpuRun<'a> {
 
     fn run_in<T: Real>(&mut self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
         let limits = self.ctx.device.limits();
-        let max_threads =
-            limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+        let threads_range = threads_per_chain(self.ctx);
+        let max_threads = threads_range.1;
         let mut order: Vec<usize> = (0..chains.len()).collect();
         order.sort_by_key(|&i| (twice_p(chains[i].law), chains[i].grains()));
         let (force_global, target) = (self.force_global, self.grains_per_thread);
         let key_of = |i: usize| {
-            let (threads, g) = layout_for(chains[i].grains(), max_threads, target);
+            let (threads, g) = layout_for(chains[i].grains(), threads_range, target);
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
                 method: plan.integration.method,
