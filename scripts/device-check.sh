@@ -39,7 +39,8 @@ for g in $G .dev/gchain-one-barrier; do
         --grains 5000 --global-kernel --budget "$GLOBAL_BUDGET" --out "/tmp/global-$(basename $g).csv" 2>&1 |
         tee -a "$OUT/global.txt"
 done
-# The resident kernels with naga's loop bounds (5bb6d2c), against the current ones above.
+# The resident kernels with naga's loop bounds and index clamps (5bb6d2c), against the
+# current ones above, which have neither.
 timeout 40 .dev/gchain-loop-bounded bench --backend gpu --precision f32,f64 --method verlet,rk4 \
     --chains 4096 --grains 2000 --budget "$BUDGET" --out /tmp/loop-bounded.csv 2>&1 | tee -a "$OUT/global.txt"
 timeout 100 $G bench --compare --budget "$COMPARE_BUDGET" --results "$OUT/results.csv" 2>&1 | tee "$OUT/compare.txt"

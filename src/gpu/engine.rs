@@ -161,10 +161,11 @@ pub const GRAINS_PER_THREAD: u32 = 8;
 
 /// The default of [`GpuRun::grains_per_thread`] on a CPU adapter such as lavapipe, where
 /// invocations are vector lanes and fewer of them per chain pay less for the halo
-/// exchange. Measured on lavapipe, 256 chains x 2000 grains, Verlet, f32 (f64), in
-/// grain-steps/s: 2 per thread 1.8e8 (1.4e8), 4: 2.7e8 (2.1e8), 8: 3.7e8 (2.8e8),
-/// 16: 4.4e8 (3.2e8), 32: 2.8e8 (2.3e8).
-pub const CPU_ADAPTER_GRAINS_PER_THREAD: u32 = 16;
+/// exchange. Measured on lavapipe, 256 and 4096 chains of 1000, 2000 and 5000 grains,
+/// both schemes and precisions, two runs each (wall grain-steps/s): 32 per thread was
+/// faster than 16 in 44 of the 48 pairs, by 9% in the median, from -12% to +40%.
+/// It is also the most there is ([`MAX_RESIDENT_GRAINS_PER_THREAD`]).
+pub const CPU_ADAPTER_GRAINS_PER_THREAD: u32 = 32;
 
 /// The default grains per thread for the adapter of `ctx`.
 pub fn default_grains_per_thread(ctx: &GpuContext) -> u32 {
