@@ -4,7 +4,8 @@
 #   device run: bash scripts/device-check.sh   (carry: .dev, .gl; timeout about 540 s)
 # Writes seven files under $OUT (the device returns at most eight): the adapter, the GPU
 # test log, a layout sweep of `gchain bench` (table and CSV), the current kernels against
-# two earlier variants (global.txt), and one `gchain bench --compare` (table and CSV).
+# two earlier variants and the subgroup halo exchange against the workgroup one
+# (global.txt), and one `gchain bench --compare` (table and CSV).
 # The timeouts add up to 540 s; no card has run it yet.
 # BUDGET, GLOBAL_BUDGET and COMPARE_BUDGET (grain-steps per measurement) shrink it for a
 # trial run on lavapipe.
@@ -28,7 +29,7 @@ G=.dev/gchain
 for t in gpu_shaders gpu_engine; do
     timeout 60 .dev/$t --test-threads 1 2>&1 | tee -a "$OUT/tests.log" | tail -3
 done
-timeout 200 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 \
+timeout 160 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 \
     --chains 256,4096 --grains 2000,5000 --grains-per-thread 4,8,16 --budget "$BUDGET" \
     --out "$OUT/bench.csv" 2>&1 | tee "$OUT/bench.txt"
 # The global-memory kernels, current (two barriers per step) and one-barrier (a35f6f3),
@@ -43,4 +44,11 @@ done
 # current ones above, which have neither.
 timeout 40 .dev/gchain-loop-bounded bench --backend gpu --precision f32,f64 --method verlet,rk4 \
     --chains 4096 --grains 2000 --budget "$BUDGET" --out /tmp/loop-bounded.csv 2>&1 | tee -a "$OUT/global.txt"
+# 1000-grain chains as one warp (32 x 32, halos by subgroup shuffles, no barrier), the
+# same layout with the workgroup exchange, and the default layout (8 per thread).
+for halo in "" --workgroup-halo; do
+    timeout 20 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 --chains 4096 --grains 1000 \
+        --grains-per-thread 32,8 $halo --budget "$GLOBAL_BUDGET" --out "/tmp/halo$halo.csv" 2>&1 |
+        tee -a "$OUT/global.txt"
+done
 timeout 100 $G bench --compare --budget "$COMPARE_BUDGET" --results "$OUT/results.csv" 2>&1 | tee "$OUT/compare.txt"

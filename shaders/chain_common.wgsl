@@ -6,9 +6,10 @@
 //
 // One workgroup integrates one chain. Thread t owns grains t*G .. t*G+G-1 (0-based) and
 // keeps their state and constants in private arrays (registers). Each force evaluation
-// publishes every thread's first and last displacement to workgroup memory, double
-// buffered, so one barrier per evaluation suffices; a thread recomputes the contact
-// above its first grain itself rather than waiting for its neighbour's force.
+// exchanges every thread's first and last displacement with its neighbours
+// (`exchange_edges`, from halo_workgroup.wgsl or halo_subgroup.wgsl, appended after this
+// file); a thread recomputes the contact above its first grain itself rather than
+// waiting for its neighbour's force.
 
 struct Dispatch {
     // Steps advanced by this dispatch.
@@ -46,9 +47,6 @@ struct Dispatch {
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
 // Global-memory kernels only: [chain][4][padded] stage displacements and slopes.
 @group(0) @binding(8) var<storage, read_write> scratch: array<real>;
-
-var<workgroup> edge_first: array<array<real, WG>, 2>;
-var<workgroup> edge_last: array<array<real, WG>, 2>;
 
 var<private> inv_mass: array<real, G>;
 var<private> delta: array<real, G>;
@@ -124,15 +122,11 @@ fn load_chain(chain: u32, t: u32) {
     }
 }
 
-// Accelerations of this thread's grains for displacements `psi`; one barrier.
+// Accelerations of this thread's grains for displacements `psi`; one halo exchange.
 fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
-    let p = exchanges & 1u;
-    exchanges += 1u;
-    edge_first[p][thread] = (*psi)[0];
-    edge_last[p][thread] = (*psi)[G - 1u];
-    workgroupBarrier();
-    let above = edge_last[p][max(thread, 1u) - 1u];
-    let below = select(real(0.0), edge_first[p][min(thread + 1u, WG - 1u)], thread + 1u < WG);
+    let edges = exchange_edges((*psi)[0], (*psi)[G - 1u]);
+    let above = edges.x;
+    let below = edges.y;
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
         g_above = contact_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force);

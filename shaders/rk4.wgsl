@@ -6,8 +6,8 @@
 // each then flushed to zero below TINY (flush_tiny).
 
 @compute @workgroup_size(WG)
-fn rk4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    load_chain(wid.x, lid.x);
+fn rk4(inv: Invocation) {
+    load_chain(inv.wid.x, thread_index(inv));
     var psi: array<real, G>;
     var v: array<real, G>;
     load_state(0u, &psi);
@@ -52,8 +52,8 @@ fn rk4(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid:
 // displacements, a1, a2, a3 and the contact forces. Two barriers per force evaluation:
 // one after the forces, one after the grains' updates.
 @compute @workgroup_size(WG)
-fn rk4_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let n = load_chain_global(wid.x, lid.x);
+fn rk4_global(inv: Invocation) {
+    let n = load_chain_global(inv.wid.x, thread_index(inv));
     let psi0 = chain_id * 3u * run.padded;
     let v0 = psi0 + run.padded;
     let sp0 = chain_id * 5u * run.padded;

@@ -3,8 +3,8 @@
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
 
 @compute @workgroup_size(WG)
-fn verlet(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    load_chain(wid.x, lid.x);
+fn verlet(inv: Invocation) {
+    load_chain(inv.wid.x, thread_index(inv));
     var psi: array<real, G>;
     var v: array<real, G>;
     var acc: array<real, G>;
@@ -46,8 +46,8 @@ fn global_open(n: u32, psi0: u32, v0: u32, a0: u32) {
 }
 
 @compute @workgroup_size(WG)
-fn verlet_global(@builtin(workgroup_id) wid: vec3<u32>, @builtin(local_invocation_id) lid: vec3<u32>) {
-    let n = load_chain_global(wid.x, lid.x);
+fn verlet_global(inv: Invocation) {
+    let n = load_chain_global(inv.wid.x, thread_index(inv));
     let psi0 = chain_id * 3u * run.padded;
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;

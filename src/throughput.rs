@@ -43,6 +43,9 @@ pub struct GpuTuning {
     /// The global-memory kernels even where the chain fits in registers
     /// ([`GpuRun::force_global`]).
     pub force_global: bool,
+    /// Workgroup memory for the halo exchange even where one subgroup holds the chain
+    /// ([`GpuRun::workgroup_halo`]).
+    pub workgroup_halo: bool,
 }
 
 impl Default for GpuTuning {
@@ -51,6 +54,7 @@ impl Default for GpuTuning {
             steps_per_dispatch: crate::gpu::engine::STEPS_PER_DISPATCH,
             grains_per_thread: None,
             force_global: false,
+            workgroup_halo: false,
         }
     }
 }
@@ -148,6 +152,7 @@ pub fn measure_gpu(
         }
         run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
         run.force_global = tuning.force_global;
+        run.workgroup_halo = tuning.workgroup_halo;
         run
     };
     tuned().run(&prepared, &warm)?;

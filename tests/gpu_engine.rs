@@ -123,6 +123,58 @@ fn resident_kernels_at_the_largest_grains_per_thread_match_the_cpu() {
     }
 }
 
+/// A chain one subgroup holds exchanges halos by shuffles instead of workgroup memory and
+/// a barrier: the same arithmetic, so the same results as the workgroup exchange in the
+/// same layout and as the CPU, within the bounds of the tests above.
+#[test]
+fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
+    let Some(ctx) = gpu() else { return };
+    let Some(lanes) = ctx.subgroup_size() else {
+        // lavapipe, the CI adapter, has subgroups of 8: there the test must run.
+        assert!(ctx.is_hardware(), "{} offers no subgroups of one size", ctx.describe());
+        eprintln!("SKIPPED: {} has no subgroups of one size", ctx.describe());
+        return;
+    };
+    let grains = 25 * lanes as usize;
+    let impurities = Impurities { depth: grains / 2, ..Impurities::default() };
+    let spec = ChainSpec { grains, impulse: 1.0, impurities, ..ChainSpec::default() };
+    for precision in [Precision::F32, Precision::F64] {
+        for method in [Method::Verlet, Method::Rk4] {
+            let probes = vec![1, grains / 4, grains / 2, grains];
+            let mut plan = with_precision(plan(method, 1e-3, 2.5, probes, 0.01), precision);
+            plan.observation.snapshot_times = vec![2.5];
+            let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+            let run_with = |workgroup_halo: bool| {
+                let mut run = GpuRun::new(&ctx);
+                run.grains_per_thread = 32;
+                run.workgroup_halo = workgroup_halo;
+                let record = run.run(&chains, &plan).unwrap().remove(0);
+                (run.batches[0].0.layout_name(), record)
+            };
+            let (layout, shuffled) = run_with(false);
+            let (workgroup_layout, exchanged) = run_with(true);
+            assert_eq!(
+                (layout.as_str(), workgroup_layout),
+                (format!("{lanes}x25/sg").as_str(), format!("{lanes}x25"))
+            );
+            let cpu = cpu::run_chain(&chains[0], &plan, 0);
+            let bound = match precision {
+                Precision::F32 => 1e-4,
+                Precision::F64 => 1e-12,
+            };
+            for (against, other) in [("workgroup exchange", &exchanged), ("CPU", &cpu)] {
+                let dev = record_deviation(&shuffled, other);
+                let snap = relative_deviation(&other.snapshots[0].1, &shuffled.snapshots[0].1);
+                println!("{method} {precision}, {layout} against the {against}: probes {dev:.2e}, snapshot {snap:.2e}");
+                assert!(
+                    dev <= bound && snap <= bound,
+                    "{method} {precision} vs {against}: {dev:e} / {snap:e}"
+                );
+            }
+        }
+    }
+}
+
 #[test]
 fn gpu_f32_verlet_agrees_with_bulirsch_stoer_within_its_truncation_error() {
     let Some(ctx) = gpu() else { return };

@@ -10,12 +10,25 @@ fn every_kernel_variant_validates_with_naga() {
     let mut count = 0;
     for method in [Method::Verlet, Method::Rk4] {
         for precision in [Precision::F32, Precision::F64] {
-            for (workgroup_size, grains_per_thread, resident) in
-                [(32, 1, true), (128, 8, true), (1024, 5, true), (256, 20, true), (256, 1, false)]
-            {
+            for (workgroup_size, grains_per_thread, resident, subgroup_halo) in [
+                (32, 1, true, false),
+                (128, 8, true, false),
+                (1024, 5, true, false),
+                (256, 20, true, false),
+                (256, 1, false, false),
+                (8, 32, true, true),
+                (32, 32, true, true),
+            ] {
                 for twice_p in [2, 3, 4, 5] {
-                    let key =
-                        KernelKey { method, precision, grains_per_thread, workgroup_size, twice_p, resident };
+                    let key = KernelKey {
+                        method,
+                        precision,
+                        grains_per_thread,
+                        workgroup_size,
+                        twice_p,
+                        resident,
+                        subgroup_halo,
+                    };
                     let src = shaders::source(&key);
                     let module = shaders::validate(&src).unwrap_or_else(|e| panic!("{key:?}: {e}"));
                     assert!(
@@ -27,7 +40,7 @@ fn every_kernel_variant_validates_with_naga() {
             }
         }
     }
-    assert_eq!(count, 80);
+    assert_eq!(count, 112);
     for precision in [Precision::F32, Precision::F64] {
         let src = gchain::gpu::ceiling::source(precision, 8, 128);
         let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
@@ -46,6 +59,7 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         workgroup_size: 1024,
         twice_p: 3,
         resident: true,
+        subgroup_halo: false,
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
 }
@@ -61,6 +75,7 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
             workgroup_size: 128,
             twice_p: 3,
             resident: true,
+            subgroup_halo: false,
         };
         let module = shaders::validate(&shaders::source(&key)).unwrap();
         let (_, tiny) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some("TINY")).unwrap();
@@ -86,14 +101,15 @@ fn loops_in_kernels_are_bounded_by_counts() {
     const BOUNDS: [&str; 6] = ["G", "TWICE_P", "run.probes", "run.steps", "n", "params.steps"];
     let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
     for method in [Method::Verlet, Method::Rk4] {
-        for resident in [true, false] {
+        for (resident, subgroup_halo) in [(true, false), (true, true), (false, false)] {
             let key = KernelKey {
                 method,
                 precision: Precision::F64,
                 grains_per_thread: if resident { 8 } else { 1 },
-                workgroup_size: 128,
+                workgroup_size: if subgroup_halo { 32 } else { 128 },
                 twice_p: 5,
                 resident,
+                subgroup_halo,
             };
             sources.push((format!("{key:?}"), shaders::source(&key)));
         }
@@ -150,14 +166,15 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
     const THREAD_INDICES: [&str; 3] = ["thread", "max(thread, 1u) - 1u", "min(thread + 1u, WG - 1u)"];
     let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
     for method in [Method::Verlet, Method::Rk4] {
-        for resident in [true, false] {
+        for (resident, subgroup_halo) in [(true, false), (true, true), (false, false)] {
             let key = KernelKey {
                 method,
                 precision: Precision::F64,
                 grains_per_thread: if resident { 8 } else { 1 },
-                workgroup_size: 128,
+                workgroup_size: if subgroup_halo { 32 } else { 128 },
                 twice_p: 5,
                 resident,
+                subgroup_halo,
             };
             sources.push((format!("{key:?}"), shaders::source(&key)));
         }
@@ -207,9 +224,16 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
                 }
             }
         }
+        let thread_from = code.windows(2).find(|w| w[0].starts_with("fn thread_index(")).map(|w| w[1]);
+        let uses_thread = code.iter().any(|l| l.contains("thread"));
         assert!(
-            code.iter().filter(|l| l.starts_with("load_chain")).all(|l| l.contains("(wid.x, lid.x)")),
-            "{key}: `thread` must come from the local invocation id"
+            !uses_thread
+                || matches!(thread_from, Some("return inv.lid.x;" | "return inv.lane;"))
+                    && code
+                        .iter()
+                        .filter(|l| l.contains("load_chain"))
+                        .all(|l| l.starts_with("fn ") || l.contains("(inv.wid.x, thread_index(inv))")),
+            "{key}: `thread` must be the local invocation id, or the lane in a workgroup of one subgroup"
         );
         let mut checked = 0;
         for line in &code {

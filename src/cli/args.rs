@@ -201,6 +201,10 @@ pub struct BenchArgs {
     /// on every chain length.
     #[arg(long)]
     pub global_kernel: bool,
+    /// Exchange halos through workgroup memory even for chains one subgroup holds (by
+    /// default those use subgroup shuffles, with no barrier).
+    #[arg(long)]
+    pub workgroup_halo: bool,
     /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
     #[arg(long)]
     pub adapter: Option<String>,

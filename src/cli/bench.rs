@@ -78,6 +78,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
                                             steps_per_dispatch: a.steps_per_dispatch,
                                             grains_per_thread: g,
                                             force_global: a.global_kernel,
+                                            workgroup_halo: a.workgroup_halo,
                                         };
                                         measure_gpu(ctx, precision, method, (chains, grains, steps), tuning)
                                     })

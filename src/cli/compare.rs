@@ -65,6 +65,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
             steps_per_dispatch: a.steps_per_dispatch,
             grains_per_thread: a.grains_per_thread.first().copied(),
             force_global: a.global_kernel,
+            workgroup_halo: a.workgroup_halo,
         };
         for method in [Method::Verlet, Method::Rk4] {
             // The one-thread row is the numerator of the per-core ratio: timed like its

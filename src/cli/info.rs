@@ -21,9 +21,12 @@ pub fn execute() {
             }
         );
         println!(
-            "  SHADER_F64: {}   TIMESTAMP_QUERY: {}",
+            "  SHADER_F64: {}   TIMESTAMP_QUERY: {}   SUBGROUP: {} ({}..{} lanes)",
             f.contains(wgpu::Features::SHADER_F64),
-            f.contains(wgpu::Features::TIMESTAMP_QUERY)
+            f.contains(wgpu::Features::TIMESTAMP_QUERY),
+            f.contains(wgpu::Features::SUBGROUP),
+            info.subgroup_min_size,
+            info.subgroup_max_size
         );
         println!(
             "  max workgroup invocations {}, workgroup memory {} B, storage binding {} B, buffer {} B, workgroups per dimension {}",

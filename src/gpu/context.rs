@@ -110,7 +110,7 @@ impl GpuContext {
 
     /// Opens a device on `adapter` with its full limits and the features gchain can use.
     pub fn from_adapter(adapter: wgpu::Adapter) -> Result<GpuContext> {
-        let wanted = wgpu::Features::SHADER_F64 | wgpu::Features::TIMESTAMP_QUERY;
+        let wanted = wgpu::Features::SHADER_F64 | wgpu::Features::TIMESTAMP_QUERY | wgpu::Features::SUBGROUP;
         let features = adapter.features() & wanted;
         let (device, queue) = pollster::block_on(adapter.request_device(&wgpu::DeviceDescriptor {
             label: Some("gchain"),
@@ -145,6 +145,14 @@ impl GpuContext {
 
     pub fn is_hardware(&self) -> bool {
         is_hardware(&self.info)
+    }
+
+    /// The lanes of every subgroup, where the device has subgroup operations and all its
+    /// subgroups have one size (8 on lavapipe, 32 on NVIDIA): a workgroup of that many
+    /// threads is then one subgroup, and may exchange halos by shuffles.
+    pub fn subgroup_size(&self) -> Option<u32> {
+        let (min, max) = (self.info.subgroup_min_size, self.info.subgroup_max_size);
+        (self.device.features().contains(wgpu::Features::SUBGROUP) && min == max).then_some(min)
     }
 
     pub fn describe(&self) -> String {

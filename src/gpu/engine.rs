@@ -141,6 +141,9 @@ pub struct GpuRun<'a> {
     /// About how many grains each thread keeps in registers (a tuning knob: fewer means
     /// more threads per chain and more halo exchange, more means more registers).
     pub grains_per_thread: u32,
+    /// Exchange halos through workgroup memory even where one subgroup holds the chain
+    /// (by default such chains use subgroup shuffles, with no barrier).
+    pub workgroup_halo: bool,
     pub timings: GpuTimings,
     /// The kernel and the number of chains of each batch run so far.
     pub batches: Vec<(KernelKey, usize)>,
@@ -207,6 +210,7 @@ impl<'a> GpuRun<'a> {
             max_chains_per_batch: None,
             force_global: false,
             grains_per_thread: default_grains_per_thread(ctx),
+            workgroup_halo: false,
             timings: GpuTimings::default(),
             batches: Vec::new(),
         }
@@ -248,6 +252,7 @@ impl<'a> GpuRun<'a> {
         let mut order: Vec<usize> = (0..chains.len()).collect();
         order.sort_by_key(|&i| (twice_p(chains[i].law), chains[i].grains()));
         let (force_global, target) = (self.force_global, self.grains_per_thread);
+        let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
         let key_of = |i: usize| {
             let (threads, g) = layout_for(chains[i].grains(), threads_range, target);
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
@@ -258,6 +263,7 @@ impl<'a> GpuRun<'a> {
                 workgroup_size: if resident { threads } else { max_threads.min(256) },
                 twice_p: twice_p(chains[i].law),
                 resident,
+                subgroup_halo: resident && subgroup == Some(threads),
             }
         };
         let size = std::mem::size_of::<T>() as u64;

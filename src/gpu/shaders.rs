@@ -1,5 +1,6 @@
 //! WGSL sources and their assembly: one source per integrator (`shaders/verlet.wgsl`,
-//! `shaders/rk4.wgsl`) after the shared `shaders/chain_common.wgsl`, with the real type,
+//! `shaders/rk4.wgsl`) after the shared `shaders/chain_common.wgsl` and one of the halo
+//! exchanges (`shaders/halo_workgroup.wgsl`, `shaders/halo_subgroup.wgsl`), with the real type,
 //! the grains per thread, the workgroup size and the contact exponent substituted as
 //! constants in a short header. Every assembled source can be validated by naga
 //! ([`validate`]) without a GPU.
@@ -11,6 +12,8 @@ use crate::real::Precision;
 pub const COMMON: &str = include_str!("../../shaders/chain_common.wgsl");
 pub const VERLET: &str = include_str!("../../shaders/verlet.wgsl");
 pub const RK4: &str = include_str!("../../shaders/rk4.wgsl");
+pub const HALO_WORKGROUP: &str = include_str!("../../shaders/halo_workgroup.wgsl");
+pub const HALO_SUBGROUP: &str = include_str!("../../shaders/halo_subgroup.wgsl");
 
 /// What a compiled kernel is specialised for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -26,14 +29,19 @@ pub struct KernelKey {
     /// Chains kept in registers (`verlet`, `rk4`) or in global memory (`verlet_global`,
     /// `rk4_global`, for chains too long to keep resident; `grains_per_thread` is then 1).
     pub resident: bool,
+    /// Halo exchange by subgroup shuffles, without workgroup memory or barriers: only for
+    /// resident chains whose workgroup is one subgroup of the adapter (`workgroup_size`
+    /// lanes, see `GpuContext::subgroup_size`).
+    pub subgroup_halo: bool,
 }
 
 impl KernelKey {
-    /// Threads per chain x grains per thread (`256x8`), or `global/256` for the
-    /// global-memory kernels.
+    /// Threads per chain x grains per thread (`256x8`, `32x32/sg` with the subgroup halo
+    /// exchange), or `global/256` for the global-memory kernels.
     pub fn layout_name(&self) -> String {
         if self.resident {
-            format!("{}x{}", self.workgroup_size, self.grains_per_thread)
+            let halo = if self.subgroup_halo { "/sg" } else { "" };
+            format!("{}x{}{halo}", self.workgroup_size, self.grains_per_thread)
         } else {
             format!("global/{}", self.workgroup_size)
         }
@@ -75,13 +83,18 @@ impl KernelKey {
         }
     }
 
-    /// Workgroup memory the kernel declares: two double-buffered edge arrays.
+    /// Workgroup memory the kernel declares: two double-buffered edge arrays, or none with
+    /// the subgroup halo exchange.
     pub fn workgroup_bytes(&self) -> u32 {
         let size = match self.precision {
             Precision::F32 => 4,
             Precision::F64 => 8,
         };
-        2 * 2 * self.workgroup_size * size
+        if self.subgroup_halo {
+            0
+        } else {
+            2 * 2 * self.workgroup_size * size
+        }
     }
 }
 
@@ -95,12 +108,13 @@ pub fn source(key: &KernelKey) -> String {
     format!(
         "// Assembled by gchain: {method} in {real}, {g} grains per thread, {wg} threads per chain, p = {twice}/2.\n\
          alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\
-         const TINY: real = {tiny};\n\n{COMMON}\n{body}",
+         const TINY: real = {tiny};\n\n{COMMON}\n{halo}\n{body}",
         method = key.method,
         real = key.precision.name(),
         g = key.grains_per_thread,
         wg = key.workgroup_size,
         twice = key.twice_p,
+        halo = if key.subgroup_halo { HALO_SUBGROUP } else { HALO_WORKGROUP },
         // Exact hexadecimal literals of `Real::TINY` (tests/gpu_shaders.rs).
         tiny = match key.precision {
             Precision::F32 => "0x1p-63f",
@@ -109,12 +123,15 @@ pub fn source(key: &KernelKey) -> String {
     )
 }
 
-/// Parses and validates `wgsl` with naga, with f64 allowed.
+/// Parses and validates `wgsl` with naga, with f64 and subgroup operations allowed (the
+/// engine builds kernels with subgroup operations only for adapters that have them).
 pub fn validate(wgsl: &str) -> Result<naga::Module> {
     let module = naga::front::wgsl::parse_str(wgsl)
         .map_err(|e| Error::Gpu(format!("WGSL does not parse: {}", e.emit_to_string(wgsl))))?;
-    let mut validator =
-        naga::valid::Validator::new(naga::valid::ValidationFlags::all(), naga::valid::Capabilities::FLOAT64);
+    let mut validator = naga::valid::Validator::new(
+        naga::valid::ValidationFlags::all(),
+        naga::valid::Capabilities::FLOAT64 | naga::valid::Capabilities::SUBGROUP,
+    );
     validator
         .validate(&module)
         .map_err(|e| Error::Gpu(format!("WGSL does not validate: {}", e.emit_to_string(wgsl))))?;
