@@ -92,13 +92,10 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
     }
 }
 
-/// The kernels are compiled without naga's injected loop bounds (`GpuContext::kernel`), so
-/// every loop must end by construction: each is a `for` over a counter, up to a count fixed
-/// before the dispatch, and no loop body assigns its counter. `run.steps` is below
-/// u32::MAX (`gpu_supports` refuses longer runs) and `n`, a chain's grains, is far below it.
-#[test]
-fn loops_in_kernels_are_bounded_by_counts() {
-    const BOUNDS: [&str; 6] = ["G", "TWICE_P", "run.probes", "run.steps", "n", "params.steps"];
+/// The source of every kernel the engine builds, named: the ceiling kernel, and each
+/// integrator resident (with either halo exchange) and in global memory, with the general
+/// force law (p = 5/2) so that every loop is there.
+fn every_kernel_source() -> Vec<(String, String)> {
     let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
     for method in [Method::Verlet, Method::Rk4] {
         for (resident, subgroup_halo) in [(true, false), (true, true), (false, false)] {
@@ -114,7 +111,17 @@ fn loops_in_kernels_are_bounded_by_counts() {
             sources.push((format!("{key:?}"), shaders::source(&key)));
         }
     }
-    for (key, src) in &sources {
+    sources
+}
+
+/// The kernels are compiled without naga's injected loop bounds (`GpuContext::kernel`), so
+/// every loop must end by construction: each is a `for` over a counter, up to a count fixed
+/// before the dispatch, and no loop body assigns its counter. `run.steps` is below
+/// u32::MAX (`gpu_supports` refuses longer runs) and `n`, a chain's grains, is far below it.
+#[test]
+fn loops_in_kernels_are_bounded_by_counts() {
+    const BOUNDS: [&str; 6] = ["G", "TWICE_P", "run.probes", "run.steps", "n", "params.steps"];
+    for (key, src) in &every_kernel_source() {
         let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
         assert!(
             !code.iter().any(|l| l.starts_with("loop") || l.starts_with("while") || l.contains(" loop {")),
@@ -164,22 +171,7 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
     const G_INDICES: [&str; 4] = ["i", "0", "G - 1u", "min(i + 1u, G - 1u)"];
     const PARITY_INDICES: [&str; 1] = ["p"];
     const THREAD_INDICES: [&str; 3] = ["thread", "max(thread, 1u) - 1u", "min(thread + 1u, WG - 1u)"];
-    let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
-    for method in [Method::Verlet, Method::Rk4] {
-        for (resident, subgroup_halo) in [(true, false), (true, true), (false, false)] {
-            let key = KernelKey {
-                method,
-                precision: Precision::F64,
-                grains_per_thread: if resident { 8 } else { 1 },
-                workgroup_size: if subgroup_halo { 32 } else { 128 },
-                twice_p: 5,
-                resident,
-                subgroup_halo,
-            };
-            sources.push((format!("{key:?}"), shaders::source(&key)));
-        }
-    }
-    for (key, src) in &sources {
+    for (key, src) in &every_kernel_source() {
         let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
         // Non-buffer arrays: module-scope private and workgroup ones, function locals, and
         // pointer parameters to function arrays (indexed as `(*name)[..]`).
