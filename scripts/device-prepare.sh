@@ -13,9 +13,10 @@ cargo build --release
 cp target/release/gchain .dev/
 # Earlier commits' kernels, to measure against the current ones on the card
 # (BENCHMARKS.md): a35f6f3 has one-barrier global-memory kernels, 5bb6d2c compiles the
-# kernels with naga's loop bounds (and, like every commit before 3c357de, its index clamps). Each is built in a worktree sharing the target folder,
-# which leaves its binary (and its build script's commit) in target/release, because cargo
-# hashes units independently of the source path; the touch makes cargo put this tree's back.
+# kernels with naga's loop bounds (both, like every commit before 3c357de, also with its
+# index clamps). Each is built in a worktree sharing the target folder, which leaves its
+# binary (and its build script's commit) in target/release, because cargo hashes units
+# independently of the source path; the touch makes cargo put this tree's back.
 build_at() {
     rm -rf "/tmp/gchain-$2"
     git worktree add -q --detach "/tmp/gchain-$2" "$1"
