@@ -25,6 +25,21 @@ fn verification_passes_a_correct_result_and_fails_a_corrupted_one() {
     assert!(!v.pass && v.deviation >= 0.05, "a 5% error must fail: {v:?}");
 }
 
+/// A probe the pulse has not reached holds only the precursor, whose relative error means
+/// nothing: it is left out, and a chain with no other probe cannot pass.
+#[test]
+fn verification_leaves_out_probes_the_pulse_has_not_reached_and_fails_without_any() {
+    let spec = ChainSpec { impulse: 1.0, ..ChainSpec::default() };
+    for (probes, compared) in [(vec![50, 900], 1), (vec![900], 0)] {
+        let plan = with_precision(plan(Method::Verlet, 1e-3, 2.0, probes.clone(), 0.01), Precision::F32);
+        let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+        let run = cpu::run_chain(&chains[0], &plan, 0);
+        let v = verify_chain(&chains[0], &plan, &run);
+        assert_eq!(v.probes_compared, compared, "probes {probes:?}: {v:?}");
+        assert_eq!(v.pass, compared > 0, "probes {probes:?}: {v:?}");
+    }
+}
+
 #[test]
 fn picks_cover_first_last_strongest_and_longest() {
     let specs: Vec<ChainSpec> = (0..10)

@@ -106,7 +106,11 @@ pub fn execute(config: &RunConfig, quiet: bool, stop: &AtomicBool) -> Result<Run
                     v.truncation,
                     v.allowed,
                     v.probes_compared,
-                    if v.pass { "ok" } else { "FAILED" }
+                    match (v.pass, v.probes_compared) {
+                        (true, _) => "ok",
+                        (false, 0) => "FAILED (no probe saw the pulse)",
+                        (false, _) => "FAILED",
+                    }
                 );
             }
         }
@@ -119,7 +123,16 @@ pub fn execute(config: &RunConfig, quiet: bool, stop: &AtomicBool) -> Result<Run
         w.flush().map_err(|e| Error::io(&path, e))?;
         crate::cli::summary(quiet, format_args!("wrote {}", path.display()));
         verified = results.iter().all(|v| v.pass);
-        if !verified {
+        let unseen: Vec<String> =
+            results.iter().filter(|v| v.probes_compared == 0).map(|v| v.chain.to_string()).collect();
+        if !unseen.is_empty() {
+            eprintln!(
+                "gchain: error: verification impossible for chain(s) {}: no probe saw the pulse by t-end (peak velocity \
+                 below {} of the impulse); add a --probe nearer the top or raise --t-end",
+                unseen.join(", "),
+                gchain::simulate::verify::PULSE_FLOOR
+            );
+        } else if !verified {
             eprintln!("gchain: error: verification failed: results deviate from the reference more than the scheme allows");
         }
     }

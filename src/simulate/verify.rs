@@ -6,8 +6,10 @@
 //! step: the same scheme run by the CPU in the same precision (its truncation error plus
 //! that precision's rounding). A result passes when its deviation is within 1.5 times that
 //! expectation (plus a few ulps of the probe peak). Probes the pulse has not reached
-//! (peak below 1e-3 of the largest probe peak) are left out: their relative error is
-//! the ratio of two precursors and means nothing.
+//! (peak below 1e-3 of the largest probe peak or of the impulse) are left out: their
+//! relative error is the ratio of two precursors and means nothing. A chain none of whose
+//! probes the pulse reached cannot be verified, and does not pass. (The pulse's velocity
+//! falls off only as depth^(-1/4), PHYSICS.md: about 0.1 of the impulse at depth 5000.)
 
 use serde::Serialize;
 
@@ -21,6 +23,10 @@ use crate::simulate::record::ChainRecord;
 /// Tightness of the reference relative to the expected truncation error.
 pub const REFERENCE_RTOL: f64 = 1e-11;
 
+/// A probe counts as reached by the pulse when its peak velocity is at least this
+/// fraction of the impulse (and of the largest probe peak).
+pub const PULSE_FLOOR: f64 = 1e-3;
+
 /// How one chain's result compares with the reference.
 #[derive(Clone, Debug, Serialize)]
 pub struct Verification {
@@ -32,6 +38,7 @@ pub struct Verification {
     /// The same for the CPU run of the same scheme in f64 (truncation error alone).
     pub truncation: f64,
     pub allowed: f64,
+    /// Probes the pulse reached; with none the chain cannot be verified and fails.
     pub probes_compared: usize,
     pub pass: bool,
 }
@@ -63,10 +70,11 @@ pub fn pick_chains(chains: &[Chain], k: usize) -> Vec<usize> {
     picks
 }
 
-/// Per-probe relative deviations of `a` from `reference`, over probes the pulse reached.
-fn deviation(a: &ChainRecord, reference: &ChainRecord) -> (f64, usize) {
+/// The largest relative deviation of `a` from `reference` over the probes the pulse
+/// reached (peak at least `floor` and 1e-3 of the largest), and how many those are.
+fn deviation(a: &ChainRecord, reference: &ChainRecord, floor: f64) -> (f64, usize) {
     let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let largest = reference.probe_v.iter().map(|v| peak(v)).fold(0.0, f64::max);
+    let largest = reference.probe_v.iter().map(|v| peak(v)).fold(0.0, f64::max).max(floor * 1e3);
     let mut worst: f64 = 0.0;
     let mut compared = 0;
     let len = a.times.len().min(reference.times.len());
@@ -98,9 +106,10 @@ pub fn verify_chain(chain: &Chain, plan: &RunPlan, record: &ChainRecord) -> Veri
     let twin = cpu::run_chain(chain, &twin_plan, record.chain);
     twin_plan.integration.precision = Precision::F64;
     let twin64 = cpu::run_chain(chain, &twin_plan, record.chain);
-    let (dev, compared) = deviation(record, &reference);
-    let (expected, _) = deviation(&twin, &reference);
-    let (truncation, _) = deviation(&twin64, &reference);
+    let floor = PULSE_FLOOR * chain.spec.impulse.abs();
+    let (dev, compared) = deviation(record, &reference, floor);
+    let (expected, _) = deviation(&twin, &reference, floor);
+    let (truncation, _) = deviation(&twin64, &reference, floor);
     let allowed = 1.5 * expected + 16.0 * plan.integration.precision.epsilon();
     Verification {
         chain: record.chain,
@@ -109,6 +118,6 @@ pub fn verify_chain(chain: &Chain, plan: &RunPlan, record: &ChainRecord) -> Veri
         truncation,
         allowed,
         probes_compared: compared,
-        pass: record.is_complete() && dev <= allowed,
+        pass: record.is_complete() && compared > 0 && dev <= allowed,
     }
 }
