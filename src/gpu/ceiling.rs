@@ -122,28 +122,14 @@ fn measure_in<T: Real>(
             2 * bytes
         )));
     }
-    let storage = |label: &str, contents: &[u8], extra: wgpu::BufferUsages| {
-        device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some(label),
-            contents,
-            usage: wgpu::BufferUsages::STORAGE | extra,
-        })
-    };
-    let consts_buf = storage("ceiling constants", bytemuck::cast_slice(&consts), wgpu::BufferUsages::empty());
-    let values_buf = storage(
+    let consts_buf =
+        ctx.storage("ceiling constants", bytemuck::cast_slice(&consts), wgpu::BufferUsages::empty());
+    let values_buf = ctx.storage(
         "ceiling values",
         bytemuck::cast_slice(&start),
         wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
     );
-    let readback = |label: &str, size: u64| {
-        device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
-    };
-    let values_read = readback("ceiling values readback", bytes);
+    let values_read = ctx.readback("ceiling values readback", bytes);
     let timer = KernelTimer::new(ctx);
     let run = |steps: u32| -> Result<(f64, Option<f64>)> {
         // The uniform is padded to the 16 bytes a uniform binding may need.

@@ -7,6 +7,7 @@ use std::collections::HashMap;
 use std::sync::{Arc, Mutex};
 
 use bytemuck::Pod;
+use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
 use crate::gpu::shaders::{self, KernelKey};
@@ -220,6 +221,25 @@ impl GpuContext {
         }
         let layout = pipeline.get_bind_group_layout(0);
         Ok((pipeline, layout))
+    }
+
+    /// A storage buffer holding `bytes`, with the `extra` usages.
+    pub fn storage(&self, label: &str, bytes: &[u8], extra: wgpu::BufferUsages) -> wgpu::Buffer {
+        self.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
+            label: Some(label),
+            contents: bytes,
+            usage: wgpu::BufferUsages::STORAGE | extra,
+        })
+    }
+
+    /// A buffer of `size` bytes to copy results into and map for reading ([`GpuContext::map_all`]).
+    pub fn readback(&self, label: &str, size: u64) -> wgpu::Buffer {
+        self.device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size,
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        })
     }
 
     /// Maps `buffers` for reading and waits until `submission` (which fills them) is done.

@@ -12,7 +12,6 @@
 use std::time::Instant;
 
 use bytemuck::{Pod, Zeroable};
-use wgpu::util::DeviceExt;
 
 use crate::error::{Error, Result};
 use crate::gpu::context::{GpuContext, KernelTimer};
@@ -313,23 +312,6 @@ impl<'a> GpuRun<'a> {
         Ok(records.into_iter().map(|r| r.expect("every chain ran in a batch")).collect())
     }
 
-    fn storage(&self, label: &str, bytes: &[u8], extra: wgpu::BufferUsages) -> wgpu::Buffer {
-        self.ctx.device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
-            label: Some(label),
-            contents: bytes,
-            usage: wgpu::BufferUsages::STORAGE | extra,
-        })
-    }
-
-    fn readback(&self, label: &str, size: u64) -> wgpu::Buffer {
-        self.ctx.device.create_buffer(&wgpu::BufferDescriptor {
-            label: Some(label),
-            size,
-            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
-            mapped_at_creation: false,
-        })
-    }
-
     /// Reads back the finished dispatch `done` from `slot` into the records.
     fn collect<T: Real>(
         &mut self,
@@ -451,11 +433,11 @@ impl<'a> GpuRun<'a> {
 
         let device = &ctx.device;
         let none = wgpu::BufferUsages::empty();
-        let coeffs_buf = self.storage("coeffs", bytemuck::cast_slice(&coeffs), none);
-        let chain_u32_buf = self.storage("chain_u32", bytemuck::cast_slice(&chain_u32), none);
-        let eta_buf = self.storage("chain_eta", bytemuck::cast_slice(&chain_eta), none);
-        let const_buf = self.storage("grain_const", bytemuck::cast_slice(&grain_const), none);
-        let state_buf = self.storage("state", bytemuck::cast_slice(&state), wgpu::BufferUsages::COPY_SRC);
+        let coeffs_buf = self.ctx.storage("coeffs", bytemuck::cast_slice(&coeffs), none);
+        let chain_u32_buf = self.ctx.storage("chain_u32", bytemuck::cast_slice(&chain_u32), none);
+        let eta_buf = self.ctx.storage("chain_eta", bytemuck::cast_slice(&chain_eta), none);
+        let const_buf = self.ctx.storage("grain_const", bytemuck::cast_slice(&grain_const), none);
+        let state_buf = self.ctx.storage("state", bytemuck::cast_slice(&state), wgpu::BufferUsages::COPY_SRC);
         let samples_bytes = (nc * probe_slots * sample_capacity * 2) as u64 * size;
         let samples_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("samples"),
@@ -465,8 +447,8 @@ impl<'a> GpuRun<'a> {
         });
         let status_init = vec![NO_FAILURE; nc];
         let status_buf =
-            self.storage("status", bytemuck::cast_slice(&status_init), wgpu::BufferUsages::COPY_SRC);
-        let state_read = self.readback("state readback", (nc * 3 * np) as u64 * size);
+            self.ctx.storage("status", bytemuck::cast_slice(&status_init), wgpu::BufferUsages::COPY_SRC);
+        let state_read = self.ctx.readback("state readback", (nc * 3 * np) as u64 * size);
         let scratch_buf = key.uses_scratch().then(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("scratch"),
@@ -504,8 +486,8 @@ impl<'a> GpuRun<'a> {
                 Slot {
                     uniform,
                     bind_group,
-                    samples: self.readback("samples readback", samples_bytes),
-                    status: self.readback("status readback", (nc * 4) as u64),
+                    samples: self.ctx.readback("samples readback", samples_bytes),
+                    status: self.ctx.readback("status readback", (nc * 4) as u64),
                     timer: KernelTimer::new(ctx),
                 }
             })
