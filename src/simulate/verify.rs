@@ -74,13 +74,14 @@ pub fn pick_chains(chains: &[Chain], k: usize) -> Vec<usize> {
 /// reached (peak at least `floor` and 1e-3 of the largest), and how many those are.
 fn deviation(a: &ChainRecord, reference: &ChainRecord, floor: f64) -> (f64, usize) {
     let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let largest = reference.probe_v.iter().map(|v| peak(v)).fold(0.0, f64::max).max(floor * 1e3);
+    let largest = reference.probe_v.iter().map(|v| peak(v)).fold(0.0, f64::max);
+    let reached = (1e-3 * largest).max(floor);
     let mut worst: f64 = 0.0;
     let mut compared = 0;
     let len = a.times.len().min(reference.times.len());
     for (x, r) in a.probe_v.iter().zip(&reference.probe_v) {
         let p = peak(r);
-        if p < 1e-3 * largest || p == 0.0 {
+        if p < reached || p == 0.0 {
             continue;
         }
         compared += 1;
