@@ -1,12 +1,31 @@
 //! Where an ensemble runs: the native CPU integrators or the GPU engine, chosen once
 //! ([`Backend::choose`]) and then used by `run`, `verify` and the experiments alike.
+//! The choice is explained in [`Chosen::notes`], never printed: the caller decides
+//! whether to show it.
+
+use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::gpu::{gpu_supports, AdapterChoice, GpuContext, GpuRun};
 use crate::model::Chain;
-use crate::output::BackendInfo;
 use crate::real::Precision;
 use crate::simulate::{cpu, ChainRecord, RunPlan};
+
+/// Which engine ran the chains, as recorded in run.json.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct BackendInfo {
+    /// "cpu" (native integrators) or "gpu".
+    pub backend: String,
+    /// Adapter name and type for the GPU; the CPU description otherwise.
+    pub device: String,
+}
+
+/// A backend opened for a plan, and what the user should know about the choice (why
+/// `auto` fell back to the CPU, or that f64 was lowered to f32).
+pub struct Chosen {
+    pub backend: Backend,
+    pub notes: Vec<String>,
+}
 
 /// What the user asked for.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -26,52 +45,58 @@ pub enum Backend {
 }
 
 impl Backend {
-    /// Opens the backend for `choice`. `auto` explains on stderr why it uses the CPU.
-    /// With `f32_fallback`, a plan in f64 is lowered to f32 where the adapter lacks f64.
+    /// Opens the backend for `choice`; the CPU choice opens no GPU adapter at all, and
+    /// neither does `auto` for a plan only the CPU can run (Bulirsch-Stoer). With
+    /// `f32_fallback`, a plan in f64 is lowered to f32 where the adapter lacks f64.
     pub fn choose(
         choice: BackendChoice,
         adapter: Option<&str>,
         f32_fallback: bool,
         chains: &[Chain],
         plan: &mut RunPlan,
-    ) -> Result<Backend> {
-        let check = |ctx: &GpuContext, plan: &mut RunPlan| -> Result<()> {
+    ) -> Result<Chosen> {
+        let mut notes = Vec::new();
+        let mut check = |ctx: &GpuContext, plan: &mut RunPlan| -> Result<()> {
             if plan.integration.precision == Precision::F64 && !ctx.supports_f64() && f32_fallback {
-                eprintln!(
-                    "gchain: warning: {} has no f64 shaders; running in f32 (--f32-fallback)",
+                notes.push(format!(
+                    "warning: {} has no f64 shaders; running in f32 (--f32-fallback)",
                     ctx.info.name
-                );
+                ));
                 plan.integration.precision = Precision::F32;
             }
             chains.iter().try_for_each(|c| gpu_supports(ctx, c, plan))
         };
-        match choice {
-            BackendChoice::Cpu => Ok(Backend::Cpu),
+        let gpu = |ctx: GpuContext| Backend::Gpu(Box::new(ctx), Default::default());
+        let backend = match choice {
+            BackendChoice::Cpu => Backend::Cpu,
             BackendChoice::Gpu => {
                 let ctx = GpuContext::open(AdapterChoice::Any, adapter)?;
                 check(&ctx, plan)?;
-                Ok(Backend::Gpu(Box::new(ctx), Default::default()))
+                gpu(ctx)
             }
+            BackendChoice::Auto if plan.integration.method == crate::integrate::Method::Bs => Backend::Cpu,
             BackendChoice::Auto => match GpuContext::open(AdapterChoice::Hardware, adapter) {
                 Ok(ctx) => match check(&ctx, plan) {
-                    Ok(()) => Ok(Backend::Gpu(Box::new(ctx), Default::default())),
+                    Ok(()) => gpu(ctx),
                     Err(why) => {
-                        eprintln!(
-                            "gchain: {} cannot run this plan ({why}); using the native CPU integrators",
+                        notes.push(format!(
+                            "{} cannot run this plan ({why}); using the native CPU integrators",
                             ctx.info.name
-                        );
-                        Ok(Backend::Cpu)
+                        ));
+                        Backend::Cpu
                     }
                 },
                 Err(_) => {
-                    eprintln!(
-                        "gchain: no hardware GPU adapter; using the native CPU integrators (faster here than a \
-                         software Vulkan adapter; --backend gpu forces one)"
+                    notes.push(
+                        "no hardware GPU adapter; using the native CPU integrators (faster here than a software \
+                         Vulkan adapter; --backend gpu forces one)"
+                            .into(),
                     );
-                    Ok(Backend::Cpu)
+                    Backend::Cpu
                 }
             },
-        }
+        };
+        Ok(Chosen { backend, notes })
     }
 
     pub fn info(&self) -> BackendInfo {

@@ -11,7 +11,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use clap::{CommandFactory, FromArgMatches};
 
 use cli::args::{Cli, Command, RunArgs};
-use cli::config::RunConfig;
+use cli::resolve::{RunConfig, ScatterConfig};
 
 fn main() -> ExitCode {
     let matches = Cli::command().get_matches();
@@ -35,19 +35,18 @@ fn main() -> ExitCode {
             run_args.verify = args.chains.max(1);
             run(&run_args, &explicit_in(&matches, "verify"), cli.quiet, stop)
         }
-        Some(Command::Scatter(args)) => {
-            cli::scatter::execute(&args, &explicit_in(&matches, "scatter"), cli.quiet, stop)
-                .map(|o| match o {
-                    cli::scatter::ScatterOutcome::Done => ExitCode::SUCCESS,
-                    cli::scatter::ScatterOutcome::Interrupted => ExitCode::from(130),
-                })
-                .map_err(Into::into)
-        }
+        Some(Command::Scatter(args)) => ScatterConfig::from_args(&args, &explicit_in(&matches, "scatter"))
+            .and_then(|config| cli::scatter::execute(&config, cli.quiet, stop))
+            .map(|o| match o {
+                cli::scatter::ScatterOutcome::Done => ExitCode::SUCCESS,
+                cli::scatter::ScatterOutcome::Interrupted => ExitCode::from(130),
+            })
+            .map_err(Into::into),
         Some(Command::Merge(args)) => {
-            cli::scatter::merge(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::merge::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Fit(args)) => {
-            cli::scatter::fit(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::fit::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Reproduce(args)) => {
             cli::reproduce::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
@@ -88,12 +87,9 @@ fn run(
     stop: &AtomicBool,
 ) -> anyhow::Result<ExitCode> {
     let config = RunConfig::from_args(args, explicit)?;
-    let outcome = cli::run::execute(&config, quiet, stop)?;
-    Ok(if outcome.interrupted {
-        ExitCode::from(130)
-    } else if outcome.complete && outcome.verified {
-        ExitCode::SUCCESS
-    } else {
-        ExitCode::from(1)
+    Ok(match cli::run::execute(config, quiet, stop)? {
+        cli::run::Ending::Success => ExitCode::SUCCESS,
+        cli::run::Ending::Failed => ExitCode::from(1),
+        cli::run::Ending::Interrupted => ExitCode::from(130),
     })
 }

@@ -111,6 +111,30 @@ impl Precision {
     }
 }
 
+/// Runs `$body` with the type alias `$T` bound to the Rust type of the precision `$p`:
+/// the one place where a run-time [`Precision`] turns into a compile-time [`Real`].
+///
+/// ```
+/// use gchain::{with_real, Precision, Real};
+/// let bytes = with_real!(Precision::F32, T => std::mem::size_of::<T>());
+/// assert_eq!(bytes, 4);
+/// ```
+#[macro_export]
+macro_rules! with_real {
+    ($p:expr, $T:ident => $body:expr) => {
+        match $p {
+            $crate::Precision::F32 => {
+                type $T = f32;
+                $body
+            }
+            $crate::Precision::F64 => {
+                type $T = f64;
+                $body
+            }
+        }
+    };
+}
+
 impl std::fmt::Display for Precision {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())

@@ -304,10 +304,7 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
         }
         start.elapsed().as_secs_f64()
     }
-    let wall_s = fastest_of(3, || match precision {
-        Precision::F32 => go::<f32>(passes),
-        Precision::F64 => go::<f64>(passes),
-    });
+    let wall_s = fastest_of(3, || crate::with_real!(precision, T => go::<T>(passes)));
     let device = "one core, one sqrt and one division per grain only".to_string();
     Measurement::new("ceiling", device, precision, Method::Verlet, (1, 1000, passes), wall_s, None)
 }

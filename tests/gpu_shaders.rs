@@ -271,3 +271,81 @@ fn matching_bracket(s: &str) -> Option<usize> {
     }
     None
 }
+
+/// The kernel variants whose layout contract with the host is checked.
+fn contract_keys() -> Vec<KernelKey> {
+    let mut keys = Vec::new();
+    for method in [Method::Verlet, Method::Rk4] {
+        for precision in [Precision::F32, Precision::F64] {
+            for (workgroup_size, grains_per_thread, resident, subgroup_halo) in
+                [(128, 8, true, false), (8, 32, true, true), (256, 1, false, false)]
+            {
+                keys.push(KernelKey {
+                    method,
+                    precision,
+                    grains_per_thread,
+                    workgroup_size,
+                    twice_p: 3,
+                    resident,
+                    subgroup_halo,
+                });
+            }
+        }
+    }
+    keys
+}
+
+#[test]
+fn host_dispatch_params_match_the_kernels_struct_dispatch_as_naga_reflects_it() {
+    use gchain::gpu::engine::{DispatchParams, DISPATCH_LAYOUT};
+    for key in contract_keys() {
+        let module = shaders::validate(&shaders::source(&key)).unwrap();
+        let (_, ty) = module
+            .types
+            .iter()
+            .find(|(_, t)| t.name.as_deref() == Some("Dispatch"))
+            .unwrap_or_else(|| panic!("{key:?}: no struct Dispatch"));
+        let naga::TypeInner::Struct { members, span } = &ty.inner else { panic!("Dispatch is not a struct") };
+        let kernel: Vec<(String, usize)> =
+            members.iter().map(|m| (m.name.clone().unwrap_or_default(), m.offset as usize)).collect();
+        let host: Vec<(String, usize)> = DISPATCH_LAYOUT.iter().map(|(n, o)| (n.to_string(), *o)).collect();
+        assert_eq!(kernel, host, "{key:?}: struct Dispatch and DispatchParams differ");
+        assert_eq!(*span as usize, std::mem::size_of::<DispatchParams>(), "{key:?}: sizes differ");
+    }
+}
+
+#[test]
+fn host_bindings_match_the_kernels_bindings_as_naga_reflects_them() {
+    use gchain::gpu::engine::{bindings_for, BINDINGS};
+    for key in contract_keys() {
+        let (module, info) = shaders::reflect(&shaders::source(&key)).unwrap();
+        // Every binding of the host's table is declared by the kernel, with its number and access.
+        for b in BINDINGS {
+            let (_, var) = module
+                .global_variables
+                .iter()
+                .find(|(_, v)| v.name.as_deref() == Some(b.name))
+                .unwrap_or_else(|| panic!("{key:?}: the kernel declares no `{}`", b.name));
+            let rb = var.binding.as_ref().unwrap_or_else(|| panic!("`{}` has no binding", b.name));
+            assert_eq!((rb.group, rb.binding), (0, b.number), "{key:?}: `{}`", b.name);
+            let written = match var.space {
+                naga::AddressSpace::Uniform => false,
+                naga::AddressSpace::Storage { access } => access.contains(naga::StorageAccess::STORE),
+                other => panic!("{key:?}: `{}` is in {other:?}", b.name),
+            };
+            assert_eq!(written, b.written, "{key:?}: `{}` read_write", b.name);
+        }
+        // The entry point uses exactly the bindings the host binds for this kernel.
+        let index = module.entry_points.iter().position(|e| e.name == key.entry_point()).unwrap();
+        let uses = info.get_entry_point(index);
+        let mut used: Vec<u32> = module
+            .global_variables
+            .iter()
+            .filter(|(h, v)| v.binding.is_some() && !uses[*h].is_empty())
+            .map(|(_, v)| v.binding.as_ref().unwrap().binding)
+            .collect();
+        used.sort();
+        let bound: Vec<u32> = bindings_for(&key).map(|b| b.number).collect();
+        assert_eq!(used, bound, "{key:?}: bindings used by the kernel vs bound by the host");
+    }
+}

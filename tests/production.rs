@@ -43,6 +43,15 @@ fn lines(path: &Path) -> usize {
     std::fs::read_to_string(path).map(|t| t.lines().count()).unwrap_or(0)
 }
 
+/// Lines of a results log that a kill left whole: newline-terminated and valid JSON (a
+/// kill during an append of several large lines can leave the last one torn).
+fn intact_lines(path: &Path) -> usize {
+    let text = std::fs::read_to_string(path).unwrap_or_default();
+    text.split_inclusive('\n')
+        .take_while(|l| l.ends_with('\n') && serde_json::from_str::<serde_json::Value>(l).is_ok())
+        .count()
+}
+
 #[test]
 fn killed_sweep_resumes_to_the_same_results_as_an_uninterrupted_one() {
     let whole = dir("whole");
@@ -380,7 +389,7 @@ fn killed_run_ensemble_resumes_to_the_same_files() {
     }
     child.kill().unwrap();
     child.wait().unwrap();
-    let saved = lines(&killed.join("results.jsonl"));
+    let saved = intact_lines(&killed.join("results.jsonl"));
     assert!(saved < 12, "the run finished before the kill; enlarge it");
     let o = ok(run_ensemble(&killed, &["--resume"]).output().unwrap());
     assert!(stderr(&o).contains(&format!("{saved} chain(s) were already finished")), "{}", stderr(&o));

@@ -8,16 +8,18 @@ use gchain::backend::Backend;
 use gchain::experiment::arrival::Arrivals;
 use gchain::experiment::peaks::leading_peak;
 use gchain::experiment::scatter::Separation;
-use gchain::experiment::sweep::Sweep;
+use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::model::{ChainSpec, Impurities};
 
 #[test]
 fn ratios_are_independent_of_impulse_in_the_linear_regime() {
     let sweep = |v: f64| {
-        Sweep { d_imp: vec![300, 600], v_i: vec![v], ..Sweep::default() }.run(&Backend::Cpu).unwrap()
+        Sweep { impurity_depth: vec![300, 600], impulse: vec![v], ..Sweep::default() }
+            .run(&Backend::Cpu)
+            .unwrap()
     };
     let (a, b, c) = (sweep(0.1), sweep(0.01), sweep(0.001));
-    let worst = |x: &gchain::experiment::sweep::SweepOutput, y: &gchain::experiment::sweep::SweepOutput| {
+    let worst = |x: &ScatterTable, y: &ScatterTable| {
         let mut worst: f64 = 0.0;
         for (p, q) in x.rows.iter().zip(&y.rows) {
             for (u, w) in [(p.r11, q.r11), (p.r22, q.r22), (p.r21, q.r21)] {
@@ -38,9 +40,14 @@ fn ratios_are_independent_of_impulse_in_the_linear_regime() {
 
 #[test]
 fn paper_fig4_timing_incident_near_2_reflected_within_9_and_10() {
-    let out = Sweep { d_imp: vec![300], d: vec![200], v_i: vec![15.0], ..Sweep::default() }
-        .run(&Backend::Cpu)
-        .unwrap();
+    let out = Sweep {
+        impurity_depth: vec![300],
+        probe_distance: vec![200],
+        impulse: vec![15.0],
+        ..Sweep::default()
+    }
+    .run(&Backend::Cpu)
+    .unwrap();
     let r = &out.rows[0];
     println!("{r:?}");
     assert_eq!(r.probe, 100);
@@ -56,7 +63,12 @@ fn paper_fig4_timing_incident_near_2_reflected_within_9_and_10() {
 fn raw_method_flags_overlapping_windows_that_the_twin_method_resolves() {
     // The paper's Fig. 7: d = 100 and deep impurities, the incident tail still rings when
     // the reflection arrives.
-    let base = Sweep { d_imp: vec![400, 1100], d: vec![100], v_i: vec![0.1], ..Sweep::default() };
+    let base = Sweep {
+        impurity_depth: vec![400, 1100],
+        probe_distance: vec![100],
+        impulse: vec![0.1],
+        ..Sweep::default()
+    };
     let raw = Sweep { separation: Separation::Raw, ..base.clone() }.run(&Backend::Cpu).unwrap();
     let twin = base.run(&Backend::Cpu).unwrap();
     assert_eq!(raw.rows[0].flags, "", "shallow impurities separate cleanly");

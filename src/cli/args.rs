@@ -379,3 +379,65 @@ impl Default for RunArgs {
         }
     }
 }
+
+// The one place each flag enum becomes its library type.
+
+impl From<PrecisionArg> for gchain::Precision {
+    fn from(p: PrecisionArg) -> Self {
+        match p {
+            PrecisionArg::F32 => gchain::Precision::F32,
+            PrecisionArg::F64 => gchain::Precision::F64,
+        }
+    }
+}
+
+impl From<MethodArg> for gchain::integrate::Method {
+    fn from(m: MethodArg) -> Self {
+        use gchain::integrate::Method;
+        match m {
+            MethodArg::Verlet => Method::Verlet,
+            MethodArg::Rk4 => Method::Rk4,
+            MethodArg::Bs => Method::Bs,
+        }
+    }
+}
+
+impl From<FixedMethodArg> for gchain::integrate::Method {
+    fn from(m: FixedMethodArg) -> Self {
+        use gchain::integrate::Method;
+        match m {
+            FixedMethodArg::Verlet => Method::Verlet,
+            FixedMethodArg::Rk4 => Method::Rk4,
+        }
+    }
+}
+
+impl From<BackendArg> for gchain::BackendChoice {
+    fn from(b: BackendArg) -> Self {
+        use gchain::BackendChoice;
+        match b {
+            BackendArg::Auto => BackendChoice::Auto,
+            BackendArg::Cpu => BackendChoice::Cpu,
+            BackendArg::Gpu => BackendChoice::Gpu,
+        }
+    }
+}
+
+impl From<BottomArg> for gchain::model::Bottom {
+    fn from(b: BottomArg) -> Self {
+        match b {
+            BottomArg::Wall => gchain::model::Bottom::Wall,
+            BottomArg::Free => gchain::model::Bottom::Free,
+        }
+    }
+}
+
+impl From<SeparationArg> for gchain::experiment::scatter::Separation {
+    fn from(s: SeparationArg) -> Self {
+        use gchain::experiment::scatter::Separation;
+        match s {
+            SeparationArg::Twin => Separation::Twin,
+            SeparationArg::Raw => Separation::Raw,
+        }
+    }
+}

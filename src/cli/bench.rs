@@ -5,7 +5,7 @@ use gchain::integrate::Method;
 use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
 use gchain::{Error, Precision, Result};
 
-use crate::cli::args::{BenchArgs, BenchBackend, FixedMethodArg, PrecisionArg};
+use crate::cli::args::{BenchArgs, BenchBackend};
 
 pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     if a.compare {
@@ -48,15 +48,9 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     );
     for &backend in &backends {
         for &prec in &a.precision {
-            let precision = match prec {
-                PrecisionArg::F32 => Precision::F32,
-                PrecisionArg::F64 => Precision::F64,
-            };
+            let precision: Precision = prec.into();
             for &m in &a.method {
-                let method = match m {
-                    FixedMethodArg::Verlet => Method::Verlet,
-                    FixedMethodArg::Rk4 => Method::Rk4,
-                };
+                let method: Method = m.into();
                 for &chains in &a.chains {
                     for &grains in &a.grains {
                         let steps = (a.budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64;

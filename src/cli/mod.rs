@@ -1,19 +1,75 @@
-//! The command-line interface: clap argument structs ([`args`]) kept apart from the
-//! validated run configuration they resolve into ([`config`]), and the commands.
+//! The command-line interface, the only part of gchain that writes to the terminal: raw
+//! clap arguments ([`args`]) resolved into validated configurations ([`resolve`]), one
+//! thin file per command over the library, and what they share: summaries, the progress
+//! bar, the resume hint.
 
 pub mod args;
 pub mod bench;
 pub mod compare;
-pub mod config;
+pub mod fit;
 pub mod info;
+pub mod merge;
 pub mod reproduce;
+pub mod resolve;
 pub mod run;
 pub mod scatter;
+
+use std::io::IsTerminal;
 
 /// A summary line on stderr ("wrote ...", "merged ..."), which `--quiet` silences. Errors
 /// and the resume hint of an interrupted run are printed regardless.
 pub fn summary(quiet: bool, message: std::fmt::Arguments) {
     if !quiet {
         eprintln!("gchain: {message}");
+    }
+}
+
+/// What the library said about its choice of backend.
+pub fn notes(quiet: bool, notes: &[String]) {
+    for n in notes {
+        summary(quiet, format_args!("{n}"));
+    }
+}
+
+/// The command line that continues an interrupted run: this one with `--resume`.
+pub fn resume_hint() -> String {
+    let mut args: Vec<String> = std::env::args().collect();
+    if args.len() == 1 {
+        args.push("run".into());
+    }
+    if !args.iter().any(|a| a == "--resume") {
+        args.push("--resume".into());
+    }
+    args.join(" ")
+}
+
+/// A progress bar on stderr, shown when stderr is a terminal and not `--quiet`.
+pub struct Bar(indicatif::ProgressBar);
+
+impl Bar {
+    pub fn new(quiet: bool) -> Bar {
+        let shown = !quiet && std::io::stderr().is_terminal();
+        Bar(if shown { indicatif::ProgressBar::new(0) } else { indicatif::ProgressBar::hidden() })
+    }
+}
+
+impl gchain::progress::Progress for Bar {
+    fn start(&self, total: usize, unit: &str) {
+        self.0.set_length(total as u64);
+        self.0.set_style(
+            indicatif::ProgressStyle::with_template(&format!(
+                "{{bar:40}} {{pos}}/{{len}} {unit}, {{msg}} [{{elapsed}} elapsed, eta {{eta}}]"
+            ))
+            .expect("the progress template is valid"),
+        );
+    }
+
+    fn advance(&self, done: usize, status: &str) {
+        self.0.inc(done as u64);
+        self.0.set_message(status.to_string());
+    }
+
+    fn finish(&self) {
+        self.0.finish_and_clear();
     }
 }

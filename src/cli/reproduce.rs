@@ -5,21 +5,24 @@ use gchain::experiment::sweep::Sweep;
 use gchain::Result;
 
 use crate::cli::args::ReproduceArgs;
-use crate::cli::scatter::{integration, open_backend};
+use crate::cli::resolve::engine;
+use crate::cli::scatter::open_backend;
 
 pub fn execute(a: &ReproduceArgs, quiet: bool) -> Result<()> {
-    let r = Reproduction { quick: a.quick, integration: integration(&a.engine), out: a.out.clone() };
-    gchain::output::prepare_dir(&r.out)?;
-    let probe = Sweep {
-        v_i: vec![20.0],
-        d: vec![100, 200],
-        d_imp: vec![300, 2000],
+    let r = Reproduction { quick: a.quick, integration: engine(&a.engine), out: a.out.clone() };
+    gchain::io::prepare_dir(&r.out)?;
+    // The backend must run the reproduction's longest and strongest chains.
+    let hardest = Sweep {
+        impulse: vec![20.0],
+        probe_distance: vec![100, 200],
+        impurity_depth: vec![300, 2000],
         integration: r.integration.clone(),
         ..Sweep::default()
     };
-    let backend = open_backend(&a.engine, &probe)?;
+    let chosen = open_backend(a.engine.backend.into(), a.engine.adapter.as_deref(), &hardest)?;
+    crate::cli::notes(quiet, &chosen.notes);
     let start = std::time::Instant::now();
-    let files = reproduce(&r, &backend)?;
+    let files = reproduce(&r, &chosen.backend)?;
     for f in &files {
         crate::cli::summary(quiet, format_args!("wrote {}", f.display()));
     }

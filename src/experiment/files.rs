@@ -1,58 +1,52 @@
-//! Files of the experiments: `scatter.csv` (one row per parameter set), `series.csv`
-//! (`point,t,v,v_twin`: the probe series behind each row), `fit.csv`, and reading a
-//! scatter.csv back for `gchain fit`.
+//! Files of the experiments: `scatter.csv` (one row per parameter set),
+//! `series/point-<index>.csv` (`t,v,v_twin`: the probe series behind each row) and
+//! `fit.csv`, written the same way by `scatter`, `merge` and `reproduce`; and a
+//! scatter.csv read back for `gchain fit`.
 
 use std::io::Write;
-use std::path::Path;
-
-use serde::Serialize;
+use std::path::{Path, PathBuf};
 
 use crate::error::{Error, Result};
-use crate::experiment::fit::FitRow;
+use crate::experiment::fit::Fits;
 use crate::experiment::scatter::ScatterRow;
-use crate::experiment::sweep::SweepOutput;
-use crate::output::write_atomically;
+use crate::experiment::sweep::{PointSeries, ScatterTable};
+use crate::io::{read_rows, write_atomically, write_rows};
 
-fn csv_err(path: &Path) -> impl Fn(csv::Error) -> Error + '_ {
-    move |e| Error::Csv { path: path.to_path_buf(), source: e }
+/// Writes scatter.csv from rows in point order.
+pub fn write_scatter<'a>(path: &Path, rows: impl Iterator<Item = &'a ScatterRow>) -> Result<()> {
+    write_rows(path, &rows.collect::<Vec<_>>())
 }
 
-/// Writes `rows` (any serde rows) as CSV with a header, atomically.
-pub fn write_rows<R: Serialize>(path: &Path, rows: &[R]) -> Result<()> {
-    write_atomically(path, |w| {
-        let mut out = csv::Writer::from_writer(w);
-        for r in rows {
-            out.serialize(r).map_err(csv_err(path))?;
+/// Writes `dir/point-<index>.csv` with the series behind one row.
+pub fn write_point_series(dir: &Path, index: usize, s: &PointSeries) -> Result<()> {
+    let path = dir.join(format!("point-{index}.csv"));
+    write_atomically(&path, |w| {
+        writeln!(w, "t,v,v_twin").map_err(|e| Error::io(&path, e))?;
+        for (k, t) in s.times.iter().enumerate() {
+            let twin = s.twin.as_ref().map(|tw| tw[k].to_string()).unwrap_or_default();
+            writeln!(w, "{t},{},{twin}", s.with_impurities[k]).map_err(|e| Error::io(&path, e))?;
         }
-        out.flush().map_err(|e| Error::io(path, e))
+        Ok(())
     })
 }
 
-/// scatter.csv and series.csv of a sweep.
-pub fn write_sweep(dir: &Path, out: &SweepOutput) -> Result<Vec<std::path::PathBuf>> {
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+/// scatter.csv and series/ of a whole table into `dir`.
+pub fn write_table(dir: &Path, table: &ScatterTable) -> Result<Vec<PathBuf>> {
+    let series = dir.join("series");
+    std::fs::create_dir_all(&series).map_err(|e| Error::io(&series, e))?;
     let scatter = dir.join("scatter.csv");
-    write_rows(&scatter, &out.rows)?;
-    let series = dir.join("series.csv");
-    write_atomically(&series, |w| {
-        writeln!(w, "point,t,v,v_twin").map_err(|e| Error::io(&series, e))?;
-        for (i, s) in out.series.iter().enumerate() {
-            for (k, t) in s.times.iter().enumerate() {
-                let twin = s.twin.as_ref().map(|tw| tw[k].to_string()).unwrap_or_default();
-                writeln!(w, "{i},{t},{},{twin}", s.with_impurities[k]).map_err(|e| Error::io(&series, e))?;
-            }
-        }
-        Ok(())
-    })?;
+    write_scatter(&scatter, table.rows.iter())?;
+    for (i, s) in table.series.iter().enumerate() {
+        write_point_series(&series, i, s)?;
+    }
     Ok(vec![scatter, series])
 }
 
-/// Reads a scatter.csv written by `gchain scatter`.
-pub fn read_scatter(path: &Path) -> Result<Vec<ScatterRow>> {
-    let mut reader = csv::Reader::from_path(path).map_err(csv_err(path))?;
-    reader.deserialize().collect::<std::result::Result<Vec<ScatterRow>, _>>().map_err(csv_err(path))
+/// Reads a scatter.csv written by `gchain scatter` (rows only, no series).
+pub fn read_scatter(path: &Path) -> Result<ScatterTable> {
+    Ok(ScatterTable { rows: read_rows(path)?, series: Vec::new() })
 }
 
-pub fn write_fits(path: &Path, fits: &[FitRow]) -> Result<()> {
-    write_rows(path, fits)
+pub fn write_fits(path: &Path, fits: &Fits) -> Result<()> {
+    write_rows(path, &fits.rows)
 }

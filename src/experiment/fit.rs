@@ -1,7 +1,11 @@
 //! Power-law fits `y = A x^(-beta)` by ordinary least squares in log-log (nalgebra), with
-//! the standard error of the exponent.
+//! the standard error of the exponent, and [`fit`]: those of every ratio of a
+//! [`ScatterTable`] against impurity depth.
 
 use nalgebra::{DMatrix, DVector};
+
+use crate::experiment::scatter::ScatterRow;
+use crate::experiment::sweep::ScatterTable;
 
 /// Result of a power-law fit.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize)]
@@ -49,30 +53,14 @@ pub fn power_law(x: &[f64], y: &[f64]) -> Option<PowerLaw> {
     })
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn exact_power_law_is_recovered_with_zero_error() {
-        let x: Vec<f64> = (1..10).map(|i| 100.0 * i as f64).collect();
-        let y: Vec<f64> = x.iter().map(|x| 3.0 * x.powf(-0.23)).collect();
-        let fit = power_law(&x, &y).unwrap();
-        assert!((fit.beta - 0.23).abs() < 1e-12);
-        assert!(fit.beta_error < 1e-12);
-        assert!((fit.prefactor - 3.0).abs() < 1e-10);
-    }
-}
-
-use crate::experiment::scatter::ScatterRow;
-
 /// (d, v_i, m_imp, n_imp, exponent, method) of a scatter row, floats by their bits.
 type GroupKey = (usize, u64, u64, usize, u64, String);
 
 /// Which ratio of scatter.csv a fit is about.
 pub const RATIOS: [&str; 3] = ["r11", "r22", "r21"];
 
-/// One fitted power law of a table: ratio ~ d_imp^-beta for one (d, v_i, ...) group.
+/// One fitted power law of a table (a row of fit.csv, under its published column names):
+/// ratio ~ d_imp^-beta for one (d, v_i, ...) group.
 #[derive(Clone, Debug, serde::Serialize)]
 pub struct FitRow {
     pub ratio: &'static str,
@@ -89,13 +77,35 @@ pub struct FitRow {
     pub d_imp_max: f64,
 }
 
-/// Fits every ratio of every (d, v_i, m_imp, n_imp, exponent, method) group of `rows`,
-/// over rows with `min_depth <= d_imp` whose ratio was measured and whose windows did
-/// not overlap. Sorted by ratio, d, v_i.
-pub fn fit_table(rows: &[ScatterRow], min_depth: usize) -> Vec<FitRow> {
+/// The fits of a table (fit.csv's rows), sorted by ratio, d, v_i.
+#[derive(Clone, Debug, Default)]
+pub struct Fits {
+    pub rows: Vec<FitRow>,
+}
+
+impl Fits {
+    /// The fit of `ratio` at probe distance `d` and impulse `v_i`, if there is one.
+    pub fn find(&self, ratio: &str, d: usize, v_i: f64) -> Option<&FitRow> {
+        self.rows.iter().find(|f| f.ratio == ratio && f.d == d && f.v_i == v_i)
+    }
+}
+
+/// The measured value of `ratio` ("r11", "r22" or "r21") of a row.
+pub fn ratio_of(r: &ScatterRow, ratio: &str) -> Option<f64> {
+    match ratio {
+        "r11" => r.r11,
+        "r22" => r.r22,
+        _ => r.r21,
+    }
+}
+
+/// Fits every ratio of every (d, v_i, m_imp, n_imp, exponent, method) group of
+/// `table`, over rows with `min_depth <= d_imp` whose ratio was measured and whose
+/// windows did not overlap.
+pub fn fit(table: &ScatterTable, min_depth: usize) -> Fits {
     use std::collections::BTreeMap;
     let mut groups: BTreeMap<GroupKey, Vec<&ScatterRow>> = BTreeMap::new();
-    for r in rows {
+    for r in &table.rows {
         let key = (r.d, r.v_i.to_bits(), r.m_imp.to_bits(), r.n_imp, r.exponent.to_bits(), r.method.clone());
         groups.entry(key).or_default().push(r);
     }
@@ -105,14 +115,7 @@ pub fn fit_table(rows: &[ScatterRow], min_depth: usize) -> Vec<FitRow> {
             let usable: Vec<(f64, f64)> = rows
                 .iter()
                 .filter(|r| r.d_imp >= min_depth && !r.flags.contains("overlap"))
-                .filter_map(|r| {
-                    let y = match ratio {
-                        "r11" => r.r11,
-                        "r22" => r.r22,
-                        _ => r.r21,
-                    }?;
-                    Some((r.d_imp as f64, y))
-                })
+                .filter_map(|r| ratio_of(r, ratio).map(|y| (r.d_imp as f64, y)))
                 .collect();
             let (x, y): (Vec<f64>, Vec<f64>) = usable.into_iter().unzip();
             if let Some(law) = power_law(&x, &y) {
@@ -135,7 +138,7 @@ pub fn fit_table(rows: &[ScatterRow], min_depth: usize) -> Vec<FitRow> {
         }
     }
     out.sort_by(|a, b| (a.ratio, a.d).cmp(&(b.ratio, b.d)).then(a.v_i.total_cmp(&b.v_i)));
-    out
+    Fits { rows: out }
 }
 
 #[cfg(test)]
@@ -164,5 +167,20 @@ mod synthetic {
         let expected = (resid / (n - 2.0) / sxx).sqrt();
         assert!((fit.beta_error / expected - 1.0).abs() < 1e-9, "{} vs {}", fit.beta_error, expected);
         assert!((fit.beta - 0.2).abs() < 3.0 * fit.beta_error + 1e-3);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn exact_power_law_is_recovered_with_zero_error() {
+        let x: Vec<f64> = (1..10).map(|i| 100.0 * i as f64).collect();
+        let y: Vec<f64> = x.iter().map(|x| 3.0 * x.powf(-0.23)).collect();
+        let fit = power_law(&x, &y).unwrap();
+        assert!((fit.beta - 0.23).abs() < 1e-12);
+        assert!(fit.beta_error < 1e-12);
+        assert!((fit.prefactor - 3.0).abs() < 1e-10);
     }
 }

@@ -11,13 +11,14 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
 use crate::backend::Backend;
+use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::figures::{figure, Mark, Panel, Series};
-use crate::experiment::files::{write_fits, write_sweep};
-use crate::experiment::fit::{fit_table, FitRow};
+use crate::experiment::files::{write_fits, write_table};
+use crate::experiment::fit::{fit, ratio_of, FitRow, Fits};
 use crate::experiment::scatter::{ScatterRow, Separation};
-use crate::experiment::sweep::{Sweep, SweepOutput};
-use crate::model::{Chain, ChainSpec};
+use crate::experiment::sweep::{ScatterTable, Sweep};
+use crate::model::ChainSpec;
 use crate::simulate::{Integration, Observation, RunPlan};
 
 /// What to reproduce and how.
@@ -39,29 +40,18 @@ fn impulses(quick: bool) -> Vec<f64> {
     }
 }
 
-fn run_sweep(sweep: &Sweep, backend: &Backend, dir: &Path) -> Result<SweepOutput> {
+fn run_sweep(sweep: &Sweep, backend: &Backend, dir: &Path) -> Result<ScatterTable> {
     let out = sweep.run(backend)?;
-    write_sweep(dir, &out)?;
+    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    write_table(dir, &out)?;
     Ok(out)
-}
-
-fn ratio_of(r: &ScatterRow, ratio: &str) -> Option<f64> {
-    match ratio {
-        "r11" => r.r11,
-        "r22" => r.r22,
-        _ => r.r21,
-    }
-}
-
-fn fit_of<'a>(fits: &'a [FitRow], ratio: &str, d: usize, v_i: f64) -> Option<&'a FitRow> {
-    fits.iter().find(|f| f.ratio == ratio && f.d == d && f.v_i == v_i)
 }
 
 /// Ratios of `rows` at (d, v_i) against depth in log-log, each with its fitted power law.
 pub fn ratio_panel(
     title: &str,
     rows: &[ScatterRow],
-    fits: &[FitRow],
+    fits: &Fits,
     d: usize,
     v_i: f64,
     ratios: &[(&str, &str)],
@@ -75,7 +65,7 @@ pub fn ratio_panel(
             .filter_map(|r| ratio_of(r, ratio).map(|y| (r.d_imp as f64, y)))
             .collect();
         panel = panel.with(Series::new(name, pts, Mark::Points));
-        if let Some(f) = fit_of(fits, ratio, d, v_i) {
+        if let Some(f) = fits.find(ratio, d, v_i) {
             let a = rows
                 .iter()
                 .filter(|r| r.d == d && r.v_i == v_i)
@@ -94,14 +84,7 @@ pub fn ratio_panel(
     panel
 }
 
-fn beta_panel(
-    title: &str,
-    fits: &[FitRow],
-    deep_fits: &[FitRow],
-    ratio: &str,
-    ds: &[usize],
-    symbol: &str,
-) -> Panel {
+fn beta_panel(title: &str, fits: &Fits, deep_fits: &Fits, ratio: &str, ds: &[usize], symbol: &str) -> Panel {
     let mut panel =
         Panel::new(title, "impulse v_i [program velocity units] (log)", format!("exponent {symbol}"));
     panel.log_x = true;
@@ -111,14 +94,14 @@ fn beta_panel(
             [(fits, "300 <= d_imp <= 1100".to_string()), (deep_fits, format!("d_imp >= {DEEP_FIT_FROM}"))]
         {
             let pts: Vec<(f64, f64)> =
-                table.iter().filter(|f| f.ratio == ratio && f.d == d).map(|f| (f.v_i, f.beta)).collect();
+                table.rows.iter().filter(|f| f.ratio == ratio && f.d == d).map(|f| (f.v_i, f.beta)).collect();
             panel = panel.with(Series::new(format!("d = {d}, fit over {range}"), pts, Mark::LineAndPoints));
         }
     }
     panel
 }
 
-fn series_panel(title: &str, out: &SweepOutput, i: usize, show_twin: bool) -> Panel {
+fn series_panel(title: &str, out: &ScatterTable, i: usize, show_twin: bool) -> Panel {
     let s = &out.series[i];
     let mut panel = Panel::new(title, "time t [program time units]", "probe velocity v_n [program units]");
     panel.legend_upper_left = true;
@@ -138,65 +121,83 @@ fn series_panel(title: &str, out: &SweepOutput, i: usize, show_twin: bool) -> Pa
 
 /// Runs everything into `r.out`; returns the files written.
 pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
+    std::fs::create_dir_all(&r.out).map_err(|e| Error::io(&r.out, e))?;
+    let measured = measure(r, backend)?;
+    let mut files = draw(r, &measured)?;
+    let path = r.out.join("report.md");
+    std::fs::write(&path, report(r, &measured)).map_err(|e| Error::io(&path, e))?;
+    files.push(path);
+    Ok(files)
+}
+
+/// Runs every sweep of the reproduction into its folder, and the Fig. 1 chain.
+fn measure(r: &Reproduction, backend: &Backend) -> Result<Measured> {
     let dir = &r.out;
-    std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    let mut files = Vec::new();
     let base = Sweep { integration: r.integration.clone(), ..Sweep::default() };
     let step = if r.quick { 200 } else { 100 };
-    let v = impulses(r.quick);
 
     // Figs. 2, 3, 5: twin sweeps at d = 100 and 200.
-    let main = Sweep {
-        d_imp: (300..=1100).step_by(step).collect(),
-        d: vec![100, 200],
-        v_i: v.clone(),
+    let main_sweep = Sweep {
+        impurity_depth: (300..=1100).step_by(step).collect(),
+        probe_distance: vec![100, 200],
+        impulse: impulses(r.quick),
         ..base.clone()
     };
-    let main_out = run_sweep(&main, backend, &dir.join("sweep-ratios"))?;
-    let fits = fit_table(&main_out.rows, 0);
+    let main = run_sweep(&main_sweep, backend, &dir.join("sweep-ratios"))?;
+    let fits = fit(&main, 0);
     write_fits(&dir.join("sweep-ratios").join("fit.csv"), &fits)?;
-    let deep_fits = fit_table(&main_out.rows, DEEP_FIT_FROM);
+    let deep_fits = fit(&main, DEEP_FIT_FROM);
     write_fits(&dir.join("sweep-ratios").join(format!("fit-from-{DEEP_FIT_FROM}.csv")), &deep_fits)?;
 
     // Fig. 6: raw method at large depth.
     let raw_step = if r.quick { 100 } else { 50 };
-    let raw = Sweep {
-        d_imp: (600..=2000).step_by(raw_step).collect(),
-        d: vec![200],
-        v_i: vec![4.0, 6.0],
+    let raw_sweep = Sweep {
+        impurity_depth: (600..=2000).step_by(raw_step).collect(),
+        probe_distance: vec![200],
+        impulse: vec![4.0, 6.0],
         separation: Separation::Raw,
         ..base.clone()
     };
-    let raw_out = run_sweep(&raw, backend, &dir.join("sweep-raw"))?;
-    let raw_twin = Sweep { separation: Separation::Twin, ..raw.clone() };
-    let raw_twin_out = run_sweep(&raw_twin, backend, &dir.join("sweep-raw-twin"))?;
+    let raw = run_sweep(&raw_sweep, backend, &dir.join("sweep-raw"))?;
+    let raw_twin_sweep = Sweep { separation: Separation::Twin, ..raw_sweep.clone() };
+    let raw_twin = run_sweep(&raw_twin_sweep, backend, &dir.join("sweep-raw-twin"))?;
 
     // Fig. 7: overlapping incident tail and reflection at d = 100.
-    let fig7 = Sweep { d_imp: vec![600, 800, 1000, 1100], d: vec![100], v_i: vec![0.1], ..base.clone() };
-    let fig7_out = run_sweep(&fig7, backend, &dir.join("sweep-fig7"))?;
+    let fig7_depths = vec![600, 800, 1000, 1100];
+    let fig7_sweep = Sweep {
+        impurity_depth: fig7_depths.clone(),
+        probe_distance: vec![100],
+        impulse: vec![0.1],
+        ..base.clone()
+    };
+    let fig7 = run_sweep(&fig7_sweep, backend, &dir.join("sweep-fig7"))?;
 
     // Fig. 4: a strong impulse.
-    let fig4 = Sweep { d_imp: vec![300], d: vec![200], v_i: vec![15.0], ..base.clone() };
-    let fig4_out = run_sweep(&fig4, backend, &dir.join("sweep-fig4"))?;
+    let fig4_sweep =
+        Sweep { impurity_depth: vec![300], probe_distance: vec![200], impulse: vec![15.0], ..base.clone() };
+    let fig4 = run_sweep(&fig4_sweep, backend, &dir.join("sweep-fig4"))?;
 
     // Fig. 1: snapshots of the default chain.
-    let spec = ChainSpec::default();
-    let snapshot_times = vec![6.0, 10.0, 13.0, 16.0];
     let plan = RunPlan {
         integration: Integration { t_end: 16.0, ..r.integration.clone() },
         observation: Observation {
             probes: vec![300],
             sample_dt: 0.01,
-            snapshot_times: snapshot_times.clone(),
+            snapshot_times: vec![6.0, 10.0, 13.0, 16.0],
             energy_dt: None,
         },
     };
-    let chain = crate::simulate::cpu::prepare(std::slice::from_ref(&spec), &plan)?;
-    let fig1 = backend.run(&chain, &plan)?.remove(0);
-    let _ = Chain::new(&spec)?;
+    let mut fig1 = Ensemble::of_chains(vec![ChainSpec::default()]).plan(plan).run_on(backend)?;
+    let snapshots = fig1.chains.remove(0).snapshots;
+    Ok(Measured { main, fits, deep_fits, raw, raw_twin, fig4, fig7, fig7_depths, snapshots })
+}
 
+/// Draws the paper's figures from the measurements.
+fn draw(r: &Reproduction, m: &Measured) -> Result<Vec<PathBuf>> {
+    let dir = &r.out;
+    let mut files = Vec::new();
     let labels = ["(a)", "(b)", "(c)", "(d)"];
-    let fig1_panels: Vec<Panel> = fig1
+    let fig1_panels: Vec<Panel> = m
         .snapshots
         .iter()
         .zip(labels)
@@ -219,16 +220,16 @@ pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
         &[
             ratio_panel(
                 "Fig. 2(a): d = 200, v_i = 1",
-                &main_out.rows,
-                &fits,
+                &m.main.rows,
+                &m.fits,
                 200,
                 1.0,
                 &[("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2")],
             ),
             ratio_panel(
                 "Fig. 2(b): d = 200, v_i = 5",
-                &main_out.rows,
-                &fits,
+                &m.main.rows,
+                &m.fits,
                 200,
                 5.0,
                 &[("r21", "v_ref2/v_inc1")],
@@ -239,8 +240,8 @@ pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
         &dir.join("fig3_beta"),
         &[beta_panel(
             "Fig. 3: exponent of v_ref2/v_inc2 vs v_i",
-            &fits,
-            &deep_fits,
+            &m.fits,
+            &m.deep_fits,
             "r22",
             &[100, 200],
             "beta",
@@ -248,11 +249,18 @@ pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
     )?);
     files.extend(figure(
         &dir.join("fig5_beta_prime"),
-        &[beta_panel("Fig. 5: exponent of v_ref2/v_inc1 vs v_i", &fits, &deep_fits, "r21", &[200], "beta'")],
+        &[beta_panel(
+            "Fig. 5: exponent of v_ref2/v_inc1 vs v_i",
+            &m.fits,
+            &m.deep_fits,
+            "r21",
+            &[200],
+            "beta'",
+        )],
     )?);
     files.extend(figure(
         &dir.join("fig4_strong_impulse"),
-        &[series_panel("Fig. 4: d_imp = 300, n = 100, v_i = 15", &fig4_out, 0, true)],
+        &[series_panel("Fig. 4: d_imp = 300, n = 100, v_i = 15", &m.fig4, 0, true)],
     )?);
     let fig6_panels: Vec<Panel> = [6.0, 4.0]
         .iter()
@@ -270,36 +278,22 @@ pub fn reproduce(r: &Reproduction, backend: &Backend) -> Result<Vec<PathBuf>> {
                 "v_ref1 / v_inc1",
             )
             .log_log()
-            .with(Series::new("raw (paper's method)", pts(&raw_out.rows), Mark::LineAndPoints))
-            .with(Series::new("twin", pts(&raw_twin_out.rows), Mark::LineAndPoints))
+            .with(Series::new("raw (paper's method)", pts(&m.raw.rows), Mark::LineAndPoints))
+            .with(Series::new("twin", pts(&m.raw_twin.rows), Mark::LineAndPoints))
         })
         .collect();
     files.extend(figure(&dir.join("fig6_raw_large_depth"), &fig6_panels)?);
     let fig7_panels: Vec<Panel> = (0..4)
         .map(|i| {
             series_panel(
-                &format!("Fig. 7{}: d_imp = {}, n = d_imp - 100, v_i = 0.1", labels[i], fig7.d_imp[i]),
-                &fig7_out,
+                &format!("Fig. 7{}: d_imp = {}, n = d_imp - 100, v_i = 0.1", labels[i], m.fig7_depths[i]),
+                &m.fig7,
                 i,
                 true,
             )
         })
         .collect();
     files.extend(figure(&dir.join("fig7_overlap"), &fig7_panels)?);
-
-    let measured = Measured {
-        main: &main_out,
-        fits: &fits,
-        deep_fits: &deep_fits,
-        raw: &raw_out,
-        raw_twin: &raw_twin_out,
-        fig4: &fig4_out,
-        fig7: &fig7_out,
-    };
-    let report = report(r, &measured);
-    let path = dir.join("report.md");
-    std::fs::write(&path, report).map_err(|e| Error::io(&path, e))?;
-    files.push(path);
     Ok(files)
 }
 
@@ -307,19 +301,22 @@ fn fmt_fit(f: Option<&FitRow>) -> String {
     f.map(|f| format!("{:.3} +- {:.3}", f.beta, f.beta_error)).unwrap_or_else(|| "-".into())
 }
 
-/// Everything the report draws on.
-struct Measured<'a> {
-    main: &'a SweepOutput,
-    fits: &'a [FitRow],
-    deep_fits: &'a [FitRow],
-    raw: &'a SweepOutput,
-    raw_twin: &'a SweepOutput,
-    fig4: &'a SweepOutput,
-    fig7: &'a SweepOutput,
+/// Everything the figures and the report draw on.
+struct Measured {
+    main: ScatterTable,
+    fits: Fits,
+    deep_fits: Fits,
+    raw: ScatterTable,
+    raw_twin: ScatterTable,
+    fig4: ScatterTable,
+    fig7: ScatterTable,
+    fig7_depths: Vec<usize>,
+    /// `(time, v of every grain)` of the default chain.
+    snapshots: Vec<(f64, Vec<f64>)>,
 }
 
 fn report(r: &Reproduction, m: &Measured) -> String {
-    let Measured { main, fits, deep_fits, raw, raw_twin, fig4, fig7 } = *m;
+    let Measured { main, fits, deep_fits, raw, raw_twin, fig4, fig7, .. } = m;
     let mut s = String::new();
     let _ = writeln!(s, "# gchain reproduction of Xu, impulse scattering off light impurities\n");
     let _ = writeln!(
@@ -343,10 +340,10 @@ fn report(r: &Reproduction, m: &Measured) -> String {
             let _ = writeln!(
                 s,
                 "| {v} | {} | {} | {} | {} |",
-                fmt_fit(fit_of(table, "r22", 100, v)),
-                fmt_fit(fit_of(table, "r22", 200, v)),
-                fmt_fit(fit_of(table, "r21", 200, v)),
-                fmt_fit(fit_of(table, "r11", 200, v))
+                fmt_fit(table.find("r22", 100, v)),
+                fmt_fit(table.find("r22", 200, v)),
+                fmt_fit(table.find("r21", 200, v)),
+                fmt_fit(table.find("r11", 200, v))
             );
         }
         let _ = writeln!(s);

@@ -51,17 +51,25 @@ impl Separation {
     }
 }
 
-/// One parameter set of a sweep.
+/// One parameter set of a sweep. Serialised under the paper's symbols (as in
+/// scatter.csv), which also key the durable folders' point hashes.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct ScatterPoint {
-    /// Impurity depth (grain number of the block's centre).
-    pub d_imp: usize,
-    /// Probe distance above the impurity centre; the probe grain is `d_imp - d`.
-    pub d: usize,
-    /// Impulse v_i.
-    pub v_i: f64,
-    pub m_imp: f64,
-    pub n_imp: usize,
+    /// Grain number of the impurity block's centre (d_imp).
+    #[serde(rename = "d_imp")]
+    pub impurity_depth: usize,
+    /// Probe distance d above the impurity centre; the probe grain is `d_imp - d`.
+    #[serde(rename = "d")]
+    pub probe_distance: usize,
+    /// Initial velocity v_i of the kicked grain.
+    #[serde(rename = "v_i")]
+    pub impulse: f64,
+    /// Mass of each impurity grain (m_imp).
+    #[serde(rename = "m_imp")]
+    pub impurity_mass: f64,
+    /// Number of impurity grains (n_imp).
+    #[serde(rename = "n_imp")]
+    pub impurity_count: usize,
     pub exponent: f64,
 }
 
@@ -78,7 +86,8 @@ pub struct ScatterSetup {
     pub t_split: f64,
 }
 
-/// What a scattering run measured (one row of scatter.csv).
+/// What a scattering run measured: one row of scatter.csv, whose published column
+/// names (the paper's symbols) its fields carry.
 #[derive(Clone, Debug, Serialize, Deserialize)]
 pub struct ScatterRow {
     pub d_imp: usize,
@@ -116,22 +125,22 @@ impl ScatterSetup {
         grains: Option<usize>,
         t_end: Option<f64>,
     ) -> Result<ScatterSetup> {
-        let first_impurity = point.d_imp as i64 - (point.n_imp / 2) as i64;
-        let probe = point.d_imp as i64 - point.d as i64;
-        if point.d == 0 || probe < 1 || probe >= first_impurity {
+        let first_impurity = point.impurity_depth as i64 - (point.impurity_count / 2) as i64;
+        let probe = point.impurity_depth as i64 - point.probe_distance as i64;
+        if point.probe_distance == 0 || probe < 1 || probe >= first_impurity {
             return Err(Error::invalid(
                 "probe-distance",
                 format!(
                     "d = {} puts the probe at grain {probe}, which must lie between grain 1 and the first impurity \
                      (grain {first_impurity}); choose 0 < d <= {}",
-                    point.d,
-                    point.d_imp as i64 - 1,
+                    point.probe_distance,
+                    point.impurity_depth as i64 - 1,
                 ),
             ));
         }
         let (probe, first) = (probe as usize, first_impurity as usize);
-        let spec0 = ChainSpec { exponent: point.exponent, impulse: point.v_i, ..base.clone() };
-        let mut arrivals = Arrivals::new(&spec0, 4 * point.d_imp + 2000);
+        let spec0 = ChainSpec { exponent: point.exponent, impulse: point.impulse, ..base.clone() };
+        let mut arrivals = Arrivals::new(&spec0, 4 * point.impurity_depth + 2000);
         let t_inc = arrivals.incident(probe);
         let t_hit = arrivals.incident(first);
         let t_ref = arrivals.reflected(first, probe);
@@ -139,7 +148,7 @@ impl ScatterSetup {
         let grains = match grains {
             Some(n) => n,
             None => {
-                let mut n = (point.d_imp + 50).div_ceil(50) * 50;
+                let mut n = (point.impurity_depth + 50).div_ceil(50) * 50;
                 loop {
                     if n > arrivals.max_depth() {
                         arrivals = Arrivals::new(&spec0, 2 * n);
@@ -154,7 +163,11 @@ impl ScatterSetup {
         };
         let spec = ChainSpec {
             grains,
-            impurities: Impurities { count: point.n_imp, mass: point.m_imp, depth: point.d_imp },
+            impurities: Impurities {
+                count: point.impurity_count,
+                mass: point.impurity_mass,
+                depth: point.impurity_depth,
+            },
             ..spec0
         };
         spec.validate()?;
@@ -248,11 +261,11 @@ impl ScatterRow {
         }
         let p = &setup.point;
         ScatterRow {
-            d_imp: p.d_imp,
-            d: p.d,
-            v_i: p.v_i,
-            m_imp: p.m_imp,
-            n_imp: p.n_imp,
+            d_imp: p.impurity_depth,
+            d: p.probe_distance,
+            v_i: p.impulse,
+            m_imp: p.impurity_mass,
+            n_imp: p.impurity_count,
             exponent: p.exponent,
             grains: setup.spec.grains,
             t_end: setup.t_end,

@@ -1,18 +1,20 @@
 //! Scattering sweeps: the cartesian product of the parameter lists, each point sized by
-//! [`ScatterSetup`], run as ensembles on a [`Backend`] (chains sharing an end time and
-//! probe run together, impurity-free twins beside their chains) and measured.
+//! [`ScatterSetup`], run as [`Ensemble`]s on a [`Backend`] (chains sharing an end time and
+//! probe run together, impurity-free twins beside their chains) and measured into a
+//! [`ScatterTable`]. [`ResolvedConfig`] is a sweep's canonical form (`sweep.toml`).
 
 use std::collections::BTreeMap;
 
 use serde::Serialize;
 
 use crate::backend::Backend;
+use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::scatter::{
     separate_raw, separate_twin, ScatterPoint, ScatterRow, ScatterSetup, Separation,
 };
-use crate::model::{Chain, ChainSpec};
-use crate::simulate::{cpu, Integration, Observation, RunPlan};
+use crate::model::ChainSpec;
+use crate::simulate::{Integration, Observation, RunPlan};
 
 /// Most parameter sets one sweep may hold.
 pub const MAX_POINTS: usize = 10_000_000;
@@ -24,11 +26,14 @@ pub const AXES: [&str; 6] =
 /// A sweep: lists of parameters and how to run and measure them.
 #[derive(Clone, Debug, Serialize)]
 pub struct Sweep {
-    pub d_imp: Vec<usize>,
-    pub d: Vec<usize>,
-    pub v_i: Vec<f64>,
-    pub m_imp: Vec<f64>,
-    pub n_imp: Vec<usize>,
+    /// Grain numbers of the impurity block's centre (d_imp).
+    pub impurity_depth: Vec<usize>,
+    /// Probe distances d above the impurity centre (probe grain d_imp - d).
+    pub probe_distance: Vec<usize>,
+    /// Initial velocities v_i of the kicked grain.
+    pub impulse: Vec<f64>,
+    pub impurity_mass: Vec<f64>,
+    pub impurity_count: Vec<usize>,
     pub exponent: Vec<f64>,
     /// Groups of axes (names from [`AXES`]) that vary together instead of spanning a
     /// product; the axes of a group have equal lengths.
@@ -51,11 +56,11 @@ impl Default for Sweep {
     /// d_imp = 300, 400, ..., 1100.
     fn default() -> Sweep {
         Sweep {
-            d_imp: (3..=11).map(|k| 100 * k).collect(),
-            d: vec![200],
-            v_i: vec![1.0],
-            m_imp: vec![0.1],
-            n_imp: vec![5],
+            impurity_depth: (3..=11).map(|k| 100 * k).collect(),
+            probe_distance: vec![200],
+            impulse: vec![1.0],
+            impurity_mass: vec![0.1],
+            impurity_count: vec![5],
             exponent: vec![1.5],
             zip: vec![],
             separation: Separation::Twin,
@@ -69,7 +74,7 @@ impl Default for Sweep {
     }
 }
 
-/// Series of one point, kept for figures.
+/// The probe series behind one point's row.
 #[derive(Clone, Debug)]
 pub struct PointSeries {
     pub times: Vec<f64>,
@@ -77,12 +82,16 @@ pub struct PointSeries {
     pub twin: Option<Vec<f64>>,
 }
 
-/// A finished sweep.
-pub struct SweepOutput {
-    pub setups: Vec<ScatterSetup>,
+/// What a sweep measured: one row per point, and the series behind each (empty when
+/// the table was read back from a scatter.csv).
+#[derive(Clone, Debug, Default)]
+pub struct ScatterTable {
     pub rows: Vec<ScatterRow>,
     pub series: Vec<PointSeries>,
 }
+
+/// One finished point: its index in the sweep, its row and its series.
+pub type Measured = (usize, ScatterRow, PointSeries);
 
 impl Sweep {
     /// Every point of the sweep, in a fixed order: the product over axes (and zipped
@@ -90,16 +99,16 @@ impl Sweep {
     pub fn points(&self) -> Result<Vec<ScatterPoint>> {
         let lens = [
             self.exponent.len(),
-            self.n_imp.len(),
-            self.m_imp.len(),
-            self.d.len(),
-            self.v_i.len(),
-            self.d_imp.len(),
+            self.impurity_count.len(),
+            self.impurity_mass.len(),
+            self.probe_distance.len(),
+            self.impulse.len(),
+            self.impurity_depth.len(),
         ];
         if !(self.noise > 0.0 && self.noise < 1.0) {
             return Err(Error::invalid("noise", format!("must lie in (0, 1), got {}", self.noise)));
         }
-        if self.n_imp.contains(&0) {
+        if self.impurity_count.contains(&0) {
             return Err(Error::invalid("impurity-count", "a scattering run needs at least one impurity"));
         }
         let indices = crate::axes::product(&lens, &AXES, &self.zip, MAX_POINTS)
@@ -108,11 +117,11 @@ impl Sweep {
             .into_iter()
             .map(|i| ScatterPoint {
                 exponent: self.exponent[i[0]],
-                n_imp: self.n_imp[i[1]],
-                m_imp: self.m_imp[i[2]],
-                d: self.d[i[3]],
-                v_i: self.v_i[i[4]],
-                d_imp: self.d_imp[i[5]],
+                impurity_count: self.impurity_count[i[1]],
+                impurity_mass: self.impurity_mass[i[2]],
+                probe_distance: self.probe_distance[i[3]],
+                impulse: self.impulse[i[4]],
+                impurity_depth: self.impurity_depth[i[5]],
             })
             .collect())
     }
@@ -137,87 +146,78 @@ impl Sweep {
         }
     }
 
-    /// Runs the sweep on `backend`, reporting progress on stderr.
-    pub fn run(&self, backend: &Backend) -> Result<SweepOutput> {
+    /// Runs the whole sweep on `backend`.
+    pub fn run(&self, backend: &Backend) -> Result<ScatterTable> {
         let setups = self.setups()?;
         let all: Vec<usize> = (0..setups.len()).collect();
         let mut found: Vec<Option<(ScatterRow, PointSeries)>> = vec![None; setups.len()];
-        self.run_points(backend, &setups, &all, None, |done| {
-            for (i, row, series) in done {
+        for group in self.groups(&setups, &all) {
+            for (i, row, series) in self.run_group(backend, &setups, &group)? {
                 found[i] = Some((row, series));
             }
-            Ok(())
-        })?;
+        }
         let (rows, series) = found.into_iter().map(|x| x.expect("every point ran")).unzip();
-        Ok(SweepOutput { setups, rows, series })
+        Ok(ScatterTable { rows, series })
     }
 
-    /// Runs the points `indices` of `setups`, one ensemble per (t_end, probe) group, and
-    /// hands each finished group to `done` before starting the next. Stops between
-    /// groups once `stop` is set; returns whether every group ran.
-    pub fn run_points(
-        &self,
-        backend: &Backend,
-        setups: &[ScatterSetup],
-        indices: &[usize],
-        stop: Option<&std::sync::atomic::AtomicBool>,
-        mut done: impl FnMut(Vec<(usize, ScatterRow, PointSeries)>) -> Result<()>,
-    ) -> Result<bool> {
-        let twin = self.separation == Separation::Twin;
+    /// The points `indices` of `setups` in groups that run as one ensemble: those
+    /// sharing an end time and a probe.
+    pub fn groups(&self, setups: &[ScatterSetup], indices: &[usize]) -> Vec<Vec<usize>> {
         let mut groups: BTreeMap<(u64, usize), Vec<usize>> = BTreeMap::new();
         for &i in indices {
             let s = &setups[i];
             groups.entry((s.t_end.to_bits(), s.probe)).or_default().push(i);
         }
-        let total = groups.len();
-        for (g, ((t_end, probe), members)) in groups.into_iter().enumerate() {
-            if stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst)) {
-                return Ok(false);
+        groups.into_values().collect()
+    }
+
+    /// Runs one group of points (of [`Sweep::groups`]) as an ensemble, each chain with
+    /// its impurity-free twin beside it for the twin separation, and measures them.
+    pub fn run_group(
+        &self,
+        backend: &Backend,
+        setups: &[ScatterSetup],
+        group: &[usize],
+    ) -> Result<Vec<Measured>> {
+        let twin = self.separation == Separation::Twin;
+        let first = &setups[group[0]];
+        let plan = self.plan(first.t_end, first.probe);
+        let mut specs: Vec<ChainSpec> = Vec::new();
+        for &i in group {
+            specs.push(setups[i].spec.clone());
+            if twin {
+                specs.push(setups[i].twin());
             }
-            let plan = self.plan(f64::from_bits(t_end), probe);
-            let mut specs: Vec<ChainSpec> = Vec::new();
-            for &i in &members {
-                specs.push(setups[i].spec.clone());
-                if twin {
-                    specs.push(setups[i].twin());
-                }
-            }
-            let chains: Vec<Chain> = cpu::prepare(&specs, &plan)?;
-            log::info!(
-                "scatter group {}/{}: {} chain(s), probe {}, t_end {:.2}",
-                g + 1,
-                total,
-                chains.len(),
-                probe,
-                plan.integration.t_end
-            );
-            let records = backend.run(&chains, &plan)?;
-            if let Some(bad) = records.iter().find(|r| !r.is_complete()) {
-                let f = bad.failure.as_ref().expect("incomplete records carry their failure");
-                return Err(Error::NonFinite {
-                    chain: bad.chain,
-                    time: f.time,
-                    grain: f.grain,
-                    what: f.what.clone(),
-                });
-            }
-            let per = if twin { 2 } else { 1 };
-            let finished = members
-                .iter()
-                .enumerate()
-                .map(|(k, &i)| {
-                    let r = &records[per * k];
-                    let series = PointSeries {
-                        times: r.times.clone(),
-                        with_impurities: r.probe_v[0].clone(),
-                        twin: twin.then(|| records[per * k + 1].probe_v[0].clone()),
-                    };
-                    (i, self.measure(&setups[i], &series), series)
-                })
-                .collect();
-            done(finished)?;
         }
-        Ok(true)
+        log::info!(
+            "scatter group: {} chain(s), probe {}, t_end {:.2}",
+            specs.len(),
+            first.probe,
+            first.t_end
+        );
+        let results = Ensemble::of_chains(specs).plan(plan).run_on(backend)?;
+        if let Some(bad) = results.chains.iter().find(|c| !c.is_complete()) {
+            let f = bad.failure.as_ref().expect("incomplete chains carry their failure");
+            return Err(Error::NonFinite {
+                chain: bad.chain,
+                time: f.time,
+                grain: f.grain,
+                what: f.what.clone(),
+            });
+        }
+        let per = if twin { 2 } else { 1 };
+        Ok(group
+            .iter()
+            .enumerate()
+            .map(|(k, &i)| {
+                let series = PointSeries {
+                    times: results.t.clone(),
+                    with_impurities: results.v.series(per * k, 0).to_vec(),
+                    twin: twin.then(|| results.v.series(per * k + 1, 0).to_vec()),
+                };
+                (i, self.measure(&setups[i], &series), series)
+            })
+            .collect())
     }
 
     /// The row of one point from its probe series.
@@ -230,5 +230,90 @@ impl Sweep {
             }
         };
         ScatterRow::new(setup, self.separation, separated)
+    }
+}
+
+/// The fully expanded configuration of a sweep: what a run writes next to its results
+/// (`sweep.toml`); its TOML's hash (in the manifest) recognises the folder's own
+/// results. It parses back as a sweep file.
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedConfig {
+    pub sweep: ResolvedAxes,
+    pub chain: ResolvedChain,
+    pub measure: ResolvedMeasure,
+    pub integrator: ResolvedIntegrator,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedAxes {
+    pub impurity_depth: Vec<f64>,
+    pub probe_distance: Vec<f64>,
+    pub impulse: Vec<f64>,
+    pub impurity_mass: Vec<f64>,
+    pub impurity_count: Vec<f64>,
+    pub exponent: Vec<f64>,
+    pub zip: Vec<Vec<String>>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedChain {
+    pub eta: f64,
+    pub gravity: f64,
+    pub grain_mass: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub grains: Option<i64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub t_end: Option<f64>,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedMeasure {
+    pub separation: String,
+    pub noise: f64,
+    pub sample_dt: f64,
+}
+
+#[derive(Clone, Debug, Serialize, PartialEq)]
+pub struct ResolvedIntegrator {
+    pub method: String,
+    pub dt: f64,
+    pub precision: String,
+}
+
+impl ResolvedConfig {
+    pub fn of(s: &Sweep) -> ResolvedConfig {
+        let f = |v: &[usize]| v.iter().map(|&x| x as f64).collect();
+        ResolvedConfig {
+            sweep: ResolvedAxes {
+                impurity_depth: f(&s.impurity_depth),
+                probe_distance: f(&s.probe_distance),
+                impulse: s.impulse.clone(),
+                impurity_mass: s.impurity_mass.clone(),
+                impurity_count: f(&s.impurity_count),
+                exponent: s.exponent.clone(),
+                zip: s.zip.clone(),
+            },
+            chain: ResolvedChain {
+                eta: s.base.eta,
+                gravity: s.base.gravity,
+                grain_mass: s.base.grain_mass,
+                grains: s.grains.map(|n| n as i64),
+                t_end: s.t_end,
+            },
+            measure: ResolvedMeasure {
+                separation: s.separation.name().into(),
+                noise: s.noise,
+                sample_dt: s.sample_dt,
+            },
+            integrator: ResolvedIntegrator {
+                method: s.integration.method.name().into(),
+                dt: s.integration.dt,
+                precision: s.integration.precision.name().into(),
+            },
+        }
+    }
+
+    pub fn to_toml(&self) -> String {
+        toml::to_string(self).expect("the resolved configuration serialises")
     }
 }

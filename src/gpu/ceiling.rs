@@ -92,10 +92,7 @@ pub fn measure(
             format!("{workgroups} workgroups: the device runs 1..={limit}"),
         ));
     }
-    match precision {
-        Precision::F32 => measure_in::<f32>(ctx, workgroups, layout, steps),
-        Precision::F64 => measure_in::<f64>(ctx, workgroups, layout, steps),
-    }
+    crate::with_real!(precision, T => measure_in::<T>(ctx, workgroups, layout, steps))
 }
 
 fn measure_in<T: Real>(

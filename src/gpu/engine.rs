@@ -25,18 +25,68 @@ use crate::simulate::record::{ChainRecord, Failure};
 
 const NO_FAILURE: u32 = u32::MAX;
 
-/// Mirrors `struct Dispatch` in shaders/chain_common.wgsl.
+/// The uniform of one dispatch: `struct Dispatch` of shaders/chain_common.wgsl, field for
+/// field ([`DISPATCH_LAYOUT`] is checked against the kernels by a test).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Pod, Zeroable)]
-struct DispatchParams {
-    steps: u32,
-    first_step: u32,
-    sample_stride: u32,
-    first_sample: u32,
-    sample_capacity: u32,
-    probes: u32,
-    padded: u32,
-    chain_u32_stride: u32,
+pub struct DispatchParams {
+    pub steps: u32,
+    pub first_step: u32,
+    pub sample_stride: u32,
+    pub first_sample: u32,
+    pub sample_capacity: u32,
+    pub probes: u32,
+    pub padded: u32,
+    pub chain_u32_stride: u32,
+}
+
+/// The fields of [`DispatchParams`] with their byte offsets, as the kernels must see them.
+pub const DISPATCH_LAYOUT: [(&str, usize); 8] = {
+    use std::mem::offset_of;
+    [
+        ("steps", offset_of!(DispatchParams, steps)),
+        ("first_step", offset_of!(DispatchParams, first_step)),
+        ("sample_stride", offset_of!(DispatchParams, sample_stride)),
+        ("first_sample", offset_of!(DispatchParams, first_sample)),
+        ("sample_capacity", offset_of!(DispatchParams, sample_capacity)),
+        ("probes", offset_of!(DispatchParams, probes)),
+        ("padded", offset_of!(DispatchParams, padded)),
+        ("chain_u32_stride", offset_of!(DispatchParams, chain_u32_stride)),
+    ]
+};
+
+/// One buffer a chain kernel binds in group 0.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Binding {
+    /// The WGSL variable.
+    pub name: &'static str,
+    pub number: u32,
+    /// Whether the kernel writes it (storage `read_write`); the uniform is read-only.
+    pub written: bool,
+}
+
+const fn binding(name: &'static str, number: u32, written: bool) -> Binding {
+    Binding { name, number, written }
+}
+
+/// The bindings of the chain kernels, in the order the engine lists its buffers; the
+/// bind groups are built from this table, and a test checks it against the kernels.
+pub const BINDINGS: [Binding; 9] = [
+    binding("run", 0, false),
+    binding("coeffs", 1, false),
+    binding("chain_u32", 2, false),
+    binding("chain_eta", 3, false),
+    binding("grain_const", 4, false),
+    binding("state", 5, true),
+    binding("samples", 6, true),
+    binding("status", 7, true),
+    binding("scratch", 8, true),
+];
+
+/// The bindings the engine binds for the kernel `key` (the global kernels' scratch only
+/// for them: a pipeline's layout holds only what its entry point uses).
+pub fn bindings_for(key: &KernelKey) -> impl Iterator<Item = Binding> + '_ {
+    BINDINGS.into_iter().filter(|b| b.name != "scratch" || key.uses_scratch())
 }
 
 /// Whether the GPU kernels can run `chain` under `plan` on `ctx`; the error says why not.
@@ -236,10 +286,7 @@ impl<'a> GpuRun<'a> {
             }
         }
         let start = Instant::now();
-        let records = match plan.integration.precision {
-            Precision::F32 => self.run_in::<f32>(chains, plan),
-            Precision::F64 => self.run_in::<f64>(chains, plan),
-        };
+        let records = crate::with_real!(plan.integration.precision, T => self.run_in::<T>(chains, plan));
         self.timings.wall_s += start.elapsed().as_secs_f64();
         records
     }
@@ -465,19 +512,27 @@ impl<'a> GpuRun<'a> {
                     usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
                 });
-                let mut entries = vec![
-                    wgpu::BindGroupEntry { binding: 0, resource: uniform.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 1, resource: coeffs_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 2, resource: chain_u32_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 3, resource: eta_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 4, resource: const_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 5, resource: state_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 6, resource: samples_buf.as_entire_binding() },
-                    wgpu::BindGroupEntry { binding: 7, resource: status_buf.as_entire_binding() },
+                // In the order of BINDINGS.
+                let buffers = [
+                    Some(&uniform),
+                    Some(&coeffs_buf),
+                    Some(&chain_u32_buf),
+                    Some(&eta_buf),
+                    Some(&const_buf),
+                    Some(&state_buf),
+                    Some(&samples_buf),
+                    Some(&status_buf),
+                    scratch_buf.as_ref(),
                 ];
-                if let Some(scratch) = &scratch_buf {
-                    entries.push(wgpu::BindGroupEntry { binding: 8, resource: scratch.as_entire_binding() });
-                }
+                let entries: Vec<wgpu::BindGroupEntry> = BINDINGS
+                    .iter()
+                    .zip(buffers)
+                    .filter(|(b, _)| bindings_for(&key).any(|bound| bound == **b))
+                    .map(|(b, buffer)| wgpu::BindGroupEntry {
+                        binding: b.number,
+                        resource: buffer.expect("the kernel's buffers exist").as_entire_binding(),
+                    })
+                    .collect();
                 let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
                     label: Some("chains"),
                     layout: &kernel.layout,

@@ -126,14 +126,20 @@ pub fn source(key: &KernelKey) -> String {
 /// Parses and validates `wgsl` with naga, with f64 and subgroup operations allowed (the
 /// engine builds kernels with subgroup operations only for adapters that have them).
 pub fn validate(wgsl: &str) -> Result<naga::Module> {
+    reflect(wgsl).map(|(module, _)| module)
+}
+
+/// [`validate`], also returning naga's analysis (which globals each entry point uses),
+/// for the tests of the host/kernel layout contract.
+pub fn reflect(wgsl: &str) -> Result<(naga::Module, naga::valid::ModuleInfo)> {
     let module = naga::front::wgsl::parse_str(wgsl)
         .map_err(|e| Error::Gpu(format!("WGSL does not parse: {}", e.emit_to_string(wgsl))))?;
     let mut validator = naga::valid::Validator::new(
         naga::valid::ValidationFlags::all(),
         naga::valid::Capabilities::FLOAT64 | naga::valid::Capabilities::SUBGROUP,
     );
-    validator
+    let info = validator
         .validate(&module)
         .map_err(|e| Error::Gpu(format!("WGSL does not validate: {}", e.emit_to_string(wgsl))))?;
-    Ok(module)
+    Ok((module, info))
 }

@@ -52,15 +52,6 @@ impl Method {
             Method::Bs => "bs",
         }
     }
-
-    /// Convergence order of the global error.
-    pub fn order(self) -> Option<u32> {
-        match self {
-            Method::Verlet => Some(2),
-            Method::Rk4 => Some(4),
-            Method::Bs => None,
-        }
-    }
 }
 
 impl std::fmt::Display for Method {

@@ -43,15 +43,6 @@ impl ContactLaw {
         }
     }
 
-    /// The exponent p.
-    pub fn exponent(self) -> f64 {
-        match self {
-            ContactLaw::Hertz => 1.5,
-            ContactLaw::HalfInteger { twice_p } => twice_p as f64 / 2.0,
-            ContactLaw::General { p } => p,
-        }
-    }
-
     /// Whether the law needs only square roots (so an f64 GPU kernel can evaluate it).
     pub fn is_sqrt_only(self) -> bool {
         !matches!(self, ContactLaw::General { .. })

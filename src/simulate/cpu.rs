@@ -8,7 +8,7 @@ use crate::integrate::bulirsch_stoer::BsFailure;
 use crate::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Verlet};
 use crate::model::energy::total_energy;
 use crate::model::{Chain, ChainSpec};
-use crate::real::{Precision, Real};
+use crate::real::Real;
 use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{ChainRecord, Failure};
 
@@ -57,10 +57,7 @@ fn record_event<T: Real>(
 
 /// Runs one chain in the plan's precision.
 pub fn run_chain(chain: &Chain, plan: &RunPlan, index: usize) -> ChainRecord {
-    match plan.integration.precision {
-        Precision::F32 => run_chain_in::<f32>(chain, plan, index),
-        Precision::F64 => run_chain_in::<f64>(chain, plan, index),
-    }
+    crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, index))
 }
 
 enum Stepper<T: Real> {

@@ -17,19 +17,23 @@
 //! ```
 //!
 //! Unknown keys, wrong types and impossible values are errors naming the key, the file
-//! and the line. [`ResolvedConfig`] is the fully expanded configuration that a run writes
-//! next to its results; it parses back as a sweep file.
+//! and the line. The fully expanded configuration a sweep writes next to its results
+//! (`experiment::sweep::ResolvedConfig`) parses back as a sweep file. Run files
+//! (`gchain run --config`) are read by [`load_run`].
 
 use std::path::{Path, PathBuf};
 
 use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
+use crate::ensemble::EnsembleSpec;
 use crate::error::{Error, Result};
 use crate::experiment::scatter::Separation;
 use crate::experiment::sweep::{Sweep, AXES};
 use crate::integrate::Method;
+use crate::model::Bottom;
 use crate::real::Precision;
+use crate::simulate::RunPlan;
 
 /// One sweep axis as written in a file.
 #[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
@@ -189,6 +193,15 @@ impl Source<'_> {
         }
     }
 
+    /// A precision named "f32" or "f64".
+    fn precision(&self, p: &Spanned<String>) -> Result<Precision> {
+        match p.get_ref().as_str() {
+            "f32" => Ok(Precision::F32),
+            "f64" => Ok(Precision::F64),
+            other => self.err("precision", p.span(), format!("{other:?}: use \"f32\" or \"f64\"")),
+        }
+    }
+
     /// A finite number > 0 (or >= 0 with `zero_ok`).
     fn positive(&self, key: &str, v: &Option<Spanned<f64>>, zero_ok: bool) -> Result<Option<f64>> {
         match v {
@@ -252,23 +265,22 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
         };
     let s = &file.sweep;
     if let Some(v) = axis("impurity_depth", &s.impurity_depth)? {
-        sweep.d_imp = whole("impurity_depth", v, 1)?;
+        sweep.impurity_depth = whole("impurity_depth", v, 1)?;
     }
     if let Some(v) = axis("probe_distance", &s.probe_distance)? {
-        sweep.d = whole("probe_distance", v, 1)?;
+        sweep.probe_distance = whole("probe_distance", v, 1)?;
     }
     if let Some(v) = axis("impurity_count", &s.impurity_count)? {
-        sweep.n_imp = whole("impurity_count", v, 1)?;
+        sweep.impurity_count = whole("impurity_count", v, 1)?;
     }
-    if let Some((v, span)) = axis("impulse", &s.impulse)? {
-        sweep.v_i = v;
-        let _ = span;
+    if let Some((v, _)) = axis("impulse", &s.impulse)? {
+        sweep.impulse = v;
     }
     if let Some((v, span)) = axis("impurity_mass", &s.impurity_mass)? {
         if let Some(bad) = v.iter().find(|&&m| m <= 0.0) {
             return src.err("impurity_mass", span, format!("{bad}: masses must be > 0"));
         }
-        sweep.m_imp = v;
+        sweep.impurity_mass = v;
     }
     if let Some((v, span)) = axis("exponent", &s.exponent)? {
         if let Some(bad) = v.iter().find(|&&p| p < 1.0) {
@@ -344,97 +356,9 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
         sweep.integration.dt = x;
     }
     if let Some(p) = &i.precision {
-        sweep.integration.precision = match p.get_ref().as_str() {
-            "f32" => Precision::F32,
-            "f64" => Precision::F64,
-            other => return src.err("precision", p.span(), format!("{other:?}: use \"f32\" or \"f64\"")),
-        };
+        sweep.integration.precision = src.precision(p)?;
     }
     Ok((sweep, file.run.clone()))
-}
-
-/// The fully expanded configuration of a sweep: what a run writes next to its results
-/// (`sweep.toml`); its TOML's hash (in the manifest) recognises the folder's own results. It parses back as a sweep file.
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct ResolvedConfig {
-    pub sweep: ResolvedAxes,
-    pub chain: ResolvedChain,
-    pub measure: ResolvedMeasure,
-    pub integrator: ResolvedIntegrator,
-}
-
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct ResolvedAxes {
-    pub impurity_depth: Vec<f64>,
-    pub probe_distance: Vec<f64>,
-    pub impulse: Vec<f64>,
-    pub impurity_mass: Vec<f64>,
-    pub impurity_count: Vec<f64>,
-    pub exponent: Vec<f64>,
-    pub zip: Vec<Vec<String>>,
-}
-
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct ResolvedChain {
-    pub eta: f64,
-    pub gravity: f64,
-    pub grain_mass: f64,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub grains: Option<i64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub t_end: Option<f64>,
-}
-
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct ResolvedMeasure {
-    pub separation: String,
-    pub noise: f64,
-    pub sample_dt: f64,
-}
-
-#[derive(Clone, Debug, Serialize, PartialEq)]
-pub struct ResolvedIntegrator {
-    pub method: String,
-    pub dt: f64,
-    pub precision: String,
-}
-
-impl ResolvedConfig {
-    pub fn of(s: &Sweep) -> ResolvedConfig {
-        let f = |v: &[usize]| v.iter().map(|&x| x as f64).collect();
-        ResolvedConfig {
-            sweep: ResolvedAxes {
-                impurity_depth: f(&s.d_imp),
-                probe_distance: f(&s.d),
-                impulse: s.v_i.clone(),
-                impurity_mass: s.m_imp.clone(),
-                impurity_count: f(&s.n_imp),
-                exponent: s.exponent.clone(),
-                zip: s.zip.clone(),
-            },
-            chain: ResolvedChain {
-                eta: s.base.eta,
-                gravity: s.base.gravity,
-                grain_mass: s.base.grain_mass,
-                grains: s.grains.map(|n| n as i64),
-                t_end: s.t_end,
-            },
-            measure: ResolvedMeasure {
-                separation: s.separation.name().into(),
-                noise: s.noise,
-                sample_dt: s.sample_dt,
-            },
-            integrator: ResolvedIntegrator {
-                method: s.integration.method.name().into(),
-                dt: s.integration.dt,
-                precision: s.integration.precision.name().into(),
-            },
-        }
-    }
-
-    pub fn to_toml(&self) -> String {
-        toml::to_string(self).expect("the resolved configuration serialises")
-    }
 }
 
 // ---- Run files -------------------------------------------------------------------
@@ -503,68 +427,78 @@ pub struct RunFile {
 /// Reads a run file and applies it on top of `ensemble` and `plan`.
 pub fn load_run(
     path: &Path,
-    mut ensemble: crate::ensemble::EnsembleSpec,
-    mut plan: crate::simulate::RunPlan,
-) -> Result<(crate::ensemble::EnsembleSpec, crate::simulate::RunPlan, RunSection)> {
+    ensemble: EnsembleSpec,
+    plan: RunPlan,
+) -> Result<(EnsembleSpec, RunPlan, RunSection)> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
-    let file: RunFile = toml::from_str(&text).map_err(|e| {
-        let line = e.span().map(|s| text[..s.start.min(text.len())].matches('\n').count() + 1);
-        let content = line.and_then(|l| text.lines().nth(l - 1)).unwrap_or("").trim().to_string();
-        Error::invalid(
-            "config",
-            format!("{}:{}: {} in `{content}`", path.display(), line.unwrap_or(0), e.message().trim()),
-        )
-    })?;
+    let file: RunFile = parse_as(path, &text)?;
     let src = Source { path, text: &text };
-    let values =
-        |key: &str, a: &Option<Spanned<Axis>>| -> Result<Option<(Vec<f64>, std::ops::Range<usize>)>> {
-            match a {
-                None => Ok(None),
-                Some(s) => match s.get_ref().values() {
-                    Ok(v) => Ok(Some((v, s.span()))),
-                    Err(why) => src.err(key, s.span(), why),
-                },
-            }
-        };
-    let check = |key: &str,
-                 v: &Option<Spanned<Axis>>,
-                 ok: &dyn Fn(f64) -> bool,
-                 need: &str|
-     -> Result<Option<Vec<f64>>> {
-        match values(key, v)? {
+    let ensemble = apply_run_axes(&src, &file.sweep, ensemble)?;
+    let ensemble = apply_run_chain(&src, &file.chain, ensemble)?;
+    let plan = apply_run_integrator(&src, &file.integrator, plan)?;
+    let plan = apply_run_observe(&src, &file.observe, plan)?;
+    if let Err(e) = plan.validate() {
+        return Err(Error::invalid("config", format!("{}: {e}", path.display())));
+    }
+    Ok((ensemble, plan, file.run))
+}
+
+fn whole(x: f64) -> bool {
+    x.fract() == 0.0 && x >= 0.0 && x <= u32::MAX as f64
+}
+
+impl Source<'_> {
+    /// The values of an axis, each of which must pass `ok` (else the message says `need`).
+    fn checked(
+        &self,
+        key: &str,
+        v: &Option<Spanned<Axis>>,
+        ok: &dyn Fn(f64) -> bool,
+        need: &str,
+    ) -> Result<Option<Vec<f64>>> {
+        match self.axis(key, v)? {
             None => Ok(None),
             Some((vals, span)) => match vals.iter().find(|&&x| !ok(x)) {
-                Some(bad) => src.err(key, span, format!("{bad}: {need}")),
+                Some(bad) => self.err(key, span, format!("{bad}: {need}")),
                 None => Ok(Some(vals)),
             },
         }
-    };
-    let whole = |x: f64| x.fract() == 0.0 && x >= 0.0 && x <= u32::MAX as f64;
-    let s = &file.sweep;
-    if let Some(v) = check("grains", &s.grains, &|x| whole(x) && x >= 2.0, "must be a whole number >= 2")? {
-        ensemble.grains = v.iter().map(|&x| x as usize).collect();
     }
-    if let Some(v) = check("exponent", &s.exponent, &|x| x >= 1.0, "the contact exponent must be >= 1")? {
-        ensemble.exponent = v;
-    }
-    if let Some(v) = check("eta", &s.eta, &|x| x > 0.0, "must be > 0")? {
-        ensemble.eta = v;
-    }
-    if let Some(v) = check("gravity", &s.gravity, &|x| x >= 0.0, "must be >= 0")? {
-        ensemble.gravity = v;
-    }
-    if let Some(v) = check("impurity_count", &s.impurity_count, &whole, "must be a whole number >= 0")? {
-        ensemble.impurity_count = v.iter().map(|&x| x as usize).collect();
-    }
-    if let Some(v) = check("impurity_mass", &s.impurity_mass, &|x| x > 0.0, "masses must be > 0")? {
-        ensemble.impurity_mass = v;
+}
+
+fn apply_run_axes(src: &Source, s: &RunSweepSection, mut ensemble: EnsembleSpec) -> Result<EnsembleSpec> {
+    let whole_list = |v: Vec<f64>| v.iter().map(|&x| x as usize).collect::<Vec<usize>>();
+    if let Some(v) =
+        src.checked("grains", &s.grains, &|x| whole(x) && x >= 2.0, "must be a whole number >= 2")?
+    {
+        ensemble.grains = whole_list(v);
     }
     if let Some(v) =
-        check("impurity_depth", &s.impurity_depth, &|x| whole(x) && x >= 1.0, "must be a grain number >= 1")?
+        src.checked("exponent", &s.exponent, &|x| x >= 1.0, "the contact exponent must be >= 1")?
     {
-        ensemble.impurity_depth = v.iter().map(|&x| x as usize).collect();
+        ensemble.exponent = v;
     }
-    if let Some(v) = check("impulse", &s.impulse, &|_| true, "")? {
+    if let Some(v) = src.checked("eta", &s.eta, &|x| x > 0.0, "must be > 0")? {
+        ensemble.eta = v;
+    }
+    if let Some(v) = src.checked("gravity", &s.gravity, &|x| x >= 0.0, "must be >= 0")? {
+        ensemble.gravity = v;
+    }
+    if let Some(v) =
+        src.checked("impurity_count", &s.impurity_count, &whole, "must be a whole number >= 0")?
+    {
+        ensemble.impurity_count = whole_list(v);
+    }
+    if let Some(v) = src.checked("impurity_mass", &s.impurity_mass, &|x| x > 0.0, "masses must be > 0")? {
+        ensemble.impurity_mass = v;
+    }
+    let grain = |x: f64| whole(x) && x >= 1.0;
+    if let Some(v) =
+        src.checked("impurity_depth", &s.impurity_depth, &grain, "must be a grain number >= 1")?
+    {
+        ensemble.impurity_depth = whole_list(v);
+    }
+    if let Some(v) = src.checked("impulse", &s.impulse, &|_| true, "")? {
         ensemble.impulse = v;
     }
     if let Some(z) = &s.zip {
@@ -573,12 +507,14 @@ pub fn load_run(
             return src.err("zip", z.span(), e);
         }
     }
-    let positive = |key: &str, v: &Option<Spanned<f64>>| src.positive(key, v, false);
-    let c = &file.chain;
-    if let Some(x) = positive("grain_mass", &c.grain_mass)? {
+    Ok(ensemble)
+}
+
+fn apply_run_chain(src: &Source, c: &RunChainSection, mut ensemble: EnsembleSpec) -> Result<EnsembleSpec> {
+    if let Some(x) = src.positive("grain_mass", &c.grain_mass, false)? {
         ensemble.base.grain_mass = x;
     }
-    if let Some(x) = positive("diameter", &c.diameter)? {
+    if let Some(x) = src.positive("diameter", &c.diameter, false)? {
         ensemble.base.diameter = x;
     }
     if let Some(g) = &c.impulse_grain {
@@ -589,12 +525,16 @@ pub fn load_run(
     }
     if let Some(b) = &c.bottom {
         ensemble.base.bottom = match b.get_ref().as_str() {
-            "wall" => crate::model::Bottom::Wall,
-            "free" => crate::model::Bottom::Free,
+            "wall" => Bottom::Wall,
+            "free" => Bottom::Free,
             other => return src.err("bottom", b.span(), format!("{other:?}: use \"wall\" or \"free\"")),
         };
     }
-    let i = &file.integrator;
+    Ok(ensemble)
+}
+
+fn apply_run_integrator(src: &Source, i: &RunIntegratorSection, mut plan: RunPlan) -> Result<RunPlan> {
+    let positive = |key: &str, v: &Option<Spanned<f64>>| src.positive(key, v, false);
     if let Some(m) = &i.method {
         plan.integration.method = match m.get_ref().as_str() {
             "verlet" => Method::Verlet,
@@ -618,33 +558,30 @@ pub fn load_run(
         plan.integration.t_end = x;
     }
     if let Some(p) = &i.precision {
-        plan.integration.precision = match p.get_ref().as_str() {
-            "f32" => Precision::F32,
-            "f64" => Precision::F64,
-            other => return src.err("precision", p.span(), format!("{other:?}: use \"f32\" or \"f64\"")),
-        };
+        plan.integration.precision = src.precision(p)?;
     }
     if let Some(a) = i.allow_unstable {
         plan.integration.allow_unstable = a;
     }
-    let o = &file.observe;
-    if let Some(v) = check("probe", &o.probe, &|x| whole(x) && x >= 1.0, "probes are grain numbers >= 1")? {
+    Ok(plan)
+}
+
+fn apply_run_observe(src: &Source, o: &ObserveSection, mut plan: RunPlan) -> Result<RunPlan> {
+    let grain = |x: f64| whole(x) && x >= 1.0;
+    if let Some(v) = src.checked("probe", &o.probe, &grain, "probes are grain numbers >= 1")? {
         plan.observation.probes = v.iter().map(|&x| x as usize).collect();
     }
-    if let Some(x) = positive("sample_dt", &o.sample_dt)? {
+    if let Some(x) = src.positive("sample_dt", &o.sample_dt, false)? {
         plan.observation.sample_dt = x;
     }
-    if let Some(x) = positive("energy_dt", &o.energy_dt)? {
+    if let Some(x) = src.positive("energy_dt", &o.energy_dt, false)? {
         plan.observation.energy_dt = Some(x);
     }
     // An empty list means no snapshots.
     if o.snapshot_at.as_ref().is_some_and(|s| matches!(s.get_ref(), Axis::List(v) if v.is_empty())) {
         plan.observation.snapshot_times.clear();
-    } else if let Some(v) = check("snapshot_at", &o.snapshot_at, &|x| x >= 0.0, "times must be >= 0")? {
+    } else if let Some(v) = src.checked("snapshot_at", &o.snapshot_at, &|x| x >= 0.0, "times must be >= 0")? {
         plan.observation.snapshot_times = v;
     }
-    if let Err(e) = plan.validate() {
-        return Err(Error::invalid("config", format!("{}: {e}", path.display())));
-    }
-    Ok((ensemble, plan, file.run))
+    Ok(plan)
 }

@@ -1,5 +1,6 @@
-//! Durable, resumable, shardable result folders, shared by `run` ensembles and
-//! `scatter` sweeps.
+//! Durable, resumable, shardable result folders, and the one driver that fills them
+//! ([`Durable::drive`]), shared by `run` ensembles ([`run`]) and `scatter` sweeps
+//! (`experiment::production`).
 //!
 //! A folder holds the resolved configuration (`config_file`), a `manifest.json` (kind,
 //! configuration hash, shard, item count, version and commit) and `results.jsonl`, an
@@ -10,17 +11,22 @@
 //! folders, checking that they share one configuration and that no item is missing or
 //! duplicated.
 
+pub mod run;
+
 use std::collections::BTreeMap;
 use std::fs::{self, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
 
 use serde::de::DeserializeOwned;
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
 use crate::error::{Error, Result};
-use crate::output::write_atomically;
+use crate::io::write_atomically;
+use crate::progress::Progress;
 
 /// SHA-256 of `bytes`, hex.
 pub fn hash_hex(bytes: &[u8]) -> String {
@@ -156,7 +162,7 @@ impl Folder {
         resolved_config: &str,
         resume: bool,
     ) -> Result<(Folder, Vec<Line<R>>)> {
-        crate::output::prepare_dir(dir)?;
+        crate::io::prepare_dir(dir)?;
         let log_path = dir.join("results.jsonl");
         let old = read_manifest(dir)?;
         // The complete results of this very configuration are simply reused.
@@ -247,8 +253,14 @@ pub fn kind_of(dir: &Path) -> Result<String> {
     })
 }
 
-/// The items of shard folders `dirs` of one `kind`, by index, with the shared manifest.
-pub fn merge<R: DeserializeOwned>(dirs: &[PathBuf], kind: &str) -> Result<(Manifest, BTreeMap<usize, R>)> {
+/// The items of shard folders `dirs` of one `kind`, by index, with the shared manifest;
+/// `out` is created and given the shards' configuration file `config_file`.
+pub fn merge<R: DeserializeOwned>(
+    dirs: &[PathBuf],
+    kind: &str,
+    config_file: &str,
+    out: &Path,
+) -> Result<(Manifest, BTreeMap<usize, R>)> {
     if dirs.is_empty() {
         return Err(Error::invalid("merge", "name at least one shard folder"));
     }
@@ -310,5 +322,113 @@ pub fn merge<R: DeserializeOwned>(dirs: &[PathBuf], kind: &str) -> Result<(Manif
             ),
         ));
     }
+    fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    fs::copy(dirs[0].join(config_file), out.join(config_file))
+        .map_err(|e| Error::io(out.join(config_file), e))?;
     Ok((first, by_index.into_iter().map(|(i, (r, _))| (i, r)).collect()))
+}
+
+/// What a durable job is: its kind, its resolved configuration (written as
+/// `config_file` and hashed into the manifest) and how many items it has.
+pub struct Job<'a> {
+    /// "run" or "scatter".
+    pub kind: &'a str,
+    pub config_file: &'a str,
+    pub config: &'a str,
+    pub items: usize,
+}
+
+/// Items a unit of work finished, and the grain-steps it integrated.
+pub struct Done<R> {
+    pub items: Vec<(usize, R)>,
+    pub grain_steps: f64,
+}
+
+/// How a durable job went.
+pub struct Finished<R> {
+    /// Every finished item of this shard, resumed ones included, by index.
+    pub items: BTreeMap<usize, R>,
+    /// Items found finished in the folder and reused.
+    pub resumed: usize,
+    /// Items of this shard.
+    pub in_shard: usize,
+    /// Grain-steps integrated by this run (resumed items excluded).
+    pub grain_steps: f64,
+    /// Stopped by `stop` before every item ran.
+    pub interrupted: bool,
+    pub manifest: Manifest,
+}
+
+/// Where and how a durable job runs: the folder, resume or not, the shard, a stop flag
+/// checked between units of work, and where progress goes.
+pub struct Durable<'a> {
+    pub dir: PathBuf,
+    pub resume: bool,
+    pub shard: Shard,
+    pub stop: Option<&'a AtomicBool>,
+    pub progress: &'a dyn Progress,
+}
+
+impl Durable<'_> {
+    /// The one durable loop. Opens the folder for `job`, keeps the finished items whose
+    /// hash (`hash(index)`) still matches, splits the pending items of the shard into
+    /// units of work (`units`), runs each through `work`, appends what it finished to
+    /// the log (synced) and hands every finished item so far to `checkpoint`.
+    pub fn drive<R: Serialize + DeserializeOwned>(
+        &self,
+        job: &Job,
+        unit: &str,
+        hash: impl Fn(usize) -> String,
+        units: impl FnOnce(&[usize]) -> Vec<Vec<usize>>,
+        mut work: impl FnMut(&[usize]) -> Result<Done<R>>,
+        mut checkpoint: impl FnMut(&BTreeMap<usize, R>) -> Result<()>,
+    ) -> Result<Finished<R>> {
+        let manifest = Manifest::new(job.kind, job.config, self.shard, job.items);
+        let (folder, existing) =
+            Folder::open::<R>(&self.dir, manifest, job.config_file, job.config, self.resume)?;
+        let hashes: Vec<String> = (0..job.items).map(&hash).collect();
+        let mut items: BTreeMap<usize, R> = BTreeMap::new();
+        for line in existing {
+            if line.index < job.items && line.hash == hashes[line.index] {
+                items.insert(line.index, line.item);
+            }
+        }
+        let resumed = items.len();
+        let in_shard: Vec<usize> = (0..job.items).filter(|&i| self.shard.contains(i)).collect();
+        let todo: Vec<usize> = in_shard.iter().copied().filter(|i| !items.contains_key(i)).collect();
+        self.progress.start(todo.len(), unit);
+        let start = Instant::now();
+        let mut grain_steps = 0.0;
+        let mut interrupted = false;
+        for batch in units(&todo) {
+            if self.stop.is_some_and(|s| s.load(Ordering::SeqCst)) {
+                interrupted = true;
+                break;
+            }
+            let done = work(&batch)?;
+            grain_steps += done.grain_steps;
+            let lines: Vec<Line<&R>> = done
+                .items
+                .iter()
+                .map(|(i, item)| Line { index: *i, hash: hashes[*i].clone(), item })
+                .collect();
+            folder.append(&lines)?;
+            let count = done.items.len();
+            items.extend(done.items);
+            checkpoint(&items)?;
+            self.progress.advance(
+                count,
+                &format!("{:.2e} grain-steps/s", grain_steps / start.elapsed().as_secs_f64()),
+            );
+        }
+        self.progress.finish();
+        Ok(Finished {
+            items,
+            resumed,
+            in_shard: in_shard.len(),
+            grain_steps,
+            interrupted,
+            manifest: folder.manifest,
+        })
+    }
 }

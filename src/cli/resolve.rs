@@ -1,0 +1,317 @@
+//! Raw arguments ([`crate::cli::args`]) resolved once into validated configurations,
+//! on top of a run or sweep file when `--config` is given (only flags given on the
+//! command line, as `explicit` tells, override the file): [`RunConfig`] for `run` and
+//! `verify`, [`ScatterConfig`] for `scatter`, [`engine`] for `reproduce`.
+
+use std::path::{Path, PathBuf};
+
+use gchain::config;
+use gchain::durable::Shard;
+use gchain::experiment::sweep::Sweep;
+use gchain::model::ChainSpec;
+use gchain::simulate::{Integration, Observation, RunPlan};
+use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Result};
+
+use crate::cli::args::{BackendArg, ChainArgs, EngineArgs, RunArgs, ScatterArgs};
+
+/// Snapshot times when none are given: the four panels of the paper's Fig. 1.
+pub const DEFAULT_SNAPSHOTS: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
+
+/// Whether the flag with this clap id was given on the command line.
+pub type Explicit<'a> = &'a dyn Fn(&str) -> bool;
+
+/// A validated `gchain run`: the ensemble and its durable folder.
+#[derive(Clone, Debug)]
+pub struct RunConfig {
+    pub ensemble: Ensemble,
+    pub resume: bool,
+    pub shard: Shard,
+    pub batch: usize,
+    pub out: PathBuf,
+}
+
+/// A validated `gchain scatter`.
+#[derive(Clone, Debug)]
+pub struct ScatterConfig {
+    pub sweep: Sweep,
+    pub backend: BackendChoice,
+    pub adapter: Option<String>,
+    pub resume: bool,
+    pub shard: Shard,
+    pub out: PathBuf,
+}
+
+/// The ensemble of the list-valued chain flags.
+fn ensemble_spec(a: &ChainArgs) -> EnsembleSpec {
+    EnsembleSpec {
+        grains: a.grains.clone(),
+        exponent: a.exponent.clone(),
+        eta: a.eta.clone(),
+        gravity: a.gravity.clone(),
+        impurity_count: a.impurity_count.clone(),
+        impurity_mass: a.impurity_mass.clone(),
+        impurity_depth: a.impurity_depth.clone(),
+        impulse: a.impulse.clone(),
+        zip: vec![],
+        base: ChainSpec {
+            grain_mass: a.grain_mass,
+            diameter: a.diameter,
+            impulse_grain: a.impulse_grain,
+            bottom: a.bottom.into(),
+            ..ChainSpec::default()
+        },
+    }
+}
+
+fn run_plan(a: &RunArgs) -> RunPlan {
+    RunPlan {
+        integration: Integration {
+            method: a.method.into(),
+            precision: a.precision.into(),
+            dt: a.dt,
+            rtol: a.rtol,
+            atol: a.atol,
+            t_end: a.t_end,
+            allow_unstable: a.allow_unstable,
+        },
+        observation: Observation {
+            probes: a.probe.clone(),
+            sample_dt: a.sample_dt,
+            snapshot_times: if a.snapshot_at.is_empty() {
+                DEFAULT_SNAPSHOTS.iter().cloned().filter(|&t| t <= a.t_end).collect()
+            } else {
+                a.snapshot_at.clone()
+            },
+            energy_dt: Some(a.energy_dt),
+        },
+    }
+}
+
+/// The backend a config file's `[run] backend = "..."` names.
+fn backend_named(path: &Path, name: &str) -> Result<BackendChoice> {
+    use clap::ValueEnum;
+    BackendArg::from_str(name, false)
+        .map(Into::into)
+        .map_err(|_| Error::invalid("backend", format!("{}: {name:?}: use auto, cpu or gpu", path.display())))
+}
+
+/// Where to run, and into which folder: the flags, or the file's `[run]` section for
+/// those not given on the command line.
+fn place(
+    run: &config::RunSection,
+    path: &Path,
+    explicit: Explicit,
+    flags: (BackendChoice, Option<String>, PathBuf),
+) -> Result<(BackendChoice, Option<String>, PathBuf)> {
+    let (mut backend, mut adapter, mut out) = flags;
+    if !explicit("backend") {
+        if let Some(b) = &run.backend {
+            backend = backend_named(path, b)?;
+        }
+    }
+    if !explicit("adapter") && run.adapter.is_some() {
+        adapter = run.adapter.clone();
+    }
+    if !explicit("out") {
+        if let Some(o) = &run.out {
+            out = o.clone();
+        }
+    }
+    Ok((backend, adapter, out))
+}
+
+impl RunConfig {
+    pub fn from_args(a: &RunArgs, explicit: Explicit) -> Result<RunConfig> {
+        let flags_spec = ensemble_spec(&a.chain);
+        let flags_plan = run_plan(a);
+        let flags_place = (a.backend.into(), a.adapter.clone(), a.out.clone());
+        let (spec, plan, (backend, adapter, out)) = match &a.config {
+            None => (flags_spec, flags_plan, flags_place),
+            Some(path) => {
+                let (mut e, mut p, run) =
+                    config::load_run(path, EnsembleSpec::default(), RunPlan::default())?;
+                macro_rules! over {
+                    ($($id:literal => $dst:expr, $src:expr;)*) => {$(if explicit($id) { $dst = $src.clone(); })*};
+                }
+                over! {
+                    "grains" => e.grains, flags_spec.grains;
+                    "exponent" => e.exponent, flags_spec.exponent;
+                    "eta" => e.eta, flags_spec.eta;
+                    "gravity" => e.gravity, flags_spec.gravity;
+                    "impurity_count" => e.impurity_count, flags_spec.impurity_count;
+                    "impurity_mass" => e.impurity_mass, flags_spec.impurity_mass;
+                    "impurity_depth" => e.impurity_depth, flags_spec.impurity_depth;
+                    "impulse" => e.impulse, flags_spec.impulse;
+                    "grain_mass" => e.base.grain_mass, flags_spec.base.grain_mass;
+                    "diameter" => e.base.diameter, flags_spec.base.diameter;
+                    "impulse_grain" => e.base.impulse_grain, flags_spec.base.impulse_grain;
+                    "bottom" => e.base.bottom, flags_spec.base.bottom;
+                    "method" => p.integration.method, flags_plan.integration.method;
+                    "precision" => p.integration.precision, flags_plan.integration.precision;
+                    "dt" => p.integration.dt, flags_plan.integration.dt;
+                    "rtol" => p.integration.rtol, flags_plan.integration.rtol;
+                    "atol" => p.integration.atol, flags_plan.integration.atol;
+                    "t_end" => p.integration.t_end, flags_plan.integration.t_end;
+                    "allow_unstable" => p.integration.allow_unstable, flags_plan.integration.allow_unstable;
+                    "probe" => p.observation.probes, flags_plan.observation.probes;
+                    "sample_dt" => p.observation.sample_dt, flags_plan.observation.sample_dt;
+                    "energy_dt" => p.observation.energy_dt, flags_plan.observation.energy_dt;
+                    "snapshot_at" => p.observation.snapshot_times, flags_plan.observation.snapshot_times;
+                }
+                (e, p, place(&run, path, explicit, flags_place)?)
+            }
+        };
+        plan.validate()?;
+        let mut ensemble = Ensemble::new(&spec)?.plan(plan).backend(backend).verify(a.verify);
+        ensemble.adapter = adapter;
+        ensemble.f32_fallback = a.f32_fallback;
+        Ok(RunConfig {
+            ensemble,
+            out,
+            resume: a.resume,
+            shard: Shard::resolve(a.shard.as_deref())?,
+            batch: a.batch,
+        })
+    }
+}
+
+/// Parses "300,500" and "300:1100:100" (inclusive) lists of grain numbers.
+pub fn parse_grains(name: &str, text: &str) -> Result<Vec<usize>> {
+    let bad = |why: String| {
+        Error::invalid(
+            name,
+            format!("{why} in {text:?}; write values and START:STOP:STEP ranges, e.g. 300:1100:100"),
+        )
+    };
+    let mut out = Vec::new();
+    for part in text.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+        let nums: Vec<&str> = part.split(':').collect();
+        let num = |s: &str| s.parse::<usize>().map_err(|_| bad(format!("{s:?} is not a whole number")));
+        match nums.as_slice() {
+            [v] => out.push(num(v)?),
+            [a, b, step] => {
+                let (a, b, step) = (num(a)?, num(b)?, num(step)?);
+                if step == 0 || b < a {
+                    return Err(bad(format!("range {part} is empty")));
+                }
+                out.extend((a..=b).step_by(step));
+            }
+            _ => return Err(bad(format!("{part:?} is neither a value nor a range"))),
+        }
+    }
+    if out.is_empty() {
+        return Err(bad("no values".into()));
+    }
+    Ok(out)
+}
+
+/// The scheme, precision and step of the experiment commands.
+pub fn engine(e: &EngineArgs) -> Integration {
+    Integration { method: e.method.into(), precision: e.precision.into(), dt: e.dt, ..Integration::default() }
+}
+
+fn sweep_of_flags(a: &ScatterArgs) -> Result<Sweep> {
+    Ok(Sweep {
+        impurity_depth: parse_grains("impurity-depth", &a.impurity_depth)?,
+        probe_distance: parse_grains("probe-distance", &a.probe_distance)?,
+        impulse: a.impulse.clone(),
+        impurity_mass: a.impurity_mass.clone(),
+        impurity_count: a.impurity_count.clone(),
+        exponent: a.exponent.clone(),
+        separation: a.separation.into(),
+        grains: a.grains,
+        t_end: a.t_end,
+        noise: a.noise,
+        integration: engine(&a.engine),
+        sample_dt: a.sample_dt,
+        ..Sweep::default()
+    })
+}
+
+impl ScatterConfig {
+    pub fn from_args(a: &ScatterArgs, explicit: Explicit) -> Result<ScatterConfig> {
+        let flags = sweep_of_flags(a)?;
+        let flags_place = (a.engine.backend.into(), a.engine.adapter.clone(), a.out.clone());
+        let (sweep, (backend, adapter, out)) = match &a.config {
+            None => (flags, flags_place),
+            Some(path) => {
+                let (mut sweep, run) = config::load(path, Sweep::default())?;
+                macro_rules! over {
+                    ($($id:literal => $dst:expr, $src:expr;)*) => {$(if explicit($id) { $dst = $src.clone(); })*};
+                }
+                over! {
+                    "impurity_depth" => sweep.impurity_depth, flags.impurity_depth;
+                    "probe_distance" => sweep.probe_distance, flags.probe_distance;
+                    "impulse" => sweep.impulse, flags.impulse;
+                    "impurity_mass" => sweep.impurity_mass, flags.impurity_mass;
+                    "impurity_count" => sweep.impurity_count, flags.impurity_count;
+                    "exponent" => sweep.exponent, flags.exponent;
+                    "separation" => sweep.separation, flags.separation;
+                    "grains" => sweep.grains, flags.grains;
+                    "t_end" => sweep.t_end, flags.t_end;
+                    "noise" => sweep.noise, flags.noise;
+                    "sample_dt" => sweep.sample_dt, flags.sample_dt;
+                    "method" => sweep.integration.method, flags.integration.method;
+                    "dt" => sweep.integration.dt, flags.integration.dt;
+                    "precision" => sweep.integration.precision, flags.integration.precision;
+                }
+                (sweep, place(&run, path, explicit, flags_place)?)
+            }
+        };
+        Ok(ScatterConfig {
+            sweep,
+            backend,
+            adapter,
+            resume: a.resume,
+            shard: Shard::resolve(a.shard.as_deref())?,
+            out,
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::cell::RefCell;
+
+    use clap::{CommandFactory, Parser};
+
+    use super::*;
+    use crate::cli::args::{Cli, Command};
+
+    /// The clap ids `resolve` asks about for `subcommand`, with an empty config file.
+    fn asked(subcommand: &str) -> Vec<String> {
+        let file =
+            std::env::temp_dir().join(format!("gchain-overrides-{}-{subcommand}.toml", std::process::id()));
+        std::fs::write(&file, "").unwrap();
+        let cli = Cli::parse_from(["gchain", subcommand, "--config", file.to_str().unwrap()]);
+        let ids = RefCell::new(Vec::new());
+        let explicit = |id: &str| {
+            ids.borrow_mut().push(id.to_string());
+            false
+        };
+        match cli.command {
+            Some(Command::Run(a)) => drop(RunConfig::from_args(&a, &explicit).unwrap()),
+            Some(Command::Scatter(a)) => drop(ScatterConfig::from_args(&a, &explicit).unwrap()),
+            _ => unreachable!(),
+        }
+        std::fs::remove_file(&file).unwrap();
+        ids.into_inner()
+    }
+
+    #[test]
+    fn every_explicit_flag_override_id_is_a_real_clap_id() {
+        for subcommand in ["run", "scatter"] {
+            let command = Cli::command();
+            let sub = command.find_subcommand(subcommand).unwrap();
+            let real: Vec<&str> = sub.get_arguments().map(|a| a.get_id().as_str()).collect();
+            let ids = asked(subcommand);
+            assert!(ids.len() >= 14, "{subcommand}: only {ids:?} asked");
+            for id in ids {
+                assert!(
+                    real.contains(&id.as_str()),
+                    "{subcommand}: override id {id:?} is not a flag of the command"
+                );
+            }
+        }
+    }
+}

@@ -1,0 +1,80 @@
+//! Files: every result file is written to a temporary name, synced and renamed into
+//! place, so a crash never leaves a half-written file under a final name. CSV files
+//! hold one header line, then data in long format. [`run`] writes an ensemble's
+//! [`crate::ensemble::Results`]; the experiments write their tables through
+//! [`write_rows`].
+
+pub mod run;
+
+use std::fs::{self, File};
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::error::{Error, Result};
+
+pub use run::write_run;
+
+/// Checks that `dir` can be created and written, before any work starts.
+pub fn prepare_dir(dir: &Path) -> Result<()> {
+    fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    let probe = dir.join(".gchain-write-test");
+    File::create(&probe).and_then(|mut f| f.write_all(b"ok")).map_err(|e| Error::io(&probe, e))?;
+    fs::remove_file(&probe).map_err(|e| Error::io(&probe, e))?;
+    Ok(())
+}
+
+/// Writes `path` through `fill`, atomically.
+pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+    let tmp = path.with_extension("tmp");
+    let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
+    let mut w = BufWriter::new(file);
+    fill(&mut w)?;
+    let file = w.into_inner().map_err(|e| Error::io(&tmp, e.into_error()))?;
+    file.sync_all().map_err(|e| Error::io(&tmp, e))?;
+    fs::rename(&tmp, path).map_err(|e| Error::io(path, e))
+}
+
+fn csv_err(path: &Path) -> impl Fn(csv::Error) -> Error + '_ {
+    move |e| Error::Csv { path: path.to_path_buf(), source: e }
+}
+
+/// Writes a CSV file with `header` and the records `rows` writes, atomically.
+pub fn write_csv(
+    path: &Path,
+    header: &[&str],
+    rows: impl FnOnce(&mut csv::Writer<&mut BufWriter<File>>) -> csv::Result<()>,
+) -> Result<()> {
+    write_atomically(path, |w| {
+        let mut out = csv::Writer::from_writer(w);
+        out.write_record(header).map_err(csv_err(path))?;
+        rows(&mut out).map_err(csv_err(path))?;
+        out.flush().map_err(|e| Error::io(path, e))
+    })
+}
+
+/// Writes serde rows as CSV, the header from their field names, atomically.
+pub fn write_rows<R: Serialize>(path: &Path, rows: &[R]) -> Result<()> {
+    write_atomically(path, |w| {
+        let mut out = csv::Writer::from_writer(w);
+        for r in rows {
+            out.serialize(r).map_err(csv_err(path))?;
+        }
+        out.flush().map_err(|e| Error::io(path, e))
+    })
+}
+
+/// Reads serde rows from a CSV file with a header.
+pub fn read_rows<R: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<R>> {
+    let mut reader = csv::Reader::from_path(path).map_err(csv_err(path))?;
+    reader.deserialize().collect::<std::result::Result<Vec<R>, _>>().map_err(csv_err(path))
+}
+
+/// Writes `value` as pretty JSON with a final newline, atomically.
+pub fn write_json(path: &Path, value: &impl Serialize) -> Result<()> {
+    write_atomically(path, |w| {
+        serde_json::to_writer_pretty(&mut *w, value).map_err(|e| Error::io(path, e.into()))?;
+        w.write_all(b"\n").map_err(|e| Error::io(path, e))
+    })
+}
