@@ -14,13 +14,13 @@ use std::time::Instant;
 use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Error, Result};
-use crate::gpu::context::{GpuContext, KernelTimer};
+use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
 use crate::gpu::shaders::KernelKey;
 use crate::integrate::Method;
 use crate::model::energy::total_energy;
 use crate::model::{Chain, ContactLaw};
 use crate::real::{Precision, Real};
-use crate::simulate::plan::RunPlan;
+use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{ChainRecord, Failure};
 
 const NO_FAILURE: u32 = u32::MAX;
@@ -429,63 +429,94 @@ impl<'a> GpuRun<'a> {
         indices: &[usize],
         plan: &RunPlan,
     ) -> Result<Vec<ChainRecord>> {
-        let ctx = self.ctx;
-        let kernel = ctx.kernel(key)?;
-        let nc = chains.len();
+        let kernel = self.ctx.kernel(key)?;
         let np = key.padded(chains.iter().map(|c| c.grains()).max().unwrap_or(1)) as usize;
         let probes = &plan.observation.probes;
-        let probe_slots = probes.len().max(1);
         let stride = plan.steps_per_sample();
         let sample_capacity = (self.steps_per_dispatch(plan) / stride + 1) as usize;
-        let dt = plan.integration.dt;
-        let size = std::mem::size_of::<T>() as u64;
-
-        // Constants and initial state, packed [chain][row][grain].
-        let u32_stride = 2 + probe_slots;
-        let mut chain_u32 = vec![0u32; nc * u32_stride];
-        let mut chain_eta = vec![T::zero(); nc];
-        let mut grain_const = vec![T::zero(); nc * 4 * np];
-        let mut state = vec![T::zero(); nc * 3 * np];
-        // On all cores: for thousands of long chains this packing would otherwise take
-        // as long as the kernels.
-        use rayon::prelude::*;
-        chains
-            .par_iter()
-            .zip(chain_u32.par_chunks_mut(u32_stride))
-            .zip(chain_eta.par_iter_mut())
-            .zip(grain_const.par_chunks_mut(4 * np))
-            .zip(state.par_chunks_mut(3 * np))
-            .for_each(|((((chain, info), eta), constants), state)| {
-                let n = chain.grains();
-                let k = chain.constants::<T>();
-                info[0] = n as u32;
-                info[1] = if k.wall { n as u32 - 1 } else { n as u32 - 2 };
-                for q in 0..probe_slots {
-                    info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
+        let packed = pack::<T>(chains, probes, np);
+        let buffers = self.upload(&kernel, &packed, plan.integration.dt, sample_capacity);
+        let layout = SampleLayout {
+            stride,
+            dt: plan.integration.dt,
+            slots: packed.probe_slots,
+            capacity: sample_capacity,
+            probes: probes.len(),
+        };
+        let mut records: Vec<ChainRecord> = indices.iter().map(|&i| ChainRecord::new(i, probes)).collect();
+        let mut failed_at = vec![false; chains.len()];
+        let mut step: u64 = 0;
+        // Samples are recorded by the kernel: the host stops only where it must read state.
+        let events = plan.events();
+        let last = events.len() - 1;
+        let stops = events
+            .into_iter()
+            .enumerate()
+            .filter(|(i, e)| *i == last || e.step == 0 || e.energy || e.snapshot.is_some())
+            .map(|(_, e)| e);
+        // The host reads a dispatch's results while the next one runs.
+        let mut in_flight: Option<InFlight> = None;
+        for event in stops {
+            while step < event.step {
+                let steps = (event.step - step).min(self.steps_per_dispatch(plan));
+                let params = DispatchParams {
+                    steps: steps as u32,
+                    first_step: step as u32,
+                    sample_stride: stride as u32,
+                    first_sample: (step / stride + 1) as u32,
+                    sample_capacity: sample_capacity as u32,
+                    probes: probes.len() as u32,
+                    padded: packed.padded as u32,
+                    chain_u32_stride: packed.u32_stride as u32,
+                };
+                let this = self.dispatch(&kernel, &buffers, params, step);
+                if let Some(done) = in_flight.replace(this) {
+                    self.collect::<T>(
+                        &buffers.slots[done.slot],
+                        &done,
+                        &layout,
+                        &mut records,
+                        &mut failed_at,
+                    )?;
                 }
-                *eta = k.eta;
-                let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
-                for (r, row) in rows.iter().enumerate() {
-                    constants[r * np..][..n].copy_from_slice(row);
-                }
-                let (psi, v) = chain.initial_state::<T>();
-                let mut g = vec![T::zero(); n + 1];
-                let mut acc = vec![T::zero(); n];
-                k.accelerations(&psi, &mut g, &mut acc);
-                state[..n].copy_from_slice(&psi);
-                state[np..][..n].copy_from_slice(&v);
-                state[2 * np..][..n].copy_from_slice(&acc);
-            });
-        let coeffs = [T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0)];
+                step += steps;
+            }
+            if let Some(done) = in_flight.take() {
+                self.collect::<T>(&buffers.slots[done.slot], &done, &layout, &mut records, &mut failed_at)?;
+            }
+            if event.sample && event.step == 0 {
+                record_initial_samples(chains, probes, &mut records);
+            }
+            if event.snapshot.is_some() || (event.energy && plan.observation.energy_dt.is_some()) {
+                self.read_state::<T>(&buffers, chains, packed.padded, &event, &mut records, &failed_at)?;
+            }
+        }
+        count_work(&mut records, plan, step);
+        Ok(records)
+    }
 
+    /// Creates the batch's buffers from `packed` and one readback slot per ring entry.
+    fn upload<T: Real>(
+        &self,
+        kernel: &Kernel,
+        packed: &Packed<T>,
+        dt: f64,
+        sample_capacity: usize,
+    ) -> Buffers {
+        let ctx = self.ctx;
         let device = &ctx.device;
+        let key = kernel.key;
+        let size = std::mem::size_of::<T>() as u64;
+        let nc = packed.chain_eta.len();
+        let coeffs = [T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0)];
         let none = wgpu::BufferUsages::empty();
-        let coeffs_buf = self.ctx.storage("coeffs", bytemuck::cast_slice(&coeffs), none);
-        let chain_u32_buf = self.ctx.storage("chain_u32", bytemuck::cast_slice(&chain_u32), none);
-        let eta_buf = self.ctx.storage("chain_eta", bytemuck::cast_slice(&chain_eta), none);
-        let const_buf = self.ctx.storage("grain_const", bytemuck::cast_slice(&grain_const), none);
-        let state_buf = self.ctx.storage("state", bytemuck::cast_slice(&state), wgpu::BufferUsages::COPY_SRC);
-        let samples_bytes = (nc * probe_slots * sample_capacity * 2) as u64 * size;
+        let coeffs_buf = ctx.storage("coeffs", bytemuck::cast_slice(&coeffs), none);
+        let chain_u32_buf = ctx.storage("chain_u32", bytemuck::cast_slice(&packed.chain_u32), none);
+        let eta_buf = ctx.storage("chain_eta", bytemuck::cast_slice(&packed.chain_eta), none);
+        let const_buf = ctx.storage("grain_const", bytemuck::cast_slice(&packed.grain_const), none);
+        let state_buf =
+            ctx.storage("state", bytemuck::cast_slice(&packed.state), wgpu::BufferUsages::COPY_SRC);
+        let samples_bytes = (nc * packed.probe_slots * sample_capacity * 2) as u64 * size;
         let samples_buf = device.create_buffer(&wgpu::BufferDescriptor {
             label: Some("samples"),
             size: samples_bytes,
@@ -494,12 +525,13 @@ impl<'a> GpuRun<'a> {
         });
         let status_init = vec![NO_FAILURE; nc];
         let status_buf =
-            self.ctx.storage("status", bytemuck::cast_slice(&status_init), wgpu::BufferUsages::COPY_SRC);
-        let state_read = self.ctx.readback("state readback", (nc * 3 * np) as u64 * size);
+            ctx.storage("status", bytemuck::cast_slice(&status_init), wgpu::BufferUsages::COPY_SRC);
+        let state_bytes = packed.state.len() as u64 * size;
+        let state_read = ctx.readback("state readback", state_bytes);
         let scratch_buf = key.uses_scratch().then(|| {
             device.create_buffer(&wgpu::BufferDescriptor {
                 label: Some("scratch"),
-                size: (nc * key.scratch_rows() as usize * np) as u64 * size,
+                size: (nc * key.scratch_rows() as usize * packed.padded) as u64 * size,
                 usage: wgpu::BufferUsages::STORAGE,
                 mapped_at_creation: false,
             })
@@ -541,124 +573,179 @@ impl<'a> GpuRun<'a> {
                 Slot {
                     uniform,
                     bind_group,
-                    samples: self.ctx.readback("samples readback", samples_bytes),
-                    status: self.ctx.readback("status readback", (nc * 4) as u64),
+                    samples: ctx.readback("samples readback", samples_bytes),
+                    status: ctx.readback("status readback", (nc * 4) as u64),
                     timer: KernelTimer::new(ctx),
                 }
             })
             .collect();
+        Buffers {
+            state: state_buf,
+            samples: samples_buf,
+            samples_bytes,
+            status: status_buf,
+            state_read,
+            state_bytes,
+            chains: nc,
+            slots,
+        }
+    }
 
-        let mut records: Vec<ChainRecord> =
-            indices.iter().map(|&i| ChainRecord::new(i, &plan.observation.probes)).collect();
-        let mut failed_at = vec![false; nc];
-        let mut step: u64 = 0;
-        // Samples are recorded by the kernel: the host stops only where it must read state.
-        let events = plan.events();
-        let last = events.len() - 1;
-        let stops = events
-            .into_iter()
-            .enumerate()
-            .filter(|(i, e)| *i == last || e.step == 0 || e.energy || e.snapshot.is_some())
-            .map(|(_, e)| e);
-        let layout =
-            SampleLayout { stride, dt, slots: probe_slots, capacity: sample_capacity, probes: probes.len() };
-        // The host reads a dispatch's results while the next one runs: a ring of RING
-        // slots, each with its own parameters and readback buffers.
-        let mut in_flight: Option<InFlight> = None;
-        for event in stops {
-            while step < event.step {
-                let steps = (event.step - step).min(self.steps_per_dispatch(plan));
-                let slot = &slots[self.timings.dispatches as usize % RING];
-                let first_sample = step / stride + 1;
-                let last_sample = (step + steps) / stride;
-                let params = DispatchParams {
-                    steps: steps as u32,
-                    first_step: step as u32,
-                    sample_stride: stride as u32,
-                    first_sample: first_sample as u32,
-                    sample_capacity: sample_capacity as u32,
-                    probes: probes.len() as u32,
-                    padded: np as u32,
-                    chain_u32_stride: u32_stride as u32,
-                };
-                ctx.queue.write_buffer(&slot.uniform, 0, bytemuck::bytes_of(&params));
-                let mut encoder =
-                    device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-                {
-                    let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
-                        label: Some(key.entry_point()),
-                        timestamp_writes: slot.timer.as_ref().map(KernelTimer::pass_writes),
-                    });
-                    pass.set_pipeline(&kernel.pipeline);
-                    pass.set_bind_group(0, &slot.bind_group, &[]);
-                    pass.dispatch_workgroups(nc as u32, 1, 1);
-                }
-                if last_sample >= first_sample {
-                    encoder.copy_buffer_to_buffer(&samples_buf, 0, &slot.samples, 0, samples_bytes);
-                }
-                encoder.copy_buffer_to_buffer(&status_buf, 0, &slot.status, 0, (nc * 4) as u64);
-                if let Some(timer) = &slot.timer {
-                    timer.resolve(&mut encoder);
-                }
-                let submission = ctx.queue.submit([encoder.finish()]);
-                let this =
-                    InFlight { slot: self.timings.dispatches as usize % RING, submission, step, steps };
-                self.timings.dispatches += 1;
-                if let Some(done) = in_flight.replace(this) {
-                    self.collect::<T>(&slots[done.slot], &done, &layout, &mut records, &mut failed_at)?;
-                }
-                step += steps;
+    /// Submits one dispatch of `params` in the next ring slot, with the copies of its
+    /// samples and status for the host.
+    fn dispatch(&mut self, kernel: &Kernel, b: &Buffers, params: DispatchParams, step: u64) -> InFlight {
+        let ctx = self.ctx;
+        let slot_index = self.timings.dispatches as usize % RING;
+        let slot = &b.slots[slot_index];
+        ctx.queue.write_buffer(&slot.uniform, 0, bytemuck::bytes_of(&params));
+        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+        {
+            let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
+                label: Some(kernel.key.entry_point()),
+                timestamp_writes: slot.timer.as_ref().map(KernelTimer::pass_writes),
+            });
+            pass.set_pipeline(&kernel.pipeline);
+            pass.set_bind_group(0, &slot.bind_group, &[]);
+            pass.dispatch_workgroups(b.chains as u32, 1, 1);
+        }
+        let steps = u64::from(params.steps);
+        if (step + steps) / u64::from(params.sample_stride) >= u64::from(params.first_sample) {
+            encoder.copy_buffer_to_buffer(&b.samples, 0, &slot.samples, 0, b.samples_bytes);
+        }
+        encoder.copy_buffer_to_buffer(&b.status, 0, &slot.status, 0, (b.chains * 4) as u64);
+        if let Some(timer) = &slot.timer {
+            timer.resolve(&mut encoder);
+        }
+        let submission = ctx.queue.submit([encoder.finish()]);
+        self.timings.dispatches += 1;
+        InFlight { slot: slot_index, submission, step, steps }
+    }
+
+    /// Reads the whole state back for a snapshot or an energy at `event`.
+    fn read_state<T: Real>(
+        &self,
+        b: &Buffers,
+        chains: &[&Chain],
+        np: usize,
+        event: &Event,
+        records: &mut [ChainRecord],
+        failed_at: &[bool],
+    ) -> Result<()> {
+        let ctx = self.ctx;
+        let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
+        encoder.copy_buffer_to_buffer(&b.state, 0, &b.state_read, 0, b.state_bytes);
+        let submission = ctx.queue.submit([encoder.finish()]);
+        ctx.map_all(&[&b.state_read], submission)?;
+        let state: Vec<T> = GpuContext::take(&b.state_read)?;
+        for (c, record) in records.iter_mut().enumerate() {
+            if failed_at[c] {
+                continue;
             }
-            if let Some(done) = in_flight.take() {
-                self.collect::<T>(&slots[done.slot], &done, &layout, &mut records, &mut failed_at)?;
+            let n = chains[c].grains();
+            let psi = &state[(c * 3) * np..][..n];
+            let v = &state[(c * 3 + 1) * np..][..n];
+            if event.energy {
+                record.energy_times.push(event.time);
+                record.energy.push(total_energy(chains[c], psi, v));
             }
-            let need_state =
-                event.snapshot.is_some() || (event.energy && plan.observation.energy_dt.is_some());
-            if event.sample && event.step == 0 {
-                for (c, record) in records.iter_mut().enumerate() {
-                    let (psi, v) = chains[c].initial_state::<f64>();
-                    record.times.push(0.0);
-                    for (q, &g) in probes.iter().enumerate() {
-                        record.probe_v[q].push(v[g - 1]);
-                        record.probe_psi[q].push(psi[g - 1]);
-                    }
-                }
-            }
-            if need_state {
-                let mut encoder =
-                    device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
-                encoder.copy_buffer_to_buffer(&state_buf, 0, &state_read, 0, (nc * 3 * np) as u64 * size);
-                let submission = ctx.queue.submit([encoder.finish()]);
-                self.ctx.map_all(&[&state_read], submission)?;
-                let state: Vec<T> = GpuContext::take(&state_read)?;
-                for (c, record) in records.iter_mut().enumerate() {
-                    if failed_at[c] {
-                        continue;
-                    }
-                    let n = chains[c].grains();
-                    let psi = &state[(c * 3) * np..][..n];
-                    let v = &state[(c * 3 + 1) * np..][..n];
-                    if event.energy {
-                        record.energy_times.push(event.time);
-                        record.energy.push(total_energy(chains[c], psi, v));
-                    }
-                    if event.snapshot.is_some() {
-                        record.snapshots.push((event.time, v.iter().map(|x| x.f64()).collect()));
-                    }
-                }
+            if event.snapshot.is_some() {
+                record.snapshots.push((event.time, v.iter().map(|x| x.f64()).collect()));
             }
         }
-        for (record, chain) in records.iter_mut().zip(chains) {
-            let steps = match &record.failure {
-                Some(f) => (f.time / dt).round() as u64,
-                None => step,
-            };
-            record.stats.steps = steps;
-            let per_step = if plan.integration.method == Method::Rk4 { 4 } else { 1 };
-            record.stats.force_evaluations =
-                per_step * steps + u64::from(plan.integration.method == Method::Verlet);
-            let _ = chain;
+        Ok(())
+    }
+}
+
+/// A batch's chains laid out for the kernels.
+struct Packed<T> {
+    /// Per chain: grains, last contact, then the probes' grain indices.
+    chain_u32: Vec<u32>,
+    u32_stride: usize,
+    probe_slots: usize,
+    /// Grains per chain in the buffers.
+    padded: usize,
+    chain_eta: Vec<T>,
+    /// `[chain][row][grain]`: 1/m, delta, sqrt(delta), static force.
+    grain_const: Vec<T>,
+    /// `[chain][row][grain]`: psi, v, a at t = 0.
+    state: Vec<T>,
+}
+
+/// Packs `chains` padded to `np` grains each, on all cores: for thousands of long chains
+/// this would otherwise take as long as the kernels.
+fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize) -> Packed<T> {
+    use rayon::prelude::*;
+    let nc = chains.len();
+    let probe_slots = probes.len().max(1);
+    let u32_stride = 2 + probe_slots;
+    let mut chain_u32 = vec![0u32; nc * u32_stride];
+    let mut chain_eta = vec![T::zero(); nc];
+    let mut grain_const = vec![T::zero(); nc * 4 * np];
+    let mut state = vec![T::zero(); nc * 3 * np];
+    chains
+        .par_iter()
+        .zip(chain_u32.par_chunks_mut(u32_stride))
+        .zip(chain_eta.par_iter_mut())
+        .zip(grain_const.par_chunks_mut(4 * np))
+        .zip(state.par_chunks_mut(3 * np))
+        .for_each(|((((chain, info), eta), constants), state)| {
+            let n = chain.grains();
+            let k = chain.constants::<T>();
+            info[0] = n as u32;
+            info[1] = if k.wall { n as u32 - 1 } else { n as u32 - 2 };
+            for q in 0..probe_slots {
+                info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
+            }
+            *eta = k.eta;
+            let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
+            for (r, row) in rows.iter().enumerate() {
+                constants[r * np..][..n].copy_from_slice(row);
+            }
+            let (psi, v) = chain.initial_state::<T>();
+            let mut g = vec![T::zero(); n + 1];
+            let mut acc = vec![T::zero(); n];
+            k.accelerations(&psi, &mut g, &mut acc);
+            state[..n].copy_from_slice(&psi);
+            state[np..][..n].copy_from_slice(&v);
+            state[2 * np..][..n].copy_from_slice(&acc);
+        });
+    Packed { chain_u32, u32_stride, probe_slots, padded: np, chain_eta, grain_const, state }
+}
+
+/// The device buffers of one batch that the host touches after upload.
+struct Buffers {
+    state: wgpu::Buffer,
+    samples: wgpu::Buffer,
+    samples_bytes: u64,
+    status: wgpu::Buffer,
+    state_read: wgpu::Buffer,
+    state_bytes: u64,
+    chains: usize,
+    slots: Vec<Slot>,
+}
+
+/// The samples at t = 0, from the initial state on the host.
+fn record_initial_samples(chains: &[&Chain], probes: &[usize], records: &mut [ChainRecord]) {
+    for (chain, record) in chains.iter().zip(records) {
+        let (psi, v) = chain.initial_state::<f64>();
+        record.times.push(0.0);
+        for (q, &g) in probes.iter().enumerate() {
+            record.probe_v[q].push(v[g - 1]);
+            record.probe_psi[q].push(psi[g - 1]);
         }
-        Ok(records)
+    }
+}
+
+/// Steps and force evaluations of each chain, which ran `steps` steps or up to its failure.
+fn count_work(records: &mut [ChainRecord], plan: &RunPlan, steps: u64) {
+    let i = &plan.integration;
+    for record in records {
+        let done = match &record.failure {
+            Some(f) => (f.time / i.dt).round() as u64,
+            None => steps,
+        };
+        record.stats.steps = done;
+        let per_step = if i.method == Method::Rk4 { 4 } else { 1 };
+        record.stats.force_evaluations = per_step * done + u64::from(i.method == Method::Verlet);
     }
 }
