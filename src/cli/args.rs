@@ -65,27 +65,42 @@ pub struct EngineArgs {
     /// Arithmetic precision.
     #[arg(long, value_enum, default_value = "f64")]
     pub precision: PrecisionArg,
-    /// Where to run.
+    #[command(flatten)]
+    pub device: DeviceArgs,
+}
+
+/// Where to run.
+#[derive(Args, Debug, Clone)]
+pub struct DeviceArgs {
+    /// The native CPU integrators, any GPU adapter, or a hardware GPU when one can run the plan.
     #[arg(long, value_enum, default_value = "auto")]
     pub backend: BackendArg,
-    /// GPU adapter name substring.
+    /// GPU adapter name substring (also WGPU_ADAPTER_NAME; WGPU_BACKEND picks the API).
     #[arg(long)]
     pub adapter: Option<String>,
 }
 
+/// The configuration file and the durable folder of `run` and `scatter`.
 #[derive(Args, Debug, Clone)]
-pub struct ScatterArgs {
-    /// A TOML sweep file (keys as these flags; see src/config.rs and examples/). Flags given
-    /// on the command line override it.
+pub struct DurableArgs {
+    /// A TOML run file (`run`: sections sweep, chain, integrator, observe, run) or sweep
+    /// file (`scatter`: sweep, chain, measure, integrator, run); see src/config/ and
+    /// examples/. Flags given on the command line override it.
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Continue the sweep in --out, skipping points already finished.
+    /// Continue in --out, skipping the chains (or sweep points) already finished.
     #[arg(long)]
     pub resume: bool,
-    /// Run shard I of N (points whose index is I modulo N) [default: from
-    /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, else the whole sweep].
+    /// Run shard I of N (the chains or points whose index is I modulo N) [default: from
+    /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, else all of them].
     #[arg(long)]
     pub shard: Option<String>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct ScatterArgs {
+    #[command(flatten)]
+    pub durable: DurableArgs,
     /// Impurity depths: values and ranges START:STOP:STEP, comma-separated.
     #[arg(long, default_value = "300:1100:100")]
     pub impurity_depth: String,
@@ -304,17 +319,8 @@ pub struct ChainArgs {
 
 #[derive(Args, Debug, Clone)]
 pub struct RunArgs {
-    /// A TOML run file (sections sweep, chain, integrator, observe, run; see src/config.rs).
-    /// Flags given on the command line override it.
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Continue the run in --out, skipping chains already finished.
-    #[arg(long)]
-    pub resume: bool,
-    /// Run shard I of N (chains whose index is I modulo N) [default: from
-    /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, else every chain].
-    #[arg(long)]
-    pub shard: Option<String>,
+    #[command(flatten)]
+    pub durable: DurableArgs,
     /// Chains per batch; each finished batch is saved before the next starts.
     #[arg(long, default_value_t = 256)]
     pub batch: usize,
@@ -351,12 +357,8 @@ pub struct RunArgs {
     /// Arithmetic precision.
     #[arg(long, value_enum, default_value = "f64")]
     pub precision: PrecisionArg,
-    /// Where to run.
-    #[arg(long, value_enum, default_value = "auto")]
-    pub backend: BackendArg,
-    /// GPU adapter name substring (also WGPU_ADAPTER_NAME; WGPU_BACKEND picks the API).
-    #[arg(long)]
-    pub adapter: Option<String>,
+    #[command(flatten)]
+    pub device: DeviceArgs,
     /// Where the adapter lacks f64 shaders, run in f32 instead of refusing.
     #[arg(long)]
     pub f32_fallback: bool,

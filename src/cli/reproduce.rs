@@ -19,7 +19,7 @@ pub fn execute(a: &ReproduceArgs, quiet: bool) -> Result<()> {
         integration: r.integration.clone(),
         ..Sweep::default()
     };
-    let chosen = open_backend(a.engine.backend.into(), a.engine.adapter.as_deref(), &hardest)?;
+    let chosen = open_backend(a.engine.device.backend.into(), a.engine.device.adapter.as_deref(), &hardest)?;
     crate::cli::notes(quiet, &chosen.notes);
     let start = std::time::Instant::now();
     let files = reproduce(&r, &chosen.backend)?;

@@ -20,6 +20,11 @@ pub const DEFAULT_SNAPSHOTS: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
 /// Whether the flag with this clap id was given on the command line.
 pub type Explicit<'a> = &'a dyn Fn(&str) -> bool;
 
+/// `dst = src` for each flag given on the command line (by clap id), over a file's value.
+macro_rules! over {
+    ($explicit:expr; $($id:literal => $dst:expr, $src:expr;)*) => {$(if $explicit($id) { $dst = $src.clone(); })*};
+}
+
 /// A validated `gchain run`: the ensemble and its durable folder.
 #[derive(Clone, Debug)]
 pub struct RunConfig {
@@ -124,16 +129,13 @@ impl RunConfig {
     pub fn from_args(a: &RunArgs, explicit: Explicit) -> Result<RunConfig> {
         let flags_spec = ensemble_spec(&a.chain);
         let flags_plan = run_plan(a);
-        let flags_place = (a.backend.into(), a.adapter.clone(), a.out.clone());
-        let (spec, plan, (backend, adapter, out)) = match &a.config {
+        let flags_place = (a.device.backend.into(), a.device.adapter.clone(), a.out.clone());
+        let (spec, plan, (backend, adapter, out)) = match &a.durable.config {
             None => (flags_spec, flags_plan, flags_place),
             Some(path) => {
                 let (mut e, mut p, run) =
                     config::load_run(path, EnsembleSpec::default(), RunPlan::default())?;
-                macro_rules! over {
-                    ($($id:literal => $dst:expr, $src:expr;)*) => {$(if explicit($id) { $dst = $src.clone(); })*};
-                }
-                over! {
+                over! { explicit;
                     "grains" => e.grains, flags_spec.grains;
                     "exponent" => e.exponent, flags_spec.exponent;
                     "eta" => e.eta, flags_spec.eta;
@@ -168,8 +170,8 @@ impl RunConfig {
         Ok(RunConfig {
             ensemble,
             out,
-            resume: a.resume,
-            shard: Shard::resolve(a.shard.as_deref())?,
+            resume: a.durable.resume,
+            shard: Shard::resolve(a.durable.shard.as_deref())?,
             batch: a.batch,
         })
     }
@@ -231,15 +233,12 @@ fn sweep_of_flags(a: &ScatterArgs) -> Result<Sweep> {
 impl ScatterConfig {
     pub fn from_args(a: &ScatterArgs, explicit: Explicit) -> Result<ScatterConfig> {
         let flags = sweep_of_flags(a)?;
-        let flags_place = (a.engine.backend.into(), a.engine.adapter.clone(), a.out.clone());
-        let (sweep, (backend, adapter, out)) = match &a.config {
+        let flags_place = (a.engine.device.backend.into(), a.engine.device.adapter.clone(), a.out.clone());
+        let (sweep, (backend, adapter, out)) = match &a.durable.config {
             None => (flags, flags_place),
             Some(path) => {
                 let (mut sweep, run) = config::load(path, Sweep::default())?;
-                macro_rules! over {
-                    ($($id:literal => $dst:expr, $src:expr;)*) => {$(if explicit($id) { $dst = $src.clone(); })*};
-                }
-                over! {
+                over! { explicit;
                     "impurity_depth" => sweep.impurity_depth, flags.impurity_depth;
                     "probe_distance" => sweep.probe_distance, flags.probe_distance;
                     "impulse" => sweep.impulse, flags.impulse;
@@ -262,8 +261,8 @@ impl ScatterConfig {
             sweep,
             backend,
             adapter,
-            resume: a.resume,
-            shard: Shard::resolve(a.shard.as_deref())?,
+            resume: a.durable.resume,
+            shard: Shard::resolve(a.durable.shard.as_deref())?,
             out,
         })
     }

@@ -57,25 +57,10 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Scat
             info.device
         ),
     );
-    let start = std::time::Instant::now();
     let bar = Bar::new(quiet);
     let durable =
         Durable { dir: c.out.clone(), resume: c.resume, shard: c.shard, stop: Some(stop), progress: &bar };
     let outcome = production::run(sweep, &durable, &chosen.backend)?;
-    let json = serde_json::json!({
-        "gchain_version": env!("CARGO_PKG_VERSION"),
-        "git_commit": env!("GCHAIN_GIT_COMMIT"),
-        "backend": info,
-        "precision": sweep.integration.precision,
-        "manifest": outcome.manifest,
-        "sweep": sweep,
-        "points_done": outcome.items.len(),
-        "points_in_shard": outcome.in_shard,
-        "points_resumed": outcome.resumed,
-        "complete": !outcome.interrupted,
-        "wall_time_s": start.elapsed().as_secs_f64(),
-    });
-    gchain::io::write_json(&c.out.join("run.json"), &json)?;
     if outcome.interrupted {
         eprintln!(
             "gchain: interrupted: {} of {} point(s) of this shard are saved in {}; continue with:\n  {}",

@@ -2,19 +2,39 @@
 //! into a folder: `sweep.toml` (the resolved configuration; it parses back as a sweep
 //! file), `manifest.json`, `results.jsonl` (one line per finished point), `scatter.csv`
 //! (the finished rows in point order, rewritten atomically after each group) and
-//! `series/point-<index>.csv` (the probe series behind each row).
+//! `series/point-<index>.csv` (the probe series behind each row), and `run.json` (version,
+//! backend, manifest, the sweep, how many points are done) at the end.
 //!
 //! Each point's line carries a hash of everything that determines its row, so a resumed
 //! run recomputes nothing that is already known and nothing that has changed.
 
 use std::path::{Path, PathBuf};
 
-use crate::backend::Backend;
-use crate::durable::{hash_hex, merge, Done, Durable, Finished, Job};
+use serde::Serialize;
+
+use crate::backend::{Backend, BackendInfo};
+use crate::durable::{hash_hex, merge, Done, Durable, Finished, Job, Manifest};
 use crate::error::Result;
 use crate::experiment::files::{write_point_series, write_scatter};
 use crate::experiment::scatter::{ScatterRow, ScatterSetup, Separation};
 use crate::experiment::sweep::{ResolvedConfig, Sweep};
+use crate::real::Precision;
+
+/// A sweep folder's `run.json`.
+#[derive(Serialize)]
+struct SweepJson<'a> {
+    gchain_version: &'static str,
+    git_commit: &'static str,
+    backend: BackendInfo,
+    precision: Precision,
+    manifest: &'a Manifest,
+    sweep: &'a Sweep,
+    points_done: usize,
+    points_in_shard: usize,
+    points_resumed: usize,
+    complete: bool,
+    wall_time_s: f64,
+}
 
 /// A hash of everything that determines one point's row.
 pub fn point_hash(sweep: &Sweep, setup: &ScatterSetup) -> String {
@@ -30,6 +50,7 @@ pub fn point_hash(sweep: &Sweep, setup: &ScatterSetup) -> String {
 
 /// Runs (or resumes) `sweep` into `durable`'s folder on `backend`.
 pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finished<ScatterRow>> {
+    let start = std::time::Instant::now();
     let config = ResolvedConfig::of(sweep).to_toml();
     let setups = sweep.setups()?;
     let job = Job { kind: "scatter", config_file: "sweep.toml", config: &config, items: setups.len() };
@@ -56,6 +77,20 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
         |rows| write_scatter(&scatter, rows.values()),
     )?;
     write_scatter(&scatter, finished.items.values())?;
+    let json = SweepJson {
+        gchain_version: env!("CARGO_PKG_VERSION"),
+        git_commit: env!("GCHAIN_GIT_COMMIT"),
+        backend: backend.info(),
+        precision: sweep.integration.precision,
+        manifest: &finished.manifest,
+        sweep,
+        points_done: finished.items.len(),
+        points_in_shard: finished.in_shard,
+        points_resumed: finished.resumed,
+        complete: !finished.interrupted,
+        wall_time_s: start.elapsed().as_secs_f64(),
+    };
+    crate::io::write_json(&durable.dir.join("run.json"), &json)?;
     Ok(finished)
 }
 
