@@ -3,7 +3,7 @@
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
-use gchain::{Error, Precision, Result};
+use gchain::{Precision, Result};
 
 use crate::cli::args::{BenchArgs, BenchBackend};
 
@@ -104,8 +104,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         }
     }
     let path = &a.out;
-    let mut w = csv::Writer::from_path(path).map_err(|e| Error::Csv { path: path.clone(), source: e })?;
-    w.write_record([
+    let header = [
         "backend",
         "device",
         "precision",
@@ -120,28 +119,29 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         "device_grain_steps_per_s",
         "dispatches",
         "overhead",
-    ])
-    .map_err(|e| Error::Csv { path: path.clone(), source: e })?;
-    for m in &rows {
-        w.write_record([
-            m.backend.clone(),
-            m.device.clone(),
-            m.precision.name().to_string(),
-            m.method.name().to_string(),
-            m.chains.to_string(),
-            m.grains.to_string(),
-            m.steps.to_string(),
-            m.layout.clone(),
-            m.wall_s.to_string(),
-            m.device_s.map(|s| s.to_string()).unwrap_or_default(),
-            m.rate().to_string(),
-            m.device_rate().map(|r| r.to_string()).unwrap_or_default(),
-            m.dispatches.to_string(),
-            m.overhead().map(|o| o.to_string()).unwrap_or_default(),
-        ])
-        .map_err(|e| Error::Csv { path: path.clone(), source: e })?;
-    }
-    w.flush().map_err(|e| Error::io(path, e))?;
+    ];
+    let opt = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
+    gchain::io::write_csv(path, &header, |w| {
+        for m in &rows {
+            w.write_record([
+                m.backend.clone(),
+                m.device.clone(),
+                m.precision.name().to_string(),
+                m.method.name().to_string(),
+                m.chains.to_string(),
+                m.grains.to_string(),
+                m.steps.to_string(),
+                m.layout.clone(),
+                m.wall_s.to_string(),
+                opt(m.device_s),
+                m.rate().to_string(),
+                opt(m.device_rate()),
+                m.dispatches.to_string(),
+                opt(m.overhead()),
+            ])?;
+        }
+        Ok(())
+    })?;
     crate::cli::summary(quiet, format_args!("wrote {}", path.display()));
     Ok(())
 }

@@ -1,15 +1,13 @@
 //! `gchain bench --compare`: the plain scalar loop, the native CPU path and the GPU
 //! kernels measured side by side on one machine, with ratios, appended to a results file.
 
-use std::io::Write;
-
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::throughput::{
     cpu_device, fastest, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
     measure_sqrt_div_ceiling, GpuTuning, Measurement,
 };
-use gchain::{Error, Precision, Result};
+use gchain::{Precision, Result};
 
 use crate::cli::args::BenchArgs;
 
@@ -149,41 +147,51 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         println!();
     }
     let path = &a.results;
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    }
-    let new = !path.exists();
-    let mut f =
-        std::fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
-    let mut text = String::new();
-    if new {
-        text.push_str("date,commit,machine,card,path,device,precision,method,chains,grains,steps,grain_steps_per_s,device_grain_steps_per_s,ratio_to_plain_loop,ratio_to_cpu_all_threads,dispatches,overhead\n");
-    }
+    let header = [
+        "date",
+        "commit",
+        "machine",
+        "card",
+        "path",
+        "device",
+        "precision",
+        "method",
+        "chains",
+        "grains",
+        "steps",
+        "grain_steps_per_s",
+        "device_grain_steps_per_s",
+        "ratio_to_plain_loop",
+        "ratio_to_cpu_all_threads",
+        "dispatches",
+        "overhead",
+    ];
     let date = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
-    let quote = |s: &str| format!("\"{}\"", s.replace('"', "'"));
-    let opt = |x: &Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
-    for (m, to_plain, to_cpu) in &rows {
-        text.push_str(&format!(
-            "{date},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            env!("GCHAIN_GIT_COMMIT"),
-            quote(&machine),
-            quote(&card),
-            m.backend,
-            quote(&m.device),
-            m.precision.name(),
-            m.method.name(),
-            m.chains,
-            m.grains,
-            m.steps,
-            m.rate(),
-            m.device_rate().map(|r| r.to_string()).unwrap_or_default(),
-            opt(to_plain),
-            opt(to_cpu),
-            m.dispatches,
-            opt(&m.overhead())
-        ));
-    }
-    f.write_all(text.as_bytes()).and_then(|()| f.sync_data()).map_err(|e| Error::io(path, e))?;
+    let opt = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
+    gchain::io::append_csv(path, &header, |w| {
+        for (m, to_plain, to_cpu) in &rows {
+            w.write_record([
+                date.clone(),
+                env!("GCHAIN_GIT_COMMIT").to_string(),
+                machine.clone(),
+                card.clone(),
+                m.backend.clone(),
+                m.device.clone(),
+                m.precision.name().to_string(),
+                m.method.name().to_string(),
+                m.chains.to_string(),
+                m.grains.to_string(),
+                m.steps.to_string(),
+                m.rate().to_string(),
+                opt(m.device_rate()),
+                opt(*to_plain),
+                opt(*to_cpu),
+                m.dispatches.to_string(),
+                opt(m.overhead()),
+            ])?;
+        }
+        Ok(())
+    })?;
     crate::cli::summary(quiet, format_args!("appended {} rows to {}", rows.len(), path.display()));
     Ok(())
 }

@@ -3,17 +3,13 @@
 
 use std::sync::atomic::AtomicBool;
 
-use gchain::backend::{Backend, Chosen};
 use gchain::durable::{Durable, Shard};
 use gchain::experiment::figures::figure;
 use gchain::experiment::files::{read_scatter, write_fits};
 use gchain::experiment::fit::fit;
 use gchain::experiment::production;
 use gchain::experiment::reproduce::ratio_panel;
-use gchain::experiment::sweep::Sweep;
-use gchain::model::Chain;
-use gchain::simulate::RunPlan;
-use gchain::{BackendChoice, Result};
+use gchain::Result;
 
 use crate::cli::resolve::ScatterConfig;
 use crate::cli::{summary, Bar};
@@ -25,21 +21,9 @@ pub enum ScatterOutcome {
     Interrupted,
 }
 
-/// Opens the backend for a sweep, checking it can run every chain of the sweep.
-pub fn open_backend(choice: BackendChoice, adapter: Option<&str>, sweep: &Sweep) -> Result<Chosen> {
-    let chains: Vec<Chain> = sweep.setups()?.iter().map(|s| Chain::new(&s.spec)).collect::<Result<_>>()?;
-    let mut plan = RunPlan { integration: sweep.integration.clone(), ..RunPlan::default() };
-    plan.observation.sample_dt = sweep.sample_dt;
-    plan.validate()?;
-    for c in &chains {
-        plan.validate_for_stability(c)?;
-    }
-    Backend::choose(choice, adapter, false, &chains, &mut plan)
-}
-
 pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<ScatterOutcome> {
     let sweep = &c.sweep;
-    let chosen = open_backend(c.backend, c.adapter.as_deref(), sweep)?;
+    let chosen = sweep.choose_backend(c.backend, c.adapter.as_deref())?;
     crate::cli::notes(quiet, &chosen.notes);
     let info = chosen.backend.info();
     let points = sweep.points()?.len();

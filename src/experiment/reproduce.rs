@@ -10,7 +10,7 @@
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
-use crate::backend::Backend;
+use crate::backend::{Backend, BackendChoice, Chosen};
 use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::figures::{figure, Mark, Panel, Series};
@@ -27,6 +27,21 @@ pub struct Reproduction {
     pub quick: bool,
     pub integration: Integration,
     pub out: PathBuf,
+}
+
+impl Reproduction {
+    /// Opens the backend for `choice`, checked against the reproduction's longest and
+    /// strongest chains.
+    pub fn choose_backend(&self, choice: BackendChoice, adapter: Option<&str>) -> Result<Chosen> {
+        let hardest = Sweep {
+            impulse: vec![20.0],
+            probe_distance: vec![100, 200],
+            impurity_depth: vec![300, 2000],
+            integration: self.integration.clone(),
+            ..Sweep::default()
+        };
+        hardest.choose_backend(choice, adapter)
+    }
 }
 
 /// Smallest depth of the second set of fits: the paper fits where "d_imp is large enough".

@@ -7,13 +7,13 @@ use std::collections::BTreeMap;
 
 use serde::Serialize;
 
-use crate::backend::Backend;
+use crate::backend::{Backend, BackendChoice, Chosen};
 use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::scatter::{
     separate_raw, separate_twin, ScatterPoint, ScatterRow, ScatterSetup, Separation,
 };
-use crate::model::ChainSpec;
+use crate::model::{Chain, ChainSpec};
 use crate::simulate::{Integration, Observation, RunPlan};
 
 /// Most parameter sets one sweep may hold.
@@ -144,6 +144,19 @@ impl Sweep {
                 energy_dt: None,
             },
         }
+    }
+
+    /// Opens the backend for `choice`, checking that it can run every chain of the sweep
+    /// (and that the step is stable for each) before anything runs.
+    pub fn choose_backend(&self, choice: BackendChoice, adapter: Option<&str>) -> Result<Chosen> {
+        let chains: Vec<Chain> = self.setups()?.iter().map(|s| Chain::new(&s.spec)).collect::<Result<_>>()?;
+        let mut plan = RunPlan { integration: self.integration.clone(), ..RunPlan::default() };
+        plan.observation.sample_dt = self.sample_dt;
+        plan.validate()?;
+        for c in &chains {
+            plan.validate_for_stability(c)?;
+        }
+        Backend::choose(choice, adapter, false, &chains, &mut plan)
     }
 
     /// Runs the whole sweep on `backend`.

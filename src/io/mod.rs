@@ -54,6 +54,30 @@ pub fn write_csv(
     })
 }
 
+/// Appends the records `rows` writes to the CSV file `path`, with `header` first when the
+/// file is new, and syncs them: for logs of measurements that grow over sessions.
+pub fn append_csv(
+    path: &Path,
+    header: &[&str],
+    rows: impl FnOnce(&mut csv::Writer<&mut File>) -> csv::Result<()>,
+) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+    }
+    let new = !path.exists();
+    let mut file =
+        fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
+    {
+        let mut out = csv::WriterBuilder::new().has_headers(false).from_writer(&mut file);
+        if new {
+            out.write_record(header).map_err(csv_err(path))?;
+        }
+        rows(&mut out).map_err(csv_err(path))?;
+        out.flush().map_err(|e| Error::io(path, e))?;
+    }
+    file.sync_data().map_err(|e| Error::io(path, e))
+}
+
 /// Writes serde rows as CSV, the header from their field names, atomically.
 pub fn write_rows<R: Serialize>(path: &Path, rows: &[R]) -> Result<()> {
     write_atomically(path, |w| {
