@@ -84,6 +84,20 @@ impl Measurement {
         }
     }
 
+    /// What was measured, as the first columns of the benchmark CSV files: backend,
+    /// device, precision, method, chains, grains, steps.
+    pub fn identity(&self) -> [String; 7] {
+        [
+            self.backend.clone(),
+            self.device.clone(),
+            self.precision.name().to_string(),
+            self.method.name().to_string(),
+            self.chains.to_string(),
+            self.grains.to_string(),
+            self.steps.to_string(),
+        ]
+    }
+
     pub fn grain_steps(&self) -> f64 {
         self.chains as f64 * self.grains as f64 * self.steps as f64
     }

@@ -426,3 +426,23 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     assert_eq!((&ceiling[col("chains")], &ceiling[col("grains")]), ("4096", "2048"), "4096 chains, padded");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn cpu_only_runs_open_no_gpu_adapter_and_quiet_runs_say_nothing() {
+    // Bulirsch-Stoer runs on the CPU only, so `auto` opens no adapter for it, and neither
+    // does `--backend cpu`: no adapter probe means none of Mesa's or wgpu's lines, and
+    // `-q` leaves stderr empty (the backend's notes are the CLI's to print, not the library's).
+    for backend in ["auto", "cpu"] {
+        let dir = temp_dir(&format!("cpu-only-{backend}"));
+        let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
+            .args(["-q", "run", "--method", "bs", "--backend", backend, "--grains", "60", "--impurity-depth", "30"])
+            .args(["--probe", "10", "--t-end", "1", "--out"])
+            .arg(&dir)
+            .env_remove("XDG_RUNTIME_DIR")
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", stderr(&o));
+        assert_eq!(stderr(&o), "", "--backend {backend}: a quiet CPU-only run printed");
+        assert_eq!(run_json(&dir)["backend"]["backend"], "cpu");
+    }
+}

@@ -123,14 +123,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     let opt = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
     gchain::io::write_csv(path, &header, |w| {
         for m in &rows {
-            w.write_record([
-                m.backend.clone(),
-                m.device.clone(),
-                m.precision.name().to_string(),
-                m.method.name().to_string(),
-                m.chains.to_string(),
-                m.grains.to_string(),
-                m.steps.to_string(),
+            w.write_record(m.identity().into_iter().chain([
                 m.layout.clone(),
                 m.wall_s.to_string(),
                 opt(m.device_s),
@@ -138,7 +131,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
                 opt(m.device_rate()),
                 m.dispatches.to_string(),
                 opt(m.overhead()),
-            ])?;
+            ]))?;
         }
         Ok(())
     })?;

@@ -170,25 +170,16 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     let opt = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
     gchain::io::append_csv(path, &header, |w| {
         for (m, to_plain, to_cpu) in &rows {
-            w.write_record([
-                date.clone(),
-                env!("GCHAIN_GIT_COMMIT").to_string(),
-                machine.clone(),
-                card.clone(),
-                m.backend.clone(),
-                m.device.clone(),
-                m.precision.name().to_string(),
-                m.method.name().to_string(),
-                m.chains.to_string(),
-                m.grains.to_string(),
-                m.steps.to_string(),
+            let provenance =
+                [date.clone(), env!("GCHAIN_GIT_COMMIT").to_string(), machine.clone(), card.clone()];
+            w.write_record(provenance.into_iter().chain(m.identity()).chain([
                 m.rate().to_string(),
                 opt(m.device_rate()),
                 opt(*to_plain),
                 opt(*to_cpu),
                 m.dispatches.to_string(),
                 opt(m.overhead()),
-            ])?;
+            ]))?;
         }
         Ok(())
     })?;
