@@ -435,7 +435,18 @@ fn cpu_only_runs_open_no_gpu_adapter_and_quiet_runs_say_nothing() {
     for backend in ["auto", "cpu"] {
         let dir = temp_dir(&format!("cpu-only-{backend}"));
         let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
-            .args(["-q", "run", "--method", "bs", "--backend", backend, "--grains", "60", "--impurity-depth", "30"])
+            .args([
+                "-q",
+                "run",
+                "--method",
+                "bs",
+                "--backend",
+                backend,
+                "--grains",
+                "60",
+                "--impurity-depth",
+                "30",
+            ])
             .args(["--probe", "10", "--t-end", "1", "--out"])
             .arg(&dir)
             .env_remove("XDG_RUNTIME_DIR")
