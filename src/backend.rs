@@ -3,6 +3,8 @@
 //! The choice is explained in [`Chosen::notes`], never printed: the caller decides
 //! whether to show it.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use serde::Serialize;
 
 use crate::error::{Error, Result};
@@ -109,12 +111,19 @@ impl Backend {
         }
     }
 
-    /// Runs `chains` under `plan`; records in ensemble order.
-    pub fn run(&self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
+    /// Runs `chains` under `plan`; records in ensemble order. Once `stop` is set the run
+    /// ends within a recording interval (CPU) or a dispatch (GPU) with
+    /// [`Error::Interrupted`].
+    pub fn run(
+        &self,
+        chains: &[Chain],
+        plan: &RunPlan,
+        stop: Option<&AtomicBool>,
+    ) -> Result<Vec<ChainRecord>> {
         match self {
-            Backend::Cpu => Ok(cpu::run_ensemble(chains, plan)),
-            Backend::Gpu(_, failed) if failed.load(std::sync::atomic::Ordering::SeqCst) => {
-                Ok(cpu::run_ensemble(chains, plan))
+            Backend::Cpu => cpu::run_ensemble_until(chains, plan, stop),
+            Backend::Gpu(_, failed) if failed.load(Ordering::SeqCst) => {
+                cpu::run_ensemble_until(chains, plan, stop)
             }
             Backend::Gpu(ctx, failed) => {
                 // A GPU fault (out of memory, a lost device) is retried once with batches
@@ -124,6 +133,7 @@ impl Backend {
                 for attempt in 0..2 {
                     let mut run = GpuRun::new(ctx);
                     run.max_chains_per_batch = cap;
+                    run.stop = stop;
                     match run.run(chains, plan) {
                         Ok(records) => {
                             log::info!(
@@ -143,13 +153,13 @@ impl Backend {
                                 log::warn!(
                                     "{e}; running these and all further chains on the native CPU integrators"
                                 );
-                                failed.store(true, std::sync::atomic::Ordering::SeqCst);
+                                failed.store(true, Ordering::SeqCst);
                             }
                         }
                         Err(e) => return Err(e),
                     }
                 }
-                Ok(cpu::run_ensemble(chains, plan))
+                cpu::run_ensemble_until(chains, plan, stop)
             }
         }
     }

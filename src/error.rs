@@ -16,6 +16,10 @@ pub enum Error {
     )]
     NonFinite { chain: usize, time: f64, grain: usize, what: String },
 
+    /// A stop was requested (Ctrl-C) before the run finished; nothing of it is returned.
+    #[error("interrupted before the run finished")]
+    Interrupted,
+
     /// The GPU could not be used.
     #[error("GPU: {0}")]
     Gpu(String),

@@ -1,40 +1,29 @@
 //! `gchain info`: the adapters wgpu sees, their features and the limits that matter here.
 
-use gchain::gpu::context::{all_adapters, describe, is_hardware};
+use gchain::gpu::context::adapter_summaries;
 
 pub fn execute() {
-    let adapters = all_adapters();
+    let adapters = adapter_summaries();
     if adapters.is_empty() {
         println!("no wgpu adapters (install a Vulkan driver; for a software one: apt-get install mesa-vulkan-drivers)");
     }
     for (i, a) in adapters.iter().enumerate() {
-        let info = a.get_info();
-        let f = a.features();
-        let l = a.limits();
-        println!("adapter {i}: {}", describe(&info));
+        println!("adapter {i}: {}", a.description);
         println!(
             "  hardware GPU: {}",
-            if is_hardware(&info) {
-                "yes (used by --backend auto)"
-            } else {
-                "no (used by --backend gpu only)"
-            }
+            if a.hardware { "yes (used by --backend auto)" } else { "no (used by --backend gpu only)" }
         );
         println!(
             "  SHADER_F64: {}   TIMESTAMP_QUERY: {}   SUBGROUP: {} ({}..{} lanes)",
-            f.contains(wgpu::Features::SHADER_F64),
-            f.contains(wgpu::Features::TIMESTAMP_QUERY),
-            f.contains(wgpu::Features::SUBGROUP),
-            info.subgroup_min_size,
-            info.subgroup_max_size
+            a.shader_f64, a.timestamp_query, a.subgroup, a.subgroup_sizes.0, a.subgroup_sizes.1
         );
         println!(
             "  max workgroup invocations {}, workgroup memory {} B, storage binding {} B, buffer {} B, workgroups per dimension {}",
-            l.max_compute_invocations_per_workgroup,
-            l.max_compute_workgroup_storage_size,
-            l.max_storage_buffer_binding_size,
-            l.max_buffer_size,
-            l.max_compute_workgroups_per_dimension
+            a.max_workgroup_invocations,
+            a.workgroup_memory_bytes,
+            a.max_storage_binding_bytes,
+            a.max_buffer_bytes,
+            a.max_workgroups_per_dimension
         );
     }
 }

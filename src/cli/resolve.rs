@@ -9,13 +9,11 @@ use gchain::config;
 use gchain::durable::Shard;
 use gchain::experiment::sweep::Sweep;
 use gchain::model::ChainSpec;
+use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
 use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Result};
 
 use crate::cli::args::{BackendArg, ChainArgs, EngineArgs, RunArgs, ScatterArgs};
-
-/// Snapshot times when none are given: the four panels of the paper's Fig. 1.
-pub const DEFAULT_SNAPSHOTS: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
 
 /// Whether the flag with this clap id was given on the command line.
 pub type Explicit<'a> = &'a dyn Fn(&str) -> bool;
@@ -83,7 +81,7 @@ fn run_plan(a: &RunArgs) -> RunPlan {
             probes: a.probe.clone(),
             sample_dt: a.sample_dt,
             snapshot_times: if a.snapshot_at.is_empty() {
-                DEFAULT_SNAPSHOTS.iter().cloned().filter(|&t| t <= a.t_end).collect()
+                default_snapshots(a.t_end)
             } else {
                 a.snapshot_at.clone()
             },

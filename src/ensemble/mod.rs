@@ -9,6 +9,8 @@ mod spec;
 pub use results::{ChainResult, ProbeArray, Provenance, Results};
 pub use spec::{EnsembleSpec, ResolvedRun, MAX_CHAINS, RUN_AXES};
 
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 use std::time::Instant;
 
 use crate::backend::{Backend, BackendChoice, BackendInfo, Chosen};
@@ -38,6 +40,9 @@ pub struct Ensemble {
     pub f32_fallback: bool,
     /// How many chains to re-run on the Bulirsch-Stoer reference and compare.
     pub verify: usize,
+    /// Once set (from another thread, e.g. on Ctrl-C), the run ends soon with
+    /// [`crate::Error::Interrupted`].
+    pub stop: Option<Arc<AtomicBool>>,
 }
 
 impl Ensemble {
@@ -57,6 +62,7 @@ impl Ensemble {
             adapter: None,
             f32_fallback: false,
             verify: 0,
+            stop: None,
         }
     }
 
@@ -110,6 +116,12 @@ impl Ensemble {
         self
     }
 
+    /// Ends the run soon after `flag` is set, with [`crate::Error::Interrupted`].
+    pub fn stop_on(mut self, flag: Arc<AtomicBool>) -> Ensemble {
+        self.stop = Some(flag);
+        self
+    }
+
     /// Validates the plan, then each chain against it.
     pub fn prepare(&self) -> Result<Vec<Chain>> {
         cpu::prepare(&self.chains, &self.plan)
@@ -156,7 +168,7 @@ impl Ensemble {
         indices: &[usize],
     ) -> Result<Vec<ChainRecord>> {
         let batch: Vec<Chain> = indices.iter().map(|&i| chains[i].clone()).collect();
-        let mut records = backend.run(&batch, &self.plan)?;
+        let mut records = backend.run(&batch, &self.plan, self.stop.as_deref())?;
         for (record, &i) in records.iter_mut().zip(indices) {
             record.chain = i;
         }

@@ -61,7 +61,7 @@ pub const RATIOS: [&str; 3] = ["r11", "r22", "r21"];
 
 /// One fitted power law of a table (a row of fit.csv, under its published column names):
 /// ratio ~ d_imp^-beta for one (d, v_i, ...) group.
-#[derive(Clone, Debug, serde::Serialize)]
+#[derive(Clone, Debug, Default, serde::Serialize)]
 pub struct FitRow {
     pub ratio: &'static str,
     pub d: usize,

@@ -88,7 +88,7 @@ pub struct ScatterSetup {
 
 /// What a scattering run measured: one row of scatter.csv, whose published column
 /// names (the paper's symbols) its fields carry.
-#[derive(Clone, Debug, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, Serialize, Deserialize)]
 pub struct ScatterRow {
     pub d_imp: usize,
     pub d: usize,

@@ -56,6 +56,49 @@ pub fn all_adapters() -> Vec<wgpu::Adapter> {
     pollster::block_on(instance.enumerate_adapters(backends()))
 }
 
+/// What `gchain info` (and Python's `gchain.info()`) reports of one adapter.
+#[derive(Clone, Debug, serde::Serialize)]
+pub struct AdapterSummary {
+    pub name: String,
+    /// [`describe`]'s line: name, type, API, driver.
+    pub description: String,
+    /// Used by `--backend auto` (a hardware GPU), or only by `--backend gpu`.
+    pub hardware: bool,
+    pub shader_f64: bool,
+    pub timestamp_query: bool,
+    pub subgroup: bool,
+    pub subgroup_sizes: (u32, u32),
+    pub max_workgroup_invocations: u32,
+    pub workgroup_memory_bytes: u32,
+    pub max_storage_binding_bytes: u64,
+    pub max_buffer_bytes: u64,
+    pub max_workgroups_per_dimension: u32,
+}
+
+/// Every adapter wgpu sees, summarised.
+pub fn adapter_summaries() -> Vec<AdapterSummary> {
+    all_adapters()
+        .iter()
+        .map(|a| {
+            let (info, f, l) = (a.get_info(), a.features(), a.limits());
+            AdapterSummary {
+                name: info.name.clone(),
+                description: describe(&info),
+                hardware: is_hardware(&info),
+                shader_f64: f.contains(wgpu::Features::SHADER_F64),
+                timestamp_query: f.contains(wgpu::Features::TIMESTAMP_QUERY),
+                subgroup: f.contains(wgpu::Features::SUBGROUP),
+                subgroup_sizes: (info.subgroup_min_size, info.subgroup_max_size),
+                max_workgroup_invocations: l.max_compute_invocations_per_workgroup,
+                workgroup_memory_bytes: l.max_compute_workgroup_storage_size,
+                max_storage_binding_bytes: l.max_storage_buffer_binding_size,
+                max_buffer_bytes: l.max_buffer_size,
+                max_workgroups_per_dimension: l.max_compute_workgroups_per_dimension,
+            }
+        })
+        .collect()
+}
+
 pub fn is_hardware(info: &wgpu::AdapterInfo) -> bool {
     matches!(
         info.device_type,

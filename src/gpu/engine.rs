@@ -9,6 +9,7 @@
 //! dispatch runs (a ring of two readback slots, so the device does not wait for the
 //! host), and the whole state only at snapshot and energy times.
 
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use bytemuck::{Pod, Zeroable};
@@ -196,6 +197,8 @@ pub struct GpuRun<'a> {
     pub timings: GpuTimings,
     /// The kernel and the number of chains of each batch run so far.
     pub batches: Vec<(KernelKey, usize)>,
+    /// Checked between dispatches: once set, the run ends with [`Error::Interrupted`].
+    pub stop: Option<&'a AtomicBool>,
 }
 
 /// Most grains a thread keeps in registers; longer chains use the global-memory kernels.
@@ -262,6 +265,7 @@ impl<'a> GpuRun<'a> {
             workgroup_halo: false,
             timings: GpuTimings::default(),
             batches: Vec::new(),
+            stop: None,
         }
     }
 
@@ -458,6 +462,9 @@ impl<'a> GpuRun<'a> {
         let mut in_flight: Option<InFlight> = None;
         for event in stops {
             while step < event.step {
+                if self.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                    return Err(Error::Interrupted);
+                }
                 let steps = (event.step - step).min(self.steps_per_dispatch(plan));
                 let params = DispatchParams {
                     steps: steps as u32,

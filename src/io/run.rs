@@ -3,6 +3,7 @@
 //! (each chain's parameters), `verify.csv` (when chains were verified) and `run.json`
 //! (resolved parameters, version, backend, integrator statistics, timings).
 
+use std::io::Write;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
@@ -11,7 +12,7 @@ use crate::backend::BackendInfo;
 use crate::ensemble::Results;
 use crate::error::{Error, Result};
 use crate::integrate::Stats;
-use crate::io::{write_csv, write_json, write_rows};
+use crate::io::{write_atomically, write_csv, write_rows};
 use crate::model::ChainSpec;
 use crate::simulate::{Failure, RunPlan};
 
@@ -53,6 +54,14 @@ pub fn write_run(dir: &Path, results: &Results) -> Result<Vec<PathBuf>> {
     let path = dir.join("run.json");
     let mut names: Vec<String> = files.iter().map(|p| p.display().to_string()).collect();
     names.push(path.display().to_string());
+    let text = run_json(results, names);
+    write_atomically(&path, |w| writeln!(w, "{text}").map_err(|e| Error::io(&path, e)))?;
+    files.push(path);
+    Ok(files)
+}
+
+/// The text of `run.json` for `results` (the files written listed as `files`).
+pub fn run_json(results: &Results, files: Vec<String>) -> String {
     let json = RunJson {
         gchain_version: results.provenance.gchain_version,
         git_commit: results.provenance.git_commit,
@@ -71,11 +80,9 @@ pub fn write_run(dir: &Path, results: &Results) -> Result<Vec<PathBuf>> {
             })
             .collect(),
         wall_time_s: results.provenance.wall_time_s,
-        files: names,
+        files,
     };
-    write_json(&path, &json)?;
-    files.push(path);
-    Ok(files)
+    serde_json::to_string_pretty(&json).expect("run.json serialises")
 }
 
 fn write_probes(dir: &Path, r: &Results) -> Result<PathBuf> {

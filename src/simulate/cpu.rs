@@ -1,9 +1,11 @@
 //! The native CPU driver: integrates each chain of an ensemble on its own, in parallel
 //! across cores (rayon), stopping at the plan's events to record.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use rayon::prelude::*;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::integrate::bulirsch_stoer::BsFailure;
 use crate::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Verlet};
 use crate::model::energy::total_energy;
@@ -27,7 +29,22 @@ pub fn prepare(specs: &[ChainSpec], plan: &RunPlan) -> Result<Vec<Chain>> {
 
 /// Runs every chain on the CPU, in parallel; records come back in ensemble order.
 pub fn run_ensemble(chains: &[Chain], plan: &RunPlan) -> Vec<ChainRecord> {
-    chains.par_iter().enumerate().map(|(i, chain)| run_chain(chain, plan, i)).collect()
+    run_ensemble_until(chains, plan, None).expect("a run without a stop flag is never interrupted")
+}
+
+/// [`run_ensemble`], stopping every chain at its next recording event once `stop` is
+/// set (then [`Error::Interrupted`]).
+pub fn run_ensemble_until(
+    chains: &[Chain],
+    plan: &RunPlan,
+    stop: Option<&AtomicBool>,
+) -> Result<Vec<ChainRecord>> {
+    let records: Option<Vec<ChainRecord>> = chains
+        .par_iter()
+        .enumerate()
+        .map(|(i, chain)| crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, i, stop)))
+        .collect();
+    records.ok_or(Error::Interrupted)
 }
 
 /// Records what `event` asks for of one chain's `state` at `time`.
@@ -57,7 +74,8 @@ fn record_event<T: Real>(
 
 /// Runs one chain in the plan's precision.
 pub fn run_chain(chain: &Chain, plan: &RunPlan, index: usize) -> ChainRecord {
-    crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, index))
+    crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, index, None))
+        .expect("a run without a stop flag is never interrupted")
 }
 
 enum Stepper<T: Real> {
@@ -65,8 +83,13 @@ enum Stepper<T: Real> {
     Adaptive(Box<BulirschStoer<T>>),
 }
 
-/// Runs one chain in precision `T`.
-pub fn run_chain_in<T: Real>(chain: &Chain, plan: &RunPlan, index: usize) -> ChainRecord {
+/// Runs one chain in precision `T`; `None` if `stop` was set before it finished.
+pub fn run_chain_in<T: Real>(
+    chain: &Chain,
+    plan: &RunPlan,
+    index: usize,
+    stop: Option<&AtomicBool>,
+) -> Option<ChainRecord> {
     let constants = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
     let mut state = State { psi, v };
@@ -83,6 +106,9 @@ pub fn run_chain_in<T: Real>(chain: &Chain, plan: &RunPlan, index: usize) -> Cha
     let mut record = ChainRecord::new(index, &plan.observation.probes);
     let (mut step, mut time) = (0u64, 0.0f64);
     for event in plan.events() {
+        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+            return None;
+        }
         let outcome = match &mut stepper {
             Stepper::Fixed(s) => {
                 s.advance(&constants, &mut state, event.step - step);
@@ -116,5 +142,5 @@ pub fn run_chain_in<T: Real>(chain: &Chain, plan: &RunPlan, index: usize) -> Cha
         Stepper::Fixed(s) => s.stats(),
         Stepper::Adaptive(bs) => bs.stats(),
     };
-    record
+    Some(record)
 }

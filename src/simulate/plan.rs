@@ -61,6 +61,14 @@ impl Default for Observation {
     }
 }
 
+/// Snapshot times of a run that names none: the four panels of the paper's Fig. 1.
+pub const DEFAULT_SNAPSHOTS: [f64; 4] = [5.0, 10.0, 15.0, 20.0];
+
+/// The [`DEFAULT_SNAPSHOTS`] within a run that ends at `t_end`.
+pub fn default_snapshots(t_end: f64) -> Vec<f64> {
+    DEFAULT_SNAPSHOTS.iter().copied().filter(|&t| t <= t_end).collect()
+}
+
 fn whole_multiple(name: &str, interval: f64, dt: f64) -> Result<()> {
     let steps = interval / dt;
     if !(steps.round() >= 1.0 && (steps - steps.round()).abs() <= 1e-6 * steps) {

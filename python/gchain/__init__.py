@@ -1,0 +1,365 @@
+"""gchain from Python: ensembles of vertical granular chains, advanced on the GPU (wgpu)
+or the CPU by the gchain library, handed back as numpy arrays.
+
+Keywords are the command line's flags with underscores (``--impurity-depth`` is
+``impurity_depth``), with the same defaults and the same checks. A list (or a numpy
+array) for an axis means an ensemble: every combination of the listed values, as on the
+command line; ``zip=[["impulse", "impurity_depth"]]`` makes axes vary together.
+
+>>> import gchain
+>>> r = gchain.run(impulse=[0.1, 1.0], grains=400, impurity_depth=200, probes=100, t_end=4)
+>>> r.v.shape  # [chain][probe][sample]
+(2, 1, 401)
+
+Bad input raises ``ValueError`` with the command line's message (naming the parameter),
+a GPU that cannot be used ``gchain.GpuError``, and Ctrl-C ``KeyboardInterrupt`` within a
+fraction of a second. The GIL is released while chains integrate.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Union
+
+import numpy as np
+
+from . import _gchain
+from ._gchain import GpuError
+
+__version__ = _gchain.__version__
+__all__ = ["run", "scatter", "fit", "info", "bench", "Result", "Table", "GpuError", "__version__"]
+
+Axis = Union[float, int, Sequence[float], np.ndarray]
+
+_SCATTER_COLUMNS, _FIT_COLUMNS = _gchain.table_columns()
+
+
+def _values(name: str, value: Axis) -> np.ndarray:
+    if isinstance(value, (str, bytes)) or value is None:
+        raise ValueError(f"invalid {name}: {value!r}; give a number or a list of numbers")
+    a = np.atleast_1d(np.asarray(value))
+    if a.ndim != 1:
+        raise ValueError(f"invalid {name}: give a number or a 1-d list of numbers, not shape {a.shape}")
+    if a.size == 0:
+        raise ValueError(f"invalid {name}: the list is empty; give at least one value")
+    if not np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.bool_):
+        raise ValueError(f"invalid {name}: {value!r} is not a list of numbers")
+    return a
+
+
+def _floats(name: str, value: Axis) -> List[float]:
+    return [float(x) for x in _values(name, value)]
+
+
+def _wholes(name: str, value: Axis) -> List[int]:
+    out = []
+    for x in _values(name, value):
+        if not (np.isfinite(x) and float(x).is_integer() and x >= 0):
+            raise ValueError(f"invalid {name}: {x} is not a whole number >= 0")
+        out.append(int(x))
+    return out
+
+
+def _names(name: str, value: Union[str, Iterable[str]]) -> List[str]:
+    return [value] if isinstance(value, str) else [str(v) for v in value]
+
+
+def _zip(zip: Optional[Sequence[Sequence[str]]]) -> List[List[str]]:
+    return [] if zip is None else [[str(n) for n in group] for group in zip]
+
+
+def _optional_float(name: str, value: Optional[float]) -> Optional[float]:
+    return None if value is None else float(_floats(name, value)[0])
+
+
+@dataclass
+class Result:
+    """The results of :func:`run`, for the chains of the ensemble in order.
+
+    Attributes:
+        t: sample times, shape (samples,).
+        v: probe velocities, shape (chains, probes, samples); float32 for f32 runs. A
+            chain that failed has NaN after its last sample (``samples`` says where).
+        psi: probe displacements from equilibrium, laid out as ``v``.
+        probes: the probe grain numbers (1 = top), the middle axis of ``v``.
+        samples: samples recorded per chain.
+        chains: chains.csv's columns (each chain's parameters) as arrays.
+        energy: energy.csv's columns (``chain``, ``t``, ``energy``).
+        snapshots: snapshots.csv's columns (``chain``, ``t``, ``grain``, ``v``).
+        verification: verify.csv's columns, for ``verify=K``.
+        info: what run.json says (plan, chains, backend, statistics, version).
+        notes: what the choice of backend means (why ``auto`` used the CPU, ...).
+    """
+
+    t: np.ndarray
+    v: np.ndarray
+    psi: np.ndarray
+    probes: np.ndarray
+    samples: np.ndarray
+    chains: Dict[str, Any]
+    energy: Dict[str, np.ndarray]
+    snapshots: Dict[str, np.ndarray]
+    verification: Dict[str, np.ndarray]
+    info: Dict[str, Any]
+    notes: List[str] = field(default_factory=list)
+
+    @property
+    def complete(self) -> bool:
+        """Whether every chain ran to the end time."""
+        return bool(self.info["complete"])
+
+    @property
+    def verified(self) -> bool:
+        """Whether every verified chain passed (True when none was verified)."""
+        return bool(np.all(self.verification["pass"]))
+
+    def probes_long(self) -> Dict[str, np.ndarray]:
+        """probes.csv's columns (``chain``, ``grain``, ``t``, ``v``, ``psi``), long format."""
+        chain, grain, t, v, psi = [], [], [], [], []
+        for c in range(self.v.shape[0]):
+            n = int(self.samples[c])
+            for p, g in enumerate(self.probes):
+                chain.append(np.full(n, c))
+                grain.append(np.full(n, g))
+                t.append(self.t[:n])
+                v.append(self.v[c, p, :n])
+                psi.append(self.psi[c, p, :n])
+        cat = lambda xs, dtype: np.concatenate(xs) if xs else np.empty(0, dtype)  # noqa: E731
+        return {
+            "chain": cat(chain, np.int64),
+            "grain": cat(grain, np.uint64),
+            "t": cat(t, np.float64),
+            "v": cat(v, self.v.dtype),
+            "psi": cat(psi, self.psi.dtype),
+        }
+
+    def to_pandas(self, table: str = "probes"):
+        """One table as a pandas DataFrame: "probes" (long format, as probes.csv),
+        "chains", "energy", "snapshots" or "verification". Needs pandas."""
+        import pandas as pd
+
+        tables = {
+            "probes": self.probes_long,
+            "chains": lambda: self.chains,
+            "energy": lambda: self.energy,
+            "snapshots": lambda: self.snapshots,
+            "verification": lambda: self.verification,
+        }
+        if table not in tables:
+            raise ValueError(f"invalid table: {table!r}; use one of {', '.join(tables)}")
+        return pd.DataFrame(tables[table]())
+
+
+class Table:
+    """A table of named columns (scatter.csv's or fit.csv's): ``t["r22"]`` is a numpy
+    array (NaN where a value was not measured), ``t.columns`` the names in file order."""
+
+    def __init__(self, columns: Dict[str, Any], native: Any = None):
+        self._columns = columns
+        self._native = native
+
+    @property
+    def columns(self) -> List[str]:
+        return list(self._columns)
+
+    def __getitem__(self, name: str):
+        if name not in self._columns:
+            raise KeyError(f"{name!r}; the columns are {', '.join(self._columns)}")
+        return self._columns[name]
+
+    def __len__(self) -> int:
+        first = next(iter(self._columns.values()), [])
+        return len(first)
+
+    def __repr__(self) -> str:
+        return f"<gchain.Table: {len(self)} rows, columns {', '.join(self._columns)}>"
+
+    def series(self, point: int):
+        """The probe series behind row ``point`` of a sweep: ``(t, v, v_twin)``, with
+        ``v_twin`` None for the raw separation."""
+        if self._native is None:
+            raise ValueError("invalid point: this table holds no series")
+        return self._native.series(point)
+
+    def to_pandas(self):
+        """The table as a pandas DataFrame. Needs pandas."""
+        import pandas as pd
+
+        return pd.DataFrame(self._columns)
+
+
+def run(
+    grains: Axis = 1000,
+    impulse: Axis = 0.1,
+    impurity_depth: Axis = 500,
+    impurity_count: Axis = 5,
+    impurity_mass: Axis = 0.1,
+    gravity: Axis = 1.0,
+    eta: Axis = 5657.0,
+    exponent: Axis = 1.5,
+    *,
+    grain_mass: float = 1.0,
+    diameter: float = 100.0,
+    impulse_grain: int = 1,
+    bottom: str = "wall",
+    zip: Optional[Sequence[Sequence[str]]] = None,
+    method: str = "verlet",
+    dt: float = 1e-3,
+    rtol: float = 1e-10,
+    atol: Optional[float] = None,
+    t_end: float = 20.0,
+    probes: Axis = 300,
+    sample_dt: float = 0.01,
+    energy_dt: float = 0.1,
+    snapshot_at: Optional[Axis] = None,
+    precision: str = "f64",
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+    f32_fallback: bool = False,
+    verify: int = 0,
+    allow_unstable: bool = False,
+) -> Result:
+    """Integrates one chain or an ensemble, as ``gchain run`` does.
+
+    Chain axes (a number, or a list for an ensemble over every combination): ``grains``
+    (N), ``impulse`` (v_i of the kicked grain), ``impurity_depth`` (centre grain of the
+    impurity block), ``impurity_count`` (0 for none), ``impurity_mass``, ``gravity`` (0 for
+    a horizontal chain), ``eta``, ``exponent`` (1.5 = Hertz). ``method`` is "verlet",
+    "rk4" or "bs" (Bulirsch-Stoer, CPU only); ``backend`` "auto", "cpu" or "gpu" (any
+    adapter, lavapipe included). ``probes`` are grain numbers, ``snapshot_at`` times of
+    whole-chain velocity snapshots (default 5, 10, 15, 20 within ``t_end``). With
+    ``verify=K``, K chains are re-run on the CPU reference and compared.
+    """
+    kw = {
+        "grains": _wholes("grains", grains),
+        "impulse": _floats("impulse", impulse),
+        "impurity_depth": _wholes("impurity_depth", impurity_depth),
+        "impurity_count": _wholes("impurity_count", impurity_count),
+        "impurity_mass": _floats("impurity_mass", impurity_mass),
+        "gravity": _floats("gravity", gravity),
+        "eta": _floats("eta", eta),
+        "exponent": _floats("exponent", exponent),
+        "grain_mass": float(grain_mass),
+        "diameter": float(diameter),
+        "impulse_grain": _wholes("impulse_grain", impulse_grain)[0],
+        "bottom": str(bottom),
+        "zip": _zip(zip),
+        "method": str(method),
+        "dt": float(dt),
+        "rtol": float(rtol),
+        "atol": _optional_float("atol", atol),
+        "t_end": float(t_end),
+        "probes": _wholes("probes", probes),
+        "sample_dt": float(sample_dt),
+        "energy_dt": float(energy_dt),
+        "snapshot_at": None if snapshot_at is None else [float(x) for x in np.atleast_1d(np.asarray(snapshot_at, float))],
+        "precision": str(precision),
+        "backend": str(backend),
+        "adapter": adapter,
+        "f32_fallback": bool(f32_fallback),
+        "verify": _wholes("verify", verify)[0],
+        "allow_unstable": bool(allow_unstable),
+    }
+    d = _gchain.run(kw)
+    d["info"] = json.loads(d["info"])
+    return Result(**d)
+
+
+def scatter(
+    impurity_depth: Axis = range(300, 1101, 100),
+    probe_distance: Axis = 200,
+    impulse: Axis = 1.0,
+    impurity_mass: Axis = 0.1,
+    impurity_count: Axis = 5,
+    exponent: Axis = 1.5,
+    *,
+    zip: Optional[Sequence[Sequence[str]]] = None,
+    separation: str = "twin",
+    grains: Optional[int] = None,
+    t_end: Optional[float] = None,
+    noise: float = 0.05,
+    sample_dt: float = 0.005,
+    method: str = "verlet",
+    dt: float = 1e-3,
+    precision: str = "f64",
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+) -> Table:
+    """A scattering sweep, as ``gchain scatter`` runs it, in memory: one row per point
+    with scatter.csv's columns (``d_imp``, ``d``, ``v_i``, ..., ``r11``, ``r22``, ``r21``,
+    ``flags``). The probe sits at grain ``d_imp - d``; ``separation`` is "twin" (an
+    impurity-free twin beside each chain) or "raw" (the paper's windows). ``grains`` and
+    ``t_end`` default to what the physics needs for each point.
+    """
+    kw = {
+        "impurity_depth": _wholes("impurity_depth", list(impurity_depth) if isinstance(impurity_depth, range) else impurity_depth),
+        "probe_distance": _wholes("probe_distance", probe_distance),
+        "impulse": _floats("impulse", impulse),
+        "impurity_mass": _floats("impurity_mass", impurity_mass),
+        "impurity_count": _wholes("impurity_count", impurity_count),
+        "exponent": _floats("exponent", exponent),
+        "zip": _zip(zip),
+        "separation": str(separation),
+        "grains": None if grains is None else _wholes("grains", grains)[0],
+        "t_end": _optional_float("t_end", t_end),
+        "noise": float(noise),
+        "sample_dt": float(sample_dt),
+        "method": str(method),
+        "dt": float(dt),
+        "precision": str(precision),
+        "backend": str(backend),
+        "adapter": adapter,
+    }
+    native = _gchain.scatter(kw)
+    return Table(native.columns(_SCATTER_COLUMNS), native)
+
+
+def fit(table: Union[Table, str, "os.PathLike[str]"], min_depth: int = 0) -> Table:
+    """The power-law fits ratio ~ d_imp^-beta of every (d, v_i, m_imp, n_imp, exponent,
+    method) group of a sweep, as ``gchain fit`` makes them (fit.csv's columns): of a
+    :class:`Table` from :func:`scatter`, or of a scatter.csv file."""
+    if isinstance(table, Table):
+        if table._native is None:
+            raise ValueError("invalid table: fit takes a table from gchain.scatter or a scatter.csv path")
+        native = table._native
+    else:
+        native = _gchain.read_table(os.fspath(table))
+    return Table(native.fit(_wholes("min_depth", min_depth)[0], _FIT_COLUMNS))
+
+
+def info() -> List[Dict[str, Any]]:
+    """The adapters wgpu sees, as ``gchain info`` lists them: name, description,
+    hardware (used by ``backend="auto"``), shader_f64, subgroup sizes and limits."""
+    return json.loads(_gchain.info())
+
+
+def bench(
+    backend: Union[str, Iterable[str]] = "cpu",
+    precision: Union[str, Iterable[str]] = ("f32", "f64"),
+    method: Union[str, Iterable[str]] = ("verlet", "rk4"),
+    chains: Axis = (1, 16, 256),
+    grains: Axis = 1000,
+    budget: float = 2e8,
+) -> Table:
+    """Throughput in grain-steps per second, as ``gchain bench`` measures it, for every
+    combination of the lists; each measurement integrates about ``budget`` grain-steps."""
+    kw = {
+        "backend": _names("backend", backend),
+        "precision": _names("precision", precision),
+        "method": _names("method", method),
+        "chains": _wholes("chains", chains),
+        "grains": _wholes("grains", grains),
+        "budget": float(budget),
+    }
+    rows = json.loads(_gchain.bench(kw))
+    names = list(rows[0]) if rows else []
+    columns = {}
+    for name in names:
+        values = [r[name] for r in rows]
+        if all(isinstance(x, str) for x in values):
+            columns[name] = values
+        else:
+            columns[name] = np.array([np.nan if x is None else x for x in values])
+    return Table(columns)

@@ -1,0 +1,479 @@
+//! `gchain._gchain`: the thin native layer under the `gchain` Python package. Each
+//! function takes the keywords the Python wrapper normalised (axes as lists, enums as
+//! their CLI names), builds the same library values the command line builds, runs with
+//! the GIL released (and Ctrl-C turned into a stop request), and hands back numpy arrays
+//! and plain dicts. The Python package (`gchain/__init__.py`) owns the documented API.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+use numpy::{PyArray1, PyArrayMethods};
+use pyo3::create_exception;
+use pyo3::exceptions::{PyKeyboardInterrupt, PyOSError, PyRuntimeError, PyValueError};
+use pyo3::prelude::*;
+use pyo3::types::{PyDict, PyList};
+
+use gchain::experiment::files::read_scatter;
+use gchain::experiment::fit::{fit, Fits};
+use gchain::experiment::scatter::Separation;
+use gchain::experiment::sweep::{ScatterTable, Sweep};
+use gchain::integrate::Method;
+use gchain::model::{Bottom, ChainSpec};
+use gchain::simulate::plan::default_snapshots;
+use gchain::simulate::{Integration, Observation, RunPlan};
+use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
+use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Results};
+
+create_exception!(
+    _gchain,
+    GpuError,
+    PyRuntimeError,
+    "The GPU could not be used (no adapter, a lost device, a limit)."
+);
+
+/// The library's error as the Python exception a caller expects.
+fn py_err(e: Error) -> PyErr {
+    match e {
+        Error::InvalidParameter { .. } => PyValueError::new_err(e.to_string()),
+        Error::Gpu(_) => GpuError::new_err(e.to_string()),
+        Error::Interrupted => PyKeyboardInterrupt::new_err(e.to_string()),
+        Error::Io { .. } | Error::Csv { .. } => PyOSError::new_err(e.to_string()),
+        Error::NonFinite { .. } => PyRuntimeError::new_err(e.to_string()),
+    }
+}
+
+/// Runs `work` on another thread with the GIL released, checking for signals every 50 ms:
+/// on Ctrl-C the run is asked to stop, joined (no thread is left running) and the
+/// signal's exception (KeyboardInterrupt) raised.
+fn interruptible<T: Send>(
+    py: Python<'_>,
+    stop: Arc<AtomicBool>,
+    work: impl FnOnce() -> gchain::Result<T> + Send,
+) -> PyResult<T> {
+    std::thread::scope(|scope| {
+        let handle = scope.spawn(work);
+        while !handle.is_finished() {
+            if let Err(signal) = py.check_signals() {
+                stop.store(true, Ordering::SeqCst);
+                py.detach(|| {
+                    let _ = handle.join();
+                });
+                return Err(signal);
+            }
+            py.detach(|| std::thread::sleep(Duration::from_millis(50)));
+        }
+        let result = py.detach(|| handle.join());
+        match result {
+            Ok(result) => result.map_err(py_err),
+            Err(_) => Err(PyRuntimeError::new_err("gchain: the run panicked (a bug: please report it)")),
+        }
+    })
+}
+
+/// The value of keyword `key` (the wrapper always passes every keyword).
+fn get<'py, T: FromPyObjectOwned<'py>>(kw: &Bound<'py, PyDict>, key: &str) -> PyResult<T> {
+    let value = kw.get_item(key)?.ok_or_else(|| PyValueError::new_err(format!("missing keyword {key}")))?;
+    value.extract::<T>().map_err(|e| {
+        let e: PyErr = e.into();
+        PyValueError::new_err(format!("invalid {key}: {e}"))
+    })
+}
+
+/// A keyword naming one of `names`, as on the command line.
+fn choice<T: Copy>(kw: &Bound<'_, PyDict>, key: &str, names: &[(&str, T)]) -> PyResult<T> {
+    let name: String = get(kw, key)?;
+    names.iter().find(|(n, _)| *n == name).map(|(_, v)| *v).ok_or_else(|| {
+        let all: Vec<&str> = names.iter().map(|(n, _)| *n).collect();
+        PyValueError::new_err(format!("invalid {key}: {name:?}; use one of {}", all.join(", ")))
+    })
+}
+
+fn method(kw: &Bound<'_, PyDict>) -> PyResult<Method> {
+    choice(kw, "method", &[("verlet", Method::Verlet), ("rk4", Method::Rk4), ("bs", Method::Bs)])
+}
+
+fn precision(kw: &Bound<'_, PyDict>) -> PyResult<Precision> {
+    choice(kw, "precision", &[("f32", Precision::F32), ("f64", Precision::F64)])
+}
+
+fn backend(kw: &Bound<'_, PyDict>) -> PyResult<BackendChoice> {
+    choice(
+        kw,
+        "backend",
+        &[("auto", BackendChoice::Auto), ("cpu", BackendChoice::Cpu), ("gpu", BackendChoice::Gpu)],
+    )
+}
+
+/// The ensemble of `gchain.run`'s keywords, as `gchain run` resolves its flags.
+fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
+    let spec = EnsembleSpec {
+        grains: get(kw, "grains")?,
+        exponent: get(kw, "exponent")?,
+        eta: get(kw, "eta")?,
+        gravity: get(kw, "gravity")?,
+        impurity_count: get(kw, "impurity_count")?,
+        impurity_mass: get(kw, "impurity_mass")?,
+        impurity_depth: get(kw, "impurity_depth")?,
+        impulse: get(kw, "impulse")?,
+        zip: get(kw, "zip")?,
+        base: ChainSpec {
+            grain_mass: get(kw, "grain_mass")?,
+            diameter: get(kw, "diameter")?,
+            impulse_grain: get(kw, "impulse_grain")?,
+            bottom: choice(kw, "bottom", &[("wall", Bottom::Wall), ("free", Bottom::Free)])?,
+            ..ChainSpec::default()
+        },
+    };
+    let t_end: f64 = get(kw, "t_end")?;
+    let snapshot_at: Option<Vec<f64>> = get(kw, "snapshot_at")?;
+    let plan = RunPlan {
+        integration: Integration {
+            method: method(kw)?,
+            precision: precision(kw)?,
+            dt: get(kw, "dt")?,
+            rtol: get(kw, "rtol")?,
+            atol: get(kw, "atol")?,
+            t_end,
+            allow_unstable: get(kw, "allow_unstable")?,
+        },
+        observation: Observation {
+            probes: get(kw, "probes")?,
+            sample_dt: get(kw, "sample_dt")?,
+            snapshot_times: snapshot_at.unwrap_or_else(|| default_snapshots(t_end)),
+            energy_dt: get(kw, "energy_dt")?,
+        },
+    };
+    plan.validate().map_err(py_err)?;
+    let mut ensemble =
+        Ensemble::new(&spec).map_err(py_err)?.plan(plan).backend(backend(kw)?).verify(get(kw, "verify")?);
+    ensemble.adapter = get(kw, "adapter")?;
+    ensemble.f32_fallback = get(kw, "f32_fallback")?;
+    Ok(ensemble)
+}
+
+/// `values` as a 1-d numpy array.
+fn array<'py, T: numpy::Element>(py: Python<'py>, values: Vec<T>) -> Bound<'py, PyArray1<T>> {
+    PyArray1::from_vec(py, values)
+}
+
+/// Probe series `[chain][probe][sample]`, in f32 for an f32 run (the values are f32's).
+fn probe_array<'py>(
+    py: Python<'py>,
+    a: &gchain::ensemble::ProbeArray,
+    precision: Precision,
+) -> PyResult<Bound<'py, PyAny>> {
+    let shape = a.shape();
+    Ok(match precision {
+        Precision::F64 => array(py, a.as_slice().to_vec()).reshape(shape)?.into_any(),
+        Precision::F32 => {
+            array(py, a.as_slice().iter().map(|&x| x as f32).collect()).reshape(shape)?.into_any()
+        }
+    })
+}
+
+fn results_dict<'py>(py: Python<'py>, r: &Results) -> PyResult<Bound<'py, PyDict>> {
+    let d = PyDict::new(py);
+    let precision = r.plan.integration.precision;
+    d.set_item("t", array(py, r.t.clone()))?;
+    d.set_item("probes", array(py, r.probes.iter().map(|&p| p as u64).collect()))?;
+    d.set_item("v", probe_array(py, &r.v, precision)?)?;
+    d.set_item("psi", probe_array(py, &r.psi, precision)?)?;
+    d.set_item("samples", array(py, r.chains.iter().map(|c| c.samples as u64).collect()))?;
+
+    let specs = &r.specs;
+    let chains = PyDict::new(py);
+    let column = |f: &dyn Fn(&ChainSpec) -> f64| array(py, specs.iter().map(f).collect());
+    let whole = |f: &dyn Fn(&ChainSpec) -> usize| array(py, specs.iter().map(|s| f(s) as u64).collect());
+    chains.set_item("chain", array(py, (0..specs.len() as u64).collect()))?;
+    chains.set_item("grains", whole(&|s| s.grains))?;
+    chains.set_item("exponent", column(&|s| s.exponent))?;
+    chains.set_item("eta", column(&|s| s.eta))?;
+    chains.set_item("gravity", column(&|s| s.gravity))?;
+    chains.set_item("grain_mass", column(&|s| s.grain_mass))?;
+    chains.set_item("impurity_count", whole(&|s| s.impurities.count))?;
+    chains.set_item("impurity_mass", column(&|s| s.impurities.mass))?;
+    chains.set_item("impurity_depth", whole(&|s| s.impurities.depth))?;
+    chains.set_item("bottom", PyList::new(py, specs.iter().map(|s| s.bottom.name()))?)?;
+    chains.set_item("impulse_grain", whole(&|s| s.impulse_grain))?;
+    chains.set_item("impulse", column(&|s| s.impulse))?;
+    d.set_item("chains", chains)?;
+
+    let (mut chain, mut t, mut e) = (Vec::new(), Vec::new(), Vec::new());
+    for c in &r.chains {
+        for (time, energy) in c.energy_times.iter().zip(&c.energy) {
+            chain.push(c.chain as u64);
+            t.push(*time);
+            e.push(*energy);
+        }
+    }
+    let energy = PyDict::new(py);
+    energy.set_item("chain", array(py, chain))?;
+    energy.set_item("t", array(py, t))?;
+    energy.set_item("energy", array(py, e))?;
+    d.set_item("energy", energy)?;
+
+    let (mut chain, mut t, mut grain, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for c in &r.chains {
+        for (time, values) in &c.snapshots {
+            for (j, x) in values.iter().enumerate() {
+                chain.push(c.chain as u64);
+                t.push(*time);
+                grain.push(j as u64 + 1);
+                v.push(*x);
+            }
+        }
+    }
+    let snapshots = PyDict::new(py);
+    snapshots.set_item("chain", array(py, chain))?;
+    snapshots.set_item("t", array(py, t))?;
+    snapshots.set_item("grain", array(py, grain))?;
+    snapshots.set_item("v", array(py, v))?;
+    d.set_item("snapshots", snapshots)?;
+
+    let verification = PyDict::new(py);
+    let vs = &r.verification;
+    verification.set_item("chain", array(py, vs.iter().map(|v| v.chain as u64).collect()))?;
+    verification.set_item("deviation", array(py, vs.iter().map(|v| v.deviation).collect()))?;
+    verification.set_item("expected", array(py, vs.iter().map(|v| v.expected).collect()))?;
+    verification.set_item("truncation", array(py, vs.iter().map(|v| v.truncation).collect()))?;
+    verification.set_item("allowed", array(py, vs.iter().map(|v| v.allowed).collect()))?;
+    verification
+        .set_item("probes_compared", array(py, vs.iter().map(|v| v.probes_compared as u64).collect()))?;
+    verification.set_item("pass", array(py, vs.iter().map(|v| v.pass).collect()))?;
+    d.set_item("verification", verification)?;
+    d.set_item("info", gchain::io::run::run_json(r, Vec::new()))?;
+    d.set_item("notes", PyList::new(py, &r.notes)?)?;
+    Ok(d)
+}
+
+/// `gchain.run`: integrates the ensemble of the keywords.
+#[pyfunction]
+fn run<'py>(py: Python<'py>, kw: &Bound<'py, PyDict>) -> PyResult<Bound<'py, PyDict>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let ensemble = ensemble_of(kw)?.stop_on(stop.clone());
+    let results = interruptible(py, stop, move || ensemble.run())?;
+    results_dict(py, &results)
+}
+
+/// A sweep's measured table, kept native so that `fit` works on it as `gchain fit` does.
+#[pyclass(module = "gchain._gchain", frozen)]
+struct NativeTable {
+    table: ScatterTable,
+}
+
+/// The columns of a table of serde rows (scatter.csv's or fit.csv's), as numpy arrays
+/// (floats with NaN for an unmeasured value, whole numbers as int64) and lists of str.
+fn columns<'py, R: serde::Serialize>(
+    py: Python<'py>,
+    rows: &[R],
+    names: &[&str],
+) -> PyResult<Bound<'py, PyDict>> {
+    let values: Vec<serde_json::Value> =
+        rows.iter().map(|r| serde_json::to_value(r).expect("rows serialise")).collect();
+    let d = PyDict::new(py);
+    for &name in names {
+        let cells: Vec<&serde_json::Value> = values.iter().map(|v| &v[name]).collect();
+        if cells.iter().all(|c| c.is_string()) && !cells.is_empty() {
+            d.set_item(name, PyList::new(py, cells.iter().map(|c| c.as_str().unwrap_or("")))?)?;
+        } else if cells.iter().all(|c| c.is_u64() || c.is_i64()) && !cells.is_empty() {
+            d.set_item(name, array(py, cells.iter().map(|c| c.as_i64().unwrap_or(0)).collect()))?;
+        } else {
+            d.set_item(name, array(py, cells.iter().map(|c| c.as_f64().unwrap_or(f64::NAN)).collect()))?;
+        }
+    }
+    Ok(d)
+}
+
+/// The column names of a table of serde rows, in order: the header csv writes for them.
+fn names_of<R: serde::Serialize + Default>() -> Vec<String> {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.serialize(R::default()).expect("rows serialise");
+    let text = String::from_utf8(w.into_inner().expect("in memory")).expect("utf-8");
+    text.lines().next().unwrap_or("").split(',').map(String::from).collect()
+}
+
+#[pymethods]
+impl NativeTable {
+    /// scatter.csv's columns.
+    fn columns<'py>(&self, py: Python<'py>, names: Vec<String>) -> PyResult<Bound<'py, PyDict>> {
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        columns(py, &self.table.rows, &names)
+    }
+
+    /// fit.csv's columns for rows with `min_depth <= d_imp`.
+    fn fit<'py>(
+        &self,
+        py: Python<'py>,
+        min_depth: usize,
+        names: Vec<String>,
+    ) -> PyResult<Bound<'py, PyDict>> {
+        let fits: Fits = fit(&self.table, min_depth);
+        let names: Vec<&str> = names.iter().map(String::as_str).collect();
+        columns(py, &fits.rows, &names)
+    }
+
+    /// The probe series behind row `point`: times, with impurities, and the twin's (or None).
+    fn series<'py>(&self, py: Python<'py>, point: usize) -> PyResult<Bound<'py, PyAny>> {
+        let s = self.table.series.get(point).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "invalid point: {point}; the table has {} series",
+                self.table.series.len()
+            ))
+        })?;
+        let twin = s.twin.clone().map(|tw| array(py, tw).into_any());
+        Ok((array(py, s.times.clone()), array(py, s.with_impurities.clone()), twin)
+            .into_pyobject(py)?
+            .into_any())
+    }
+
+    fn __len__(&self) -> usize {
+        self.table.rows.len()
+    }
+}
+
+/// `gchain.scatter`: a scattering sweep of the keywords, in memory.
+#[pyfunction]
+fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
+    let integration = Integration {
+        method: method(kw)?,
+        precision: precision(kw)?,
+        dt: get(kw, "dt")?,
+        ..Integration::default()
+    };
+    let sweep = Sweep {
+        impurity_depth: get(kw, "impurity_depth")?,
+        probe_distance: get(kw, "probe_distance")?,
+        impulse: get(kw, "impulse")?,
+        impurity_mass: get(kw, "impurity_mass")?,
+        impurity_count: get(kw, "impurity_count")?,
+        exponent: get(kw, "exponent")?,
+        zip: get(kw, "zip")?,
+        separation: choice(kw, "separation", &[("twin", Separation::Twin), ("raw", Separation::Raw)])?,
+        grains: get(kw, "grains")?,
+        t_end: get(kw, "t_end")?,
+        noise: get(kw, "noise")?,
+        integration,
+        sample_dt: get(kw, "sample_dt")?,
+        ..Sweep::default()
+    };
+    let chosen = sweep
+        .choose_backend(backend(kw)?, get::<Option<String>>(kw, "adapter")?.as_deref())
+        .map_err(py_err)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let backend = chosen.backend;
+    let table = interruptible(py, stop, || sweep.run(&backend))?;
+    Ok(NativeTable { table })
+}
+
+/// A scatter.csv read back, for `gchain.fit(path)`.
+#[pyfunction]
+fn read_table(path: std::path::PathBuf) -> PyResult<NativeTable> {
+    Ok(NativeTable { table: read_scatter(&path).map_err(py_err)? })
+}
+
+/// The column names of scatter.csv and fit.csv.
+#[pyfunction]
+fn table_columns() -> (Vec<String>, Vec<String>) {
+    (names_of::<gchain::experiment::scatter::ScatterRow>(), names_of::<gchain::experiment::fit::FitRow>())
+}
+
+/// `gchain.info`: the adapters wgpu sees.
+#[pyfunction]
+fn info(py: Python<'_>) -> PyResult<String> {
+    let adapters = py.detach(gchain::gpu::context::adapter_summaries);
+    Ok(serde_json::to_string(&adapters).expect("adapters serialise"))
+}
+
+/// `gchain.bench`: throughput of each (backend, precision, method, chains, grains).
+#[pyfunction(name = "bench")]
+fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
+    let backends: Vec<String> = get(kw, "backend")?;
+    let precisions: Vec<String> = get(kw, "precision")?;
+    let methods: Vec<String> = get(kw, "method")?;
+    let chains: Vec<usize> = get(kw, "chains")?;
+    let grains: Vec<usize> = get(kw, "grains")?;
+    let budget: f64 = get(kw, "budget")?;
+    let parse_precision = |p: &str| match p {
+        "f32" => Ok(Precision::F32),
+        "f64" => Ok(Precision::F64),
+        other => Err(PyValueError::new_err(format!("invalid precision: {other:?}; use f32 or f64"))),
+    };
+    let parse_method = |m: &str| match m {
+        "verlet" => Ok(Method::Verlet),
+        "rk4" => Ok(Method::Rk4),
+        other => {
+            Err(PyValueError::new_err(format!("invalid method: {other:?}; bench measures verlet or rk4")))
+        }
+    };
+    let mut plan = Vec::new();
+    for b in &backends {
+        if b != "cpu" && b != "gpu" {
+            return Err(PyValueError::new_err(format!("invalid backend: {b:?}; use cpu or gpu")));
+        }
+        for p in &precisions {
+            for m in &methods {
+                for &c in &chains {
+                    for &g in &grains {
+                        plan.push((b.clone(), parse_precision(p)?, parse_method(m)?, c, g));
+                    }
+                }
+            }
+        }
+    }
+    let stop = Arc::new(AtomicBool::new(false));
+    let rows: Vec<Measurement> = interruptible(py, stop, move || {
+        let ctx = if plan.iter().any(|r| r.0 == "gpu") {
+            Some(gchain::gpu::GpuContext::open(gchain::gpu::AdapterChoice::Any, None)?)
+        } else {
+            None
+        };
+        let mut rows = Vec::new();
+        for (b, precision, method, chains, grains) in plan {
+            let steps = (budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64;
+            rows.push(match (b.as_str(), &ctx) {
+                ("gpu", Some(ctx)) => {
+                    let tuning = GpuTuning {
+                        steps_per_dispatch: 2000,
+                        grains_per_thread: None,
+                        force_global: false,
+                        workgroup_halo: false,
+                    };
+                    measure_gpu(ctx, precision, method, (chains, grains, steps), tuning)?
+                }
+                _ => measure_cpu_ensemble(precision, method, chains, grains, steps, rayon_threads())?,
+            });
+        }
+        Ok(rows)
+    })?;
+    let json: Vec<serde_json::Value> = rows
+        .iter()
+        .map(|m| {
+            serde_json::json!({
+                "backend": m.backend, "device": m.device, "precision": m.precision, "method": m.method,
+                "chains": m.chains, "grains": m.grains, "steps": m.steps, "layout": m.layout,
+                "wall_s": m.wall_s, "device_s": m.device_s, "grain_steps_per_s": m.rate(),
+                "device_grain_steps_per_s": m.device_rate(), "dispatches": m.dispatches, "overhead": m.overhead(),
+            })
+        })
+        .collect();
+    Ok(serde_json::to_string(&json).expect("rows serialise"))
+}
+
+fn rayon_threads() -> usize {
+    std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1)
+}
+
+#[pymodule]
+fn _gchain(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add("GpuError", m.py().get_type::<GpuError>())?;
+    m.add_class::<NativeTable>()?;
+    m.add_function(wrap_pyfunction!(run, m)?)?;
+    m.add_function(wrap_pyfunction!(scatter, m)?)?;
+    m.add_function(wrap_pyfunction!(read_table, m)?)?;
+    m.add_function(wrap_pyfunction!(table_columns, m)?)?;
+    m.add_function(wrap_pyfunction!(info, m)?)?;
+    m.add_function(wrap_pyfunction!(bench_rows, m)?)?;
+    m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    Ok(())
+}

@@ -1,0 +1,194 @@
+"""The Python module against the command line and the library's promises: equal
+results bit for bit, ensembles, the GPU through lavapipe, errors, Ctrl-C, a sweep and
+its fits. The CLI binary is target/release/gchain (built by `cargo test --release`), or
+$GCHAIN_BIN."""
+
+import csv
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import gchain
+
+ROOT = Path(__file__).resolve().parents[2]
+GCHAIN = os.environ.get("GCHAIN_BIN", str(ROOT / "target" / "release" / "gchain"))
+
+
+def cli(*args, cwd=None):
+    out = subprocess.run([GCHAIN, *args], capture_output=True, text=True, cwd=cwd)
+    assert out.returncode == 0, out.stderr
+    return out
+
+
+def read_csv(path):
+    with open(path, newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def has_adapter():
+    return len(gchain.info()) > 0
+
+
+SMALL = dict(grains=300, impurity_depth=150, probes=[40, 100], t_end=3.0)
+
+
+@pytest.mark.parametrize("precision", ["f64", "f32"])
+def test_results_equal_the_cli_files_bit_for_bit(tmp_path, precision):
+    args = ["run", "--backend", "cpu", "--precision", precision, "--grains", "300", "--impurity-depth", "150"]
+    args += ["--probe", "40,100", "--t-end", "3", "--impulse", "0.1,2", "--snapshot-at", "1,3", "--out", str(tmp_path)]
+    cli(*args)
+    r = gchain.run(impulse=[0.1, 2], snapshot_at=[1, 3], backend="cpu", precision=precision, **SMALL)
+    assert r.v.dtype == (np.float32 if precision == "f32" else np.float64)
+    rows = read_csv(tmp_path / "probes.csv")
+    long = r.probes_long()
+    assert len(rows) == len(long["t"])
+    for k, row in enumerate(rows):
+        assert int(row["chain"]) == long["chain"][k] and int(row["grain"]) == long["grain"][k]
+        # Python's float() of Rust's shortest round-trip text is the same double.
+        assert float(row["t"]) == long["t"][k]
+        assert float(row["v"]) == float(long["v"][k])
+        assert float(row["psi"]) == float(long["psi"][k])
+    energy = read_csv(tmp_path / "energy.csv")
+    assert [float(e["energy"]) for e in energy] == list(r.energy["energy"])
+    snaps = read_csv(tmp_path / "snapshots.csv")
+    assert [float(s["v"]) for s in snaps] == list(r.snapshots["v"])
+    chains = read_csv(tmp_path / "chains.csv")
+    assert [float(c["impulse"]) for c in chains] == list(r.chains["impulse"])
+    assert r.info["plan"] == __import__("json").loads((tmp_path / "run.json").read_text())["plan"]
+
+
+def test_a_list_for_an_axis_is_an_ensemble_over_every_combination():
+    r = gchain.run(impulse=np.array([0.1, 1.0, 5.0]), impurity_mass=[0.1, 2.0], backend="cpu", **SMALL)
+    assert r.v.shape == (6, 2, 301)
+    # The command line's order: impulse, the last axis, varies fastest.
+    assert list(r.chains["impulse"]) == [0.1, 1.0, 5.0] * 2
+    assert list(r.chains["impurity_mass"]) == [0.1] * 3 + [2.0] * 3
+    assert r.complete
+    zipped = gchain.run(impulse=[0.1, 1.0], impurity_depth=[100, 200], zip=[["impulse", "impurity_depth"]], backend="cpu",
+                        grains=300, probes=40, t_end=1.0)
+    assert zipped.v.shape[0] == 2
+    assert list(zipped.chains["impurity_depth"]) == [100, 200]
+
+
+def test_default_run_is_the_paper_fig1_setup_with_its_shape():
+    r = gchain.run(impulse=[0.1, 1], backend="cpu")
+    assert r.v.shape == (2, 1, 2001)
+    assert list(r.probes) == [300]
+    # Energy is conserved to Verlet's accuracy at dt = 1e-3.
+    e = r.energy["energy"][r.energy["chain"] == 0]
+    assert abs(e - e[0]).max() / e[0] < 1e-3
+
+
+@pytest.mark.skipif(not has_adapter() and not os.environ.get("GCHAIN_REQUIRE_GPU"), reason="no wgpu adapter")
+def test_gpu_runs_through_lavapipe_and_matches_the_cpu():
+    cpu = gchain.run(impulse=[0.1, 1.0], backend="cpu", **SMALL)
+    gpu = gchain.run(impulse=[0.1, 1.0], backend="gpu", **SMALL)
+    assert gpu.info["backend"]["backend"] == "gpu"
+    peak = np.abs(cpu.v).max(axis=2, keepdims=True)
+    assert (np.abs(gpu.v - cpu.v) / peak).max() < 1e-12
+
+
+def test_verification_table_against_bulirsch_stoer():
+    r = gchain.run(impulse=[0.1, 1.0], backend="cpu", verify=2, **SMALL)
+    assert len(r.verification["chain"]) == 2
+    assert r.verified
+    assert (r.verification["deviation"] <= r.verification["allowed"]).all()
+
+
+@pytest.mark.parametrize(
+    "kwargs, needle",
+    [
+        (dict(grains=1), "invalid grains"),
+        (dict(dt=-1e-3), "invalid dt"),
+        (dict(method="leapfrog"), "invalid method"),
+        (dict(probes=5000), "invalid probe"),
+        (dict(impulse=[]), "invalid impulse: the list is empty"),
+        (dict(impurity_depth=2.5), "invalid impurity_depth"),
+        (dict(sample_dt=0.0015), "invalid sample-dt"),
+        (dict(precision="f16"), "invalid precision"),
+        (dict(dt=0.05, sample_dt=0.05), "invalid dt: 0.05 exceeds the estimated stability limit"),
+    ],
+)
+def test_bad_input_raises_value_error_naming_the_parameter(kwargs, needle):
+    with pytest.raises(ValueError, match=needle):
+        gchain.run(backend="cpu", **{**SMALL, **kwargs})
+
+
+def test_bad_input_message_is_the_cli_message(tmp_path):
+    out = subprocess.run([GCHAIN, "run", "--dt", "-1", "--out", str(tmp_path)], capture_output=True, text=True)
+    assert out.returncode == 2
+    with pytest.raises(ValueError) as e:
+        gchain.run(dt=-1)
+    assert str(e.value) in out.stderr
+
+
+def test_gpu_errors_raise_gpu_error():
+    if has_adapter():
+        # An adapter name that matches none.
+        with pytest.raises(gchain.GpuError):
+            gchain.run(backend="gpu", adapter="no-such-adapter-anywhere", **SMALL)
+    else:
+        with pytest.raises(gchain.GpuError):
+            gchain.run(backend="gpu", **SMALL)
+
+
+def test_ctrl_c_raises_keyboard_interrupt_within_a_second_and_leaves_no_thread():
+    code = (
+        "import gchain, threading, sys\n"
+        "try:\n"
+        "    gchain.run(grains=20000, impurity_depth=10000, probes=100, t_end=500, backend='cpu')\n"
+        "except KeyboardInterrupt:\n"
+        "    print('interrupted', threading.active_count(), flush=True)\n"
+        "    sys.exit(3)\n"
+    )
+    p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    time.sleep(2.0)
+    assert p.poll() is None, "the run ended before the signal"
+    sent = time.monotonic()
+    p.send_signal(signal.SIGINT)
+    out, err = p.communicate(timeout=30)
+    took = time.monotonic() - sent
+    assert p.returncode == 3, err
+    assert out.split() == ["interrupted", "1"], out
+    assert took < 1.0, f"{took:.2f} s from Ctrl-C to KeyboardInterrupt"
+
+
+def test_scatter_and_fit_match_the_cli(tmp_path):
+    cli("scatter", "--impurity-depth", "300:500:100", "--impulse", "0.1", "--backend", "cpu", "--out", str(tmp_path))
+    s = gchain.scatter(impurity_depth=range(300, 501, 100), impulse=0.1, backend="cpu")
+    rows = read_csv(tmp_path / "scatter.csv")
+    assert s.columns == list(rows[0])
+    assert len(s) == len(rows) == 3
+    for k, row in enumerate(rows):
+        for name in ("r11", "r22", "r21", "inc1", "ref1_t"):
+            assert (float(row[name]) if row[name] else float("nan")) == pytest.approx(s[name][k], abs=0, nan_ok=True)
+        assert row["flags"] == s["flags"][k]
+    fits = gchain.fit(s)
+    from_file = gchain.fit(tmp_path / "scatter.csv")
+    cli_fits = read_csv(tmp_path / "fit.csv")
+    assert list(fits["beta"]) == list(from_file["beta"]) == [float(f["beta"]) for f in cli_fits]
+    t, v, twin = s.series(0)
+    assert len(t) == len(v) == len(twin)
+
+
+def test_to_pandas_tables():
+    pd = pytest.importorskip("pandas")
+    r = gchain.run(impulse=[0.1, 1.0], backend="cpu", **SMALL)
+    df = r.to_pandas()
+    assert list(df.columns) == ["chain", "grain", "t", "v", "psi"]
+    assert len(df) == 2 * 2 * 301
+    assert isinstance(r.to_pandas("chains"), pd.DataFrame)
+    with pytest.raises(ValueError, match="invalid table"):
+        r.to_pandas("nope")
+
+
+def test_bench_reports_throughput():
+    b = gchain.bench(backend="cpu", precision="f64", method="verlet", chains=[1, 4], grains=200, budget=1e6)
+    assert len(b) == 2
+    assert (b["grain_steps_per_s"] > 0).all()
