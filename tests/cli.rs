@@ -457,3 +457,104 @@ fn cpu_only_runs_open_no_gpu_adapter_and_quiet_runs_say_nothing() {
         assert_eq!(run_json(&dir)["backend"]["backend"], "cpu");
     }
 }
+
+/// The columns of a Parquet file as text cells (Rust's shortest round-trip form, as the
+/// CSV writer prints them) with the schema's types.
+fn parquet_cells(path: &Path) -> (Vec<(String, String)>, Vec<Vec<String>>) {
+    use arrow_array::{Array, Float64Array, UInt64Array};
+    let file = std::fs::File::open(path).unwrap();
+    let builder = parquet::arrow::arrow_reader::ParquetRecordBatchReaderBuilder::try_new(file).unwrap();
+    let schema: Vec<(String, String)> =
+        builder.schema().fields().iter().map(|f| (f.name().clone(), f.data_type().to_string())).collect();
+    let mut rows = Vec::new();
+    for batch in builder.build().unwrap() {
+        let batch = batch.unwrap();
+        for i in 0..batch.num_rows() {
+            rows.push(
+                batch
+                    .columns()
+                    .iter()
+                    .map(|c| {
+                        if let Some(a) = c.as_any().downcast_ref::<UInt64Array>() {
+                            a.value(i).to_string()
+                        } else {
+                            let a = c.as_any().downcast_ref::<Float64Array>().unwrap();
+                            if a.is_null(i) {
+                                String::new()
+                            } else {
+                                a.value(i).to_string()
+                            }
+                        }
+                    })
+                    .collect(),
+            );
+        }
+    }
+    (schema, rows)
+}
+
+fn csv_cells(path: &Path) -> Vec<Vec<String>> {
+    let mut r = csv::Reader::from_path(path).unwrap();
+    r.records().map(|rec| rec.unwrap().iter().map(String::from).collect()).collect()
+}
+
+#[test]
+fn parquet_files_hold_the_csv_values_typed() {
+    let (csv_dir, pq_dir) = (temp_dir("format-csv"), temp_dir("format-parquet"));
+    let run = ["run", "--backend", "cpu", "--grains", "200", "--impurity-depth", "100", "--probe", "30,90"];
+    let run = [&run[..], &["--t-end", "2", "--impulse", "0.1,3", "--snapshot-at", "1,2"]].concat();
+    for (dir, format) in [(&csv_dir, "csv"), (&pq_dir, "parquet")] {
+        let o = gchain(&[&run[..], &["--format", format, "--out", dir.to_str().unwrap()]].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    for (table, types) in [
+        ("probes", vec!["UInt64", "UInt64", "Float64", "Float64", "Float64"]),
+        ("snapshots", vec!["UInt64", "Float64", "UInt64", "Float64"]),
+        ("energy", vec!["UInt64", "Float64", "Float64"]),
+    ] {
+        let (schema, rows) = parquet_cells(&pq_dir.join(format!("{table}.parquet")));
+        let header: Vec<String> = csv::Reader::from_path(csv_dir.join(format!("{table}.csv")))
+            .unwrap()
+            .headers()
+            .unwrap()
+            .iter()
+            .map(String::from)
+            .collect();
+        assert_eq!(schema.iter().map(|(n, _)| n.clone()).collect::<Vec<_>>(), header, "{table}: columns");
+        assert_eq!(schema.iter().map(|(_, t)| t.as_str()).collect::<Vec<_>>(), types, "{table}: types");
+        assert_eq!(rows, csv_cells(&csv_dir.join(format!("{table}.csv"))), "{table}: values");
+        assert!(!pq_dir.join(format!("{table}.csv")).exists());
+    }
+    assert_eq!(
+        std::fs::read(pq_dir.join("chains.csv")).unwrap(),
+        std::fs::read(csv_dir.join("chains.csv")).unwrap()
+    );
+
+    let (csv_sweep, pq_sweep) = (temp_dir("format-sweep-csv"), temp_dir("format-sweep-parquet"));
+    for (dir, format) in [(&csv_sweep, "csv"), (&pq_sweep, "parquet")] {
+        let o = gchain(&[
+            "scatter",
+            "--impurity-depth",
+            "300",
+            "--impulse",
+            "0.1",
+            "--backend",
+            "cpu",
+            "--format",
+            format,
+            "--out",
+            dir.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let (schema, rows) = parquet_cells(&pq_sweep.join("series/point-0.parquet"));
+    assert_eq!(
+        schema,
+        [("t", "Float64"), ("v", "Float64"), ("v_twin", "Float64")].map(|(a, b)| (a.into(), b.into()))
+    );
+    assert_eq!(rows, csv_cells(&csv_sweep.join("series/point-0.csv")));
+    assert_eq!(
+        std::fs::read(pq_sweep.join("scatter.csv")).unwrap(),
+        std::fs::read(csv_sweep.join("scatter.csv")).unwrap()
+    );
+}

@@ -192,3 +192,20 @@ def test_bench_reports_throughput():
     b = gchain.bench(backend="cpu", precision="f64", method="verlet", chains=[1, 4], grains=200, budget=1e6)
     assert len(b) == 2
     assert (b["grain_steps_per_s"] > 0).all()
+
+
+def test_parquet_files_read_by_pandas_equal_the_csv_files(tmp_path):
+    pd = pytest.importorskip("pandas")
+    pytest.importorskip("pyarrow")
+    run = ["run", "--backend", "cpu", "--grains", "300", "--impurity-depth", "150", "--probe", "40,100", "--t-end", "3"]
+    for fmt in ("csv", "parquet"):
+        cli(*run, "--impulse", "0.1,2", "--snapshot-at", "1,3", "--format", fmt, "--out", str(tmp_path / fmt))
+    for table in ("probes", "snapshots", "energy"):
+        # Python's float() reads Rust's shortest round-trip text back to the same double.
+        reals = {name: float for name in ("t", "v", "psi", "energy")}
+        from_csv = pd.read_csv(tmp_path / "csv" / f"{table}.csv", converters=reals)
+        from_parquet = pd.read_parquet(tmp_path / "parquet" / f"{table}.parquet")
+        assert list(from_parquet.columns) == list(from_csv.columns)
+        # Typed columns: whole numbers stay integers, values are the same doubles.
+        pd.testing.assert_frame_equal(from_parquet, from_csv, check_dtype=False, check_exact=True)
+        assert str(from_parquet["chain"].dtype) == "uint64"

@@ -91,6 +91,10 @@ pub struct DurableArgs {
     /// Continue in --out, skipping the chains (or sweep points) already finished.
     #[arg(long)]
     pub resume: bool,
+    /// Format of the large files: probes, snapshots and energy of a run, the probe series
+    /// behind a sweep's rows (chains.csv, scatter.csv, fit.csv and verify.csv stay CSV).
+    #[arg(long, value_enum, default_value = "csv")]
+    pub format: FormatArg,
     /// Run shard I of N (the chains or points whose index is I modulo N) [default: from
     /// SLURM_ARRAY_TASK_ID and SLURM_ARRAY_TASK_COUNT, else all of them].
     #[arg(long)]
@@ -157,6 +161,9 @@ pub struct MergeArgs {
     /// Folder for the merged scatter.csv and sweep.toml.
     #[arg(long)]
     pub out: PathBuf,
+    /// Format of a merged run's large files (see `gchain run --format`).
+    #[arg(long, value_enum, default_value = "csv")]
+    pub format: FormatArg,
 }
 
 #[derive(Args, Debug, Clone)]
@@ -178,6 +185,9 @@ pub struct ReproduceArgs {
     pub quick: bool,
     #[command(flatten)]
     pub engine: EngineArgs,
+    /// Format of the probe series behind each sweep's rows.
+    #[arg(long, value_enum, default_value = "csv")]
+    pub format: FormatArg,
     /// Output folder.
     #[arg(long, default_value = "gchain-reproduce")]
     pub out: PathBuf,
@@ -233,6 +243,15 @@ pub struct BenchArgs {
     /// Where --compare appends its rows (created with a header when missing).
     #[arg(long, default_value = "bench/results.csv")]
     pub results: PathBuf,
+}
+
+/// How the large result files are written.
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum FormatArg {
+    /// CSV: a header line, then data in long format.
+    Csv,
+    /// Parquet: the same columns, typed and compressed (pandas, polars, pyarrow read it).
+    Parquet,
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
@@ -440,6 +459,15 @@ impl From<SeparationArg> for gchain::experiment::scatter::Separation {
         match s {
             SeparationArg::Twin => Separation::Twin,
             SeparationArg::Raw => Separation::Raw,
+        }
+    }
+}
+
+impl From<FormatArg> for gchain::io::Format {
+    fn from(f: FormatArg) -> Self {
+        match f {
+            FormatArg::Csv => gchain::io::Format::Csv,
+            FormatArg::Parquet => gchain::io::Format::Parquet,
         }
     }
 }

@@ -12,7 +12,7 @@ pub fn execute(a: &MergeArgs, quiet: bool) -> Result<()> {
     let shards = a.shards.len();
     let out = a.out.display();
     if gchain::durable::kind_of(first)? == "run" {
-        let files = merge_run(&a.shards, &a.out)?;
+        let files = merge_run(&a.shards, &a.out, a.format.into())?;
         crate::cli::summary(
             quiet,
             format_args!("merged {shards} shard(s) of a run into {out} ({} files)", files.len()),

@@ -7,7 +7,12 @@ use crate::cli::args::ReproduceArgs;
 use crate::cli::resolve::engine;
 
 pub fn execute(a: &ReproduceArgs, quiet: bool) -> Result<()> {
-    let r = Reproduction { quick: a.quick, integration: engine(&a.engine), out: a.out.clone() };
+    let r = Reproduction {
+        quick: a.quick,
+        integration: engine(&a.engine),
+        out: a.out.clone(),
+        format: a.format.into(),
+    };
     gchain::io::prepare_dir(&r.out)?;
     let chosen = r.choose_backend(a.engine.device.backend.into(), a.engine.device.adapter.as_deref())?;
     crate::cli::notes(quiet, &chosen.notes);

@@ -8,6 +8,7 @@ use std::path::{Path, PathBuf};
 use gchain::config;
 use gchain::durable::Shard;
 use gchain::experiment::sweep::Sweep;
+use gchain::io::Format;
 use gchain::model::ChainSpec;
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
@@ -27,6 +28,7 @@ macro_rules! over {
 #[derive(Clone, Debug)]
 pub struct RunConfig {
     pub ensemble: Ensemble,
+    pub format: Format,
     pub resume: bool,
     pub shard: Shard,
     pub batch: usize,
@@ -37,6 +39,7 @@ pub struct RunConfig {
 #[derive(Clone, Debug)]
 pub struct ScatterConfig {
     pub sweep: Sweep,
+    pub format: Format,
     pub backend: BackendChoice,
     pub adapter: Option<String>,
     pub resume: bool,
@@ -167,6 +170,7 @@ impl RunConfig {
         ensemble.f32_fallback = a.f32_fallback;
         Ok(RunConfig {
             ensemble,
+            format: a.durable.format.into(),
             out,
             resume: a.durable.resume,
             shard: Shard::resolve(a.durable.shard.as_deref())?,
@@ -257,6 +261,7 @@ impl ScatterConfig {
         };
         Ok(ScatterConfig {
             sweep,
+            format: a.durable.format.into(),
             backend,
             adapter,
             resume: a.durable.resume,

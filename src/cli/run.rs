@@ -47,6 +47,7 @@ pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<
         shard: config.shard,
         stop: Some(stop),
         progress: &bar,
+        format: config.format,
     };
     let run = DurableRun { ensemble: &config.ensemble, durable, batch: config.batch };
     let done = run.run(&chains, &chosen.backend)?;

@@ -42,8 +42,14 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Scat
         ),
     );
     let bar = Bar::new(quiet);
-    let durable =
-        Durable { dir: c.out.clone(), resume: c.resume, shard: c.shard, stop: Some(stop), progress: &bar };
+    let durable = Durable {
+        dir: c.out.clone(),
+        resume: c.resume,
+        shard: c.shard,
+        stop: Some(stop),
+        progress: &bar,
+        format: c.format,
+    };
     let outcome = production::run(sweep, &durable, &chosen.backend)?;
     if outcome.interrupted {
         eprintln!(

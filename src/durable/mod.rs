@@ -367,6 +367,8 @@ pub struct Durable<'a> {
     pub shard: Shard,
     pub stop: Option<&'a AtomicBool>,
     pub progress: &'a dyn Progress,
+    /// How the large result files are written (CSV or Parquet).
+    pub format: crate::io::Format,
 }
 
 impl Durable<'_> {

@@ -9,6 +9,7 @@ use crate::backend::{Backend, BackendInfo};
 use crate::durable::{hash_hex, merge, Done, Durable, Job};
 use crate::ensemble::{Ensemble, ResolvedRun, Results};
 use crate::error::{Error, Result};
+use crate::io::Format;
 use crate::model::Chain;
 use crate::simulate::ChainRecord;
 
@@ -69,7 +70,7 @@ impl DurableRun<'_> {
             if finished.interrupted { Vec::new() } else { ensemble.verification(chains, &records) };
         let mut results = ensemble.results(records, backend.info(), wall);
         results.verification = verification;
-        let files = crate::io::write_run(&self.durable.dir, &results)?;
+        let files = crate::io::write_run(&self.durable.dir, &results, self.durable.format)?;
         Ok(RunOutcome {
             results,
             resumed: finished.resumed,
@@ -80,12 +81,12 @@ impl DurableRun<'_> {
     }
 }
 
-/// Combines the folders of a sharded run into `out`, rewriting its output files.
-pub fn merge_run(dirs: &[PathBuf], out: &Path) -> Result<Vec<PathBuf>> {
+/// Combines the folders of a sharded run into `out`, rewriting its output files in `format`.
+pub fn merge_run(dirs: &[PathBuf], out: &Path, format: Format) -> Result<Vec<PathBuf>> {
     let (_, records) = merge::<ChainRecord>(dirs, "run", "run.toml", out)?;
     let resolved = ResolvedRun::read(&out.join("run.toml"))?;
     let ensemble = Ensemble::new(&resolved.ensemble)?.plan(resolved.plan);
     let info = BackendInfo { backend: "merged".into(), device: format!("{} shard folder(s)", dirs.len()) };
     let results = ensemble.results(records.into_values().collect(), info, 0.0);
-    crate::io::write_run(out, &results)
+    crate::io::write_run(out, &results, format)
 }

@@ -67,7 +67,7 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
             let mut items = Vec::new();
             let mut grain_steps = 0.0;
             for (i, row, series) in sweep.run_group(backend, &setups, group)? {
-                write_point_series(&series_dir, i, &series)?;
+                write_point_series(&series_dir, i, &series, durable.format)?;
                 let s = &setups[i];
                 grain_steps += per_point * s.spec.grains as f64 * (s.t_end / sweep.integration.dt);
                 items.push((i, row));

@@ -14,10 +14,11 @@ use crate::backend::{Backend, BackendChoice, Chosen};
 use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::figures::{figure, Mark, Panel, Series};
-use crate::experiment::files::{write_fits, write_table};
+use crate::experiment::files::{write_fits, write_sweep_table};
 use crate::experiment::fit::{fit, ratio_of, FitRow, Fits};
 use crate::experiment::scatter::{ScatterRow, Separation};
 use crate::experiment::sweep::{ScatterTable, Sweep};
+use crate::io::Format;
 use crate::model::ChainSpec;
 use crate::simulate::{Integration, Observation, RunPlan};
 
@@ -27,6 +28,8 @@ pub struct Reproduction {
     pub quick: bool,
     pub integration: Integration,
     pub out: PathBuf,
+    /// Of the probe series behind each sweep's rows.
+    pub format: Format,
 }
 
 impl Reproduction {
@@ -55,10 +58,10 @@ fn impulses(quick: bool) -> Vec<f64> {
     }
 }
 
-fn run_sweep(sweep: &Sweep, backend: &Backend, dir: &Path) -> Result<ScatterTable> {
+fn run_sweep(sweep: &Sweep, backend: &Backend, dir: &Path, format: Format) -> Result<ScatterTable> {
     let out = sweep.run(backend)?;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    write_table(dir, &out)?;
+    write_sweep_table(dir, &out, format)?;
     Ok(out)
 }
 
@@ -158,7 +161,7 @@ fn measure(r: &Reproduction, backend: &Backend) -> Result<Measured> {
         impulse: impulses(r.quick),
         ..base.clone()
     };
-    let main = run_sweep(&main_sweep, backend, &dir.join("sweep-ratios"))?;
+    let main = run_sweep(&main_sweep, backend, &dir.join("sweep-ratios"), r.format)?;
     let fits = fit(&main, 0);
     write_fits(&dir.join("sweep-ratios").join("fit.csv"), &fits)?;
     let deep_fits = fit(&main, DEEP_FIT_FROM);
@@ -173,9 +176,9 @@ fn measure(r: &Reproduction, backend: &Backend) -> Result<Measured> {
         separation: Separation::Raw,
         ..base.clone()
     };
-    let raw = run_sweep(&raw_sweep, backend, &dir.join("sweep-raw"))?;
+    let raw = run_sweep(&raw_sweep, backend, &dir.join("sweep-raw"), r.format)?;
     let raw_twin_sweep = Sweep { separation: Separation::Twin, ..raw_sweep.clone() };
-    let raw_twin = run_sweep(&raw_twin_sweep, backend, &dir.join("sweep-raw-twin"))?;
+    let raw_twin = run_sweep(&raw_twin_sweep, backend, &dir.join("sweep-raw-twin"), r.format)?;
 
     // Fig. 7: overlapping incident tail and reflection at d = 100.
     let fig7_depths = vec![600, 800, 1000, 1100];
@@ -185,12 +188,12 @@ fn measure(r: &Reproduction, backend: &Backend) -> Result<Measured> {
         impulse: vec![0.1],
         ..base.clone()
     };
-    let fig7 = run_sweep(&fig7_sweep, backend, &dir.join("sweep-fig7"))?;
+    let fig7 = run_sweep(&fig7_sweep, backend, &dir.join("sweep-fig7"), r.format)?;
 
     // Fig. 4: a strong impulse.
     let fig4_sweep =
         Sweep { impurity_depth: vec![300], probe_distance: vec![200], impulse: vec![15.0], ..base.clone() };
-    let fig4 = run_sweep(&fig4_sweep, backend, &dir.join("sweep-fig4"))?;
+    let fig4 = run_sweep(&fig4_sweep, backend, &dir.join("sweep-fig4"), r.format)?;
 
     // Fig. 1: snapshots of the default chain.
     let plan = RunPlan {

@@ -1,9 +1,11 @@
 //! Files: every result file is written to a temporary name, synced and renamed into
 //! place, so a crash never leaves a half-written file under a final name. CSV files
-//! hold one header line, then data in long format. [`run`] writes an ensemble's
+//! hold one header line, then data in long format; the large tables can be Parquet
+//! instead ([`Format`], [`parquet`]). [`run`] writes an ensemble's
 //! [`crate::ensemble::Results`]; the experiments write their tables through
 //! [`write_rows`].
 
+pub mod parquet;
 pub mod run;
 
 use std::fs::{self, File};
@@ -15,6 +17,31 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 
 pub use run::write_run;
+
+/// How the large tables (probe series, snapshots, energy) are written.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Format {
+    /// `NAME.csv`: a header line, then data in long format.
+    #[default]
+    Csv,
+    /// `NAME.parquet`: the same columns, typed ([`parquet`]).
+    Parquet,
+}
+
+impl Format {
+    /// The file `name` (without extension) in this format, in `dir`.
+    pub fn path(self, dir: &Path, name: &str) -> std::path::PathBuf {
+        dir.join(format!("{name}.{}", self.extension()))
+    }
+
+    pub fn extension(self) -> &'static str {
+        match self {
+            Format::Csv => "csv",
+            Format::Parquet => "parquet",
+        }
+    }
+}
 
 /// Checks that `dir` can be created and written, before any work starts.
 pub fn prepare_dir(dir: &Path) -> Result<()> {

@@ -1,5 +1,6 @@
 //! The files of an ensemble's [`Results`]: `probes.csv` (`chain,grain,t,v,psi`),
-//! `snapshots.csv` (`chain,t,grain,v`), `energy.csv` (`chain,t,energy`), `chains.csv`
+//! `snapshots.csv` (`chain,t,grain,v`), `energy.csv` (`chain,t,energy`) (or the same
+//! tables as `.parquet`, [`Format`]), `chains.csv`
 //! (each chain's parameters), `verify.csv` (when chains were verified) and `run.json`
 //! (resolved parameters, version, backend, integrator statistics, timings).
 
@@ -12,7 +13,8 @@ use crate::backend::BackendInfo;
 use crate::ensemble::Results;
 use crate::error::{Error, Result};
 use crate::integrate::Stats;
-use crate::io::{write_atomically, write_csv, write_rows};
+use crate::io::parquet::{write_table, Column};
+use crate::io::{write_atomically, write_csv, write_rows, Format};
 use crate::model::ChainSpec;
 use crate::simulate::{Failure, RunPlan};
 
@@ -37,13 +39,14 @@ struct RunJson<'a> {
     files: Vec<String>,
 }
 
-/// Writes every file of `results` into `dir`; returns the paths written.
-pub fn write_run(dir: &Path, results: &Results) -> Result<Vec<PathBuf>> {
+/// Writes every file of `results` into `dir`, the large tables (probes, snapshots,
+/// energy) in `format`; returns the paths written.
+pub fn write_run(dir: &Path, results: &Results, format: Format) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut files = vec![
-        write_probes(dir, results)?,
-        write_snapshots(dir, results)?,
-        write_energy(dir, results)?,
+        write_table(dir, "probes", probes(results), format)?,
+        write_table(dir, "snapshots", snapshots(results), format)?,
+        write_table(dir, "energy", energy(results), format)?,
         write_chains(dir, &results.specs)?,
     ];
     if !results.verification.is_empty() {
@@ -85,59 +88,57 @@ pub fn run_json(results: &Results, files: Vec<String>) -> String {
     serde_json::to_string_pretty(&json).expect("run.json serialises")
 }
 
-fn write_probes(dir: &Path, r: &Results) -> Result<PathBuf> {
-    let path = dir.join("probes.csv");
-    write_csv(&path, &["chain", "grain", "t", "v", "psi"], |w| {
-        for (row, c) in r.chains.iter().enumerate() {
-            for (p, &grain) in r.probes.iter().enumerate() {
-                let (v, psi) = (r.v.series(row, p), r.psi.series(row, p));
-                for s in 0..c.samples {
-                    w.write_record(&[
-                        c.chain.to_string(),
-                        grain.to_string(),
-                        r.t[s].to_string(),
-                        v[s].to_string(),
-                        psi[s].to_string(),
-                    ])?;
-                }
-            }
+/// probes.csv's columns: every recorded sample of every probe of every chain.
+fn probes(r: &Results) -> Vec<Column> {
+    let (mut chain, mut grain, mut t, mut v, mut psi) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for (row, c) in r.chains.iter().enumerate() {
+        for (p, &g) in r.probes.iter().enumerate() {
+            let n = c.samples;
+            chain.extend(std::iter::repeat_n(c.chain as u64, n));
+            grain.extend(std::iter::repeat_n(g as u64, n));
+            t.extend_from_slice(&r.t[..n]);
+            v.extend_from_slice(&r.v.series(row, p)[..n]);
+            psi.extend_from_slice(&r.psi.series(row, p)[..n]);
         }
-        Ok(())
-    })?;
-    Ok(path)
+    }
+    vec![
+        Column::Whole("chain", chain),
+        Column::Whole("grain", grain),
+        Column::Real("t", t),
+        Column::Real("v", v),
+        Column::Real("psi", psi),
+    ]
 }
 
-fn write_snapshots(dir: &Path, r: &Results) -> Result<PathBuf> {
-    let path = dir.join("snapshots.csv");
-    write_csv(&path, &["chain", "t", "grain", "v"], |w| {
-        for c in &r.chains {
-            for (t, v) in &c.snapshots {
-                for (j, v) in v.iter().enumerate() {
-                    w.write_record(&[
-                        c.chain.to_string(),
-                        t.to_string(),
-                        (j + 1).to_string(),
-                        v.to_string(),
-                    ])?;
-                }
-            }
+/// snapshots.csv's columns: the velocity of every grain at each snapshot.
+fn snapshots(r: &Results) -> Vec<Column> {
+    let (mut chain, mut t, mut grain, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
+    for c in &r.chains {
+        for (time, values) in &c.snapshots {
+            chain.extend(std::iter::repeat_n(c.chain as u64, values.len()));
+            t.extend(std::iter::repeat_n(*time, values.len()));
+            grain.extend(1..=values.len() as u64);
+            v.extend_from_slice(values);
         }
-        Ok(())
-    })?;
-    Ok(path)
+    }
+    vec![
+        Column::Whole("chain", chain),
+        Column::Real("t", t),
+        Column::Whole("grain", grain),
+        Column::Real("v", v),
+    ]
 }
 
-fn write_energy(dir: &Path, r: &Results) -> Result<PathBuf> {
-    let path = dir.join("energy.csv");
-    write_csv(&path, &["chain", "t", "energy"], |w| {
-        for c in &r.chains {
-            for (t, e) in c.energy_times.iter().zip(&c.energy) {
-                w.write_record(&[c.chain.to_string(), t.to_string(), e.to_string()])?;
-            }
-        }
-        Ok(())
-    })?;
-    Ok(path)
+/// energy.csv's columns.
+fn energy(r: &Results) -> Vec<Column> {
+    let (mut chain, mut t, mut e) = (Vec::new(), Vec::new(), Vec::new());
+    for c in &r.chains {
+        chain.extend(std::iter::repeat_n(c.chain as u64, c.energy.len()));
+        t.extend_from_slice(&c.energy_times);
+        e.extend_from_slice(&c.energy);
+    }
+    vec![Column::Whole("chain", chain), Column::Real("t", t), Column::Real("energy", e)]
 }
 
 /// `chains.csv`: one row per chain of the ensemble, finished or not.

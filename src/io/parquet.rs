@@ -1,0 +1,106 @@
+//! Parquet tables: the same columns as the CSV files, with typed values (whole numbers as
+//! UInt64, reals as Float64 with nulls where a value was not measured, names as Utf8),
+//! Snappy-compressed, written atomically. pandas, polars and pyarrow read them as they are.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use arrow_array::{ArrayRef, BooleanArray, Float64Array, RecordBatch, StringArray, UInt64Array};
+use parquet::arrow::ArrowWriter;
+use parquet::basic::Compression;
+use parquet::file::properties::WriterProperties;
+
+use crate::error::{Error, Result};
+use crate::io::{write_atomically, write_csv, Format};
+
+/// One named column of a table.
+pub enum Column {
+    Whole(&'static str, Vec<u64>),
+    Real(&'static str, Vec<f64>),
+    /// Reals that may be missing (null).
+    MaybeReal(&'static str, Vec<Option<f64>>),
+    Text(&'static str, Vec<String>),
+    Flag(&'static str, Vec<bool>),
+}
+
+impl Column {
+    fn named(self) -> (&'static str, ArrayRef) {
+        match self {
+            Column::Whole(n, v) => (n, Arc::new(UInt64Array::from(v))),
+            Column::Real(n, v) => (n, Arc::new(Float64Array::from(v))),
+            Column::MaybeReal(n, v) => (n, Arc::new(Float64Array::from(v))),
+            Column::Text(n, v) => (n, Arc::new(StringArray::from(v))),
+            Column::Flag(n, v) => (n, Arc::new(BooleanArray::from(v))),
+        }
+    }
+}
+
+impl Column {
+    pub fn name(&self) -> &'static str {
+        match self {
+            Column::Whole(n, _)
+            | Column::Real(n, _)
+            | Column::MaybeReal(n, _)
+            | Column::Text(n, _)
+            | Column::Flag(n, _) => n,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        match self {
+            Column::Whole(_, v) => v.len(),
+            Column::Real(_, v) => v.len(),
+            Column::MaybeReal(_, v) => v.len(),
+            Column::Text(_, v) => v.len(),
+            Column::Flag(_, v) => v.len(),
+        }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.len() == 0
+    }
+
+    /// Row `i` as CSV writes it: Rust's shortest round-trip text, empty for a null.
+    pub fn cell(&self, i: usize) -> String {
+        match self {
+            Column::Whole(_, v) => v[i].to_string(),
+            Column::Real(_, v) => v[i].to_string(),
+            Column::MaybeReal(_, v) => v[i].map(|x| x.to_string()).unwrap_or_default(),
+            Column::Text(_, v) => v[i].clone(),
+            Column::Flag(_, v) => v[i].to_string(),
+        }
+    }
+}
+
+/// Writes `columns` as `name.csv` or `name.parquet` in `dir`; returns the path.
+pub fn write_table(dir: &Path, name: &str, columns: Vec<Column>, format: Format) -> Result<PathBuf> {
+    let path = format.path(dir, name);
+    match format {
+        Format::Csv => {
+            let header: Vec<&str> = columns.iter().map(Column::name).collect();
+            let rows = columns.first().map_or(0, Column::len);
+            write_csv(&path, &header, |w| {
+                for i in 0..rows {
+                    w.write_record(columns.iter().map(|c| c.cell(i)))?;
+                }
+                Ok(())
+            })?;
+        }
+        Format::Parquet => write_parquet(&path, columns)?,
+    }
+    Ok(path)
+}
+
+/// Writes `columns` (of equal lengths) as one Parquet file, atomically.
+pub fn write_parquet(path: &Path, columns: Vec<Column>) -> Result<()> {
+    let parquet_err = |e: parquet::errors::ParquetError| Error::io(path, std::io::Error::other(e));
+    let batch = RecordBatch::try_from_iter(columns.into_iter().map(Column::named))
+        .map_err(|e| Error::io(path, std::io::Error::other(e)))?;
+    let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
+    write_atomically(path, |w| {
+        let mut writer = ArrowWriter::try_new(w, batch.schema(), Some(props)).map_err(parquet_err)?;
+        writer.write(&batch).map_err(parquet_err)?;
+        writer.close().map_err(parquet_err)?;
+        Ok(())
+    })
+}
