@@ -48,6 +48,10 @@ fn main() -> ExitCode {
         Some(Command::Fit(args)) => {
             cli::fit::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
+        Some(Command::Locate(args)) => cli::locate::LocateConfig::from_args(&args)
+            .and_then(|config| cli::locate::execute(&config, cli.quiet, stop))
+            .map(|()| ExitCode::SUCCESS)
+            .map_err(Into::into),
         Some(Command::Reproduce(args)) => {
             cli::reproduce::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }

@@ -35,6 +35,9 @@ pub enum Command {
     Fit(FitArgs),
     /// Combine the folders of a sharded sweep into one, checking that none is missing or duplicated.
     Merge(MergeArgs),
+    /// Find a buried impurity block (depth, mass, size) from a probe record near the
+    /// surface, with uncertainties, or decide there is none.
+    Locate(LocateArgs),
     /// Reproduce the paper's measurements and figures into one folder with a report.
     Reproduce(ReproduceArgs),
     /// List the GPU adapters wgpu sees, with their limits and features.
@@ -176,6 +179,61 @@ pub struct FitArgs {
     /// Where to write the fits [default: fit.csv beside the input].
     #[arg(long)]
     pub out: Option<PathBuf>,
+}
+
+#[derive(Args, Debug, Clone)]
+pub struct LocateArgs {
+    /// The measured record: a CSV file with header `t,v` (time from the kick, velocity of
+    /// the probe grain), uniformly sampled from t = 0.
+    #[arg(long)]
+    pub measured: PathBuf,
+    /// The probe grain of the record (1 = top).
+    #[arg(long)]
+    pub probe: usize,
+    /// Number of grains N of the column.
+    #[arg(long, default_value_t = 1000)]
+    pub grains: usize,
+    /// Initial downward velocity v_i of the kicked grain.
+    #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
+    pub impulse: f64,
+    /// Grain that received the impulse (1 = top).
+    #[arg(long, default_value_t = 1)]
+    pub impulse_grain: usize,
+    /// Gravitational acceleration (0 = horizontal chain).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub gravity: f64,
+    /// Elastic constant eta.
+    #[arg(long, default_value_t = 5657.0, allow_negative_numbers = true)]
+    pub eta: f64,
+    /// Contact exponent p (1.5 = Hertz).
+    #[arg(long, default_value_t = 1.5, allow_negative_numbers = true)]
+    pub exponent: f64,
+    /// Mass of an ordinary grain.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub grain_mass: f64,
+    /// What is below the last grain.
+    #[arg(long, value_enum, default_value = "wall")]
+    pub bottom: BottomArg,
+    /// Grains in the impurity block, when known.
+    #[arg(long, default_value_t = 5)]
+    pub impurity_count: usize,
+    /// Block sizes to search, A:B (instead of --impurity-count).
+    #[arg(long)]
+    pub count_range: Option<String>,
+    /// Block centres to search, A:B [default: every depth below the probe the block fits].
+    #[arg(long)]
+    pub depth_range: Option<String>,
+    /// Impurity masses to search, A:B (in grain masses' units).
+    #[arg(long, default_value = "0.01:10")]
+    pub mass_range: String,
+    /// Depth step of the first, coarse pass [default: about 60 depths over the range].
+    #[arg(long, default_value_t = 0)]
+    pub coarse_step: usize,
+    #[command(flatten)]
+    pub engine: EngineArgs,
+    /// Output folder: locate.json, candidates.csv, fit.png and fit.svg, run.json.
+    #[arg(long, default_value = "gchain-locate")]
+    pub out: PathBuf,
 }
 
 #[derive(Args, Debug, Clone)]

@@ -8,6 +8,7 @@ pub mod bench;
 pub mod compare;
 pub mod fit;
 pub mod info;
+pub mod locate;
 pub mod merge;
 pub mod reproduce;
 pub mod resolve;

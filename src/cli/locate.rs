@@ -1,0 +1,205 @@
+//! `gchain locate`: the search of [`gchain::experiment::locate`] on a measured record,
+//! resolved from its flags, written to `locate.json`, `candidates.csv`, `fit.png`/`.svg`
+//! and `run.json`.
+
+use std::sync::atomic::AtomicBool;
+
+use gchain::experiment::figures::{figure, Mark, Panel, Series};
+use gchain::experiment::locate::{Locate, Located, Record};
+use gchain::model::{ChainSpec, Impurities};
+use gchain::{Error, Result};
+
+use crate::cli::args::LocateArgs;
+use crate::cli::resolve::engine;
+use crate::cli::{summary, Bar};
+
+/// A validated `gchain locate`.
+pub struct LocateConfig {
+    pub locate: Locate,
+    pub record: Record,
+    pub backend: gchain::BackendChoice,
+    pub adapter: Option<String>,
+    pub out: std::path::PathBuf,
+}
+
+/// Parses "A:B" into two values of `T`.
+fn range<T: std::str::FromStr>(name: &str, text: &str) -> Result<(T, T)> {
+    let bad = || Error::invalid(name, format!("{text:?}: write A:B, e.g. 200:900"));
+    let (a, b) = text.split_once(':').ok_or_else(bad)?;
+    Ok((a.trim().parse().map_err(|_| bad())?, b.trim().parse().map_err(|_| bad())?))
+}
+
+impl LocateConfig {
+    pub fn from_args(a: &LocateArgs) -> Result<LocateConfig> {
+        let chain = ChainSpec {
+            grains: a.grains,
+            impulse: a.impulse,
+            impulse_grain: a.impulse_grain,
+            gravity: a.gravity,
+            eta: a.eta,
+            exponent: a.exponent,
+            grain_mass: a.grain_mass,
+            bottom: a.bottom.into(),
+            impurities: Impurities::NONE,
+            ..ChainSpec::default()
+        };
+        chain.validate()?;
+        let count_range = match &a.count_range {
+            Some(text) => range("count-range", text)?,
+            None => (a.impurity_count, a.impurity_count),
+        };
+        // By default every depth below the probe at which the largest block fits.
+        let (_, largest) = count_range;
+        let depth_range = match &a.depth_range {
+            Some(text) => range("depth-range", text)?,
+            None => (a.probe + largest / 2 + 1, a.grains.saturating_sub(largest - 1 - largest / 2).max(1)),
+        };
+        let locate = Locate {
+            chain,
+            probe: a.probe,
+            depth_range,
+            mass_range: range("mass-range", &a.mass_range)?,
+            count_range,
+            integration: engine(&a.engine),
+            coarse_step: a.coarse_step,
+        };
+        let record = Record::read(&a.measured)?;
+        locate.validate(&record)?;
+        Ok(LocateConfig {
+            locate,
+            record,
+            backend: a.engine.device.backend.into(),
+            adapter: a.engine.device.adapter.clone(),
+            out: a.out.clone(),
+        })
+    }
+}
+
+pub fn execute(c: &LocateConfig, quiet: bool, _stop: &AtomicBool) -> Result<()> {
+    gchain::io::prepare_dir(&c.out)?;
+    let l = &c.locate;
+    let chains: Vec<gchain::model::Chain> =
+        vec![gchain::model::Chain::new(&ChainSpec { impurities: Impurities::NONE, ..l.chain.clone() })?];
+    let mut plan = gchain::simulate::RunPlan { integration: l.integration.clone(), ..Default::default() };
+    let chosen =
+        gchain::backend::Backend::choose(c.backend, c.adapter.as_deref(), false, &chains, &mut plan)?;
+    crate::cli::notes(quiet, &chosen.notes);
+    let info = chosen.backend.info();
+    summary(
+        quiet,
+        format_args!(
+            "locating a block of {}..{} grains at depth {}..{}, mass {}..{}, from grain {} ({} samples) on {}: {}",
+            l.count_range.0,
+            l.count_range.1,
+            l.depth_range.0,
+            l.depth_range.1,
+            l.mass_range.0,
+            l.mass_range.1,
+            l.probe,
+            c.record.t.len(),
+            info.backend,
+            info.device
+        ),
+    );
+    let start = std::time::Instant::now();
+    let found = l.run(&c.record, &chosen.backend, &Bar::new(quiet))?;
+    let wall = start.elapsed().as_secs_f64();
+    let files = write(c, &found, &info, wall)?;
+    summary(
+        quiet,
+        format_args!(
+            "{}: depth {} [{}, {}], mass {:.4} [{:.4}, {:.4}], {} grains; misfit {:.3} (clean chain {:.3}), noise {:.3e}; \
+             {} candidates in {wall:.1} s",
+            if found.detected { "impurity detected" } else { "no impurity detected; the best candidate" },
+            found.depth,
+            found.depth_interval[0],
+            found.depth_interval[1],
+            found.mass,
+            found.mass_interval[0],
+            found.mass_interval[1],
+            found.count,
+            found.misfit,
+            found.misfit_clean,
+            found.noise,
+            found.candidates.len()
+        ),
+    );
+    for f in files {
+        summary(quiet, format_args!("wrote {}", f.display()));
+    }
+    Ok(())
+}
+
+fn write(
+    c: &LocateConfig,
+    found: &Located,
+    info: &gchain::backend::BackendInfo,
+    wall: f64,
+) -> Result<Vec<std::path::PathBuf>> {
+    let dir = &c.out;
+    let mut files = Vec::new();
+    let path = dir.join("locate.json");
+    gchain::io::write_json(&path, found)?;
+    files.push(path);
+    let path = dir.join("candidates.csv");
+    gchain::io::write_rows(&path, &found.candidates)?;
+    files.push(path);
+    let t = &c.record.t;
+    let record =
+        Series::new("measured", t.iter().copied().zip(c.record.v.iter().copied()).collect(), Mark::Line);
+    let fit =
+        Series::new("best fit", t.iter().copied().zip(found.best_fit.iter().copied()).collect(), Mark::Line);
+    let residual: Vec<(f64, f64)> =
+        t.iter().zip(c.record.v.iter().zip(&found.best_fit)).map(|(&t, (v, m))| (t, v - m)).collect();
+    let mut profile: std::collections::BTreeMap<usize, f64> = Default::default();
+    for cand in found.candidates.iter().filter(|x| x.count == found.count) {
+        let e = profile.entry(cand.depth).or_insert(f64::INFINITY);
+        *e = e.min(cand.misfit);
+    }
+    let title = format!(
+        "{}: depth {}, mass {:.3}, {} grains",
+        if found.detected { "detected" } else { "not detected" },
+        found.depth,
+        found.mass,
+        found.count
+    );
+    let mut misfit = Panel::new(
+        "misfit against depth (best mass at each depth)",
+        "impurity depth [grains]",
+        "chi2 per sample",
+    )
+    .with(Series::new(
+        "candidates",
+        profile.into_iter().map(|(d, x)| (d as f64, x)).collect(),
+        Mark::Points,
+    ));
+    misfit.log_y = true;
+    let panels =
+        [
+            Panel::new(title, "time t [program units]", format!("velocity of grain {}", c.locate.probe))
+                .with(record)
+                .with(fit),
+            Panel::new("residual: measured - best fit", "time t [program units]", "velocity")
+                .with(Series::new("residual", residual, Mark::Line)),
+            misfit,
+        ];
+    files.extend(figure(&dir.join("fit"), &panels)?);
+    let path = dir.join("run.json");
+    let l = &c.locate;
+    let json = serde_json::json!({
+        "gchain_version": env!("CARGO_PKG_VERSION"),
+        "git_commit": env!("GCHAIN_GIT_COMMIT"),
+        "backend": info,
+        "chain": l.chain,
+        "probe": l.probe,
+        "depth_range": l.depth_range,
+        "mass_range": l.mass_range,
+        "count_range": l.count_range,
+        "integration": l.integration,
+        "measured": c.record.t.len(),
+        "wall_time_s": wall,
+    });
+    gchain::io::write_json(&path, &json)?;
+    files.push(path);
+    Ok(files)
+}

@@ -1,0 +1,539 @@
+//! `locate`: the inverse problem the paper is motivated by. Given the measured velocity of
+//! one probe grain near the surface after a kick, find the impurity block buried in a
+//! column of otherwise known grains: its depth, its mass (and its size, when searched),
+//! with uncertainties, or decide that there is none.
+//!
+//! The method (justified in EXPERIMENTS.md):
+//! - The impurity-free chain runs first. Before the earliest reflection any candidate
+//!   could send back has reached the probe, model and measurement differ by noise alone:
+//!   that window gives the noise level `sigma` (its root mean square).
+//! - The misfit of a candidate (depth, count, mass) is `chi2 = sum (v - v_model)^2 /
+//!   sigma^2` over the record. Candidates run as ensembles (thousands of chains at once
+//!   on a GPU, all cores of the CPU otherwise), coarse to fine: every `coarse_step`-th
+//!   depth with a log grid of masses over the whole ranges; then every depth around the
+//!   best few with a finer mass grid around the best mass; then a fine mass grid at the
+//!   best depths.
+//! - Uncertainty from the profile likelihood: a depth (or mass) is inside the 95% interval
+//!   when its best misfit, the other parameter free, is within 3.84 of the minimum (the
+//!   chi-square quantile for one parameter). The mass interval comes from a parabola in
+//!   log mass through the finest grid around the minimum.
+//! - Detection is a model comparison: the impurity-free chain is the nested model (mass
+//!   1), and an impurity is reported when the best candidate lowers chi2 by more than
+//!   [`DETECTION_THRESHOLD`], which allows for the look-elsewhere effect of searching
+//!   about a thousand depths and a continuum of masses.
+
+use std::collections::BTreeMap;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::backend::Backend;
+use crate::ensemble::Ensemble;
+use crate::error::{Error, Result};
+use crate::experiment::arrival::Arrivals;
+use crate::model::{ChainSpec, Impurities};
+use crate::progress::Progress;
+use crate::simulate::{Integration, Observation, RunPlan};
+
+/// Lowering of chi2 below the impurity-free chain's that counts as a detection. With
+/// Gaussian noise the lowering by a fitted nuisance of two parameters is chi-square with
+/// two degrees of freedom, exceeding 30 with probability 3e-7; searching ~1000 depths
+/// makes that at most ~3e-4 per record.
+pub const DETECTION_THRESHOLD: f64 = 30.0;
+
+/// The chi-square quantile of one parameter at 95%.
+pub const INTERVAL_DELTA: f64 = 3.84;
+
+/// A measured probe record: velocities `v` at uniformly spaced times `t` from 0.
+#[derive(Clone, Debug)]
+pub struct Record {
+    pub t: Vec<f64>,
+    pub v: Vec<f64>,
+}
+
+impl Record {
+    /// Checks the record: at least 20 samples, finite, starting at t = 0, uniformly spaced.
+    pub fn new(t: Vec<f64>, v: Vec<f64>) -> Result<Record> {
+        let bad = |why: String| Error::invalid("measured", why);
+        if t.len() != v.len() {
+            return Err(bad(format!("{} times but {} velocities", t.len(), v.len())));
+        }
+        if t.len() < 20 {
+            return Err(bad(format!("{} samples; a record needs at least 20", t.len())));
+        }
+        if let Some(i) = (0..t.len()).find(|&i| !t[i].is_finite() || !v[i].is_finite()) {
+            return Err(bad(format!("sample {} (t = {}, v = {}) is not a finite number", i + 1, t[i], v[i])));
+        }
+        let dt = t[1] - t[0];
+        if t[0].abs() > 1e-9 * dt.abs().max(1.0) {
+            return Err(bad(format!("the record starts at t = {}; it must start at t = 0, the kick", t[0])));
+        }
+        if dt <= 0.0 {
+            return Err(bad(format!("times must increase; t = {} then {}", t[0], t[1])));
+        }
+        for (i, w) in t.windows(2).enumerate() {
+            if ((w[1] - w[0]) - dt).abs() > 1e-6 * dt {
+                return Err(bad(format!(
+                    "times are not uniformly spaced: t[{}] - t[{}] = {} but the first interval is {dt}",
+                    i + 2,
+                    i + 1,
+                    w[1] - w[0]
+                )));
+            }
+        }
+        Ok(Record { t, v })
+    }
+
+    /// Reads a CSV file with the header `t,v`.
+    pub fn read(path: &Path) -> Result<Record> {
+        let csv_err = |e: csv::Error| Error::invalid("measured", format!("{}: {e}", path.display()));
+        let mut reader = csv::Reader::from_path(path).map_err(|e| match e.kind() {
+            csv::ErrorKind::Io(_) => {
+                Error::invalid("measured", format!("{}: cannot be read: {e}", path.display()))
+            }
+            _ => csv_err(e),
+        })?;
+        let header: Vec<String> =
+            reader.headers().map_err(csv_err)?.iter().map(|h| h.trim().to_string()).collect();
+        if header != ["t", "v"] {
+            return Err(Error::invalid(
+                "measured",
+                format!(
+                    "{}: the header is {:?}; write `t,v` (time, probe velocity)",
+                    path.display(),
+                    header.join(",")
+                ),
+            ));
+        }
+        let (mut t, mut v) = (Vec::new(), Vec::new());
+        for (line, row) in reader.records().enumerate() {
+            let row = row.map_err(csv_err)?;
+            let num = |k: usize| -> Result<f64> {
+                let cell = row.get(k).unwrap_or("").trim();
+                cell.parse::<f64>().map_err(|_| {
+                    Error::invalid(
+                        "measured",
+                        format!("{}: line {}: {cell:?} is not a number", path.display(), line + 2),
+                    )
+                })
+            };
+            t.push(num(0)?);
+            v.push(num(1)?);
+        }
+        Record::new(t, v).map_err(|e| Error::invalid("measured", format!("{}: {e}", path.display())))
+    }
+
+    pub fn sample_dt(&self) -> f64 {
+        (self.t[self.t.len() - 1] - self.t[0]) / (self.t.len() - 1) as f64
+    }
+
+    pub fn t_end(&self) -> f64 {
+        self.t[self.t.len() - 1]
+    }
+}
+
+/// What is searched, and how the candidates run.
+#[derive(Clone, Debug)]
+pub struct Locate {
+    /// The known chain; its impurities are ignored (they are what is searched).
+    pub chain: ChainSpec,
+    /// The probe grain of the record.
+    pub probe: usize,
+    /// Impurity block centres searched, inclusive.
+    pub depth_range: (usize, usize),
+    /// Impurity masses searched, inclusive.
+    pub mass_range: (f64, f64),
+    /// Block sizes searched, inclusive (one value when the size is known).
+    pub count_range: (usize, usize),
+    /// Scheme, precision and step of the model runs.
+    pub integration: Integration,
+    /// Depth step of the first, coarse pass (0: about 60 depths over the range).
+    pub coarse_step: usize,
+}
+
+/// One candidate column and how well it fits.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Candidate {
+    pub depth: usize,
+    pub count: usize,
+    pub mass: f64,
+    /// chi2 per sample: about 1 for a model that leaves only the noise.
+    pub misfit: f64,
+}
+
+/// What `locate` found.
+#[derive(Clone, Debug, Serialize)]
+pub struct Located {
+    /// Whether an impurity is detected (the best candidate beats the clean chain by more
+    /// than [`DETECTION_THRESHOLD`] in chi2).
+    pub detected: bool,
+    /// The best candidate (reported even when not detected).
+    pub depth: usize,
+    pub count: usize,
+    pub mass: f64,
+    /// 95% profile-likelihood intervals.
+    pub depth_interval: [usize; 2],
+    pub mass_interval: [f64; 2],
+    /// chi2 per sample of the best candidate and of the impurity-free chain.
+    pub misfit: f64,
+    pub misfit_clean: f64,
+    /// chi2 of the clean chain minus chi2 of the best candidate, with the noise of the
+    /// best fit's residual.
+    pub delta_chi2: f64,
+    /// Noise level (rms) estimated from the record's quiet part, and that part's end.
+    pub noise: f64,
+    /// Noise level (rms) of the best fit's residual over the whole record.
+    pub noise_fit: f64,
+    pub quiet_until: f64,
+    pub samples: usize,
+    /// Every candidate run, in the order run.
+    #[serde(skip)]
+    pub candidates: Vec<Candidate>,
+    /// Probe velocity of the best candidate and of the clean chain at the record's times.
+    #[serde(skip)]
+    pub best_fit: Vec<f64>,
+    #[serde(skip)]
+    pub clean_fit: Vec<f64>,
+}
+
+/// `count` grains centred at `depth`: its first grain, as `Impurities::grains` places it.
+fn first_grain(depth: usize, count: usize) -> i64 {
+    depth as i64 - (count / 2) as i64
+}
+
+fn log_grid(lo: f64, hi: f64, points: usize) -> Vec<f64> {
+    if points <= 1 || lo == hi {
+        return vec![(lo * hi).sqrt()];
+    }
+    (0..points).map(|k| (lo.ln() + (hi.ln() - lo.ln()) * k as f64 / (points - 1) as f64).exp()).collect()
+}
+
+impl Locate {
+    fn plan(&self, record: &Record) -> RunPlan {
+        RunPlan {
+            integration: Integration { t_end: record.t_end(), ..self.integration.clone() },
+            observation: Observation {
+                probes: vec![self.probe],
+                sample_dt: record.sample_dt(),
+                snapshot_times: vec![],
+                energy_dt: None,
+            },
+        }
+    }
+
+    fn spec(&self, depth: usize, count: usize, mass: f64) -> ChainSpec {
+        ChainSpec { impurities: Impurities { count, mass, depth }, ..self.chain.clone() }
+    }
+
+    /// Checks the search against the chain and the record; errors name the parameter.
+    pub fn validate(&self, record: &Record) -> Result<()> {
+        let n = self.chain.grains;
+        if self.probe < 1 || self.probe > n {
+            return Err(Error::invalid("probe", format!("grain {} is outside the chain 1..{n}", self.probe)));
+        }
+        let (lo, hi) = self.depth_range;
+        let (clo, chi) = self.count_range;
+        if clo == 0 || chi < clo {
+            return Err(Error::invalid(
+                "count-range",
+                format!("{clo}:{chi} is empty; give A:B with 1 <= A <= B"),
+            ));
+        }
+        if hi < lo {
+            return Err(Error::invalid("depth-range", format!("{lo}:{hi} is empty; give A:B with A <= B")));
+        }
+        let (mlo, mhi) = self.mass_range;
+        if !(mlo.is_finite() && mhi.is_finite() && mlo > 0.0 && mhi >= mlo) {
+            return Err(Error::invalid("mass-range", format!("{mlo}:{mhi}: give A:B with 0 < A <= B")));
+        }
+        if first_grain(lo, chi) <= self.probe as i64 {
+            return Err(Error::invalid(
+                "depth-range",
+                format!(
+                    "a block of {chi} around grain {lo} reaches the probe (grain {}); start the range below grain {}",
+                    self.probe,
+                    self.probe + chi / 2 + 1
+                ),
+            ));
+        }
+        if first_grain(hi, chi) + chi as i64 - 1 > n as i64 {
+            return Err(Error::invalid(
+                "depth-range",
+                format!("a block of {chi} around grain {hi} does not fit in the chain of {n} grains"),
+            ));
+        }
+        self.plan(record).validate()?;
+        // The record must reach the earliest return of a reflection from the deepest
+        // candidate, plus the time the reflection takes to rise.
+        let arrivals = Arrivals::new(&self.chain, n);
+        let needed =
+            |d: usize| arrivals.reflected(first_grain(d, clo).max(1) as usize, self.probe) * 1.1 + 1.0;
+        if needed(hi) > record.t_end() {
+            let deepest = (lo..=hi).rev().find(|&d| needed(d) <= record.t_end());
+            return Err(Error::invalid(
+                "measured",
+                format!(
+                    "the record ends at t = {}, before a reflection from depth {hi} can reach grain {} (about t = {:.1}); {}",
+                    record.t_end(),
+                    self.probe,
+                    needed(hi),
+                    match deepest {
+                        Some(d) => format!("it sees depths down to {d}: use --depth-range {lo}:{d}, or a longer record"),
+                        None => "it sees none of the range: record longer".into(),
+                    }
+                ),
+            ));
+        }
+        Ok(())
+    }
+
+    /// Runs the search on `backend`.
+    pub fn run(&self, record: &Record, backend: &Backend, progress: &dyn Progress) -> Result<Located> {
+        self.validate(record)?;
+        let plan = self.plan(record);
+        let clean_spec = ChainSpec { impurities: Impurities::NONE, ..self.chain.clone() };
+        let clean = Ensemble::of_chains(vec![clean_spec]).plan(plan.clone()).run_on(backend)?;
+        let clean_fit: Vec<f64> = clean.v.series(0, 0).to_vec();
+        let residual: Vec<f64> = record.v.iter().zip(&clean_fit).map(|(v, m)| v - m).collect();
+        // Quiet until the earliest reflection from the shallowest candidate can arrive.
+        let arrivals = Arrivals::new(&self.chain, self.chain.grains);
+        let (lo, hi) = self.depth_range;
+        let first = first_grain(lo, self.count_range.1).max(1) as usize;
+        let quiet_until = arrivals.reflected(first, self.probe) * 0.9;
+        let quiet: Vec<f64> =
+            residual.iter().zip(&record.t).filter(|(_, &t)| t < quiet_until).map(|(r, _)| *r).collect();
+        if quiet.len() < 10 {
+            return Err(Error::invalid(
+                "depth-range",
+                format!(
+                    "the record has {} samples before a reflection from depth {lo} could arrive (t = {quiet_until:.2}); \
+                     the noise cannot be estimated: start the range deeper or sample more finely",
+                    quiet.len()
+                ),
+            ));
+        }
+        let noise =
+            (quiet.iter().map(|r| r * r).sum::<f64>() / quiet.len() as f64).sqrt().max(f64::MIN_POSITIVE);
+        let chi2 = |model: &[f64]| -> f64 {
+            record.v.iter().zip(model).map(|(v, m)| ((v - m) / noise).powi(2)).sum::<f64>()
+        };
+        let samples = record.v.len() as f64;
+        let chi2_clean = chi2(&clean_fit);
+
+        let mut tried: Tried = BTreeMap::new();
+        let evaluate = |cands: Vec<(usize, usize, f64)>, tried: &mut Tried| -> Result<()> {
+            let new: Vec<(usize, usize, f64)> =
+                cands.into_iter().filter(|&(d, c, m)| !tried.contains_key(&(d, c, m.to_bits()))).collect();
+            if new.is_empty() {
+                return Ok(());
+            }
+            progress.start(new.len(), "candidates");
+            // Ensembles of a few hundred chains keep memory small and progress visible.
+            for chunk in new.chunks(256) {
+                let specs: Vec<ChainSpec> = chunk.iter().map(|&(d, c, m)| self.spec(d, c, m)).collect();
+                let results = Ensemble::of_chains(specs).plan(plan.clone()).run_on(backend)?;
+                for (row, &(d, c, m)) in chunk.iter().enumerate() {
+                    let model = results.v.series(row, 0).to_vec();
+                    tried.insert((d, c, m.to_bits()), (chi2(&model), model));
+                }
+                progress.advance(chunk.len(), "");
+            }
+            progress.finish();
+            Ok(())
+        };
+        let best_of = |tried: &Tried| -> (usize, usize, f64, f64) {
+            tried
+                .iter()
+                .map(|(&(d, c, m), (x, _))| (d, c, f64::from_bits(m), *x))
+                .min_by(|a, b| a.3.total_cmp(&b.3))
+                .expect("candidates ran")
+        };
+        let (mlo, mhi) = self.mass_range;
+        let counts: Vec<usize> = (self.count_range.0..=self.count_range.1).collect();
+        let step = if self.coarse_step > 0 { self.coarse_step } else { ((hi - lo) / 60).max(1) };
+        // Pass 1: coarse depths over the whole range, a log grid of masses.
+        let masses = log_grid(mlo, mhi, 9);
+        let mut cands = Vec::new();
+        for &c in &counts {
+            for d in (lo..=hi).step_by(step).chain(std::iter::once(hi)) {
+                for &m in &masses {
+                    cands.push((d, c, m));
+                }
+            }
+        }
+        evaluate(cands, &mut tried)?;
+        // Pass 2: every depth around the two best coarse depths and around the depth whose
+        // reflection the arrival estimates put at the first clear departure from the
+        // clean chain, each with masses around its best coarse mass.
+        let ratio = (mhi / mlo).powf(1.0 / 8.0).max(1.0 + 1e-9);
+        let near = |d: usize, r: usize| d.saturating_sub(r).max(lo)..=(d + r).min(hi);
+        let mut centres: Vec<(usize, usize, f64)> = Vec::new();
+        let mut ranked: Vec<(usize, usize, f64, f64)> =
+            tried.iter().map(|(&(d, c, m), (x, _))| (d, c, f64::from_bits(m), *x)).collect();
+        ranked.sort_by(|a, b| a.3.total_cmp(&b.3));
+        for &(d, c, m, _) in &ranked {
+            if centres.len() == 2 {
+                break;
+            }
+            if centres.iter().all(|&(e, _, _)| e.abs_diff(d) > 2 * step) {
+                centres.push((d, c, m));
+            }
+        }
+        if let Some(d) = departure_depth(record, &residual, noise, &arrivals, self, lo, hi) {
+            let (_, c, m, _) = *ranked.iter().min_by_key(|r| r.0.abs_diff(d)).expect("candidates ran");
+            centres.push((d, c, m));
+        }
+        let mut cands = Vec::new();
+        for &(centre, c, m) in &centres {
+            for d in near(centre, step) {
+                for m in log_grid((m / ratio).max(mlo), (m * ratio).min(mhi), 5) {
+                    cands.push((d, c, m));
+                }
+            }
+        }
+        evaluate(cands, &mut tried)?;
+        // Pass 3: a fine mass grid at the best depths.
+        let (bd, bc, bm, _) = best_of(&tried);
+        let mut grid = log_grid((bm / ratio.sqrt()).max(mlo), (bm * ratio.sqrt()).min(mhi), 11);
+        let mut depths = near(bd, 3);
+        evaluate(depths.clone().flat_map(|d| grid.iter().map(move |&m| (d, bc, m))).collect(), &mut tried)?;
+        // Pass 4: zoom in mass around the parabola's minimum until the grid resolves the
+        // interval (chi2 rises steeply with mass where the noise is small).
+        for _ in 0..2 {
+            let (bd, bc, _, best) = best_of(&tried);
+            let points = mass_profile(&tried, bc, &near(bd, 1), &grid);
+            let Some((centre, [a, b])) = parabola_interval(&points, best, INTERVAL_DELTA) else { break };
+            let half = (0.5 * (b / a).ln()).max(1e-4);
+            let zoom =
+                log_grid((centre * (-3.0 * half).exp()).max(mlo), (centre * (3.0 * half).exp()).min(mhi), 9);
+            if zoom.len() < 3 || (zoom[1] / zoom[0]).ln() < 1e-6 {
+                break;
+            }
+            grid = zoom;
+            depths = near(bd, 1);
+            evaluate(
+                depths.clone().flat_map(|d| grid.iter().map(move |&m| (d, bc, m))).collect(),
+                &mut tried,
+            )?;
+        }
+        let (bd, bc, bm, best) = best_of(&tried);
+        // The noise re-estimated from the best fit's residual (chi2 per sample -> 1): the
+        // intervals and the detection use it, so that a noise level the quiet part
+        // under- or overestimates does not narrow or widen them.
+        let scale = samples / best.max(f64::MIN_POSITIVE);
+
+        // Profile likelihood in depth: the best chi2 of each depth (any mass, same count).
+        let mut profile: BTreeMap<usize, f64> = BTreeMap::new();
+        for (&(d, c, _), (x, _)) in &tried {
+            if c == bc {
+                let e = profile.entry(d).or_insert(f64::INFINITY);
+                *e = e.min(*x);
+            }
+        }
+        let inside: Vec<usize> =
+            profile.iter().filter(|(_, &x)| (x - best) * scale <= INTERVAL_DELTA).map(|(&d, _)| d).collect();
+        let depth_interval = [*inside.iter().min().unwrap_or(&bd), *inside.iter().max().unwrap_or(&bd)];
+        // Profile in mass over the last grid, the depths next to the best free.
+        let points = mass_profile(&tried, bc, &depths, &grid);
+        let (mass, mass_interval) = match parabola_interval(&points, best, INTERVAL_DELTA / scale) {
+            Some((centre, interval)) if grid[0] <= centre && centre <= grid[grid.len() - 1] => {
+                (centre, interval)
+            }
+            _ => (bm, [bm, bm]),
+        };
+        let best_fit = tried.get(&(bd, bc, bm.to_bits())).map(|(_, v)| v.clone()).unwrap_or_default();
+        let candidates = tried
+            .iter()
+            .map(|(&(d, c, m), (x, _))| Candidate {
+                depth: d,
+                count: c,
+                mass: f64::from_bits(m),
+                misfit: x / samples,
+            })
+            .collect();
+        let delta = (chi2_clean - best) * scale;
+        Ok(Located {
+            detected: delta > DETECTION_THRESHOLD,
+            noise_fit: noise / scale.sqrt(),
+            depth: bd,
+            count: bc,
+            mass,
+            depth_interval,
+            mass_interval,
+            misfit: best / samples,
+            misfit_clean: chi2_clean / samples,
+            delta_chi2: delta,
+            noise,
+            quiet_until,
+            samples: record.v.len(),
+            candidates,
+            best_fit,
+            clean_fit,
+        })
+    }
+}
+
+type Tried = BTreeMap<(usize, usize, u64), (f64, Vec<f64>)>;
+
+/// `(ln m, best chi2 over `depths`)` for each mass of `grid` run with `count` grains.
+fn mass_profile(
+    tried: &Tried,
+    count: usize,
+    depths: &std::ops::RangeInclusive<usize>,
+    grid: &[f64],
+) -> Vec<(f64, f64)> {
+    grid.iter()
+        .filter_map(|&m| {
+            let best = depths
+                .clone()
+                .filter_map(|d| tried.get(&(d, count, m.to_bits())).map(|(x, _)| *x))
+                .fold(f64::INFINITY, f64::min);
+            best.is_finite().then_some((m.ln(), best))
+        })
+        .collect()
+}
+
+/// The minimum of a parabola in log mass fitted (least squares) to the five points of
+/// `points` around their lowest, and the masses where it is within `delta` of `best`
+/// (or of its own minimum, when lower).
+fn parabola_interval(points: &[(f64, f64)], best: f64, delta: f64) -> Option<(f64, [f64; 2])> {
+    let k = (0..points.len()).min_by(|&a, &b| points[a].1.total_cmp(&points[b].1))?;
+    let window = &points[k.saturating_sub(2)..(k + 3).min(points.len())];
+    if window.len() < 3 {
+        return None;
+    }
+    let x0 = points[k].0;
+    let a = nalgebra::DMatrix::from_fn(window.len(), 3, |i, j| (window[i].0 - x0).powi(j as i32));
+    let b = nalgebra::DVector::from_iterator(window.len(), window.iter().map(|p| p.1));
+    let coef = (a.transpose() * &a).try_inverse()? * a.transpose() * b;
+    let (c0, c1, c2) = (coef[0], coef[1], coef[2]);
+    if c2.is_nan() || c2 <= 0.0 {
+        return None;
+    }
+    let vertex = c0 - c1 * c1 / (4.0 * c2);
+    let centre = -c1 / (2.0 * c2);
+    let half = ((vertex.min(best) + delta - vertex) / c2).max(0.0).sqrt();
+    Some(((x0 + centre).exp(), [(x0 + centre - half).exp(), (x0 + centre + half).exp()]))
+}
+
+/// The depth whose reflection the arrival estimates bring back at the first clear
+/// departure of the record from the clean chain (three samples in a row beyond 6 sigma).
+fn departure_depth(
+    record: &Record,
+    residual: &[f64],
+    noise: f64,
+    arrivals: &Arrivals,
+    locate: &Locate,
+    lo: usize,
+    hi: usize,
+) -> Option<usize> {
+    let k = (0..residual.len().saturating_sub(2))
+        .find(|&k| residual[k..k + 3].iter().all(|r| r.abs() > 6.0 * noise))?;
+    let t = record.t[k];
+    let count = locate.count_range.0;
+    (lo..=hi).min_by(|&a, &b| {
+        let at =
+            |d: usize| (arrivals.reflected(first_grain(d, count).max(1) as usize, locate.probe) - t).abs();
+        at(a).total_cmp(&at(b))
+    })
+}

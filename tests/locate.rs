@@ -1,0 +1,144 @@
+//! `locate` on synthetic records: a column simulated with a buried block, plus Gaussian
+//! noise of 2% of the reflected peak, as the acceptance cases state them (here on
+//! a 300-grain column so that the suite stays fast; the 1000-grain cases are in
+//! EXPERIMENTS.md). And the clear refusals of bad records and searches.
+
+use std::process::Command;
+
+use gchain::backend::Backend;
+use gchain::experiment::locate::{Locate, Record};
+use gchain::model::{ChainSpec, Impurities};
+use gchain::progress::Silent;
+use gchain::simulate::Integration;
+use gchain::Ensemble;
+use rand::{rngs::StdRng, SeedableRng};
+use rand_distr::{Distribution, Normal};
+
+const GRAINS: usize = 300;
+const PROBE: usize = 30;
+const T_END: f64 = 16.0;
+
+fn chain() -> ChainSpec {
+    ChainSpec { grains: GRAINS, impulse: 0.1, impurities: Impurities::NONE, ..ChainSpec::default() }
+}
+
+/// The probe's velocity in a column with `impurities`, sampled every 0.01 to `T_END`.
+fn simulate(impurities: Impurities) -> (Vec<f64>, Vec<f64>) {
+    let spec = ChainSpec { impurities, ..chain() };
+    let r = Ensemble::of_chains(vec![spec])
+        .t_end(T_END)
+        .probes(&[PROBE])
+        .backend(gchain::BackendChoice::Cpu)
+        .run()
+        .unwrap();
+    (r.t.clone(), r.v.series(0, 0).to_vec())
+}
+
+fn noisy(v: &[f64], sigma: f64, seed: u64) -> Vec<f64> {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let normal = Normal::new(0.0, sigma).unwrap();
+    v.iter().map(|x| x + normal.sample(&mut rng)).collect()
+}
+
+fn search(count: usize) -> Locate {
+    Locate {
+        chain: chain(),
+        probe: PROBE,
+        depth_range: (PROBE + 2, GRAINS - 1),
+        mass_range: (0.01, 10.0),
+        count_range: (count, count),
+        integration: Integration::default(),
+        coarse_step: 0,
+    }
+}
+
+/// A record of a block of `count` grains of `mass` at `depth`, and its noise level.
+fn record(depth: usize, count: usize, mass: f64, seed: u64) -> (Record, f64) {
+    let (t, v) = simulate(Impurities { count, mass, depth });
+    let (_, clean) = simulate(Impurities::NONE);
+    let peak = v.iter().zip(&clean).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let sigma = 0.02 * peak;
+    (Record::new(t, noisy(&v, sigma, seed)).unwrap(), sigma)
+}
+
+#[test]
+fn a_light_block_and_a_heavy_grain_are_found_within_two_grains_and_ten_percent_inside_their_intervals() {
+    for (depth, count, mass) in [(150, 3, 0.23), (220, 1, 2.5)] {
+        let (rec, sigma) = record(depth, count, mass, 7);
+        let found = search(count).run(&rec, &Backend::Cpu, &Silent).unwrap();
+        let case = format!("block of {count} x {mass} at {depth}: {found:?}");
+        assert!(found.detected, "{case}");
+        assert!(found.depth.abs_diff(depth) <= 2, "{case}");
+        assert!((found.mass / mass - 1.0).abs() < 0.1, "{case}");
+        assert!(found.depth_interval[0] <= depth && depth <= found.depth_interval[1], "{case}");
+        assert!(found.mass_interval[0] <= mass && mass <= found.mass_interval[1], "{case}");
+        // The quiet part holds noise alone: its estimate is the noise put in, to the
+        // sampling error of a few hundred samples.
+        assert!((found.noise / sigma - 1.0).abs() < 0.2, "{case}: noise {} vs {sigma}", found.noise);
+        assert!((found.misfit * (found.noise / found.noise_fit).powi(2) - 1.0).abs() < 1e-9);
+    }
+}
+
+#[test]
+fn a_clean_column_is_not_reported_as_holding_an_impurity() {
+    // The noise of the light block's case, on a column without impurities.
+    let (_, sigma) = record(150, 3, 0.23, 7);
+    let (t, clean) = simulate(Impurities::NONE);
+    for seed in [1, 2, 3] {
+        let rec = Record::new(t.clone(), noisy(&clean, sigma, seed)).unwrap();
+        let found = search(3).run(&rec, &Backend::Cpu, &Silent).unwrap();
+        assert!(!found.detected, "seed {seed}: {found:?}");
+        assert!(found.delta_chi2 < gchain::experiment::locate::DETECTION_THRESHOLD);
+    }
+}
+
+fn gchain_locate(dir: &std::path::Path, record: &str, extra: &[&str]) -> std::process::Output {
+    std::fs::create_dir_all(dir).unwrap();
+    let file = dir.join("record.csv");
+    std::fs::write(&file, record).unwrap();
+    Command::new(env!("CARGO_BIN_EXE_gchain"))
+        .args(["locate", "--backend", "cpu", "--grains", "300", "--measured"])
+        .arg(&file)
+        .args(extra)
+        .arg("--out")
+        .arg(dir.join("out"))
+        .output()
+        .unwrap()
+}
+
+#[test]
+fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
+    let dir = std::env::temp_dir().join(format!("gchain-locate-bad-{}", std::process::id()));
+    let good: String = std::iter::once("t,v\n".to_string())
+        .chain((0..=1600).map(|k| format!("{},{}\n", k as f64 * 0.01, 0.0)))
+        .collect();
+    let cases: Vec<(String, Vec<&str>, &str)> = vec![
+        (good.replace("t,v", "time,v"), vec!["--probe", "30"], "the header is \"time,v\"; write `t,v`"),
+        (good.replace("\n0.5,0\n", "\n0.505,0\n"), vec!["--probe", "30"], "not uniformly spaced"),
+        (good.replace("\n0.5,0\n", "\n0.5,NaN\n"), vec!["--probe", "30"], "is not a finite number"),
+        (good.replace("\n0.5,0\n", "\n0.5,fast\n"), vec!["--probe", "30"], "\"fast\" is not a number"),
+        (good.replacen("0,0\n", "0.1,0\n", 1), vec!["--probe", "30"], "must start at t = 0"),
+        (
+            good.lines().take(500).map(|l| format!("{l}\n")).collect(),
+            vec!["--probe", "30"],
+            "before a reflection from depth",
+        ),
+        (good.clone(), vec!["--probe", "400"], "invalid probe"),
+        (good.clone(), vec!["--probe", "30", "--depth-range", "200:100"], "invalid depth-range"),
+        (good.clone(), vec!["--probe", "30", "--mass-range", "1:0.5"], "invalid mass-range"),
+        (good.clone(), vec!["--probe", "30", "--count-range", "3:1"], "invalid count-range"),
+        (good.clone(), vec!["--probe", "30", "--depth-range", "31:200"], "reaches the probe"),
+    ];
+    for (k, (text, extra, needle)) in cases.iter().enumerate() {
+        let o = gchain_locate(&dir.join(k.to_string()), text, extra);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "case {k} ({needle}): {err}");
+        assert!(err.contains(needle), "case {k}: expected {needle:?} in {err}");
+        assert!(!dir.join(k.to_string()).join("out").join("locate.json").exists());
+    }
+    let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
+        .args(["locate", "--probe", "30", "--measured", "/nonexistent/record.csv"])
+        .output()
+        .unwrap();
+    assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+}
