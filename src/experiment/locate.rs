@@ -11,8 +11,9 @@
 //!   sigma^2` over the record. Candidates run as ensembles (thousands of chains at once
 //!   on a GPU, all cores of the CPU otherwise), coarse to fine: every `coarse_step`-th
 //!   depth with a log grid of masses over the whole ranges; then every depth around the
-//!   best few with a finer mass grid around the best mass; then a fine mass grid at the
-//!   best depths.
+//!   best two and around the depth whose models depart from the clean chain when the
+//!   record does (the reflection's arrival), with a finer mass grid; then fine mass
+//!   grids at the best depths, zooming in until they resolve the interval.
 //! - Uncertainty from the profile likelihood: a depth (or mass) is inside the 95% interval
 //!   when its best misfit, the other parameter free, is within 3.84 of the minimum (the
 //!   chi-square quantile for one parameter). The mass interval comes from a parabola in
@@ -363,8 +364,8 @@ impl Locate {
         }
         evaluate(cands, &mut tried)?;
         // Pass 2: every depth around the two best coarse depths and around the depth whose
-        // reflection the arrival estimates put at the first clear departure from the
-        // clean chain, each with masses around its best coarse mass.
+        // models depart from the clean chain when the record does, each with masses
+        // around its best coarse mass.
         let ratio = (mhi / mlo).powf(1.0 / 8.0).max(1.0 + 1e-9);
         let near = |d: usize, r: usize| d.saturating_sub(r).max(lo)..=(d + r).min(hi);
         let mut centres: Vec<(usize, usize, f64)> = Vec::new();
@@ -379,7 +380,7 @@ impl Locate {
                 centres.push((d, c, m));
             }
         }
-        if let Some(d) = departure_depth(record, &residual, noise, &arrivals, self, lo, hi) {
+        if let Some(d) = departure_depth(record, &residual, noise, &clean_fit, &tried, counts[0]) {
             let (_, c, m, _) = *ranked.iter().min_by_key(|r| r.0.abs_diff(d)).expect("candidates ran");
             centres.push((d, c, m));
         }
@@ -516,24 +517,52 @@ fn parabola_interval(points: &[(f64, f64)], best: f64, delta: f64) -> Option<(f6
     Some(((x0 + centre).exp(), [(x0 + centre - half).exp(), (x0 + centre + half).exp()]))
 }
 
-/// The depth whose reflection the arrival estimates bring back at the first clear
-/// departure of the record from the clean chain (three samples in a row beyond 6 sigma).
+/// When `residual` (a series minus the clean chain's) first departs from zero: the first
+/// of three samples in a row beyond `floor` and beyond 5% of its largest magnitude (a
+/// relative threshold, so that a record and its models are timed alike, and the
+/// exponentially small precursor of a discrete chain never counts).
+fn departure(t: &[f64], residual: &[f64], floor: f64) -> Option<f64> {
+    let peak = residual.iter().fold(0.0f64, |m, r| m.max(r.abs()));
+    let level = floor.max(0.05 * peak);
+    if peak == 0.0 {
+        return None;
+    }
+    (0..residual.len().saturating_sub(2))
+        .find(|&k| residual[k..k + 3].iter().all(|r| r.abs() > level))
+        .map(|k| t[k])
+}
+
+/// The depth whose models depart from the clean chain when the record does: the coarse
+/// candidates' departure times (their strongest-reflecting mass at each depth) against
+/// depth, interpolated at the record's departure (beyond 6 sigma).
 fn departure_depth(
     record: &Record,
     residual: &[f64],
     noise: f64,
-    arrivals: &Arrivals,
-    locate: &Locate,
-    lo: usize,
-    hi: usize,
+    clean: &[f64],
+    tried: &Tried,
+    count: usize,
 ) -> Option<usize> {
-    let k = (0..residual.len().saturating_sub(2))
-        .find(|&k| residual[k..k + 3].iter().all(|r| r.abs() > 6.0 * noise))?;
-    let t = record.t[k];
-    let count = locate.count_range.0;
-    (lo..=hi).min_by(|&a, &b| {
-        let at =
-            |d: usize| (arrivals.reflected(first_grain(d, count).max(1) as usize, locate.probe) - t).abs();
-        at(a).total_cmp(&at(b))
-    })
+    let measured = departure(&record.t, residual, 6.0 * noise)?;
+    let mut strongest: BTreeMap<usize, (f64, &Vec<f64>)> = BTreeMap::new();
+    for (&(d, c, m), (_, model)) in tried {
+        let strength = f64::from_bits(m).ln().abs();
+        if c == count && strongest.get(&d).is_none_or(|(s, _)| strength > *s) {
+            strongest.insert(d, (strength, model));
+        }
+    }
+    let timed: Vec<(usize, f64)> = strongest
+        .into_iter()
+        .filter_map(|(d, (_, model))| {
+            let r: Vec<f64> = model.iter().zip(clean).map(|(a, b)| a - b).collect();
+            departure(&record.t, &r, 0.0).map(|t| (d, t))
+        })
+        .collect();
+    let k = timed.iter().position(|&(_, t)| t >= measured)?;
+    if k == 0 {
+        return Some(timed[0].0);
+    }
+    let ((d0, t0), (d1, t1)) = (timed[k - 1], timed[k]);
+    let f = if t1 > t0 { (measured - t0) / (t1 - t0) } else { 0.0 };
+    Some((d0 as f64 + f * (d1 as f64 - d0 as f64)).round() as usize)
 }
