@@ -29,7 +29,7 @@ from . import _gchain
 from ._gchain import GpuError
 
 __version__ = _gchain.__version__
-__all__ = ["run", "scatter", "fit", "info", "bench", "Result", "Table", "GpuError", "__version__"]
+__all__ = ["run", "scatter", "fit", "locate", "info", "bench", "Result", "Table", "Located", "GpuError", "__version__"]
 
 Axis = Union[float, int, Sequence[float], np.ndarray]
 
@@ -327,6 +327,98 @@ def fit(table: Union[Table, str, "os.PathLike[str]"], min_depth: int = 0) -> Tab
     else:
         native = _gchain.read_table(os.fspath(table))
     return Table(native.fit(_wholes("min_depth", min_depth)[0], _FIT_COLUMNS))
+
+
+@dataclass
+class Located:
+    """What :func:`locate` found (the fields of ``gchain locate``'s locate.json).
+
+    Attributes:
+        detected: whether the best candidate beats the impurity-free column by more than
+            the detection threshold in chi2.
+        depth, count, mass: the best candidate (reported even when not detected).
+        depth_interval, mass_interval: 95% profile-likelihood intervals.
+        misfit, misfit_clean: chi2 per sample of the best candidate and the clean column.
+        delta_chi2: their difference in chi2, with the best fit's noise level.
+        noise, noise_fit: the noise (rms) from the record's quiet part, and of the best
+            fit's residual.
+        candidates: every candidate tried (``depth``, ``count``, ``mass``, ``misfit``).
+        best_fit, clean_fit: the probe velocity of the best candidate and the clean
+            column at the record's times.
+    """
+
+    detected: bool
+    depth: int
+    count: int
+    mass: float
+    depth_interval: List[int]
+    mass_interval: List[float]
+    misfit: float
+    misfit_clean: float
+    delta_chi2: float
+    noise: float
+    noise_fit: float
+    quiet_until: float
+    samples: int
+    candidates: Dict[str, np.ndarray]
+    best_fit: np.ndarray
+    clean_fit: np.ndarray
+
+
+def locate(
+    t: Axis,
+    v: Axis,
+    probe: int,
+    *,
+    grains: int = 1000,
+    impulse: float = 0.1,
+    impulse_grain: int = 1,
+    gravity: float = 1.0,
+    eta: float = 5657.0,
+    exponent: float = 1.5,
+    grain_mass: float = 1.0,
+    bottom: str = "wall",
+    impurity_count: int = 5,
+    count_range: Optional[Sequence[int]] = None,
+    depth_range: Optional[Sequence[int]] = None,
+    mass_range: Sequence[float] = (0.01, 10.0),
+    coarse_step: int = 0,
+    method: str = "verlet",
+    dt: float = 1e-3,
+    precision: str = "f64",
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+) -> Located:
+    """Finds the impurity block buried in a known column from the velocity ``v`` of grain
+    ``probe`` at times ``t`` (uniform from 0, the kick), as ``gchain locate`` does: its
+    depth, mass and size (``count_range=(a, b)`` searches it) with 95% intervals, or
+    that there is none. ``depth_range`` defaults to every depth below the probe."""
+    kw = {
+        "probe": _wholes("probe", probe)[0],
+        "grains": _wholes("grains", grains)[0],
+        "impulse": float(impulse),
+        "impulse_grain": _wholes("impulse_grain", impulse_grain)[0],
+        "gravity": float(gravity),
+        "eta": float(eta),
+        "exponent": float(exponent),
+        "grain_mass": float(grain_mass),
+        "bottom": str(bottom),
+        "count_range": tuple(_wholes("count_range", count_range if count_range is not None else [impurity_count] * 2)),
+        "depth_range": None if depth_range is None else tuple(_wholes("depth_range", depth_range)),
+        "mass_range": tuple(_floats("mass_range", mass_range)),
+        "coarse_step": _wholes("coarse_step", coarse_step)[0],
+        "method": str(method),
+        "dt": float(dt),
+        "precision": str(precision),
+        "backend": str(backend),
+        "adapter": adapter,
+    }
+    for name, pair in (("count_range", kw["count_range"]), ("depth_range", kw["depth_range"]), ("mass_range", kw["mass_range"])):
+        if pair is not None and len(pair) != 2:
+            raise ValueError(f"invalid {name}: give two values (lo, hi)")
+    d = _gchain.locate(_floats("t", t), _floats("v", v), kw)
+    summary = json.loads(d.pop("summary"))
+    return Located(**summary, **d)
 
 
 def info() -> List[Dict[str, Any]]:

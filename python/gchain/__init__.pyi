@@ -93,6 +93,48 @@ def scatter(
     adapter: Optional[str] = None,
 ) -> Table: ...
 def fit(table: Union[Table, str, os.PathLike[str]], min_depth: int = 0) -> Table: ...
+class Located:
+    detected: bool
+    depth: int
+    count: int
+    mass: float
+    depth_interval: List[int]
+    mass_interval: List[float]
+    misfit: float
+    misfit_clean: float
+    delta_chi2: float
+    noise: float
+    noise_fit: float
+    quiet_until: float
+    samples: int
+    candidates: Dict[str, npt.NDArray[Any]]
+    best_fit: npt.NDArray[np.float64]
+    clean_fit: npt.NDArray[np.float64]
+
+def locate(
+    t: Axis,
+    v: Axis,
+    probe: int,
+    *,
+    grains: int = 1000,
+    impulse: float = 0.1,
+    impulse_grain: int = 1,
+    gravity: float = 1.0,
+    eta: float = 5657.0,
+    exponent: float = 1.5,
+    grain_mass: float = 1.0,
+    bottom: str = "wall",
+    impurity_count: int = 5,
+    count_range: Optional[Sequence[int]] = None,
+    depth_range: Optional[Sequence[int]] = None,
+    mass_range: Sequence[float] = (0.01, 10.0),
+    coarse_step: int = 0,
+    method: str = "verlet",
+    dt: float = 1e-3,
+    precision: str = "f64",
+    backend: str = "auto",
+    adapter: Optional[str] = None,
+) -> Located: ...
 def info() -> List[Dict[str, Any]]: ...
 def bench(
     backend: Union[str, Iterable[str]] = "cpu",

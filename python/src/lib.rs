@@ -16,6 +16,7 @@ use pyo3::types::{PyDict, PyList};
 
 use gchain::experiment::files::read_scatter;
 use gchain::experiment::fit::{fit, Fits};
+use gchain::experiment::locate::{Locate, Record};
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::integrate::Method;
@@ -366,6 +367,76 @@ fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
     Ok(NativeTable { table })
 }
 
+/// `gchain.locate`: the buried block of a measured record, as `gchain locate` finds it.
+#[pyfunction]
+fn locate<'py>(
+    py: Python<'py>,
+    t: Vec<f64>,
+    v: Vec<f64>,
+    kw: &Bound<'py, PyDict>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let record = Record::new(t, v).map_err(py_err)?;
+    let chain = ChainSpec {
+        grains: get(kw, "grains")?,
+        impulse: get(kw, "impulse")?,
+        impulse_grain: get(kw, "impulse_grain")?,
+        gravity: get(kw, "gravity")?,
+        eta: get(kw, "eta")?,
+        exponent: get(kw, "exponent")?,
+        grain_mass: get(kw, "grain_mass")?,
+        bottom: choice(kw, "bottom", &[("wall", Bottom::Wall), ("free", Bottom::Free)])?,
+        impurities: gchain::model::Impurities::NONE,
+        ..ChainSpec::default()
+    };
+    chain.validate().map_err(py_err)?;
+    let probe: usize = get(kw, "probe")?;
+    let count_range: (usize, usize) = get(kw, "count_range")?;
+    let depth_range: Option<(usize, usize)> = get(kw, "depth_range")?;
+    let (_, largest) = count_range;
+    let search = Locate {
+        depth_range: depth_range.unwrap_or((
+            probe + largest / 2 + 1,
+            chain.grains.saturating_sub(largest.saturating_sub(1) - largest / 2),
+        )),
+        chain,
+        probe,
+        mass_range: get(kw, "mass_range")?,
+        count_range,
+        integration: Integration {
+            method: method(kw)?,
+            precision: precision(kw)?,
+            dt: get(kw, "dt")?,
+            ..Integration::default()
+        },
+        coarse_step: get(kw, "coarse_step")?,
+    };
+    search.validate(&record).map_err(py_err)?;
+    let clean = vec![gchain::model::Chain::new(&ChainSpec {
+        impurities: gchain::model::Impurities::NONE,
+        ..search.chain.clone()
+    })
+    .map_err(py_err)?];
+    let mut plan = RunPlan { integration: search.integration.clone(), ..RunPlan::default() };
+    let adapter: Option<String> = get(kw, "adapter")?;
+    let chosen = gchain::backend::Backend::choose(backend(kw)?, adapter.as_deref(), false, &clean, &mut plan)
+        .map_err(py_err)?;
+    let stop = Arc::new(AtomicBool::new(false));
+    let backend = chosen.backend;
+    let found = interruptible(py, stop, || search.run(&record, &backend, &gchain::progress::Silent))?;
+    let d = PyDict::new(py);
+    d.set_item("summary", serde_json::to_string(&found).expect("results serialise"))?;
+    let c = &found.candidates;
+    let candidates = PyDict::new(py);
+    candidates.set_item("depth", array(py, c.iter().map(|x| x.depth as u64).collect()))?;
+    candidates.set_item("count", array(py, c.iter().map(|x| x.count as u64).collect()))?;
+    candidates.set_item("mass", array(py, c.iter().map(|x| x.mass).collect()))?;
+    candidates.set_item("misfit", array(py, c.iter().map(|x| x.misfit).collect()))?;
+    d.set_item("candidates", candidates)?;
+    d.set_item("best_fit", array(py, found.best_fit.clone()))?;
+    d.set_item("clean_fit", array(py, found.clean_fit.clone()))?;
+    Ok(d)
+}
+
 /// A scatter.csv read back, for `gchain.fit(path)`.
 #[pyfunction]
 fn read_table(path: std::path::PathBuf) -> PyResult<NativeTable> {
@@ -471,6 +542,7 @@ fn _gchain(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(scatter, m)?)?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
+    m.add_function(wrap_pyfunction!(locate, m)?)?;
     m.add_function(wrap_pyfunction!(table_columns, m)?)?;
     m.add_function(wrap_pyfunction!(info, m)?)?;
     m.add_function(wrap_pyfunction!(bench_rows, m)?)?;

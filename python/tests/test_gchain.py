@@ -209,3 +209,22 @@ def test_parquet_files_read_by_pandas_equal_the_csv_files(tmp_path):
         # Typed columns: whole numbers stay integers, values are the same doubles.
         pd.testing.assert_frame_equal(from_parquet, from_csv, check_dtype=False, check_exact=True)
         assert str(from_parquet["chain"].dtype) == "uint64"
+
+
+def test_locate_finds_a_buried_block_in_a_noisy_record_and_rejects_bad_ones():
+    kw = dict(grains=300, probes=30, t_end=16.0, backend="cpu")
+    with_block = gchain.run(impurity_depth=150, impurity_count=3, impurity_mass=0.23, **kw)
+    clean = gchain.run(impurity_count=0, **kw)
+    v, c = with_block.v[0, 0], clean.v[0, 0]
+    sigma = 0.02 * np.abs(v - c).max()
+    # Seed 7 as in tests/locate.rs; EXPERIMENTS.md gives the intervals' measured coverage.
+    noisy = v + np.random.default_rng(7).normal(0.0, sigma, v.size)
+    found = gchain.locate(with_block.t, noisy, probe=30, grains=300, impurity_count=3, backend="cpu")
+    assert found.detected
+    assert abs(found.depth - 150) <= 2 and abs(found.mass / 0.23 - 1) < 0.1
+    assert found.mass_interval[0] <= 0.23 <= found.mass_interval[1]
+    assert len(found.best_fit) == v.size and len(found.candidates["depth"]) > 100
+    with pytest.raises(ValueError, match="invalid measured"):
+        gchain.locate(with_block.t[5:], noisy[5:], probe=30, grains=300, impurity_count=3)
+    with pytest.raises(ValueError, match="invalid probe"):
+        gchain.locate(with_block.t, noisy, probe=301, grains=300)

@@ -52,7 +52,10 @@ impl LocateConfig {
         let (_, largest) = count_range;
         let depth_range = match &a.depth_range {
             Some(text) => range("depth-range", text)?,
-            None => (a.probe + largest / 2 + 1, a.grains.saturating_sub(largest - 1 - largest / 2).max(1)),
+            None => (
+                a.probe + largest / 2 + 1,
+                a.grains.saturating_sub(largest.saturating_sub(1) - largest / 2).max(1),
+            ),
         };
         let locate = Locate {
             chain,
