@@ -7,6 +7,7 @@ mod cli;
 use std::process::ExitCode;
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
 
 use clap::{CommandFactory, FromArgMatches};
 
@@ -21,8 +22,11 @@ fn main() -> ExitCode {
         .target(env_logger::Target::Stderr)
         .init();
     // Ctrl-C: finish the group in flight, save, and print how to resume.
-    let stop: &'static AtomicBool = Box::leak(Box::new(AtomicBool::new(false)));
+    let flag = Arc::new(AtomicBool::new(false));
+    let stop: &AtomicBool = &flag;
+    let handler = flag.clone();
     let _ = ctrlc::set_handler(move || {
+        let stop: &AtomicBool = &handler;
         if stop.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
@@ -49,8 +53,11 @@ fn main() -> ExitCode {
             cli::fit::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Locate(args)) => cli::locate::LocateConfig::from_args(&args)
-            .and_then(|config| cli::locate::execute(&config, cli.quiet, stop))
-            .map(|()| ExitCode::SUCCESS)
+            .and_then(|config| cli::locate::execute(&config, cli.quiet, flag.clone()))
+            .map(|ending| match ending {
+                cli::locate::Ending::Done => ExitCode::SUCCESS,
+                cli::locate::Ending::Interrupted => ExitCode::from(130),
+            })
             .map_err(Into::into),
         Some(Command::Reproduce(args)) => {
             cli::reproduce::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)

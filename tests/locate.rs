@@ -65,7 +65,7 @@ fn record(depth: usize, count: usize, mass: f64, seed: u64) -> (Record, f64) {
 fn a_light_block_and_a_heavy_grain_are_found_within_two_grains_and_ten_percent_inside_their_intervals() {
     for (depth, count, mass) in [(150, 3, 0.23), (220, 1, 2.5)] {
         let (rec, sigma) = record(depth, count, mass, 7);
-        let found = search(count).run(&rec, &Backend::Cpu, &Silent).unwrap();
+        let found = search(count).run(&rec, &Backend::Cpu, &Silent, None).unwrap();
         let case = format!("block of {count} x {mass} at {depth}: {found:?}");
         assert!(found.detected, "{case}");
         assert!(found.depth.abs_diff(depth) <= 2, "{case}");
@@ -86,7 +86,7 @@ fn a_clean_column_is_not_reported_as_holding_an_impurity() {
     let (t, clean) = simulate(Impurities::NONE);
     for seed in [1, 2, 3] {
         let rec = Record::new(t.clone(), noisy(&clean, sigma, seed)).unwrap();
-        let found = search(3).run(&rec, &Backend::Cpu, &Silent).unwrap();
+        let found = search(3).run(&rec, &Backend::Cpu, &Silent, None).unwrap();
         assert!(!found.detected, "seed {seed}: {found:?}");
         assert!(found.delta_chi2 < gchain::experiment::locate::DETECTION_THRESHOLD);
     }
@@ -141,4 +141,36 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
         .output()
         .unwrap();
     assert_eq!(o.status.code(), Some(2), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn a_search_cut_short_continues_from_its_log_to_the_same_answer() {
+    let dir = std::env::temp_dir().join(format!("gchain-locate-durable-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let (rec, _) = record(150, 3, 0.23, 7);
+    let whole = search(3).run_in(&rec, &Backend::Cpu, &Silent, &dir, false, None).unwrap();
+    let log = dir.join("results.jsonl");
+    let lines: Vec<String> = std::fs::read_to_string(&log).unwrap().lines().map(String::from).collect();
+    assert_eq!(lines.len(), whole.candidates.len());
+    // A crash after a third of the candidates, the last line torn.
+    let kept = lines.len() / 3;
+    let mut cut: String = lines[..kept].iter().map(|l| format!("{l}\n")).collect();
+    cut.push_str(&lines[kept][..lines[kept].len() / 2]);
+    std::fs::write(&log, cut).unwrap();
+    let resumed = search(3).run_in(&rec, &Backend::Cpu, &Silent, &dir, true, None).unwrap();
+    assert_eq!(
+        (
+            resumed.depth,
+            resumed.mass,
+            resumed.depth_interval,
+            resumed.mass_interval,
+            resumed.candidates.len()
+        ),
+        (whole.depth, whole.mass, whole.depth_interval, whole.mass_interval, whole.candidates.len())
+    );
+    assert_eq!(std::fs::read_to_string(&log).unwrap().lines().count(), lines.len());
+    // Another record in the same folder is refused.
+    let (other, _) = record(150, 3, 0.23, 8);
+    let err = search(3).run_in(&other, &Backend::Cpu, &Silent, &dir, false, None).unwrap_err().to_string();
+    assert!(err.contains("another configuration"), "{err}");
 }

@@ -422,7 +422,9 @@ fn locate<'py>(
         .map_err(py_err)?;
     let stop = Arc::new(AtomicBool::new(false));
     let backend = chosen.backend;
-    let found = interruptible(py, stop, || search.run(&record, &backend, &gchain::progress::Silent))?;
+    let flag = stop.clone();
+    let found =
+        interruptible(py, stop, || search.run(&record, &backend, &gchain::progress::Silent, Some(flag)))?;
     let d = PyDict::new(py);
     d.set_item("summary", serde_json::to_string(&found).expect("results serialise"))?;
     let c = &found.candidates;

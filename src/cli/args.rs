@@ -229,9 +229,14 @@ pub struct LocateArgs {
     /// Depth step of the first, coarse pass [default: about 60 depths over the range].
     #[arg(long, default_value_t = 0)]
     pub coarse_step: usize,
+    /// Continue the search logged in --out (a rerun of the same search there continues
+    /// it anyway; a folder of another search is refused without it).
+    #[arg(long)]
+    pub resume: bool,
     #[command(flatten)]
     pub engine: EngineArgs,
-    /// Output folder: locate.json, candidates.csv, fit.png and fit.svg, run.json.
+    /// Output folder: locate.json, candidates.csv, fit.png and fit.svg, run.json, and the
+    /// durable log of the candidates (locate.toml, manifest.json, results.jsonl).
     #[arg(long, default_value = "gchain-locate")]
     pub out: PathBuf,
 }

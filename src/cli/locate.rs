@@ -1,8 +1,9 @@
-//! `gchain locate`: the search of [`gchain::experiment::locate`] on a measured record,
-//! resolved from its flags, written to `locate.json`, `candidates.csv`, `fit.png`/`.svg`
-//! and `run.json`.
+//! `gchain locate`: the durable search of [`gchain::experiment::locate`] on a measured
+//! record, resolved from its flags, written to `locate.json`, `candidates.csv`,
+//! `fit.png`/`.svg` and `run.json`.
 
 use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use gchain::experiment::figures::{figure, Mark, Panel, Series};
 use gchain::experiment::locate::{Locate, Located, Record};
@@ -16,6 +17,7 @@ use crate::cli::{summary, Bar};
 /// A validated `gchain locate`.
 pub struct LocateConfig {
     pub locate: Locate,
+    pub resume: bool,
     pub record: Record,
     pub backend: gchain::BackendChoice,
     pub adapter: Option<String>,
@@ -70,6 +72,7 @@ impl LocateConfig {
         locate.validate(&record)?;
         Ok(LocateConfig {
             locate,
+            resume: a.resume,
             record,
             backend: a.engine.device.backend.into(),
             adapter: a.engine.device.adapter.clone(),
@@ -78,7 +81,13 @@ impl LocateConfig {
     }
 }
 
-pub fn execute(c: &LocateConfig, quiet: bool, _stop: &AtomicBool) -> Result<()> {
+/// How a locate ended, for the exit code.
+pub enum Ending {
+    Done,
+    Interrupted,
+}
+
+pub fn execute(c: &LocateConfig, quiet: bool, stop: Arc<AtomicBool>) -> Result<Ending> {
     gchain::io::prepare_dir(&c.out)?;
     let l = &c.locate;
     let chains: Vec<gchain::model::Chain> =
@@ -105,7 +114,17 @@ pub fn execute(c: &LocateConfig, quiet: bool, _stop: &AtomicBool) -> Result<()> 
         ),
     );
     let start = std::time::Instant::now();
-    let found = l.run(&c.record, &chosen.backend, &Bar::new(quiet))?;
+    let found = match l.run_in(&c.record, &chosen.backend, &Bar::new(quiet), &c.out, c.resume, Some(stop)) {
+        Err(Error::Interrupted) => {
+            eprintln!(
+                "gchain: interrupted: the candidates run so far are saved in {}; continue with:\n  {}",
+                c.out.display(),
+                crate::cli::resume_hint()
+            );
+            return Ok(Ending::Interrupted);
+        }
+        other => other?,
+    };
     let wall = start.elapsed().as_secs_f64();
     let files = write(c, &found, &info, wall)?;
     summary(
@@ -130,7 +149,7 @@ pub fn execute(c: &LocateConfig, quiet: bool, _stop: &AtomicBool) -> Result<()> 
     for f in files {
         summary(quiet, format_args!("wrote {}", f.display()));
     }
-    Ok(())
+    Ok(Ending::Done)
 }
 
 fn write(

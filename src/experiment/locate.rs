@@ -25,10 +25,13 @@
 
 use std::collections::BTreeMap;
 use std::path::Path;
+use std::sync::atomic::AtomicBool;
+use std::sync::Arc;
 
 use serde::Serialize;
 
 use crate::backend::Backend;
+use crate::durable::{hash_hex, Folder, Line, Manifest, Shard};
 use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::arrival::Arrivals;
@@ -131,10 +134,16 @@ impl Record {
     pub fn t_end(&self) -> f64 {
         self.t[self.t.len() - 1]
     }
+
+    /// SHA-256 of the samples, which keys a durable search to its record.
+    pub fn digest(&self) -> String {
+        let bytes: Vec<u8> = self.t.iter().chain(&self.v).flat_map(|x| x.to_le_bytes()).collect();
+        hash_hex(&bytes)
+    }
 }
 
 /// What is searched, and how the candidates run.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, Serialize)]
 pub struct Locate {
     /// The known chain; its impurities are ignored (they are what is searched).
     pub chain: ChainSpec,
@@ -288,17 +297,12 @@ impl Locate {
         Ok(())
     }
 
-    /// Runs the search on `backend`.
-    pub fn run(&self, record: &Record, backend: &Backend, progress: &dyn Progress) -> Result<Located> {
-        self.validate(record)?;
-        let plan = self.plan(record);
-        let clean_spec = ChainSpec { impurities: Impurities::NONE, ..self.chain.clone() };
-        let clean = Ensemble::of_chains(vec![clean_spec]).plan(plan.clone()).run_on(backend)?;
-        let clean_fit: Vec<f64> = clean.v.series(0, 0).to_vec();
-        let residual: Vec<f64> = record.v.iter().zip(&clean_fit).map(|(v, m)| v - m).collect();
-        // Quiet until the earliest reflection from the shallowest candidate can arrive.
+    /// The noise level (rms of the record minus the clean chain) over the quiet part,
+    /// before the earliest reflection from the shallowest candidate can arrive, and the
+    /// end of that part.
+    fn quiet_noise(&self, record: &Record, residual: &[f64]) -> Result<(f64, f64)> {
         let arrivals = Arrivals::new(&self.chain, self.chain.grains);
-        let (lo, hi) = self.depth_range;
+        let lo = self.depth_range.0;
         let first = first_grain(lo, self.count_range.1).max(1) as usize;
         let quiet_until = arrivals.reflected(first, self.probe) * 0.9;
         let quiet: Vec<f64> =
@@ -313,65 +317,221 @@ impl Locate {
                 ),
             ));
         }
-        let noise =
-            (quiet.iter().map(|r| r * r).sum::<f64>() / quiet.len() as f64).sqrt().max(f64::MIN_POSITIVE);
-        let chi2 = |model: &[f64]| -> f64 {
-            record.v.iter().zip(model).map(|(v, m)| ((v - m) / noise).powi(2)).sum::<f64>()
-        };
-        let samples = record.v.len() as f64;
-        let chi2_clean = chi2(&clean_fit);
+        let noise = (quiet.iter().map(|r| r * r).sum::<f64>() / quiet.len() as f64).sqrt();
+        Ok((noise.max(f64::MIN_POSITIVE), quiet_until))
+    }
 
-        let mut tried: Tried = BTreeMap::new();
-        let evaluate = |cands: Vec<(usize, usize, f64)>, tried: &mut Tried| -> Result<()> {
-            let new: Vec<(usize, usize, f64)> =
-                cands.into_iter().filter(|&(d, c, m)| !tried.contains_key(&(d, c, m.to_bits()))).collect();
-            if new.is_empty() {
-                return Ok(());
-            }
-            progress.start(new.len(), "candidates");
-            // Ensembles of a few hundred chains keep memory small and progress visible.
-            for chunk in new.chunks(256) {
-                let specs: Vec<ChainSpec> = chunk.iter().map(|&(d, c, m)| self.spec(d, c, m)).collect();
-                let results = Ensemble::of_chains(specs).plan(plan.clone()).run_on(backend)?;
-                for (row, &(d, c, m)) in chunk.iter().enumerate() {
-                    let model = results.v.series(row, 0).to_vec();
-                    tried.insert((d, c, m.to_bits()), (chi2(&model), model));
-                }
-                progress.advance(chunk.len(), "");
-            }
-            progress.finish();
-            Ok(())
+    /// Runs the search on `backend`, in memory; once `stop` is set (if given) it ends
+    /// within a recording interval with [`Error::Interrupted`].
+    pub fn run(
+        &self,
+        record: &Record,
+        backend: &Backend,
+        progress: &dyn Progress,
+        stop: Option<Arc<AtomicBool>>,
+    ) -> Result<Located> {
+        self.search(record, backend, progress, None, stop)
+    }
+
+    /// Runs the search on `backend` with every candidate logged in the durable folder
+    /// `dir` (`locate.toml`, `manifest.json`, `results.jsonl`): a search interrupted or
+    /// run again reuses the candidates already run for the same record and search, and a
+    /// folder of another search is refused (`resume` continues a folder explicitly).
+    /// Once `stop` is set the search ends within a recording interval, with
+    /// [`Error::Interrupted`] and every finished batch of candidates logged.
+    pub fn run_in(
+        &self,
+        record: &Record,
+        backend: &Backend,
+        progress: &dyn Progress,
+        dir: &Path,
+        resume: bool,
+        stop: Option<Arc<AtomicBool>>,
+    ) -> Result<Located> {
+        let config = format!(
+            "# gchain locate: the search, and a digest of the record it fits\nrecord = \"{}\"\n{}",
+            record.digest(),
+            toml::to_string(self).expect("the search serialises")
+        );
+        let manifest = Manifest::new("locate", &config, Shard::WHOLE, 0);
+        let (folder, lines) = Folder::open::<Tried1>(dir, manifest, "locate.toml", &config, resume)?;
+        let known = lines
+            .into_iter()
+            .map(|l| ((l.item.0, l.item.1, l.item.2.to_bits()), (l.item.3, l.item.4)))
+            .collect();
+        self.search(record, backend, progress, Some((folder, known)), stop)
+    }
+
+    fn search(
+        &self,
+        record: &Record,
+        backend: &Backend,
+        progress: &dyn Progress,
+        log: Option<(Folder, Tried)>,
+        stop: Option<Arc<AtomicBool>>,
+    ) -> Result<Located> {
+        self.validate(record)?;
+        let plan = self.plan(record);
+        let clean_spec = ChainSpec { impurities: Impurities::NONE, ..self.chain.clone() };
+        let clean = Ensemble::of_chains(vec![clean_spec]).plan(plan.clone()).run_on(backend)?;
+        let clean_fit: Vec<f64> = clean.v.series(0, 0).to_vec();
+        let residual: Vec<f64> = record.v.iter().zip(&clean_fit).map(|(v, m)| v - m).collect();
+        let (noise, quiet_until) = self.quiet_noise(record, &residual)?;
+        let (folder, known) = match log {
+            Some((folder, known)) => (Some(folder), known),
+            None => (None, BTreeMap::new()),
         };
-        let best_of = |tried: &Tried| -> (usize, usize, f64, f64) {
-            tried
-                .iter()
-                .map(|(&(d, c, m), (x, _))| (d, c, f64::from_bits(m), *x))
-                .min_by(|a, b| a.3.total_cmp(&b.3))
-                .expect("candidates ran")
+        let mut search = Search {
+            locate: self,
+            record,
+            plan,
+            backend,
+            progress,
+            noise,
+            clean_fit,
+            known,
+            tried: BTreeMap::new(),
+            folder,
+            stop,
         };
-        let (mlo, mhi) = self.mass_range;
-        let counts: Vec<usize> = (self.count_range.0..=self.count_range.1).collect();
-        let step = if self.coarse_step > 0 { self.coarse_step } else { ((hi - lo) / 60).max(1) };
-        // Pass 1: coarse depths over the whole range, a log grid of masses.
-        let masses = log_grid(mlo, mhi, 9);
-        let mut cands = Vec::new();
-        for &c in &counts {
-            for d in (lo..=hi).step_by(step).chain(std::iter::once(hi)) {
-                for &m in &masses {
-                    cands.push((d, c, m));
+        search.coarse()?;
+        search.around_the_best(&residual)?;
+        let (grid, depths) = search.refine_mass()?;
+        search.summarise(&grid, &depths, quiet_until)
+    }
+}
+
+/// A search in progress: every candidate run so far, by (depth, count, mass bits), with
+/// its chi2 and the time its model departs from the clean chain (see [`departure`]).
+struct Search<'a> {
+    locate: &'a Locate,
+    record: &'a Record,
+    plan: RunPlan,
+    backend: &'a Backend,
+    progress: &'a dyn Progress,
+    noise: f64,
+    clean_fit: Vec<f64>,
+    /// Candidates a durable folder already holds (chi2 with the noise of that run).
+    known: Tried,
+    tried: Tried,
+    /// Where each candidate is logged, for a durable search.
+    folder: Option<Folder>,
+    /// Ends the candidates' ensembles once set.
+    stop: Option<Arc<AtomicBool>>,
+}
+
+impl Search<'_> {
+    fn chi2(&self, model: &[f64]) -> f64 {
+        self.record.v.iter().zip(model).map(|(v, m)| ((v - m) / self.noise).powi(2)).sum()
+    }
+
+    /// Runs the candidates not run yet (those a durable folder holds are taken from it),
+    /// in ensembles of a few hundred chains (memory stays small and progress visible),
+    /// logging each to the folder.
+    fn evaluate(&mut self, candidates: Vec<(usize, usize, f64)>) -> Result<()> {
+        let mut new = Vec::new();
+        for (d, c, m) in candidates {
+            let key = (d, c, m.to_bits());
+            if self.tried.contains_key(&key) {
+                continue;
+            }
+            match self.known.get(&key) {
+                Some(&found) => {
+                    self.tried.insert(key, found);
                 }
+                None => new.push((d, c, m)),
             }
         }
-        evaluate(cands, &mut tried)?;
-        // Pass 2: every depth around the two best coarse depths and around the depth whose
-        // models depart from the clean chain when the record does, each with masses
-        // around its best coarse mass.
-        let ratio = (mhi / mlo).powf(1.0 / 8.0).max(1.0 + 1e-9);
-        let near = |d: usize, r: usize| d.saturating_sub(r).max(lo)..=(d + r).min(hi);
+        if new.is_empty() {
+            return Ok(());
+        }
+        self.progress.start(new.len(), "candidates");
+        for chunk in new.chunks(256) {
+            let specs: Vec<ChainSpec> = chunk.iter().map(|&(d, c, m)| self.locate.spec(d, c, m)).collect();
+            let mut ensemble = Ensemble::of_chains(specs).plan(self.plan.clone());
+            ensemble.stop = self.stop.clone();
+            let results = ensemble.run_on(self.backend).inspect_err(|_| self.progress.finish())?;
+            let mut lines = Vec::new();
+            for (row, &(d, c, m)) in chunk.iter().enumerate() {
+                let model = results.v.series(row, 0);
+                let apart: Vec<f64> = model.iter().zip(&self.clean_fit).map(|(a, b)| a - b).collect();
+                let found = (self.chi2(model), departure(&self.record.t, &apart, 0.0));
+                self.tried.insert((d, c, m.to_bits()), found);
+                lines.push(Line {
+                    index: self.tried.len(),
+                    hash: format!("{d}:{c}:{m:e}"),
+                    item: (d, c, m, found.0, found.1),
+                });
+            }
+            if let Some(folder) = &self.folder {
+                folder.append(&lines)?;
+            }
+            self.progress.advance(chunk.len(), "");
+        }
+        self.progress.finish();
+        Ok(())
+    }
+
+    /// The best candidate so far: (depth, count, mass, chi2).
+    fn best(&self) -> (usize, usize, f64, f64) {
+        self.ranked()[0]
+    }
+
+    fn ranked(&self) -> Vec<(usize, usize, f64, f64)> {
+        let mut all: Vec<(usize, usize, f64, f64)> =
+            self.tried.iter().map(|(&(d, c, m), (x, _))| (d, c, f64::from_bits(m), *x)).collect();
+        all.sort_by(|a, b| a.3.total_cmp(&b.3));
+        all
+    }
+
+    /// Depths within `r` of `d`, inside the range.
+    fn near(&self, d: usize, r: usize) -> std::ops::RangeInclusive<usize> {
+        let (lo, hi) = self.locate.depth_range;
+        d.saturating_sub(r).max(lo)..=(d + r).min(hi)
+    }
+
+    fn coarse_step(&self) -> usize {
+        let (lo, hi) = self.locate.depth_range;
+        if self.locate.coarse_step > 0 {
+            self.locate.coarse_step
+        } else {
+            ((hi - lo) / 60).max(1)
+        }
+    }
+
+    /// The mass grid's ratio of pass 1 (9 masses over the range).
+    fn mass_ratio(&self) -> f64 {
+        let (mlo, mhi) = self.locate.mass_range;
+        (mhi / mlo).powf(1.0 / 8.0).max(1.0 + 1e-9)
+    }
+
+    fn masses(&self, centre: f64, ratio: f64, points: usize) -> Vec<f64> {
+        let (mlo, mhi) = self.locate.mass_range;
+        log_grid((centre / ratio).max(mlo), (centre * ratio).min(mhi), points)
+    }
+
+    /// Pass 1: every coarse step of the depth range, 9 masses log-spaced over the range,
+    /// each block size.
+    fn coarse(&mut self) -> Result<()> {
+        let (lo, hi) = self.locate.depth_range;
+        let (mlo, mhi) = self.locate.mass_range;
+        let masses = log_grid(mlo, mhi, 9);
+        let mut candidates = Vec::new();
+        for c in self.locate.count_range.0..=self.locate.count_range.1 {
+            for d in (lo..=hi).step_by(self.coarse_step()).chain(std::iter::once(hi)) {
+                candidates.extend(masses.iter().map(|&m| (d, c, m)));
+            }
+        }
+        self.evaluate(candidates)
+    }
+
+    /// Pass 2: every depth around the two best coarse depths and around the depth whose
+    /// models depart from the clean chain when the record does, with 5 masses around the
+    /// best coarse mass there.
+    fn around_the_best(&mut self, residual: &[f64]) -> Result<()> {
+        let step = self.coarse_step();
+        let ranked = self.ranked();
         let mut centres: Vec<(usize, usize, f64)> = Vec::new();
-        let mut ranked: Vec<(usize, usize, f64, f64)> =
-            tried.iter().map(|(&(d, c, m), (x, _))| (d, c, f64::from_bits(m), *x)).collect();
-        ranked.sort_by(|a, b| a.3.total_cmp(&b.3));
         for &(d, c, m, _) in &ranked {
             if centres.len() == 2 {
                 break;
@@ -380,52 +540,61 @@ impl Locate {
                 centres.push((d, c, m));
             }
         }
-        if let Some(d) = departure_depth(record, &residual, noise, &clean_fit, &tried, counts[0]) {
+        let count = self.locate.count_range.0;
+        if let Some(d) = departure_depth(self.record, residual, self.noise, &self.tried, count) {
             let (_, c, m, _) = *ranked.iter().min_by_key(|r| r.0.abs_diff(d)).expect("candidates ran");
             centres.push((d, c, m));
         }
-        let mut cands = Vec::new();
+        let ratio = self.mass_ratio();
+        let mut candidates = Vec::new();
         for &(centre, c, m) in &centres {
-            for d in near(centre, step) {
-                for m in log_grid((m / ratio).max(mlo), (m * ratio).min(mhi), 5) {
-                    cands.push((d, c, m));
-                }
+            for d in self.near(centre, step) {
+                candidates.extend(self.masses(m, ratio, 5).into_iter().map(|m| (d, c, m)));
             }
         }
-        evaluate(cands, &mut tried)?;
-        // Pass 3: a fine mass grid at the best depths.
-        let (bd, bc, bm, _) = best_of(&tried);
-        let mut grid = log_grid((bm / ratio.sqrt()).max(mlo), (bm * ratio.sqrt()).min(mhi), 11);
-        let mut depths = near(bd, 3);
-        evaluate(depths.clone().flat_map(|d| grid.iter().map(move |&m| (d, bc, m))).collect(), &mut tried)?;
-        // Pass 4: zoom in mass around the parabola's minimum until the grid resolves the
-        // interval (chi2 rises steeply with mass where the noise is small).
+        self.evaluate(candidates)
+    }
+
+    /// Passes 3 and 4: 11 masses at the best depth +-3, then zooms in mass around the
+    /// parabola's minimum (twice) until the grid resolves the interval (chi2 rises
+    /// steeply with mass where the noise is small). Returns the last grid and its depths.
+    fn refine_mass(&mut self) -> Result<(Vec<f64>, std::ops::RangeInclusive<usize>)> {
+        let (bd, bc, bm, _) = self.best();
+        let mut grid = self.masses(bm, self.mass_ratio().sqrt(), 11);
+        let mut depths = self.near(bd, 3);
+        self.evaluate(depths.clone().flat_map(|d| grid.iter().map(move |&m| (d, bc, m))).collect())?;
         for _ in 0..2 {
-            let (bd, bc, _, best) = best_of(&tried);
-            let points = mass_profile(&tried, bc, &near(bd, 1), &grid);
+            let (bd, bc, _, best) = self.best();
+            let points = mass_profile(&self.tried, bc, &self.near(bd, 1), &grid);
             let Some((centre, [a, b])) = parabola_interval(&points, best, INTERVAL_DELTA) else { break };
             let half = (0.5 * (b / a).ln()).max(1e-4);
-            let zoom =
-                log_grid((centre * (-3.0 * half).exp()).max(mlo), (centre * (3.0 * half).exp()).min(mhi), 9);
+            let zoom = self.masses(centre, (3.0 * half).exp(), 9);
             if zoom.len() < 3 || (zoom[1] / zoom[0]).ln() < 1e-6 {
                 break;
             }
             grid = zoom;
-            depths = near(bd, 1);
-            evaluate(
-                depths.clone().flat_map(|d| grid.iter().map(move |&m| (d, bc, m))).collect(),
-                &mut tried,
-            )?;
+            depths = self.near(bd, 1);
+            self.evaluate(depths.clone().flat_map(|d| grid.iter().map(move |&m| (d, bc, m))).collect())?;
         }
-        let (bd, bc, bm, best) = best_of(&tried);
+        Ok((grid, depths))
+    }
+
+    /// The best candidate with its profile-likelihood intervals, and the detection.
+    fn summarise(
+        self,
+        grid: &[f64],
+        depths: &std::ops::RangeInclusive<usize>,
+        quiet_until: f64,
+    ) -> Result<Located> {
+        let (bd, bc, bm, best) = self.best();
+        let samples = self.record.v.len() as f64;
         // The noise re-estimated from the best fit's residual (chi2 per sample -> 1): the
         // intervals and the detection use it, so that a noise level the quiet part
         // under- or overestimates does not narrow or widen them.
         let scale = samples / best.max(f64::MIN_POSITIVE);
-
         // Profile likelihood in depth: the best chi2 of each depth (any mass, same count).
         let mut profile: BTreeMap<usize, f64> = BTreeMap::new();
-        for (&(d, c, _), (x, _)) in &tried {
+        for (&(d, c, _), (x, _)) in &self.tried {
             if c == bc {
                 let e = profile.entry(d).or_insert(f64::INFINITY);
                 *e = e.min(*x);
@@ -435,15 +604,23 @@ impl Locate {
             profile.iter().filter(|(_, &x)| (x - best) * scale <= INTERVAL_DELTA).map(|(&d, _)| d).collect();
         let depth_interval = [*inside.iter().min().unwrap_or(&bd), *inside.iter().max().unwrap_or(&bd)];
         // Profile in mass over the last grid, the depths next to the best free.
-        let points = mass_profile(&tried, bc, &depths, &grid);
+        let points = mass_profile(&self.tried, bc, depths, grid);
         let (mass, mass_interval) = match parabola_interval(&points, best, INTERVAL_DELTA / scale) {
             Some((centre, interval)) if grid[0] <= centre && centre <= grid[grid.len() - 1] => {
                 (centre, interval)
             }
             _ => (bm, [bm, bm]),
         };
-        let best_fit = tried.get(&(bd, bc, bm.to_bits())).map(|(_, v)| v.clone()).unwrap_or_default();
-        let candidates = tried
+        let chi2_clean = self.chi2(&self.clean_fit);
+        let best_spec = self.locate.spec(bd, bc, bm);
+        let best_fit = Ensemble::of_chains(vec![best_spec])
+            .plan(self.plan.clone())
+            .run_on(self.backend)?
+            .v
+            .series(0, 0)
+            .to_vec();
+        let candidates = self
+            .tried
             .iter()
             .map(|(&(d, c, m), (x, _))| Candidate {
                 depth: d,
@@ -455,7 +632,6 @@ impl Locate {
         let delta = (chi2_clean - best) * scale;
         Ok(Located {
             detected: delta > DETECTION_THRESHOLD,
-            noise_fit: noise / scale.sqrt(),
             depth: bd,
             count: bc,
             mass,
@@ -464,17 +640,22 @@ impl Locate {
             misfit: best / samples,
             misfit_clean: chi2_clean / samples,
             delta_chi2: delta,
-            noise,
+            noise: self.noise,
+            noise_fit: self.noise / scale.sqrt(),
             quiet_until,
-            samples: record.v.len(),
+            samples: self.record.v.len(),
             candidates,
             best_fit,
-            clean_fit,
+            clean_fit: self.clean_fit,
         })
     }
 }
 
-type Tried = BTreeMap<(usize, usize, u64), (f64, Vec<f64>)>;
+/// Candidates by (depth, count, mass bits): chi2, and when the model departs from the clean chain.
+type Tried = BTreeMap<(usize, usize, u64), (f64, Option<f64>)>;
+
+/// One logged candidate: depth, count, mass, chi2, departure time.
+type Tried1 = (usize, usize, f64, f64, Option<f64>);
 
 /// `(ln m, best chi2 over `depths`)` for each mass of `grid` run with `count` grains.
 fn mass_profile(
@@ -539,25 +720,19 @@ fn departure_depth(
     record: &Record,
     residual: &[f64],
     noise: f64,
-    clean: &[f64],
     tried: &Tried,
     count: usize,
 ) -> Option<usize> {
     let measured = departure(&record.t, residual, 6.0 * noise)?;
-    let mut strongest: BTreeMap<usize, (f64, &Vec<f64>)> = BTreeMap::new();
-    for (&(d, c, m), (_, model)) in tried {
+    let mut strongest: BTreeMap<usize, (f64, Option<f64>)> = BTreeMap::new();
+    for (&(d, c, m), &(_, departs)) in tried {
         let strength = f64::from_bits(m).ln().abs();
         if c == count && strongest.get(&d).is_none_or(|(s, _)| strength > *s) {
-            strongest.insert(d, (strength, model));
+            strongest.insert(d, (strength, departs));
         }
     }
-    let timed: Vec<(usize, f64)> = strongest
-        .into_iter()
-        .filter_map(|(d, (_, model))| {
-            let r: Vec<f64> = model.iter().zip(clean).map(|(a, b)| a - b).collect();
-            departure(&record.t, &r, 0.0).map(|t| (d, t))
-        })
-        .collect();
+    let timed: Vec<(usize, f64)> =
+        strongest.into_iter().filter_map(|(d, (_, t))| t.map(|t| (d, t))).collect();
     let k = timed.iter().position(|&(_, t)| t >= measured)?;
     if k == 0 {
         return Some(timed[0].0);
