@@ -66,9 +66,10 @@ fn main() -> ExitCode {
             cli::info::execute();
             Ok(ExitCode::SUCCESS)
         }
-        Some(Command::Bench(args)) => {
-            cli::bench::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
-        }
+        Some(Command::Bench(args)) => cli::resolve::BenchConfig::from_args(&args)
+            .and_then(|config| cli::bench::execute(&config, cli.quiet))
+            .map(|()| ExitCode::SUCCESS)
+            .map_err(Into::into),
         None => {
             eprintln!("gchain: no command given: running the paper's Fig. 1 setup (`gchain run` defaults)");
             run(&RunArgs::default(), &|_| false, cli.quiet, stop)

@@ -558,3 +558,17 @@ fn parquet_files_hold_the_csv_values_typed() {
         std::fs::read(csv_sweep.join("scatter.csv")).unwrap()
     );
 }
+
+#[test]
+fn bench_refuses_empty_ensembles_and_impossible_budgets() {
+    for (args, needle) in [
+        (["--chains", "0"], "invalid chains"),
+        (["--grains", "1"], "invalid grains"),
+        (["--budget", "nan"], "invalid budget"),
+        (["--budget", "0"], "invalid budget"),
+    ] {
+        let o = gchain(&[&["bench", "--backend", "cpu"][..], &args[..]].concat());
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
+    }
+}

@@ -1,22 +1,21 @@
 //! `gchain bench`: a throughput table on stdout and in a CSV file.
 
 use gchain::gpu::{AdapterChoice, GpuContext};
-use gchain::integrate::Method;
 use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
 use gchain::{Precision, Result};
 
-use crate::cli::args::{BenchArgs, BenchBackend};
+use crate::cli::args::BenchBackend;
+use crate::cli::resolve::BenchConfig;
 
-pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
+pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     if a.compare {
         return crate::cli::compare::execute(a, quiet);
     }
-    let backends =
-        if a.backend.is_empty() { vec![BenchBackend::Cpu, BenchBackend::Gpu] } else { a.backend.clone() };
+    let backends = &a.backends;
     let ctx = if backends.contains(&BenchBackend::Gpu) {
         match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
             Ok(ctx) => Some(ctx),
-            Err(e) if a.backend.is_empty() => {
+            Err(e) if !a.backends_named => {
                 crate::cli::summary(quiet, format_args!("skipping the GPU: {e}"));
                 None
             }
@@ -25,11 +24,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     } else {
         None
     };
-    let targets: Vec<Option<u32>> = if a.grains_per_thread.is_empty() {
-        vec![None]
-    } else {
-        a.grains_per_thread.iter().map(|&g| Some(g)).collect()
-    };
+    let targets = &a.grains_per_thread;
     let mut rows: Vec<Measurement> = Vec::new();
     println!(
         "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10} {:>14} {:>14} {:>10} {:>8}",
@@ -46,14 +41,12 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         "dispatches",
         "overhead"
     );
-    for &backend in &backends {
-        for &prec in &a.precision {
-            let precision: Precision = prec.into();
-            for &m in &a.method {
-                let method: Method = m.into();
+    for &backend in backends {
+        for &precision in &a.precisions {
+            for &method in &a.methods {
                 for &chains in &a.chains {
                     for &grains in &a.grains {
-                        let steps = (a.budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64;
+                        let steps = a.steps(chains, grains);
                         let measured: Vec<Measurement> = match backend {
                             BenchBackend::Cpu => vec![measure_cpu_ensemble(
                                 precision,

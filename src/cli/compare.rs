@@ -9,7 +9,7 @@ use gchain::throughput::{
 };
 use gchain::{Precision, Result};
 
-use crate::cli::args::BenchArgs;
+use crate::cli::resolve::BenchConfig;
 
 fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
@@ -22,7 +22,7 @@ fn cpu_model() -> String {
         .unwrap_or_else(|| std::env::consts::ARCH.to_string())
 }
 
-pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
+pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     let threads = rayon::current_num_threads();
     let gpu = match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
         Ok(ctx) => Some(ctx),
@@ -34,7 +34,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
     let machine = format!("{}, {} threads", cpu_model(), threads);
     let card = gpu.as_ref().map(|g| g.describe()).unwrap_or_else(|| "none".into());
     let grains = 1000;
-    let steps = |chains: usize, g: usize| (a.budget / (chains * g) as f64).clamp(10.0, 20000.0) as u64;
+    let steps = |chains: usize, g: usize| a.steps(chains, g);
     let mut rows: Vec<(Measurement, Option<f64>, Option<f64>)> = Vec::new();
     println!("machine: {machine}\ncard: {card}\n");
     println!(
@@ -61,7 +61,7 @@ pub fn execute(a: &BenchArgs, quiet: bool) -> Result<()> {
         let gpu = gpu.as_ref().filter(|ctx| precision == Precision::F32 || ctx.supports_f64());
         let tuning = GpuTuning {
             steps_per_dispatch: a.steps_per_dispatch,
-            grains_per_thread: a.grains_per_thread.first().copied(),
+            grains_per_thread: a.grains_per_thread.first().copied().flatten(),
             force_global: a.global_kernel,
             workgroup_halo: a.workgroup_halo,
         };

@@ -1,20 +1,22 @@
 //! Raw arguments ([`crate::cli::args`]) resolved once into validated configurations,
 //! on top of a run or sweep file when `--config` is given (only flags given on the
 //! command line, as `explicit` tells, override the file): [`RunConfig`] for `run` and
-//! `verify`, [`ScatterConfig`] for `scatter`, [`engine`] for `reproduce`.
+//! `verify`, [`ScatterConfig`] for `scatter`, [`engine`] for `reproduce`, and
+//! [`BenchConfig`] for `bench`.
 
 use std::path::{Path, PathBuf};
 
 use gchain::config;
 use gchain::durable::Shard;
 use gchain::experiment::sweep::Sweep;
+use gchain::integrate::Method;
 use gchain::io::Format;
 use gchain::model::ChainSpec;
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
-use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Result};
+use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Result};
 
-use crate::cli::args::{BackendArg, ChainArgs, EngineArgs, RunArgs, ScatterArgs};
+use crate::cli::args::{BackendArg, BenchArgs, BenchBackend, ChainArgs, EngineArgs, RunArgs, ScatterArgs};
 
 /// Whether the flag with this clap id was given on the command line.
 pub type Explicit<'a> = &'a dyn Fn(&str) -> bool;
@@ -176,6 +178,75 @@ impl RunConfig {
             shard: Shard::resolve(a.durable.shard.as_deref())?,
             batch: a.batch,
         })
+    }
+}
+
+/// A validated `gchain bench`.
+#[derive(Clone, Debug)]
+pub struct BenchConfig {
+    pub backends: Vec<BenchBackend>,
+    /// Whether the backends were named (then a GPU that does not open is an error).
+    pub backends_named: bool,
+    pub precisions: Vec<Precision>,
+    pub methods: Vec<Method>,
+    pub chains: Vec<usize>,
+    pub grains: Vec<usize>,
+    pub budget: f64,
+    /// The layouts to sweep: `None` is the engine's default for the adapter.
+    pub grains_per_thread: Vec<Option<u32>>,
+    pub steps_per_dispatch: u64,
+    pub global_kernel: bool,
+    pub workgroup_halo: bool,
+    pub adapter: Option<String>,
+    pub out: PathBuf,
+    pub compare: bool,
+    pub results: PathBuf,
+}
+
+impl BenchConfig {
+    pub fn from_args(a: &BenchArgs) -> Result<BenchConfig> {
+        if !(a.budget.is_finite() && a.budget > 0.0) {
+            return Err(Error::invalid(
+                "budget",
+                format!("{}: give the grain-steps per measurement, e.g. 2e8", a.budget),
+            ));
+        }
+        if let Some(&c) = a.chains.iter().find(|&&c| c == 0) {
+            return Err(Error::invalid("chains", format!("{c}: an ensemble needs at least one chain")));
+        }
+        if let Some(&g) = a.grains.iter().find(|&&g| g < 2) {
+            return Err(Error::invalid("grains", format!("{g}: a chain needs at least 2 grains")));
+        }
+        Ok(BenchConfig {
+            backends: if a.backend.is_empty() {
+                vec![BenchBackend::Cpu, BenchBackend::Gpu]
+            } else {
+                a.backend.clone()
+            },
+            backends_named: !a.backend.is_empty(),
+            precisions: a.precision.iter().map(|&p| p.into()).collect(),
+            methods: a.method.iter().map(|&m| m.into()).collect(),
+            chains: a.chains.clone(),
+            grains: a.grains.clone(),
+            budget: a.budget,
+            grains_per_thread: if a.grains_per_thread.is_empty() {
+                vec![None]
+            } else {
+                a.grains_per_thread.iter().map(|&g| Some(g)).collect()
+            },
+            steps_per_dispatch: a.steps_per_dispatch,
+            global_kernel: a.global_kernel,
+            workgroup_halo: a.workgroup_halo,
+            adapter: a.adapter.clone(),
+            out: a.out.clone(),
+            compare: a.compare,
+            results: a.results.clone(),
+        })
+    }
+
+    /// Steps of a measurement of `chains` x `grains`: the budget, within 10..20000.
+    pub fn steps(&self, chains: usize, grains: usize) -> u64 {
+        (self.budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64
     }
 }
 
