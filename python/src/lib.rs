@@ -392,12 +392,9 @@ fn locate<'py>(
     let probe: usize = get(kw, "probe")?;
     let count_range: (usize, usize) = get(kw, "count_range")?;
     let depth_range: Option<(usize, usize)> = get(kw, "depth_range")?;
-    let (_, largest) = count_range;
     let search = Locate {
-        depth_range: depth_range.unwrap_or((
-            probe + largest / 2 + 1,
-            chain.grains.saturating_sub(largest.saturating_sub(1) - largest / 2),
-        )),
+        depth_range: depth_range
+            .unwrap_or_else(|| Locate::whole_depth_range(chain.grains, probe, count_range.1)),
         chain,
         probe,
         mass_range: get(kw, "mass_range")?,
@@ -411,15 +408,8 @@ fn locate<'py>(
         coarse_step: get(kw, "coarse_step")?,
     };
     search.validate(&record).map_err(py_err)?;
-    let clean = vec![gchain::model::Chain::new(&ChainSpec {
-        impurities: gchain::model::Impurities::NONE,
-        ..search.chain.clone()
-    })
-    .map_err(py_err)?];
-    let mut plan = RunPlan { integration: search.integration.clone(), ..RunPlan::default() };
     let adapter: Option<String> = get(kw, "adapter")?;
-    let chosen = gchain::backend::Backend::choose(backend(kw)?, adapter.as_deref(), false, &clean, &mut plan)
-        .map_err(py_err)?;
+    let chosen = search.choose_backend(backend(kw)?, adapter.as_deref()).map_err(py_err)?;
     let stop = Arc::new(AtomicBool::new(false));
     let backend = chosen.backend;
     let flag = stop.clone();

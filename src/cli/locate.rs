@@ -50,14 +50,9 @@ impl LocateConfig {
             Some(text) => range("count-range", text)?,
             None => (a.impurity_count, a.impurity_count),
         };
-        // By default every depth below the probe at which the largest block fits.
-        let (_, largest) = count_range;
         let depth_range = match &a.depth_range {
             Some(text) => range("depth-range", text)?,
-            None => (
-                a.probe + largest / 2 + 1,
-                a.grains.saturating_sub(largest.saturating_sub(1) - largest / 2).max(1),
-            ),
+            None => Locate::whole_depth_range(a.grains, a.probe, count_range.1),
         };
         let locate = Locate {
             chain,
@@ -90,11 +85,7 @@ pub enum Ending {
 pub fn execute(c: &LocateConfig, quiet: bool, stop: Arc<AtomicBool>) -> Result<Ending> {
     gchain::io::prepare_dir(&c.out)?;
     let l = &c.locate;
-    let chains: Vec<gchain::model::Chain> =
-        vec![gchain::model::Chain::new(&ChainSpec { impurities: Impurities::NONE, ..l.chain.clone() })?];
-    let mut plan = gchain::simulate::RunPlan { integration: l.integration.clone(), ..Default::default() };
-    let chosen =
-        gchain::backend::Backend::choose(c.backend, c.adapter.as_deref(), false, &chains, &mut plan)?;
+    let chosen = l.choose_backend(c.backend, c.adapter.as_deref())?;
     crate::cli::notes(quiet, &chosen.notes);
     let info = chosen.backend.info();
     summary(

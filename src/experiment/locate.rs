@@ -30,12 +30,12 @@ use std::sync::Arc;
 
 use serde::Serialize;
 
-use crate::backend::Backend;
+use crate::backend::{Backend, BackendChoice, Chosen};
 use crate::durable::{hash_hex, Folder, Line, Manifest, Shard};
 use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::arrival::Arrivals;
-use crate::model::{ChainSpec, Impurities};
+use crate::model::{Chain, ChainSpec, Impurities};
 use crate::progress::Progress;
 use crate::simulate::{Integration, Observation, RunPlan};
 
@@ -219,6 +219,21 @@ fn log_grid(lo: f64, hi: f64, points: usize) -> Vec<f64> {
 }
 
 impl Locate {
+    /// Every block centre below `probe` at which a block of up to `largest` grains fits
+    /// in a chain of `grains`: the default search.
+    pub fn whole_depth_range(grains: usize, probe: usize, largest: usize) -> (usize, usize) {
+        let below = largest.saturating_sub(1) - largest / 2;
+        (probe + largest / 2 + 1, grains.saturating_sub(below).max(1))
+    }
+
+    /// Opens the backend for `choice`, checked against the clean column the candidates
+    /// vary.
+    pub fn choose_backend(&self, choice: BackendChoice, adapter: Option<&str>) -> Result<Chosen> {
+        let clean = vec![Chain::new(&ChainSpec { impurities: Impurities::NONE, ..self.chain.clone() })?];
+        let mut plan = RunPlan { integration: self.integration.clone(), ..RunPlan::default() };
+        Backend::choose(choice, adapter, false, &clean, &mut plan)
+    }
+
     fn plan(&self, record: &Record) -> RunPlan {
         RunPlan {
             integration: Integration { t_end: record.t_end(), ..self.integration.clone() },
