@@ -5,7 +5,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use crate::error::Result;
+use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuRun};
 use crate::integrate::{Method, State};
 use crate::model::{Chain, ChainConstants, ChainSpec};
@@ -30,6 +30,24 @@ pub struct Measurement {
     pub dispatches: u64,
     /// The GPU kernel layout (see `KernelKey::layout_name`); empty on the CPU.
     pub layout: String,
+}
+
+/// Steps of a measurement of `chains` x `grains` that integrates about `budget`
+/// grain-steps, within 10..20000; errors name what makes it impossible.
+pub fn budget_steps(budget: f64, chains: usize, grains: usize) -> Result<u64> {
+    if !(budget.is_finite() && budget > 0.0) {
+        return Err(Error::invalid(
+            "budget",
+            format!("{budget}: give the grain-steps per measurement, e.g. 2e8"),
+        ));
+    }
+    if chains == 0 {
+        return Err(Error::invalid("chains", "0: an ensemble needs at least one chain"));
+    }
+    if grains < 2 {
+        return Err(Error::invalid("grains", format!("{grains}: a chain needs at least 2 grains")));
+    }
+    Ok((budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64)
 }
 
 /// How the GPU engine is driven in a measurement.

@@ -23,7 +23,7 @@ use gchain::integrate::Method;
 use gchain::model::{Bottom, ChainSpec};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
-use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
+use gchain::throughput::{budget_steps, measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
 use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Results};
 
 create_exception!(
@@ -478,7 +478,8 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
             for m in &methods {
                 for &c in &chains {
                     for &g in &grains {
-                        plan.push((b.clone(), parse_precision(p)?, parse_method(m)?, c, g));
+                        let steps = budget_steps(budget, c, g).map_err(py_err)?;
+                        plan.push((b.clone(), parse_precision(p)?, parse_method(m)?, c, g, steps));
                     }
                 }
             }
@@ -492,8 +493,7 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
             None
         };
         let mut rows = Vec::new();
-        for (b, precision, method, chains, grains) in plan {
-            let steps = (budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64;
+        for (b, precision, method, chains, grains, steps) in plan {
             rows.push(match (b.as_str(), &ctx) {
                 ("gpu", Some(ctx)) => {
                     let tuning = GpuTuning {

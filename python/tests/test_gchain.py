@@ -228,3 +228,9 @@ def test_locate_finds_a_buried_block_in_a_noisy_record_and_rejects_bad_ones():
         gchain.locate(with_block.t[5:], noisy[5:], probe=30, grains=300, impurity_count=3)
     with pytest.raises(ValueError, match="invalid probe"):
         gchain.locate(with_block.t, noisy, probe=301, grains=300)
+
+
+def test_bench_refuses_what_the_cli_refuses():
+    for kwargs, needle in [(dict(chains=0), "invalid chains"), (dict(budget=float("nan")), "invalid budget")]:
+        with pytest.raises(ValueError, match=needle):
+            gchain.bench(backend="cpu", precision="f64", method="verlet", **kwargs)

@@ -14,6 +14,7 @@ use gchain::io::Format;
 use gchain::model::ChainSpec;
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
+use gchain::throughput::budget_steps;
 use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Result};
 
 use crate::cli::args::{BackendArg, BenchArgs, BenchBackend, ChainArgs, EngineArgs, RunArgs, ScatterArgs};
@@ -205,17 +206,13 @@ pub struct BenchConfig {
 
 impl BenchConfig {
     pub fn from_args(a: &BenchArgs) -> Result<BenchConfig> {
-        if !(a.budget.is_finite() && a.budget > 0.0) {
-            return Err(Error::invalid(
-                "budget",
-                format!("{}: give the grain-steps per measurement, e.g. 2e8", a.budget),
-            ));
-        }
-        if let Some(&c) = a.chains.iter().find(|&&c| c == 0) {
-            return Err(Error::invalid("chains", format!("{c}: an ensemble needs at least one chain")));
-        }
-        if let Some(&g) = a.grains.iter().find(|&&g| g < 2) {
-            return Err(Error::invalid("grains", format!("{g}: a chain needs at least 2 grains")));
+        // Every measurement's size, checked before any runs (--compare measures its own
+        // sizes, of at least one chain of 1000 grains, from the same budget).
+        budget_steps(a.budget, 1, 1000)?;
+        for &chains in &a.chains {
+            for &grains in &a.grains {
+                budget_steps(a.budget, chains, grains)?;
+            }
         }
         Ok(BenchConfig {
             backends: if a.backend.is_empty() {
@@ -244,9 +241,9 @@ impl BenchConfig {
         })
     }
 
-    /// Steps of a measurement of `chains` x `grains`: the budget, within 10..20000.
+    /// Steps of a measurement of `chains` x `grains` (sizes checked by `from_args`).
     pub fn steps(&self, chains: usize, grains: usize) -> u64 {
-        (self.budget / (chains * grains) as f64).clamp(10.0, 20000.0) as u64
+        budget_steps(self.budget, chains, grains).expect("bench sizes are checked when resolved")
     }
 }
 
