@@ -143,6 +143,19 @@ pub fn execute(c: &LocateConfig, quiet: bool, stop: Arc<AtomicBool>) -> Result<E
     Ok(Ending::Done)
 }
 
+/// A locate folder's `run.json`: provenance and the search, keys as the search's fields.
+#[derive(serde::Serialize)]
+struct LocateJson<'a> {
+    gchain_version: &'static str,
+    git_commit: &'static str,
+    backend: &'a gchain::backend::BackendInfo,
+    #[serde(flatten)]
+    search: &'a Locate,
+    /// Samples in the measured record.
+    measured: usize,
+    wall_time_s: f64,
+}
+
 fn write(
     c: &LocateConfig,
     found: &Located,
@@ -198,20 +211,14 @@ fn write(
         ];
     files.extend(figure(&dir.join("fit"), &panels)?);
     let path = dir.join("run.json");
-    let l = &c.locate;
-    let json = serde_json::json!({
-        "gchain_version": env!("CARGO_PKG_VERSION"),
-        "git_commit": env!("GCHAIN_GIT_COMMIT"),
-        "backend": info,
-        "chain": l.chain,
-        "probe": l.probe,
-        "depth_range": l.depth_range,
-        "mass_range": l.mass_range,
-        "count_range": l.count_range,
-        "integration": l.integration,
-        "measured": c.record.t.len(),
-        "wall_time_s": wall,
-    });
+    let json = LocateJson {
+        gchain_version: env!("CARGO_PKG_VERSION"),
+        git_commit: env!("GCHAIN_GIT_COMMIT"),
+        backend: info,
+        search: &c.locate,
+        measured: c.record.t.len(),
+        wall_time_s: wall,
+    };
     gchain::io::write_json(&path, &json)?;
     files.push(path);
     Ok(files)
