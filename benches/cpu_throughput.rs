@@ -14,7 +14,7 @@ const STEPS: u64 = 1000;
 fn setup<T: Real>(spec: &ChainSpec) -> (ChainConstants<T>, State<T>) {
     let chain = Chain::new(spec).unwrap();
     let (psi, v) = chain.initial_state::<T>();
-    (chain.constants::<T>(), State { psi, v })
+    (chain.constants::<T>(), State::new(psi, v))
 }
 
 /// A chain mid-flight (pulse inside), so every branch of the force law is exercised.

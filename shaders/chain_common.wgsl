@@ -35,8 +35,8 @@ struct Dispatch {
 @group(0) @binding(1) var<storage, read> coeffs: array<real>;
 // Per chain: [grains, last active contact (0-based), probe grain 0-based or 0xffffffff ...]
 @group(0) @binding(2) var<storage, read> chain_u32: array<u32>;
-// Per chain: eta
-@group(0) @binding(3) var<storage, read> chain_eta: array<real>;
+// [chain][padded]: eta_k of the contact below each grain
+@group(0) @binding(3) var<storage, read> contact_eta: array<real>;
 // [chain][4][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the grain)
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
 // [chain][3][padded]: psi, v, a
@@ -52,26 +52,27 @@ var<private> inv_mass: array<real, G>;
 var<private> delta: array<real, G>;
 var<private> sqrt_delta: array<real, G>;
 var<private> static_force: array<real, G>;
+var<private> eta: array<real, G>;
 // Constants of the contact above this thread's first grain.
 var<private> halo_delta: real;
 var<private> halo_sqrt_delta: real;
 var<private> halo_static_force: real;
+var<private> halo_eta: real;
 var<private> chain_id: u32;
 var<private> thread: u32;
 var<private> first_grain: u32;
 var<private> last_contact: u32;
-var<private> eta: real;
 var<private> exchanges: u32;
 
 // Dynamic force eta [(delta+u)_+^p - delta^p] without cancellation, as in
 // src/model/forces.rs (hertz_force, half_integer_force): with s = sqrt(delta+u),
 // t = sqrt(delta): s^k - t^k = u / (s + t) * sum_{i<k} s^i t^(k-1-i), k = 2p.
-fn contact_force(u: real, d: real, sd: real, sf: real) -> real {
+fn contact_force(u: real, d: real, sd: real, sf: real, e: real) -> real {
     let a = d + u;
     let s = sqrt(max(a, real(0.0)));
     var increment: real;
     if (TWICE_P == 3u) {
-        increment = eta * u * (a + s * sd + d) / (s + sd);
+        increment = e * u * (a + s * sd + d) / (s + sd);
     } else {
         var sum = real(1.0);
         var s_pow = s;
@@ -79,7 +80,7 @@ fn contact_force(u: real, d: real, sd: real, sf: real) -> real {
             sum = s_pow + sd * sum;
             s_pow = s_pow * s;
         }
-        increment = eta * u * sum / (s + sd);
+        increment = e * u * sum / (s + sd);
     }
     return select(-sf, increment, a > real(0.0));
 }
@@ -101,7 +102,6 @@ fn load_chain(chain: u32, t: u32) {
     first_grain = t * G;
     let info = chain * run.chain_u32_stride;
     last_contact = chain_u32[info + 1u];
-    eta = chain_eta[chain];
     exchanges = 0u;
     let c = chain * 4u * run.padded;
     for (var i = 0u; i < G; i++) {
@@ -110,15 +110,18 @@ fn load_chain(chain: u32, t: u32) {
         delta[i] = grain_const[c + run.padded + j];
         sqrt_delta[i] = grain_const[c + 2u * run.padded + j];
         static_force[i] = grain_const[c + 3u * run.padded + j];
+        eta[i] = contact_eta[chain * run.padded + j];
     }
     halo_delta = real(0.0);
     halo_sqrt_delta = real(0.0);
     halo_static_force = real(0.0);
+    halo_eta = real(0.0);
     if (t > 0u) {
         let j = first_grain - 1u;
         halo_delta = grain_const[c + run.padded + j];
         halo_sqrt_delta = grain_const[c + 2u * run.padded + j];
         halo_static_force = grain_const[c + 3u * run.padded + j];
+        halo_eta = contact_eta[chain * run.padded + j];
     }
 }
 
@@ -129,7 +132,7 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
     let below = edges.y;
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
-        g_above = contact_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force);
+        g_above = contact_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force, halo_eta);
     }
     for (var i = 0u; i < G; i++) {
         var next = below;
@@ -138,7 +141,7 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
         }
         var g = real(0.0);
         if (first_grain + i <= last_contact) {
-            g = contact_force((*psi)[i] - next, delta[i], sqrt_delta[i], static_force[i]);
+            g = contact_force((*psi)[i] - next, delta[i], sqrt_delta[i], static_force[i], eta[i]);
         }
         (*acc)[i] = (g_above - g) * inv_mass[i];
         g_above = g;
@@ -211,7 +214,7 @@ fn global_contact_forces(n: u32, from_scratch: bool, base: u32, g0: u32) {
                 if (k + 1u < n) { below = state[base + k + 1u]; }
             }
             g = contact_force(here - below, grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
-                              grain_const[c + 3u * run.padded + k]);
+                              grain_const[c + 3u * run.padded + k], contact_eta[chain_id * run.padded + k]);
         }
         scratch[g0 + k] = g;
     }
@@ -231,7 +234,6 @@ fn load_chain_global(chain: u32, t: u32) -> u32 {
     thread = t;
     let info = chain * run.chain_u32_stride;
     last_contact = chain_u32[info + 1u];
-    eta = chain_eta[chain];
     return chain_u32[info];
 }
 

@@ -252,7 +252,7 @@ pub fn plain_verlet_steps<T: Real, const FLUSH: bool>(
         for j in 0..n {
             let u = s.psi[j] - if j + 1 < n { s.psi[j + 1] } else { T::zero() };
             let g = if j + 1 < n || c.wall {
-                crate::model::forces::hertz_force(u, c.delta[j], c.sqrt_delta[j], c.static_force[j], c.eta)
+                crate::model::forces::hertz_force(u, c.delta[j], c.sqrt_delta[j], c.static_force[j], c.eta[j])
             } else {
                 T::zero()
             };
@@ -288,7 +288,7 @@ pub fn measure_plain(precision: Precision, grains: usize, steps: u64, flush: boo
     fn go<T: Real, const FLUSH: bool>(chain: &Chain, steps: u64) -> f64 {
         let c = chain.constants::<T>();
         let (psi, v) = chain.initial_state::<T>();
-        let mut s = State { psi, v };
+        let mut s = State::new(psi, v);
         let mut acc = vec![T::zero(); chain.grains()];
         plain_verlet_steps::<T, FLUSH>(&c, &mut s, &mut acc, 1e-3, 10);
         let start = Instant::now();

@@ -74,7 +74,7 @@ fn default_run_writes_every_file_with_its_header() {
     };
     assert_eq!(header("probes.csv"), "chain,grain,t,v,psi");
     assert_eq!(header("snapshots.csv"), "chain,t,grain,v");
-    assert_eq!(header("energy.csv"), "chain,t,energy");
+    assert_eq!(header("energy.csv"), "chain,t,energy,dissipated");
     let probes = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
     assert_eq!(probes.lines().count(), 1 + 2001, "one row per sample of probe 300 up to t = 20");
     let json: serde_json::Value =
@@ -510,7 +510,7 @@ fn parquet_files_hold_the_csv_values_typed() {
     for (table, types) in [
         ("probes", vec!["UInt64", "UInt64", "Float64", "Float64", "Float64"]),
         ("snapshots", vec!["UInt64", "Float64", "UInt64", "Float64"]),
-        ("energy", vec!["UInt64", "Float64", "Float64"]),
+        ("energy", vec!["UInt64", "Float64", "Float64", "Float64"]),
     ] {
         let (schema, rows) = parquet_cells(&pq_dir.join(format!("{table}.parquet")));
         let header: Vec<String> = csv::Reader::from_path(csv_dir.join(format!("{table}.csv")))

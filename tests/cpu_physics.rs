@@ -16,7 +16,7 @@ fn at_rest<T: Real>() {
     let chain = chain(&spec);
     let c = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
-    let mut state = State { psi, v };
+    let mut state = State::new(psi, v);
     let mut verlet = Verlet::new(&c, &state, 1e-3);
     verlet.advance(&c, &mut state, 10_000);
     assert!(state.psi.iter().chain(&state.v).all(|&x| x == T::zero()), "Verlet left equilibrium");
@@ -44,21 +44,21 @@ fn final_state<T: Real>(spec: &ChainSpec, method: Method, dt: f64, t_end: f64) -
     let chain = chain(spec);
     let c = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
-    let mut state = State { psi, v };
+    let mut state = State::new(psi, v);
     let steps = (t_end / dt).round() as u64;
     match method {
         Method::Verlet => Verlet::new(&c, &state, dt).advance(&c, &mut state, steps),
         Method::Rk4 => Rk4::new(&c, dt).advance(&c, &mut state, steps),
         Method::Bs => unreachable!(),
     }
-    State { psi: state.psi.iter().map(|x| x.f64()).collect(), v: state.v.iter().map(|x| x.f64()).collect() }
+    State::new(state.psi.iter().map(|x| x.f64()).collect(), state.v.iter().map(|x| x.f64()).collect())
 }
 
 fn bs_final_state(spec: &ChainSpec, rtol: f64, t_end: f64) -> State<f64> {
     let chain = chain(spec);
     let c = chain.constants::<f64>();
     let (psi, v) = chain.initial_state::<f64>();
-    let mut state = State { psi, v };
+    let mut state = State::new(psi, v);
     let mut bs = BulirschStoer::new(chain.grains(), Tolerance { rtol, atol: rtol * spec.impulse }, 1e-3);
     let mut t = 0.0;
     bs.integrate_to(&c, &mut state, &mut t, t_end).expect("BS integrates the weak chain");
@@ -147,8 +147,8 @@ fn verlet_energy_errors(dt: f64, steps: u64, windows: u64) -> Vec<f64> {
     let chain = chain(&spec);
     let c = chain.constants::<f64>();
     let (psi, v) = chain.initial_state::<f64>();
-    let mut state = State { psi, v };
-    let e0 = total_energy(&chain, &state.psi, &state.v);
+    let mut state = State::new(psi, v);
+    let e0 = total_energy(&chain, &state.psi, &state.v, 0.0);
     let mut verlet = Verlet::new(&c, &state, dt);
     let per_window = steps / windows;
     let mut out = Vec::new();
@@ -156,7 +156,7 @@ fn verlet_energy_errors(dt: f64, steps: u64, windows: u64) -> Vec<f64> {
         let mut worst: f64 = 0.0;
         for _ in 0..per_window / 100 {
             verlet.advance(&c, &mut state, 100);
-            worst = worst.max((total_energy(&chain, &state.psi, &state.v) - e0).abs() / e0);
+            worst = worst.max((total_energy(&chain, &state.psi, &state.v, 0.0) - e0).abs() / e0);
         }
         out.push(worst);
     }

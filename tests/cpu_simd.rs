@@ -13,7 +13,7 @@ fn compare<T: Real>() {
     let chain = common::chain(&spec);
     let c = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
-    let start = State { psi, v };
+    let start = State::new(psi, v);
 
     let (mut a, mut b) = (start.clone(), start.clone());
     let mut fast = Verlet::new(&c, &a, 1e-3);
@@ -55,7 +55,7 @@ fn plain_loop_baseline_computes_the_same_step_bit_for_bit() {
     let chain = common::chain(&spec);
     let c = chain.constants::<f64>();
     let (psi, v) = chain.initial_state::<f64>();
-    let (mut a, mut b) = (State { psi: psi.clone(), v: v.clone() }, State { psi, v });
+    let (mut a, mut b) = (State::new(psi.clone(), v.clone()), State::new(psi, v));
     Verlet::new(&c, &a, 1e-3).advance(&c, &mut a, 2000);
     let mut acc = vec![0.0; chain.grains()];
     gchain::throughput::plain_verlet_steps::<f64, true>(&c, &mut b, &mut acc, 1e-3, 2000);
@@ -75,7 +75,7 @@ fn subnormals<T: Real>(s: &State<T>) -> usize {
 fn unflushed_verlet<T: Real>(chain: &gchain::model::Chain, steps: u64) -> State<T> {
     let c = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
-    let mut s = State { psi, v };
+    let mut s = State::new(psi, v);
     let mut acc = vec![T::zero(); chain.grains()];
     gchain::throughput::plain_verlet_steps::<T, false>(&c, &mut s, &mut acc, 1e-3, steps);
     s
@@ -84,7 +84,7 @@ fn unflushed_verlet<T: Real>(chain: &gchain::model::Chain, steps: u64) -> State<
 fn flushed_verlet<T: Real>(chain: &gchain::model::Chain, steps: u64) -> State<T> {
     let c = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
-    let mut s = State { psi, v };
+    let mut s = State::new(psi, v);
     Verlet::new(&c, &s, 1e-3).advance(&c, &mut s, steps);
     s
 }
@@ -97,7 +97,7 @@ fn flushed_state_holds_no_subnormals<T: Real>() {
     assert_eq!(subnormals(&flushed_verlet::<T>(&chain, 2500)), 0, "Verlet {}", T::PRECISION);
     let c = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
-    let mut s = State { psi, v };
+    let mut s = State::new(psi, v);
     Rk4::new(&c, 4e-3).advance(&c, &mut s, 600);
     assert!(s.v.iter().any(|&x| x != T::zero()));
     assert_eq!(subnormals(&s), 0, "RK4 {}", T::PRECISION);
@@ -197,7 +197,7 @@ fn rk4_matches_textbook<T: Real>() {
         let chain = common::chain(&spec);
         let c = chain.constants::<T>();
         let (psi, v) = chain.initial_state::<T>();
-        let (mut a, mut b) = (State { psi: psi.clone(), v: v.clone() }, State { psi, v });
+        let (mut a, mut b) = (State::new(psi.clone(), v.clone()), State::new(psi, v));
         Rk4::new(&c, 2e-3).advance(&c, &mut a, 800);
         textbook_rk4(&c, &mut b, 2e-3, 800);
         assert_eq!(a, b, "RK4 {} ({bottom:?} bottom): fused passes differ from the textbook", T::PRECISION);

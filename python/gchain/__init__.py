@@ -21,7 +21,7 @@ from __future__ import annotations
 import json
 import os
 from dataclasses import dataclass, field
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Union
+from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 
@@ -204,6 +204,20 @@ def run(
     diameter: float = 100.0,
     impulse_grain: int = 1,
     bottom: str = "wall",
+    kicks: Sequence[Tuple[int, float]] = (),
+    impurity_blocks: Sequence[Tuple[int, int, float]] = (),
+    taper: Axis = 0.0,
+    decoration: Axis = 1.0,
+    disorder: Axis = 0.0,
+    disorder_of: str = "mass",
+    disorder_law: str = "uniform",
+    disorder_seed: Axis = 0,
+    profile: Union[str, Sequence[str], None] = None,
+    precompression: Axis = 0.0,
+    damping: Axis = 0.0,
+    damping_law: str = "hertz",
+    drag: Axis = 0.0,
+    drive: Optional[str] = None,
     zip: Optional[Sequence[Sequence[str]]] = None,
     method: str = "verlet",
     dt: float = 1e-3,
@@ -231,6 +245,15 @@ def run(
     adapter, lavapipe included). ``probes`` are grain numbers, ``snapshot_at`` times of
     whole-chain velocity snapshots (default 5, 10, 15, 20 within ``t_end``). With
     ``verify=K``, K chains are re-run on the CPU reference and compared.
+
+    General chains (PHYSICS.md, "General chains"; as ``gchain run``'s flags): ``kicks``
+    further initial velocities ``[(grain, v), ...]`` beside ``impulse``;
+    ``impurity_blocks`` ``[(depth, count, mass), ...]`` beside the main block; the axes
+    ``taper``, ``decoration``, ``disorder`` (with ``disorder_of`` "mass"|"radius",
+    ``disorder_law`` "uniform"|"lognormal", ``disorder_seed``), ``precompression``,
+    ``damping`` (``damping_law`` "hertz"|"linear") and ``drag``; ``profile`` CSV files
+    ``grain,radius[,mass]``; ``drive`` as ``--drive``, e.g. "bottom:displacement:sine:1e-3:2".
+    ``energy`` then has the columns ``dissipated`` and ``work``.
     """
     kw = {
         "grains": _wholes("grains", grains),
@@ -245,6 +268,20 @@ def run(
         "diameter": float(diameter),
         "impulse_grain": _wholes("impulse_grain", impulse_grain)[0],
         "bottom": str(bottom),
+        "kicks": [(int(g), float(v)) for g, v in kicks],
+        "impurity_blocks": [(int(d), int(c), float(m)) for d, c, m in impurity_blocks],
+        "taper": _floats("taper", taper),
+        "decoration": _floats("decoration", decoration),
+        "disorder": _floats("disorder", disorder),
+        "disorder_of": str(disorder_of),
+        "disorder_law": str(disorder_law),
+        "disorder_seed": _wholes("disorder_seed", disorder_seed),
+        "profile": [] if profile is None else [str(p) for p in ([profile] if isinstance(profile, (str, bytes)) or hasattr(profile, "__fspath__") else profile)],
+        "precompression": _floats("precompression", precompression),
+        "damping": _floats("damping", damping),
+        "damping_law": str(damping_law),
+        "drag": _floats("drag", drag),
+        "drive": None if drive is None else str(drive),
         "zip": _zip(zip),
         "method": str(method),
         "dt": float(dt),

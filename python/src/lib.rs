@@ -20,7 +20,8 @@ use gchain::experiment::locate::{Locate, Record};
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::integrate::Method;
-use gchain::model::{Bottom, ChainSpec};
+use gchain::model::general::{Disorder, DisorderLaw, DisorderOf};
+use gchain::model::{Bottom, ChainSpec, Damping, DampingLaw, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
 use gchain::throughput::{budget_steps, measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
@@ -108,6 +109,19 @@ fn backend(kw: &Bound<'_, PyDict>) -> PyResult<BackendChoice> {
 
 /// The ensemble of `gchain.run`'s keywords, as `gchain run` resolves its flags.
 fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
+    let kicks: Vec<(usize, f64)> = get(kw, "kicks")?;
+    let blocks: Vec<(usize, usize, f64)> = get(kw, "impurity_blocks")?;
+    let profile_files: Vec<String> = get(kw, "profile")?;
+    let profiles = profile_files
+        .iter()
+        .map(|p| gchain::config::general::read_profile(std::path::Path::new(p)))
+        .collect::<gchain::Result<Vec<_>>>()
+        .map_err(py_err)?;
+    let drive: Option<String> = get(kw, "drive")?;
+    let drive = drive
+        .map(|d| gchain::config::general::parse_drive(&d, std::path::Path::new(".")))
+        .transpose()
+        .map_err(py_err)?;
     let spec = EnsembleSpec {
         grains: get(kw, "grains")?,
         exponent: get(kw, "exponent")?,
@@ -117,12 +131,50 @@ fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
         impurity_mass: get(kw, "impurity_mass")?,
         impurity_depth: get(kw, "impurity_depth")?,
         impulse: get(kw, "impulse")?,
+        taper: get(kw, "taper")?,
+        decoration: get(kw, "decoration")?,
+        disorder: get(kw, "disorder")?,
+        disorder_seed: get(kw, "disorder_seed")?,
+        profile: profiles,
+        precompression: get(kw, "precompression")?,
+        damping: get(kw, "damping")?,
+        drag: get(kw, "drag")?,
         zip: get(kw, "zip")?,
         base: ChainSpec {
             grain_mass: get(kw, "grain_mass")?,
             diameter: get(kw, "diameter")?,
             impulse_grain: get(kw, "impulse_grain")?,
             bottom: choice(kw, "bottom", &[("wall", Bottom::Wall), ("free", Bottom::Free)])?,
+            kicks: kicks.into_iter().map(|(grain, velocity)| Kick { grain, velocity }).collect(),
+            blocks: blocks
+                .into_iter()
+                .map(|(depth, count, mass)| Impurities { depth, count, mass })
+                .collect(),
+            profile: Profile {
+                disorder: Disorder {
+                    of: choice(
+                        kw,
+                        "disorder_of",
+                        &[("mass", DisorderOf::Mass), ("radius", DisorderOf::Radius)],
+                    )?,
+                    law: choice(
+                        kw,
+                        "disorder_law",
+                        &[("uniform", DisorderLaw::Uniform), ("lognormal", DisorderLaw::Lognormal)],
+                    )?,
+                    ..Disorder::default()
+                },
+                ..Profile::default()
+            },
+            damping: Damping {
+                law: choice(
+                    kw,
+                    "damping_law",
+                    &[("hertz", DampingLaw::Hertz), ("linear", DampingLaw::Linear)],
+                )?,
+                ..Damping::default()
+            },
+            drive,
             ..ChainSpec::default()
         },
     };
@@ -200,18 +252,23 @@ fn results_dict<'py>(py: Python<'py>, r: &Results) -> PyResult<Bound<'py, PyDict
     chains.set_item("impulse", column(&|s| s.impulse))?;
     d.set_item("chains", chains)?;
 
-    let (mut chain, mut t, mut e) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut chain, mut t, mut e, mut w, mut work) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for c in &r.chains {
-        for (time, energy) in c.energy_times.iter().zip(&c.energy) {
+        for (i, (time, energy)) in c.energy_times.iter().zip(&c.energy).enumerate() {
             chain.push(c.chain as u64);
             t.push(*time);
             e.push(*energy);
+            w.push(c.dissipated.get(i).copied().unwrap_or(0.0));
+            work.push(c.work.get(i).copied().unwrap_or(0.0));
         }
     }
     let energy = PyDict::new(py);
     energy.set_item("chain", array(py, chain))?;
     energy.set_item("t", array(py, t))?;
     energy.set_item("energy", array(py, e))?;
+    energy.set_item("dissipated", array(py, w))?;
+    energy.set_item("work", array(py, work))?;
     d.set_item("energy", energy)?;
 
     let (mut chain, mut t, mut grain, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());

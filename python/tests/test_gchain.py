@@ -234,3 +234,28 @@ def test_bench_refuses_what_the_cli_refuses():
     for kwargs, needle in [(dict(chains=0), "invalid chains"), (dict(budget=float("nan")), "invalid budget")]:
         with pytest.raises(ValueError, match=needle):
             gchain.bench(backend="cpu", precision="f64", method="verlet", **kwargs)
+
+
+def test_general_chain_keywords_reach_the_library_and_energy_balances():
+    # A damped, dragged, tapered chain with two kicks and a heavy block: E + W = E(0).
+    r = gchain.run(
+        grains=80,
+        impurity_count=0,
+        impulse=0.2,
+        kicks=[(40, -0.1)],
+        impurity_blocks=[(60, 3, 4.0)],
+        taper=0.002,
+        damping=1e-3,
+        drag=0.01,
+        t_end=2.0,
+        probes=[10, 70],
+        backend="cpu",
+        method="rk4",
+    )
+    e = np.asarray(r.energy["energy"])
+    w = np.asarray(r.energy["dissipated"])
+    assert w[-1] > 0.01 * e[0]
+    # RK4 at dt = 1e-3 balances to its own accuracy (orders: tests/general_chains.rs).
+    assert np.max(np.abs(e + w - e[0])) < 1e-6 * e[0]
+    with pytest.raises(ValueError, match="kick"):
+        gchain.run(grains=80, kicks=[(81, 1.0)], backend="cpu", t_end=0.1)

@@ -397,6 +397,105 @@ pub struct ChainArgs {
     /// What is below the last grain.
     #[arg(long, value_enum, default_value = "wall")]
     pub bottom: BottomArg,
+    #[command(flatten)]
+    pub general: GeneralArgs,
+}
+
+/// The general-chain flags (PHYSICS.md, "General chains"); list-valued ones are axes.
+#[derive(Args, Debug, Clone)]
+pub struct GeneralArgs {
+    /// Initial kicks GRAIN:V, repeatable or comma-separated (1:1,200:-1); replaces
+    /// --impulse and --impulse-grain.
+    #[arg(long, action = clap::ArgAction::Append, allow_hyphen_values = true)]
+    pub kick: Vec<String>,
+    /// A further impurity block DEPTH:COUNT:MASS (light or heavy), repeatable; beside the
+    /// block of --impurity-depth/count/mass (--impurity-count 0 leaves only these).
+    #[arg(long, action = clap::ArgAction::Append)]
+    pub impurity_block: Vec<String>,
+    /// Taper Q: each radius is (1 - Q) times the one above; masses go as R^3.
+    #[arg(long, value_delimiter = ',', default_value = "0", allow_negative_numbers = true)]
+    pub taper: Vec<f64>,
+    /// Decorated chain: even grains have this times the radius of odd ones.
+    #[arg(long, value_delimiter = ',', default_value = "1", allow_negative_numbers = true)]
+    pub decoration: Vec<f64>,
+    /// Random disorder of masses or radii: the spread of each grain's factor.
+    #[arg(long, value_delimiter = ',', default_value = "0", allow_negative_numbers = true)]
+    pub disorder: Vec<f64>,
+    /// What the disorder perturbs.
+    #[arg(long, value_enum, default_value = "mass")]
+    pub disorder_of: DisorderOfArg,
+    /// Distribution of the disorder factor: 1 + spread U(-1, 1), or exp(spread N(0, 1)).
+    #[arg(long, value_enum, default_value = "uniform")]
+    pub disorder_law: DisorderLawArg,
+    /// Seeds of the disorder (one realisation each).
+    #[arg(long, value_delimiter = ',', default_value = "0")]
+    pub disorder_seed: Vec<u64>,
+    /// Profile files, CSV `grain,radius[,mass]` (radii in the diameter's units); each a chain.
+    #[arg(long, value_delimiter = ',')]
+    pub profile: Vec<PathBuf>,
+    /// Static precompression F0 on grain 1 from above.
+    #[arg(long, value_delimiter = ',', default_value = "0", allow_negative_numbers = true)]
+    pub precompression: Vec<f64>,
+    /// Contact damping: gamma (a time) for the hertz law, c for the linear law.
+    #[arg(long, value_delimiter = ',', default_value = "0", allow_negative_numbers = true)]
+    pub damping: Vec<f64>,
+    /// The damping law of the contacts.
+    #[arg(long, value_enum, default_value = "hertz")]
+    pub damping_law: DampingLawArg,
+    /// On-site drag zeta: a force -zeta v on every grain.
+    #[arg(long, value_delimiter = ',', default_value = "0", allow_negative_numbers = true)]
+    pub drag: Vec<f64>,
+    /// A driven boundary END:KIND:SHAPE:PARAMS: END top|bottom, KIND displacement (a wall
+    /// at w(t)) or force (a piston pressing with F(t)), SHAPE sine:A:FREQ,
+    /// gaussian:A:T0:WIDTH, half-sine:A:DURATION or file:PATH (CSV t,value); positive
+    /// values point into the chain.
+    #[arg(long, allow_hyphen_values = true)]
+    pub drive: Option<String>,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DisorderOfArg {
+    Mass,
+    Radius,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DisorderLawArg {
+    Uniform,
+    Lognormal,
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum DampingLawArg {
+    Hertz,
+    Linear,
+}
+
+impl From<DisorderOfArg> for gchain::model::general::DisorderOf {
+    fn from(d: DisorderOfArg) -> Self {
+        match d {
+            DisorderOfArg::Mass => Self::Mass,
+            DisorderOfArg::Radius => Self::Radius,
+        }
+    }
+}
+
+impl From<DisorderLawArg> for gchain::model::general::DisorderLaw {
+    fn from(d: DisorderLawArg) -> Self {
+        match d {
+            DisorderLawArg::Uniform => Self::Uniform,
+            DisorderLawArg::Lognormal => Self::Lognormal,
+        }
+    }
+}
+
+impl From<DampingLawArg> for gchain::model::DampingLaw {
+    fn from(d: DampingLawArg) -> Self {
+        match d {
+            DampingLawArg::Hertz => Self::Hertz,
+            DampingLawArg::Linear => Self::Linear,
+        }
+    }
 }
 
 #[derive(Args, Debug, Clone)]

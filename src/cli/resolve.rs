@@ -7,11 +7,13 @@
 use std::path::{Path, PathBuf};
 
 use gchain::config;
+use gchain::config::general;
 use gchain::durable::Shard;
 use gchain::experiment::sweep::Sweep;
 use gchain::integrate::Method;
 use gchain::io::Format;
-use gchain::model::ChainSpec;
+use gchain::model::general::Disorder;
+use gchain::model::{ChainSpec, Damping, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
 use gchain::throughput::budget_steps;
@@ -51,8 +53,25 @@ pub struct ScatterConfig {
 }
 
 /// The ensemble of the list-valued chain flags.
-fn ensemble_spec(a: &ChainArgs) -> EnsembleSpec {
-    EnsembleSpec {
+fn ensemble_spec(a: &ChainArgs, explicit: Explicit) -> Result<EnsembleSpec> {
+    let g = &a.general;
+    let kicks: Vec<Kick> =
+        g.kick.iter().map(|k| general::parse_kicks(k)).collect::<Result<Vec<_>>>()?.concat();
+    if !kicks.is_empty() && (explicit("impulse") || explicit("impulse_grain")) {
+        return Err(Error::invalid(
+            "kick",
+            "--kick replaces --impulse and --impulse-grain; give the first kick as --kick GRAIN:V instead",
+        ));
+    }
+    let (impulse, impulse_grain, kicks) = match kicks.split_first() {
+        Some((first, rest)) => (vec![first.velocity], first.grain, rest.to_vec()),
+        None => (a.impulse.clone(), a.impulse_grain, Vec::new()),
+    };
+    let blocks = g.impurity_block.iter().map(|b| general::parse_block(b)).collect::<Result<Vec<_>>>()?;
+    let profile = g.profile.iter().map(|p| general::read_profile(p)).collect::<Result<Vec<_>>>()?;
+    let drive = g.drive.as_deref().map(|d| general::parse_drive(d, Path::new("."))).transpose()?;
+    let defaults = ChainSpec::default();
+    Ok(EnsembleSpec {
         grains: a.grains.clone(),
         exponent: a.exponent.clone(),
         eta: a.eta.clone(),
@@ -60,16 +79,36 @@ fn ensemble_spec(a: &ChainArgs) -> EnsembleSpec {
         impurity_count: a.impurity_count.clone(),
         impurity_mass: a.impurity_mass.clone(),
         impurity_depth: a.impurity_depth.clone(),
-        impulse: a.impulse.clone(),
+        impulse,
+        taper: g.taper.clone(),
+        decoration: g.decoration.clone(),
+        disorder: g.disorder.clone(),
+        disorder_seed: g.disorder_seed.clone(),
+        profile,
+        precompression: g.precompression.clone(),
+        damping: g.damping.clone(),
+        drag: g.drag.clone(),
         zip: vec![],
         base: ChainSpec {
             grain_mass: a.grain_mass,
             diameter: a.diameter,
-            impulse_grain: a.impulse_grain,
+            impulse_grain,
             bottom: a.bottom.into(),
-            ..ChainSpec::default()
+            kicks,
+            blocks,
+            profile: Profile {
+                disorder: Disorder {
+                    of: g.disorder_of.into(),
+                    law: g.disorder_law.into(),
+                    ..Disorder::default()
+                },
+                ..Profile::default()
+            },
+            damping: Damping { law: g.damping_law.into(), ..defaults.damping },
+            drive,
+            ..defaults
         },
-    }
+    })
 }
 
 fn run_plan(a: &RunArgs) -> RunPlan {
@@ -131,7 +170,7 @@ fn place(
 
 impl RunConfig {
     pub fn from_args(a: &RunArgs, explicit: Explicit) -> Result<RunConfig> {
-        let flags_spec = ensemble_spec(&a.chain);
+        let flags_spec = ensemble_spec(&a.chain, explicit)?;
         let flags_plan = run_plan(a);
         let flags_place = (a.device.backend.into(), a.device.adapter.clone(), a.out.clone());
         let (spec, plan, (backend, adapter, out)) = match &a.durable.config {
@@ -152,6 +191,22 @@ impl RunConfig {
                     "diameter" => e.base.diameter, flags_spec.base.diameter;
                     "impulse_grain" => e.base.impulse_grain, flags_spec.base.impulse_grain;
                     "bottom" => e.base.bottom, flags_spec.base.bottom;
+                    "kick" => e.impulse, flags_spec.impulse;
+                    "kick" => e.base.impulse_grain, flags_spec.base.impulse_grain;
+                    "kick" => e.base.kicks, flags_spec.base.kicks;
+                    "impurity_block" => e.base.blocks, flags_spec.base.blocks;
+                    "taper" => e.taper, flags_spec.taper;
+                    "decoration" => e.decoration, flags_spec.decoration;
+                    "disorder" => e.disorder, flags_spec.disorder;
+                    "disorder_seed" => e.disorder_seed, flags_spec.disorder_seed;
+                    "disorder_of" => e.base.profile.disorder.of, flags_spec.base.profile.disorder.of;
+                    "disorder_law" => e.base.profile.disorder.law, flags_spec.base.profile.disorder.law;
+                    "profile" => e.profile, flags_spec.profile;
+                    "precompression" => e.precompression, flags_spec.precompression;
+                    "damping" => e.damping, flags_spec.damping;
+                    "damping_law" => e.base.damping.law, flags_spec.base.damping.law;
+                    "drag" => e.drag, flags_spec.drag;
+                    "drive" => e.base.drive, flags_spec.base.drive;
                     "method" => p.integration.method, flags_plan.integration.method;
                     "precision" => p.integration.precision, flags_plan.integration.precision;
                     "dt" => p.integration.dt, flags_plan.integration.dt;

@@ -23,6 +23,7 @@
 //! (`experiment::sweep::ResolvedConfig`) parses back as a sweep file. Run files
 //! (`gchain run --config`) are read by [`load_run`].
 
+pub mod general;
 pub mod run_file;
 pub mod sweep_file;
 

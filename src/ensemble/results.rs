@@ -75,6 +75,10 @@ pub struct ChainResult {
     pub energy_times: Vec<f64>,
     /// Total energy relative to equilibrium at `energy_times`.
     pub energy: Vec<f64>,
+    /// Work taken by dampers and drag since t = 0, at `energy_times` (zeros without).
+    pub dissipated: Vec<f64>,
+    /// Work done by the drive since t = 0, at `energy_times` (zeros without).
+    pub work: Vec<f64>,
     /// `(time, v of every grain)` snapshots.
     pub snapshots: Vec<(f64, Vec<f64>)>,
     pub stats: Stats,
@@ -86,10 +90,15 @@ impl ChainResult {
         self.failure.is_none()
     }
 
-    /// max_t |E(t) - E(0)| / |E(0)| (absolute where E(0) = 0), if energy was recorded.
+    /// The energy balance's error, max_t |E(t) + W(t) - W_drive(t) - E(0)| / |E(0)|
+    /// (absolute where E(0) = 0), if energy was recorded; W and W_drive are zero for a
+    /// conservative chain, where this is the energy drift.
     pub fn energy_drift(&self) -> Option<f64> {
         let e0 = *self.energy.first()?;
-        let drift = self.energy.iter().map(|x| (x - e0).abs()).fold(0.0, f64::max);
+        let at = |i: usize| {
+            self.dissipated.get(i).copied().unwrap_or(0.0) - self.work.get(i).copied().unwrap_or(0.0)
+        };
+        let drift = self.energy.iter().enumerate().map(|(i, x)| (x + at(i) - e0).abs()).fold(0.0, f64::max);
         Some(if e0 != 0.0 { drift / e0.abs() } else { drift })
     }
 }
@@ -146,6 +155,8 @@ impl Results {
                 samples,
                 energy_times: r.energy_times,
                 energy: r.energy,
+                dissipated: r.dissipated,
+                work: r.work,
                 snapshots: r.snapshots,
                 stats: r.stats,
                 failure: r.failure,

@@ -7,12 +7,29 @@ use std::path::Path;
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::model::{ChainSpec, Impurities};
+use crate::model::general::{Disorder, Listed};
+use crate::model::{ChainSpec, Damping, Impurities, Profile};
 use crate::simulate::RunPlan;
 
 /// Names of the ensemble axes, as in flags, run files and `zip` groups.
-pub const RUN_AXES: [&str; 8] =
-    ["grains", "exponent", "eta", "gravity", "impurity_count", "impurity_mass", "impurity_depth", "impulse"];
+pub const RUN_AXES: [&str; 16] = [
+    "grains",
+    "exponent",
+    "eta",
+    "gravity",
+    "impurity_count",
+    "impurity_mass",
+    "impurity_depth",
+    "impulse",
+    "taper",
+    "decoration",
+    "disorder",
+    "disorder_seed",
+    "profile",
+    "precompression",
+    "damping",
+    "drag",
+];
 
 /// Most chains one ensemble may hold.
 pub const MAX_CHAINS: usize = 10_000_000;
@@ -28,9 +45,53 @@ pub struct EnsembleSpec {
     pub impurity_mass: Vec<f64>,
     pub impurity_depth: Vec<usize>,
     pub impulse: Vec<f64>,
+    /// Taper Q of the radii (PHYSICS.md, "General chains"). Default [0].
+    #[serde(default = "zero", skip_serializing_if = "is_zero")]
+    pub taper: Vec<f64>,
+    /// Radius ratio of even to odd grains. Default [1].
+    #[serde(default = "one", skip_serializing_if = "is_one")]
+    pub decoration: Vec<f64>,
+    /// Spread of the random disorder (`base.profile.disorder` says of what and how). Default [0].
+    #[serde(default = "zero", skip_serializing_if = "is_zero")]
+    pub disorder: Vec<f64>,
+    /// Seeds of the disorder's realisations. Default [0].
+    #[serde(default = "seed", skip_serializing_if = "is_seed")]
+    pub disorder_seed: Vec<u64>,
+    /// Profiles read from files; empty = none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub profile: Vec<Listed>,
+    /// Static precompression F0. Default [0].
+    #[serde(default = "zero", skip_serializing_if = "is_zero")]
+    pub precompression: Vec<f64>,
+    /// Contact damping coefficient (`base.damping.law` says which law). Default [0].
+    #[serde(default = "zero", skip_serializing_if = "is_zero")]
+    pub damping: Vec<f64>,
+    /// On-site drag zeta. Default [0].
+    #[serde(default = "zero", skip_serializing_if = "is_zero")]
+    pub drag: Vec<f64>,
     pub zip: Vec<Vec<String>>,
-    /// Everything not swept: grain mass, diameter, impulse grain, bottom.
+    /// Everything not swept: grain mass, diameter, impulse grain, bottom, further kicks and
+    /// impurity blocks, the laws of damping and disorder, the drive.
     pub base: ChainSpec,
+}
+
+fn zero() -> Vec<f64> {
+    vec![0.0]
+}
+fn one() -> Vec<f64> {
+    vec![1.0]
+}
+fn seed() -> Vec<u64> {
+    vec![0]
+}
+fn is_zero(v: &Vec<f64>) -> bool {
+    *v == zero()
+}
+fn is_one(v: &Vec<f64>) -> bool {
+    *v == one()
+}
+fn is_seed(v: &Vec<u64>) -> bool {
+    *v == seed()
 }
 
 impl Default for EnsembleSpec {
@@ -45,6 +106,14 @@ impl Default for EnsembleSpec {
             impurity_mass: vec![d.impurities.mass],
             impurity_depth: vec![d.impurities.depth],
             impulse: vec![d.impulse],
+            taper: zero(),
+            decoration: one(),
+            disorder: zero(),
+            disorder_seed: seed(),
+            profile: Vec::new(),
+            precompression: zero(),
+            damping: zero(),
+            drag: zero(),
             zip: vec![],
             base: d,
         }
@@ -63,6 +132,14 @@ impl EnsembleSpec {
             self.impurity_mass.len(),
             self.impurity_depth.len(),
             self.impulse.len(),
+            self.taper.len(),
+            self.decoration.len(),
+            self.disorder.len(),
+            self.disorder_seed.len(),
+            self.profile.len().max(1),
+            self.precompression.len(),
+            self.damping.len(),
+            self.drag.len(),
         ];
         let names: Vec<String> = RUN_AXES.iter().map(|n| n.replace('_', "-")).collect();
         let names: Vec<&str> = names.iter().map(String::as_str).collect();
@@ -73,6 +150,19 @@ impl EnsembleSpec {
         indices
             .into_iter()
             .map(|i| {
+                let b = &self.base;
+                let profile = Profile {
+                    taper: self.taper[i[8]],
+                    decoration: self.decoration[i[9]],
+                    disorder: Disorder {
+                        spread: self.disorder[i[10]],
+                        seed: self.disorder_seed[i[11]],
+                        ..b.profile.disorder
+                    },
+                    listed: self.profile.get(i[12]).cloned().or_else(|| b.profile.listed.clone()),
+                };
+                let damping =
+                    Damping { coefficient: self.damping[i[14]], drag: self.drag[i[15]], ..b.damping };
                 let spec = ChainSpec {
                     grains: self.grains[i[0]],
                     exponent: self.exponent[i[1]],
@@ -84,6 +174,9 @@ impl EnsembleSpec {
                         depth: self.impurity_depth[i[6]],
                     },
                     impulse: self.impulse[i[7]],
+                    profile,
+                    precompression: self.precompression[i[13]],
+                    damping,
                     ..self.base.clone()
                 };
                 spec.validate()?;

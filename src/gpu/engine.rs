@@ -76,7 +76,7 @@ pub const BINDINGS: [Binding; 9] = [
     binding("run", 0, false),
     binding("coeffs", 1, false),
     binding("chain_u32", 2, false),
-    binding("chain_eta", 3, false),
+    binding("contact_eta", 3, false),
     binding("grain_const", 4, false),
     binding("state", 5, true),
     binding("samples", 6, true),
@@ -97,6 +97,12 @@ pub fn gpu_supports(ctx: &GpuContext, chain: &Chain, plan: &RunPlan) -> Result<(
         return Err(Error::invalid(
             "method",
             "Bulirsch-Stoer is adaptive and runs on the CPU only; use --method verlet|rk4 on the GPU or --backend cpu",
+        ));
+    }
+    if chain.spec.is_dissipative_or_driven() {
+        return Err(Error::invalid(
+            "backend",
+            "damping, drag and driven boundaries run on the CPU integrators only, so far; use --backend cpu",
         ));
     }
     if !chain.law.is_sqrt_only() {
@@ -514,12 +520,12 @@ impl<'a> GpuRun<'a> {
         let device = &ctx.device;
         let key = kernel.key;
         let size = std::mem::size_of::<T>() as u64;
-        let nc = packed.chain_eta.len();
+        let nc = packed.chain_u32.len() / packed.u32_stride;
         let coeffs = [T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0)];
         let none = wgpu::BufferUsages::empty();
         let coeffs_buf = ctx.storage("coeffs", bytemuck::cast_slice(&coeffs), none);
         let chain_u32_buf = ctx.storage("chain_u32", bytemuck::cast_slice(&packed.chain_u32), none);
-        let eta_buf = ctx.storage("chain_eta", bytemuck::cast_slice(&packed.chain_eta), none);
+        let eta_buf = ctx.storage("contact_eta", bytemuck::cast_slice(&packed.contact_eta), none);
         let const_buf = ctx.storage("grain_const", bytemuck::cast_slice(&packed.grain_const), none);
         let state_buf =
             ctx.storage("state", bytemuck::cast_slice(&packed.state), wgpu::BufferUsages::COPY_SRC);
@@ -653,7 +659,9 @@ impl<'a> GpuRun<'a> {
             let v = &state[(c * 3 + 1) * np..][..n];
             if event.energy {
                 record.energy_times.push(event.time);
-                record.energy.push(total_energy(chains[c], psi, v));
+                record.energy.push(total_energy(chains[c], psi, v, event.time));
+                record.dissipated.push(0.0);
+                record.work.push(0.0);
             }
             if event.snapshot.is_some() {
                 record.snapshots.push((event.time, v.iter().map(|x| x.f64()).collect()));
@@ -671,7 +679,8 @@ struct Packed<T> {
     probe_slots: usize,
     /// Grains per chain in the buffers.
     padded: usize,
-    chain_eta: Vec<T>,
+    /// `[chain][grain]`: eta_k of the contact below the grain.
+    contact_eta: Vec<T>,
     /// `[chain][row][grain]`: 1/m, delta, sqrt(delta), static force.
     grain_const: Vec<T>,
     /// `[chain][row][grain]`: psi, v, a at t = 0.
@@ -686,13 +695,13 @@ fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize) -> Packed<T> {
     let probe_slots = probes.len().max(1);
     let u32_stride = 2 + probe_slots;
     let mut chain_u32 = vec![0u32; nc * u32_stride];
-    let mut chain_eta = vec![T::zero(); nc];
+    let mut contact_eta = vec![T::zero(); nc * np];
     let mut grain_const = vec![T::zero(); nc * 4 * np];
     let mut state = vec![T::zero(); nc * 3 * np];
     chains
         .par_iter()
         .zip(chain_u32.par_chunks_mut(u32_stride))
-        .zip(chain_eta.par_iter_mut())
+        .zip(contact_eta.par_chunks_mut(np))
         .zip(grain_const.par_chunks_mut(4 * np))
         .zip(state.par_chunks_mut(3 * np))
         .for_each(|((((chain, info), eta), constants), state)| {
@@ -703,7 +712,7 @@ fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize) -> Packed<T> {
             for q in 0..probe_slots {
                 info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
             }
-            *eta = k.eta;
+            eta[..n].copy_from_slice(&k.eta);
             let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
             for (r, row) in rows.iter().enumerate() {
                 constants[r * np..][..n].copy_from_slice(row);
@@ -716,7 +725,7 @@ fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize) -> Packed<T> {
             state[np..][..n].copy_from_slice(&v);
             state[2 * np..][..n].copy_from_slice(&acc);
         });
-    Packed { chain_u32, u32_stride, probe_slots, padded: np, chain_eta, grain_const, state }
+    Packed { chain_u32, u32_stride, probe_slots, padded: np, contact_eta, grain_const, state }
 }
 
 /// The device buffers of one batch that the host touches after upload.

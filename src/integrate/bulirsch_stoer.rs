@@ -18,10 +18,14 @@
 //! behind strong pulses.
 
 use crate::integrate::{State, Stats};
+use crate::model::chain::Power;
 use crate::model::ChainConstants;
 use crate::real::Real;
 
 const KMAX: usize = 8;
+/// Components after psi and v: the dampers' work and the drive's, integrated with the
+/// chain so that they share its accuracy.
+const WORK: usize = 2;
 const IMAX: usize = KMAX + 1;
 const STEPFAC1: f64 = 0.65;
 const STEPFAC2: f64 = 0.94;
@@ -65,6 +69,10 @@ pub struct BulirschStoer<T> {
     z_prev: Vec<T>,
     z_cur: Vec<T>,
     acc0: Vec<T>,
+    /// Power at `y0`, the slope of the work components.
+    power0: Power,
+    /// Time at `y0`.
+    t0: f64,
     acc: Vec<T>,
     force: Vec<T>,
     stats: Stats,
@@ -99,12 +107,14 @@ impl<T: Real> BulirschStoer<T> {
             h_next: initial_step,
             first_step: true,
             prev_reject: false,
-            y0: z(2 * grains),
-            y: z(2 * grains),
-            table: (0..KMAX).map(|_| z(2 * grains)).collect(),
-            z_prev: z(2 * grains),
-            z_cur: z(2 * grains),
+            y0: z(2 * grains + WORK),
+            y: z(2 * grains + WORK),
+            table: (0..KMAX).map(|_| z(2 * grains + WORK)).collect(),
+            z_prev: z(2 * grains + WORK),
+            z_cur: z(2 * grains + WORK),
             acc0: z(grains),
+            power0: Power::default(),
+            t0: 0.0,
             acc: z(grains),
             force: z(grains + 1),
             stats: Stats::default(),
@@ -138,7 +148,9 @@ impl<T: Real> BulirschStoer<T> {
     ) -> Result<(), BsFailure> {
         let n = self.n;
         self.y0[..n].copy_from_slice(&state.psi);
-        self.y0[n..].copy_from_slice(&state.v);
+        self.y0[n..2 * n].copy_from_slice(&state.v);
+        self.y0[2 * n] = T::of(state.dissipated);
+        self.y0[2 * n + 1] = T::of(state.drive_work);
         while *t < t_end {
             let remaining = t_end - *t;
             let natural = self.h_next;
@@ -156,7 +168,9 @@ impl<T: Real> BulirschStoer<T> {
             }
         }
         state.psi.copy_from_slice(&self.y0[..n]);
-        state.v.copy_from_slice(&self.y0[n..]);
+        state.v.copy_from_slice(&self.y0[n..2 * n]);
+        state.dissipated = self.y0[2 * n].f64();
+        state.drive_work = self.y0[2 * n + 1].f64();
         Ok(())
     }
 
@@ -172,14 +186,20 @@ impl<T: Real> BulirschStoer<T> {
             self.z_cur[i] = self.y0[i] + h * self.y0[n + i];
             self.z_cur[n + i] = self.y0[n + i] + h * self.acc0[i];
         }
+        self.z_cur[2 * n] = self.y0[2 * n] + h * T::of(self.power0.dissipated);
+        self.z_cur[2 * n + 1] = self.y0[2 * n + 1] + h * T::of(self.power0.drive);
         // z_{m+1} = z_{m-1} + 2h f(z_m).
-        for _ in 1..steps {
-            chain.accelerations(&self.z_cur[..n], &mut self.force, &mut self.acc);
+        for m in 1..steps {
+            let t = self.t0 + big_h * m as f64 / steps as f64;
+            let (psi, v) = self.z_cur[..2 * n].split_at(n);
+            let power = chain.dynamics(psi, v, t, &mut self.force, &mut self.acc);
             let (zp, zc, acc) = (&mut self.z_prev, &self.z_cur, &self.acc);
             for i in 0..n {
                 zp[i] += two_h * zc[n + i];
                 zp[n + i] += two_h * acc[i];
             }
+            zp[2 * n] += two_h * T::of(power.dissipated);
+            zp[2 * n + 1] += two_h * T::of(power.drive);
             std::mem::swap(&mut self.z_prev, &mut self.z_cur);
         }
         self.stats.force_evaluations += steps as u64 - 1;
@@ -226,7 +246,9 @@ impl<T: Real> BulirschStoer<T> {
         last_step: bool,
     ) -> Result<f64, BsFailure> {
         let n = self.n;
-        chain.accelerations(&self.y0[..n], &mut self.force, &mut self.acc0);
+        let (psi, v) = self.y0[..2 * n].split_at(n);
+        self.power0 = chain.dynamics(psi, v, t, &mut self.force, &mut self.acc0);
+        self.t0 = t;
         self.stats.force_evaluations += 1;
         let mut hopt = [0.0f64; IMAX];
         let mut work = [0.0f64; IMAX];

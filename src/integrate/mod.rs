@@ -23,9 +23,18 @@ pub use verlet::Verlet;
 pub struct State<T> {
     pub psi: Vec<T>,
     pub v: Vec<T>,
+    /// Work W taken by dampers and drag since t = 0 (zero for a conservative chain).
+    pub dissipated: f64,
+    /// Work done on the chain by its drive since t = 0.
+    pub drive_work: f64,
 }
 
 impl<T: Real> State<T> {
+    /// The state `(psi, v)` at t = 0, before any work.
+    pub fn new(psi: Vec<T>, v: Vec<T>) -> State<T> {
+        State { psi, v, dissipated: 0.0, drive_work: 0.0 }
+    }
+
     /// Index of the first grain whose displacement or velocity is not finite.
     pub fn first_non_finite(&self) -> Option<usize> {
         self.psi.iter().zip(&self.v).position(|(p, v)| !(p.is_finite() && v.is_finite()))

@@ -12,6 +12,10 @@ pub struct Rk4<T> {
     sixth_dt: T,
     stage_psi: Vec<T>,
     a: [Vec<T>; 3],
+    /// The general path's stage velocities, fourth acceleration and force scratch.
+    stage_v: Vec<T>,
+    a4: Vec<T>,
+    force: Vec<T>,
     stats: Stats,
 }
 
@@ -25,6 +29,9 @@ impl<T: Real> Rk4<T> {
             sixth_dt: T::of(dt / 6.0),
             stage_psi: z(),
             a: [z(), z(), z()],
+            stage_v: z(),
+            a4: z(),
+            force: vec![T::zero(); n + 1],
             stats: Stats::default(),
         }
     }
@@ -45,6 +52,46 @@ impl<T: Real> Rk4<T> {
 
         let coefficients = (h, h2, h6, two);
         crate::model::forces::with_law!(chain, law => fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, law))
+    }
+}
+
+impl<T: Real> Rk4<T> {
+    /// One step of the same scheme for chains whose forces depend on velocity or time
+    /// (damping, drag, a drive), from time `t`; the dampers' and drive's work is a fifth
+    /// and sixth component of the state, integrated by the same stages.
+    fn rk4_general_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, t: f64) {
+        let n = chain.grains();
+        let (h, h2, h6) = (self.dt, self.half_dt, self.sixth_dt);
+        let two = T::of(2.0);
+        let [a1, a2, a3] = &mut self.a;
+        let (sp, sv, a4, g) = (&mut self.stage_psi, &mut self.stage_v, &mut self.a4, &mut self.force);
+        let p1 = chain.dynamics(&state.psi, &state.v, t, g, a1);
+        for j in 0..n {
+            sp[j] = state.psi[j] + h2 * state.v[j];
+            sv[j] = state.v[j] + h2 * a1[j];
+        }
+        let p2 = chain.dynamics(sp, sv, t + h2.f64(), g, a2);
+        for j in 0..n {
+            sp[j] = state.psi[j] + h2 * (state.v[j] + h2 * a1[j]);
+            sv[j] = state.v[j] + h2 * a2[j];
+        }
+        let p3 = chain.dynamics(sp, sv, t + h2.f64(), g, a3);
+        for j in 0..n {
+            sp[j] = state.psi[j] + h * (state.v[j] + h2 * a2[j]);
+            sv[j] = state.v[j] + h * a3[j];
+        }
+        let p4 = chain.dynamics(sp, sv, t + h.f64(), g, a4);
+        for j in 0..n {
+            let v = state.v[j];
+            let x2 = v + h2 * a1[j];
+            let x3 = v + h2 * a2[j];
+            let x4 = v + h * a3[j];
+            state.psi[j] = (state.psi[j] + h6 * (v + two * (x2 + x3) + x4)).flush_tiny();
+            state.v[j] = (v + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4[j])).flush_tiny();
+        }
+        let sixth = h6.f64();
+        state.dissipated += sixth * (p1.dissipated + 2.0 * (p2.dissipated + p3.dissipated) + p4.dissipated);
+        state.drive_work += sixth * (p1.drive + 2.0 * (p2.drive + p3.drive) + p4.drive);
     }
 }
 
@@ -87,6 +134,15 @@ fn fused_step<T: Real, L: Law<T>>(
 
 impl<T: Real> FixedStep<T> for Rk4<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        if chain.general.is_some() {
+            for s in 0..steps {
+                let t = (self.stats.steps + s) as f64 * self.dt.f64();
+                self.rk4_general_step(chain, state, t);
+            }
+            self.stats.steps += steps;
+            self.stats.force_evaluations += 4 * steps;
+            return;
+        }
         let run = |rk4: &mut Self, state: &mut State<T>| {
             for _ in 0..steps {
                 rk4.rk4_step(chain, state);

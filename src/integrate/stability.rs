@@ -10,17 +10,22 @@
 //! lightest mass meeting at `v_i` store their relative kinetic energy
 //! `(m/2) v_i^2 / 2 = eta u^(p+1) / (p+1)`. For p > 1 the stiffness grows with
 //! compression, so this bounds the dynamic stiffness of a pulse that does not focus.
+//!
+//! Damping adds a real part to the eigenvalues: `gamma omega^2` for the hertz law (it
+//! scales the stiffness), `2 c / m` for a linear dashpot, `zeta / m` for drag. Adding it
+//! to `omega` keeps the bound conservative for the lightly damped chains of interest.
 
 use crate::integrate::Method;
 use crate::model::Chain;
 
 /// An upper bound on the chain's highest angular frequency during the run.
 pub fn max_angular_frequency(chain: &Chain) -> f64 {
-    let (p, eta) = (chain.spec.exponent, chain.spec.eta);
+    let p = chain.spec.exponent;
+    let eta_max = chain.eta.iter().cloned().fold(chain.spec.eta, f64::max);
     let m_min = chain.mass.iter().cloned().fold(f64::INFINITY, f64::min);
-    let v = chain.spec.impulse.abs();
-    let kick = ((p + 1.0) * 0.5 * m_min * v * v / (2.0 * eta)).powf(1.0 / (p + 1.0));
-    let stiffness = |k: usize| p * eta * (chain.delta[k] + kick).powf(p - 1.0);
+    let v = chain.spec.largest_kick();
+    let kick = ((p + 1.0) * 0.5 * m_min * v * v / (2.0 * eta_max)).powf(1.0 / (p + 1.0));
+    let stiffness = |k: usize| p * chain.eta[k] * (chain.delta[k] + kick).powf(p - 1.0);
     let n = chain.grains();
     let mut omega2: f64 = 0.0;
     for j in 0..n {
@@ -28,7 +33,13 @@ pub fn max_angular_frequency(chain: &Chain) -> f64 {
         let below = if j + 1 < n || chain.has_wall() { stiffness(j) } else { 0.0 };
         omega2 = omega2.max(2.0 * (above + below) / chain.mass[j]);
     }
-    omega2.sqrt()
+    let omega = omega2.sqrt();
+    let d = &chain.spec.damping;
+    let damping = match d.law {
+        crate::model::DampingLaw::Hertz => d.coefficient * omega2,
+        crate::model::DampingLaw::Linear => 4.0 * d.coefficient / m_min,
+    };
+    omega + damping + d.drag / m_min
 }
 
 /// The largest stable step of a fixed-step `method`, or `None` for adaptive ones.

@@ -131,14 +131,37 @@ fn snapshots(r: &Results) -> Vec<Column> {
 }
 
 /// energy.csv's columns.
+/// `dissipated` is the work taken by dampers and drag so far, `work` (driven ensembles
+/// only) the drive's: E + dissipated - work stays E(0).
 fn energy(r: &Results) -> Vec<Column> {
-    let (mut chain, mut t, mut e) = (Vec::new(), Vec::new(), Vec::new());
+    let (mut chain, mut t, mut e, mut w, mut d) =
+        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for c in &r.chains {
         chain.extend(std::iter::repeat_n(c.chain as u64, c.energy.len()));
         t.extend_from_slice(&c.energy_times);
         e.extend_from_slice(&c.energy);
+        let zeros = || std::iter::repeat_n(0.0, c.energy.len());
+        if c.dissipated.len() == c.energy.len() {
+            w.extend_from_slice(&c.dissipated);
+        } else {
+            w.extend(zeros());
+        }
+        if c.work.len() == c.energy.len() {
+            d.extend_from_slice(&c.work);
+        } else {
+            d.extend(zeros());
+        }
     }
-    vec![Column::Whole("chain", chain), Column::Real("t", t), Column::Real("energy", e)]
+    let mut columns = vec![
+        Column::Whole("chain", chain),
+        Column::Real("t", t),
+        Column::Real("energy", e),
+        Column::Real("dissipated", w),
+    ];
+    if r.specs.iter().any(|s| s.drive.is_some()) {
+        columns.push(Column::Real("work", d));
+    }
+    columns
 }
 
 /// `chains.csv`: one row per chain of the ensemble, finished or not.

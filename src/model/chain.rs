@@ -3,21 +3,38 @@
 
 use crate::error::Result;
 use crate::model::forces::{ContactLaw, Law};
+use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signal};
 use crate::model::params::{Bottom, ChainSpec};
 use crate::real::Real;
+
+/// The contact above grain 1 of a chain whose top wall is driven in displacement.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct TopContact {
+    pub eta: f64,
+    /// Static overlap `(F0/eta)^(1/p)`: the wall carries the precompression.
+    pub delta: f64,
+    pub load: f64,
+}
 
 /// A chain ready to integrate, in f64.
 #[derive(Clone, Debug)]
 pub struct Chain {
     pub spec: ChainSpec,
     pub law: ContactLaw,
+    /// Radius R_j of grain j at index j-1 \[length\].
+    pub radius: Vec<f64>,
     /// Mass of grain j at index j-1.
     pub mass: Vec<f64>,
-    /// Static load of contact k, `L_k = g sum_{j<=k} m_j`, at index k-1 (N entries; the
-    /// last is the wall contact, unused with a free bottom).
+    /// Elastic constant eta_k of contact k at index k-1: eta sqrt(R*_k / (R_1/2)) between
+    /// grains, eta sqrt(R_N / R_1) on the wall (PHYSICS.md); eta itself for a uniform chain.
+    pub eta: Vec<f64>,
+    /// Static load of contact k, `L_k = F0 + g sum_{j<=k} m_j`, at index k-1 (N entries;
+    /// the last is the wall contact, unused with a free bottom).
     pub load: Vec<f64>,
-    /// Static overlap `delta_k = (L_k / eta)^(1/p)`.
+    /// Static overlap `delta_k = (L_k / eta_k)^(1/p)`.
     pub delta: Vec<f64>,
+    /// The contact above grain 1, when a top wall is driven in displacement.
+    pub top: Option<TopContact>,
 }
 
 impl Chain {
@@ -25,15 +42,51 @@ impl Chain {
     pub fn new(spec: &ChainSpec) -> Result<Chain> {
         spec.validate()?;
         let n = spec.grains;
-        let mass: Vec<f64> = (1..=n).map(|j| spec.mass_of(j)).collect();
+        let radius = radii(&spec.profile, n, spec.diameter);
+        let mass = masses(spec, &radius);
+        let r1 = radius[0];
+        let eta: Vec<f64> = (0..n)
+            .map(|k| {
+                let ratio = if k + 1 < n {
+                    let (a, b) = (radius[k], radius[k + 1]);
+                    if a == r1 && b == r1 {
+                        1.0
+                    } else {
+                        (a * b / (a + b)) / (r1 / 2.0)
+                    }
+                } else {
+                    radius[k] / r1
+                };
+                if ratio == 1.0 {
+                    spec.eta
+                } else {
+                    spec.eta * ratio.sqrt()
+                }
+            })
+            .collect();
         let mut load = Vec::with_capacity(n);
         let mut above = 0.0;
         for &m in &mass {
             above += m;
-            load.push(spec.gravity * above);
+            load.push(spec.precompression + spec.gravity * above);
         }
-        let delta = load.iter().map(|&l| (l / spec.eta).powf(1.0 / spec.exponent)).collect();
-        Ok(Chain { spec: spec.clone(), law: ContactLaw::for_exponent(spec.exponent), mass, load, delta })
+        let p = spec.exponent;
+        let delta = load.iter().zip(&eta).map(|(&l, &e)| (l / e).powf(1.0 / p)).collect();
+        let top = spec.has_top_wall().then(|| TopContact {
+            eta: spec.eta,
+            delta: (spec.precompression / spec.eta).powf(1.0 / p),
+            load: spec.precompression,
+        });
+        Ok(Chain {
+            spec: spec.clone(),
+            law: ContactLaw::for_exponent(p),
+            radius,
+            mass,
+            eta,
+            load,
+            delta,
+            top,
+        })
     }
 
     pub fn grains(&self) -> usize {
@@ -45,33 +98,123 @@ impl Chain {
         self.spec.bottom == Bottom::Wall
     }
 
-    /// Linear stiffness `p eta delta^(p-1)` of each contact at rest.
-    pub fn static_stiffness(&self) -> impl Iterator<Item = f64> + '_ {
-        let (p, eta) = (self.spec.exponent, self.spec.eta);
-        self.delta.iter().map(move |&d| p * eta * d.powf(p - 1.0))
+    /// Whether contact N is a force-driven piston instead of an elastic contact.
+    pub fn has_bottom_piston(&self) -> bool {
+        self.spec.drive.as_ref().is_some_and(|d| d.end == End::Bottom && d.kind == DriveKind::Force)
     }
 
-    /// The initial state: equilibrium at rest, then the impulse grain kicked downwards.
+    /// Linear stiffness `p eta_k delta_k^(p-1)` of each contact at rest.
+    pub fn static_stiffness(&self) -> impl Iterator<Item = f64> + '_ {
+        let p = self.spec.exponent;
+        self.delta.iter().zip(&self.eta).map(move |(&d, &eta)| p * eta * d.powf(p - 1.0))
+    }
+
+    /// The initial state: equilibrium, with every kicked grain at its velocity.
     pub fn initial_state<T: Real>(&self) -> (Vec<T>, Vec<T>) {
         let n = self.grains();
         let mut v = vec![T::zero(); n];
-        v[self.spec.impulse_grain - 1] = T::of(self.spec.impulse);
+        for kick in self.spec.all_kicks() {
+            v[kick.grain - 1] = T::of(kick.velocity);
+        }
         (vec![T::zero(); n], v)
     }
 
     /// The chain's constants in precision `T`.
     pub fn constants<T: Real>(&self) -> ChainConstants<T> {
+        let general = self.spec.is_dissipative_or_driven().then(|| self.general_constants());
         ChainConstants {
             law: self.law,
             wall: self.has_wall(),
-            eta: T::of(self.spec.eta),
             exponent: T::of(self.spec.exponent),
+            eta: self.eta.iter().map(|&e| T::of(e)).collect(),
             inv_mass: self.mass.iter().map(|&m| T::of(1.0 / m)).collect(),
             delta: self.delta.iter().map(|&d| T::of(d)).collect(),
             sqrt_delta: self.delta.iter().map(|&d| T::of(d.sqrt())).collect(),
             static_force: self.load.iter().map(|&l| T::of(l)).collect(),
+            general,
         }
     }
+
+    fn general_constants<T: Real>(&self) -> GeneralConstants<T> {
+        let d = &self.spec.damping;
+        let p = self.spec.exponent;
+        let damp = |eta: f64| match d.law {
+            DampingLaw::Hertz => T::of(d.coefficient * eta * p),
+            DampingLaw::Linear => T::of(d.coefficient),
+        };
+        let drive = self.spec.drive.as_ref().map(|d| (d.end, d.kind, d.signal.clone()));
+        GeneralConstants {
+            damping_law: d.law,
+            damp: self.eta.iter().map(|&e| damp(e)).collect(),
+            drag: T::of(d.drag),
+            top: self.top.map(|t| Contact {
+                eta: T::of(t.eta),
+                delta: T::of(t.delta),
+                sqrt_delta: T::of(t.delta.sqrt()),
+                static_force: T::of(t.load),
+                damp: damp(t.eta),
+            }),
+            bottom_piston: self.has_bottom_piston(),
+            drive,
+        }
+    }
+}
+
+/// m_j: the profile's (a file's masses, or m0 (R_j/R_1)^3 times a mass disorder), then the
+/// impurity blocks' in their grains.
+fn masses(spec: &ChainSpec, radius: &[f64]) -> Vec<f64> {
+    let n = spec.grains;
+    let profile = &spec.profile;
+    let mut mass: Vec<f64> = match &profile.listed {
+        Some(l) if !l.mass.is_empty() => l.mass.clone(),
+        _ => {
+            let r1 = radius[0];
+            radius
+                .iter()
+                .map(|&r| if r == r1 { spec.grain_mass } else { spec.grain_mass * (r / r1).powi(3) })
+                .collect()
+        }
+    };
+    if profile.disorder.of == DisorderOf::Mass && !profile.disorder.is_none() {
+        for (m, f) in mass.iter_mut().zip(profile.disorder.factors(n)) {
+            *m *= f;
+        }
+    }
+    for block in spec.all_blocks() {
+        for j in block.grains() {
+            mass[j - 1] = block.mass;
+        }
+    }
+    mass
+}
+
+/// Power taken out of a chain by its dampers and drag, and put in by its drive.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Power {
+    pub dissipated: f64,
+    pub drive: f64,
+}
+
+/// One contact's constants, for the contact above grain 1.
+#[derive(Clone, Copy, Debug)]
+pub struct Contact<T> {
+    pub eta: T,
+    pub delta: T,
+    pub sqrt_delta: T,
+    pub static_force: T,
+    pub damp: T,
+}
+
+/// What only dissipative or driven chains have: their forces depend on velocity and time.
+#[derive(Clone, Debug)]
+pub struct GeneralConstants<T> {
+    pub damping_law: DampingLaw,
+    /// Per contact: gamma p eta_k (hertz law) or c (linear law).
+    pub damp: Vec<T>,
+    pub drag: T,
+    pub top: Option<Contact<T>>,
+    pub bottom_piston: bool,
+    pub drive: Option<(End, DriveKind, Signal)>,
 }
 
 /// Per-grain and per-contact constants in the integration precision: what a kernel reads.
@@ -79,13 +222,16 @@ impl Chain {
 pub struct ChainConstants<T> {
     pub law: ContactLaw,
     pub wall: bool,
-    pub eta: T,
     pub exponent: T,
+    /// eta_k of each contact.
+    pub eta: Vec<T>,
     pub inv_mass: Vec<T>,
     pub delta: Vec<T>,
     pub sqrt_delta: Vec<T>,
     /// `eta delta^p`, which equals the static load exactly; stored as the load.
     pub static_force: Vec<T>,
+    /// Damping, drag and drive; `None` for a conservative chain (the fast paths).
+    pub general: Option<GeneralConstants<T>>,
 }
 
 impl<T: Real> ChainConstants<T> {
@@ -105,13 +251,17 @@ impl<T: Real> ChainConstants<T> {
     fn contact_forces_with<L: Law<T>>(&self, psi: &[T], g: &mut [T], law: L) {
         let n = self.grains();
         let (psi, g) = (&psi[..n], &mut g[..n + 1]);
-        let (d, sd, sf) = (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n]);
-        let eta = self.eta;
+        let (d, sd, sf, eta) =
+            (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.eta[..n]);
         g[0] = T::zero();
         for k in 0..n - 1 {
-            g[k + 1] = law.force(psi[k] - psi[k + 1], d[k], sd[k], sf[k], eta);
+            g[k + 1] = law.force(psi[k] - psi[k + 1], d[k], sd[k], sf[k], eta[k]);
         }
-        g[n] = if self.wall { law.force(psi[n - 1], d[n - 1], sd[n - 1], sf[n - 1], eta) } else { T::zero() };
+        g[n] = if self.wall {
+            law.force(psi[n - 1], d[n - 1], sd[n - 1], sf[n - 1], eta[n - 1])
+        } else {
+            T::zero()
+        };
     }
 
     /// Calls `then(j, a_j, &mut x[j])` for each grain j in order, with its acceleration
@@ -130,15 +280,16 @@ impl<T: Real> ChainConstants<T> {
         let x = &mut x[..n];
         let (d, sd, sf, inv_mass) =
             (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.inv_mass[..n]);
-        let eta = self.eta;
+        let eta = &self.eta[..n];
         let mut g_above = T::zero();
         for j in 0..n - 1 {
-            let g = law.force(x[j] - x[j + 1], d[j], sd[j], sf[j], eta);
+            let g = law.force(x[j] - x[j + 1], d[j], sd[j], sf[j], eta[j]);
             then(j, (g_above - g) * inv_mass[j], &mut x[j]);
             g_above = g;
         }
         let last = n - 1;
-        let g = if self.wall { law.force(x[last], d[last], sd[last], sf[last], eta) } else { T::zero() };
+        let g =
+            if self.wall { law.force(x[last], d[last], sd[last], sf[last], eta[last]) } else { T::zero() };
         then(last, (g_above - g) * inv_mass[last], &mut x[last]);
     }
 
@@ -152,6 +303,117 @@ impl<T: Real> ChainConstants<T> {
             acc[j] = (g[j] - g[j + 1]) * inv_mass[j];
         }
     }
+
+    /// Accelerations for displacements `psi` and velocities `v` at time `t`, and the power
+    /// the dampers and drag take and the drive gives: the right-hand side of every scheme.
+    /// A conservative chain ignores `v` and `t` and takes the fast path.
+    #[inline(always)]
+    pub fn dynamics(&self, psi: &[T], v: &[T], t: f64, g: &mut [T], acc: &mut [T]) -> Power {
+        match &self.general {
+            None => {
+                self.accelerations(psi, g, acc);
+                Power::default()
+            }
+            Some(general) => {
+                crate::model::forces::with_law!(self, law => self.general_dynamics(general, psi, v, t, g, acc, law))
+            }
+        }
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn general_dynamics<L: Law<T>>(
+        &self,
+        gen: &GeneralConstants<T>,
+        psi: &[T],
+        v: &[T],
+        t: f64,
+        g: &mut [T],
+        acc: &mut [T],
+        law: L,
+    ) -> Power {
+        let n = self.grains();
+        let (psi, v, g, acc) = (&psi[..n], &v[..n], &mut g[..n + 1], &mut acc[..n]);
+        let mut dissipated = T::zero();
+        let mut drive = T::zero();
+        let (end, kind, s, rate) = match &gen.drive {
+            Some((end, kind, signal)) => {
+                let (s, rate) = signal.at(t);
+                (Some(*end), Some(*kind), T::of(s), T::of(rate))
+            }
+            None => (None, None, T::zero(), T::zero()),
+        };
+        let damped = |u: T, du: T, k: usize, power: &mut T| {
+            let c = Contact {
+                eta: self.eta[k],
+                delta: self.delta[k],
+                sqrt_delta: self.sqrt_delta[k],
+                static_force: self.static_force[k],
+                damp: gen.damp[k],
+            };
+            damped_force(law, gen.damping_law, &c, u, du, power)
+        };
+        for k in 0..n - 1 {
+            g[k + 1] = damped(psi[k] - psi[k + 1], v[k] - v[k + 1], k, &mut dissipated);
+        }
+        let (last, bottom_driven) = (n - 1, end == Some(End::Bottom));
+        g[n] = if !self.wall {
+            T::zero()
+        } else if gen.bottom_piston {
+            drive -= s * v[last];
+            s
+        } else if bottom_driven {
+            let f = damped(psi[last] + s, v[last] + rate, last, &mut dissipated);
+            drive += f * rate;
+            f
+        } else {
+            damped(psi[last], v[last], last, &mut dissipated)
+        };
+        g[0] = match (end, kind) {
+            (Some(End::Top), Some(DriveKind::Force)) => {
+                drive += s * v[0];
+                s
+            }
+            (Some(End::Top), Some(DriveKind::Displacement)) => {
+                let top = gen.top.as_ref().expect("a top wall driven in displacement has a contact");
+                let f = damped_force(law, gen.damping_law, top, s - psi[0], rate - v[0], &mut dissipated);
+                drive += f * rate;
+                f
+            }
+            _ => T::zero(),
+        };
+        for j in 0..n {
+            let drag = gen.drag * v[j];
+            dissipated += drag * v[j];
+            acc[j] = (g[j] - g[j + 1] - drag) * self.inv_mass[j];
+        }
+        Power { dissipated: dissipated.f64(), drive: drive.f64() }
+    }
+}
+
+/// The total dynamic force of a contact with damping (PHYSICS.md): the elastic force plus
+/// the damper's while the contact is closed, never below -L_k (never attractive); adds
+/// the power the damper takes to `power`.
+#[inline(always)]
+pub fn damped_force<T: Real, L: Law<T>>(
+    law: L,
+    damping: DampingLaw,
+    c: &Contact<T>,
+    u: T,
+    du: T,
+    power: &mut T,
+) -> T {
+    let elastic = law.force(u, c.delta, c.sqrt_delta, c.static_force, c.eta);
+    let a = c.delta + u;
+    if c.damp == T::zero() || a.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
+        return elastic;
+    }
+    let rate = match damping {
+        DampingLaw::Hertz => c.damp * law.stiffness_shape(a) * du,
+        DampingLaw::Linear => c.damp * du,
+    };
+    let total = (elastic + rate).max(-c.static_force);
+    *power += (total - elastic) * du;
+    total
 }
 
 #[cfg(test)]

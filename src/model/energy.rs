@@ -44,28 +44,40 @@ pub fn contact_potential(eta: f64, p: f64, delta: f64, u: f64) -> f64 {
     eta * delta.powf(p + 1.0) * potential_shape(u / delta, p)
 }
 
-/// Total energy of the state `(psi, v)` of `chain`, relative to equilibrium.
-pub fn total_energy<T: Real>(chain: &Chain, psi: &[T], v: &[T]) -> f64 {
-    kinetic_energy(chain, v) + potential_energy(chain, psi)
+/// Total energy of the state `(psi, v)` of `chain` at time `t`, relative to equilibrium.
+/// `t` places a driven wall; it is unused otherwise.
+pub fn total_energy<T: Real>(chain: &Chain, psi: &[T], v: &[T], t: f64) -> f64 {
+    kinetic_energy(chain, v) + potential_energy(chain, psi, t)
 }
 
 pub fn kinetic_energy<T: Real>(chain: &Chain, v: &[T]) -> f64 {
     chain.mass.iter().zip(v).map(|(&m, &v)| 0.5 * m * v.f64() * v.f64()).sum()
 }
 
-pub fn potential_energy<T: Real>(chain: &Chain, psi: &[T]) -> f64 {
-    let (eta, p) = (chain.spec.eta, chain.spec.exponent);
+/// Elastic energy of every contact (each eta_k), the driven top wall's included; a
+/// force-driven piston stores none.
+pub fn potential_energy<T: Real>(chain: &Chain, psi: &[T], t: f64) -> f64 {
+    let p = chain.spec.exponent;
     let n = chain.grains();
+    let wall = chain.spec.drive.as_ref().map(|d| d.signal.at(t).0).unwrap_or(0.0);
     let mut e = 0.0;
     for k in 0..n {
         let below = if k + 1 < n {
             psi[k + 1].f64()
-        } else if chain.has_wall() {
-            0.0
+        } else if chain.has_wall() && !chain.has_bottom_piston() {
+            let driven = chain.spec.drive.as_ref().is_some_and(|d| d.end == crate::model::End::Bottom);
+            if driven {
+                -wall
+            } else {
+                0.0
+            }
         } else {
             break;
         };
-        e += contact_potential(eta, p, chain.delta[k], psi[k].f64() - below);
+        e += contact_potential(chain.eta[k], p, chain.delta[k], psi[k].f64() - below);
+    }
+    if let Some(top) = &chain.top {
+        e += contact_potential(top.eta, p, top.delta, wall - psi[0].f64());
     }
     e
 }

@@ -134,6 +134,9 @@ pub(crate) use with_law;
 /// A force law as the hot loops see it: `force(u, delta, sqrt(delta), eta delta^p, eta)`.
 pub trait Law<T: Real>: Copy {
     fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T;
+    /// `a^(p-1)` for an overlap `a > 0`: the elastic stiffness over `p eta`, which the
+    /// hertz damping law scales.
+    fn stiffness_shape(self, a: T) -> T;
 }
 
 /// p = 3/2, see [`hertz_force`].
@@ -153,6 +156,10 @@ impl<T: Real> Law<T> for Hertz {
     fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T {
         hertz_force(u, delta, sqrt_delta, static_force, eta)
     }
+    #[inline(always)]
+    fn stiffness_shape(self, a: T) -> T {
+        a.sqrt()
+    }
 }
 
 impl<T: Real> Law<T> for HalfInteger {
@@ -160,12 +167,25 @@ impl<T: Real> Law<T> for HalfInteger {
     fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T {
         half_integer_force(u, delta, sqrt_delta, static_force, eta, self.0)
     }
+    #[inline(always)]
+    fn stiffness_shape(self, a: T) -> T {
+        let s = a.sqrt();
+        let mut x = T::one();
+        for _ in 2..self.0 {
+            x *= s;
+        }
+        x
+    }
 }
 
 impl<T: Real> Law<T> for General<T> {
     #[inline(always)]
     fn force(self, u: T, delta: T, _sqrt_delta: T, static_force: T, eta: T) -> T {
         general_force(u, delta, static_force, eta, self.0)
+    }
+    #[inline(always)]
+    fn stiffness_shape(self, a: T) -> T {
+        a.powf(self.0 - T::one())
     }
 }
 

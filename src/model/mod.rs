@@ -11,8 +11,10 @@
 pub mod chain;
 pub mod energy;
 pub mod forces;
+pub mod general;
 pub mod params;
 
 pub use chain::{Chain, ChainConstants};
 pub use forces::ContactLaw;
+pub use general::{Damping, DampingLaw, Drive, DriveKind, End, Kick, Profile, Signal};
 pub use params::{Bottom, ChainSpec, Impurities};

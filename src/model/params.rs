@@ -6,6 +6,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
+use crate::model::general::{Damping, Drive, DriveKind, End, Kick, Profile};
 
 /// What is below the last grain.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -88,7 +89,31 @@ pub struct ChainSpec {
     /// Grain that receives the initial velocity (1 = top). Default 1.
     pub impulse_grain: usize,
     /// Initial downward velocity v_i of `impulse_grain` [length time^-1]. Default 0.1.
+    /// The first kick: the one `scatter` and `locate` sweep.
     pub impulse: f64,
+    /// Further impurity blocks (light or heavy), beside `impurities`. Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub blocks: Vec<Impurities>,
+    /// Radii and masses along the chain (taper, decoration, disorder, a profile file).
+    /// Default uniform.
+    #[serde(default, skip_serializing_if = "Profile::is_uniform")]
+    pub profile: Profile,
+    /// Static precompression F0 >= 0 on grain 1 from above \[force\]. Default 0.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub precompression: f64,
+    /// Further kicks beside the impulse (strikers, colliding waves). Default none.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub kicks: Vec<Kick>,
+    /// Contact damping and on-site drag. Default none.
+    #[serde(default, skip_serializing_if = "Damping::is_none")]
+    pub damping: Damping,
+    /// A driven boundary. Default none.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub drive: Option<Drive>,
+}
+
+fn is_zero(x: &f64) -> bool {
+    *x == 0.0
 }
 
 impl Default for ChainSpec {
@@ -104,6 +129,12 @@ impl Default for ChainSpec {
             bottom: Bottom::Wall,
             impulse_grain: 1,
             impulse: 0.1,
+            blocks: Vec::new(),
+            profile: Profile::default(),
+            precompression: 0.0,
+            kicks: Vec::new(),
+            damping: Damping::default(),
+            drive: None,
         }
     }
 }
@@ -117,17 +148,40 @@ fn finite_positive(name: &str, value: f64, fix: &str) -> Result<()> {
 
 impl ChainSpec {
     /// A chain without impurities, otherwise equal to `self` (the "twin" of a scattering run).
+    /// Keeps everything else: the profile, kicks, damping and drive.
     pub fn without_impurities(&self) -> ChainSpec {
-        ChainSpec { impurities: Impurities { count: 0, ..self.impurities }, ..self.clone() }
+        ChainSpec {
+            impurities: Impurities { count: 0, ..self.impurities },
+            blocks: Vec::new(),
+            ..self.clone()
+        }
     }
 
-    /// Mass of grain `j` (1-based).
-    pub fn mass_of(&self, grain: usize) -> f64 {
-        if self.impurities.grains().contains(&grain) {
-            self.impurities.mass
-        } else {
-            self.grain_mass
-        }
+    /// Every impurity block: `impurities` (when it has grains) and `blocks`.
+    pub fn all_blocks(&self) -> impl Iterator<Item = &Impurities> {
+        std::iter::once(&self.impurities).chain(&self.blocks).filter(|b| b.count > 0)
+    }
+
+    /// Every initial kick: the impulse, then `kicks`.
+    pub fn all_kicks(&self) -> impl Iterator<Item = Kick> + '_ {
+        std::iter::once(Kick { grain: self.impulse_grain, velocity: self.impulse })
+            .chain(self.kicks.iter().copied())
+    }
+
+    /// The largest initial speed, the scale of the motion.
+    pub fn largest_kick(&self) -> f64 {
+        self.all_kicks().map(|k| k.velocity.abs()).fold(0.0, f64::max)
+    }
+
+    /// Whether forces depend on velocity or time (damping, drag, a drive): such chains
+    /// take the integrators' general path.
+    pub fn is_dissipative_or_driven(&self) -> bool {
+        !self.damping.is_none() || self.drive.is_some()
+    }
+
+    /// Whether the chain has a contact above grain 1 (a top wall driven in displacement).
+    pub fn has_top_wall(&self) -> bool {
+        matches!(&self.drive, Some(Drive { end: End::Top, kind: DriveKind::Displacement, .. }))
     }
 
     /// Checks that the chain is physical; every error names the parameter and the fix.
@@ -194,6 +248,186 @@ impl ChainSpec {
         }
         if !self.impulse.is_finite() {
             return Err(Error::invalid("impulse", format!("must be finite, got {}", self.impulse)));
+        }
+        self.validate_general()
+    }
+
+    /// The general-chain parts: profile, blocks, precompression, kicks, damping, drive.
+    fn validate_general(&self) -> Result<()> {
+        self.validate_profile()?;
+        self.validate_blocks()?;
+        let f0 = self.precompression;
+        if !(f0.is_finite() && f0 >= 0.0) {
+            return Err(Error::invalid(
+                "precompression",
+                format!(
+                    "F0 must be a finite force >= 0 (pushing down on grain 1), got {f0}; pass 0 for none"
+                ),
+            ));
+        }
+        if self.bottom == Bottom::Free && f0 > 0.0 {
+            return Err(Error::invalid(
+                "bottom",
+                "a precompressed chain with a free bottom has no static equilibrium (F0 pushes it away); \
+                 use --bottom wall or --precompression 0"
+                    .to_string(),
+            ));
+        }
+        let mut kicked = std::collections::BTreeSet::new();
+        for k in self.all_kicks() {
+            if k.grain < 1 || k.grain > self.grains {
+                return Err(Error::invalid(
+                    "kick",
+                    format!(
+                        "grain {} is outside the chain 1..{}; kick a grain of the chain",
+                        k.grain, self.grains
+                    ),
+                ));
+            }
+            if !k.velocity.is_finite() {
+                return Err(Error::invalid(
+                    "kick",
+                    format!("the velocity of grain {} is {}", k.grain, k.velocity),
+                ));
+            }
+            if !kicked.insert(k.grain) {
+                return Err(Error::invalid(
+                    "kick",
+                    format!("grain {} is kicked twice; give each grain one velocity", k.grain),
+                ));
+            }
+        }
+        self.damping.validate()?;
+        if let Some(drive) = &self.drive {
+            drive.signal.validate()?;
+            if drive.end == End::Bottom && self.bottom == Bottom::Free {
+                return Err(Error::invalid(
+                    "drive",
+                    "a drive at the bottom moves the bottom wall, and this chain has a free bottom; \
+                     use --bottom wall or drive the top"
+                        .to_string(),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_profile(&self) -> Result<()> {
+        let p = &self.profile;
+        if !(p.taper.is_finite() && p.taper < 1.0) {
+            return Err(Error::invalid(
+                "taper",
+                format!("Q must be a finite number < 1 (radii shrink by 1 - Q per grain), got {}", p.taper),
+            ));
+        }
+        if p.taper != 0.0 {
+            let last = (self.diameter / 2.0) * (1.0 - p.taper).powi(self.grains as i32 - 1);
+            if !(last.is_finite() && last > 1e-300) {
+                return Err(Error::invalid(
+                    "taper",
+                    format!(
+                        "taper {} makes grain {}'s radius {last:e}, not a positive number; use a smaller |Q| \
+                         or fewer grains",
+                        p.taper, self.grains
+                    ),
+                ));
+            }
+        }
+        finite_positive(
+            "decoration",
+            p.decoration,
+            "it is the radius ratio of even to odd grains; 1 = none",
+        )?;
+        p.disorder.validate()?;
+        if let Some(listed) = &p.listed {
+            if p.taper != 0.0 || p.decoration != 1.0 || !p.disorder.is_none() {
+                return Err(Error::invalid(
+                    "profile",
+                    format!(
+                        "{} gives every radius; drop --taper, --decoration and --disorder, or the file",
+                        listed.source
+                    ),
+                ));
+            }
+            if listed.radius.len() != self.grains {
+                return Err(Error::invalid(
+                    "profile",
+                    format!(
+                        "{} has {} grains and the chain {}; give one row per grain or --grains {}",
+                        listed.source,
+                        listed.radius.len(),
+                        self.grains,
+                        listed.radius.len()
+                    ),
+                ));
+            }
+            for (j, &r) in listed.radius.iter().enumerate() {
+                if !(r.is_finite() && r > 0.0) {
+                    return Err(Error::invalid(
+                        "profile",
+                        format!("{}: grain {} has radius {r}; radii must be > 0", listed.source, j + 1),
+                    ));
+                }
+            }
+            if !listed.mass.is_empty() && listed.mass.len() != self.grains {
+                return Err(Error::invalid(
+                    "profile",
+                    format!("{}: a mass for every grain or none", listed.source),
+                ));
+            }
+            for (j, &m) in listed.mass.iter().enumerate() {
+                if !(m.is_finite() && m > 0.0) {
+                    return Err(Error::invalid(
+                        "profile",
+                        format!("{}: grain {} has mass {m}; masses must be > 0", listed.source, j + 1),
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    fn validate_blocks(&self) -> Result<()> {
+        let mut taken: Vec<(usize, std::ops::RangeInclusive<usize>)> = Vec::new();
+        for (i, b) in self.blocks.iter().enumerate() {
+            if b.count == 0 {
+                return Err(Error::invalid(
+                    "impurity-block",
+                    format!("block {} has no grains; give DEPTH:COUNT:MASS with COUNT >= 1", i + 1),
+                ));
+            }
+            finite_positive("impurity-block", b.mass, "give DEPTH:COUNT:MASS with a mass > 0")?;
+            let first = b.depth as i64 - (b.count / 2) as i64;
+            let last = first + b.count as i64 - 1;
+            if first < 1 || last > self.grains as i64 {
+                return Err(Error::invalid(
+                    "impurity-block",
+                    format!(
+                        "{} grains around depth {} occupy grains {first}..{last}, outside the chain 1..{}",
+                        b.count, b.depth, self.grains
+                    ),
+                ));
+            }
+        }
+        for (i, b) in self.all_blocks().enumerate() {
+            let grains = b.grains();
+            if let Some((j, other)) =
+                taken.iter().find(|(_, o)| o.start() <= grains.end() && grains.start() <= o.end())
+            {
+                return Err(Error::invalid(
+                    "impurity-block",
+                    format!(
+                        "blocks overlap: grains {}..{} and {}..{} (blocks {} and {}); move one",
+                        other.start(),
+                        other.end(),
+                        grains.start(),
+                        grains.end(),
+                        j + 1,
+                        i + 1
+                    ),
+                ));
+            }
+            taken.push((i, grains));
         }
         Ok(())
     }

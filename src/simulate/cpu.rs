@@ -65,7 +65,9 @@ fn record_event<T: Real>(
     }
     if event.energy {
         record.energy_times.push(time);
-        record.energy.push(total_energy(chain, &state.psi, &state.v));
+        record.energy.push(total_energy(chain, &state.psi, &state.v, time));
+        record.dissipated.push(state.dissipated);
+        record.work.push(state.drive_work);
     }
     if event.snapshot.is_some() {
         record.snapshots.push((time, state.v.iter().map(|x| x.f64()).collect()));
@@ -92,14 +94,14 @@ pub fn run_chain_in<T: Real>(
 ) -> Option<ChainRecord> {
     let constants = chain.constants::<T>();
     let (psi, v) = chain.initial_state::<T>();
-    let mut state = State { psi, v };
+    let mut state = State::new(psi, v);
     let integration = &plan.integration;
     let mut stepper = match integration.method {
         Method::Verlet => Stepper::Fixed(Box::new(Verlet::new(&constants, &state, integration.dt))),
         Method::Rk4 => Stepper::Fixed(Box::new(Rk4::new(&constants, integration.dt))),
         Method::Bs => Stepper::Adaptive(Box::new(BulirschStoer::new(
             chain.grains(),
-            plan.tolerance(chain.spec.impulse),
+            plan.tolerance(chain.spec.largest_kick()),
             integration.dt,
         ))),
     };

@@ -159,7 +159,28 @@ impl RunPlan {
     /// Checks the settings against one chain: probes inside it, a stable step.
     pub fn validate_for(&self, chain: &Chain) -> Result<()> {
         self.validate_probes(chain)?;
+        self.validate_drive(chain)?;
         self.validate_for_stability(chain)
+    }
+
+    /// A drive's shortest time scale must span two probe samples (Nyquist) and ten steps.
+    fn validate_drive(&self, chain: &Chain) -> Result<()> {
+        let Some(drive) = &chain.spec.drive else { return Ok(()) };
+        let scale = drive.signal.time_scale();
+        let sample_dt = self.observation.sample_dt;
+        let dt = self.integration.dt;
+        if scale < 2.0 * sample_dt || scale < 10.0 * dt {
+            return Err(Error::invalid(
+                "drive",
+                format!(
+                    "its shortest time scale (period, width, duration or sample spacing) is {scale}, which \
+                     probes sampled every {sample_dt} with steps of {dt} cannot resolve; use --sample-dt {:.1e} \
+                     or less (and --dt at most a tenth of it), or a slower drive",
+                    scale / 2.0
+                ),
+            ));
+        }
+        Ok(())
     }
 
     fn validate_probes(&self, chain: &Chain) -> Result<()> {

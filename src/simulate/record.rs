@@ -29,6 +29,12 @@ pub struct ChainRecord {
     pub energy_times: Vec<f64>,
     /// Total energy relative to equilibrium at `energy_times`.
     pub energy: Vec<f64>,
+    /// Work W taken by dampers and drag since t = 0, at `energy_times`.
+    #[serde(default)]
+    pub dissipated: Vec<f64>,
+    /// Work done by the drive since t = 0, at `energy_times`.
+    #[serde(default)]
+    pub work: Vec<f64>,
     /// `(time, v of every grain)` snapshots.
     pub snapshots: Vec<(f64, Vec<f64>)>,
     pub stats: Stats,

@@ -1,0 +1,215 @@
+//! The text forms of the general-chain parts, one parser each, shared by the flags and
+//! the run and sweep files: kicks `GRAIN:V[,GRAIN:V...]`, impurity blocks
+//! `DEPTH:COUNT:MASS`, drives `END:KIND:SHAPE:PARAMS` and the profile and drive-sample
+//! CSV files. Errors name the parameter and show the form expected.
+
+use std::path::Path;
+
+use crate::error::{Error, Result};
+use crate::model::general::Listed;
+use crate::model::{Drive, DriveKind, End, Impurities, Kick, Signal};
+
+fn number<T: std::str::FromStr>(key: &str, text: &str, what: &str, form: &str) -> Result<T> {
+    text.trim()
+        .parse()
+        .map_err(|_| Error::invalid(key, format!("{text:?} is not {what}; the form is {form}")))
+}
+
+/// `GRAIN:V` items, comma-separated (`1:1,200:-1`).
+pub fn parse_kicks(text: &str) -> Result<Vec<Kick>> {
+    const FORM: &str = "GRAIN:V, e.g. --kick 1:1,200:-1";
+    text.split(',')
+        .filter(|s| !s.trim().is_empty())
+        .map(|item| {
+            let (g, v) = item.split_once(':').ok_or_else(|| {
+                Error::invalid("kick", format!("{item:?} is not GRAIN:V; the form is {FORM}"))
+            })?;
+            Ok(Kick {
+                grain: number("kick", g, "a grain number", FORM)?,
+                velocity: number("kick", v, "a velocity", FORM)?,
+            })
+        })
+        .collect()
+}
+
+/// `DEPTH:COUNT:MASS`.
+pub fn parse_block(text: &str) -> Result<Impurities> {
+    const FORM: &str = "DEPTH:COUNT:MASS, e.g. --impurity-block 300:3:5 (three grains of mass 5 around 300)";
+    let parts: Vec<&str> = text.split(':').collect();
+    let [depth, count, mass] = parts[..] else {
+        return Err(Error::invalid("impurity-block", format!("{text:?} is not {FORM}")));
+    };
+    Ok(Impurities {
+        depth: number("impurity-block", depth, "a grain number", FORM)?,
+        count: number("impurity-block", count, "a number of grains", FORM)?,
+        mass: number("impurity-block", mass, "a mass", FORM)?,
+    })
+}
+
+/// `END:KIND:SHAPE:PARAMS`: `bottom:displacement:sine:AMPLITUDE:FREQUENCY`,
+/// `top:force:gaussian:AMPLITUDE:CENTER:WIDTH`, `top:force:half-sine:AMPLITUDE:DURATION`,
+/// `bottom:displacement:file:PATH` (a CSV `t,value`, relative to `base`).
+pub fn parse_drive(text: &str, base: &Path) -> Result<Drive> {
+    const FORM: &str = "END:KIND:SHAPE:PARAMS with END top|bottom, KIND displacement|force and SHAPE \
+                        sine:AMPLITUDE:FREQUENCY, gaussian:AMPLITUDE:CENTER:WIDTH, half-sine:AMPLITUDE:DURATION \
+                        or file:PATH, e.g. --drive bottom:displacement:sine:1e-3:2";
+    let bad = || Error::invalid("drive", format!("{text:?} is not {FORM}"));
+    let mut parts = text.splitn(4, ':');
+    let (Some(end), Some(kind), Some(shape)) = (parts.next(), parts.next(), parts.next()) else {
+        return Err(bad());
+    };
+    let rest = parts.next().unwrap_or("");
+    let end = match end {
+        "top" => End::Top,
+        "bottom" => End::Bottom,
+        _ => return Err(bad()),
+    };
+    let kind = match kind {
+        "displacement" => DriveKind::Displacement,
+        "force" => DriveKind::Force,
+        _ => return Err(bad()),
+    };
+    let values =
+        || -> Result<Vec<f64>> { rest.split(':').map(|x| number("drive", x, "a number", FORM)).collect() };
+    let signal = match (shape, values()) {
+        ("sine", Ok(v)) if v.len() == 2 => Signal::Sine { amplitude: v[0], frequency: v[1] },
+        ("gaussian", Ok(v)) if v.len() == 3 => {
+            Signal::Gaussian { amplitude: v[0], center: v[1], width: v[2] }
+        }
+        ("half-sine", Ok(v)) if v.len() == 2 => Signal::HalfSine { amplitude: v[0], duration: v[1] },
+        ("file", _) if !rest.is_empty() => read_drive_samples(&base.join(rest))?,
+        (_, Err(e)) if ["sine", "gaussian", "half-sine"].contains(&shape) => return Err(e),
+        _ => return Err(bad()),
+    };
+    let drive = Drive { end, kind, signal };
+    drive.signal.validate()?;
+    Ok(drive)
+}
+
+/// The rows of a CSV file with a header, each a list of numbers, or an error naming
+/// `key`, the file, the row and the cell.
+fn read_numbers(key: &str, path: &Path, header: &[&str], optional: usize) -> Result<Vec<Vec<f64>>> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::invalid(key, format!("cannot read {}: {e}; check the path", path.display())))?;
+    let mut reader =
+        csv::ReaderBuilder::new().trim(csv::Trim::All).flexible(true).from_reader(text.as_bytes());
+    let found: Vec<String> = reader
+        .headers()
+        .map_err(|e| Error::invalid(key, format!("{}: {e}", path.display())))?
+        .iter()
+        .map(str::to_string)
+        .collect();
+    let need = header.len() - optional;
+    if found.len() < need || found.len() > header.len() || found.iter().zip(header).any(|(a, b)| a != b) {
+        return Err(Error::invalid(
+            key,
+            format!(
+                "{}: the header is {:?}; it must be {}",
+                path.display(),
+                found.join(","),
+                header.join(",")
+            ),
+        ));
+    }
+    let mut rows = Vec::new();
+    for (i, record) in reader.records().enumerate() {
+        let record = record.map_err(|e| Error::invalid(key, format!("{}: {e}", path.display())))?;
+        if record.len() != found.len() {
+            return Err(Error::invalid(
+                key,
+                format!(
+                    "{}: row {} has {} cells, the header {}",
+                    path.display(),
+                    i + 2,
+                    record.len(),
+                    found.len()
+                ),
+            ));
+        }
+        let row = record
+            .iter()
+            .zip(&found)
+            .map(|(cell, column)| {
+                cell.parse::<f64>().ok().filter(|x| x.is_finite()).ok_or_else(|| {
+                    Error::invalid(
+                        key,
+                        format!(
+                            "{}: row {}, column {column}: {cell:?} is not a finite number",
+                            path.display(),
+                            i + 2
+                        ),
+                    )
+                })
+            })
+            .collect::<Result<Vec<f64>>>()?;
+        rows.push(row);
+    }
+    Ok(rows)
+}
+
+/// A profile file: CSV `grain,radius[,mass]`, one row per grain 1..N in any order; radii
+/// in length units (the diameter's).
+pub fn read_profile(path: &Path) -> Result<Listed> {
+    let rows = read_numbers("profile", path, &["grain", "radius", "mass"], 1)?;
+    let n = rows.len();
+    if n < 2 {
+        return Err(Error::invalid(
+            "profile",
+            format!("{}: a chain needs at least 2 grains", path.display()),
+        ));
+    }
+    let mut radius = vec![f64::NAN; n];
+    let mut mass = vec![f64::NAN; n];
+    for row in &rows {
+        let g = row[0];
+        if g.fract() != 0.0 || g < 1.0 || g > n as f64 {
+            return Err(Error::invalid(
+                "profile",
+                format!("{}: grain {g} is not one of 1..{n} (one row per grain)", path.display()),
+            ));
+        }
+        let j = g as usize - 1;
+        if !radius[j].is_nan() {
+            return Err(Error::invalid("profile", format!("{}: grain {g} is given twice", path.display())));
+        }
+        radius[j] = row[1];
+        if let Some(&m) = row.get(2) {
+            mass[j] = m;
+        }
+    }
+    let mass = if rows[0].len() == 3 { mass } else { Vec::new() };
+    Ok(Listed { source: path.display().to_string(), radius, mass })
+}
+
+/// A drive file: CSV `t,value`, times increasing.
+pub fn read_drive_samples(path: &Path) -> Result<Signal> {
+    let rows = read_numbers("drive", path, &["t", "value"], 0)?;
+    let signal = Signal::Samples {
+        source: path.display().to_string(),
+        t: rows.iter().map(|r| r[0]).collect(),
+        value: rows.iter().map(|r| r[1]).collect(),
+    };
+    signal.validate()?;
+    Ok(signal)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kicks_blocks_and_drives_parse_and_bad_ones_name_the_flag() {
+        assert_eq!(
+            parse_kicks("1:1,200:-1").unwrap(),
+            vec![Kick { grain: 1, velocity: 1.0 }, Kick { grain: 200, velocity: -1.0 }]
+        );
+        assert!(parse_kicks("1=1").unwrap_err().to_string().contains("kick"));
+        assert_eq!(parse_block("300:3:5").unwrap(), Impurities { depth: 300, count: 3, mass: 5.0 });
+        assert!(parse_block("300:3").unwrap_err().to_string().contains("impurity-block"));
+        let d = parse_drive("bottom:displacement:sine:1e-3:2", Path::new(".")).unwrap();
+        assert_eq!(d.signal, Signal::Sine { amplitude: 1e-3, frequency: 2.0 });
+        for bad in ["side:force:sine:1:1", "top:force:sine:1", "top:push:sine:1:1", "top:force:sine:x:1"] {
+            assert!(parse_drive(bad, Path::new(".")).unwrap_err().to_string().contains("drive"), "{bad}");
+        }
+    }
+}
