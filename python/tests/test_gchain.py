@@ -258,4 +258,4 @@ def test_general_chain_keywords_reach_the_library_and_energy_balances():
     # RK4 at dt = 1e-3 balances to its own accuracy (orders: tests/general_chains.rs).
     assert np.max(np.abs(e + w - e[0])) < 1e-6 * e[0]
     with pytest.raises(ValueError, match="kick"):
-        gchain.run(grains=80, kicks=[(81, 1.0)], backend="cpu", t_end=0.1)
+        gchain.run(grains=80, impurity_count=0, kicks=[(81, 1.0)], backend="cpu", t_end=0.1)
