@@ -572,3 +572,186 @@ fn bench_refuses_empty_ensembles_and_impossible_budgets() {
         assert!(stderr(&o).contains(needle), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn bad_general_chain_inputs_name_the_parameter_exit_2_and_write_nothing() {
+    let files = temp_dir("general-files");
+    std::fs::create_dir_all(&files).unwrap();
+    let file = |name: &str, text: &str| {
+        let p = files.join(name);
+        std::fs::write(&p, text).unwrap();
+        p.to_str().unwrap().to_string()
+    };
+    let zero_radius = file("zero.csv", "grain,radius\n1,50\n2,0\n3,50\n");
+    let missing_grain = file("missing.csv", "grain,radius\n1,50\n3,50\n4,50\n");
+    let repeated = file("repeated.csv", "grain,radius\n1,50\n1,50\n2,50\n");
+    let cell = file("cell.csv", "grain,radius,mass\n1,50,1\n2,fifty,1\n");
+    let gone = files.join("gone.csv").to_str().unwrap().to_string();
+    let cases: Vec<(Vec<&str>, &str)> = vec![
+        (vec!["--profile", &zero_radius, "--grains", "3"], "invalid profile"),
+        (vec!["--profile", &missing_grain, "--grains", "3"], "grain 4 is not one of 1..3"),
+        (vec!["--profile", &repeated, "--grains", "3"], "grain 1 is given twice"),
+        (vec!["--profile", &cell, "--grains", "2"], "column radius: \"fifty\" is not a finite number"),
+        (vec!["--profile", &gone], "invalid profile: cannot read"),
+        (
+            vec!["--taper", "1"],
+            "invalid taper: Q must be a finite number < 1 (radii shrink by 1 - Q per grain), got 1",
+        ),
+        (vec!["--taper", "1.5"], "invalid taper: Q must be a finite number < 1"),
+        (vec!["--diameter", "nan"], "invalid diameter"),
+        (vec!["--kick", "1:1,1001:1"], "invalid kick: grain 1001 is outside the chain 1..1000"),
+        (vec!["--impulse-grain", "1001"], "invalid impulse-grain: grain 1001 is outside the chain 1..1000"),
+        (vec!["--kick", "1:1", "--impulse", "0.5"], "invalid kick: --kick replaces --impulse"),
+        (vec!["--kick", "1-1"], "invalid kick"),
+        (vec!["--precompression", "5", "--bottom", "free", "--gravity", "0"], "invalid bottom"),
+        (vec!["--damping", "-1"], "invalid damping: must be a finite number >= 0"),
+        (vec!["--drag", "-0.1"], "invalid drag"),
+        (vec!["--drive", "bottom:force:sine:1:100", "--sample-dt", "0.01"], "invalid drive"),
+        (
+            vec!["--drive", "bottom:displacement:sine:1:1", "--bottom", "free", "--gravity", "0"],
+            "invalid drive",
+        ),
+        (vec!["--drive", "side:force:sine:1:1"], "invalid drive"),
+        (vec!["--impurity-block", "500:3:2"], "invalid impurity-block: blocks overlap"),
+        (vec!["--impurity-block", "2000:3:2"], "invalid impurity-block"),
+        (vec!["--impurity-block", "300:3"], "invalid impurity-block"),
+        (vec!["--disorder", "1.5"], "invalid disorder"),
+    ];
+    for (args, needle) in cases {
+        let dir = temp_dir("general-bad");
+        let mut full = vec!["run", "--out", dir.to_str().unwrap(), "--t-end", "0.1", "--backend", "cpu"];
+        if !args.contains(&"--impurity-block") {
+            full.extend_from_slice(&["--impurity-count", "0", "--probe", "1"]);
+        }
+        full.extend_from_slice(&args);
+        let o = gchain(&full);
+        let err = stderr(&o);
+        assert_eq!(o.status.code(), Some(2), "{args:?} should be rejected with exit 2, stderr: {err}");
+        assert!(err.contains(needle), "{args:?}: expected {needle:?} in: {err}");
+        assert!(!dir.exists(), "{args:?}: a rejected run wrote {}", dir.display());
+    }
+}
+
+#[test]
+fn a_general_chain_runs_from_flags_and_its_run_toml_resumes_it() {
+    let dir = temp_dir("general-run");
+    let args = [
+        "run",
+        "--out",
+        dir.to_str().unwrap(),
+        "--grains",
+        "120",
+        "--impurity-count",
+        "0",
+        "--kick",
+        "1:0.2,120:-0.1",
+        "--taper",
+        "0.001",
+        "--impurity-block",
+        "60:3:4",
+        "--precompression",
+        "0,2",
+        "--damping",
+        "1e-3",
+        "--drive",
+        "bottom:displacement:gaussian:1e-4:0.5:0.1",
+        "--t-end",
+        "1",
+        "--probe",
+        "30",
+        "--backend",
+        "cpu",
+        "--method",
+        "rk4",
+    ];
+    let o = gchain(&args);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let energy = std::fs::read_to_string(dir.join("energy.csv")).unwrap();
+    assert!(energy.starts_with("chain,t,energy,dissipated,work\n"));
+    assert_eq!(energy.lines().filter(|l| l.starts_with("1,")).count(), 11, "two chains, the F0 axis");
+    let err = stderr(&o);
+    assert!(err.contains("max |E+W-W_drive-E(0)|/E(0)"), "{err}");
+    let again = gchain(&[&args[..], &["--resume"]].concat());
+    assert!(again.status.success(), "{}", stderr(&again));
+}
+
+#[test]
+fn general_sections_of_run_and_sweep_files_reach_the_chains_and_round_trip() {
+    let dir = temp_dir("general-files-run");
+    std::fs::create_dir_all(&dir).unwrap();
+    let run_file = dir.join("run.toml");
+    std::fs::write(
+        &run_file,
+        "[sweep]\ngrains = 100\nimpurity_count = 0\n[general]\nkick = [\"100:-0.1\"]\nprecompression = [0, 5]\n\
+         damping = 1e-3\ndrive = \"top:force:gaussian:2:0.5:0.1\"\n",
+    )
+    .unwrap();
+    let out = dir.join("out");
+    let o = gchain(&[
+        "run",
+        "--config",
+        run_file.to_str().unwrap(),
+        "--t-end",
+        "1",
+        "--probe",
+        "50",
+        "--backend",
+        "cpu",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let chains = std::fs::read_to_string(out.join("run.toml")).unwrap();
+    assert!(
+        chains.contains("precompression = [0.0, 5.0]") && chains.contains("shape = \"gaussian\""),
+        "{chains}"
+    );
+    // A sweep's resolved [general] parses back into the same sweep.
+    let first = dir.join("s1");
+    let o = gchain(&[
+        "scatter",
+        "--impurity-depth",
+        "300",
+        "--probe-distance",
+        "100",
+        "--grains",
+        "600",
+        "--damping",
+        "1e-4",
+        "--taper",
+        "2e-4",
+        "--impurity-block",
+        "500:2:3",
+        "--backend",
+        "cpu",
+        "--out",
+        first.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let resolved = std::fs::read_to_string(first.join("sweep.toml")).unwrap();
+    assert!(
+        resolved.contains("[general]") && resolved.contains("impurity_block = [\"500:2:3\"]"),
+        "{resolved}"
+    );
+    let second = dir.join("s2");
+    let o = gchain(&[
+        "scatter",
+        "--config",
+        first.join("sweep.toml").to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--out",
+        second.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(
+        std::fs::read_to_string(first.join("scatter.csv")).unwrap(),
+        std::fs::read_to_string(second.join("scatter.csv")).unwrap()
+    );
+    let bad = dir.join("bad.toml");
+    std::fs::write(&bad, "[general]\ndamping = [1e-3, 2e-3]\n").unwrap();
+    let o =
+        gchain(&["scatter", "--config", bad.to_str().unwrap(), "--out", dir.join("s3").to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(stderr(&o).contains("invalid damping") && stderr(&o).contains("bad.toml:2"), "{}", stderr(&o));
+}

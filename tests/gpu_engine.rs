@@ -439,3 +439,73 @@ fn ceiling_kernel_does_the_work_of_its_cpu_twin() {
         assert!(worst <= bound, "{precision}: the ceiling kernel deviates {worst:e} from its twin");
     }
 }
+
+#[test]
+fn general_chains_per_grain_constants_kicks_and_precompression_match_the_cpu_on_both_kernels() {
+    // Tapered, decorated and disordered radii (per-contact eta_k), several blocks light
+    // and heavy, a precompression, two kicks: the kernels read every constant per grain.
+    let Some(ctx) = gpu() else { return };
+    use gchain::model::general::Disorder;
+    use gchain::model::{Kick, Profile};
+    let specs = vec![
+        ChainSpec {
+            grains: 400,
+            impulse: 0.5,
+            precompression: 3.0,
+            kicks: vec![Kick { grain: 250, velocity: -0.2 }],
+            profile: Profile { taper: 0.001, decoration: 0.7, ..Profile::default() },
+            impurities: Impurities { depth: 120, count: 3, mass: 0.1 },
+            blocks: vec![Impurities { depth: 300, count: 2, mass: 6.0 }],
+            ..ChainSpec::default()
+        },
+        ChainSpec {
+            grains: 300,
+            gravity: 0.0,
+            impulse: 1.0,
+            kicks: vec![Kick { grain: 300, velocity: -1.0 }],
+            bottom: Bottom::Free,
+            profile: Profile {
+                disorder: Disorder {
+                    spread: 0.3,
+                    seed: 11,
+                    of: gchain::model::general::DisorderOf::Radius,
+                    ..Disorder::default()
+                },
+                ..Profile::default()
+            },
+            ..ChainSpec::default_small()
+        },
+    ];
+    for force_global in [false, true] {
+        for method in [Method::Verlet, Method::Rk4] {
+            let mut plan =
+                with_precision(plan(method, 1e-3, 1.5, vec![1, 100, 250, 299], 0.01), Precision::F64);
+            plan.observation.snapshot_times = vec![1.5];
+            let chains = cpu::prepare(&specs, &plan).unwrap();
+            let mut run = GpuRun::new(&ctx);
+            run.force_global = force_global;
+            run.max_steps_per_dispatch = 400;
+            let records = run.run(&chains, &plan).unwrap();
+            for (chain, gpu) in chains.iter().zip(&records) {
+                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
+                let dev = record_deviation(gpu, &cpu);
+                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+                println!("{method} global={force_global} chain {}: {dev:.2e} / {snap:.2e}", gpu.chain);
+                assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
+            }
+        }
+    }
+}
+
+#[test]
+fn damped_or_driven_chains_are_refused_by_the_gpu_with_the_fix() {
+    let Some(ctx) = gpu() else { return };
+    let spec = ChainSpec {
+        damping: gchain::model::Damping { coefficient: 1e-3, ..Default::default() },
+        ..ChainSpec::default_small()
+    };
+    let plan = plan(Method::Verlet, 1e-3, 0.1, vec![1], 0.01);
+    let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+    let err = GpuRun::new(&ctx).run(&chains, &plan).unwrap_err().to_string();
+    assert!(err.contains("--backend cpu"), "{err}");
+}

@@ -135,6 +135,8 @@ pub struct ScatterArgs {
     /// End time for every point [default: from the reflected pulse's estimated arrival].
     #[arg(long, allow_negative_numbers = true)]
     pub t_end: Option<f64>,
+    #[command(flatten)]
+    pub general: GeneralArgs,
     /// Peak threshold, as a fraction of the largest magnitude in the window.
     #[arg(long, default_value_t = 0.05, allow_negative_numbers = true)]
     pub noise: f64,

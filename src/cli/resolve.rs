@@ -19,7 +19,9 @@ use gchain::simulate::{Integration, Observation, RunPlan};
 use gchain::throughput::budget_steps;
 use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Result};
 
-use crate::cli::args::{BackendArg, BenchArgs, BenchBackend, ChainArgs, EngineArgs, RunArgs, ScatterArgs};
+use crate::cli::args::{
+    BackendArg, BenchArgs, BenchBackend, ChainArgs, EngineArgs, GeneralArgs, RunArgs, ScatterArgs,
+};
 
 /// Whether the flag with this clap id was given on the command line.
 pub type Explicit<'a> = &'a dyn Fn(&str) -> bool;
@@ -337,8 +339,65 @@ pub fn engine(e: &EngineArgs) -> Integration {
     Integration { method: e.method.into(), precision: e.precision.into(), dt: e.dt, ..Integration::default() }
 }
 
+/// The one value of a general-chain flag in a sweep (its axes are the impurity's).
+fn single(flag: &str, values: &[f64]) -> Result<f64> {
+    match values {
+        [x] => Ok(*x),
+        _ => Err(Error::invalid(
+            flag,
+            format!("scatter takes one value of --{flag} (its axes are the impurity's); use gchain run to vary it"),
+        )),
+    }
+}
+
+/// The general-chain flags of `scatter`, into the sweep's base chain (the impurity-free
+/// twin keeps all of it but the blocks).
+fn sweep_base(g: &GeneralArgs) -> Result<ChainSpec> {
+    if !g.kick.is_empty() {
+        return Err(Error::invalid(
+            "kick",
+            "scatter sweeps the impulse of grain 1; give further kicks as kick = [\"GRAIN:V\"] in a sweep \
+             file's [general] section",
+        ));
+    }
+    let defaults = ChainSpec::default();
+    let profile = match &g.profile[..] {
+        [] => None,
+        [one] => Some(general::read_profile(one)?),
+        _ => {
+            return Err(Error::invalid("profile", "scatter takes one --profile; use gchain run for several"))
+        }
+    };
+    Ok(ChainSpec {
+        blocks: g.impurity_block.iter().map(|b| general::parse_block(b)).collect::<Result<Vec<_>>>()?,
+        profile: Profile {
+            taper: single("taper", &g.taper)?,
+            decoration: single("decoration", &g.decoration)?,
+            disorder: Disorder {
+                spread: single("disorder", &g.disorder)?,
+                seed: match &g.disorder_seed[..] {
+                    [s] => *s,
+                    _ => return Err(Error::invalid("disorder-seed", "scatter takes one --disorder-seed")),
+                },
+                of: g.disorder_of.into(),
+                law: g.disorder_law.into(),
+            },
+            listed: profile,
+        },
+        precompression: single("precompression", &g.precompression)?,
+        damping: Damping {
+            coefficient: single("damping", &g.damping)?,
+            law: g.damping_law.into(),
+            drag: single("drag", &g.drag)?,
+        },
+        drive: g.drive.as_deref().map(|d| general::parse_drive(d, Path::new("."))).transpose()?,
+        ..defaults
+    })
+}
+
 fn sweep_of_flags(a: &ScatterArgs) -> Result<Sweep> {
     Ok(Sweep {
+        base: sweep_base(&a.general)?,
         impurity_depth: parse_grains("impurity-depth", &a.impurity_depth)?,
         probe_distance: parse_grains("probe-distance", &a.probe_distance)?,
         impulse: a.impulse.clone(),
@@ -378,6 +437,19 @@ impl ScatterConfig {
                     "method" => sweep.integration.method, flags.integration.method;
                     "dt" => sweep.integration.dt, flags.integration.dt;
                     "precision" => sweep.integration.precision, flags.integration.precision;
+                    "impurity_block" => sweep.base.blocks, flags.base.blocks;
+                    "taper" => sweep.base.profile.taper, flags.base.profile.taper;
+                    "decoration" => sweep.base.profile.decoration, flags.base.profile.decoration;
+                    "disorder" => sweep.base.profile.disorder.spread, flags.base.profile.disorder.spread;
+                    "disorder_seed" => sweep.base.profile.disorder.seed, flags.base.profile.disorder.seed;
+                    "disorder_of" => sweep.base.profile.disorder.of, flags.base.profile.disorder.of;
+                    "disorder_law" => sweep.base.profile.disorder.law, flags.base.profile.disorder.law;
+                    "profile" => sweep.base.profile.listed, flags.base.profile.listed;
+                    "precompression" => sweep.base.precompression, flags.base.precompression;
+                    "damping" => sweep.base.damping.coefficient, flags.base.damping.coefficient;
+                    "damping_law" => sweep.base.damping.law, flags.base.damping.law;
+                    "drag" => sweep.base.damping.drag, flags.base.damping.drag;
+                    "drive" => sweep.base.drive, flags.base.drive;
                 }
                 (sweep, place(&run, path, explicit, flags_place)?)
             }

@@ -82,6 +82,15 @@ pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<
     Ok(if done.results.is_complete() && done.results.verified() { Ending::Success } else { Ending::Failed })
 }
 
+/// What [`ChainResult::energy_drift`](gchain::ensemble::ChainResult::energy_drift) measures for `spec`.
+fn balance_label(spec: &gchain::model::ChainSpec) -> &'static str {
+    match (spec.damping.is_none(), spec.drive.is_none()) {
+        (true, true) => "max |dE|/E",
+        (false, true) => "max |E+W-E(0)|/E(0)",
+        _ => "max |E+W-W_drive-E(0)|/E(0)",
+    }
+}
+
 fn summarise(done: &RunOutcome) {
     let r = &done.results;
     if done.grain_steps > 0.0 {
@@ -98,7 +107,7 @@ fn summarise(done: &RunOutcome) {
         let spec = &r.specs[c.chain];
         if let (Some(e), Some(drift)) = (c.energy.first(), c.energy_drift()) {
             eprintln!(
-                "  chain {}: N={} v_i={} impurities {}x{} at {}: energy {:.6e}, max |dE|/E = {:.2e}",
+                "  chain {}: N={} v_i={} impurities {}x{} at {}: energy {:.6e}, {} = {:.2e}",
                 c.chain,
                 spec.grains,
                 spec.impulse,
@@ -106,6 +115,7 @@ fn summarise(done: &RunOutcome) {
                 spec.impurities.mass,
                 spec.impurities.depth,
                 e,
+                balance_label(spec),
                 drift
             );
         }

@@ -5,9 +5,177 @@
 
 use std::path::Path;
 
+use serde::Deserialize;
+use toml::Spanned;
+
+use crate::config::{Axis, Source};
 use crate::error::{Error, Result};
-use crate::model::general::Listed;
-use crate::model::{Drive, DriveKind, End, Impurities, Kick, Signal};
+use crate::model::general::{DisorderLaw, DisorderOf, Listed};
+use crate::model::{DampingLaw, Drive, DriveKind, End, Impurities, Kick, Signal};
+
+/// The `[general]` section of run and sweep files: the general-chain parts, in the
+/// flags' forms. Numbers are axes in run files and single values in sweep files.
+///
+/// ```toml
+/// [general]
+/// kick = ["200:-1"]                  # further kicks GRAIN:V (the first is the impulse)
+/// impurity_block = ["300:3:5"]       # further blocks DEPTH:COUNT:MASS
+/// taper = 0.01                       # also decoration, disorder, disorder_seed,
+/// precompression = [0, 10]           #   precompression, damping, drag
+/// damping_law = "hertz"              # or "linear"; disorder_of, disorder_law likewise
+/// profile = ["beads.csv"]            # grain,radius[,mass] files, relative to this file
+/// drive = "bottom:displacement:sine:1e-3:2"
+/// ```
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GeneralSection {
+    /// Further kicks beside the impulse (files keep `impulse` as the first kick, unlike
+    /// `--kick`, which replaces it).
+    pub kick: Option<Spanned<Vec<String>>>,
+    pub impurity_block: Option<Spanned<Vec<String>>>,
+    pub taper: Option<Spanned<Axis>>,
+    pub decoration: Option<Spanned<Axis>>,
+    pub disorder: Option<Spanned<Axis>>,
+    pub disorder_seed: Option<Spanned<Axis>>,
+    pub disorder_of: Option<Spanned<String>>,
+    pub disorder_law: Option<Spanned<String>>,
+    pub profile: Option<Spanned<Vec<String>>>,
+    pub precompression: Option<Spanned<Axis>>,
+    pub damping: Option<Spanned<Axis>>,
+    pub damping_law: Option<Spanned<String>>,
+    pub drag: Option<Spanned<Axis>>,
+    pub drive: Option<Spanned<String>>,
+}
+
+/// A `[general]` section read and checked: what was given, nothing else.
+#[derive(Clone, Debug, Default)]
+pub struct General {
+    pub kicks: Option<Vec<Kick>>,
+    pub blocks: Option<Vec<Impurities>>,
+    /// `(key, values)` of the numeric axes given.
+    pub axes: Vec<(&'static str, Vec<f64>, std::ops::Range<usize>)>,
+    pub disorder_of: Option<DisorderOf>,
+    pub disorder_law: Option<DisorderLaw>,
+    pub damping_law: Option<DampingLaw>,
+    pub profile: Option<Vec<Listed>>,
+    pub drive: Option<Drive>,
+}
+
+/// `Ok` or the error placed at `span` of the file.
+fn at<T>(src: &Source, key: &str, span: std::ops::Range<usize>, r: Result<T>) -> Result<T> {
+    r.or_else(|e| src.err(key, span, e))
+}
+
+fn name<T: Copy>(
+    src: &Source,
+    key: &str,
+    v: &Option<Spanned<String>>,
+    names: &[(&str, T)],
+) -> Result<Option<T>> {
+    let Some(v) = v else { return Ok(None) };
+    match names.iter().find(|(n, _)| n == v.get_ref()) {
+        Some((_, x)) => Ok(Some(*x)),
+        None => {
+            let all: Vec<&str> = names.iter().map(|(n, _)| *n).collect();
+            src.err(key, v.span(), format!("{:?}: use one of {}", v.get_ref(), all.join(", ")))
+        }
+    }
+}
+
+impl General {
+    /// The single value of each axis given (sweep files: the sweep's own axes are the
+    /// impurity's), or an error at the axis that lists more.
+    pub(crate) fn single_values(&self, src: &Source) -> Result<Vec<(&'static str, f64)>> {
+        self.axes
+            .iter()
+            .map(|(key, values, span)| match values[..] {
+                [x] => Ok((*key, x)),
+                _ => src.err(
+                    key,
+                    span.clone(),
+                    "a sweep file takes one value here (the sweep's axes are in [sweep]); use a run file to vary it",
+                ),
+            })
+            .collect()
+    }
+
+    /// Sets the spec's single-valued parts (kicks, blocks, laws, drive).
+    pub(crate) fn apply_base(&self, base: &mut crate::model::ChainSpec) {
+        if let Some(k) = &self.kicks {
+            base.kicks = k.clone();
+        }
+        if let Some(b) = &self.blocks {
+            base.blocks = b.clone();
+        }
+        if let Some(x) = self.disorder_of {
+            base.profile.disorder.of = x;
+        }
+        if let Some(x) = self.disorder_law {
+            base.profile.disorder.law = x;
+        }
+        if let Some(x) = self.damping_law {
+            base.damping.law = x;
+        }
+        if let Some(d) = &self.drive {
+            base.drive = Some(d.clone());
+        }
+    }
+}
+
+impl GeneralSection {
+    /// Reads the section of the file `src`; relative paths are relative to `dir`.
+    pub(crate) fn read(&self, src: &Source, dir: &Path) -> Result<General> {
+        let mut g = General::default();
+        if let Some(k) = &self.kick {
+            let kicks: Result<Vec<Vec<Kick>>> = k.get_ref().iter().map(|t| parse_kicks(t)).collect();
+            g.kicks = Some(at(src, "kick", k.span(), kicks)?.concat());
+        }
+        if let Some(b) = &self.impurity_block {
+            let blocks: Result<Vec<Impurities>> = b.get_ref().iter().map(|t| parse_block(t)).collect();
+            g.blocks = Some(at(src, "impurity_block", b.span(), blocks)?);
+        }
+        let axes: [(&'static str, &Option<Spanned<Axis>>); 7] = [
+            ("taper", &self.taper),
+            ("decoration", &self.decoration),
+            ("disorder", &self.disorder),
+            ("disorder_seed", &self.disorder_seed),
+            ("precompression", &self.precompression),
+            ("damping", &self.damping),
+            ("drag", &self.drag),
+        ];
+        for (key, axis) in axes {
+            if let Some((values, span)) = src.axis(key, axis)? {
+                g.axes.push((key, values, span));
+            }
+        }
+        g.disorder_of = name(
+            src,
+            "disorder_of",
+            &self.disorder_of,
+            &[("mass", DisorderOf::Mass), ("radius", DisorderOf::Radius)],
+        )?;
+        g.disorder_law = name(
+            src,
+            "disorder_law",
+            &self.disorder_law,
+            &[("uniform", DisorderLaw::Uniform), ("lognormal", DisorderLaw::Lognormal)],
+        )?;
+        g.damping_law = name(
+            src,
+            "damping_law",
+            &self.damping_law,
+            &[("hertz", DampingLaw::Hertz), ("linear", DampingLaw::Linear)],
+        )?;
+        if let Some(p) = &self.profile {
+            let files: Result<Vec<Listed>> = p.get_ref().iter().map(|f| read_profile(&dir.join(f))).collect();
+            g.profile = Some(at(src, "profile", p.span(), files)?);
+        }
+        if let Some(d) = &self.drive {
+            g.drive = Some(at(src, "drive", d.span(), parse_drive(d.get_ref(), dir))?);
+        }
+        Ok(g)
+    }
+}
 
 fn number<T: std::str::FromStr>(key: &str, text: &str, what: &str, form: &str) -> Result<T> {
     text.trim()
@@ -178,7 +346,8 @@ pub fn read_profile(path: &Path) -> Result<Listed> {
         }
     }
     let mass = if rows[0].len() == 3 { mass } else { Vec::new() };
-    Ok(Listed { source: path.display().to_string(), radius, mass })
+    let source = std::fs::canonicalize(path).unwrap_or_else(|_| path.to_path_buf()).display().to_string();
+    Ok(Listed { source, radius, mass })
 }
 
 /// A drive file: CSV `t,value`, times increasing.

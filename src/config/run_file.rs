@@ -7,6 +7,7 @@ use std::path::Path;
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::config::general::GeneralSection;
 use crate::config::{parse, Axis, RunSection, Source};
 use crate::ensemble::EnsembleSpec;
 use crate::error::{Error, Result};
@@ -72,6 +73,8 @@ pub struct RunFile {
     #[serde(default)]
     pub observe: ObserveSection,
     #[serde(default)]
+    pub general: GeneralSection,
+    #[serde(default)]
     pub run: RunSection,
 }
 
@@ -86,6 +89,7 @@ pub fn load_run(
     let src = Source { path, text: &text };
     let ensemble = apply_run_axes(&src, &file.sweep, ensemble)?;
     let ensemble = apply_run_chain(&src, &file.chain, ensemble)?;
+    let ensemble = apply_run_general(&src, &file.general, path, ensemble)?;
     let plan = apply_run_integrator(&src, &file.integrator, plan)?;
     let plan = apply_run_observe(&src, &file.observe, plan)?;
     if let Err(e) = plan.validate() {
@@ -182,6 +186,42 @@ fn apply_run_chain(src: &Source, c: &RunChainSection, mut ensemble: EnsembleSpec
         };
     }
     Ok(ensemble)
+}
+
+/// `[general]`: its numbers are axes of the ensemble, the rest goes to every chain.
+fn apply_run_general(
+    src: &Source,
+    s: &GeneralSection,
+    path: &Path,
+    mut e: EnsembleSpec,
+) -> Result<EnsembleSpec> {
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let g = s.read(src, dir)?;
+    for (key, values, span) in &g.axes {
+        match *key {
+            "taper" => e.taper = values.clone(),
+            "decoration" => e.decoration = values.clone(),
+            "disorder" => e.disorder = values.clone(),
+            "disorder_seed" => {
+                if let Some(bad) = values.iter().find(|&&x| !whole(x)) {
+                    return src.err(key, span.clone(), format!("{bad}: seeds are whole numbers >= 0"));
+                }
+                e.disorder_seed = values.iter().map(|&x| x as u64).collect();
+            }
+            "precompression" => e.precompression = values.clone(),
+            "damping" => e.damping = values.clone(),
+            "drag" => e.drag = values.clone(),
+            other => unreachable!("{other} is one of GeneralSection's axes"),
+        }
+    }
+    if let Some(p) = &g.profile {
+        e.profile = p.clone();
+    }
+    g.apply_base(&mut e.base);
+    if let Err(why) = e.chains() {
+        return Err(Error::invalid("config", format!("{}: {why}", path.display())));
+    }
+    Ok(e)
 }
 
 fn apply_run_integrator(src: &Source, i: &RunIntegratorSection, mut plan: RunPlan) -> Result<RunPlan> {

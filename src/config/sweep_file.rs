@@ -6,6 +6,7 @@ use std::path::Path;
 use serde::Deserialize;
 use toml::Spanned;
 
+use crate::config::general::GeneralSection;
 use crate::config::{parse, Axis, RunSection, Source};
 use crate::error::{Error, Result};
 use crate::experiment::scatter::Separation;
@@ -64,6 +65,8 @@ pub struct SweepFile {
     pub integrator: IntegratorSection,
     #[serde(default)]
     pub run: RunSection,
+    #[serde(default)]
+    pub general: GeneralSection,
 }
 /// Reads `path`, parses it and applies it on top of `base`.
 pub fn load(path: &Path, base: Sweep) -> Result<(Sweep, RunSection)> {
@@ -146,6 +149,32 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
     if let Some(x) = positive("t_end", &c.t_end, false)? {
         sweep.t_end = Some(x);
     }
+    let g = file.general.read(&src, path.parent().unwrap_or(Path::new(".")))?;
+    for (key, x) in g.single_values(&src)? {
+        let b = &mut sweep.base;
+        match key {
+            "taper" => b.profile.taper = x,
+            "decoration" => b.profile.decoration = x,
+            "disorder" => b.profile.disorder.spread = x,
+            "disorder_seed" => b.profile.disorder.seed = x as u64,
+            "precompression" => b.precompression = x,
+            "damping" => b.damping.coefficient = x,
+            "drag" => b.damping.drag = x,
+            other => unreachable!("{other} is one of GeneralSection's axes"),
+        }
+    }
+    if let Some(p) = &g.profile {
+        match &p[..] {
+            [one] => sweep.base.profile.listed = Some(one.clone()),
+            _ => {
+                return Err(Error::invalid(
+                    "profile",
+                    format!("{}: a sweep file takes one profile", path.display()),
+                ))
+            }
+        }
+    }
+    g.apply_base(&mut sweep.base);
     let m = &file.measure;
     if let Some(sep) = &m.separation {
         sweep.separation = match sep.get_ref().as_str() {

@@ -255,6 +255,72 @@ pub struct ResolvedConfig {
     pub chain: ResolvedChain,
     pub measure: ResolvedMeasure,
     pub integrator: ResolvedIntegrator,
+    /// Absent for the paper's chains, so their folders keep their config hashes.
+    #[serde(skip_serializing_if = "ResolvedGeneral::is_empty")]
+    pub general: ResolvedGeneral,
+}
+
+/// The general-chain parts of a sweep's chains, as a sweep file's `[general]` reads them.
+#[derive(Clone, Debug, Default, Serialize, PartialEq)]
+pub struct ResolvedGeneral {
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub kick: Vec<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub impurity_block: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub taper: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decoration: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub disorder: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub disorder_seed: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub disorder_of: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub disorder_law: Option<String>,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub profile: Vec<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub precompression: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub damping_law: Option<String>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drag: Option<f64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drive: Option<String>,
+}
+
+impl ResolvedGeneral {
+    pub fn is_empty(&self) -> bool {
+        *self == ResolvedGeneral::default()
+    }
+
+    /// What of `base` differs from the paper's chain.
+    pub fn of(base: &ChainSpec) -> ResolvedGeneral {
+        let p = &base.profile;
+        let d = &base.damping;
+        let some = |x: f64, default: f64| (x != default).then_some(x);
+        let disordered = !p.disorder.is_none();
+        ResolvedGeneral {
+            kick: base.kicks.iter().map(|k| k.to_string()).collect(),
+            impurity_block: base.blocks.iter().map(|b| b.to_string()).collect(),
+            taper: some(p.taper, 0.0),
+            decoration: some(p.decoration, 1.0),
+            disorder: some(p.disorder.spread, 0.0),
+            disorder_seed: disordered.then_some(p.disorder.seed as f64),
+            disorder_of: disordered.then(|| format!("{:?}", p.disorder.of).to_lowercase()),
+            disorder_law: disordered.then(|| format!("{:?}", p.disorder.law).to_lowercase()),
+            profile: p.listed.iter().map(|l| l.source.clone()).collect(),
+            precompression: some(base.precompression, 0.0),
+            damping: some(d.coefficient, 0.0),
+            damping_law: (d.coefficient != 0.0).then(|| d.law.name().to_string()),
+            drag: some(d.drag, 0.0),
+            drive: base.drive.as_ref().map(|d| d.to_string()),
+        }
+    }
 }
 
 #[derive(Clone, Debug, Serialize, PartialEq)]
@@ -323,6 +389,7 @@ impl ResolvedConfig {
                 dt: s.integration.dt,
                 precision: s.integration.precision.name().into(),
             },
+            general: ResolvedGeneral::of(&s.base),
         }
     }
 

@@ -339,6 +339,36 @@ pub struct Drive {
     pub signal: Signal,
 }
 
+/// `GRAIN:V`, as `--kick` reads it.
+impl std::fmt::Display for Kick {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}", self.grain, self.velocity)
+    }
+}
+
+/// `END:KIND:SHAPE:PARAMS`, as `--drive` reads it.
+impl std::fmt::Display for Drive {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let end = match self.end {
+            End::Top => "top",
+            End::Bottom => "bottom",
+        };
+        let kind = match self.kind {
+            DriveKind::Displacement => "displacement",
+            DriveKind::Force => "force",
+        };
+        write!(f, "{end}:{kind}:")?;
+        match &self.signal {
+            Signal::Sine { amplitude, frequency } => write!(f, "sine:{amplitude}:{frequency}"),
+            Signal::Gaussian { amplitude, center, width } => {
+                write!(f, "gaussian:{amplitude}:{center}:{width}")
+            }
+            Signal::HalfSine { amplitude, duration } => write!(f, "half-sine:{amplitude}:{duration}"),
+            Signal::Samples { source, .. } => write!(f, "file:{source}"),
+        }
+    }
+}
+
 /// Radii R_j (length units) of a chain of `grains` grains of diameter `diameter`.
 pub fn radii(profile: &Profile, grains: usize, diameter: f64) -> Vec<f64> {
     if let Some(listed) = &profile.listed {

@@ -57,6 +57,13 @@ impl Impurities {
     }
 }
 
+/// `DEPTH:COUNT:MASS`, as `--impurity-block` reads it.
+impl std::fmt::Display for Impurities {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}:{}", self.depth, self.count, self.mass)
+    }
+}
+
 impl Default for Impurities {
     fn default() -> Self {
         Impurities { count: 5, mass: 0.1, depth: 500 }
@@ -240,12 +247,6 @@ impl ChainSpec {
                 ));
             }
         }
-        if self.impulse_grain < 1 || self.impulse_grain > self.grains {
-            return Err(Error::invalid(
-                "impulse-grain",
-                format!("grain {} is outside the chain 1..{}", self.impulse_grain, self.grains),
-            ));
-        }
         if !self.impulse.is_finite() {
             return Err(Error::invalid("impulse", format!("must be finite, got {}", self.impulse)));
         }
@@ -274,10 +275,12 @@ impl ChainSpec {
             ));
         }
         let mut kicked = std::collections::BTreeSet::new();
-        for k in self.all_kicks() {
+        for (i, k) in self.all_kicks().enumerate() {
             if k.grain < 1 || k.grain > self.grains {
+                // The first kick is --impulse-grain's, or the first of --kick's.
+                let name = if i == 0 && self.kicks.is_empty() { "impulse-grain" } else { "kick" };
                 return Err(Error::invalid(
-                    "kick",
+                    name,
                     format!(
                         "grain {} is outside the chain 1..{}; kick a grain of the chain",
                         k.grain, self.grains
