@@ -319,6 +319,7 @@ fn damped_and_driven_verlet_and_rk4_converge_to_bulirsch_stoer_at_orders_two_and
             let (fine, _) = final_v(&spec, method, dt / 2.0);
             let ratio = max_diff(&coarse, &reference) / max_diff(&fine, &reference);
             let measured = ratio.log2();
+            println!("{method}: measured order {measured:.3} (drive: {})", spec.drive.is_some());
             assert!((measured - order).abs() < 0.3, "{method}: measured order {measured}, want {order}");
         }
     }

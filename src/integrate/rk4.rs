@@ -59,6 +59,7 @@ impl<T: Real> Rk4<T> {
     /// One step of the same scheme for chains whose forces depend on velocity or time
     /// (damping, drag, a drive), from time `t`; the dampers' and drive's work is a fifth
     /// and sixth component of the state, integrated by the same stages.
+    #[inline(always)]
     fn rk4_general_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, t: f64) {
         let n = chain.grains();
         let (h, h2, h6) = (self.dt, self.half_dt, self.sixth_dt);
@@ -135,10 +136,13 @@ fn fused_step<T: Real, L: Law<T>>(
 impl<T: Real> FixedStep<T> for Rk4<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         if chain.general.is_some() {
-            for s in 0..steps {
-                let t = (self.stats.steps + s) as f64 * self.dt.f64();
-                self.rk4_general_step(chain, state, t);
-            }
+            let run = |rk4: &mut Self, state: &mut State<T>| {
+                for s in 0..steps {
+                    let t = (rk4.stats.steps + s) as f64 * rk4.dt.f64();
+                    rk4.rk4_general_step(chain, state, t);
+                }
+            };
+            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, run(self, state));
             self.stats.steps += steps;
             self.stats.force_evaluations += 4 * steps;
             return;

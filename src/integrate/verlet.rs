@@ -42,6 +42,7 @@ impl<T: Real> Verlet<T> {
     /// The general path: one step at a time, for chains whose forces depend on velocity
     /// or time. `v_half = v + dt/2 a; psi += dt v_half; a = A(psi, v_half + dt/2 a, t + dt);
     /// v = v_half + dt/2 a`.
+    #[inline(always)]
     fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let n = chain.grains();
         let (dt, h) = (self.dt, self.half_dt);
@@ -108,7 +109,10 @@ impl<T: Real> Verlet<T> {
 impl<T: Real> FixedStep<T> for Verlet<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         if chain.general.is_some() {
-            self.run_general(chain, state, steps);
+            crate::integrate::simd::dispatch!(
+                T::PREFERS_512_BIT_VECTORS,
+                self.run_general(chain, state, steps)
+            );
         } else {
             crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, self.run(chain, state, steps));
         }

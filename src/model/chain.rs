@@ -320,7 +320,12 @@ impl<T: Real> ChainConstants<T> {
         }
     }
 
+    /// One pass over the grains, like [`ChainConstants::for_each_acceleration`]: each
+    /// contact's total force is carried to the grain below, and the loop has no branches
+    /// (selects only) so that LLVM vectorises it; the dampers' power goes to `g` (free as
+    /// scratch here) and is summed after, since a running sum would serialise the loop.
     #[allow(clippy::too_many_arguments)]
+    #[inline(always)]
     fn general_dynamics<L: Law<T>>(
         &self,
         gen: &GeneralConstants<T>,
@@ -332,7 +337,12 @@ impl<T: Real> ChainConstants<T> {
         law: L,
     ) -> Power {
         let n = self.grains();
-        let (psi, v, g, acc) = (&psi[..n], &v[..n], &mut g[..n + 1], &mut acc[..n]);
+        let (psi, v, pw, acc) = (&psi[..n], &v[..n], &mut g[..n + 1], &mut acc[..n]);
+        let (d, sd, sf, eta) =
+            (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.eta[..n]);
+        let (damp, inv_mass) = (&gen.damp[..n], &self.inv_mass[..n]);
+        let hertz = gen.damping_law == DampingLaw::Hertz;
+        let zeta = gen.drag;
         let mut dissipated = T::zero();
         let mut drive = T::zero();
         let (end, kind, s, rate) = match &gen.drive {
@@ -342,33 +352,7 @@ impl<T: Real> ChainConstants<T> {
             }
             None => (None, None, T::zero(), T::zero()),
         };
-        let damped = |u: T, du: T, k: usize, power: &mut T| {
-            let c = Contact {
-                eta: self.eta[k],
-                delta: self.delta[k],
-                sqrt_delta: self.sqrt_delta[k],
-                static_force: self.static_force[k],
-                damp: gen.damp[k],
-            };
-            damped_force(law, gen.damping_law, &c, u, du, power)
-        };
-        for k in 0..n - 1 {
-            g[k + 1] = damped(psi[k] - psi[k + 1], v[k] - v[k + 1], k, &mut dissipated);
-        }
-        let (last, bottom_driven) = (n - 1, end == Some(End::Bottom));
-        g[n] = if !self.wall {
-            T::zero()
-        } else if gen.bottom_piston {
-            drive -= s * v[last];
-            s
-        } else if bottom_driven {
-            let f = damped(psi[last] + s, v[last] + rate, last, &mut dissipated);
-            drive += f * rate;
-            f
-        } else {
-            damped(psi[last], v[last], last, &mut dissipated)
-        };
-        g[0] = match (end, kind) {
+        let mut g_above = match (end, kind) {
             (Some(End::Top), Some(DriveKind::Force)) => {
                 drive += s * v[0];
                 s
@@ -381,11 +365,45 @@ impl<T: Real> ChainConstants<T> {
             }
             _ => T::zero(),
         };
-        for j in 0..n {
-            let drag = gen.drag * v[j];
-            dissipated += drag * v[j];
-            acc[j] = (g[j] - g[j + 1] - drag) * self.inv_mass[j];
+        for j in 0..n - 1 {
+            let (u, du) = (psi[j] - psi[j + 1], v[j] - v[j + 1]);
+            let (elastic, shape) = law.force_and_shape(u, d[j], sd[j], sf[j], eta[j]);
+            let scale = if hertz { shape } else { T::one() };
+            let total = (elastic + damp[j] * scale * du).max(-sf[j]);
+            let gj = if d[j] + u > T::zero() { total } else { elastic };
+            let drag = zeta * v[j];
+            pw[j] = (gj - elastic) * du + drag * v[j];
+            acc[j] = (g_above - gj - drag) * inv_mass[j];
+            g_above = gj;
         }
+        for &p in &pw[..n - 1] {
+            dissipated += p;
+        }
+        let last = n - 1;
+        let g_last = if !self.wall {
+            T::zero()
+        } else if gen.bottom_piston {
+            drive -= s * v[last];
+            s
+        } else {
+            let driven = end == Some(End::Bottom);
+            let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
+            let c = Contact {
+                eta: eta[last],
+                delta: d[last],
+                sqrt_delta: sd[last],
+                static_force: sf[last],
+                damp: damp[last],
+            };
+            let f = damped_force(law, gen.damping_law, &c, u, du, &mut dissipated);
+            if driven {
+                drive += f * rate;
+            }
+            f
+        };
+        let drag = zeta * v[last];
+        dissipated += drag * v[last];
+        acc[last] = (g_above - g_last - drag) * inv_mass[last];
         Power { dissipated: dissipated.f64(), drive: drive.f64() }
     }
 }

@@ -137,6 +137,14 @@ pub trait Law<T: Real>: Copy {
     /// `a^(p-1)` for an overlap `a > 0`: the elastic stiffness over `p eta`, which the
     /// hertz damping law scales.
     fn stiffness_shape(self, a: T) -> T;
+    /// The force and `max(0, delta + u)^(p-1)` together (a law may share the work).
+    #[inline(always)]
+    fn force_and_shape(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
+        (
+            self.force(u, delta, sqrt_delta, static_force, eta),
+            self.stiffness_shape((delta + u).max(T::zero())),
+        )
+    }
 }
 
 /// p = 3/2, see [`hertz_force`].
@@ -159,6 +167,14 @@ impl<T: Real> Law<T> for Hertz {
     #[inline(always)]
     fn stiffness_shape(self, a: T) -> T {
         a.sqrt()
+    }
+    /// One square root for both: `sqrt(delta + u)` is the hertz force's own.
+    #[inline(always)]
+    fn force_and_shape(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
+        let a = delta + u;
+        let s = a.max(T::zero()).sqrt();
+        let increment = eta * u * (a + s * sqrt_delta + delta) / (s + sqrt_delta);
+        (if a > T::zero() { increment } else { -static_force }, s)
     }
 }
 
