@@ -1,8 +1,10 @@
 // Shared by every integrator kernel: bindings, the contact force law, the halo exchange
 // and the recording of probes. The engine prepends the constants
 //   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
-//   const TINY: real;
-// (G grains per thread, WG threads per chain, p = TWICE_P / 2), see src/gpu/shaders.rs.
+//   const TINY: real;  const DAMPING: u32;  const STATE_ROWS: u32;  const CONST_ROWS: u32;
+// (G grains per thread, WG threads per chain, p = TWICE_P / 2, DAMPING 0 for none, 1 for
+// the hertz law, 2 for the linear one; rows per chain of `state` and `grain_const`), see
+// src/gpu/shaders.rs.
 //
 // One workgroup integrates one chain. Thread t owns grains t*G .. t*G+G-1 (0-based) and
 // keeps their state and constants in private arrays (registers). Each force evaluation
@@ -37,9 +39,11 @@ struct Dispatch {
 @group(0) @binding(2) var<storage, read> chain_u32: array<u32>;
 // [chain][padded]: eta_k of the contact below each grain
 @group(0) @binding(3) var<storage, read> contact_eta: array<real>;
-// [chain][4][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the grain)
+// [chain][CONST_ROWS][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the
+// grain), and with damping the damper's coefficient (gamma p eta_k or c) and the drag zeta
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
-// [chain][3][padded]: psi, v, a
+// [chain][STATE_ROWS][padded]: psi, v, a, and with damping the work W taken so far and the
+// power at the last evaluation (the contact below the grain and the grain's drag)
 @group(0) @binding(5) var<storage, read_write> state: array<real>;
 // [chain][probe][sample][2]: v, psi
 @group(0) @binding(6) var<storage, read_write> samples: array<real>;
@@ -53,11 +57,14 @@ var<private> delta: array<real, G>;
 var<private> sqrt_delta: array<real, G>;
 var<private> static_force: array<real, G>;
 var<private> eta: array<real, G>;
+var<private> damp: array<real, G>;
+var<private> drag: array<real, G>;
 // Constants of the contact above this thread's first grain.
 var<private> halo_delta: real;
 var<private> halo_sqrt_delta: real;
 var<private> halo_static_force: real;
 var<private> halo_eta: real;
+var<private> halo_damp: real;
 var<private> chain_id: u32;
 var<private> thread: u32;
 var<private> first_grain: u32;
@@ -103,7 +110,7 @@ fn load_chain(chain: u32, t: u32) {
     let info = chain * run.chain_u32_stride;
     last_contact = chain_u32[info + 1u];
     exchanges = 0u;
-    let c = chain * 4u * run.padded;
+    let c = chain * CONST_ROWS * run.padded;
     for (var i = 0u; i < G; i++) {
         let j = first_grain + i;
         inv_mass[i] = grain_const[c + j];
@@ -111,17 +118,25 @@ fn load_chain(chain: u32, t: u32) {
         sqrt_delta[i] = grain_const[c + 2u * run.padded + j];
         static_force[i] = grain_const[c + 3u * run.padded + j];
         eta[i] = contact_eta[chain * run.padded + j];
+        if (DAMPING != 0u) {
+            damp[i] = grain_const[c + 4u * run.padded + j];
+            drag[i] = grain_const[c + 5u * run.padded + j];
+        }
     }
     halo_delta = real(0.0);
     halo_sqrt_delta = real(0.0);
     halo_static_force = real(0.0);
     halo_eta = real(0.0);
+    halo_damp = real(0.0);
     if (t > 0u) {
         let j = first_grain - 1u;
         halo_delta = grain_const[c + run.padded + j];
         halo_sqrt_delta = grain_const[c + 2u * run.padded + j];
         halo_static_force = grain_const[c + 3u * run.padded + j];
         halo_eta = contact_eta[chain * run.padded + j];
+        if (DAMPING != 0u) {
+            halo_damp = grain_const[c + 4u * run.padded + j];
+        }
     }
 }
 
@@ -148,6 +163,64 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
     }
 }
 
+// The total dynamic force of a damped contact and the power its damper takes, as
+// damped_force and ChainConstants::general_dynamics (src/model/chain.rs): the elastic
+// force plus c scale du while closed, never below -sf (never attractive).
+fn damped_contact_force(u: real, du: real, d: real, sd: real, sf: real, e: real, c: real) -> vec2<real> {
+    let elastic = contact_force(u, d, sd, sf, e);
+    let a = d + u;
+    var scale = real(1.0);
+    if (DAMPING == 1u) {
+        // a^(p-1) = s^(2p-2), s = sqrt(a) as in contact_force.
+        let s = sqrt(max(a, real(0.0)));
+        scale = s;
+        if (TWICE_P != 3u) {
+            scale = real(1.0);
+            for (var m = 2u; m < TWICE_P; m++) {
+                scale = scale * s;
+            }
+        }
+    }
+    let total = max(elastic + c * scale * du, -sf);
+    let g = select(elastic, total, a > real(0.0));
+    return vec2<real>(g, (g - elastic) * du);
+}
+
+// Accelerations of this thread's grains for displacements `psi` and velocities `vel`,
+// with damping and drag, and the power each grain's contact below and drag take, into
+// `power`; two halo exchanges (displacements, velocities).
+fn damped_accelerations(
+    psi: ptr<function, array<real, G>>,
+    vel: ptr<function, array<real, G>>,
+    acc: ptr<function, array<real, G>>,
+    power: ptr<function, array<real, G>>,
+) {
+    let edges = exchange_edges((*psi)[0], (*psi)[G - 1u]);
+    let vedges = exchange_edges((*vel)[0], (*vel)[G - 1u]);
+    var g_above = real(0.0);
+    if (thread > 0u && first_grain - 1u <= last_contact) {
+        g_above = damped_contact_force(edges.x - (*psi)[0], vedges.x - (*vel)[0], halo_delta, halo_sqrt_delta,
+                                       halo_static_force, halo_eta, halo_damp).x;
+    }
+    for (var i = 0u; i < G; i++) {
+        var next = edges.y;
+        var vnext = vedges.y;
+        if (i + 1u < G) {
+            next = (*psi)[min(i + 1u, G - 1u)];
+            vnext = (*vel)[min(i + 1u, G - 1u)];
+        }
+        var f = vec2<real>(real(0.0), real(0.0));
+        if (first_grain + i <= last_contact) {
+            f = damped_contact_force((*psi)[i] - next, (*vel)[i] - vnext, delta[i], sqrt_delta[i], static_force[i],
+                                     eta[i], damp[i]);
+        }
+        let d = drag[i] * (*vel)[i];
+        (*power)[i] = f.y + d * (*vel)[i];
+        (*acc)[i] = (g_above - f.x - d) * inv_mass[i];
+        g_above = f.x;
+    }
+}
+
 // Records the probes this thread owns if global step `step` is a sample step.
 fn record(step: u32, psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>) {
     if (step % run.sample_stride != 0u) {
@@ -170,14 +243,14 @@ fn record(step: u32, psi: ptr<function, array<real, G>>, v: ptr<function, array<
 }
 
 fn load_state(row: u32, out: ptr<function, array<real, G>>) {
-    let s = (chain_id * 3u + row) * run.padded + first_grain;
+    let s = (chain_id * STATE_ROWS + row) * run.padded + first_grain;
     for (var i = 0u; i < G; i++) {
         (*out)[i] = state[s + i];
     }
 }
 
 fn store_state(row: u32, x: ptr<function, array<real, G>>) {
-    let s = (chain_id * 3u + row) * run.padded + first_grain;
+    let s = (chain_id * STATE_ROWS + row) * run.padded + first_grain;
     for (var i = 0u; i < G; i++) {
         state[s + i] = (*x)[i];
     }
@@ -200,7 +273,7 @@ fn check_finite(psi: ptr<function, array<real, G>>, v: ptr<function, array<real,
 // Contact forces of the current chain for displacements at `base` in `state`
 // (from_scratch false) or `scratch` (true), into scratch[g0 + k].
 fn global_contact_forces(n: u32, from_scratch: bool, base: u32, g0: u32) {
-    let c = chain_id * 4u * run.padded;
+    let c = chain_id * CONST_ROWS * run.padded;
     for (var k = thread; k < n; k += WG) {
         var g = real(0.0);
         if (k <= last_contact) {
@@ -226,7 +299,7 @@ fn global_acceleration(j: u32, g0: u32) -> real {
     if (j > 0u) {
         g_above = scratch[g0 + j - 1u];
     }
-    return (g_above - scratch[g0 + j]) * grain_const[chain_id * 4u * run.padded + j];
+    return (g_above - scratch[g0 + j]) * grain_const[chain_id * CONST_ROWS * run.padded + j];
 }
 
 fn load_chain_global(chain: u32, t: u32) -> u32 {
@@ -244,7 +317,7 @@ fn record_global(step: u32) {
     }
     let sample = step / run.sample_stride - run.first_sample;
     let info = chain_id * run.chain_u32_stride;
-    let psi0 = chain_id * 3u * run.padded;
+    let psi0 = chain_id * STATE_ROWS * run.padded;
     for (var q = 0u; q < run.probes; q++) {
         let j = chain_u32[info + 2u + q];
         if (j != 0xffffffffu && j % WG == thread) {
@@ -256,7 +329,7 @@ fn record_global(step: u32) {
 }
 
 fn check_finite_global(n: u32) {
-    let psi0 = chain_id * 3u * run.padded;
+    let psi0 = chain_id * STATE_ROWS * run.padded;
     for (var j = thread; j < n; j += WG) {
         if (!is_finite(state[psi0 + j]) || !is_finite(state[psi0 + run.padded + j])) {
             atomicMin(&status[chain_id], j);

@@ -3,7 +3,9 @@
 //   a1 = A(psi), a2 = A(psi + dt/2 v), a3 = A(psi + dt/2 (v + dt/2 a1)),
 //   a4 = A(psi + dt (v + dt/2 a2)); with x2 = v + dt/2 a1, x3 = v + dt/2 a2, x4 = v + dt a3:
 //   psi += dt/6 (v + 2 (x2 + x3) + x4),  v += dt/6 (a1 + 2 (a2 + a3) + a4),
-// each then flushed to zero below TINY (flush_tiny).
+// each then flushed to zero below TINY (flush_tiny). With damping (Rk4::rk4_general_step)
+// the stages' forces see their velocities v, x2, x3, x4, and each grain integrates its
+// work with the same weights.
 
 @compute @workgroup_size(WG)
 fn rk4(inv: Invocation) {
@@ -20,6 +22,48 @@ fn rk4(inv: Invocation) {
     var a3: array<real, G>;
     var a4: array<real, G>;
     var sp: array<real, G>;
+    if (DAMPING != 0u) {
+        var sv: array<real, G>;
+        var p: array<real, G>;
+        var weighted: array<real, G>;
+        var work: array<real, G>;
+        load_state(3u, &work);
+        for (var s = 1u; s <= run.steps; s++) {
+            damped_accelerations(&psi, &v, &a1, &p);
+            for (var i = 0u; i < G; i++) {
+                weighted[i] = p[i];
+                sp[i] = psi[i] + h2 * v[i];
+                sv[i] = v[i] + h2 * a1[i];
+            }
+            damped_accelerations(&sp, &sv, &a2, &p);
+            for (var i = 0u; i < G; i++) {
+                weighted[i] = weighted[i] + real(2.0) * p[i];
+                sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
+                sv[i] = v[i] + h2 * a2[i];
+            }
+            damped_accelerations(&sp, &sv, &a3, &p);
+            for (var i = 0u; i < G; i++) {
+                weighted[i] = weighted[i] + real(2.0) * p[i];
+                sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
+                sv[i] = v[i] + h * a3[i];
+            }
+            damped_accelerations(&sp, &sv, &a4, &p);
+            for (var i = 0u; i < G; i++) {
+                let x2 = v[i] + h2 * a1[i];
+                let x3 = v[i] + h2 * a2[i];
+                let x4 = v[i] + h * a3[i];
+                psi[i] = flush_tiny(psi[i] + h6 * (v[i] + real(2.0) * (x2 + x3) + x4));
+                v[i] = flush_tiny(v[i] + h6 * (a1[i] + real(2.0) * (a2[i] + a3[i]) + a4[i]));
+                work[i] = work[i] + h6 * (weighted[i] + p[i]);
+            }
+            record(run.first_step + s, &psi, &v);
+        }
+        store_state(3u, &work);
+        store_state(0u, &psi);
+        store_state(1u, &v);
+        check_finite(&psi, &v);
+        return;
+    }
     for (var s = 1u; s <= run.steps; s++) {
         accelerations(&psi, &a1);
         for (var i = 0u; i < G; i++) {
@@ -54,7 +98,7 @@ fn rk4(inv: Invocation) {
 @compute @workgroup_size(WG)
 fn rk4_global(inv: Invocation) {
     let n = load_chain_global(inv.wid.x, thread_index(inv));
-    let psi0 = chain_id * 3u * run.padded;
+    let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
     let sp0 = chain_id * 5u * run.padded;
     let a1 = sp0 + run.padded;

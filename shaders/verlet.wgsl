@@ -1,6 +1,8 @@
 // Velocity Verlet, one workgroup per chain. CPU twin: Verlet::verlet_step
 // (src/integrate/verlet.rs), operation for operation:
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
+// With damping (Verlet::run_general) the forces see the predicted velocity v + dt/2 a,
+// and each grain sums its work by the trapezoidal rule, W += dt/2 (P_old + P_new).
 
 @compute @workgroup_size(WG)
 fn verlet(inv: Invocation) {
@@ -13,16 +15,41 @@ fn verlet(inv: Invocation) {
     load_state(2u, &acc);
     let dt = coeffs[0];
     let half_dt = coeffs[1];
-    for (var s = 1u; s <= run.steps; s++) {
-        for (var i = 0u; i < G; i++) {
-            v[i] = v[i] + half_dt * acc[i];
-            psi[i] = flush_tiny(psi[i] + dt * v[i]);
+    if (DAMPING != 0u) {
+        var work: array<real, G>;
+        var p_old: array<real, G>;
+        var p_new: array<real, G>;
+        var predicted: array<real, G>;
+        load_state(3u, &work);
+        load_state(4u, &p_old);
+        for (var s = 1u; s <= run.steps; s++) {
+            for (var i = 0u; i < G; i++) {
+                v[i] = v[i] + half_dt * acc[i];
+                psi[i] = flush_tiny(psi[i] + dt * v[i]);
+                predicted[i] = v[i] + half_dt * acc[i];
+            }
+            damped_accelerations(&psi, &predicted, &acc, &p_new);
+            for (var i = 0u; i < G; i++) {
+                v[i] = v[i] + half_dt * acc[i];
+                work[i] = work[i] + half_dt * (p_old[i] + p_new[i]);
+                p_old[i] = p_new[i];
+            }
+            record(run.first_step + s, &psi, &v);
         }
-        accelerations(&psi, &acc);
-        for (var i = 0u; i < G; i++) {
-            v[i] = v[i] + half_dt * acc[i];
+        store_state(3u, &work);
+        store_state(4u, &p_old);
+    } else {
+        for (var s = 1u; s <= run.steps; s++) {
+            for (var i = 0u; i < G; i++) {
+                v[i] = v[i] + half_dt * acc[i];
+                psi[i] = flush_tiny(psi[i] + dt * v[i]);
+            }
+            accelerations(&psi, &acc);
+            for (var i = 0u; i < G; i++) {
+                v[i] = v[i] + half_dt * acc[i];
+            }
+            record(run.first_step + s, &psi, &v);
         }
-        record(run.first_step + s, &psi, &v);
     }
     store_state(0u, &psi);
     store_state(1u, &v);
@@ -48,7 +75,7 @@ fn global_open(n: u32, psi0: u32, v0: u32, a0: u32) {
 @compute @workgroup_size(WG)
 fn verlet_global(inv: Invocation) {
     let n = load_chain_global(inv.wid.x, thread_index(inv));
-    let psi0 = chain_id * 3u * run.padded;
+    let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;
     let g0 = chain_id * run.padded;

@@ -498,10 +498,82 @@ fn general_chains_per_grain_constants_kicks_and_precompression_match_the_cpu_on_
 }
 
 #[test]
-fn damped_or_driven_chains_are_refused_by_the_gpu_with_the_fix() {
+fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
+    // Every new term on the kernels: hertz and linear damping, drag, with per-grain
+    // constants and kicks; f64 against the CPU's general paths, which they copy.
     let Some(ctx) = gpu() else { return };
+    use gchain::model::{Damping, DampingLaw, Kick, Profile};
+    let damped = |law, coefficient, exponent| ChainSpec {
+        grains: 200,
+        exponent,
+        impulse: 0.5,
+        kicks: vec![Kick { grain: 150, velocity: -0.3 }],
+        precompression: 1.0,
+        profile: Profile { taper: 5e-4, ..Profile::default() },
+        impurities: Impurities { depth: 100, count: 3, mass: 0.2 },
+        damping: Damping { coefficient, law, drag: 0.01 },
+        ..ChainSpec::default()
+    };
+    let specs = vec![
+        damped(DampingLaw::Hertz, 2e-3, 1.5),
+        damped(DampingLaw::Linear, 5.0, 1.5),
+        damped(DampingLaw::Hertz, 2e-3, 2.5),
+        ChainSpec {
+            grains: 200,
+            impurities: Impurities { depth: 150, count: 5, mass: 0.1 },
+            ..ChainSpec::default()
+        },
+    ];
+    for precision in [Precision::F64, Precision::F32] {
+        for method in [Method::Verlet, Method::Rk4] {
+            let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 100, 170, 200], 0.01), precision);
+            plan.observation.snapshot_times = vec![1.0];
+            plan.observation.energy_dt = Some(0.5);
+            let chains = cpu::prepare(&specs, &plan).unwrap();
+            let mut run = GpuRun::new(&ctx);
+            run.max_steps_per_dispatch = 333;
+            let records = run.run(&chains, &plan).unwrap();
+            for (chain, gpu) in chains.iter().zip(&records) {
+                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
+                let dev = record_deviation(gpu, &cpu);
+                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+                let last = cpu.energy.len() - 1;
+                let work = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / cpu.energy[0];
+                println!(
+                    "{method} {precision:?} chain {}: {dev:.2e} / {snap:.2e}, work {work:.2e}",
+                    gpu.chain
+                );
+                let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
+                assert!(
+                    dev <= tolerance && snap <= tolerance,
+                    "{method} chain {}: {dev:e} / {snap:e}",
+                    gpu.chain
+                );
+                assert!(
+                    work <= tolerance,
+                    "{method} chain {}: dissipated work off by {work:e} of E(0)",
+                    gpu.chain
+                );
+                if chain.spec.damping.is_none() {
+                    assert_eq!(gpu.dissipated[last], 0.0);
+                } else {
+                    assert!(gpu.dissipated[last] > 0.01 * gpu.energy[0], "the dampers took their share");
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn driven_chains_are_refused_by_the_gpu_with_the_fix() {
+    let Some(ctx) = gpu() else { return };
+    use gchain::model::{Drive, DriveKind, End, Signal};
     let spec = ChainSpec {
-        damping: gchain::model::Damping { coefficient: 1e-3, ..Default::default() },
+        drive: Some(Drive {
+            end: End::Top,
+            kind: DriveKind::Force,
+            signal: Signal::HalfSine { amplitude: 1.0, duration: 0.5 },
+        }),
         ..ChainSpec::default_small()
     };
     let plan = plan(Method::Verlet, 1e-3, 0.1, vec![1], 0.01);

@@ -19,7 +19,16 @@ fn every_kernel_variant_validates_with_naga() {
                 (8, 32, true, true),
                 (32, 32, true, true),
             ] {
-                for twice_p in [2, 3, 4, 5] {
+                use gchain::model::DampingLaw;
+                // Damping only on the register kernels, as the engine builds them.
+                let dampings: &[Option<DampingLaw>] = if resident {
+                    &[None, Some(DampingLaw::Hertz), Some(DampingLaw::Linear)]
+                } else {
+                    &[None]
+                };
+                for (twice_p, &damping) in
+                    [2, 3, 4, 5].into_iter().flat_map(|p| dampings.iter().map(move |d| (p, d)))
+                {
                     let key = KernelKey {
                         method,
                         precision,
@@ -28,6 +37,7 @@ fn every_kernel_variant_validates_with_naga() {
                         twice_p,
                         resident,
                         subgroup_halo,
+                        damping,
                     };
                     let src = shaders::source(&key);
                     let module = shaders::validate(&src).unwrap_or_else(|e| panic!("{key:?}: {e}"));
@@ -40,7 +50,7 @@ fn every_kernel_variant_validates_with_naga() {
             }
         }
     }
-    assert_eq!(count, 112);
+    assert_eq!(count, 2 * 2 * 4 * (6 * 3 + 1));
     for precision in [Precision::F32, Precision::F64] {
         let src = gchain::gpu::ceiling::source(precision, 8, 128);
         let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
@@ -60,6 +70,7 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         twice_p: 3,
         resident: true,
         subgroup_halo: false,
+        damping: None,
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
 }
@@ -76,6 +87,7 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
             twice_p: 3,
             resident: true,
             subgroup_halo: false,
+            damping: None,
         };
         let module = shaders::validate(&shaders::source(&key)).unwrap();
         let (_, tiny) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some("TINY")).unwrap();
@@ -107,6 +119,7 @@ fn every_kernel_source() -> Vec<(String, String)> {
                 twice_p: 5,
                 resident,
                 subgroup_halo,
+                damping: None,
             };
             sources.push((format!("{key:?}"), shaders::source(&key)));
         }
@@ -288,6 +301,7 @@ fn contract_keys() -> Vec<KernelKey> {
                     twice_p: 3,
                     resident,
                     subgroup_halo,
+                    damping: None,
                 });
             }
         }

@@ -99,10 +99,10 @@ pub fn gpu_supports(ctx: &GpuContext, chain: &Chain, plan: &RunPlan) -> Result<(
             "Bulirsch-Stoer is adaptive and runs on the CPU only; use --method verlet|rk4 on the GPU or --backend cpu",
         ));
     }
-    if chain.spec.is_dissipative_or_driven() {
+    if chain.spec.drive.is_some() {
         return Err(Error::invalid(
             "backend",
-            "damping, drag and driven boundaries run on the CPU integrators only, so far; use --backend cpu",
+            "driven boundaries run on the CPU integrators only, so far; use --backend cpu",
         ));
     }
     if !chain.law.is_sqrt_only() {
@@ -306,7 +306,10 @@ impl<'a> GpuRun<'a> {
         let threads_range = threads_per_chain(self.ctx);
         let max_threads = threads_range.1;
         let mut order: Vec<usize> = (0..chains.len()).collect();
-        order.sort_by_key(|&i| (twice_p(chains[i].law), chains[i].grains()));
+        let damping_of = |c: &Chain| (!c.spec.damping.is_none()).then_some(c.spec.damping.law);
+        order.sort_by_key(|&i| {
+            (twice_p(chains[i].law), damping_of(&chains[i]).map(|l| l as u8), chains[i].grains())
+        });
         let (force_global, target) = (self.force_global, self.grains_per_thread);
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
         let key_of = |i: usize| {
@@ -320,6 +323,7 @@ impl<'a> GpuRun<'a> {
                 twice_p: twice_p(chains[i].law),
                 resident,
                 subgroup_halo: resident && subgroup == Some(threads),
+                damping: damping_of(&chains[i]),
             }
         };
         let size = std::mem::size_of::<T>() as u64;
@@ -334,6 +338,17 @@ impl<'a> GpuRun<'a> {
             // One group per kernel; chains are sorted by length, so the group's last chain
             // is its longest and sets what each chain may need.
             let key = key_of(order[at]);
+            if key.damping.is_some() && !key.resident {
+                return Err(Error::invalid(
+                    "backend",
+                    format!(
+                        "damped chains run on the GPU's register kernels only, which hold at most {} grains; \
+                         this one has {}: use --backend cpu",
+                        MAX_RESIDENT_GRAINS_PER_THREAD * max_threads,
+                        chains[order[at]].grains()
+                    ),
+                ));
+            }
             let group_end = (at..order.len()).find(|&i| key_of(order[i]) != key).unwrap_or(order.len());
             let longest = chains[order[group_end - 1]].grains();
             // The largest per-chain bindings: the constants (4 rows), the global kernels'
@@ -444,7 +459,7 @@ impl<'a> GpuRun<'a> {
         let probes = &plan.observation.probes;
         let stride = plan.steps_per_sample();
         let sample_capacity = (self.steps_per_dispatch(plan) / stride + 1) as usize;
-        let packed = pack::<T>(chains, probes, np);
+        let packed = pack::<T>(chains, probes, np, &key);
         let buffers = self.upload(&kernel, &packed, plan.integration.dt, sample_capacity);
         let layout = SampleLayout {
             stride,
@@ -501,7 +516,14 @@ impl<'a> GpuRun<'a> {
                 record_initial_samples(chains, probes, &mut records);
             }
             if event.snapshot.is_some() || (event.energy && plan.observation.energy_dt.is_some()) {
-                self.read_state::<T>(&buffers, chains, packed.padded, &event, &mut records, &failed_at)?;
+                self.read_state::<T>(
+                    &buffers,
+                    chains,
+                    (packed.padded, key.state_rows() as usize),
+                    &event,
+                    &mut records,
+                    &failed_at,
+                )?;
             }
         }
         count_work(&mut records, plan, step);
@@ -639,7 +661,7 @@ impl<'a> GpuRun<'a> {
         &self,
         b: &Buffers,
         chains: &[&Chain],
-        np: usize,
+        (np, rows): (usize, usize),
         event: &Event,
         records: &mut [ChainRecord],
         failed_at: &[bool],
@@ -655,12 +677,14 @@ impl<'a> GpuRun<'a> {
                 continue;
             }
             let n = chains[c].grains();
-            let psi = &state[(c * 3) * np..][..n];
-            let v = &state[(c * 3 + 1) * np..][..n];
+            let psi = &state[(c * rows) * np..][..n];
+            let v = &state[(c * rows + 1) * np..][..n];
             if event.energy {
                 record.energy_times.push(event.time);
                 record.energy.push(total_energy(chains[c], psi, v, event.time));
-                record.dissipated.push(0.0);
+                // Each grain's share, summed here (zero rows without damping).
+                let work = if rows > 3 { &state[(c * rows + 3) * np..][..n] } else { &[][..] };
+                record.dissipated.push(work.iter().map(|x| x.f64()).sum());
                 record.work.push(0.0);
             }
             if event.snapshot.is_some() {
@@ -689,21 +713,22 @@ struct Packed<T> {
 
 /// Packs `chains` padded to `np` grains each, on all cores: for thousands of long chains
 /// this would otherwise take as long as the kernels.
-fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize) -> Packed<T> {
+fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize, key: &KernelKey) -> Packed<T> {
     use rayon::prelude::*;
     let nc = chains.len();
     let probe_slots = probes.len().max(1);
     let u32_stride = 2 + probe_slots;
     let mut chain_u32 = vec![0u32; nc * u32_stride];
     let mut contact_eta = vec![T::zero(); nc * np];
-    let mut grain_const = vec![T::zero(); nc * 4 * np];
-    let mut state = vec![T::zero(); nc * 3 * np];
+    let (const_rows, state_rows) = (key.const_rows() as usize, key.state_rows() as usize);
+    let mut grain_const = vec![T::zero(); nc * const_rows * np];
+    let mut state = vec![T::zero(); nc * state_rows * np];
     chains
         .par_iter()
         .zip(chain_u32.par_chunks_mut(u32_stride))
         .zip(contact_eta.par_chunks_mut(np))
-        .zip(grain_const.par_chunks_mut(4 * np))
-        .zip(state.par_chunks_mut(3 * np))
+        .zip(grain_const.par_chunks_mut(const_rows * np))
+        .zip(state.par_chunks_mut(state_rows * np))
         .for_each(|((((chain, info), eta), constants), state)| {
             let n = chain.grains();
             let k = chain.constants::<T>();
@@ -717,13 +742,21 @@ fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize) -> Packed<T> {
             for (r, row) in rows.iter().enumerate() {
                 constants[r * np..][..n].copy_from_slice(row);
             }
+            if let (Some(general), true) = (&k.general, const_rows > 4) {
+                constants[4 * np..][..n].copy_from_slice(&general.damp);
+                constants[5 * np..][..n].fill(general.drag);
+            }
             let (psi, v) = chain.initial_state::<T>();
             let mut g = vec![T::zero(); n + 1];
             let mut acc = vec![T::zero(); n];
-            k.accelerations(&psi, &mut g, &mut acc);
+            k.dynamics(&psi, &v, 0.0, &mut g, &mut acc);
             state[..n].copy_from_slice(&psi);
             state[np..][..n].copy_from_slice(&v);
             state[2 * np..][..n].copy_from_slice(&acc);
+            if state_rows > 3 {
+                // The power of each grain at t = 0, which the trapezoidal work starts from.
+                state[4 * np..][..n].copy_from_slice(&g[..n]);
+            }
         });
     Packed { chain_u32, u32_stride, probe_slots, padded: np, contact_eta, grain_const, state }
 }

@@ -33,6 +33,8 @@ pub struct KernelKey {
     /// resident chains whose workgroup is one subgroup of the adapter (`workgroup_size`
     /// lanes, see `GpuContext::subgroup_size`).
     pub subgroup_halo: bool,
+    /// Contact damping and drag (resident kernels only): the law, or `None`.
+    pub damping: Option<crate::model::DampingLaw>,
 }
 
 impl KernelKey {
@@ -64,6 +66,26 @@ impl KernelKey {
             self.grains_per_thread * self.workgroup_size
         } else {
             (n as u32).div_ceil(self.workgroup_size) * self.workgroup_size
+        }
+    }
+
+    /// Rows of `padded` values per chain in `state`: psi, v, a, and with damping the
+    /// work taken so far and the power at the last evaluation.
+    pub fn state_rows(&self) -> u32 {
+        if self.damping.is_some() {
+            5
+        } else {
+            3
+        }
+    }
+
+    /// Rows of `padded` values per chain in `grain_const`: 1/m, delta, sqrt(delta), the
+    /// static force, and with damping the damper's coefficient and the drag.
+    pub fn const_rows(&self) -> u32 {
+        if self.damping.is_some() {
+            6
+        } else {
+            4
         }
     }
 
@@ -108,7 +130,15 @@ pub fn source(key: &KernelKey) -> String {
     format!(
         "// Assembled by gchain: {method} in {real}, {g} grains per thread, {wg} threads per chain, p = {twice}/2.\n\
          alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\
-         const TINY: real = {tiny};\n\n{COMMON}\n{halo}\n{body}",
+         const TINY: real = {tiny};\nconst DAMPING: u32 = {damping}u;\nconst STATE_ROWS: u32 = {state_rows}u;\n\
+         const CONST_ROWS: u32 = {const_rows}u;\n\n{COMMON}\n{halo}\n{body}",
+        damping = match key.damping {
+            None => 0,
+            Some(crate::model::DampingLaw::Hertz) => 1,
+            Some(crate::model::DampingLaw::Linear) => 2,
+        },
+        state_rows = key.state_rows(),
+        const_rows = key.const_rows(),
         method = key.method,
         real = key.precision.name(),
         g = key.grains_per_thread,

@@ -306,7 +306,9 @@ impl<T: Real> ChainConstants<T> {
 
     /// Accelerations for displacements `psi` and velocities `v` at time `t`, and the power
     /// the dampers and drag take and the drive gives: the right-hand side of every scheme.
-    /// A conservative chain ignores `v` and `t` and takes the fast path.
+    /// A conservative chain ignores `v` and `t` and takes the fast path, leaving the
+    /// contact forces in `g`; a general one leaves in `g[..N]` the power taken at each
+    /// grain (its contact below and its drag), which the GPU kernels keep per grain.
     #[inline(always)]
     pub fn dynamics(&self, psi: &[T], v: &[T], t: f64, g: &mut [T], acc: &mut [T]) -> Power {
         match &self.general {
@@ -380,6 +382,7 @@ impl<T: Real> ChainConstants<T> {
             dissipated += p;
         }
         let last = n - 1;
+        let mut wall_power = T::zero();
         let g_last = if !self.wall {
             T::zero()
         } else if gen.bottom_piston {
@@ -395,14 +398,15 @@ impl<T: Real> ChainConstants<T> {
                 static_force: sf[last],
                 damp: damp[last],
             };
-            let f = damped_force(law, gen.damping_law, &c, u, du, &mut dissipated);
+            let f = damped_force(law, gen.damping_law, &c, u, du, &mut wall_power);
             if driven {
                 drive += f * rate;
             }
             f
         };
         let drag = zeta * v[last];
-        dissipated += drag * v[last];
+        pw[last] = wall_power + drag * v[last];
+        dissipated += pw[last];
         acc[last] = (g_above - g_last - drag) * inv_mass[last];
         Power { dissipated: dissipated.f64(), drive: drive.f64() }
     }
