@@ -7,6 +7,18 @@
 // the stages' forces see their velocities v, x2, x3, x4, and each grain integrates its
 // work with the same weights.
 
+// The step's update of one grain from its stage slopes: (psi, v) at the step's end.
+fn rk4_update(psi: real, v: real, a1: real, a2: real, a3: real, a4: real) -> vec2<real> {
+    let h = coeffs[0];
+    let h2 = coeffs[1];
+    let h6 = coeffs[2];
+    let x2 = v + h2 * a1;
+    let x3 = v + h2 * a2;
+    let x4 = v + h * a3;
+    return vec2<real>(flush_tiny(psi + h6 * (v + real(2.0) * (x2 + x3) + x4)),
+                      flush_tiny(v + h6 * (a1 + real(2.0) * (a2 + a3) + a4)));
+}
+
 @compute @workgroup_size(WG)
 fn rk4(inv: Invocation) {
     load_chain(inv.wid.x, thread_index(inv));
@@ -49,11 +61,9 @@ fn rk4(inv: Invocation) {
             }
             damped_accelerations(&sp, &sv, &a4, &p);
             for (var i = 0u; i < G; i++) {
-                let x2 = v[i] + h2 * a1[i];
-                let x3 = v[i] + h2 * a2[i];
-                let x4 = v[i] + h * a3[i];
-                psi[i] = flush_tiny(psi[i] + h6 * (v[i] + real(2.0) * (x2 + x3) + x4));
-                v[i] = flush_tiny(v[i] + h6 * (a1[i] + real(2.0) * (a2[i] + a3[i]) + a4[i]));
+                let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
+                psi[i] = next.x;
+                v[i] = next.y;
                 work[i] = work[i] + h6 * (weighted[i] + p[i]);
             }
             record(run.first_step + s, &psi, &v);
@@ -79,11 +89,9 @@ fn rk4(inv: Invocation) {
         }
         accelerations(&sp, &a4);
         for (var i = 0u; i < G; i++) {
-            let x2 = v[i] + h2 * a1[i];
-            let x3 = v[i] + h2 * a2[i];
-            let x4 = v[i] + h * a3[i];
-            psi[i] = flush_tiny(psi[i] + h6 * (v[i] + real(2.0) * (x2 + x3) + x4));
-            v[i] = flush_tiny(v[i] + h6 * (a1[i] + real(2.0) * (a2[i] + a3[i]) + a4[i]));
+            let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
+            psi[i] = next.x;
+            v[i] = next.y;
         }
         record(run.first_step + s, &psi, &v);
     }
@@ -107,7 +115,6 @@ fn rk4_global(inv: Invocation) {
     let g0 = a3 + run.padded;
     let h = coeffs[0];
     let h2 = coeffs[1];
-    let h6 = coeffs[2];
     for (var s = 1u; s <= run.steps; s++) {
         global_contact_forces(n, false, psi0, g0);
         storageBarrier();
@@ -134,12 +141,9 @@ fn rk4_global(inv: Invocation) {
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
             let a4 = global_acceleration(j, g0);
-            let v = state[v0 + j];
-            let x2 = v + h2 * scratch[a1 + j];
-            let x3 = v + h2 * scratch[a2 + j];
-            let x4 = v + h * scratch[a3 + j];
-            state[psi0 + j] = flush_tiny(state[psi0 + j] + h6 * (v + real(2.0) * (x2 + x3) + x4));
-            state[v0 + j] = flush_tiny(v + h6 * (scratch[a1 + j] + real(2.0) * (scratch[a2 + j] + scratch[a3 + j]) + a4));
+            let next = rk4_update(state[psi0 + j], state[v0 + j], scratch[a1 + j], scratch[a2 + j], scratch[a3 + j], a4);
+            state[psi0 + j] = next.x;
+            state[v0 + j] = next.y;
         }
         storageBarrier();
         record_global(run.first_step + s);

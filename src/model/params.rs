@@ -45,6 +45,13 @@ impl Impurities {
     /// No impurities at all.
     pub const NONE: Impurities = Impurities { count: 0, mass: 1.0, depth: 1 };
 
+    /// The first and last grain the block would occupy, before any check that they are
+    /// in the chain.
+    pub fn span(&self) -> (i64, i64) {
+        let first = self.depth as i64 - (self.count / 2) as i64;
+        (first, first + self.count as i64 - 1)
+    }
+
     /// The 1-based grain numbers of the impurities (empty when `count == 0`).
     pub fn grains(&self) -> std::ops::RangeInclusive<usize> {
         if self.count == 0 {
@@ -228,8 +235,7 @@ impl ChainSpec {
         let imp = &self.impurities;
         if imp.count > 0 {
             finite_positive("impurity-mass", imp.mass, "impurities in the paper have mass 0.1")?;
-            let first = imp.depth as i64 - (imp.count / 2) as i64;
-            let last = first + imp.count as i64 - 1;
+            let (first, last) = imp.span();
             if first < 1 || last > self.grains as i64 {
                 return Err(Error::invalid(
                     "impurity-depth",
@@ -400,8 +406,7 @@ impl ChainSpec {
                 ));
             }
             finite_positive("impurity-block", b.mass, "give DEPTH:COUNT:MASS with a mass > 0")?;
-            let first = b.depth as i64 - (b.count / 2) as i64;
-            let last = first + b.count as i64 - 1;
+            let (first, last) = b.span();
             if first < 1 || last > self.grains as i64 {
                 return Err(Error::invalid(
                     "impurity-block",
