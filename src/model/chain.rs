@@ -317,29 +317,33 @@ impl<T: Real> ChainConstants<T> {
                 Power::default()
             }
             Some(general) => {
-                crate::model::forces::with_law!(self, law => self.general_dynamics(general, psi, v, t, g, acc, law))
+                // Cut to N: the pass then carries no bounds checks on it.
+                let acc = &mut acc[..self.grains()];
+                crate::model::forces::with_law!(self, law => {
+                    self.for_each_general_acceleration(general, (psi, v), t, g, law, |j, a| acc[j] = a)
+                })
             }
         }
     }
 
-    /// One pass over the grains, like [`ChainConstants::for_each_acceleration`]: each
-    /// contact's total force is carried to the grain below, and the loop has no branches
-    /// (selects only) so that LLVM vectorises it; the dampers' power goes to `g` (free as
-    /// scratch here) and is summed after, since a running sum would serialise the loop.
-    #[allow(clippy::too_many_arguments)]
+    /// The general chain's accelerations in one pass over the grains, like
+    /// [`ChainConstants::for_each_acceleration`]: `then(j, a_j)` is called for each grain in
+    /// order right after the contact below it, each contact's total force carried to the
+    /// grain below. The loop has no branches (selects only) so that LLVM vectorises it; the
+    /// power taken at each grain goes to `pw` (N + 1 entries) and is summed after, since a
+    /// running sum would serialise the loop.
     #[inline(always)]
-    fn general_dynamics<L: Law<T>>(
+    pub fn for_each_general_acceleration<L: Law<T>>(
         &self,
         gen: &GeneralConstants<T>,
-        psi: &[T],
-        v: &[T],
+        (psi, v): (&[T], &[T]),
         t: f64,
-        g: &mut [T],
-        acc: &mut [T],
+        pw: &mut [T],
         law: L,
+        mut then: impl FnMut(usize, T),
     ) -> Power {
         let n = self.grains();
-        let (psi, v, pw, acc) = (&psi[..n], &v[..n], &mut g[..n + 1], &mut acc[..n]);
+        let (psi, v, pw) = (&psi[..n], &v[..n], &mut pw[..n + 1]);
         let (d, sd, sf, eta) =
             (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.eta[..n]);
         let (damp, inv_mass) = (&gen.damp[..n], &self.inv_mass[..n]);
@@ -375,7 +379,7 @@ impl<T: Real> ChainConstants<T> {
             let gj = if d[j] + u > T::zero() { total } else { elastic };
             let drag = zeta * v[j];
             pw[j] = (gj - elastic) * du + drag * v[j];
-            acc[j] = (g_above - gj - drag) * inv_mass[j];
+            then(j, (g_above - gj - drag) * inv_mass[j]);
             g_above = gj;
         }
         for &p in &pw[..n - 1] {
@@ -407,7 +411,7 @@ impl<T: Real> ChainConstants<T> {
         let drag = zeta * v[last];
         pw[last] = wall_power + drag * v[last];
         dissipated += pw[last];
-        acc[last] = (g_above - g_last - drag) * inv_mass[last];
+        then(last, (g_above - g_last - drag) * inv_mass[last]);
         Power { dissipated: dissipated.f64(), drive: drive.f64() }
     }
 }
