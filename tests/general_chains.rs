@@ -429,3 +429,19 @@ fn per_grain_constants_follow_radii_as_physics_md_says() {
         "mass disorder keeps stiffness"
     );
 }
+
+#[test]
+fn the_general_run_example_file_resolves_to_its_four_chains() {
+    let (spec, plan, _) = gchain::config::load_run(
+        std::path::Path::new("examples/run_general.toml"),
+        gchain::EnsembleSpec::default(),
+        gchain::simulate::RunPlan::default(),
+    )
+    .expect("examples/run_general.toml loads");
+    let chains = spec.chains().unwrap();
+    assert_eq!(chains.len(), 4);
+    assert!(chains
+        .iter()
+        .all(|c| c.kicks == vec![Kick { grain: 400, velocity: -0.2 }] && c.blocks.len() == 1));
+    assert_eq!(plan.integration.method, Method::Rk4);
+}
