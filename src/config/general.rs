@@ -145,6 +145,13 @@ impl GeneralSection {
         ];
         for (key, axis) in axes {
             if let Some((values, span)) = src.axis(key, axis)? {
+                if key == "disorder_seed" {
+                    if let Some(bad) =
+                        values.iter().find(|&&x| !(x.fract() == 0.0 && x >= 0.0 && x <= u64::MAX as f64))
+                    {
+                        return src.err(key, span, format!("{bad}: seeds are whole numbers >= 0"));
+                    }
+                }
                 g.axes.push((key, values, span));
             }
         }

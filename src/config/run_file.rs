@@ -197,17 +197,12 @@ fn apply_run_general(
 ) -> Result<EnsembleSpec> {
     let dir = path.parent().unwrap_or(Path::new("."));
     let g = s.read(src, dir)?;
-    for (key, values, span) in &g.axes {
+    for (key, values, _) in &g.axes {
         match *key {
             "taper" => e.taper = values.clone(),
             "decoration" => e.decoration = values.clone(),
             "disorder" => e.disorder = values.clone(),
-            "disorder_seed" => {
-                if let Some(bad) = values.iter().find(|&&x| !whole(x)) {
-                    return src.err(key, span.clone(), format!("{bad}: seeds are whole numbers >= 0"));
-                }
-                e.disorder_seed = values.iter().map(|&x| x as u64).collect();
-            }
+            "disorder_seed" => e.disorder_seed = values.iter().map(|&x| x as u64).collect(),
             "precompression" => e.precompression = values.clone(),
             "damping" => e.damping = values.clone(),
             "drag" => e.drag = values.clone(),
@@ -218,9 +213,6 @@ fn apply_run_general(
         e.profile = p.clone();
     }
     g.apply_base(&mut e.base);
-    if let Err(why) = e.chains() {
-        return Err(Error::invalid("config", format!("{}: {why}", path.display())));
-    }
     Ok(e)
 }
 

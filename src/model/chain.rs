@@ -49,6 +49,7 @@ impl Chain {
             .map(|k| {
                 let ratio = if k + 1 < n {
                     let (a, b) = (radius[k], radius[k + 1]);
+                    // Exactly 1 for equal grains, which the rounded formula need not give.
                     if a == r1 && b == r1 {
                         1.0
                     } else {
@@ -57,11 +58,7 @@ impl Chain {
                 } else {
                     radius[k] / r1
                 };
-                if ratio == 1.0 {
-                    spec.eta
-                } else {
-                    spec.eta * ratio.sqrt()
-                }
+                spec.eta * ratio.sqrt()
             })
             .collect();
         let mut load = Vec::with_capacity(n);
@@ -195,7 +192,7 @@ pub struct Power {
     pub drive: f64,
 }
 
-/// One contact's constants, for the contact above grain 1.
+/// One contact's constants, as [`damped_force`] takes them.
 #[derive(Clone, Copy, Debug)]
 pub struct Contact<T> {
     pub eta: T,
@@ -365,20 +362,24 @@ impl<T: Real> ChainConstants<T> {
             }
             (Some(End::Top), Some(DriveKind::Displacement)) => {
                 let top = gen.top.as_ref().expect("a top wall driven in displacement has a contact");
-                let f = damped_force(law, gen.damping_law, top, s - psi[0], rate - v[0], &mut dissipated);
+                let (f, power) = damped_force(law, hertz, top, s - psi[0], rate - v[0]);
+                dissipated += power;
                 drive += f * rate;
                 f
             }
             _ => T::zero(),
         };
+        let contact = |k: usize| Contact {
+            eta: eta[k],
+            delta: d[k],
+            sqrt_delta: sd[k],
+            static_force: sf[k],
+            damp: damp[k],
+        };
         for j in 0..n - 1 {
-            let (u, du) = (psi[j] - psi[j + 1], v[j] - v[j + 1]);
-            let (elastic, shape) = law.force_and_shape(u, d[j], sd[j], sf[j], eta[j]);
-            let scale = if hertz { shape } else { T::one() };
-            let total = (elastic + damp[j] * scale * du).max(-sf[j]);
-            let gj = if d[j] + u > T::zero() { total } else { elastic };
+            let (gj, power) = damped_force(law, hertz, &contact(j), psi[j] - psi[j + 1], v[j] - v[j + 1]);
             let drag = zeta * v[j];
-            pw[j] = (gj - elastic) * du + drag * v[j];
+            pw[j] = power + drag * v[j];
             then(j, (g_above - gj - drag) * inv_mass[j]);
             g_above = gj;
         }
@@ -386,27 +387,19 @@ impl<T: Real> ChainConstants<T> {
             dissipated += p;
         }
         let last = n - 1;
-        let mut wall_power = T::zero();
-        let g_last = if !self.wall {
-            T::zero()
+        let (g_last, wall_power) = if !self.wall {
+            (T::zero(), T::zero())
         } else if gen.bottom_piston {
             drive -= s * v[last];
-            s
+            (s, T::zero())
         } else {
             let driven = end == Some(End::Bottom);
             let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
-            let c = Contact {
-                eta: eta[last],
-                delta: d[last],
-                sqrt_delta: sd[last],
-                static_force: sf[last],
-                damp: damp[last],
-            };
-            let f = damped_force(law, gen.damping_law, &c, u, du, &mut wall_power);
+            let (f, power) = damped_force(law, hertz, &contact(last), u, du);
             if driven {
                 drive += f * rate;
             }
-            f
+            (f, power)
         };
         let drag = zeta * v[last];
         pw[last] = wall_power + drag * v[last];
@@ -416,30 +409,17 @@ impl<T: Real> ChainConstants<T> {
     }
 }
 
-/// The total dynamic force of a contact with damping (PHYSICS.md): the elastic force plus
-/// the damper's while the contact is closed, never below -L_k (never attractive); adds
-/// the power the damper takes to `power`.
+/// The total dynamic force of a contact with damping (PHYSICS.md), and the power its
+/// damper takes: the elastic force plus the damper's while the contact is closed, never
+/// below -L_k (never attractive). Selects, no branches, so that a loop over the contacts
+/// vectorises; the kernels' `damped_contact_force` is its twin.
 #[inline(always)]
-pub fn damped_force<T: Real, L: Law<T>>(
-    law: L,
-    damping: DampingLaw,
-    c: &Contact<T>,
-    u: T,
-    du: T,
-    power: &mut T,
-) -> T {
-    let elastic = law.force(u, c.delta, c.sqrt_delta, c.static_force, c.eta);
-    let a = c.delta + u;
-    if c.damp == T::zero() || a.partial_cmp(&T::zero()) != Some(std::cmp::Ordering::Greater) {
-        return elastic;
-    }
-    let rate = match damping {
-        DampingLaw::Hertz => c.damp * law.stiffness_shape(a) * du,
-        DampingLaw::Linear => c.damp * du,
-    };
-    let total = (elastic + rate).max(-c.static_force);
-    *power += (total - elastic) * du;
-    total
+pub fn damped_force<T: Real, L: Law<T>>(law: L, hertz: bool, c: &Contact<T>, u: T, du: T) -> (T, T) {
+    let (elastic, shape) = law.force_and_shape(u, c.delta, c.sqrt_delta, c.static_force, c.eta);
+    let scale = if hertz { shape } else { T::one() };
+    let total = (elastic + c.damp * scale * du).max(-c.static_force);
+    let g = if c.delta + u > T::zero() { total } else { elastic };
+    (g, (g - elastic) * du)
 }
 
 #[cfg(test)]

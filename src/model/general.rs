@@ -49,8 +49,8 @@ impl Profile {
     }
 }
 
-/// Radii (relative to D0/2 when `relative`, else absolute, same units as the diameter)
-/// and masses of every grain, as read from a `grain,radius[,mass]` CSV file.
+/// Radii (in the diameter's length units) and masses of every grain, as read from a
+/// `grain,radius[,mass]` CSV file.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Listed {
     /// Where the profile came from (for the record).
