@@ -6,7 +6,7 @@ use criterion::{criterion_group, criterion_main, BenchmarkId, Criterion, Through
 use rayon::prelude::*;
 
 use gchain::integrate::{FixedStep, Rk4, State, Verlet};
-use gchain::model::{Chain, ChainConstants, ChainSpec};
+use gchain::model::{Chain, ChainConstants, ChainSpec, Damping, DampingLaw};
 use gchain::Real;
 
 const STEPS: u64 = 1000;
@@ -24,9 +24,20 @@ fn warmed<T: Real>(spec: &ChainSpec) -> (ChainConstants<T>, State<T>) {
     (c, s)
 }
 
+/// The general path's price: the paper's chain with hertz damping and drag on every
+/// grain, beside the uniform chain it costs more than (issue 13 asks for at most 1.3x).
+fn damped() -> ChainSpec {
+    let damping = Damping { coefficient: 1e-4, law: DampingLaw::Hertz, drag: 1e-3 };
+    ChainSpec { impulse: 1.0, damping, ..ChainSpec::default() }
+}
+
 fn single_chain(cr: &mut Criterion) {
-    let spec = ChainSpec { impulse: 1.0, ..ChainSpec::default() };
-    let mut group = cr.benchmark_group("cpu_single_chain_1000");
+    single_chain_of(cr, "cpu_single_chain_1000", ChainSpec { impulse: 1.0, ..ChainSpec::default() });
+    single_chain_of(cr, "cpu_single_damped_chain_1000", damped());
+}
+
+fn single_chain_of(cr: &mut Criterion, name: &str, spec: ChainSpec) {
+    let mut group = cr.benchmark_group(name);
     group.throughput(Throughput::Elements(STEPS * spec.grains as u64));
     macro_rules! bench {
         ($name:expr, $t:ty, $make:expr) => {

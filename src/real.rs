@@ -73,6 +73,27 @@ pub trait Real:
     }
 }
 
+/// The sum of `x` in eight interleaved partial sums, added in a fixed order at the end.
+///
+/// One running sum is a chain of dependent additions (four cycles each), which in the
+/// general chains' force pass cost as much as the forces; eight independent sums
+/// vectorise. The order is fixed, so the result is the same on every run.
+#[inline(always)]
+pub fn lane_sum<T: Real>(x: &[T]) -> T {
+    let mut lanes = [T::zero(); 8];
+    let chunks = x.chunks_exact(8);
+    let mut total = chunks.remainder().iter().fold(T::zero(), |s, &y| s + y);
+    for chunk in chunks {
+        for (lane, &y) in lanes.iter_mut().zip(chunk) {
+            *lane += y;
+        }
+    }
+    for lane in lanes {
+        total += lane;
+    }
+    total
+}
+
 impl Real for f32 {
     const PRECISION: Precision = Precision::F32;
     const TINY: f32 = 1.0842022e-19;
@@ -144,6 +165,14 @@ impl std::fmt::Display for Precision {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lane_sum_adds_every_element_once() {
+        for n in [0usize, 1, 7, 8, 9, 63, 1000] {
+            let x: Vec<f64> = (1..=n).map(|i| i as f64).collect();
+            assert_eq!(lane_sum(&x), (n * (n + 1) / 2) as f64, "n = {n}");
+        }
+    }
 
     #[test]
     fn tiny_is_the_square_root_of_the_smallest_normal_number() {

@@ -323,15 +323,14 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
         let c = chain.constants::<T>();
         let u: Vec<T> = (0..n).map(|k| T::of(1e-6 * (k as f64 + 1.0))).collect();
         let mut out = vec![T::zero(); n];
-        let pass = |out: &mut [T]| {
-            let (d, sd, out) = (&c.delta[..n], &c.sqrt_delta[..n], &mut out[..n]);
-            for k in 0..n {
-                out[k] = u[k] / ((d[k] + u[k]).sqrt() + sd[k]);
-            }
-        };
         let start = Instant::now();
         for _ in 0..passes {
-            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, pass(&mut out));
+            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, {
+                let (d, sd, out) = (&c.delta[..n], &c.sqrt_delta[..n], &mut out[..n]);
+                for k in 0..n {
+                    out[k] = u[k] / ((d[k] + u[k]).sqrt() + sd[k]);
+                }
+            });
             std::hint::black_box(&mut out);
         }
         start.elapsed().as_secs_f64()

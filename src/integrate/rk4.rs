@@ -12,9 +12,10 @@ pub struct Rk4<T> {
     sixth_dt: T,
     stage_psi: Vec<T>,
     a: [Vec<T>; 3],
-    /// The general path's stage velocities, fourth acceleration and force scratch.
+    /// The general path's stage velocities, a second stage buffer and force scratch.
     stage_v: Vec<T>,
-    a4: Vec<T>,
+    stage_psi2: Vec<T>,
+    stage_v2: Vec<T>,
     force: Vec<T>,
     stats: Stats,
 }
@@ -30,7 +31,8 @@ impl<T: Real> Rk4<T> {
             stage_psi: z(),
             a: [z(), z(), z()],
             stage_v: z(),
-            a4: z(),
+            stage_psi2: z(),
+            stage_v2: z(),
             force: vec![T::zero(); n + 1],
             stats: Stats::default(),
         }
@@ -56,40 +58,102 @@ impl<T: Real> Rk4<T> {
 }
 
 impl<T: Real> Rk4<T> {
+    #[inline(always)]
+    fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        for _ in 0..steps {
+            self.rk4_step(chain, state);
+        }
+    }
+
+    #[inline(always)]
+    fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        crate::model::forces::with_law!(chain, law => {
+            for s in 0..steps {
+                let t = (self.stats.steps + s) as f64 * self.dt.f64();
+                self.rk4_general_step(chain, state, t, law);
+            }
+        })
+    }
+
     /// One step of the same scheme for chains whose forces depend on velocity or time
     /// (damping, drag, a drive), from time `t`; the dampers' and drive's work is a fifth
-    /// and sixth component of the state, integrated by the same stages.
+    /// and sixth component of the state, integrated by the same stages. Fused like
+    /// [`fused_step`]: each pass writes the next stage's displacements and velocities
+    /// once the contact below a grain is done. A pass reads the stage it was given, so
+    /// the stages alternate between two buffers.
     #[inline(always)]
-    fn rk4_general_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, t: f64) {
+    fn rk4_general_step<L: Law<T>>(
+        &mut self,
+        chain: &ChainConstants<T>,
+        state: &mut State<T>,
+        t: f64,
+        law: L,
+    ) {
+        let Some(general) = chain.general.as_ref() else { return };
         let n = chain.grains();
         let (h, h2, h6) = (self.dt, self.half_dt, self.sixth_dt);
         let two = T::of(2.0);
         let [a1, a2, a3] = &mut self.a;
-        let (sp, sv, a4, g) = (&mut self.stage_psi, &mut self.stage_v, &mut self.a4, &mut self.force);
-        let p1 = chain.dynamics(&state.psi, &state.v, t, g, a1);
-        for j in 0..n {
-            sp[j] = state.psi[j] + h2 * state.v[j];
-            sv[j] = state.v[j] + h2 * a1[j];
-        }
-        let p2 = chain.dynamics(sp, sv, t + h2.f64(), g, a2);
-        for j in 0..n {
-            sp[j] = state.psi[j] + h2 * (state.v[j] + h2 * a1[j]);
-            sv[j] = state.v[j] + h2 * a2[j];
-        }
-        let p3 = chain.dynamics(sp, sv, t + h2.f64(), g, a3);
-        for j in 0..n {
-            sp[j] = state.psi[j] + h * (state.v[j] + h2 * a2[j]);
-            sv[j] = state.v[j] + h * a3[j];
-        }
-        let p4 = chain.dynamics(sp, sv, t + h.f64(), g, a4);
-        for j in 0..n {
-            let v = state.v[j];
-            let x2 = v + h2 * a1[j];
-            let x3 = v + h2 * a2[j];
-            let x4 = v + h * a3[j];
-            state.psi[j] = (state.psi[j] + h6 * (v + two * (x2 + x3) + x4)).flush_tiny();
-            state.v[j] = (v + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4[j])).flush_tiny();
-        }
+        let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
+        let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
+        let (sp2, sv2) = (&mut self.stage_psi2[..n], &mut self.stage_v2[..n]);
+        let g = &mut self.force;
+        let (psi, v) = (&state.psi[..n], &state.v[..n]);
+        let p1 = chain.for_each_general_acceleration(
+            general,
+            (psi, v),
+            t,
+            g,
+            law,
+            #[inline(always)]
+            |j, a| {
+                a1[j] = a;
+                sp[j] = psi[j] + h2 * v[j];
+                sv[j] = v[j] + h2 * a;
+            },
+        );
+        let p2 = chain.for_each_general_acceleration(
+            general,
+            (sp, sv),
+            t + h2.f64(),
+            g,
+            law,
+            #[inline(always)]
+            |j, a| {
+                a2[j] = a;
+                sp2[j] = psi[j] + h2 * (v[j] + h2 * a1[j]);
+                sv2[j] = v[j] + h2 * a;
+            },
+        );
+        let p3 = chain.for_each_general_acceleration(
+            general,
+            (sp2, sv2),
+            t + h2.f64(),
+            g,
+            law,
+            #[inline(always)]
+            |j, a| {
+                a3[j] = a;
+                sp[j] = psi[j] + h * (v[j] + h2 * a2[j]);
+                sv[j] = v[j] + h * a;
+            },
+        );
+        let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
+        let p4 = chain.for_each_general_acceleration(
+            general,
+            (sp, sv),
+            t + h.f64(),
+            g,
+            law,
+            #[inline(always)]
+            |j, a4| {
+                let x2 = v[j] + h2 * a1[j];
+                let x3 = v[j] + h2 * a2[j];
+                let x4 = v[j] + h * a3[j];
+                psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
+                v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
+            },
+        );
         let sixth = h6.f64();
         state.dissipated += sixth * (p1.dissipated + 2.0 * (p2.dissipated + p3.dissipated) + p4.dissipated);
         state.drive_work += sixth * (p1.drive + 2.0 * (p2.drive + p3.drive) + p4.drive);
@@ -136,23 +200,13 @@ fn fused_step<T: Real, L: Law<T>>(
 impl<T: Real> FixedStep<T> for Rk4<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         if chain.general.is_some() {
-            let run = |rk4: &mut Self, state: &mut State<T>| {
-                for s in 0..steps {
-                    let t = (rk4.stats.steps + s) as f64 * rk4.dt.f64();
-                    rk4.rk4_general_step(chain, state, t);
-                }
-            };
-            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, run(self, state));
-            self.stats.steps += steps;
-            self.stats.force_evaluations += 4 * steps;
-            return;
+            crate::integrate::simd::dispatch!(
+                crate::integrate::simd::GENERAL_PATH_PREFERS_512_BIT_VECTORS,
+                self.run_general(chain, state, steps)
+            );
+        } else {
+            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, self.run(chain, state, steps));
         }
-        let run = |rk4: &mut Self, state: &mut State<T>| {
-            for _ in 0..steps {
-                rk4.rk4_step(chain, state);
-            }
-        };
-        crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, run(self, state));
         self.stats.steps += steps;
         self.stats.force_evaluations += 4 * steps;
     }

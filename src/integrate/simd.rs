@@ -10,7 +10,9 @@
 //! like their scalar forms.
 
 /// Evaluates `$e` (a `()` expression) with AVX2 code generation where available, or
-/// AVX-512 where available and `$wide` is true.
+/// AVX-512 where available and `$wide` is true. The closure is inlined by force: left to
+/// LLVM's cost model, a large body (the general chains' step) stays a separate function
+/// compiled for baseline x86-64, and runs 2-wide.
 macro_rules! dispatch {
     ($wide:expr, $e:expr) => {{
         #[cfg(target_arch = "x86_64")]
@@ -25,10 +27,20 @@ macro_rules! dispatch {
             }
             if $wide && std::arch::is_x86_feature_detected!("avx512f") {
                 // SAFETY: the processor supports AVX-512F, checked just above.
-                unsafe { with_avx512(|| $e) }
+                unsafe {
+                    with_avx512(
+                        #[inline(always)]
+                        || $e,
+                    )
+                }
             } else if std::arch::is_x86_feature_detected!("avx2") {
                 // SAFETY: the processor supports AVX2, checked just above.
-                unsafe { with_avx2(|| $e) }
+                unsafe {
+                    with_avx2(
+                        #[inline(always)]
+                        || $e,
+                    )
+                }
             } else {
                 $e
             }
@@ -42,3 +54,11 @@ macro_rules! dispatch {
 }
 
 pub(crate) use dispatch;
+
+/// Whether the general path (damping, drag, drives) runs in 512-bit vectors where the
+/// processor has them, in both precisions. Unlike the conservative f64 loops it is not
+/// bound by the divide and square-root unit but by its other arithmetic, which twice as
+/// wide vectors halve. Measured on the development machine's Xeon (criterion, one damped
+/// 1000-grain chain, f64, alternated): Verlet 1.43e8 and 1.50e8 against 1.01e8 and 1.08e8
+/// grain-steps/s with AVX2, RK4 4.07e7 and 4.34e7 against 2.83e7 and 3.34e7.
+pub(crate) const GENERAL_PATH_PREFERS_512_BIT_VECTORS: bool = true;

@@ -20,7 +20,25 @@ pub struct Verlet<T> {
     /// The general path's: power at the last evaluation, and force scratch.
     power: Power,
     force: Vec<T>,
+    general: Buffers<T>,
     stats: Stats,
+}
+
+/// The general path's predicted velocities, and the next step's displacements and
+/// predicted velocities; empty until a general chain is advanced.
+#[derive(Default)]
+struct Buffers<T> {
+    pred: Vec<T>,
+    next_psi: Vec<T>,
+    next_pred: Vec<T>,
+}
+
+impl<T: Real> Buffers<T> {
+    fn resize(&mut self, n: usize) {
+        for b in [&mut self.pred, &mut self.next_psi, &mut self.next_pred] {
+            b.resize(n, T::zero());
+        }
+    }
 }
 
 impl<T: Real> Verlet<T> {
@@ -35,35 +53,67 @@ impl<T: Real> Verlet<T> {
             acc,
             power,
             force,
+            general: Buffers::default(),
             stats: Stats { force_evaluations: 1, ..Stats::default() },
         }
     }
 
-    /// The general path: one step at a time, for chains whose forces depend on velocity
-    /// or time. `v_half = v + dt/2 a; psi += dt v_half; a = A(psi, v_half + dt/2 a, t + dt);
-    /// v = v_half + dt/2 a`.
+    /// The general path, for chains whose forces depend on velocity or time, fused like
+    /// [`Verlet::run`]: each force pass closes one step and opens the next for every
+    /// grain once the contact below it is done, `v_half = v + dt/2 a; psi += dt v_half;
+    /// a = A(psi, v_half + dt/2 a, t + dt); v = v_half + dt/2 a`. The pass reads the
+    /// displacements and predicted velocities it was given, so the next step's are
+    /// written to a second buffer and the two swapped (the arithmetic is that of
+    /// separate steps, which the GPU twin checks).
     #[inline(always)]
     fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        let Some(general) = chain.general.as_ref() else { return };
+        if steps == 0 {
+            return;
+        }
         let n = chain.grains();
         let (dt, h) = (self.dt, self.half_dt);
-        let mut predicted = vec![T::zero(); n];
-        for s in 1..=steps {
-            let t = (self.stats.steps + s) as f64 * dt.f64();
-            for (((v, psi), &a), pred) in
-                state.v.iter_mut().zip(&mut state.psi).zip(&self.acc).zip(&mut predicted)
-            {
-                *v += h * a;
-                *psi = (*psi + dt * *v).flush_tiny();
-                *pred = *v + h * a;
-            }
-            let power = chain.dynamics(&state.psi, &predicted, t, &mut self.force, &mut self.acc);
+        let scratch = &mut self.general;
+        scratch.resize(n);
+        {
+            let (psi, v, acc, pred) =
+                (&mut state.psi[..n], &mut state.v[..n], &self.acc[..n], &mut scratch.pred[..n]);
             for j in 0..n {
-                state.v[j] += h * self.acc[j];
+                v[j] += h * acc[j];
+                psi[j] = (psi[j] + dt * v[j]).flush_tiny();
+                pred[j] = v[j] + h * acc[j];
             }
-            state.dissipated += h.f64() * (self.power.dissipated + power.dissipated);
-            state.drive_work += h.f64() * (self.power.drive + power.drive);
-            self.power = power;
         }
+        let t0 = self.stats.steps;
+        crate::model::forces::with_law!(chain, law => {
+            for s in 1..=steps {
+                let t = (t0 + s) as f64 * dt.f64();
+                let (psi, pred) = (&state.psi[..n], &scratch.pred[..n]);
+                let v = &mut state.v[..n];
+                let power = if s < steps {
+                    let (next_psi, next_pred) = (&mut scratch.next_psi[..n], &mut scratch.next_pred[..n]);
+                    chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
+                        let closing = v[j] + h * a;
+                        v[j] = closing + h * a;
+                        next_psi[j] = (psi[j] + dt * v[j]).flush_tiny();
+                        next_pred[j] = v[j] + h * a;
+                    })
+                } else {
+                    let acc = &mut self.acc[..n];
+                    chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
+                        acc[j] = a;
+                        v[j] += h * a;
+                    })
+                };
+                if s < steps {
+                    std::mem::swap(&mut state.psi, &mut scratch.next_psi);
+                    std::mem::swap(&mut scratch.pred, &mut scratch.next_pred);
+                }
+                state.dissipated += h.f64() * (self.power.dissipated + power.dissipated);
+                state.drive_work += h.f64() * (self.power.drive + power.drive);
+                self.power = power;
+            }
+        });
     }
 
     /// One step: `v += dt/2 a; psi += dt v; a = F(psi)/m; v += dt/2 a`.
@@ -110,7 +160,7 @@ impl<T: Real> FixedStep<T> for Verlet<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         if chain.general.is_some() {
             crate::integrate::simd::dispatch!(
-                T::PREFERS_512_BIT_VECTORS,
+                crate::integrate::simd::GENERAL_PATH_PREFERS_512_BIT_VECTORS,
                 self.run_general(chain, state, steps)
             );
         } else {

@@ -305,7 +305,8 @@ impl<T: Real> ChainConstants<T> {
     /// the dampers and drag take and the drive gives: the right-hand side of every scheme.
     /// A conservative chain ignores `v` and `t` and takes the fast path, leaving the
     /// contact forces in `g`; a general one leaves in `g[..N]` the power taken at each
-    /// grain (its contact below and its drag), which the GPU kernels keep per grain.
+    /// grain (its contact below, its drag, and for the first grain a driven top wall's
+    /// damper), which the GPU kernels keep per grain.
     #[inline(always)]
     pub fn dynamics(&self, psi: &[T], v: &[T], t: f64, g: &mut [T], acc: &mut [T]) -> Power {
         match &self.general {
@@ -317,7 +318,7 @@ impl<T: Real> ChainConstants<T> {
                 // Cut to N: the pass then carries no bounds checks on it.
                 let acc = &mut acc[..self.grains()];
                 crate::model::forces::with_law!(self, law => {
-                    self.for_each_general_acceleration(general, (psi, v), t, g, law, |j, a| acc[j] = a)
+                    self.for_each_general_acceleration(general, (psi, v), t, g, law, #[inline(always)] |j, a| acc[j] = a)
                 })
             }
         }
@@ -328,9 +329,27 @@ impl<T: Real> ChainConstants<T> {
     /// order right after the contact below it, each contact's total force carried to the
     /// grain below. The loop has no branches (selects only) so that LLVM vectorises it; the
     /// power taken at each grain goes to `pw` (N + 1 entries) and is summed after, since a
-    /// running sum would serialise the loop.
+    /// running sum would serialise the loop. The pass is compiled once per damping law, so
+    /// callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per grain.
     #[inline(always)]
     pub fn for_each_general_acceleration<L: Law<T>>(
+        &self,
+        gen: &GeneralConstants<T>,
+        x: (&[T], &[T]),
+        t: f64,
+        pw: &mut [T],
+        law: L,
+        then: impl FnMut(usize, T),
+    ) -> Power {
+        // The damping law as a constant of the loop, so that it carries no test of it.
+        match gen.damping_law {
+            DampingLaw::Hertz => self.general_pass::<L, true>(gen, x, t, pw, law, then),
+            DampingLaw::Linear => self.general_pass::<L, false>(gen, x, t, pw, law, then),
+        }
+    }
+
+    #[inline(always)]
+    fn general_pass<L: Law<T>, const HERTZ: bool>(
         &self,
         gen: &GeneralConstants<T>,
         (psi, v): (&[T], &[T]),
@@ -344,9 +363,8 @@ impl<T: Real> ChainConstants<T> {
         let (d, sd, sf, eta) =
             (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.eta[..n]);
         let (damp, inv_mass) = (&gen.damp[..n], &self.inv_mass[..n]);
-        let hertz = gen.damping_law == DampingLaw::Hertz;
         let zeta = gen.drag;
-        let mut dissipated = T::zero();
+        let mut top_power = T::zero();
         let mut drive = T::zero();
         let (end, kind, s, rate) = match &gen.drive {
             Some((end, kind, signal)) => {
@@ -362,8 +380,8 @@ impl<T: Real> ChainConstants<T> {
             }
             (Some(End::Top), Some(DriveKind::Displacement)) => {
                 let top = gen.top.as_ref().expect("a top wall driven in displacement has a contact");
-                let (f, power) = damped_force(law, hertz, top, s - psi[0], rate - v[0]);
-                dissipated += power;
+                let (f, power) = damped_force::<T, L, HERTZ>(law, top, s - psi[0], rate - v[0]);
+                top_power = power;
                 drive += f * rate;
                 f
             }
@@ -377,14 +395,12 @@ impl<T: Real> ChainConstants<T> {
             damp: damp[k],
         };
         for j in 0..n - 1 {
-            let (gj, power) = damped_force(law, hertz, &contact(j), psi[j] - psi[j + 1], v[j] - v[j + 1]);
+            let (gj, power) =
+                damped_force::<T, L, HERTZ>(law, &contact(j), psi[j] - psi[j + 1], v[j] - v[j + 1]);
             let drag = zeta * v[j];
             pw[j] = power + drag * v[j];
             then(j, (g_above - gj - drag) * inv_mass[j]);
             g_above = gj;
-        }
-        for &p in &pw[..n - 1] {
-            dissipated += p;
         }
         let last = n - 1;
         let (g_last, wall_power) = if !self.wall {
@@ -395,7 +411,7 @@ impl<T: Real> ChainConstants<T> {
         } else {
             let driven = end == Some(End::Bottom);
             let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
-            let (f, power) = damped_force(law, hertz, &contact(last), u, du);
+            let (f, power) = damped_force::<T, L, HERTZ>(law, &contact(last), u, du);
             if driven {
                 drive += f * rate;
             }
@@ -403,21 +419,27 @@ impl<T: Real> ChainConstants<T> {
         };
         let drag = zeta * v[last];
         pw[last] = wall_power + drag * v[last];
-        dissipated += pw[last];
         then(last, (g_above - g_last - drag) * inv_mass[last]);
-        Power { dissipated: dissipated.f64(), drive: drive.f64() }
+        // The driven top wall's damper is the first grain's, as the kernels count it.
+        pw[0] += top_power;
+        Power { dissipated: crate::real::lane_sum(&pw[..n]).f64(), drive: drive.f64() }
     }
 }
 
 /// The total dynamic force of a contact with damping (PHYSICS.md), and the power its
 /// damper takes: the elastic force plus the damper's while the contact is closed, never
 /// below -L_k (never attractive). Selects, no branches, so that a loop over the contacts
-/// vectorises; the kernels' `damped_contact_force` is its twin.
+/// vectorises; the kernels' `damped_contact_force` is its twin. `HERTZ` picks the hertz
+/// damping law (the damper scaled by the overlap^(p-1)) over the linear one.
 #[inline(always)]
-pub fn damped_force<T: Real, L: Law<T>>(law: L, hertz: bool, c: &Contact<T>, u: T, du: T) -> (T, T) {
+pub fn damped_force<T: Real, L: Law<T>, const HERTZ: bool>(law: L, c: &Contact<T>, u: T, du: T) -> (T, T) {
     let (elastic, shape) = law.force_and_shape(u, c.delta, c.sqrt_delta, c.static_force, c.eta);
-    let scale = if hertz { shape } else { T::one() };
-    let total = (elastic + c.damp * scale * du).max(-c.static_force);
+    let scale = if HERTZ { shape } else { T::one() };
+    let floor = -c.static_force;
+    // A compare and select rather than `max`, whose NaN rule costs two more instructions
+    // per vector; a NaN force still comes out as NaN.
+    let damped = elastic + c.damp * scale * du;
+    let total = if damped < floor { floor } else { damped };
     let g = if c.delta + u > T::zero() { total } else { elastic };
     (g, (g - elastic) * du)
 }
