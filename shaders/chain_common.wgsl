@@ -2,8 +2,11 @@
 // and the recording of probes. The engine prepends the constants
 //   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
 //   const TINY: real;  const DAMPING: u32;  const STATE_ROWS: u32;  const CONST_ROWS: u32;
-// (G grains per thread, WG threads per chain, p = TWICE_P / 2, DAMPING 0 for none, 1 for
-// the hertz law, 2 for the linear one; rows per chain of `state` and `grain_const`), see
+//   const DRIVE: u32;  const EVALUATIONS: u32;
+// (G grains per thread, WG threads per chain, p = TWICE_P / 2, DAMPING 0 for the
+// conservative path, 1 for the general one with the hertz damping law, 2 with the linear
+// one; rows per chain of `state` and `grain_const`; DRIVE 0 for none, 1 top displacement,
+// 2 top force, 3 bottom displacement, 4 bottom force; force evaluations per step), see
 // src/gpu/shaders.rs.
 //
 // One workgroup integrates one chain. Thread t owns grains t*G .. t*G+G-1 (0-based) and
@@ -28,14 +31,15 @@ struct Dispatch {
     probes: u32,
     // Grains per chain in the buffers: WG * G.
     padded: u32,
-    // u32 entries per chain in `chain_u32`: 2 + probes.
+    // u32 entries per chain in `chain_u32`: 3 + probes.
     chain_u32_stride: u32,
 }
 
 @group(0) @binding(0) var<uniform> run: Dispatch;
 // [dt, dt/2, dt/6]
 @group(0) @binding(1) var<storage, read> coeffs: array<real>;
-// Per chain: [grains, last active contact (0-based), probe grain 0-based or 0xffffffff ...]
+// Per chain: [grains, last active contact (0-based), drive's row in `drive_signal`,
+// probe grain 0-based or 0xffffffff ...]
 @group(0) @binding(2) var<storage, read> chain_u32: array<u32>;
 // [chain][padded]: eta_k of the contact below each grain
 @group(0) @binding(3) var<storage, read> contact_eta: array<real>;
@@ -51,6 +55,10 @@ struct Dispatch {
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
 // Global-memory kernels only: [chain][4][padded] stage displacements and slopes.
 @group(0) @binding(8) var<storage, read_write> scratch: array<real>;
+// Register kernels only: [drive][step of this dispatch][EVALUATIONS][2], the drive's
+// displacement or force and its rate at each force evaluation, evaluated on the host in
+// f64 (WGSL has no f64 sin or exp).
+@group(0) @binding(9) var<storage, read> drive_signal: array<real>;
 
 var<private> inv_mass: array<real, G>;
 var<private> delta: array<real, G>;
@@ -65,6 +73,13 @@ var<private> halo_sqrt_delta: real;
 var<private> halo_static_force: real;
 var<private> halo_eta: real;
 var<private> halo_damp: real;
+// Constants of a top wall's contact, when it is driven in displacement.
+var<private> top_eta: real;
+var<private> top_delta: real;
+var<private> top_sqrt_delta: real;
+var<private> top_static_force: real;
+var<private> top_damp: real;
+var<private> grains: u32;
 var<private> chain_id: u32;
 var<private> thread: u32;
 var<private> first_grain: u32;
@@ -108,9 +123,19 @@ fn load_chain(chain: u32, t: u32) {
     thread = t;
     first_grain = t * G;
     let info = chain * run.chain_u32_stride;
+    grains = chain_u32[info];
     last_contact = chain_u32[info + 1u];
     exchanges = 0u;
     let c = chain * CONST_ROWS * run.padded;
+    if (DRIVE == 1u) {
+        // Row 6: eta, delta, sqrt(delta), static force, damper coefficient.
+        let top = c + 6u * run.padded;
+        top_eta = grain_const[top];
+        top_delta = grain_const[top + 1u];
+        top_sqrt_delta = grain_const[top + 2u];
+        top_static_force = grain_const[top + 3u];
+        top_damp = grain_const[top + 4u];
+    }
     for (var i = 0u; i < G; i++) {
         let j = first_grain + i;
         inv_mass[i] = grain_const[c + j];
@@ -186,21 +211,49 @@ fn damped_contact_force(u: real, du: real, d: real, sd: real, sf: real, e: real,
     return vec2<real>(g, (g - elastic) * du);
 }
 
-// Accelerations of this thread's grains for displacements `psi` and velocities `vel`,
-// with damping and drag, and the power each grain's contact below and drag take, into
-// `power`; two halo exchanges (displacements, velocities).
+// The drive's displacement or force and its rate at force evaluation `ev` of this
+// dispatch ((step - 1) * EVALUATIONS + stage).
+fn drive_at(ev: u32) -> vec2<real> {
+    let row = chain_u32[chain_id * run.chain_u32_stride + 2u];
+    let at = (row * run.steps * EVALUATIONS + ev) * 2u;
+    return vec2<real>(drive_signal[at], drive_signal[at + 1u]);
+}
+
+// Accelerations of this thread's grains for displacements `psi` and velocities `vel`
+// at force evaluation `ev`, with damping, drag and drive, and the power each grain's
+// contact below and drag take (the first grain's also a driven top wall's damper), into
+// `power`; returns the power the drive gives this thread's grains. Two halo exchanges
+// (displacements, velocities). CPU twin: ChainConstants::for_each_general_acceleration.
 fn damped_accelerations(
     psi: ptr<function, array<real, G>>,
     vel: ptr<function, array<real, G>>,
     acc: ptr<function, array<real, G>>,
     power: ptr<function, array<real, G>>,
-) {
+    ev: u32,
+) -> real {
     let edges = exchange_edges((*psi)[0], (*psi)[G - 1u]);
     let vedges = exchange_edges((*vel)[0], (*vel)[G - 1u]);
+    var signal = vec2<real>(real(0.0), real(0.0));
+    if (DRIVE != 0u) {
+        signal = drive_at(ev);
+    }
+    var drive_power = real(0.0);
+    var top_power = real(0.0);
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
         g_above = damped_contact_force(edges.x - (*psi)[0], vedges.x - (*vel)[0], halo_delta, halo_sqrt_delta,
                                        halo_static_force, halo_eta, halo_damp).x;
+    }
+    if (thread == 0u && DRIVE == 1u) {
+        let f = damped_contact_force(signal.x - (*psi)[0], signal.y - (*vel)[0], top_delta, top_sqrt_delta,
+                                     top_static_force, top_eta, top_damp);
+        g_above = f.x;
+        top_power = f.y;
+        drive_power = f.x * signal.y;
+    }
+    if (thread == 0u && DRIVE == 2u) {
+        g_above = signal.x;
+        drive_power = signal.x * (*vel)[0];
     }
     for (var i = 0u; i < G; i++) {
         var next = edges.y;
@@ -209,16 +262,42 @@ fn damped_accelerations(
             next = (*psi)[min(i + 1u, G - 1u)];
             vnext = (*vel)[min(i + 1u, G - 1u)];
         }
+        let bottom = first_grain + i + 1u == grains;
+        if (DRIVE == 3u && bottom) {
+            // The wall at -s below the last grain: u = psi + s, du = v + rate.
+            next = -signal.x;
+            vnext = -signal.y;
+        }
         var f = vec2<real>(real(0.0), real(0.0));
         if (first_grain + i <= last_contact) {
             f = damped_contact_force((*psi)[i] - next, (*vel)[i] - vnext, delta[i], sqrt_delta[i], static_force[i],
                                      eta[i], damp[i]);
+        }
+        if (DRIVE == 3u && bottom) {
+            drive_power = f.x * signal.y;
+        }
+        if (DRIVE == 4u && bottom) {
+            f = vec2<real>(signal.x, real(0.0));
+            drive_power = -(signal.x * (*vel)[i]);
         }
         let d = drag[i] * (*vel)[i];
         (*power)[i] = f.y + d * (*vel)[i];
         (*acc)[i] = (g_above - f.x - d) * inv_mass[i];
         g_above = f.x;
     }
+    if (thread == 0u && DRIVE == 1u) {
+        (*power)[0] = (*power)[0] + top_power;
+    }
+    return drive_power;
+}
+
+// One real per thread in `state` row `row`, at the thread's first grain.
+fn load_thread_value(row: u32) -> real {
+    return state[(chain_id * STATE_ROWS + row) * run.padded + first_grain];
+}
+
+fn store_thread_value(row: u32, x: real) {
+    state[(chain_id * STATE_ROWS + row) * run.padded + first_grain] = x;
 }
 
 // Records the probes this thread owns if global step `step` is a sample step.
@@ -229,7 +308,7 @@ fn record(step: u32, psi: ptr<function, array<real, G>>, v: ptr<function, array<
     let sample = step / run.sample_stride - run.first_sample;
     let info = chain_id * run.chain_u32_stride;
     for (var q = 0u; q < run.probes; q++) {
-        let j = chain_u32[info + 2u + q];
+        let j = chain_u32[info + 3u + q];
         if (j >= first_grain && j < first_grain + G) {
             let out = ((chain_id * run.probes + q) * run.sample_capacity + sample) * 2u;
             for (var i = 0u; i < G; i++) {
@@ -319,7 +398,7 @@ fn record_global(step: u32) {
     let info = chain_id * run.chain_u32_stride;
     let psi0 = chain_id * STATE_ROWS * run.padded;
     for (var q = 0u; q < run.probes; q++) {
-        let j = chain_u32[info + 2u + q];
+        let j = chain_u32[info + 3u + q];
         if (j != 0xffffffffu && j % WG == thread) {
             let out = ((chain_id * run.probes + q) * run.sample_capacity + sample) * 2u;
             samples[out] = state[psi0 + run.padded + j];

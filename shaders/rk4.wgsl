@@ -3,9 +3,10 @@
 //   a1 = A(psi), a2 = A(psi + dt/2 v), a3 = A(psi + dt/2 (v + dt/2 a1)),
 //   a4 = A(psi + dt (v + dt/2 a2)); with x2 = v + dt/2 a1, x3 = v + dt/2 a2, x4 = v + dt a3:
 //   psi += dt/6 (v + 2 (x2 + x3) + x4),  v += dt/6 (a1 + 2 (a2 + a3) + a4),
-// each then flushed to zero below TINY (flush_tiny). With damping (Rk4::rk4_general_step)
-// the stages' forces see their velocities v, x2, x3, x4, and each grain integrates its
-// work with the same weights.
+// each then flushed to zero below TINY (flush_tiny). On the general path
+// (Rk4::rk4_general_step: damping, drag, a drive) the stages' forces see their velocities
+// v, x2, x3, x4 at t, t + dt/2, t + dt/2, t + dt, each grain integrates its dampers' work
+// and each thread its drive's with the same weights.
 
 // The step's update of one grain from its stage slopes: (psi, v) at the step's end.
 fn rk4_update(psi: real, v: real, a1: real, a2: real, a3: real, a4: real) -> vec2<real> {
@@ -40,35 +41,45 @@ fn rk4(inv: Invocation) {
         var weighted: array<real, G>;
         var work: array<real, G>;
         load_state(3u, &work);
+        var drive_work = real(0.0);
+        if (DRIVE != 0u) {
+            drive_work = load_thread_value(5u);
+        }
         for (var s = 1u; s <= run.steps; s++) {
-            damped_accelerations(&psi, &v, &a1, &p);
+            let ev = (s - 1u) * EVALUATIONS;
+            let q1 = damped_accelerations(&psi, &v, &a1, &p, ev);
             for (var i = 0u; i < G; i++) {
                 weighted[i] = p[i];
                 sp[i] = psi[i] + h2 * v[i];
                 sv[i] = v[i] + h2 * a1[i];
             }
-            damped_accelerations(&sp, &sv, &a2, &p);
+            let q2 = damped_accelerations(&sp, &sv, &a2, &p, ev + 1u);
             for (var i = 0u; i < G; i++) {
                 weighted[i] = weighted[i] + real(2.0) * p[i];
                 sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
                 sv[i] = v[i] + h2 * a2[i];
             }
-            damped_accelerations(&sp, &sv, &a3, &p);
+            let q3 = damped_accelerations(&sp, &sv, &a3, &p, ev + 1u);
             for (var i = 0u; i < G; i++) {
                 weighted[i] = weighted[i] + real(2.0) * p[i];
                 sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
                 sv[i] = v[i] + h * a3[i];
             }
-            damped_accelerations(&sp, &sv, &a4, &p);
+            let q4 = damped_accelerations(&sp, &sv, &a4, &p, ev + 2u);
             for (var i = 0u; i < G; i++) {
                 let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
                 psi[i] = next.x;
                 v[i] = next.y;
                 work[i] = work[i] + h6 * (weighted[i] + p[i]);
             }
+            // As the CPU's f64 sum: dt/6 (q1 + 2 (q2 + q3) + q4).
+            drive_work = drive_work + h6 * (q1 + real(2.0) * (q2 + q3) + q4);
             record(run.first_step + s, &psi, &v);
         }
         store_state(3u, &work);
+        if (DRIVE != 0u) {
+            store_thread_value(5u, drive_work);
+        }
         store_state(0u, &psi);
         store_state(1u, &v);
         check_finite(&psi, &v);

@@ -1,8 +1,9 @@
 // Velocity Verlet, one workgroup per chain. CPU twin: Verlet::verlet_step
 // (src/integrate/verlet.rs), operation for operation:
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
-// With damping (Verlet::run_general) the forces see the predicted velocity v + dt/2 a,
-// and each grain sums its work by the trapezoidal rule, W += dt/2 (P_old + P_new).
+// On the general path (Verlet::run_general: damping, drag, a drive) the forces see the
+// predicted velocity v + dt/2 a at t + dt, each grain sums its dampers' work by the
+// trapezoidal rule, W += dt/2 (P_old + P_new), and each thread its drive's likewise.
 
 @compute @workgroup_size(WG)
 fn verlet(inv: Invocation) {
@@ -22,22 +23,34 @@ fn verlet(inv: Invocation) {
         var predicted: array<real, G>;
         load_state(3u, &work);
         load_state(4u, &p_old);
+        var drive_work = real(0.0);
+        var q_old = real(0.0);
+        if (DRIVE != 0u) {
+            drive_work = load_thread_value(5u);
+            q_old = load_thread_value(6u);
+        }
         for (var s = 1u; s <= run.steps; s++) {
             for (var i = 0u; i < G; i++) {
                 v[i] = v[i] + half_dt * acc[i];
                 psi[i] = flush_tiny(psi[i] + dt * v[i]);
                 predicted[i] = v[i] + half_dt * acc[i];
             }
-            damped_accelerations(&psi, &predicted, &acc, &p_new);
+            let q_new = damped_accelerations(&psi, &predicted, &acc, &p_new, s - 1u);
             for (var i = 0u; i < G; i++) {
                 v[i] = v[i] + half_dt * acc[i];
                 work[i] = work[i] + half_dt * (p_old[i] + p_new[i]);
                 p_old[i] = p_new[i];
             }
+            drive_work = drive_work + half_dt * (q_old + q_new);
+            q_old = q_new;
             record(run.first_step + s, &psi, &v);
         }
         store_state(3u, &work);
         store_state(4u, &p_old);
+        if (DRIVE != 0u) {
+            store_thread_value(5u, drive_work);
+            store_thread_value(6u, q_old);
+        }
     } else {
         for (var s = 1u; s <= run.steps; s++) {
             for (var i = 0u; i < G; i++) {

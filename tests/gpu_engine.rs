@@ -565,7 +565,84 @@ fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
 }
 
 #[test]
-fn driven_chains_are_refused_by_the_gpu_with_the_fix() {
+fn driven_chains_match_their_cpu_twins_with_the_drives_work() {
+    // Each drive the kernels take (a top wall or piston, a bottom wall or piston), with
+    // and without damping, f64 and f32, Verlet and RK4, against the CPU's general paths:
+    // the host evaluates the signal at the times those evaluate it.
+    let Some(ctx) = gpu() else { return };
+    use gchain::model::{Damping, DampingLaw, Drive, DriveKind, End, Signal};
+    let driven = |end, kind, signal, damping| ChainSpec {
+        grains: 150,
+        impulse: 0.3,
+        precompression: 1.0,
+        impurities: Impurities { depth: 60, count: 3, mass: 0.3 },
+        damping,
+        drive: Some(Drive { end, kind, signal }),
+        ..ChainSpec::default()
+    };
+    let gauss = |amplitude| Signal::Gaussian { amplitude, center: 0.4, width: 0.1 };
+    let hertz = Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.0 };
+    let linear = Damping { coefficient: 5.0, law: DampingLaw::Linear, drag: 0.01 };
+    let specs = vec![
+        driven(End::Top, DriveKind::Displacement, gauss(1e-3), hertz),
+        driven(
+            End::Top,
+            DriveKind::Force,
+            Signal::HalfSine { amplitude: 5.0, duration: 0.3 },
+            Damping::default(),
+        ),
+        driven(
+            End::Bottom,
+            DriveKind::Displacement,
+            Signal::Sine { amplitude: 2e-4, frequency: 3.0 },
+            linear,
+        ),
+        driven(End::Bottom, DriveKind::Force, gauss(2.0), Damping::default()),
+        // Two chains sharing the first one's kind with another signal: a second table row.
+        driven(End::Top, DriveKind::Displacement, gauss(5e-4), Damping::default()),
+    ];
+    for precision in [Precision::F64, Precision::F32] {
+        for method in [Method::Verlet, Method::Rk4] {
+            let mut plan = with_precision(plan(method, 1e-3, 0.8, vec![1, 75, 150], 0.01), precision);
+            plan.observation.snapshot_times = vec![0.8];
+            plan.observation.energy_dt = Some(0.2);
+            let chains = cpu::prepare(&specs, &plan).unwrap();
+            let mut run = GpuRun::new(&ctx);
+            run.max_steps_per_dispatch = 333;
+            let records = run.run(&chains, &plan).unwrap();
+            for (chain, gpu) in chains.iter().zip(&records) {
+                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
+                let dev = record_deviation(gpu, &cpu);
+                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+                let last = cpu.energy.len() - 1;
+                // Both works against the chain's energy scale: the kick's or the drive's.
+                let scale = cpu.energy[0].max(cpu.work[last].abs());
+                let work = (gpu.work[last] - cpu.work[last]).abs() / scale;
+                let dissipated = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / scale;
+                println!(
+                    "{method} {precision:?} chain {}: {dev:.2e} / {snap:.2e}, work {work:.2e}, dissipated \
+                     {dissipated:.2e}",
+                    gpu.chain
+                );
+                let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
+                assert!(
+                    dev <= tolerance && snap <= tolerance,
+                    "{method} chain {}: {dev:e} / {snap:e}",
+                    gpu.chain
+                );
+                assert!(cpu.work[last] != 0.0, "chain {}: the drive did work", gpu.chain);
+                assert!(
+                    work <= tolerance && dissipated <= tolerance,
+                    "{method} chain {}: drive's work off by {work:e}, dissipated by {dissipated:e}",
+                    gpu.chain
+                );
+            }
+        }
+    }
+}
+
+#[test]
+fn chains_too_long_for_registers_with_damping_or_a_drive_are_refused_with_the_fix() {
     let Some(ctx) = gpu() else { return };
     use gchain::model::{Drive, DriveKind, End, Signal};
     let spec = ChainSpec {
@@ -578,6 +655,8 @@ fn driven_chains_are_refused_by_the_gpu_with_the_fix() {
     };
     let plan = plan(Method::Verlet, 1e-3, 0.1, vec![1], 0.01);
     let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
-    let err = GpuRun::new(&ctx).run(&chains, &plan).unwrap_err().to_string();
+    let mut run = GpuRun::new(&ctx);
+    run.force_global = true;
+    let err = run.run(&chains, &plan).unwrap_err().to_string();
     assert!(err.contains("--backend cpu"), "{err}");
 }

@@ -19,15 +19,25 @@ fn every_kernel_variant_validates_with_naga() {
                 (8, 32, true, true),
                 (32, 32, true, true),
             ] {
-                use gchain::model::DampingLaw;
-                // Damping only on the register kernels, as the engine builds them.
-                let dampings: &[Option<DampingLaw>] = if resident {
-                    &[None, Some(DampingLaw::Hertz), Some(DampingLaw::Linear)]
+                use gchain::model::{DampingLaw, DriveKind, End};
+                // The general path (damping, drive) only on the register kernels, as the
+                // engine builds them; each drive once, with either damping law.
+                let (h, l) = (Some(DampingLaw::Hertz), Some(DampingLaw::Linear));
+                let general: &[_] = if resident {
+                    &[
+                        (None, None),
+                        (h, None),
+                        (l, None),
+                        (h, Some((End::Top, DriveKind::Displacement))),
+                        (l, Some((End::Top, DriveKind::Force))),
+                        (h, Some((End::Bottom, DriveKind::Displacement))),
+                        (l, Some((End::Bottom, DriveKind::Force))),
+                    ]
                 } else {
-                    &[None]
+                    &[(None, None)]
                 };
-                for (twice_p, &damping) in
-                    [2, 3, 4, 5].into_iter().flat_map(|p| dampings.iter().map(move |d| (p, d)))
+                for (twice_p, &(damping, drive)) in
+                    [2, 3, 4, 5].into_iter().flat_map(|p| general.iter().map(move |d| (p, d)))
                 {
                     let key = KernelKey {
                         method,
@@ -38,6 +48,7 @@ fn every_kernel_variant_validates_with_naga() {
                         resident,
                         subgroup_halo,
                         damping,
+                        drive,
                     };
                     let src = shaders::source(&key);
                     let module = shaders::validate(&src).unwrap_or_else(|e| panic!("{key:?}: {e}"));
@@ -50,7 +61,7 @@ fn every_kernel_variant_validates_with_naga() {
             }
         }
     }
-    assert_eq!(count, 2 * 2 * 4 * (6 * 3 + 1));
+    assert_eq!(count, 2 * 2 * 4 * (6 * 7 + 1));
     for precision in [Precision::F32, Precision::F64] {
         let src = gchain::gpu::ceiling::source(precision, 8, 128);
         let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
@@ -71,6 +82,7 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         resident: true,
         subgroup_halo: false,
         damping: None,
+        drive: None,
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
 }
@@ -88,6 +100,7 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
             resident: true,
             subgroup_halo: false,
             damping: None,
+            drive: None,
         };
         let module = shaders::validate(&shaders::source(&key)).unwrap();
         let (_, tiny) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some("TINY")).unwrap();
@@ -120,6 +133,7 @@ fn every_kernel_source() -> Vec<(String, String)> {
                 resident,
                 subgroup_halo,
                 damping: None,
+                drive: None,
             };
             sources.push((format!("{key:?}"), shaders::source(&key)));
         }
@@ -302,7 +316,16 @@ fn contract_keys() -> Vec<KernelKey> {
                     resident,
                     subgroup_halo,
                     damping: None,
+                    drive: None,
                 });
+                if resident {
+                    // The general path with a driven top wall: every row and binding in use.
+                    keys.push(KernelKey {
+                        damping: Some(gchain::model::DampingLaw::Hertz),
+                        drive: Some((gchain::model::End::Top, gchain::model::DriveKind::Displacement)),
+                        ..*keys.last().expect("just pushed")
+                    });
+                }
             }
         }
     }

@@ -259,3 +259,26 @@ def test_general_chain_keywords_reach_the_library_and_energy_balances():
     assert np.max(np.abs(e + w - e[0])) < 1e-6 * e[0]
     with pytest.raises(ValueError, match="kick"):
         gchain.run(grains=80, impurity_count=0, kicks=[(81, 1.0)], backend="cpu", t_end=0.1)
+
+
+@pytest.mark.skipif(not has_adapter() and not os.environ.get("GCHAIN_REQUIRE_GPU"), reason="no wgpu adapter")
+def test_a_driven_damped_chain_runs_on_the_gpu_as_on_the_cpu():
+    kw = dict(
+        grains=120,
+        impurity_depth=60,
+        precompression=1.0,
+        damping=1e-3,
+        drive="top:displacement:gaussian:1e-3:0.4:0.1",
+        t_end=1.0,
+        probes=[1, 60],
+        energy_dt=0.25,
+        method="rk4",
+    )
+    cpu = gchain.run(backend="cpu", **kw)
+    gpu = gchain.run(backend="gpu", **kw)
+    assert gpu.info["backend"]["backend"] == "gpu"
+    peak = np.abs(cpu.v).max(axis=2, keepdims=True)
+    assert (np.abs(gpu.v - cpu.v) / peak).max() < 1e-12
+    work = np.asarray(cpu.energy["work"])
+    assert work[-1] > 0
+    assert np.max(np.abs(np.asarray(gpu.energy["work"]) - work)) < 1e-12 * work[-1]

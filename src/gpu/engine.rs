@@ -19,7 +19,7 @@ use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
 use crate::gpu::shaders::KernelKey;
 use crate::integrate::Method;
 use crate::model::energy::total_energy;
-use crate::model::{Chain, ContactLaw};
+use crate::model::{Chain, ContactLaw, End, Signal};
 use crate::real::{Precision, Real};
 use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{ChainRecord, Failure};
@@ -72,7 +72,7 @@ const fn binding(name: &'static str, number: u32, written: bool) -> Binding {
 
 /// The bindings of the chain kernels, in the order the engine lists its buffers; the
 /// bind groups are built from this table, and a test checks it against the kernels.
-pub const BINDINGS: [Binding; 9] = [
+pub const BINDINGS: [Binding; 10] = [
     binding("run", 0, false),
     binding("coeffs", 1, false),
     binding("chain_u32", 2, false),
@@ -82,12 +82,18 @@ pub const BINDINGS: [Binding; 9] = [
     binding("samples", 6, true),
     binding("status", 7, true),
     binding("scratch", 8, true),
+    binding("drive_signal", 9, false),
 ];
 
-/// The bindings the engine binds for the kernel `key` (the global kernels' scratch only
-/// for them: a pipeline's layout holds only what its entry point uses).
+/// The bindings the engine binds for the kernel `key` (the global kernels' scratch and
+/// the register kernels' drive signal only for them: a pipeline's layout holds only what
+/// its entry point uses).
 pub fn bindings_for(key: &KernelKey) -> impl Iterator<Item = Binding> + '_ {
-    BINDINGS.into_iter().filter(|b| b.name != "scratch" || key.uses_scratch())
+    BINDINGS.into_iter().filter(|b| match b.name {
+        "scratch" => key.uses_scratch(),
+        "drive_signal" => key.uses_drive_signal(),
+        _ => true,
+    })
 }
 
 /// Whether the GPU kernels can run `chain` under `plan` on `ctx`; the error says why not.
@@ -97,12 +103,6 @@ pub fn gpu_supports(ctx: &GpuContext, chain: &Chain, plan: &RunPlan) -> Result<(
         return Err(Error::invalid(
             "method",
             "Bulirsch-Stoer is adaptive and runs on the CPU only; use --method verlet|rk4 on the GPU or --backend cpu",
-        ));
-    }
-    if chain.spec.drive.is_some() {
-        return Err(Error::invalid(
-            "backend",
-            "driven boundaries run on the CPU integrators only, so far; use --backend cpu",
         ));
     }
     if !chain.law.is_sqrt_only() {
@@ -150,6 +150,8 @@ const RING: usize = 2;
 /// status and kernel time are copied for the host.
 struct Slot {
     uniform: wgpu::Buffer,
+    /// The drive's signal at this slot's dispatch (a placeholder without a drive).
+    drive_signal: wgpu::Buffer,
     bind_group: wgpu::BindGroup,
     samples: wgpu::Buffer,
     status: wgpu::Buffer,
@@ -306,9 +308,12 @@ impl<'a> GpuRun<'a> {
         let threads_range = threads_per_chain(self.ctx);
         let max_threads = threads_range.1;
         let mut order: Vec<usize> = (0..chains.len()).collect();
-        let damping_of = |c: &Chain| (!c.spec.damping.is_none()).then_some(c.spec.damping.law);
+        // The general path (velocity- and time-dependent forces) and its damping law.
+        let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
+        let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
         order.sort_by_key(|&i| {
-            (twice_p(chains[i].law), damping_of(&chains[i]).map(|l| l as u8), chains[i].grains())
+            let drive = drive_of(&chains[i]).map(|(end, kind)| (end as u8, kind as u8));
+            (twice_p(chains[i].law), damping_of(&chains[i]).map(|l| l as u8), drive, chains[i].grains())
         });
         let (force_global, target) = (self.force_global, self.grains_per_thread);
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
@@ -324,6 +329,7 @@ impl<'a> GpuRun<'a> {
                 resident,
                 subgroup_halo: resident && subgroup == Some(threads),
                 damping: damping_of(&chains[i]),
+                drive: drive_of(&chains[i]),
             }
         };
         let size = std::mem::size_of::<T>() as u64;
@@ -342,8 +348,8 @@ impl<'a> GpuRun<'a> {
                 return Err(Error::invalid(
                     "backend",
                     format!(
-                        "damped chains run on the GPU's register kernels only, which hold at most {} grains; \
-                         this one has {}: use --backend cpu",
+                        "damped, dragged or driven chains run on the GPU's register kernels only, which hold at \
+                         most {} grains; this one has {}: use --backend cpu",
                         MAX_RESIDENT_GRAINS_PER_THREAD * max_threads,
                         chains[order[at]].grains()
                     ),
@@ -459,8 +465,13 @@ impl<'a> GpuRun<'a> {
         let probes = &plan.observation.probes;
         let stride = plan.steps_per_sample();
         let sample_capacity = (self.steps_per_dispatch(plan) / stride + 1) as usize;
-        let packed = pack::<T>(chains, probes, np, &key);
-        let buffers = self.upload(&kernel, &packed, plan.integration.dt, sample_capacity);
+        let (signals, drive_rows) = distinct_signals(chains);
+        let packed = pack::<T>(chains, probes, np, &key, &drive_rows);
+        let table_len = signals.len().max(1)
+            * self.steps_per_dispatch(plan) as usize
+            * key.evaluations_per_step() as usize
+            * 2;
+        let buffers = self.upload(&kernel, &packed, plan.integration.dt, sample_capacity, table_len);
         let layout = SampleLayout {
             stride,
             dt: plan.integration.dt,
@@ -497,7 +508,8 @@ impl<'a> GpuRun<'a> {
                     padded: packed.padded as u32,
                     chain_u32_stride: packed.u32_stride as u32,
                 };
-                let this = self.dispatch(&kernel, &buffers, params, step);
+                let table = drive_table::<T>(&signals, &key, step, steps, plan.integration.dt);
+                let this = self.dispatch(&kernel, &buffers, params, step, bytemuck::cast_slice(&table));
                 if let Some(done) = in_flight.replace(this) {
                     self.collect::<T>(
                         &buffers.slots[done.slot],
@@ -537,6 +549,7 @@ impl<'a> GpuRun<'a> {
         packed: &Packed<T>,
         dt: f64,
         sample_capacity: usize,
+        drive_table_len: usize,
     ) -> Buffers {
         let ctx = self.ctx;
         let device = &ctx.device;
@@ -579,6 +592,12 @@ impl<'a> GpuRun<'a> {
                     usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
                     mapped_at_creation: false,
                 });
+                let drive_signal = device.create_buffer(&wgpu::BufferDescriptor {
+                    label: Some("drive_signal"),
+                    size: drive_table_len as u64 * size,
+                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+                    mapped_at_creation: false,
+                });
                 // In the order of BINDINGS.
                 let buffers = [
                     Some(&uniform),
@@ -590,6 +609,7 @@ impl<'a> GpuRun<'a> {
                     Some(&samples_buf),
                     Some(&status_buf),
                     scratch_buf.as_ref(),
+                    Some(&drive_signal),
                 ];
                 let entries: Vec<wgpu::BindGroupEntry> = BINDINGS
                     .iter()
@@ -607,6 +627,7 @@ impl<'a> GpuRun<'a> {
                 });
                 Slot {
                     uniform,
+                    drive_signal,
                     bind_group,
                     samples: ctx.readback("samples readback", samples_bytes),
                     status: ctx.readback("status readback", (nc * 4) as u64),
@@ -628,11 +649,21 @@ impl<'a> GpuRun<'a> {
 
     /// Submits one dispatch of `params` in the next ring slot, with the copies of its
     /// samples and status for the host.
-    fn dispatch(&mut self, kernel: &Kernel, b: &Buffers, params: DispatchParams, step: u64) -> InFlight {
+    fn dispatch(
+        &mut self,
+        kernel: &Kernel,
+        b: &Buffers,
+        params: DispatchParams,
+        step: u64,
+        drive_table: &[u8],
+    ) -> InFlight {
         let ctx = self.ctx;
         let slot_index = self.timings.dispatches as usize % RING;
         let slot = &b.slots[slot_index];
         ctx.queue.write_buffer(&slot.uniform, 0, bytemuck::bytes_of(&params));
+        if !drive_table.is_empty() {
+            ctx.queue.write_buffer(&slot.drive_signal, 0, drive_table);
+        }
         let mut encoder = ctx.device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
@@ -683,9 +714,10 @@ impl<'a> GpuRun<'a> {
                 record.energy_times.push(event.time);
                 record.energy.push(total_energy(chains[c], psi, v, event.time));
                 // Each grain's share, summed here (zero rows without damping).
-                let work = if rows > 3 { &state[(c * rows + 3) * np..][..n] } else { &[][..] };
-                record.dissipated.push(work.iter().map(|x| x.f64()).sum());
-                record.work.push(0.0);
+                let row = |r: usize| if rows > r { &state[(c * rows + r) * np..][..n] } else { &[][..] };
+                record.dissipated.push(row(3).iter().map(|x| x.f64()).sum());
+                // The drive's work, kept by the thread of the driven grain.
+                record.work.push(row(5).iter().map(|x| x.f64()).sum());
             }
             if event.snapshot.is_some() {
                 record.snapshots.push((event.time, v.iter().map(|x| x.f64()).collect()));
@@ -713,11 +745,17 @@ struct Packed<T> {
 
 /// Packs `chains` padded to `np` grains each, on all cores: for thousands of long chains
 /// this would otherwise take as long as the kernels.
-fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize, key: &KernelKey) -> Packed<T> {
+fn pack<T: Real>(
+    chains: &[&Chain],
+    probes: &[usize],
+    np: usize,
+    key: &KernelKey,
+    drive_rows: &[u32],
+) -> Packed<T> {
     use rayon::prelude::*;
     let nc = chains.len();
     let probe_slots = probes.len().max(1);
-    let u32_stride = 2 + probe_slots;
+    let u32_stride = 3 + probe_slots;
     let mut chain_u32 = vec![0u32; nc * u32_stride];
     let mut contact_eta = vec![T::zero(); nc * np];
     let (const_rows, state_rows) = (key.const_rows() as usize, key.state_rows() as usize);
@@ -729,13 +767,15 @@ fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize, key: &KernelKey
         .zip(contact_eta.par_chunks_mut(np))
         .zip(grain_const.par_chunks_mut(const_rows * np))
         .zip(state.par_chunks_mut(state_rows * np))
-        .for_each(|((((chain, info), eta), constants), state)| {
+        .zip(drive_rows.par_iter())
+        .for_each(|(((((chain, info), eta), constants), state), &drive_row)| {
             let n = chain.grains();
             let k = chain.constants::<T>();
             info[0] = n as u32;
             info[1] = if k.wall { n as u32 - 1 } else { n as u32 - 2 };
+            info[2] = drive_row;
             for q in 0..probe_slots {
-                info[2 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
+                info[3 + q] = probes.get(q).map(|&g| g as u32 - 1).unwrap_or(u32::MAX);
             }
             eta[..n].copy_from_slice(&k.eta);
             let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
@@ -745,11 +785,15 @@ fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize, key: &KernelKey
             if let (Some(general), true) = (&k.general, const_rows > 4) {
                 constants[4 * np..][..n].copy_from_slice(&general.damp);
                 constants[5 * np..][..n].fill(general.drag);
+                if let (Some(top), true) = (&general.top, const_rows > 6) {
+                    let row = [top.eta, top.delta, top.sqrt_delta, top.static_force, top.damp];
+                    constants[6 * np..][..5].copy_from_slice(&row);
+                }
             }
             let (psi, v) = chain.initial_state::<T>();
             let mut g = vec![T::zero(); n + 1];
             let mut acc = vec![T::zero(); n];
-            k.dynamics(&psi, &v, 0.0, &mut g, &mut acc);
+            let power = k.dynamics(&psi, &v, 0.0, &mut g, &mut acc);
             state[..n].copy_from_slice(&psi);
             state[np..][..n].copy_from_slice(&v);
             state[2 * np..][..n].copy_from_slice(&acc);
@@ -757,8 +801,68 @@ fn pack<T: Real>(chains: &[&Chain], probes: &[usize], np: usize, key: &KernelKey
                 // The power of each grain at t = 0, which the trapezoidal work starts from.
                 state[4 * np..][..n].copy_from_slice(&g[..n]);
             }
+            if let (Some((end, _)), true) = (key.drive, state_rows > 5) {
+                // The drive's power at t = 0, at the first grain of the driven grain's thread.
+                let grain = if end == End::Top { 0 } else { n - 1 };
+                let g = key.grains_per_thread as usize;
+                state[6 * np + grain / g * g] = T::of(power.drive);
+            }
         });
     Packed { chain_u32, u32_stride, probe_slots, padded: np, contact_eta, grain_const, state }
+}
+
+/// The distinct drive signals of a batch, and each chain's row among them (0 without a
+/// drive): an ensemble's chains usually share one.
+fn distinct_signals<'c>(chains: &[&'c Chain]) -> (Vec<&'c Signal>, Vec<u32>) {
+    let mut signals: Vec<&Signal> = Vec::new();
+    let rows = chains
+        .iter()
+        .map(|c| match &c.spec.drive {
+            None => 0,
+            Some(d) => match signals.iter().position(|&s| *s == d.signal) {
+                Some(row) => row as u32,
+                None => {
+                    signals.push(&d.signal);
+                    (signals.len() - 1) as u32
+                }
+            },
+        })
+        .collect();
+    (signals, rows)
+}
+
+/// `drive_signal` for the dispatch of steps `first_step + 1 ..= first_step + steps`:
+/// each signal's value and rate at each force evaluation, at the times the CPU twins
+/// evaluate them (Verlet at the step's end; RK4 at t, t + dt/2, t + dt from its start),
+/// computed from the step in the integration precision as they are. Empty without a drive.
+fn drive_table<T: Real>(
+    signals: &[&Signal],
+    key: &KernelKey,
+    first_step: u64,
+    steps: u64,
+    dt: f64,
+) -> Vec<T> {
+    if key.drive.is_none() {
+        return Vec::new();
+    }
+    let (h, h2) = (T::of(dt).f64(), T::of(0.5 * dt).f64());
+    let offsets: &[f64] = match key.method {
+        Method::Rk4 => &[0.0, h2, h],
+        _ => &[0.0],
+    };
+    let start = if key.method == Method::Rk4 { first_step } else { first_step + 1 };
+    let mut table = Vec::with_capacity(signals.len() * steps as usize * offsets.len() * 2);
+    for signal in signals {
+        for s in 0..steps {
+            let t = (start + s) as f64 * h;
+            for &offset in offsets {
+                let (x, rate) = signal.at(t + offset);
+                table.push(T::of(x));
+                table.push(T::of(rate));
+            }
+        }
+    }
+    table
 }
 
 /// The device buffers of one batch that the host touches after upload.

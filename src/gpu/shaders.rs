@@ -7,6 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::integrate::Method;
+use crate::model::{DriveKind, End};
 use crate::real::Precision;
 
 pub const COMMON: &str = include_str!("../../shaders/chain_common.wgsl");
@@ -33,8 +34,13 @@ pub struct KernelKey {
     /// resident chains whose workgroup is one subgroup of the adapter (`workgroup_size`
     /// lanes, see `GpuContext::subgroup_size`).
     pub subgroup_halo: bool,
-    /// Contact damping and drag (resident kernels only): the law, or `None`.
+    /// The general path (resident kernels only): forces that depend on velocity and
+    /// time, with this damping law, or `None` for a conservative chain. Driven chains take
+    /// it too, with their damping (which may be zero).
     pub damping: Option<crate::model::DampingLaw>,
+    /// A driven boundary (general path only): which end, prescribing what. Its signal
+    /// comes from the host per dispatch, in `drive_signal`.
+    pub drive: Option<(End, DriveKind)>,
 }
 
 impl KernelKey {
@@ -69,24 +75,55 @@ impl KernelKey {
         }
     }
 
-    /// Rows of `padded` values per chain in `state`: psi, v, a, and with damping the
-    /// work taken so far and the power at the last evaluation.
+    /// Rows of `padded` values per chain in `state`: psi, v, a; on the general path the
+    /// work taken so far and the power at the last evaluation, per grain; with a drive
+    /// the drive's work so far and its power at the last evaluation, per thread (at each
+    /// thread's first grain; only the thread of the driven grain has them nonzero).
     pub fn state_rows(&self) -> u32 {
-        if self.damping.is_some() {
-            5
-        } else {
-            3
+        match (self.damping, self.drive) {
+            (None, _) => 3,
+            (Some(_), None) => 5,
+            (Some(_), Some(_)) => 7,
         }
     }
 
     /// Rows of `padded` values per chain in `grain_const`: 1/m, delta, sqrt(delta), the
-    /// static force, and with damping the damper's coefficient and the drag.
+    /// static force; on the general path the damper's coefficient and the drag; with a
+    /// top wall driven in displacement, the wall contact's eta, delta, sqrt(delta),
+    /// static force and damper coefficient in the first five entries of a seventh row.
     pub fn const_rows(&self) -> u32 {
-        if self.damping.is_some() {
-            6
-        } else {
-            4
+        match (self.damping, self.drive) {
+            (None, _) => 4,
+            (Some(_), Some((End::Top, DriveKind::Displacement))) => 7,
+            (Some(_), _) => 6,
         }
+    }
+
+    /// The kernels' code for the drive: 0 none, 1 top displacement, 2 top force, 3 bottom
+    /// displacement, 4 bottom force (a piston).
+    pub fn drive_code(&self) -> u32 {
+        match self.drive {
+            None => 0,
+            Some((End::Top, DriveKind::Displacement)) => 1,
+            Some((End::Top, DriveKind::Force)) => 2,
+            Some((End::Bottom, DriveKind::Displacement)) => 3,
+            Some((End::Bottom, DriveKind::Force)) => 4,
+        }
+    }
+
+    /// Force evaluations per step, each at its own time in the drive's signal table:
+    /// Verlet's one, RK4's at t, t + dt/2 (stages 2 and 3) and t + dt.
+    pub fn evaluations_per_step(&self) -> u32 {
+        match self.method {
+            Method::Rk4 => 3,
+            _ => 1,
+        }
+    }
+
+    /// Whether the kernel binds `drive_signal` (binding 9): the register kernels do (their
+    /// general path reads it; a conservative one gets a placeholder).
+    pub fn uses_drive_signal(&self) -> bool {
+        self.resident
     }
 
     /// Whether the kernel binds the `scratch` buffer (binding 8): the global-memory
@@ -131,7 +168,10 @@ pub fn source(key: &KernelKey) -> String {
         "// Assembled by gchain: {method} in {real}, {g} grains per thread, {wg} threads per chain, p = {twice}/2.\n\
          alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\
          const TINY: real = {tiny};\nconst DAMPING: u32 = {damping}u;\nconst STATE_ROWS: u32 = {state_rows}u;\n\
-         const CONST_ROWS: u32 = {const_rows}u;\n\n{COMMON}\n{halo}\n{body}",
+         const CONST_ROWS: u32 = {const_rows}u;\nconst DRIVE: u32 = {drive}u;\n\
+         const EVALUATIONS: u32 = {evaluations}u;\n\n{COMMON}\n{halo}\n{body}",
+        drive = key.drive_code(),
+        evaluations = key.evaluations_per_step(),
         damping = match key.damping {
             None => 0,
             Some(crate::model::DampingLaw::Hertz) => 1,
