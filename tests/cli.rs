@@ -669,6 +669,19 @@ fn a_general_chain_runs_from_flags_and_its_run_toml_resumes_it() {
     let energy = std::fs::read_to_string(dir.join("energy.csv")).unwrap();
     assert!(energy.starts_with("chain,t,energy,dissipated,work\n"));
     assert_eq!(energy.lines().filter(|l| l.starts_with("1,")).count(), 11, "two chains, the F0 axis");
+    // chains.csv tells the chains apart by their general parameters.
+    let chains = std::fs::read_to_string(dir.join("chains.csv")).unwrap();
+    let mut rows = chains.lines();
+    let header: Vec<&str> = rows.next().unwrap().split(',').collect();
+    let column = |name: &str| header.iter().position(|&h| h == name).unwrap_or_else(|| panic!("no {name}"));
+    let rows: Vec<csv::StringRecord> =
+        csv::Reader::from_reader(chains.as_bytes()).records().map(Result::unwrap).collect();
+    assert_eq!(rows.len(), 2);
+    assert_eq!((&rows[0][column("precompression")], &rows[1][column("precompression")]), ("0", "2"));
+    assert_eq!(&rows[0][column("kicks")], "120:-0.1", "the first kick is the impulse");
+    assert_eq!(&rows[1][column("impurity_blocks")], "60:3:4");
+    assert_eq!(&rows[1][column("taper")], "0.001");
+    assert_eq!(&rows[1][column("drive")], "bottom:displacement:gaussian:0.0001:0.5:0.1");
     let err = stderr(&o);
     assert!(err.contains("max |E+W-W_drive-E(0)|/E(0)"), "{err}");
     let again = gchain(&[&args[..], &["--resume"]].concat());

@@ -85,8 +85,9 @@ class Result:
         psi: probe displacements from equilibrium, laid out as ``v``.
         probes: the probe grain numbers (1 = top), the middle axis of ``v``.
         samples: samples recorded per chain.
-        chains: chains.csv's columns (each chain's parameters) as arrays.
-        energy: energy.csv's columns (``chain``, ``t``, ``energy``).
+        chains: each chain's parameters as arrays: chains.csv's paper columns, and the general
+            axes taper, decoration, disorder, disorder_seed, precompression, damping, drag.
+        energy: energy.csv's columns (``chain``, ``t``, ``energy``, ``dissipated``, ``work``).
         snapshots: snapshots.csv's columns (``chain``, ``t``, ``grain``, ``v``).
         verification: verify.csv's columns, for ``verify=K``.
         info: what run.json says (plan, chains, backend, statistics, version).

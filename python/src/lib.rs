@@ -250,6 +250,14 @@ fn results_dict<'py>(py: Python<'py>, r: &Results) -> PyResult<Bound<'py, PyDict
     chains.set_item("bottom", PyList::new(py, specs.iter().map(|s| s.bottom.name()))?)?;
     chains.set_item("impulse_grain", whole(&|s| s.impulse_grain))?;
     chains.set_item("impulse", column(&|s| s.impulse))?;
+    // The general parameters that are axes, numeric, for every run.
+    chains.set_item("taper", column(&|s| s.profile.taper))?;
+    chains.set_item("decoration", column(&|s| s.profile.decoration))?;
+    chains.set_item("disorder", column(&|s| s.profile.disorder.spread))?;
+    chains.set_item("disorder_seed", array(py, specs.iter().map(|s| s.profile.disorder.seed).collect()))?;
+    chains.set_item("precompression", column(&|s| s.precompression))?;
+    chains.set_item("damping", column(&|s| s.damping.coefficient))?;
+    chains.set_item("drag", column(&|s| s.damping.drag))?;
     d.set_item("chains", chains)?;
 
     let (mut chain, mut t, mut e, mut w, mut work) =

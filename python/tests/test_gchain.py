@@ -255,6 +255,7 @@ def test_general_chain_keywords_reach_the_library_and_energy_balances():
     e = np.asarray(r.energy["energy"])
     w = np.asarray(r.energy["dissipated"])
     assert w[-1] > 0.01 * e[0]
+    assert r.chains["taper"][0] == 0.002 and r.chains["damping"][0] == 1e-3 and r.chains["drag"][0] == 0.01
     # RK4 at dt = 1e-3 balances to its own accuracy (orders: tests/general_chains.rs).
     assert np.max(np.abs(e + w - e[0])) < 1e-6 * e[0]
     with pytest.raises(ValueError, match="kick"):

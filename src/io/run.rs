@@ -164,10 +164,13 @@ fn energy(r: &Results) -> Vec<Column> {
     columns
 }
 
-/// `chains.csv`: one row per chain of the ensemble, finished or not.
+/// `chains.csv`: one row per chain of the ensemble, finished or not. An ensemble with a
+/// general chain also gets the general parameters (each an axis or a list), in the
+/// flags' own notation, so that every row says which chain it is.
 fn write_chains(dir: &Path, specs: &[ChainSpec]) -> Result<PathBuf> {
     let path = dir.join("chains.csv");
-    let header = [
+    let general = specs.iter().any(ChainSpec::is_general);
+    let mut header = vec![
         "chain",
         "grains",
         "exponent",
@@ -181,9 +184,12 @@ fn write_chains(dir: &Path, specs: &[ChainSpec]) -> Result<PathBuf> {
         "impulse_grain",
         "impulse",
     ];
+    if general {
+        header.extend(GENERAL_COLUMNS);
+    }
     write_csv(&path, &header, |w| {
         for (i, s) in specs.iter().enumerate() {
-            w.write_record(&[
+            let mut row = vec![
                 i.to_string(),
                 s.grains.to_string(),
                 s.exponent.to_string(),
@@ -196,9 +202,52 @@ fn write_chains(dir: &Path, specs: &[ChainSpec]) -> Result<PathBuf> {
                 s.bottom.name().to_string(),
                 s.impulse_grain.to_string(),
                 s.impulse.to_string(),
-            ])?;
+            ];
+            if general {
+                row.extend(general_cells(s));
+            }
+            w.write_record(&row)?;
         }
         Ok(())
     })?;
     Ok(path)
+}
+
+const GENERAL_COLUMNS: [&str; 14] = [
+    "taper",
+    "decoration",
+    "disorder",
+    "disorder_of",
+    "disorder_law",
+    "disorder_seed",
+    "profile",
+    "precompression",
+    "damping",
+    "damping_law",
+    "drag",
+    "kicks",
+    "impurity_blocks",
+    "drive",
+];
+
+/// A chain's cells under [`GENERAL_COLUMNS`]; lists as the flags take them.
+fn general_cells(s: &ChainSpec) -> [String; 14] {
+    let list = |items: Vec<String>| items.join(",");
+    let p = &s.profile;
+    [
+        p.taper.to_string(),
+        p.decoration.to_string(),
+        p.disorder.spread.to_string(),
+        p.disorder.of.name().to_string(),
+        p.disorder.law.name().to_string(),
+        p.disorder.seed.to_string(),
+        p.listed.as_ref().map(|l| l.source.clone()).unwrap_or_default(),
+        s.precompression.to_string(),
+        s.damping.coefficient.to_string(),
+        s.damping.law.name().to_string(),
+        s.damping.drag.to_string(),
+        list(s.kicks.iter().map(ToString::to_string).collect()),
+        list(s.blocks.iter().map(ToString::to_string).collect()),
+        s.drive.as_ref().map(ToString::to_string).unwrap_or_default(),
+    ]
 }

@@ -73,6 +73,15 @@ pub enum DisorderOf {
     Radius,
 }
 
+impl DisorderOf {
+    pub fn name(self) -> &'static str {
+        match self {
+            DisorderOf::Mass => "mass",
+            DisorderOf::Radius => "radius",
+        }
+    }
+}
+
 /// The distribution of a disorder factor f_j, each grain's own, independent.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
@@ -82,6 +91,15 @@ pub enum DisorderLaw {
     Uniform,
     /// f = exp(spread Z), Z standard normal: always positive, median 1.
     Lognormal,
+}
+
+impl DisorderLaw {
+    pub fn name(self) -> &'static str {
+        match self {
+            DisorderLaw::Uniform => "uniform",
+            DisorderLaw::Lognormal => "lognormal",
+        }
+    }
 }
 
 /// Seeded random disorder: grain j's mass or radius is multiplied by f_j. The same seed

@@ -193,6 +193,16 @@ impl ChainSpec {
         !self.damping.is_none() || self.drive.is_some()
     }
 
+    /// Whether the chain is more than the paper's: any profile, further blocks,
+    /// precompression, further kicks, damping or a drive.
+    pub fn is_general(&self) -> bool {
+        !self.profile.is_uniform()
+            || !self.blocks.is_empty()
+            || self.precompression != 0.0
+            || !self.kicks.is_empty()
+            || self.is_dissipative_or_driven()
+    }
+
     /// Whether the chain has a contact above grain 1 (a top wall driven in displacement).
     pub fn has_top_wall(&self) -> bool {
         matches!(&self.drive, Some(Drive { end: End::Top, kind: DriveKind::Displacement, .. }))
