@@ -73,15 +73,17 @@ pub trait Real:
     }
 }
 
-/// The sum of `x` in eight interleaved partial sums, added in a fixed order at the end.
+/// The sum of `x` in 32 interleaved partial sums, added in a fixed order at the end.
 ///
 /// One running sum is a chain of dependent additions (four cycles each), which in the
-/// general chains' force pass cost as much as the forces; eight independent sums
-/// vectorise. The order is fixed, so the result is the same on every run.
+/// general chains' force pass cost as much as the forces; 32 independent sums vectorise
+/// into two to eight independent vector accumulators (f32 or f64, 512 to 128 bits), enough
+/// to hide the addition's latency. The order is fixed, so the result is the same on every
+/// run.
 #[inline(always)]
 pub fn lane_sum<T: Real>(x: &[T]) -> T {
-    let mut lanes = [T::zero(); 8];
-    let chunks = x.chunks_exact(8);
+    let mut lanes = [T::zero(); 32];
+    let chunks = x.chunks_exact(32);
     let mut total = chunks.remainder().iter().fold(T::zero(), |s, &y| s + y);
     for chunk in chunks {
         for (lane, &y) in lanes.iter_mut().zip(chunk) {
@@ -168,7 +170,7 @@ mod tests {
 
     #[test]
     fn lane_sum_adds_every_element_once() {
-        for n in [0usize, 1, 7, 8, 9, 63, 1000] {
+        for n in [0usize, 1, 31, 32, 33, 63, 1000] {
             let x: Vec<f64> = (1..=n).map(|i| i as f64).collect();
             assert_eq!(lane_sum(&x), (n * (n + 1) / 2) as f64, "n = {n}");
         }
