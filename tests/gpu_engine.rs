@@ -18,6 +18,41 @@ fn gpu_run(ctx: &gchain::gpu::GpuContext, chains: &[Chain], plan: &RunPlan) -> V
     records
 }
 
+/// One chain run by the GPU engine and again by its CPU twin, with the largest deviations
+/// of its probe series and of its first snapshot, relative to their peaks.
+struct Twin {
+    gpu: ChainRecord,
+    cpu: ChainRecord,
+    dev: f64,
+    snap: f64,
+}
+
+/// Runs `specs` under `plan` on the GPU, `per_dispatch` steps per dispatch (on the
+/// global-memory kernels if `force_global`), and each chain again on the CPU.
+fn against_cpu_twins(
+    ctx: &gchain::gpu::GpuContext,
+    specs: &[ChainSpec],
+    plan: &RunPlan,
+    per_dispatch: u64,
+    force_global: bool,
+) -> Vec<Twin> {
+    let chains = cpu::prepare(specs, plan).unwrap();
+    let mut run = GpuRun::new(ctx);
+    run.force_global = force_global;
+    run.max_steps_per_dispatch = per_dispatch;
+    let records = run.run(&chains, plan).unwrap();
+    chains
+        .iter()
+        .zip(records)
+        .map(|(chain, gpu)| {
+            let cpu = cpu::run_chain(chain, plan, gpu.chain);
+            let dev = record_deviation(&gpu, &cpu);
+            let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+            Twin { gpu, cpu, dev, snap }
+        })
+        .collect()
+}
+
 fn probes_plan(method: Method, precision: Precision, t_end: f64) -> RunPlan {
     let mut p = with_precision(plan(method, 1e-3, t_end, vec![1, 100, 300, 499, 700], 0.01), precision);
     p.observation.snapshot_times = vec![t_end];
@@ -369,15 +404,7 @@ fn global_memory_kernels_match_the_cpu_like_the_resident_ones() {
     for (method, per_dispatch) in [(Method::Verlet, 300), (Method::Verlet, 301), (Method::Rk4, 300)] {
         let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
         plan.observation.snapshot_times = vec![1.0];
-        let chains = cpu::prepare(&specs, &plan).unwrap();
-        let mut run = GpuRun::new(&ctx);
-        run.force_global = true;
-        run.max_steps_per_dispatch = per_dispatch;
-        let records = run.run(&chains, &plan).unwrap();
-        for (chain, gpu) in chains.iter().zip(&records) {
-            let cpu = cpu::run_chain(chain, &plan, gpu.chain);
-            let dev = record_deviation(gpu, &cpu);
-            let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+        for Twin { gpu, dev, snap, .. } in against_cpu_twins(&ctx, &specs, &plan, per_dispatch, true) {
             println!(
                 "{method} global, {per_dispatch} steps per dispatch, chain {}: {dev:.2e} / {snap:.2e}",
                 gpu.chain
@@ -481,15 +508,7 @@ fn general_chains_per_grain_constants_kicks_and_precompression_match_the_cpu_on_
             let mut plan =
                 with_precision(plan(method, 1e-3, 1.5, vec![1, 100, 250, 299], 0.01), Precision::F64);
             plan.observation.snapshot_times = vec![1.5];
-            let chains = cpu::prepare(&specs, &plan).unwrap();
-            let mut run = GpuRun::new(&ctx);
-            run.force_global = force_global;
-            run.max_steps_per_dispatch = 400;
-            let records = run.run(&chains, &plan).unwrap();
-            for (chain, gpu) in chains.iter().zip(&records) {
-                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
-                let dev = record_deviation(gpu, &cpu);
-                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+            for Twin { gpu, dev, snap, .. } in against_cpu_twins(&ctx, &specs, &plan, 400, force_global) {
                 println!("{method} global={force_global} chain {}: {dev:.2e} / {snap:.2e}", gpu.chain);
                 assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
             }
@@ -529,14 +548,7 @@ fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
             let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 100, 170, 200], 0.01), precision);
             plan.observation.snapshot_times = vec![1.0];
             plan.observation.energy_dt = Some(0.5);
-            let chains = cpu::prepare(&specs, &plan).unwrap();
-            let mut run = GpuRun::new(&ctx);
-            run.max_steps_per_dispatch = 333;
-            let records = run.run(&chains, &plan).unwrap();
-            for (chain, gpu) in chains.iter().zip(&records) {
-                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
-                let dev = record_deviation(gpu, &cpu);
-                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+            for Twin { gpu, cpu, dev, snap } in against_cpu_twins(&ctx, &specs, &plan, 333, false) {
                 let last = cpu.energy.len() - 1;
                 let work = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / cpu.energy[0];
                 println!(
@@ -554,7 +566,7 @@ fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
                     "{method} chain {}: dissipated work off by {work:e} of E(0)",
                     gpu.chain
                 );
-                if chain.spec.damping.is_none() {
+                if specs[gpu.chain].damping.is_none() {
                     assert_eq!(gpu.dissipated[last], 0.0);
                 } else {
                     assert!(gpu.dissipated[last] > 0.01 * gpu.energy[0], "the dampers took their share");
@@ -606,14 +618,7 @@ fn driven_chains_match_their_cpu_twins_with_the_drives_work() {
             let mut plan = with_precision(plan(method, 1e-3, 0.8, vec![1, 75, 150], 0.01), precision);
             plan.observation.snapshot_times = vec![0.8];
             plan.observation.energy_dt = Some(0.2);
-            let chains = cpu::prepare(&specs, &plan).unwrap();
-            let mut run = GpuRun::new(&ctx);
-            run.max_steps_per_dispatch = 333;
-            let records = run.run(&chains, &plan).unwrap();
-            for (chain, gpu) in chains.iter().zip(&records) {
-                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
-                let dev = record_deviation(gpu, &cpu);
-                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+            for Twin { gpu, cpu, dev, snap } in against_cpu_twins(&ctx, &specs, &plan, 333, false) {
                 let last = cpu.energy.len() - 1;
                 // Both works against the chain's energy scale: the kick's or the drive's.
                 let scale = cpu.energy[0].max(cpu.work[last].abs());
