@@ -850,6 +850,7 @@ fn drive_table<T: Real>(
         Method::Rk4 => &[0.0, h2, h],
         _ => &[0.0],
     };
+    debug_assert_eq!(offsets.len(), key.evaluations_per_step() as usize, "the kernels index the table so");
     let start = if key.method == Method::Rk4 { first_step } else { first_step + 1 };
     let mut table = Vec::with_capacity(signals.len() * steps as usize * offsets.len() * 2);
     for signal in signals {

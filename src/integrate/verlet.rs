@@ -92,12 +92,15 @@ impl<T: Real> Verlet<T> {
                 let v = &mut state.v[..n];
                 let power = if s < steps {
                     let (next_psi, next_pred) = (&mut scratch.next_psi[..n], &mut scratch.next_pred[..n]);
-                    chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
                         let closing = v[j] + h * a;
                         v[j] = closing + h * a;
                         next_psi[j] = (psi[j] + dt * v[j]).flush_tiny();
                         next_pred[j] = v[j] + h * a;
-                    })
+                    });
+                    std::mem::swap(&mut state.psi, &mut scratch.next_psi);
+                    std::mem::swap(&mut scratch.pred, &mut scratch.next_pred);
+                    power
                 } else {
                     let acc = &mut self.acc[..n];
                     chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
@@ -105,10 +108,6 @@ impl<T: Real> Verlet<T> {
                         v[j] += h * a;
                     })
                 };
-                if s < steps {
-                    std::mem::swap(&mut state.psi, &mut scratch.next_psi);
-                    std::mem::swap(&mut scratch.pred, &mut scratch.next_pred);
-                }
                 state.dissipated += h.f64() * (self.power.dissipated + power.dissipated);
                 state.drive_work += h.f64() * (self.power.drive + power.drive);
                 self.power = power;
