@@ -467,10 +467,16 @@ impl<'a> GpuRun<'a> {
         let sample_capacity = (self.steps_per_dispatch(plan) / stride + 1) as usize;
         let (signals, drive_rows) = distinct_signals(chains);
         let packed = pack::<T>(chains, probes, np, &key, &drive_rows);
-        let table_len = signals.len().max(1)
-            * self.steps_per_dispatch(plan) as usize
-            * key.evaluations_per_step() as usize
-            * 2;
+        // Without a drive the kernels still bind the table, but never read it.
+        let table_len = match key.drive {
+            None => 2,
+            Some(_) => {
+                signals.len()
+                    * self.steps_per_dispatch(plan) as usize
+                    * key.evaluations_per_step() as usize
+                    * 2
+            }
+        };
         let buffers = self.upload(&kernel, &packed, plan.integration.dt, sample_capacity, table_len);
         let layout = SampleLayout {
             stride,
