@@ -188,6 +188,58 @@ fn textbook_rk4<T: Real>(c: &gchain::model::ChainConstants<T>, s: &mut State<T>,
     }
 }
 
+/// Velocity Verlet as the textbook writes it: whole-chain kick, drift, force, kick.
+fn textbook_verlet<T: Real>(c: &gchain::model::ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
+    let n = c.grains();
+    let (h, h2) = (T::of(dt), T::of(0.5 * dt));
+    let mut g = vec![T::zero(); n + 1];
+    let mut a = vec![T::zero(); n];
+    c.accelerations(&s.psi, &mut g, &mut a);
+    for _ in 0..steps {
+        for ((v, psi), &a) in s.v.iter_mut().zip(s.psi.iter_mut()).zip(&a) {
+            *v += h2 * a;
+            *psi = (*psi + h * *v).flush_tiny();
+        }
+        c.accelerations(&s.psi, &mut g, &mut a);
+        for (v, &a) in s.v.iter_mut().zip(&a) {
+            *v += h2 * a;
+        }
+    }
+}
+
+#[test]
+fn small_strain_blocks_compute_each_contacts_own_force_bit_for_bit() {
+    // The fused passes take contacts in blocks (64, then 8, then one by one) and evaluate
+    // a whole block by one form where they can; the textbook steps evaluate every contact
+    // on its own (`SmallStrain::force_or`). With a strong pulse in a 301-grain chain,
+    // blocks of every kind (all covered, none, mixed) occur; the results must not differ.
+    fn check<T: Real>() {
+        let impurities = gchain::model::Impurities { depth: 150, ..Default::default() };
+        let spec = ChainSpec { grains: 301, impulse: 3.0, impurities, ..ChainSpec::default() };
+        let chain = common::chain(&spec);
+        let c = chain.constants_for::<T>(gchain::model::Forces::SmallStrain);
+        assert!(c.small_strain.is_some());
+        let (psi, v) = chain.initial_state::<T>();
+        let start = State::new(psi, v);
+        let (mut a, mut b) = (start.clone(), start.clone());
+        Verlet::new(&c, &a, 1e-3).advance(&c, &mut a, 1500);
+        textbook_verlet(&c, &mut b, 1e-3, 1500);
+        assert_eq!(a, b, "Verlet {}: blocks differ from contact by contact", T::PRECISION);
+        let (mut a, mut b) = (start.clone(), start);
+        Rk4::new(&c, 2e-3).advance(&c, &mut a, 600);
+        textbook_rk4(&c, &mut b, 2e-3, 600);
+        assert_eq!(a, b, "RK4 {}: blocks differ from contact by contact", T::PRECISION);
+        // And the run differs from the exact forces' (the path was taken).
+        let exact = chain.constants::<T>();
+        let (psi, v) = chain.initial_state::<T>();
+        let mut e = State::new(psi, v);
+        Rk4::new(&exact, 2e-3).advance(&exact, &mut e, 600);
+        assert_ne!(a, e, "RK4 {}: the small-strain path was not taken", T::PRECISION);
+    }
+    check::<f32>();
+    check::<f64>();
+}
+
 fn rk4_matches_textbook<T: Real>() {
     for bottom in [gchain::model::Bottom::Wall, gchain::model::Bottom::Free] {
         let gravity = if bottom == gchain::model::Bottom::Free { 0.0 } else { 1.0 };

@@ -21,7 +21,7 @@ use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::integrate::Method;
 use gchain::model::general::{Disorder, DisorderLaw, DisorderOf};
-use gchain::model::{Bottom, ChainSpec, Damping, DampingLaw, Impurities, Kick, Profile};
+use gchain::model::{Bottom, ChainSpec, Damping, DampingLaw, Forces, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
 use gchain::throughput::{budget_steps, measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
@@ -93,6 +93,10 @@ fn choice<T: Copy>(kw: &Bound<'_, PyDict>, key: &str, names: &[(&str, T)]) -> Py
 
 fn method(kw: &Bound<'_, PyDict>) -> PyResult<Method> {
     choice(kw, "method", &[("verlet", Method::Verlet), ("rk4", Method::Rk4), ("bs", Method::Bs)])
+}
+
+fn forces(kw: &Bound<'_, PyDict>) -> PyResult<Forces> {
+    choice(kw, "forces", &[("small-strain", Forces::SmallStrain), ("exact", Forces::Exact)])
 }
 
 fn precision(kw: &Bound<'_, PyDict>) -> PyResult<Precision> {
@@ -189,6 +193,7 @@ fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
             atol: get(kw, "atol")?,
             t_end,
             allow_unstable: get(kw, "allow_unstable")?,
+            forces: forces(kw)?,
         },
         observation: Observation {
             probes: get(kw, "probes")?,

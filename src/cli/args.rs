@@ -68,6 +68,9 @@ pub struct EngineArgs {
     /// Arithmetic precision.
     #[arg(long, value_enum, default_value = "f64")]
     pub precision: PrecisionArg,
+    /// Contact forces: the small-strain polynomial where it covers a contact, or exact.
+    #[arg(long, value_enum, default_value = "small-strain")]
+    pub forces: ForcesArg,
     #[command(flatten)]
     pub device: DeviceArgs,
 }
@@ -339,6 +342,23 @@ pub enum MethodArg {
 }
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ForcesArg {
+    /// The polynomial of u/delta where |u/delta| <= 1/16, the exact forms elsewhere.
+    SmallStrain,
+    /// The exact, cancellation-free forms for every contact.
+    Exact,
+}
+
+impl From<ForcesArg> for gchain::model::Forces {
+    fn from(f: ForcesArg) -> Self {
+        match f {
+            ForcesArg::SmallStrain => gchain::model::Forces::SmallStrain,
+            ForcesArg::Exact => gchain::model::Forces::Exact,
+        }
+    }
+}
+
+#[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum PrecisionArg {
     F32,
     F64,
@@ -554,6 +574,10 @@ pub struct RunArgs {
     /// Run verlet/rk4 beyond the estimated stability limit of dt.
     #[arg(long)]
     pub allow_unstable: bool,
+    /// How verlet/rk4 evaluate contact forces: the small-strain polynomial where it covers
+    /// a contact, or the exact forms everywhere (the same error, rounding only).
+    #[arg(long, value_enum, default_value = "small-strain")]
+    pub forces: ForcesArg,
 }
 
 impl Default for RunArgs {

@@ -123,6 +123,7 @@ fn run_plan(a: &RunArgs) -> RunPlan {
             atol: a.atol,
             t_end: a.t_end,
             allow_unstable: a.allow_unstable,
+            forces: a.forces.into(),
         },
         observation: Observation {
             probes: a.probe.clone(),
@@ -336,7 +337,13 @@ pub fn parse_grains(name: &str, text: &str) -> Result<Vec<usize>> {
 
 /// The scheme, precision and step of the experiment commands.
 pub fn engine(e: &EngineArgs) -> Integration {
-    Integration { method: e.method.into(), precision: e.precision.into(), dt: e.dt, ..Integration::default() }
+    Integration {
+        method: e.method.into(),
+        precision: e.precision.into(),
+        dt: e.dt,
+        forces: e.forces.into(),
+        ..Integration::default()
+    }
 }
 
 /// The one value of a general-chain flag in a sweep (its axes are the impurity's).

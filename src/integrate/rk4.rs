@@ -205,7 +205,8 @@ impl<T: Real> FixedStep<T> for Rk4<T> {
                 self.run_general(chain, state, steps)
             );
         } else {
-            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, self.run(chain, state, steps));
+            let wide = T::PREFERS_512_BIT_VECTORS || chain.small_strain.is_some();
+            crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps));
         }
         self.stats.steps += steps;
         self.stats.force_evaluations += 4 * steps;

@@ -7,7 +7,9 @@
 //! ([`Real::PREFERS_512_BIT_VECTORS`](crate::Real::PREFERS_512_BIT_VECTORS)). Results
 //! are bit-identical: Rust never contracts `a * b + c` into a fused multiply-add, and
 //! vector add, multiply, divide and square root are correctly rounded IEEE operations
-//! like their scalar forms.
+//! like their scalar forms. The explicit fused multiply-adds of the small-strain forces
+//! (`mul_add`) are one instruction with FMA, enabled with both widths, and a correctly
+//! rounded library call without it: the same result either way.
 
 /// Evaluates `$e` (a `()` expression) with AVX2 code generation where available, or
 /// AVX-512 where available and `$wide` is true. The closure is inlined by force: left to
@@ -17,11 +19,11 @@ macro_rules! dispatch {
     ($wide:expr, $e:expr) => {{
         #[cfg(target_arch = "x86_64")]
         {
-            #[target_feature(enable = "avx2")]
+            #[target_feature(enable = "avx2,fma")]
             fn with_avx2(f: impl FnOnce()) {
                 f()
             }
-            #[target_feature(enable = "avx512f")]
+            #[target_feature(enable = "avx512f,fma")]
             fn with_avx512(f: impl FnOnce()) {
                 f()
             }
@@ -33,8 +35,10 @@ macro_rules! dispatch {
                         || $e,
                     )
                 }
-            } else if std::arch::is_x86_feature_detected!("avx2") {
-                // SAFETY: the processor supports AVX2, checked just above.
+            } else if std::arch::is_x86_feature_detected!("avx2")
+                && std::arch::is_x86_feature_detected!("fma")
+            {
+                // SAFETY: the processor supports AVX2 and FMA, checked just above.
                 unsafe {
                     with_avx2(
                         #[inline(always)]

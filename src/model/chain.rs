@@ -5,6 +5,7 @@ use crate::error::Result;
 use crate::model::forces::{ContactLaw, Law};
 use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signal};
 use crate::model::params::{Bottom, ChainSpec};
+use crate::model::small_strain::{Forces, SmallStrain};
 use crate::real::Real;
 
 /// The contact above grain 1 of a chain whose top wall is driven in displacement.
@@ -127,9 +128,28 @@ impl Chain {
             inv_mass: self.mass.iter().map(|&m| T::of(1.0 / m)).collect(),
             delta: self.delta.iter().map(|&d| T::of(d)).collect(),
             sqrt_delta: self.delta.iter().map(|&d| T::of(d.sqrt())).collect(),
+            inv_delta: self.delta.iter().map(|&d| T::of(1.0 / d)).collect(),
             static_force: self.load.iter().map(|&l| T::of(l)).collect(),
+            small_strain: None,
             general,
         }
+    }
+
+    /// The chain's constants in precision `T`, its forces evaluated as `forces` says.
+    pub fn constants_for<T: Real>(&self, forces: Forces) -> ChainConstants<T> {
+        let mut c = self.constants();
+        c.small_strain = match forces {
+            Forces::SmallStrain if self.takes_small_strain() => SmallStrain::for_law(self.law),
+            _ => None,
+        };
+        c
+    }
+
+    /// Whether the small-strain polynomial serves this chain: every static overlap
+    /// positive (x = u / delta is defined) and a conservative chain (the damped path keeps
+    /// the exact forces).
+    pub fn takes_small_strain(&self) -> bool {
+        self.delta.iter().all(|&d| d > 0.0) && !self.spec.is_dissipative_or_driven()
     }
 
     fn general_constants<T: Real>(&self) -> GeneralConstants<T> {
@@ -185,6 +205,17 @@ fn masses(spec: &ChainSpec, radius: &[f64]) -> Vec<f64> {
     mass
 }
 
+/// Contacts per block of the small-strain pass: whole vectors in every precision and
+/// width, long loops for the vectoriser, few enough that a block rarely straddles a
+/// pulse's edge.
+pub const BLOCK: usize = 64;
+
+/// `a[j0 .. j0 + B]` as an array, so that loops over it carry no bounds checks.
+#[inline(always)]
+fn whole<T, const B: usize>(a: &[T], j0: usize) -> &[T; B] {
+    a[j0..j0 + B].try_into().expect("a whole block")
+}
+
 /// Power taken out of a chain by its dampers and drag, and put in by its drive.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Power {
@@ -225,8 +256,14 @@ pub struct ChainConstants<T> {
     pub inv_mass: Vec<T>,
     pub delta: Vec<T>,
     pub sqrt_delta: Vec<T>,
+    /// `1 / delta_k` (infinite for an unloaded contact): `x = u / delta` of the
+    /// small-strain forces without a division.
+    pub inv_delta: Vec<T>,
     /// `eta delta^p`, which equals the static load exactly; stored as the load.
     pub static_force: Vec<T>,
+    /// The small-strain polynomial the conservative passes use where it covers a contact;
+    /// `None` for exact forces everywhere ([`Chain::constants_for`]).
+    pub small_strain: Option<SmallStrain<T>>,
     /// Damping, drag and drive; `None` for a conservative chain (the fast paths).
     pub general: Option<GeneralConstants<T>>,
 }
@@ -250,15 +287,15 @@ impl<T: Real> ChainConstants<T> {
         let (psi, g) = (&psi[..n], &mut g[..n + 1]);
         let (d, sd, sf, eta) =
             (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.eta[..n]);
+        let force = |k: usize, u: T| match &self.small_strain {
+            Some(ss) => self.small_strain_force(ss, law, k, u),
+            None => law.force(u, d[k], sd[k], sf[k], eta[k]),
+        };
         g[0] = T::zero();
         for k in 0..n - 1 {
-            g[k + 1] = law.force(psi[k] - psi[k + 1], d[k], sd[k], sf[k], eta[k]);
+            g[k + 1] = force(k, psi[k] - psi[k + 1]);
         }
-        g[n] = if self.wall {
-            law.force(psi[n - 1], d[n - 1], sd[n - 1], sf[n - 1], eta[n - 1])
-        } else {
-            T::zero()
-        };
+        g[n] = if self.wall { force(n - 1, psi[n - 1]) } else { T::zero() };
     }
 
     /// Calls `then(j, a_j, &mut x[j])` for each grain j in order, with its acceleration
@@ -267,7 +304,15 @@ impl<T: Real> ChainConstants<T> {
     /// [`ChainConstants::accelerations`], with the same arithmetic: LLVM vectorises it,
     /// the force carried from grain to grain as a first-order recurrence.
     #[inline(always)]
-    pub fn for_each_acceleration<L: Law<T>>(
+    pub fn for_each_acceleration<L: Law<T>>(&self, x: &mut [T], law: L, then: impl FnMut(usize, T, &mut T)) {
+        match &self.small_strain {
+            Some(ss) => self.for_each_acceleration_small_strain(x, law, ss, then),
+            None => self.for_each_acceleration_exact(x, law, then),
+        }
+    }
+
+    #[inline(always)]
+    fn for_each_acceleration_exact<L: Law<T>>(
         &self,
         x: &mut [T],
         law: L,
@@ -288,6 +333,98 @@ impl<T: Real> ChainConstants<T> {
         let g =
             if self.wall { law.force(x[last], d[last], sd[last], sf[last], eta[last]) } else { T::zero() };
         then(last, (g_above - g) * inv_mass[last], &mut x[last]);
+    }
+
+    /// [`ChainConstants::for_each_acceleration`] with small-strain forces, [`BLOCK`]
+    /// contacts at a time (the rest in blocks of 8, the last few one by one): a block
+    /// whose contacts the polynomial all covers (most of a chain, most of the time)
+    /// evaluates it alone, one none of whose contacts it covers the exact forms alone, a
+    /// mixed one both, each contact keeping its own. So each contact's force is the
+    /// function of its own state that [`SmallStrain::force_or`] computes, whatever the
+    /// blocks (tests/cpu_simd.rs).
+    #[inline(always)]
+    fn for_each_acceleration_small_strain<L: Law<T>>(
+        &self,
+        x: &mut [T],
+        law: L,
+        ss: &SmallStrain<T>,
+        mut then: impl FnMut(usize, T, &mut T),
+    ) {
+        let n = self.grains();
+        let x = &mut x[..n];
+        let mut g_above = T::zero();
+        let mut j0 = 0;
+        // Blocks of contacts all between grains.
+        while j0 + BLOCK < n {
+            g_above = self.small_strain_block::<L, BLOCK>(ss, law, x, j0, g_above, &mut then);
+            j0 += BLOCK;
+        }
+        while j0 + 8 < n {
+            g_above = self.small_strain_block::<L, 8>(ss, law, x, j0, g_above, &mut then);
+            j0 += 8;
+        }
+        let inv_mass = &self.inv_mass[..n];
+        for j in j0..n - 1 {
+            let g = self.small_strain_force(ss, law, j, x[j] - x[j + 1]);
+            then(j, (g_above - g) * inv_mass[j], &mut x[j]);
+            g_above = g;
+        }
+        let last = n - 1;
+        let g = if self.wall { self.small_strain_force(ss, law, last, x[last]) } else { T::zero() };
+        then(last, (g_above - g) * inv_mass[last], &mut x[last]);
+    }
+
+    /// Contacts `j0 .. j0 + B` (all between grains) of the small-strain pass, and their
+    /// upper grains' accelerations handed to `then`; returns the block's last force. Each
+    /// phase is a loop over the block with no recurrence, which LLVM vectorises.
+    #[inline(always)]
+    fn small_strain_block<L: Law<T>, const B: usize>(
+        &self,
+        ss: &SmallStrain<T>,
+        law: L,
+        x: &mut [T],
+        j0: usize,
+        g_above: T,
+        then: &mut impl FnMut(usize, T, &mut T),
+    ) -> T {
+        let xs: &[T; B] = x[j0..j0 + B].try_into().expect("a whole block");
+        let below: &[T; B] = x[j0 + 1..j0 + B + 1].try_into().expect("a whole block");
+        let (inv, loads) = (whole::<T, B>(&self.inv_delta, j0), whole::<T, B>(&self.static_force, j0));
+        // The polynomial for every contact with the count of those it covers, in one
+        // loop (a count vectorises; a float min/max would not, for its NaN rule); the
+        // exact forms where it does not cover them all.
+        let (mut z, mut g) = ([T::zero(); B], [T::zero(); B]);
+        let mut covered = 0u32;
+        for i in 0..B {
+            z[i] = (xs[i] - below[i]) * inv[i];
+            covered += u32::from(ss.covers(z[i]));
+            g[i] = ss.force(z[i], loads[i]);
+        }
+        if covered < B as u32 {
+            let (d, sd) = (whole::<T, B>(&self.delta, j0), whole::<T, B>(&self.sqrt_delta, j0));
+            let eta = whole::<T, B>(&self.eta, j0);
+            for i in 0..B {
+                let exact = law.force(xs[i] - below[i], d[i], sd[i], loads[i], eta[i]);
+                g[i] = if ss.covers(z[i]) { g[i] } else { exact };
+            }
+        }
+        let inv_m = whole::<T, B>(&self.inv_mass, j0);
+        // A whole-block slice, so that the loop carries no bounds checks (LLVM keeps a
+        // checked scalar copy of it otherwise, and takes that one).
+        let xc: &mut [T; B] = (&mut x[j0..j0 + B]).try_into().expect("a whole block");
+        then(j0, (g_above - g[0]) * inv_m[0], &mut xc[0]);
+        for i in 1..B {
+            then(j0 + i, (g[i - 1] - g[i]) * inv_m[i], &mut xc[i]);
+        }
+        g[B - 1]
+    }
+
+    /// One contact's small-strain force, both forms computed (no closure: LLVM may leave
+    /// one out of line, without its caller's FMA and vector width).
+    #[inline(always)]
+    fn small_strain_force<L: Law<T>>(&self, ss: &SmallStrain<T>, law: L, k: usize, u: T) -> T {
+        let exact = law.force(u, self.delta[k], self.sqrt_delta[k], self.static_force[k], self.eta[k]);
+        ss.force_or(u * self.inv_delta[k], self.static_force[k], exact)
     }
 
     /// Accelerations `psi_j'' = (g_{j-1} - g_j) / m_j`, using `g` (N + 1 entries) as scratch.

@@ -13,8 +13,10 @@ pub mod energy;
 pub mod forces;
 pub mod general;
 pub mod params;
+pub mod small_strain;
 
 pub use chain::{Chain, ChainConstants};
 pub use forces::ContactLaw;
 pub use general::{Damping, DampingLaw, Drive, DriveKind, End, Kick, Profile, Signal};
 pub use params::{Bottom, ChainSpec, Impurities};
+pub use small_strain::{Forces, SmallStrain};

@@ -9,7 +9,7 @@ use crate::error::{Error, Result};
 use crate::integrate::bulirsch_stoer::BsFailure;
 use crate::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Verlet};
 use crate::model::energy::total_energy;
-use crate::model::{Chain, ChainSpec};
+use crate::model::{Chain, ChainSpec, Forces};
 use crate::real::Real;
 use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{ChainRecord, Failure};
@@ -92,10 +92,11 @@ pub fn run_chain_in<T: Real>(
     index: usize,
     stop: Option<&AtomicBool>,
 ) -> Option<ChainRecord> {
-    let constants = chain.constants::<T>();
+    let integration = &plan.integration;
+    let forces = if integration.method == Method::Bs { Forces::Exact } else { integration.forces };
+    let constants = chain.constants_for::<T>(forces);
     let (psi, v) = chain.initial_state::<T>();
     let mut state = State::new(psi, v);
-    let integration = &plan.integration;
     let mut stepper = match integration.method {
         Method::Verlet => Stepper::Fixed(Box::new(Verlet::new(&constants, &state, integration.dt))),
         Method::Rk4 => Stepper::Fixed(Box::new(Rk4::new(&constants, integration.dt))),

@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::integrate::stability::stable_dt_limit;
 use crate::integrate::{Method, Tolerance};
-use crate::model::Chain;
+use crate::model::{Chain, Forces};
 use crate::real::Precision;
 
 /// How to integrate.
@@ -25,6 +25,11 @@ pub struct Integration {
     pub t_end: f64,
     /// Run a fixed-step scheme beyond its estimated stability limit. Default false.
     pub allow_unstable: bool,
+    /// How Verlet and RK4 evaluate contact forces: the small-strain polynomial where it
+    /// covers a contact (default) or the exact forms everywhere; the same error, rounding
+    /// only. Bulirsch-Stoer, the reference, always takes the exact forms.
+    #[serde(default)]
+    pub forces: Forces,
 }
 
 impl Default for Integration {
@@ -37,6 +42,7 @@ impl Default for Integration {
             atol: None,
             t_end: 20.0,
             allow_unstable: false,
+            forces: Forces::default(),
         }
     }
 }

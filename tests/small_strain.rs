@@ -1,0 +1,179 @@
+//! The small-strain force path (src/model/small_strain.rs): its polynomial is within 4 ulps
+//! of P(x) = ((1 + x)^p - 1)/x over its whole interval, checked against the binomial
+//! series summed in double-double arithmetic, and runs with it equal the exact-force runs
+//! to rounding.
+
+mod common;
+
+use common::{plan, record_deviation, with_precision};
+use gchain::integrate::Method;
+use gchain::model::{ChainSpec, ContactLaw, Forces, SmallStrain};
+use gchain::{Precision, Real};
+
+/// A double-double number `hi + lo` (Dekker; Bailey's QD library): about 106 bits.
+#[derive(Clone, Copy, Debug)]
+struct Dd(f64, f64);
+
+fn quick_two_sum(a: f64, b: f64) -> Dd {
+    let s = a + b;
+    Dd(s, b - (s - a))
+}
+
+fn two_sum(a: f64, b: f64) -> Dd {
+    let s = a + b;
+    let bb = s - a;
+    Dd(s, (a - (s - bb)) + (b - bb))
+}
+
+fn two_prod(a: f64, b: f64) -> Dd {
+    let p = a * b;
+    Dd(p, a.mul_add(b, -p))
+}
+
+impl Dd {
+    fn add(self, o: Dd) -> Dd {
+        let s = two_sum(self.0, o.0);
+        quick_two_sum(s.0, s.1 + self.1 + o.1)
+    }
+    fn mul(self, o: Dd) -> Dd {
+        let p = two_prod(self.0, o.0);
+        quick_two_sum(p.0, p.1 + self.0 * o.1 + self.1 * o.0)
+    }
+    fn div(self, d: f64) -> Dd {
+        let q1 = self.0 / d;
+        let r = self.add(two_prod(q1, d).neg());
+        quick_two_sum(q1, r.0 / d)
+    }
+    fn neg(self) -> Dd {
+        Dd(-self.0, -self.1)
+    }
+}
+
+/// `P(x) = sum_{n>=1} C(p, n) x^(n-1)` in double-double, summed until the terms fall
+/// below 2^-120 of the sum (|x| <= 1/8 here, so about 40 terms).
+fn p_reference(p: f64, x: f64) -> f64 {
+    let (mut c, mut power, mut sum) = (Dd(p, 0.0), Dd(1.0, 0.0), Dd(0.0, 0.0));
+    for n in 1..400 {
+        let term = c.mul(power);
+        sum = sum.add(term);
+        if term.0.abs() < 1e-36 * sum.0.abs() {
+            break;
+        }
+        // C(p, n + 1) = C(p, n) (p - n) / (n + 1); p - n is exact for p = k/2.
+        c = c.mul(Dd(p - n as f64, 0.0)).div(n as f64 + 1.0);
+        power = power.mul(Dd(x, 0.0));
+    }
+    sum.0 + sum.1
+}
+
+/// Largest error of the polynomial of `law` in precision `T` over its interval, in ulps
+/// of the reference value (in `T`).
+fn worst_ulps<T: Real>(law: ContactLaw, p: f64) -> (f64, f64) {
+    let ss = SmallStrain::<T>::for_law(law).expect("p = k/2 has a polynomial");
+    let r = ss.radius.f64();
+    let mantissa = if T::PRECISION == Precision::F64 { 52 } else { 23 };
+    let mut points: Vec<f64> = (0..=40_000).map(|i| r * (i as f64 / 20_000.0 - 1.0)).collect();
+    // Near zero on a logarithmic scale, where the precursor lives.
+    points.extend((1..200).flat_map(|e| [r * 0.9f64.powi(e), -r * 0.9f64.powi(e)]));
+    let mut worst: f64 = 0.0;
+    for x in points {
+        let xt = T::of(x);
+        let want = p_reference(p, xt.f64());
+        let got = ss.p_of(xt).f64();
+        let ulp = 2f64.powi(want.abs().log2().floor() as i32 - mantissa);
+        worst = worst.max((got - want).abs() / ulp);
+    }
+    (worst, r)
+}
+
+#[test]
+fn polynomial_is_within_4_ulps_of_a_double_double_series_over_its_interval() {
+    let laws = [
+        (ContactLaw::Hertz, 1.5),
+        (ContactLaw::HalfInteger { twice_p: 5 }, 2.5),
+        (ContactLaw::HalfInteger { twice_p: 7 }, 3.5),
+        (ContactLaw::HalfInteger { twice_p: 2 }, 1.0),
+        (ContactLaw::HalfInteger { twice_p: 4 }, 2.0),
+    ];
+    for (law, p) in laws {
+        let (f64_ulps, f64_r) = worst_ulps::<f64>(law, p);
+        let (f32_ulps, f32_r) = worst_ulps::<f32>(law, p);
+        println!(
+            "p = {p}: f64 {f64_ulps:.2} ulps on |x| <= {f64_r}, f32 {f32_ulps:.2} ulps on |x| <= {f32_r}"
+        );
+        assert!(f64_ulps <= 4.0, "p = {p}: f64 polynomial off by {f64_ulps} ulps");
+        assert!(f32_ulps <= 4.0, "p = {p}: f32 polynomial off by {f32_ulps} ulps");
+    }
+}
+
+#[test]
+fn forces_of_the_polynomial_and_the_exact_form_agree_to_a_few_ulps() {
+    // The whole force L x P(x) against the exact cancellation-free form, over a chain's
+    // contacts and increments spanning the interval: both are correct to a few roundings.
+    let ss = SmallStrain::<f64>::for_law(ContactLaw::Hertz).unwrap();
+    let eta = 5657.0;
+    let mut worst: f64 = 0.0;
+    for k in [1.0, 10.0, 300.0, 1000.0] {
+        let delta = f64::powf(k / eta, 2.0 / 3.0);
+        for i in 1..=1000 {
+            let x = (i as f64 / 1000.0 - 0.5) * 2.0 * ss.radius;
+            let u = x * delta;
+            let exact = gchain::model::forces::hertz_force(u, delta, delta.sqrt(), k, eta);
+            let poly = ss.force(u * (1.0 / delta), k);
+            worst = worst.max((poly - exact).abs() / exact.abs());
+        }
+    }
+    println!("largest relative difference of the two forms: {worst:.2e}");
+    assert!(worst <= 8.0 * f64::EPSILON, "{worst:e}");
+}
+
+/// Probe records of one chain with exact and small-strain forces.
+fn both(spec: &ChainSpec, method: Method, precision: Precision) -> f64 {
+    let mut p = with_precision(plan(method, 1e-3, 3.0, vec![1, 100, 300, 499, 700, 1000], 0.01), precision);
+    p.integration.forces = Forces::Exact;
+    let exact = common::run(spec, &p);
+    p.integration.forces = Forces::SmallStrain;
+    let small = common::run(spec, &p);
+    record_deviation(&small, &exact)
+}
+
+#[test]
+fn small_strain_runs_equal_the_exact_force_runs_to_1e_12_of_the_peak_in_f64() {
+    // Weak, intermediate and strong pulses: the polynomial covers most contacts of the
+    // first, fewer of the last; every difference is rounding, carried by the dynamics.
+    for impulse in [1e-3, 0.1, 1.0, 5.0] {
+        let spec = ChainSpec { impulse, ..ChainSpec::default() };
+        for method in [Method::Verlet, Method::Rk4] {
+            let dev = both(&spec, method, Precision::F64);
+            println!("v_i = {impulse}, {method} f64: {dev:.2e} of the peak");
+            assert!(dev <= 1e-12, "v_i = {impulse}, {method}: {dev:e}");
+        }
+    }
+}
+
+#[test]
+fn small_strain_runs_stay_within_the_f32_error_budget() {
+    // f32 against its exact-force run: within 1e-4 of the peak, the bound the GPU's f32
+    // kernels are held to against the CPU's f32 (tests/gpu_engine.rs).
+    for impulse in [0.1, 5.0] {
+        let spec = ChainSpec { impulse, ..ChainSpec::default() };
+        for method in [Method::Verlet, Method::Rk4] {
+            let dev = both(&spec, method, Precision::F32);
+            println!("v_i = {impulse}, {method} f32: {dev:.2e} of the peak");
+            assert!(dev <= 1e-4, "v_i = {impulse}, {method}: {dev:e}");
+        }
+    }
+}
+
+#[test]
+fn chains_with_an_unloaded_contact_or_another_law_take_the_exact_forces() {
+    // A horizontal chain without precompression has delta = 0: x = u/delta is undefined.
+    let horizontal = ChainSpec { gravity: 0.0, bottom: gchain::model::Bottom::Free, ..ChainSpec::default() };
+    let chain = common::chain(&horizontal);
+    assert!(chain.constants_for::<f64>(Forces::SmallStrain).small_strain.is_none());
+    let general = ChainSpec { exponent: 1.7, ..ChainSpec::default() };
+    assert!(common::chain(&general).constants_for::<f64>(Forces::SmallStrain).small_strain.is_none());
+    let hertz = common::chain(&ChainSpec::default());
+    assert!(hertz.constants_for::<f64>(Forces::SmallStrain).small_strain.is_some());
+    assert!(hertz.constants_for::<f64>(Forces::Exact).small_strain.is_none());
+}
