@@ -2,7 +2,8 @@
 // and the recording of probes. The engine prepends the constants
 //   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
 //   const TINY: real;  const DAMPING: u32;  const STATE_ROWS: u32;  const CONST_ROWS: u32;
-//   const DRIVE: u32;  const EVALUATIONS: u32;
+//   const DRIVE: u32;  const EVALUATIONS: u32;  const SMALL_STRAIN: bool;
+//   const SS_RADIUS: real;  fn small_strain_p(x: real) -> real;
 // (G grains per thread, WG threads per chain, p = TWICE_P / 2, DAMPING 0 for the
 // conservative path, 1 for the general one with the hertz damping law, 2 with the linear
 // one; rows per chain of `state` and `grain_const`; DRIVE 0 for none, 1 top displacement,
@@ -44,7 +45,7 @@ struct Dispatch {
 // [chain][padded]: eta_k of the contact below each grain
 @group(0) @binding(3) var<storage, read> contact_eta: array<real>;
 // [chain][CONST_ROWS][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the
-// grain), and with damping the damper's coefficient (gamma p eta_k or c) and the drag zeta
+// grain), and with small-strain forces 1/delta, or with damping the damper's coefficient (gamma p eta_k or c) and the drag zeta
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
 // [chain][STATE_ROWS][padded]: psi, v, a, and with damping the work W taken so far and the
 // power at the last evaluation (the contact below the grain and the grain's drag)
@@ -64,6 +65,7 @@ var<private> inv_mass: array<real, G>;
 var<private> delta: array<real, G>;
 var<private> sqrt_delta: array<real, G>;
 var<private> static_force: array<real, G>;
+var<private> inv_delta: array<real, G>;
 var<private> eta: array<real, G>;
 var<private> damp: array<real, G>;
 var<private> drag: array<real, G>;
@@ -71,6 +73,7 @@ var<private> drag: array<real, G>;
 var<private> halo_delta: real;
 var<private> halo_sqrt_delta: real;
 var<private> halo_static_force: real;
+var<private> halo_inv_delta: real;
 var<private> halo_eta: real;
 var<private> halo_damp: real;
 // Constants of a top wall's contact, when it is driven in displacement.
@@ -105,6 +108,19 @@ fn contact_force(u: real, d: real, sd: real, sf: real, e: real) -> real {
         increment = e * u * sum / (s + sd);
     }
     return select(-sf, increment, a > real(0.0));
+}
+
+// The conservative path's force: with small-strain forces the polynomial L x P(x),
+// x = u / delta, where |x| <= SS_RADIUS, else the exact form; each contact by its own x,
+// as SmallStrain::force_or (src/model/small_strain.rs).
+fn conservative_force(u: real, d: real, sd: real, sf: real, e: real, inv_d: real) -> real {
+    if (SMALL_STRAIN) {
+        let x = u * inv_d;
+        if (abs(x) <= SS_RADIUS) {
+            return sf * (x * small_strain_p(x));
+        }
+    }
+    return contact_force(u, d, sd, sf, e);
 }
 
 // Zero for |x| < TINY, the square root of the smallest normal number, as
@@ -143,6 +159,9 @@ fn load_chain(chain: u32, t: u32) {
         sqrt_delta[i] = grain_const[c + 2u * run.padded + j];
         static_force[i] = grain_const[c + 3u * run.padded + j];
         eta[i] = contact_eta[chain * run.padded + j];
+        if (SMALL_STRAIN) {
+            inv_delta[i] = grain_const[c + 4u * run.padded + j];
+        }
         if (DAMPING != 0u) {
             damp[i] = grain_const[c + 4u * run.padded + j];
             drag[i] = grain_const[c + 5u * run.padded + j];
@@ -152,6 +171,7 @@ fn load_chain(chain: u32, t: u32) {
     halo_sqrt_delta = real(0.0);
     halo_static_force = real(0.0);
     halo_eta = real(0.0);
+    halo_inv_delta = real(0.0);
     halo_damp = real(0.0);
     if (t > 0u) {
         let j = first_grain - 1u;
@@ -159,6 +179,9 @@ fn load_chain(chain: u32, t: u32) {
         halo_sqrt_delta = grain_const[c + 2u * run.padded + j];
         halo_static_force = grain_const[c + 3u * run.padded + j];
         halo_eta = contact_eta[chain * run.padded + j];
+        if (SMALL_STRAIN) {
+            halo_inv_delta = grain_const[c + 4u * run.padded + j];
+        }
         if (DAMPING != 0u) {
             halo_damp = grain_const[c + 4u * run.padded + j];
         }
@@ -172,7 +195,8 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
     let below = edges.y;
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
-        g_above = contact_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force, halo_eta);
+        g_above = conservative_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force, halo_eta,
+                                     halo_inv_delta);
     }
     for (var i = 0u; i < G; i++) {
         var next = below;
@@ -181,7 +205,7 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
         }
         var g = real(0.0);
         if (first_grain + i <= last_contact) {
-            g = contact_force((*psi)[i] - next, delta[i], sqrt_delta[i], static_force[i], eta[i]);
+            g = conservative_force((*psi)[i] - next, delta[i], sqrt_delta[i], static_force[i], eta[i], inv_delta[i]);
         }
         (*acc)[i] = (g_above - g) * inv_mass[i];
         g_above = g;
@@ -365,8 +389,12 @@ fn global_contact_forces(n: u32, from_scratch: bool, base: u32, g0: u32) {
                 here = state[base + k];
                 if (k + 1u < n) { below = state[base + k + 1u]; }
             }
-            g = contact_force(here - below, grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
-                              grain_const[c + 3u * run.padded + k], contact_eta[chain_id * run.padded + k]);
+            var inv_d = real(0.0);
+            if (SMALL_STRAIN) {
+                inv_d = grain_const[c + 4u * run.padded + k];
+            }
+            g = conservative_force(here - below, grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
+                                   grain_const[c + 3u * run.padded + k], contact_eta[chain_id * run.padded + k], inv_d);
         }
         scratch[g0 + k] = g;
     }

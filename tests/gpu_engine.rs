@@ -665,3 +665,43 @@ fn chains_too_long_for_registers_with_damping_or_a_drive_are_refused_with_the_fi
     let err = run.run(&chains, &plan).unwrap_err().to_string();
     assert!(err.contains("--backend cpu"), "{err}");
 }
+
+#[test]
+fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
+    // The kernels evaluate the small-strain polynomial contact by contact like the CPU
+    // (SmallStrain::force_or), its coefficients compiled in as exact literals: GPU and CPU
+    // twins agree to the f64 bound (measured on lavapipe: identical for Verlet), and the
+    // GPU's small-strain run equals its exact-force run to rounding. Weak and strong
+    // pulses, register and global-memory kernels.
+    let Some(ctx) = gpu() else { return };
+    let specs = vec![
+        ChainSpec { grains: 700, impulse: 0.05, ..ChainSpec::default() },
+        ChainSpec { grains: 700, impulse: 5.0, ..ChainSpec::default() },
+    ];
+    for method in [Method::Verlet, Method::Rk4] {
+        for force_global in [false, true] {
+            let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
+            plan.observation.snapshot_times = vec![1.0];
+            let mut run = GpuRun::new(&ctx);
+            run.force_global = force_global;
+            let chains = cpu::prepare(&specs, &plan).unwrap();
+            let small = run.run(&chains, &plan).unwrap();
+            assert!(run.batches.iter().all(|(key, _)| key.small_strain), "{method}: the kernels took exact forces");
+            for twin in against_cpu_twins(&ctx, &specs, &plan, 300, force_global) {
+                let Twin { gpu, dev, snap, .. } = twin;
+                println!("{method} small-strain, global {force_global}, chain {}: {dev:.2e} / {snap:.2e}", gpu.chain);
+                assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
+            }
+            plan.integration.forces = gchain::model::Forces::Exact;
+            let mut run = GpuRun::new(&ctx);
+            run.force_global = force_global;
+            let exact = run.run(&chains, &plan).unwrap();
+            assert!(run.batches.iter().all(|(key, _)| !key.small_strain));
+            for (s, e) in small.iter().zip(&exact) {
+                let dev = record_deviation(s, e);
+                println!("{method} GPU small-strain against exact, chain {}: {dev:.2e}", s.chain);
+                assert!(dev <= 1e-12, "{method} chain {}: {dev:e}", s.chain);
+            }
+        }
+    }
+}

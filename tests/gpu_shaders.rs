@@ -25,18 +25,19 @@ fn every_kernel_variant_validates_with_naga() {
                 let (h, l) = (Some(DampingLaw::Hertz), Some(DampingLaw::Linear));
                 let general: &[_] = if resident {
                     &[
-                        (None, None),
-                        (h, None),
-                        (l, None),
-                        (h, Some((End::Top, DriveKind::Displacement))),
-                        (l, Some((End::Top, DriveKind::Force))),
-                        (h, Some((End::Bottom, DriveKind::Displacement))),
-                        (l, Some((End::Bottom, DriveKind::Force))),
+                        (None, None, false),
+                        (None, None, true),
+                        (h, None, false),
+                        (l, None, false),
+                        (h, Some((End::Top, DriveKind::Displacement)), false),
+                        (l, Some((End::Top, DriveKind::Force)), false),
+                        (h, Some((End::Bottom, DriveKind::Displacement)), false),
+                        (l, Some((End::Bottom, DriveKind::Force)), false),
                     ]
                 } else {
-                    &[(None, None)]
+                    &[(None, None, false), (None, None, true)]
                 };
-                for (twice_p, &(damping, drive)) in
+                for (twice_p, &(damping, drive, small_strain)) in
                     [2, 3, 4, 5].into_iter().flat_map(|p| general.iter().map(move |d| (p, d)))
                 {
                     let key = KernelKey {
@@ -49,6 +50,7 @@ fn every_kernel_variant_validates_with_naga() {
                         subgroup_halo,
                         damping,
                         drive,
+                        small_strain,
                     };
                     let src = shaders::source(&key);
                     let module = shaders::validate(&src).unwrap_or_else(|e| panic!("{key:?}: {e}"));
@@ -61,7 +63,7 @@ fn every_kernel_variant_validates_with_naga() {
             }
         }
     }
-    assert_eq!(count, 2 * 2 * 4 * (6 * 7 + 1));
+    assert_eq!(count, 2 * 2 * 4 * (6 * 8 + 2));
     for precision in [Precision::F32, Precision::F64] {
         let src = gchain::gpu::ceiling::source(precision, 8, 128);
         let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
@@ -83,6 +85,7 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         subgroup_halo: false,
         damping: None,
         drive: None,
+        small_strain: false,
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
 }
@@ -101,6 +104,7 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
             subgroup_halo: false,
             damping: None,
             drive: None,
+            small_strain: false,
         };
         let module = shaders::validate(&shaders::source(&key)).unwrap();
         let (_, tiny) = module.constants.iter().find(|(_, c)| c.name.as_deref() == Some("TINY")).unwrap();
@@ -134,6 +138,7 @@ fn every_kernel_source() -> Vec<(String, String)> {
                 subgroup_halo,
                 damping: None,
                 drive: None,
+                small_strain: true,
             };
             sources.push((format!("{key:?}"), shaders::source(&key)));
         }
@@ -317,12 +322,14 @@ fn contract_keys() -> Vec<KernelKey> {
                     subgroup_halo,
                     damping: None,
                     drive: None,
+                    small_strain: true,
                 });
                 if resident {
                     // The general path with a driven top wall: every row and binding in use.
                     keys.push(KernelKey {
                         damping: Some(gchain::model::DampingLaw::Hertz),
                         drive: Some((gchain::model::End::Top, gchain::model::DriveKind::Displacement)),
+                        small_strain: false,
                         ..*keys.last().expect("just pushed")
                     });
                 }

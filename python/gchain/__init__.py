@@ -235,6 +235,7 @@ def run(
     f32_fallback: bool = False,
     verify: int = 0,
     allow_unstable: bool = False,
+    forces: str = "small-strain",
 ) -> Result:
     """Integrates one chain or an ensemble, as ``gchain run`` does.
 
@@ -245,7 +246,8 @@ def run(
     "rk4" or "bs" (Bulirsch-Stoer, CPU only); ``backend`` "auto", "cpu" or "gpu" (any
     adapter, lavapipe included). ``probes`` are grain numbers, ``snapshot_at`` times of
     whole-chain velocity snapshots (default 5, 10, 15, 20 within ``t_end``). With
-    ``verify=K``, K chains are re-run on the CPU reference and compared.
+    ``verify=K``, K chains are re-run on the CPU reference and compared. ``forces`` is
+    "small-strain" (the polynomial where |u/delta| <= 1/16, the default) or "exact".
 
     General chains (PHYSICS.md, "General chains"; as ``gchain run``'s flags): ``kicks``
     further initial velocities ``[(grain, v), ...]`` beside ``impulse``;
@@ -299,6 +301,7 @@ def run(
         "f32_fallback": bool(f32_fallback),
         "verify": _wholes("verify", verify)[0],
         "allow_unstable": bool(allow_unstable),
+        "forces": str(forces),
     }
     d = _gchain.run(kw)
     d["info"] = json.loads(d["info"])

@@ -85,6 +85,7 @@ def run(
     f32_fallback: bool = False,
     verify: int = 0,
     allow_unstable: bool = False,
+    forces: str = "small-strain",
 ) -> Result: ...
 def scatter(
     impurity_depth: Union[Axis, range] = ...,

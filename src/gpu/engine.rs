@@ -19,7 +19,7 @@ use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
 use crate::gpu::shaders::KernelKey;
 use crate::integrate::Method;
 use crate::model::energy::total_energy;
-use crate::model::{Chain, ContactLaw, End, Signal};
+use crate::model::{Chain, ContactLaw, End, Forces, Signal, SmallStrain};
 use crate::real::{Precision, Real};
 use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{ChainRecord, Failure};
@@ -311,9 +311,16 @@ impl<'a> GpuRun<'a> {
         // The general path (velocity- and time-dependent forces) and its damping law.
         let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
         let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
+        // Small-strain forces where the CPU twin takes them (`Chain::constants_for`).
+        let small_strain_of = |c: &Chain| {
+            plan.integration.forces == Forces::SmallStrain
+                && c.takes_small_strain()
+                && SmallStrain::<T>::for_law(c.law).is_some()
+        };
         order.sort_by_key(|&i| {
-            let drive = drive_of(&chains[i]).map(|(end, kind)| (end as u8, kind as u8));
-            (twice_p(chains[i].law), damping_of(&chains[i]).map(|l| l as u8), drive, chains[i].grains())
+            let c = &chains[i];
+            let drive = drive_of(c).map(|(end, kind)| (end as u8, kind as u8));
+            (twice_p(c.law), damping_of(c).map(|l| l as u8), drive, small_strain_of(c), c.grains())
         });
         let (force_global, target) = (self.force_global, self.grains_per_thread);
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
@@ -330,6 +337,7 @@ impl<'a> GpuRun<'a> {
                 subgroup_halo: resident && subgroup == Some(threads),
                 damping: damping_of(&chains[i]),
                 drive: drive_of(&chains[i]),
+                small_strain: small_strain_of(&chains[i]),
             }
         };
         let size = std::mem::size_of::<T>() as u64;
@@ -787,6 +795,9 @@ fn pack<T: Real>(
             let rows = [&k.inv_mass, &k.delta, &k.sqrt_delta, &k.static_force];
             for (r, row) in rows.iter().enumerate() {
                 constants[r * np..][..n].copy_from_slice(row);
+            }
+            if key.small_strain {
+                constants[4 * np..][..n].copy_from_slice(&k.inv_delta);
             }
             if let (Some(general), true) = (&k.general, const_rows > 4) {
                 constants[4 * np..][..n].copy_from_slice(&general.damp);

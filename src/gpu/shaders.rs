@@ -6,6 +6,9 @@
 //! ([`validate`]) without a GPU.
 
 use crate::error::{Error, Result};
+use crate::model::small_strain::{degree, SmallStrain};
+use crate::model::ContactLaw;
+use crate::real::Real;
 use crate::integrate::Method;
 use crate::model::{DriveKind, End};
 use crate::real::Precision;
@@ -41,6 +44,10 @@ pub struct KernelKey {
     /// A driven boundary (general path only): which end, prescribing what. Its signal
     /// comes from the host per dispatch, in `drive_signal`.
     pub drive: Option<(End, DriveKind)>,
+    /// Small-strain forces (conservative path only): contacts with `|u/delta| <= r` take
+    /// the polynomial of src/model/small_strain.rs, its coefficients compiled into the
+    /// kernel, `1/delta` in a fifth constant row.
+    pub small_strain: bool,
 }
 
 impl KernelKey {
@@ -88,11 +95,13 @@ impl KernelKey {
     }
 
     /// Rows of `padded` values per chain in `grain_const`: 1/m, delta, sqrt(delta), the
-    /// static force; on the general path the damper's coefficient and the drag; with a
-    /// top wall driven in displacement, the wall contact's eta, delta, sqrt(delta),
-    /// static force and damper coefficient in the first five entries of a seventh row.
+    /// static force; with small-strain forces 1/delta; on the general path the damper's
+    /// coefficient and the drag; with a top wall driven in displacement, the wall
+    /// contact's eta, delta, sqrt(delta), static force and damper coefficient in the first
+    /// five entries of a seventh row.
     pub fn const_rows(&self) -> u32 {
         match (self.damping, self.drive) {
+            (None, _) if self.small_strain => 5,
             (None, _) => 4,
             (Some(_), Some((End::Top, DriveKind::Displacement))) => 7,
             (Some(_), _) => 6,
@@ -169,7 +178,8 @@ pub fn source(key: &KernelKey) -> String {
          alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\
          const TINY: real = {tiny};\nconst DAMPING: u32 = {damping}u;\nconst STATE_ROWS: u32 = {state_rows}u;\n\
          const CONST_ROWS: u32 = {const_rows}u;\nconst DRIVE: u32 = {drive}u;\n\
-         const EVALUATIONS: u32 = {evaluations}u;\n\n{COMMON}\n{halo}\n{body}",
+         const EVALUATIONS: u32 = {evaluations}u;\n{small_strain}\n{COMMON}\n{halo}\n{body}",
+        small_strain = small_strain_source(key),
         drive = key.drive_code(),
         evaluations = key.evaluations_per_step(),
         damping = match key.damping {
@@ -191,6 +201,52 @@ pub fn source(key: &KernelKey) -> String {
             Precision::F64 => "0x1p-511lf",
         },
     )
+}
+
+/// `SMALL_STRAIN`, `SS_RADIUS` and `small_strain_p(x)`, P(x) by Horner's rule in
+/// [`degree`] fused multiply-adds with the coefficients of [`SmallStrain::for_law`] as
+/// exact hexadecimal literals: the CPU twin's arithmetic, operation for operation.
+fn small_strain_source(key: &KernelKey) -> String {
+    fn horner<T: Real>(ss: Option<SmallStrain<T>>) -> String {
+        let Some(ss) = ss else {
+            return "const SMALL_STRAIN: bool = false;\nconst SS_RADIUS: real = real(0.0);\n\
+                    fn small_strain_p(x: real) -> real { return real(0.0); }\n"
+                .into();
+        };
+        let c = ss.coefficients.map(|c| hex_literal(c.f64(), T::PRECISION));
+        let mut body = format!("    var acc = {};\n", c[degree::<T>()]);
+        for k in (0..degree::<T>()).rev() {
+            body += &format!("    acc = fma(acc, x, {});\n", c[k]);
+        }
+        format!(
+            "const SMALL_STRAIN: bool = true;\nconst SS_RADIUS: real = {};\n\
+             fn small_strain_p(x: real) -> real {{\n{body}    return acc;\n}}\n",
+            hex_literal(ss.radius.f64(), T::PRECISION)
+        )
+    }
+    let law = if key.twice_p == 3 { ContactLaw::Hertz } else { ContactLaw::HalfInteger { twice_p: key.twice_p } };
+    match (key.small_strain, key.precision) {
+        (false, _) => horner::<f64>(None),
+        (true, Precision::F32) => horner(SmallStrain::<f32>::for_law(law)),
+        (true, Precision::F64) => horner(SmallStrain::<f64>::for_law(law)),
+    }
+}
+
+/// `x` (a value of `precision`) as an exact WGSL hexadecimal float literal.
+pub fn hex_literal(x: f64, precision: Precision) -> String {
+    let suffix = match precision {
+        Precision::F32 => "f",
+        Precision::F64 => "lf",
+    };
+    if x == 0.0 {
+        return format!("0.0{suffix}");
+    }
+    assert!(x.is_normal(), "{x} has no normal literal");
+    let bits = x.abs().to_bits();
+    let exponent = ((bits >> 52) & 0x7ff) as i64 - 1023;
+    let mantissa = bits & ((1u64 << 52) - 1);
+    let sign = if x < 0.0 { "-" } else { "" };
+    format!("{sign}0x1.{mantissa:013x}p{exponent}{suffix}")
 }
 
 /// Parses and validates `wgsl` with naga, with f64 and subgroup operations allowed (the
