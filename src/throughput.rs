@@ -8,7 +8,7 @@ use serde::Serialize;
 use crate::error::{Error, Result};
 use crate::gpu::{GpuContext, GpuRun};
 use crate::integrate::{Method, State};
-use crate::model::{Chain, ChainConstants, ChainSpec};
+use crate::model::{Chain, ChainConstants, ChainSpec, Forces, SmallStrain};
 use crate::real::{Precision, Real};
 use crate::simulate::{cpu, RunPlan};
 
@@ -64,6 +64,9 @@ pub struct GpuTuning {
     /// Workgroup memory for the halo exchange even where one subgroup holds the chain
     /// ([`GpuRun::workgroup_halo`]).
     pub workgroup_halo: bool,
+    /// The small-strain kernels on any adapter, lavapipe included
+    /// ([`GpuRun::small_strain_kernels`]); by default hardware GPUs only.
+    pub small_strain_kernels: bool,
 }
 
 impl Default for GpuTuning {
@@ -73,6 +76,7 @@ impl Default for GpuTuning {
             grains_per_thread: None,
             force_global: false,
             workgroup_halo: false,
+            small_strain_kernels: false,
         }
     }
 }
@@ -149,9 +153,10 @@ pub fn bench_spec(grains: usize) -> ChainSpec {
 }
 
 /// A plan of `steps` steps with one probe sampled at the end and nothing else recorded.
-fn bench_plan(precision: Precision, method: Method, steps: u64) -> RunPlan {
+fn bench_plan(precision: Precision, method: Method, forces: Forces, steps: u64) -> RunPlan {
     let mut plan = RunPlan::default();
     plan.integration.method = method;
+    plan.integration.forces = forces;
     plan.integration.precision = precision;
     plan.integration.t_end = steps as f64 * plan.integration.dt;
     plan.observation.probes = vec![1];
@@ -165,12 +170,11 @@ fn bench_plan(precision: Precision, method: Method, steps: u64) -> RunPlan {
 /// `tuning.steps_per_dispatch`, one probe read back after each.
 pub fn measure_gpu(
     ctx: &GpuContext,
-    precision: Precision,
-    method: Method,
+    (precision, method, forces): (Precision, Method, Forces),
     (chains, grains, steps): (usize, usize, u64),
     tuning: GpuTuning,
 ) -> Result<Measurement> {
-    let plan = bench_plan(precision, method, steps);
+    let plan = bench_plan(precision, method, forces, steps);
     let specs = vec![bench_spec(grains); chains];
     let prepared = cpu::prepare(&specs, &plan)?;
     // Warm-up: compiles the kernel and touches every buffer path.
@@ -185,6 +189,7 @@ pub fn measure_gpu(
         run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
         run.force_global = tuning.force_global;
         run.workgroup_halo = tuning.workgroup_halo;
+        run.small_strain_kernels |= tuning.small_strain_kernels;
         run
     };
     tuned().run(&prepared, &warm)?;
@@ -193,8 +198,16 @@ pub fn measure_gpu(
     run.run(&prepared, &plan)?;
     let wall_s = start.elapsed().as_secs_f64();
     let device_s = ctx.supports_timestamps().then_some(run.timings.device_s);
-    let mut m =
-        Measurement::new("gpu", ctx.describe(), precision, method, (chains, grains, steps), wall_s, device_s);
+    let backend = backend_name("gpu", forces);
+    let mut m = Measurement::new(
+        &backend,
+        ctx.describe(),
+        precision,
+        method,
+        (chains, grains, steps),
+        wall_s,
+        device_s,
+    );
     m.dispatches = run.timings.dispatches;
     m.layout = run.batches.first().map(|(k, _)| k.layout_name()).unwrap_or_default();
     Ok(m)
@@ -340,6 +353,36 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
     Measurement::new("ceiling", device, precision, Method::Verlet, (1, 1000, passes), wall_s, None)
 }
 
+/// The rate at which one core can do the only work a small-strain contact cannot share:
+/// its ratio `x = u / delta` (a multiply) and the force `L x P(x)` (the polynomial's
+/// fused multiply-adds and two multiplies), over 1000-grain arrays with the vector
+/// dispatch of the small-strain path. Every covered grain-step needs exactly this, so it
+/// bounds the small-strain step from above: the FMA ceiling. The fastest of three runs.
+pub fn measure_small_strain_ceiling(precision: Precision, passes: u64) -> Measurement {
+    fn go<T: Real>(passes: u64) -> f64 {
+        let n = 1000;
+        let chain = crate::model::Chain::new(&bench_spec(n)).expect("the benchmark chain is valid");
+        let c = chain.constants::<T>();
+        let ss = SmallStrain::<T>::for_law(chain.law).expect("the benchmark chain is Hertzian");
+        let u: Vec<T> = (0..n).map(|k| T::of(1e-6 * (k as f64 + 1.0))).collect();
+        let mut out = vec![T::zero(); n];
+        let start = Instant::now();
+        for _ in 0..passes {
+            crate::integrate::simd::dispatch!(true, {
+                let (inv_d, sf, out) = (&c.inv_delta[..n], &c.static_force[..n], &mut out[..n]);
+                for k in 0..n {
+                    out[k] = ss.force(u[k] * inv_d[k], sf[k]);
+                }
+            });
+            std::hint::black_box(&mut out);
+        }
+        start.elapsed().as_secs_f64()
+    }
+    let wall_s = fastest_of(3, || crate::with_real!(precision, T => go::<T>(passes)));
+    let device = "one core, the small-strain polynomial per grain only".to_string();
+    Measurement::new("fma-ceiling", device, precision, Method::Verlet, (1, 1000, passes), wall_s, None)
+}
+
 /// How [`measure_cpu_ensemble`] names the native CPU on `threads` threads.
 pub fn cpu_device(threads: usize) -> String {
     format!("native CPU, {threads} thread(s)")
@@ -347,14 +390,13 @@ pub fn cpu_device(threads: usize) -> String {
 
 /// The native CPU ensemble path on `threads` threads.
 pub fn measure_cpu_ensemble(
-    precision: Precision,
-    method: Method,
+    (precision, method, forces): (Precision, Method, Forces),
     chains: usize,
     grains: usize,
     steps: u64,
     threads: usize,
 ) -> Result<Measurement> {
-    let plan = bench_plan(precision, method, steps);
+    let plan = bench_plan(precision, method, forces, steps);
     let prepared = cpu::prepare(&vec![bench_spec(grains); chains], &plan)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool starts");
     let wall_s = pool.install(|| {
@@ -363,5 +405,22 @@ pub fn measure_cpu_ensemble(
         start.elapsed().as_secs_f64()
     });
     let device = cpu_device(threads);
-    Ok(Measurement::new("cpu", device, precision, method, (chains, grains, steps), wall_s, None))
+    Ok(Measurement::new(
+        &backend_name("cpu", forces),
+        device,
+        precision,
+        method,
+        (chains, grains, steps),
+        wall_s,
+        None,
+    ))
+}
+
+/// A measured path's name: `cpu`, `gpu` with the default small-strain forces, `cpu-exact`,
+/// `gpu-exact` with the exact forms everywhere.
+pub fn backend_name(backend: &str, forces: Forces) -> String {
+    match forces {
+        Forces::SmallStrain => backend.to_string(),
+        Forces::Exact => format!("{backend}-exact"),
+    }
 }

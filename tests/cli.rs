@@ -390,9 +390,11 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     assert!(o.status.success(), "{}", stderr(&o));
     let table = String::from_utf8_lossy(&o.stdout);
     for line in [
-        "f32: native Verlet on one thread reaches",
-        "f32: the Verlet kernel at 4096 x 2000 reaches",
-        "f64: native Verlet on one thread reaches",
+        "f32: native Verlet on one thread, exact forces, reaches",
+        "f32: native Verlet on one thread, small-strain forces, reaches",
+        "f32: the exact-force Verlet kernel at 4096 x 2000 reaches",
+        "f64: native Verlet on one thread, exact forces, reaches",
+        "f64: native Verlet on one thread, small-strain forces, reaches",
     ] {
         assert!(table.contains(line), "no {line:?} in:\n{table}");
     }
@@ -407,9 +409,10 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
             .map(|r| r[col("path")].to_string())
             .collect()
     };
-    let mut expected: Vec<&str> = vec!["plain-noflush", "plain-loop", "ceiling"];
+    let mut expected: Vec<&str> = vec!["plain-noflush", "plain-loop", "ceiling", "fma-ceiling"];
     for _ in ["verlet", "rk4"] {
-        expected.extend(["cpu", "cpu", "gpu", "gpu"]);
+        // Each path with the exact forces beside the small-strain ones.
+        expected.extend(["cpu-exact", "cpu-exact", "cpu", "cpu", "gpu-exact", "gpu", "gpu-exact", "gpu"]);
     }
     expected.push("gpu-ceiling");
     assert_eq!(paths("f32"), expected);

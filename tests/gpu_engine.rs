@@ -670,9 +670,10 @@ fn chains_too_long_for_registers_with_damping_or_a_drive_are_refused_with_the_fi
 fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
     // The kernels evaluate the small-strain polynomial contact by contact like the CPU
     // (SmallStrain::force_or), its coefficients compiled in as exact literals: GPU and CPU
-    // twins agree to the f64 bound (measured on lavapipe: identical for Verlet), and the
-    // GPU's small-strain run equals its exact-force run to rounding. Weak and strong
-    // pulses, register and global-memory kernels.
+    // twins agree to the f64 bound (measured on lavapipe: identical), and the GPU's
+    // small-strain run equals its exact-force run to rounding. Weak and strong pulses,
+    // register and global-memory kernels; taken here on any adapter (by default on
+    // hardware GPUs only).
     let Some(ctx) = gpu() else { return };
     let specs = vec![
         ChainSpec { grains: 700, impulse: 0.05, ..ChainSpec::default() },
@@ -682,21 +683,30 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
         for force_global in [false, true] {
             let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
             plan.observation.snapshot_times = vec![1.0];
-            let mut run = GpuRun::new(&ctx);
-            run.force_global = force_global;
             let chains = cpu::prepare(&specs, &plan).unwrap();
-            let small = run.run(&chains, &plan).unwrap();
-            assert!(run.batches.iter().all(|(key, _)| key.small_strain), "{method}: the kernels took exact forces");
-            for twin in against_cpu_twins(&ctx, &specs, &plan, 300, force_global) {
-                let Twin { gpu, dev, snap, .. } = twin;
-                println!("{method} small-strain, global {force_global}, chain {}: {dev:.2e} / {snap:.2e}", gpu.chain);
+            let gpu_run = |plan: &RunPlan| {
+                let mut run = GpuRun::new(&ctx);
+                run.force_global = force_global;
+                run.small_strain_kernels = true;
+                run.max_steps_per_dispatch = 300;
+                let records = run.run(&chains, plan).unwrap();
+                (records, run.batches.iter().all(|(key, _)| key.small_strain))
+            };
+            let (small, took) = gpu_run(&plan);
+            assert!(took, "{method}: the kernels took exact forces");
+            for (chain, gpu) in chains.iter().zip(&small) {
+                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
+                let dev = record_deviation(gpu, &cpu);
+                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+                println!(
+                    "{method} small-strain, global {force_global}, chain {}: {dev:.2e} / {snap:.2e}",
+                    gpu.chain
+                );
                 assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
             }
             plan.integration.forces = gchain::model::Forces::Exact;
-            let mut run = GpuRun::new(&ctx);
-            run.force_global = force_global;
-            let exact = run.run(&chains, &plan).unwrap();
-            assert!(run.batches.iter().all(|(key, _)| !key.small_strain));
+            let (exact, took) = gpu_run(&plan);
+            assert!(!took, "{method}: exact forces asked for");
             for (s, e) in small.iter().zip(&exact) {
                 let dev = record_deviation(s, e);
                 println!("{method} GPU small-strain against exact, chain {}: {dev:.2e}", s.chain);
@@ -704,4 +714,11 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
             }
         }
     }
+}
+
+#[test]
+fn software_adapters_keep_the_exact_force_kernels_by_default() {
+    let Some(ctx) = gpu() else { return };
+    let run = GpuRun::new(&ctx);
+    assert_eq!(run.small_strain_kernels, ctx.is_hardware());
 }

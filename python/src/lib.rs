@@ -566,15 +566,16 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
         for (b, precision, method, chains, grains, steps) in plan {
             rows.push(match (b.as_str(), &ctx) {
                 ("gpu", Some(ctx)) => {
-                    let tuning = GpuTuning {
-                        steps_per_dispatch: 2000,
-                        grains_per_thread: None,
-                        force_global: false,
-                        workgroup_halo: false,
-                    };
-                    measure_gpu(ctx, precision, method, (chains, grains, steps), tuning)?
+                    let tuning = GpuTuning { steps_per_dispatch: 2000, ..GpuTuning::default() };
+                    measure_gpu(ctx, (precision, method, Forces::SmallStrain), (chains, grains, steps), tuning)?
                 }
-                _ => measure_cpu_ensemble(precision, method, chains, grains, steps, rayon_threads())?,
+                _ => measure_cpu_ensemble(
+                    (precision, method, Forces::SmallStrain),
+                    chains,
+                    grains,
+                    steps,
+                    rayon_threads(),
+                )?,
             });
         }
         Ok(rows)

@@ -298,6 +298,13 @@ pub struct BenchArgs {
     /// default those use subgroup shuffles, with no barrier).
     #[arg(long)]
     pub workgroup_halo: bool,
+    /// Contact forces of the measured runs (--compare measures both).
+    #[arg(long, value_enum, default_value = "small-strain")]
+    pub forces: ForcesArg,
+    /// Small-strain forces in the GPU kernels on any adapter, lavapipe included (by default
+    /// hardware GPUs only: a software adapter evaluates both sides of the branch).
+    #[arg(long)]
+    pub small_strain_kernels: bool,
     /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
     #[arg(long)]
     pub adapter: Option<String>,

@@ -49,8 +49,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                         let steps = a.steps(chains, grains);
                         let measured: Vec<Measurement> = match backend {
                             BenchBackend::Cpu => vec![measure_cpu_ensemble(
-                                precision,
-                                method,
+                                (precision, method, a.forces),
                                 chains,
                                 grains,
                                 steps,
@@ -66,8 +65,14 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                                             grains_per_thread: g,
                                             force_global: a.global_kernel,
                                             workgroup_halo: a.workgroup_halo,
+                                            small_strain_kernels: a.small_strain_kernels,
                                         };
-                                        measure_gpu(ctx, precision, method, (chains, grains, steps), tuning)
+                                        measure_gpu(
+                                            ctx,
+                                            (precision, method, a.forces),
+                                            (chains, grains, steps),
+                                            tuning,
+                                        )
                                     })
                                     .collect::<Result<_>>()?,
                                 None => continue,

@@ -3,9 +3,10 @@
 
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
+use gchain::model::Forces;
 use gchain::throughput::{
     cpu_device, fastest, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
-    measure_sqrt_div_ceiling, GpuTuning, Measurement,
+    measure_small_strain_ceiling, measure_sqrt_div_ceiling, GpuTuning, Measurement,
 };
 use gchain::{Precision, Result};
 
@@ -57,31 +58,43 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         // The ceiling: one core doing nothing but each grain-step's sqrt and division.
         let ceiling = measure_sqrt_div_ceiling(precision, steps(1, grains));
         let per_core_ceiling = ceiling.rate();
-        let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling];
+        // And the small-strain path's: one core doing nothing but each grain-step's
+        // polynomial, in fused multiply-adds.
+        let fma_ceiling = measure_small_strain_ceiling(precision, steps(1, grains));
+        let per_core_fma_ceiling = fma_ceiling.rate();
+        let mut set =
+            vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling, fma_ceiling];
         let gpu = gpu.as_ref().filter(|ctx| precision == Precision::F32 || ctx.supports_f64());
         let tuning = GpuTuning {
             steps_per_dispatch: a.steps_per_dispatch,
             grains_per_thread: a.grains_per_thread.first().copied().flatten(),
             force_global: a.global_kernel,
             workgroup_halo: a.workgroup_halo,
+            small_strain_kernels: a.small_strain_kernels,
         };
         for method in [Method::Verlet, Method::Rk4] {
-            // The one-thread row is the numerator of the per-core ratio: timed like its
-            // denominator, the plain loop, as the fastest of three runs.
-            set.push(fastest(3, || {
-                measure_cpu_ensemble(precision, method, 32, grains, steps(32, grains), 1)
-            })?);
-            set.push(measure_cpu_ensemble(
-                precision,
-                method,
-                64 * threads,
-                grains,
-                steps(64 * threads, grains),
-                threads,
-            )?);
+            // Each path with the exact forces (the previous code) beside the small-strain
+            // ones, measured one after the other.
+            for forces in [Forces::Exact, Forces::SmallStrain] {
+                // The one-thread row is the numerator of the per-core ratio: timed like
+                // its denominator, the plain loop, as the fastest of three runs.
+                set.push(fastest(3, || {
+                    measure_cpu_ensemble((precision, method, forces), 32, grains, steps(32, grains), 1)
+                })?);
+                set.push(measure_cpu_ensemble(
+                    (precision, method, forces),
+                    64 * threads,
+                    grains,
+                    steps(64 * threads, grains),
+                    threads,
+                )?);
+            }
             if let Some(ctx) = gpu {
                 for (chains, g) in [(256, 1000), (4096, 2000)] {
-                    set.push(measure_gpu(ctx, precision, method, (chains, g, steps(chains, g)), tuning)?);
+                    for forces in [Forces::Exact, Forces::SmallStrain] {
+                        let shape = (chains, g, steps(chains, g));
+                        set.push(measure_gpu(ctx, (precision, method, forces), shape, tuning)?);
+                    }
                 }
             }
         }
@@ -98,7 +111,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         };
         let gpu_verlet = set
             .iter()
-            .find(|m| m.backend == "gpu" && m.method == Method::Verlet && m.chains == 4096)
+            .find(|m| m.backend == "gpu-exact" && m.method == Method::Verlet && m.chains == 4096)
             .map(|m| (m.device_rate().unwrap_or(m.rate()), m.device_rate().is_some()));
         // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
         // threads with the same scheme.
@@ -108,12 +121,18 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                 .map(|m| m.rate())
         };
         let cpu_all = [cpu_rate(Method::Verlet, threads), cpu_rate(Method::Rk4, threads)];
-        let one_thread_verlet = cpu_rate(Method::Verlet, 1);
+        let one_thread_verlet = set
+            .iter()
+            .find(|m| m.backend == "cpu-exact" && m.method == Method::Verlet && m.device == cpu_device(1))
+            .map(|m| m.rate());
+        let one_thread_small_strain = cpu_rate(Method::Verlet, 1);
         for m in set {
             let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
             let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
             let path = match m.backend.as_str() {
-                "cpu" => format!("cpu x{}", if m.device == cpu_device(threads) { threads } else { 1 }),
+                cpu @ ("cpu" | "cpu-exact") => {
+                    format!("{cpu} x{}", if m.device == cpu_device(threads) { threads } else { 1 })
+                }
                 other => other.to_string(),
             };
             let f = |x: Option<f64>| x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
@@ -133,13 +152,19 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         }
         if let Some(r) = one_thread_verlet {
             println!(
-                "{precision}: native Verlet on one thread reaches {:.0}% of the one-core sqrt+division ceiling",
+                "{precision}: native Verlet on one thread, exact forces, reaches {:.0}% of the one-core sqrt+division ceiling",
                 100.0 * r / per_core_ceiling
+            );
+        }
+        if let Some(r) = one_thread_small_strain {
+            println!(
+                "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
+                100.0 * r / per_core_fma_ceiling
             );
         }
         if let (Some(ceiling), Some((r, timed))) = (gpu_ceiling, gpu_verlet) {
             println!(
-                "{precision}: the Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
+                "{precision}: the exact-force Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
                 100.0 * r / ceiling,
                 if timed { "kernel time" } else { "wall time" }
             );

@@ -196,6 +196,13 @@ pub struct GpuRun<'a> {
     pub max_chains_per_batch: Option<usize>,
     /// Use the global-memory kernels even for chains that fit in registers.
     pub force_global: bool,
+    /// Whether the kernels take small-strain forces where the plan asks for them. By
+    /// default only on hardware GPUs: a software adapter (lavapipe) runs a workgroup's
+    /// threads as SIMD lanes and evaluates both sides of the per-contact branch, so there
+    /// the polynomial costs on top of the exact form (measured 5-30% slower, BENCHMARKS.md);
+    /// a GPU's warp skips the side none of its threads takes. The kernels themselves are
+    /// the CPU's twins either way (tests/gpu_engine.rs, on lavapipe).
+    pub small_strain_kernels: bool,
     /// About how many grains each thread keeps in registers (a tuning knob: fewer means
     /// more threads per chain and more halo exchange, more means more registers).
     pub grains_per_thread: u32,
@@ -269,6 +276,7 @@ impl<'a> GpuRun<'a> {
             max_steps_per_dispatch: STEPS_PER_DISPATCH,
             max_chains_per_batch: None,
             force_global: false,
+            small_strain_kernels: ctx.is_hardware(),
             grains_per_thread: default_grains_per_thread(ctx),
             workgroup_halo: false,
             timings: GpuTimings::default(),
@@ -311,9 +319,12 @@ impl<'a> GpuRun<'a> {
         // The general path (velocity- and time-dependent forces) and its damping law.
         let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
         let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
-        // Small-strain forces where the CPU twin takes them (`Chain::constants_for`).
+        // Small-strain forces where the CPU twin takes them (`Chain::constants_for`), on
+        // adapters where they pay.
+        let kernels_take_small_strain = self.small_strain_kernels;
         let small_strain_of = |c: &Chain| {
-            plan.integration.forces == Forces::SmallStrain
+            kernels_take_small_strain
+                && plan.integration.forces == Forces::SmallStrain
                 && c.takes_small_strain()
                 && SmallStrain::<T>::for_law(c.law).is_some()
         };

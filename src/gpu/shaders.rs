@@ -6,12 +6,12 @@
 //! ([`validate`]) without a GPU.
 
 use crate::error::{Error, Result};
+use crate::integrate::Method;
 use crate::model::small_strain::{degree, SmallStrain};
 use crate::model::ContactLaw;
-use crate::real::Real;
-use crate::integrate::Method;
 use crate::model::{DriveKind, End};
 use crate::real::Precision;
+use crate::real::Real;
 
 pub const COMMON: &str = include_str!("../../shaders/chain_common.wgsl");
 pub const VERLET: &str = include_str!("../../shaders/verlet.wgsl");
@@ -224,7 +224,8 @@ fn small_strain_source(key: &KernelKey) -> String {
             hex_literal(ss.radius.f64(), T::PRECISION)
         )
     }
-    let law = if key.twice_p == 3 { ContactLaw::Hertz } else { ContactLaw::HalfInteger { twice_p: key.twice_p } };
+    let law =
+        if key.twice_p == 3 { ContactLaw::Hertz } else { ContactLaw::HalfInteger { twice_p: key.twice_p } };
     match (key.small_strain, key.precision) {
         (false, _) => horner::<f64>(None),
         (true, Precision::F32) => horner(SmallStrain::<f32>::for_law(law)),
