@@ -145,6 +145,7 @@ fn small_strain_runs_equal_the_exact_force_runs_to_1e_12_of_the_peak_in_f64() {
         let spec = ChainSpec { impulse, ..ChainSpec::default() };
         for method in [Method::Verlet, Method::Rk4] {
             let dev = both(&spec, method, Precision::F64);
+            assert!(dev > 0.0, "v_i = {impulse}, {method}: no difference at all, so no polynomial taken");
             println!("v_i = {impulse}, {method} f64: {dev:.2e} of the peak");
             assert!(dev <= 1e-12, "v_i = {impulse}, {method}: {dev:e}");
         }
@@ -154,14 +155,14 @@ fn small_strain_runs_equal_the_exact_force_runs_to_1e_12_of_the_peak_in_f64() {
 #[test]
 fn small_strain_runs_stay_within_the_f32_error_budget() {
     // f32 against its exact-force run: within 1e-4 of the peak, the bound the GPU's f32
-    // kernels are held to against the CPU's f32 (tests/gpu_engine.rs).
+    // kernels are held to against the CPU's f32 (tests/gpu_engine.rs). RK4 only: f32
+    // Verlet runs keep the exact forms (src/simulate/cpu.rs); its small-strain pass is
+    // pinned contact by contact in tests/cpu_simd.rs.
     for impulse in [0.1, 5.0] {
         let spec = ChainSpec { impulse, ..ChainSpec::default() };
-        for method in [Method::Verlet, Method::Rk4] {
-            let dev = both(&spec, method, Precision::F32);
-            println!("v_i = {impulse}, {method} f32: {dev:.2e} of the peak");
-            assert!(dev <= 1e-4, "v_i = {impulse}, {method}: {dev:e}");
-        }
+        let dev = both(&spec, Method::Rk4, Precision::F32);
+        println!("v_i = {impulse}, rk4 f32: {dev:.2e} of the peak");
+        assert!(dev > 0.0 && dev <= 1e-4, "v_i = {impulse}: {dev:e}");
     }
 }
 
