@@ -266,13 +266,15 @@ fn gpu_faults_retry_smaller_then_fall_back_to_the_cpu_without_losing_results() {
         eprintln!("SKIPPED: no wgpu adapter");
         return;
     }
+    // Exact forces on both: lavapipe's kernels keep them by default, the CPU's would take
+    // the small-strain polynomial (the same results to rounding, not bit for bit).
     let cpu = dir("fault-cpu");
-    ok(scatter(&cpu, &["--impurity-depth", "300,500"]).output().unwrap());
+    ok(scatter(&cpu, &["--impurity-depth", "300,500", "--forces", "exact"]).output().unwrap());
     for (faults, expect) in
         [("1", "retrying with at most"), ("99", "all further chains on the native CPU integrators")]
     {
         let out = dir(&format!("fault-{faults}"));
-        let o = ok(scatter(&out, &["--impurity-depth", "300,500", "--backend", "gpu"])
+        let o = ok(scatter(&out, &["--impurity-depth", "300,500", "--backend", "gpu", "--forces", "exact"])
             .env("GCHAIN_INJECT_GPU_FAULTS", faults)
             .output()
             .unwrap());
