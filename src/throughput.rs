@@ -369,9 +369,15 @@ pub fn measure_small_strain_ceiling(precision: Precision, passes: u64) -> Measur
         let start = Instant::now();
         for _ in 0..passes {
             crate::integrate::simd::dispatch!(true, {
-                let (inv_d, sf, out) = (&c.inv_delta[..n], &c.static_force[..n], &mut out[..n]);
+                let (u, inv_d, sf, out) = (&u[..n], &c.inv_delta[..n], &c.static_force[..n], &mut out[..n]);
+                let mut x = [T::zero(); 1000];
                 for k in 0..n {
-                    out[k] = ss.force(u[k] * inv_d[k], sf[k]);
+                    x[k] = u[k] * inv_d[k];
+                }
+                let mut g = [T::zero(); 1000];
+                ss.forces(&x, &mut g);
+                for k in 0..n {
+                    out[k] = sf[k] * g[k];
                 }
             });
             std::hint::black_box(&mut out);

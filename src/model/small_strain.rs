@@ -131,6 +131,15 @@ impl<T: Real> SmallStrain<T> {
         acc
     }
 
+    /// `x P(x)` for `W` ratios at once, lanes innermost (so that the loop vectorises):
+    /// the force over the static load, as [`SmallStrain::force`] computes it.
+    #[inline(always)]
+    pub fn forces<const W: usize>(&self, x: &[T; W], out: &mut [T; W]) {
+        for i in 0..W {
+            out[i] = x[i] * self.p_of(x[i]);
+        }
+    }
+
     /// The dynamic force `L x P(x)` of a contact with static load `static_force`.
     #[inline(always)]
     pub fn force(&self, x: T, static_force: T) -> T {
