@@ -360,7 +360,8 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
 /// bounds the small-strain step from above: the FMA ceiling. The fastest of three runs.
 pub fn measure_small_strain_ceiling(precision: Precision, passes: u64) -> Measurement {
     fn go<T: Real>(passes: u64) -> f64 {
-        let n = 1000;
+        const N: usize = 1000;
+        let n = N;
         let chain = crate::model::Chain::new(&bench_spec(n)).expect("the benchmark chain is valid");
         let c = chain.constants::<T>();
         let ss = SmallStrain::<T>::for_law(chain.law).expect("the benchmark chain is Hertzian");
@@ -370,11 +371,11 @@ pub fn measure_small_strain_ceiling(precision: Precision, passes: u64) -> Measur
         for _ in 0..passes {
             crate::integrate::simd::dispatch!(true, {
                 let (u, inv_d, sf, out) = (&u[..n], &c.inv_delta[..n], &c.static_force[..n], &mut out[..n]);
-                let mut x = [T::zero(); 1000];
+                let mut x = [T::zero(); N];
                 for k in 0..n {
                     x[k] = u[k] * inv_d[k];
                 }
-                let mut g = [T::zero(); 1000];
+                let mut g = [T::zero(); N];
                 ss.forces(&x, &mut g);
                 for k in 0..n {
                     out[k] = sf[k] * g[k];

@@ -163,6 +163,8 @@ impl<T: Real> FixedStep<T> for Verlet<T> {
                 self.run_general(chain, state, steps)
             );
         } else {
+            // The small-strain pass is bound by its multiply-adds, not by the divider:
+            // 512-bit vectors pay there in f64 too (+20% for Verlet, BENCHMARKS.md).
             let wide = T::PREFERS_512_BIT_VECTORS || chain.small_strain.is_some();
             crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps));
         }
