@@ -59,6 +59,18 @@ macro_rules! dispatch {
 
 pub(crate) use dispatch;
 
+/// Whether the fixed-step schemes advance `chain` in 512-bit vectors where the processor
+/// has them: the general path and the small-strain pass always (both are bound by their
+/// multiply-adds, not by the divider: the small-strain pass gained 20% in f64 Verlet,
+/// BENCHMARKS.md), the exact conservative loops where the precision gains from it.
+pub(crate) fn prefers_512_bit_vectors<T: crate::Real>(chain: &crate::model::ChainConstants<T>) -> bool {
+    if chain.general.is_some() {
+        GENERAL_PATH_PREFERS_512_BIT_VECTORS
+    } else {
+        T::PREFERS_512_BIT_VECTORS || chain.small_strain.is_some()
+    }
+}
+
 /// Whether the general path (damping, drag, drives) runs in 512-bit vectors where the
 /// processor has them, in both precisions. Unlike the conservative f64 loops it is not
 /// bound by the divide and square-root unit but by its other arithmetic, which twice as

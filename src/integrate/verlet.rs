@@ -157,15 +157,10 @@ impl<T: Real> Verlet<T> {
 
 impl<T: Real> FixedStep<T> for Verlet<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        let wide = crate::integrate::simd::prefers_512_bit_vectors(chain);
         if chain.general.is_some() {
-            crate::integrate::simd::dispatch!(
-                crate::integrate::simd::GENERAL_PATH_PREFERS_512_BIT_VECTORS,
-                self.run_general(chain, state, steps)
-            );
+            crate::integrate::simd::dispatch!(wide, self.run_general(chain, state, steps));
         } else {
-            // The small-strain pass is bound by its multiply-adds, not by the divider:
-            // 512-bit vectors pay there in f64 too (+20% for Verlet, BENCHMARKS.md).
-            let wide = T::PREFERS_512_BIT_VECTORS || chain.small_strain.is_some();
             crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps));
         }
         self.stats.steps += steps;
