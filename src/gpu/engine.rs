@@ -320,18 +320,21 @@ impl<'a> GpuRun<'a> {
         let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
         let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
         // Small-strain forces where the CPU twin takes them (`Chain::constants_for`), on
-        // adapters where they pay.
-        let kernels_take_small_strain = self.small_strain_kernels;
-        let small_strain_of = |c: &Chain| {
-            kernels_take_small_strain
-                && plan.integration.forces == Forces::SmallStrain
-                && c.takes_small_strain()
-                && SmallStrain::<T>::for_law(c.law).is_some()
-        };
+        // adapters where they pay; decided once per chain, since finding the polynomial
+        // economises a series, too much for every comparison of the sort.
+        let small_strain: Vec<bool> = chains
+            .iter()
+            .map(|c| {
+                self.small_strain_kernels
+                    && plan.integration.forces == Forces::SmallStrain
+                    && c.takes_small_strain()
+                    && SmallStrain::<T>::for_law(c.law).is_some()
+            })
+            .collect();
         order.sort_by_key(|&i| {
             let c = &chains[i];
             let drive = drive_of(c).map(|(end, kind)| (end as u8, kind as u8));
-            (twice_p(c.law), damping_of(c).map(|l| l as u8), drive, small_strain_of(c), c.grains())
+            (twice_p(c.law), damping_of(c).map(|l| l as u8), drive, small_strain[i], c.grains())
         });
         let (force_global, target) = (self.force_global, self.grains_per_thread);
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
@@ -348,7 +351,7 @@ impl<'a> GpuRun<'a> {
                 subgroup_halo: resident && subgroup == Some(threads),
                 damping: damping_of(&chains[i]),
                 drive: drive_of(&chains[i]),
-                small_strain: small_strain_of(&chains[i]),
+                small_strain: small_strain[i],
             }
         };
         let size = std::mem::size_of::<T>() as u64;
