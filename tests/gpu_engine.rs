@@ -27,19 +27,18 @@ struct Twin {
     snap: f64,
 }
 
-/// Runs `specs` under `plan` on the GPU, `per_dispatch` steps per dispatch (on the
-/// global-memory kernels if `force_global`), and each chain again on the CPU.
-fn against_cpu_twins(
-    ctx: &gchain::gpu::GpuContext,
-    specs: &[ChainSpec],
-    plan: &RunPlan,
-    per_dispatch: u64,
-    force_global: bool,
-) -> Vec<Twin> {
-    let chains = cpu::prepare(specs, plan).unwrap();
+/// A GPU run of `per_dispatch` steps per dispatch, on the global-memory kernels if
+/// `force_global`.
+fn gpu_run_of(ctx: &gchain::gpu::GpuContext, per_dispatch: u64, force_global: bool) -> GpuRun<'_> {
     let mut run = GpuRun::new(ctx);
     run.force_global = force_global;
     run.max_steps_per_dispatch = per_dispatch;
+    run
+}
+
+/// Runs `specs` under `plan` on the GPU with `run`, and each chain again on the CPU.
+fn against_cpu_twins(run: &mut GpuRun, specs: &[ChainSpec], plan: &RunPlan) -> Vec<Twin> {
+    let chains = cpu::prepare(specs, plan).unwrap();
     let records = run.run(&chains, plan).unwrap();
     chains
         .iter()
@@ -404,7 +403,9 @@ fn global_memory_kernels_match_the_cpu_like_the_resident_ones() {
     for (method, per_dispatch) in [(Method::Verlet, 300), (Method::Verlet, 301), (Method::Rk4, 300)] {
         let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
         plan.observation.snapshot_times = vec![1.0];
-        for Twin { gpu, dev, snap, .. } in against_cpu_twins(&ctx, &specs, &plan, per_dispatch, true) {
+        for Twin { gpu, dev, snap, .. } in
+            against_cpu_twins(&mut gpu_run_of(&ctx, per_dispatch, true), &specs, &plan)
+        {
             println!(
                 "{method} global, {per_dispatch} steps per dispatch, chain {}: {dev:.2e} / {snap:.2e}",
                 gpu.chain
@@ -508,7 +509,9 @@ fn general_chains_per_grain_constants_kicks_and_precompression_match_the_cpu_on_
             let mut plan =
                 with_precision(plan(method, 1e-3, 1.5, vec![1, 100, 250, 299], 0.01), Precision::F64);
             plan.observation.snapshot_times = vec![1.5];
-            for Twin { gpu, dev, snap, .. } in against_cpu_twins(&ctx, &specs, &plan, 400, force_global) {
+            for Twin { gpu, dev, snap, .. } in
+                against_cpu_twins(&mut gpu_run_of(&ctx, 400, force_global), &specs, &plan)
+            {
                 println!("{method} global={force_global} chain {}: {dev:.2e} / {snap:.2e}", gpu.chain);
                 assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
             }
@@ -548,7 +551,9 @@ fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
             let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 100, 170, 200], 0.01), precision);
             plan.observation.snapshot_times = vec![1.0];
             plan.observation.energy_dt = Some(0.5);
-            for Twin { gpu, cpu, dev, snap } in against_cpu_twins(&ctx, &specs, &plan, 333, false) {
+            for Twin { gpu, cpu, dev, snap } in
+                against_cpu_twins(&mut gpu_run_of(&ctx, 333, false), &specs, &plan)
+            {
                 let last = cpu.energy.len() - 1;
                 let work = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / cpu.energy[0];
                 println!(
@@ -618,7 +623,9 @@ fn driven_chains_match_their_cpu_twins_with_the_drives_work() {
             let mut plan = with_precision(plan(method, 1e-3, 0.8, vec![1, 75, 150], 0.01), precision);
             plan.observation.snapshot_times = vec![0.8];
             plan.observation.energy_dt = Some(0.2);
-            for Twin { gpu, cpu, dev, snap } in against_cpu_twins(&ctx, &specs, &plan, 333, false) {
+            for Twin { gpu, cpu, dev, snap } in
+                against_cpu_twins(&mut gpu_run_of(&ctx, 333, false), &specs, &plan)
+            {
                 let last = cpu.energy.len() - 1;
                 // Both works against the chain's energy scale: the kick's or the drive's.
                 let scale = cpu.energy[0].max(cpu.work[last].abs());
@@ -683,34 +690,29 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
         for force_global in [false, true] {
             let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
             plan.observation.snapshot_times = vec![1.0];
-            let chains = cpu::prepare(&specs, &plan).unwrap();
-            let gpu_run = |plan: &RunPlan| {
-                let mut run = GpuRun::new(&ctx);
-                run.force_global = force_global;
-                run.small_strain_kernels = true;
-                run.max_steps_per_dispatch = 300;
-                let records = run.run(&chains, plan).unwrap();
-                (records, run.batches.iter().all(|(key, _)| key.small_strain))
-            };
-            let (small, took) = gpu_run(&plan);
-            assert!(took, "{method}: the kernels took exact forces");
-            for (chain, gpu) in chains.iter().zip(&small) {
-                let cpu = cpu::run_chain(chain, &plan, gpu.chain);
-                let dev = record_deviation(gpu, &cpu);
-                let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+            let mut run = gpu_run_of(&ctx, 300, force_global);
+            run.small_strain_kernels = true;
+            let small = against_cpu_twins(&mut run, &specs, &plan);
+            assert!(
+                run.batches.iter().all(|(key, _)| key.small_strain),
+                "{method}: the kernels took exact forces"
+            );
+            for Twin { gpu, dev, snap, .. } in &small {
                 println!(
                     "{method} small-strain, global {force_global}, chain {}: {dev:.2e} / {snap:.2e}",
                     gpu.chain
                 );
-                assert!(dev <= 1e-12 && snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
+                assert!(*dev <= 1e-12 && *snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
             }
             plan.integration.forces = gchain::model::Forces::Exact;
-            let (exact, took) = gpu_run(&plan);
-            assert!(!took, "{method}: exact forces asked for");
+            let mut run = gpu_run_of(&ctx, 300, force_global);
+            run.small_strain_kernels = true;
+            let exact = run.run(&cpu::prepare(&specs, &plan).unwrap(), &plan).unwrap();
+            assert!(run.batches.iter().all(|(key, _)| !key.small_strain), "{method}: exact forces asked for");
             for (s, e) in small.iter().zip(&exact) {
-                let dev = record_deviation(s, e);
-                println!("{method} GPU small-strain against exact, chain {}: {dev:.2e}", s.chain);
-                assert!(dev <= 1e-12, "{method} chain {}: {dev:e}", s.chain);
+                let dev = record_deviation(&s.gpu, e);
+                println!("{method} GPU small-strain against exact, chain {}: {dev:.2e}", e.chain);
+                assert!(dev <= 1e-12, "{method} chain {}: {dev:e}", e.chain);
             }
         }
     }
