@@ -5,7 +5,7 @@ use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::model::Forces;
 use gchain::throughput::{
-    cpu_device, fastest, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
+    backend_name, cpu_device, fastest, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
     measure_small_strain_ceiling, measure_sqrt_div_ceiling, GpuTuning, Measurement,
 };
 use gchain::{Precision, Result};
@@ -111,21 +111,26 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         };
         let gpu_verlet = set
             .iter()
-            .find(|m| m.backend == "gpu-exact" && m.method == Method::Verlet && m.chains == 4096)
+            .find(|m| {
+                m.backend == backend_name("gpu", Forces::Exact)
+                    && m.method == Method::Verlet
+                    && m.chains == 4096
+            })
             .map(|m| (m.device_rate().unwrap_or(m.rate()), m.device_rate().is_some()));
         // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
         // threads with the same scheme.
-        let cpu_rate = |method: Method, n: usize| {
+        let cpu_rate = |forces: Forces, method: Method, n: usize| {
+            let backend = backend_name("cpu", forces);
             set.iter()
-                .find(|m| m.backend == "cpu" && m.method == method && m.device == cpu_device(n))
+                .find(|m| m.backend == backend && m.method == method && m.device == cpu_device(n))
                 .map(|m| m.rate())
         };
-        let cpu_all = [cpu_rate(Method::Verlet, threads), cpu_rate(Method::Rk4, threads)];
-        let one_thread_verlet = set
-            .iter()
-            .find(|m| m.backend == "cpu-exact" && m.method == Method::Verlet && m.device == cpu_device(1))
-            .map(|m| m.rate());
-        let one_thread_small_strain = cpu_rate(Method::Verlet, 1);
+        let cpu_all = [
+            cpu_rate(Forces::SmallStrain, Method::Verlet, threads),
+            cpu_rate(Forces::SmallStrain, Method::Rk4, threads),
+        ];
+        let one_thread_verlet = cpu_rate(Forces::Exact, Method::Verlet, 1);
+        let one_thread_small_strain = cpu_rate(Forces::SmallStrain, Method::Verlet, 1);
         for m in set {
             let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
             let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
