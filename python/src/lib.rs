@@ -567,7 +567,12 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
             rows.push(match (b.as_str(), &ctx) {
                 ("gpu", Some(ctx)) => {
                     let tuning = GpuTuning { steps_per_dispatch: 2000, ..GpuTuning::default() };
-                    measure_gpu(ctx, (precision, method, Forces::SmallStrain), (chains, grains, steps), tuning)?
+                    measure_gpu(
+                        ctx,
+                        (precision, method, Forces::SmallStrain),
+                        (chains, grains, steps),
+                        tuning,
+                    )?
                 }
                 _ => measure_cpu_ensemble(
                     (precision, method, Forces::SmallStrain),
