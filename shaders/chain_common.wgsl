@@ -48,17 +48,19 @@ struct Dispatch {
 // grain), and with small-strain forces 1/delta, or with damping the damper's coefficient (gamma p eta_k or c) and the drag zeta
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
 // [chain][STATE_ROWS][padded]: psi, v, a, and with damping the work W taken so far and the
-// power at the last evaluation (the contact below the grain and the grain's drag)
+// power at the last evaluation (the contact below the grain and the grain's drag), and
+// with a drive its work and power (KernelKey::state_rows)
 @group(0) @binding(5) var<storage, read_write> state: array<real>;
 // [chain][probe][sample][2]: v, psi
 @group(0) @binding(6) var<storage, read_write> samples: array<real>;
 // Per chain: smallest 0-based grain whose state is not finite, 0xffffffff when none.
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
-// Global-memory kernels only: [chain][4][padded] stage displacements and slopes.
+// Global-memory kernels only: [chain][rows][padded] contact forces and stage values
+// (KernelKey::scratch_rows).
 @group(0) @binding(8) var<storage, read_write> scratch: array<real>;
-// Register kernels only: [drive][step of this dispatch][EVALUATIONS][2], the drive's
-// displacement or force and its rate at each force evaluation, evaluated on the host in
-// f64 (WGSL has no f64 sin or exp).
+// [drive][step of this dispatch][EVALUATIONS][2], the drive's displacement or force and
+// its rate at each force evaluation, evaluated on the host in f64 (WGSL has no f64 sin or
+// exp).
 @group(0) @binding(9) var<storage, read> drive_signal: array<real>;
 
 var<private> inv_mass: array<real, G>;
@@ -134,6 +136,19 @@ fn is_finite(x: real) -> bool {
     return (bitcast<u32>(f32(x)) & 0x7f800000u) != 0x7f800000u;
 }
 
+// The driven top wall's contact, row 6 of `grain_const`: eta, delta, sqrt(delta), static
+// force, damper coefficient.
+fn load_top_wall() {
+    if (DRIVE == 1u) {
+        let top = (chain_id * CONST_ROWS + 6u) * run.padded;
+        top_eta = grain_const[top];
+        top_delta = grain_const[top + 1u];
+        top_sqrt_delta = grain_const[top + 2u];
+        top_static_force = grain_const[top + 3u];
+        top_damp = grain_const[top + 4u];
+    }
+}
+
 fn load_chain(chain: u32, t: u32) {
     chain_id = chain;
     thread = t;
@@ -143,15 +158,7 @@ fn load_chain(chain: u32, t: u32) {
     last_contact = chain_u32[info + 1u];
     exchanges = 0u;
     let c = chain * CONST_ROWS * run.padded;
-    if (DRIVE == 1u) {
-        // Row 6: eta, delta, sqrt(delta), static force, damper coefficient.
-        let top = c + 6u * run.padded;
-        top_eta = grain_const[top];
-        top_delta = grain_const[top + 1u];
-        top_sqrt_delta = grain_const[top + 2u];
-        top_static_force = grain_const[top + 3u];
-        top_damp = grain_const[top + 4u];
-    }
+    load_top_wall();
     for (var i = 0u; i < G; i++) {
         let j = first_grain + i;
         inv_mass[i] = grain_const[c + j];
@@ -414,7 +421,108 @@ fn load_chain_global(chain: u32, t: u32) -> u32 {
     thread = t;
     let info = chain * run.chain_u32_stride;
     last_contact = chain_u32[info + 1u];
-    return chain_u32[info];
+    grains = chain_u32[info];
+    load_top_wall();
+    return grains;
+}
+
+// ---- The general path in global memory ---------------------------------------------
+// Damping, drag and a drive on chains kept in global memory, with the arithmetic of
+// damped_accelerations (and so of the CPU's general pass), split in two phases: each
+// contact's total force and its damper's power into `scratch`, then each grain's
+// acceleration and power from them. The drive's work is kept at the driven grain, in
+// `state` rows 5 and 6.
+
+// A row of values per chain in `state` or in `scratch` (stage values live in the one,
+// the state in the other, and WGSL passes no pointers to storage buffers): .x 1 for
+// `scratch`, .y the row's first index.
+fn in_state(at: u32) -> vec2<u32> {
+    return vec2<u32>(0u, at);
+}
+
+fn in_scratch(at: u32) -> vec2<u32> {
+    return vec2<u32>(1u, at);
+}
+
+fn global_value(row: vec2<u32>, k: u32) -> real {
+    if (row.x == 1u) {
+        return scratch[row.y + k];
+    }
+    return state[row.y + k];
+}
+
+// The grain a drive moves or pushes (0-based).
+fn driven_grain() -> u32 {
+    return select(grains - 1u, 0u, DRIVE == 1u || DRIVE == 2u);
+}
+
+// The damped contact forces of the current chain, and the powers their dampers take, for
+// displacements in row `x` and velocities in row `v`, with the drive's `signal` at a
+// driven bottom wall or piston; into scratch[g0 + k] and scratch[pc0 + k].
+fn global_damped_contact_forces(n: u32, x: vec2<u32>, v: vec2<u32>, g0: u32, pc0: u32, signal: vec2<real>) {
+    let c = chain_id * CONST_ROWS * run.padded;
+    for (var k = thread; k < n; k += WG) {
+        var f = vec2<real>(real(0.0), real(0.0));
+        if (k <= last_contact) {
+            var below = real(0.0);
+            var v_below = real(0.0);
+            if (k + 1u < n) {
+                below = global_value(x, k + 1u);
+                v_below = global_value(v, k + 1u);
+            } else if (DRIVE == 3u) {
+                // The wall at -s below the last grain: u = psi + s, du = v + rate.
+                below = -signal.x;
+                v_below = -signal.y;
+            }
+            f = damped_contact_force(global_value(x, k) - below, global_value(v, k) - v_below,
+                                     grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
+                                     grain_const[c + 3u * run.padded + k], contact_eta[chain_id * run.padded + k],
+                                     grain_const[c + 4u * run.padded + k]);
+        }
+        if (DRIVE == 4u && k + 1u == n) {
+            f = vec2<real>(signal.x, real(0.0));
+        }
+        scratch[g0 + k] = f.x;
+        scratch[pc0 + k] = f.y;
+    }
+}
+
+// Grain j's acceleration, the power taken at it (its contact below, its drag, and at the
+// first grain a driven top wall's damper) and the power the drive gives it, from the
+// forces at scratch[g0 ..] and powers at scratch[pc0 ..], for its displacement `x` and
+// velocity `vel`.
+fn global_damped_acceleration(j: u32, g0: u32, pc0: u32, x: real, vel: real, signal: vec2<real>) -> vec3<real> {
+    let c = chain_id * CONST_ROWS * run.padded;
+    var g_above = real(0.0);
+    var top_power = real(0.0);
+    var drive_power = real(0.0);
+    if (j > 0u) {
+        g_above = scratch[g0 + j - 1u];
+    } else if (DRIVE == 1u) {
+        let f = damped_contact_force(signal.x - x, signal.y - vel, top_delta, top_sqrt_delta, top_static_force,
+                                     top_eta, top_damp);
+        g_above = f.x;
+        top_power = f.y;
+        drive_power = f.x * signal.y;
+    } else if (DRIVE == 2u) {
+        g_above = signal.x;
+        drive_power = signal.x * vel;
+    }
+    let g = scratch[g0 + j];
+    if (j + 1u == grains) {
+        if (DRIVE == 3u) {
+            drive_power = g * signal.y;
+        }
+        if (DRIVE == 4u) {
+            drive_power = -(signal.x * vel);
+        }
+    }
+    let d = grain_const[c + 5u * run.padded + j] * vel;
+    var power = scratch[pc0 + j] + d * vel;
+    if (j == 0u) {
+        power = power + top_power;
+    }
+    return vec3<real>((g_above - g - d) * grain_const[c + j], power, drive_power);
 }
 
 // Records probes owned by this thread (grain j with j % WG == thread) at sample steps.

@@ -112,11 +112,17 @@ fn rk4(inv: Invocation) {
 }
 
 // The same scheme on a chain kept in global memory. `scratch` rows, 5 per chain: stage
-// displacements, a1, a2, a3 and the contact forces. Two barriers per force evaluation:
-// one after the forces, one after the grains' updates.
+// displacements, a1, a2, a3 and the contact forces (and on the general path 3 more: stage
+// velocities, the dampers' powers and each grain's weighted sum of its stages' powers).
+// Two barriers per force evaluation: one after the forces, one after the grains' updates.
 @compute @workgroup_size(WG)
 fn rk4_global(inv: Invocation) {
     let n = load_chain_global(inv.wid.x, thread_index(inv));
+    if (DAMPING != 0u) {
+        rk4_global_general(n);
+        check_finite_global(n);
+        return;
+    }
     let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
     let sp0 = chain_id * 5u * run.padded;
@@ -160,4 +166,96 @@ fn rk4_global(inv: Invocation) {
         record_global(run.first_step + s);
     }
     check_finite_global(n);
+}
+
+// The general path (damping, drag, a drive) in global memory, stage for stage as the
+// register kernel's. The thread of the driven grain keeps the drive's stage powers.
+fn rk4_global_general(n: u32) {
+    let psi0 = chain_id * STATE_ROWS * run.padded;
+    let v0 = psi0 + run.padded;
+    let work0 = v0 + 2u * run.padded;
+    let drive0 = work0 + 2u * run.padded;
+    let sp0 = chain_id * 8u * run.padded;
+    let a1 = sp0 + run.padded;
+    let a2 = a1 + run.padded;
+    let a3 = a2 + run.padded;
+    let g0 = a3 + run.padded;
+    let sv0 = g0 + run.padded;
+    let pc0 = sv0 + run.padded;
+    let weighted0 = pc0 + run.padded;
+    let h = coeffs[0];
+    let h2 = coeffs[1];
+    let h6 = coeffs[2];
+    let driven = driven_grain();
+    var q1 = real(0.0);
+    var q2 = real(0.0);
+    var q3 = real(0.0);
+    var signal = vec2<real>(real(0.0), real(0.0));
+    for (var s = 1u; s <= run.steps; s++) {
+        let ev = (s - 1u) * EVALUATIONS;
+        if (DRIVE != 0u) {
+            signal = drive_at(ev);
+        }
+        global_damped_contact_forces(n, in_state(psi0), in_state(v0), g0, pc0, signal);
+        storageBarrier();
+        for (var j = thread; j < n; j += WG) {
+            let r = global_damped_acceleration(j, g0, pc0, state[psi0 + j], state[v0 + j], signal);
+            if (j == driven) {
+                q1 = r.z;
+            }
+            scratch[a1 + j] = r.x;
+            scratch[weighted0 + j] = r.y;
+            scratch[sp0 + j] = state[psi0 + j] + h2 * state[v0 + j];
+            scratch[sv0 + j] = state[v0 + j] + h2 * r.x;
+        }
+        storageBarrier();
+        if (DRIVE != 0u) {
+            signal = drive_at(ev + 1u);
+        }
+        global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), g0, pc0, signal);
+        storageBarrier();
+        for (var j = thread; j < n; j += WG) {
+            let r = global_damped_acceleration(j, g0, pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
+            if (j == driven) {
+                q2 = r.z;
+            }
+            scratch[a2 + j] = r.x;
+            scratch[weighted0 + j] = scratch[weighted0 + j] + real(2.0) * r.y;
+            scratch[sp0 + j] = state[psi0 + j] + h2 * (state[v0 + j] + h2 * scratch[a1 + j]);
+            scratch[sv0 + j] = state[v0 + j] + h2 * r.x;
+        }
+        storageBarrier();
+        global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), g0, pc0, signal);
+        storageBarrier();
+        for (var j = thread; j < n; j += WG) {
+            let r = global_damped_acceleration(j, g0, pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
+            if (j == driven) {
+                q3 = r.z;
+            }
+            scratch[a3 + j] = r.x;
+            scratch[weighted0 + j] = scratch[weighted0 + j] + real(2.0) * r.y;
+            scratch[sp0 + j] = state[psi0 + j] + h * (state[v0 + j] + h2 * scratch[a2 + j]);
+            scratch[sv0 + j] = state[v0 + j] + h * r.x;
+        }
+        storageBarrier();
+        if (DRIVE != 0u) {
+            signal = drive_at(ev + 2u);
+        }
+        global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), g0, pc0, signal);
+        storageBarrier();
+        for (var j = thread; j < n; j += WG) {
+            let r = global_damped_acceleration(j, g0, pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
+            let next = rk4_update(state[psi0 + j], state[v0 + j], scratch[a1 + j], scratch[a2 + j], scratch[a3 + j],
+                                  r.x);
+            state[psi0 + j] = next.x;
+            state[v0 + j] = next.y;
+            state[work0 + j] = state[work0 + j] + h6 * (scratch[weighted0 + j] + r.y);
+            if (DRIVE != 0u && j == driven) {
+                // As the CPU's f64 sum: dt/6 (q1 + 2 (q2 + q3) + q4).
+                state[drive0 + j] = state[drive0 + j] + h6 * (q1 + real(2.0) * (q2 + q3) + r.z);
+            }
+        }
+        storageBarrier();
+        record_global(run.first_step + s);
+    }
 }

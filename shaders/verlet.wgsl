@@ -85,9 +85,84 @@ fn global_open(n: u32, psi0: u32, v0: u32, a0: u32) {
     }
 }
 
+// The opening half kick and drift of a step on the general path, and the velocity
+// v + dt/2 a its forces see, into scratch[pr0 ..].
+fn global_open_general(n: u32, psi0: u32, v0: u32, a0: u32, pr0: u32) {
+    for (var j = thread; j < n; j += WG) {
+        let a = state[a0 + j];
+        let v = state[v0 + j] + coeffs[1] * a;
+        state[v0 + j] = v;
+        state[psi0 + j] = flush_tiny(state[psi0 + j] + coeffs[0] * v);
+        scratch[pr0 + j] = v + coeffs[1] * a;
+    }
+}
+
+// The general path (damping, drag, a drive) in global memory, as the register kernel's:
+// `scratch` rows per chain: contact forces, their dampers' powers, predicted velocities.
+fn verlet_global_general(n: u32) {
+    let psi0 = chain_id * STATE_ROWS * run.padded;
+    let v0 = psi0 + run.padded;
+    let a0 = v0 + run.padded;
+    let work0 = a0 + run.padded;
+    let p0 = work0 + run.padded;
+    // With a drive: its work so far and its power at the last evaluation.
+    let drive0 = p0 + run.padded;
+    let q0 = drive0 + run.padded;
+    let g0 = chain_id * 3u * run.padded;
+    let pc0 = g0 + run.padded;
+    let pr0 = pc0 + run.padded;
+    let dt = coeffs[0];
+    let half_dt = coeffs[1];
+    let driven = driven_grain();
+    global_open_general(n, psi0, v0, a0, pr0);
+    storageBarrier();
+    for (var s = 1u; s <= run.steps; s++) {
+        var signal = vec2<real>(real(0.0), real(0.0));
+        if (DRIVE != 0u) {
+            signal = drive_at(s - 1u);
+        }
+        global_damped_contact_forces(n, in_state(psi0), in_scratch(pr0), g0, pc0, signal);
+        storageBarrier();
+        let step = run.first_step + s;
+        let whole = step % run.sample_stride == 0u || s == run.steps;
+        for (var j = thread; j < n; j += WG) {
+            let r = global_damped_acceleration(j, g0, pc0, state[psi0 + j], scratch[pr0 + j], signal);
+            let a = r.x;
+            let v = state[v0 + j] + half_dt * a;
+            state[work0 + j] = state[work0 + j] + half_dt * (state[p0 + j] + r.y);
+            state[p0 + j] = r.y;
+            if (DRIVE != 0u && j == driven) {
+                state[drive0 + j] = state[drive0 + j] + half_dt * (state[q0 + j] + r.z);
+                state[q0 + j] = r.z;
+            }
+            if (whole) {
+                state[v0 + j] = v;
+                state[a0 + j] = a;
+            } else {
+                let v_next = v + half_dt * a;
+                state[v0 + j] = v_next;
+                state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * v_next);
+                scratch[pr0 + j] = v_next + half_dt * a;
+            }
+        }
+        if (whole) {
+            record_global(step);
+            if (s < run.steps) {
+                global_open_general(n, psi0, v0, a0, pr0);
+            }
+        }
+        storageBarrier();
+    }
+}
+
 @compute @workgroup_size(WG)
 fn verlet_global(inv: Invocation) {
     let n = load_chain_global(inv.wid.x, thread_index(inv));
+    if (DAMPING != 0u) {
+        verlet_global_general(n);
+        check_finite_global(n);
+        return;
+    }
     let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;

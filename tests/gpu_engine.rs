@@ -52,6 +52,16 @@ fn against_cpu_twins(run: &mut GpuRun, specs: &[ChainSpec], plan: &RunPlan) -> V
         .collect()
 }
 
+/// Every precision and fixed-step method, each on the register and on the global-memory
+/// kernels.
+fn precisions_methods_and_kernels() -> impl Iterator<Item = (Precision, Method, bool)> {
+    [Precision::F64, Precision::F32].into_iter().flat_map(|precision| {
+        [Method::Verlet, Method::Rk4]
+            .into_iter()
+            .flat_map(move |method| [false, true].map(|global| (precision, method, global)))
+    })
+}
+
 fn probes_plan(method: Method, precision: Precision, t_end: f64) -> RunPlan {
     let mut p = with_precision(plan(method, 1e-3, t_end, vec![1, 100, 300, 499, 700], 0.01), precision);
     p.observation.snapshot_times = vec![t_end];
@@ -546,36 +556,35 @@ fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
             ..ChainSpec::default()
         },
     ];
-    for precision in [Precision::F64, Precision::F32] {
-        for method in [Method::Verlet, Method::Rk4] {
-            let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 100, 170, 200], 0.01), precision);
-            plan.observation.snapshot_times = vec![1.0];
-            plan.observation.energy_dt = Some(0.5);
-            for Twin { gpu, cpu, dev, snap } in
-                against_cpu_twins(&mut gpu_run_of(&ctx, 333, false), &specs, &plan)
-            {
-                let last = cpu.energy.len() - 1;
-                let work = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / cpu.energy[0];
-                println!(
-                    "{method} {precision:?} chain {}: {dev:.2e} / {snap:.2e}, work {work:.2e}",
-                    gpu.chain
-                );
-                let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
-                assert!(
-                    dev <= tolerance && snap <= tolerance,
-                    "{method} chain {}: {dev:e} / {snap:e}",
-                    gpu.chain
-                );
-                assert!(
-                    work <= tolerance,
-                    "{method} chain {}: dissipated work off by {work:e} of E(0)",
-                    gpu.chain
-                );
-                if specs[gpu.chain].damping.is_none() {
-                    assert_eq!(gpu.dissipated[last], 0.0);
-                } else {
-                    assert!(gpu.dissipated[last] > 0.01 * gpu.energy[0], "the dampers took their share");
-                }
+    for (precision, method, force_global) in precisions_methods_and_kernels() {
+        let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 100, 170, 200], 0.01), precision);
+        plan.observation.snapshot_times = vec![1.0];
+        plan.observation.energy_dt = Some(0.5);
+        for Twin { gpu, cpu, dev, snap } in
+            against_cpu_twins(&mut gpu_run_of(&ctx, 333, force_global), &specs, &plan)
+        {
+            let last = cpu.energy.len() - 1;
+            let work = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / cpu.energy[0];
+            println!(
+                "{method} {precision:?} global {force_global} chain {}: {dev:.2e} / {snap:.2e}, work \
+                 {work:.2e}",
+                gpu.chain
+            );
+            let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
+            assert!(
+                dev <= tolerance && snap <= tolerance,
+                "{method} chain {}: {dev:e} / {snap:e}",
+                gpu.chain
+            );
+            assert!(
+                work <= tolerance,
+                "{method} chain {}: dissipated work off by {work:e} of E(0)",
+                gpu.chain
+            );
+            if specs[gpu.chain].damping.is_none() {
+                assert_eq!(gpu.dissipated[last], 0.0);
+            } else {
+                assert!(gpu.dissipated[last] > 0.01 * gpu.energy[0], "the dampers took their share");
             }
         }
     }
@@ -618,59 +627,70 @@ fn driven_chains_match_their_cpu_twins_with_the_drives_work() {
         // Two chains sharing the first one's kind with another signal: a second table row.
         driven(End::Top, DriveKind::Displacement, gauss(5e-4), Damping::default()),
     ];
-    for precision in [Precision::F64, Precision::F32] {
-        for method in [Method::Verlet, Method::Rk4] {
-            let mut plan = with_precision(plan(method, 1e-3, 0.8, vec![1, 75, 150], 0.01), precision);
-            plan.observation.snapshot_times = vec![0.8];
-            plan.observation.energy_dt = Some(0.2);
-            for Twin { gpu, cpu, dev, snap } in
-                against_cpu_twins(&mut gpu_run_of(&ctx, 333, false), &specs, &plan)
-            {
-                let last = cpu.energy.len() - 1;
-                // Both works against the chain's energy scale: the kick's or the drive's.
-                let scale = cpu.energy[0].max(cpu.work[last].abs());
-                let work = (gpu.work[last] - cpu.work[last]).abs() / scale;
-                let dissipated = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / scale;
-                println!(
-                    "{method} {precision:?} chain {}: {dev:.2e} / {snap:.2e}, work {work:.2e}, dissipated \
-                     {dissipated:.2e}",
-                    gpu.chain
-                );
-                let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
-                assert!(
-                    dev <= tolerance && snap <= tolerance,
-                    "{method} chain {}: {dev:e} / {snap:e}",
-                    gpu.chain
-                );
-                assert!(cpu.work[last] != 0.0, "chain {}: the drive did work", gpu.chain);
-                assert!(
-                    work <= tolerance && dissipated <= tolerance,
-                    "{method} chain {}: drive's work off by {work:e}, dissipated by {dissipated:e}",
-                    gpu.chain
-                );
-            }
+    for (precision, method, force_global) in precisions_methods_and_kernels() {
+        let mut plan = with_precision(plan(method, 1e-3, 0.8, vec![1, 75, 150], 0.01), precision);
+        plan.observation.snapshot_times = vec![0.8];
+        plan.observation.energy_dt = Some(0.2);
+        for Twin { gpu, cpu, dev, snap } in
+            against_cpu_twins(&mut gpu_run_of(&ctx, 333, force_global), &specs, &plan)
+        {
+            let last = cpu.energy.len() - 1;
+            // Both works against the chain's energy scale: the kick's or the drive's.
+            let scale = cpu.energy[0].max(cpu.work[last].abs());
+            let work = (gpu.work[last] - cpu.work[last]).abs() / scale;
+            let dissipated = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / scale;
+            println!(
+                "{method} {precision:?} global {force_global} chain {}: {dev:.2e} / {snap:.2e}, work \
+                 {work:.2e}, dissipated {dissipated:.2e}",
+                gpu.chain
+            );
+            let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
+            assert!(
+                dev <= tolerance && snap <= tolerance,
+                "{method} chain {}: {dev:e} / {snap:e}",
+                gpu.chain
+            );
+            assert!(cpu.work[last] != 0.0, "chain {}: the drive did work", gpu.chain);
+            assert!(
+                work <= tolerance && dissipated <= tolerance,
+                "{method} chain {}: drive's work off by {work:e}, dissipated by {dissipated:e}",
+                gpu.chain
+            );
         }
     }
 }
 
 #[test]
-fn chains_too_long_for_registers_with_damping_or_a_drive_are_refused_with_the_fix() {
+fn damped_driven_chains_too_long_for_registers_run_on_the_global_memory_kernel() {
+    // Past what the register kernels hold the engine takes the global-memory kernels, on
+    // the general path too (each of its terms is pinned against the CPU by the twin tests
+    // above with `force_global`).
     let Some(ctx) = gpu() else { return };
-    use gchain::model::{Drive, DriveKind, End, Signal};
+    use gchain::model::{Damping, DampingLaw, Drive, DriveKind, End, Signal};
+    let limits = ctx.device.limits();
+    let threads = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+    let grains = (threads * gchain::gpu::engine::MAX_RESIDENT_GRAINS_PER_THREAD) as usize + 100;
     let spec = ChainSpec {
+        grains,
+        impulse: 1.0,
+        damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
         drive: Some(Drive {
             end: End::Top,
             kind: DriveKind::Force,
-            signal: Signal::HalfSine { amplitude: 1.0, duration: 0.5 },
+            signal: Signal::HalfSine { amplitude: 1.0, duration: 0.1 },
         }),
-        ..ChainSpec::default_small()
+        ..ChainSpec::default()
     };
-    let plan = plan(Method::Verlet, 1e-3, 0.1, vec![1], 0.01);
+    let mut plan = with_precision(plan(Method::Verlet, 1e-3, 0.2, vec![1, 30, grains], 0.01), Precision::F32);
+    plan.observation.snapshot_times = vec![0.2];
     let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
     let mut run = GpuRun::new(&ctx);
-    run.force_global = true;
-    let err = run.run(&chains, &plan).unwrap_err().to_string();
-    assert!(err.contains("--backend cpu"), "{err}");
+    let gpu = run.run(&chains, &plan).unwrap().remove(0);
+    assert!(run.batches.iter().all(|(key, _)| !key.resident && key.damping.is_some()), "{:?}", run.batches);
+    let cpu = cpu::run_chain(&chains[0], &plan, 0);
+    let dev = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
+    println!("{grains} damped, driven grains on the global-memory kernel, f32: snapshot deviation {dev:.2e}");
+    assert!(dev <= 1e-4, "{dev:e}");
 }
 
 #[test]

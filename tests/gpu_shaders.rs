@@ -20,23 +20,19 @@ fn every_kernel_variant_validates_with_naga() {
                 (32, 32, true, true),
             ] {
                 use gchain::model::{DampingLaw, DriveKind, End};
-                // The general path (damping, drive) only on the register kernels, as the
-                // engine builds them; each drive once, with either damping law.
+                // The conservative path with exact and small-strain forces, and the general
+                // one (damping, drive): each drive once, with either damping law.
                 let (h, l) = (Some(DampingLaw::Hertz), Some(DampingLaw::Linear));
-                let general: &[_] = if resident {
-                    &[
-                        (None, None, false),
-                        (None, None, true),
-                        (h, None, false),
-                        (l, None, false),
-                        (h, Some((End::Top, DriveKind::Displacement)), false),
-                        (l, Some((End::Top, DriveKind::Force)), false),
-                        (h, Some((End::Bottom, DriveKind::Displacement)), false),
-                        (l, Some((End::Bottom, DriveKind::Force)), false),
-                    ]
-                } else {
-                    &[(None, None, false), (None, None, true)]
-                };
+                let general = [
+                    (None, None, false),
+                    (None, None, true),
+                    (h, None, false),
+                    (l, None, false),
+                    (h, Some((End::Top, DriveKind::Displacement)), false),
+                    (l, Some((End::Top, DriveKind::Force)), false),
+                    (h, Some((End::Bottom, DriveKind::Displacement)), false),
+                    (l, Some((End::Bottom, DriveKind::Force)), false),
+                ];
                 for (twice_p, &(damping, drive, small_strain)) in
                     [2, 3, 4, 5].into_iter().flat_map(|p| general.iter().map(move |d| (p, d)))
                 {
@@ -63,7 +59,7 @@ fn every_kernel_variant_validates_with_naga() {
             }
         }
     }
-    assert_eq!(count, 2 * 2 * 4 * (6 * 8 + 2));
+    assert_eq!(count, 2 * 2 * 4 * 7 * 8);
     for precision in [Precision::F32, Precision::F64] {
         let src = gchain::gpu::ceiling::source(precision, 8, 128);
         let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
@@ -122,8 +118,9 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
 }
 
 /// The source of every kernel the engine builds, named: the ceiling kernel, and each
-/// integrator resident (with either halo exchange) and in global memory, with the general
-/// force law (p = 5/2) so that every loop is there.
+/// integrator resident (with either halo exchange) and in global memory, on the
+/// conservative path and on the general one with a driven top wall, with p = 5/2 so that
+/// every loop is there.
 fn every_kernel_source() -> Vec<(String, String)> {
     let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
     for method in [Method::Verlet, Method::Rk4] {
@@ -141,6 +138,13 @@ fn every_kernel_source() -> Vec<(String, String)> {
                 small_strain: true,
             };
             sources.push((format!("{key:?}"), shaders::source(&key)));
+            let general = KernelKey {
+                damping: Some(gchain::model::DampingLaw::Hertz),
+                drive: Some((gchain::model::End::Top, gchain::model::DriveKind::Displacement)),
+                small_strain: false,
+                ..key
+            };
+            sources.push((format!("{general:?}"), shaders::source(&general)));
         }
     }
     sources
@@ -324,13 +328,15 @@ fn contract_keys() -> Vec<KernelKey> {
                     drive: None,
                     small_strain: true,
                 });
-                if resident {
-                    // The general path with a driven top wall: every row and binding in use.
+                // The general path with a driven top wall (every row and binding in use),
+                // and without a drive.
+                let conservative = *keys.last().expect("just pushed");
+                for drive in [Some((gchain::model::End::Top, gchain::model::DriveKind::Displacement)), None] {
                     keys.push(KernelKey {
                         damping: Some(gchain::model::DampingLaw::Hertz),
-                        drive: Some((gchain::model::End::Top, gchain::model::DriveKind::Displacement)),
+                        drive,
                         small_strain: false,
-                        ..*keys.last().expect("just pushed")
+                        ..conservative
                     });
                 }
             }

@@ -85,15 +85,11 @@ pub const BINDINGS: [Binding; 10] = [
     binding("drive_signal", 9, false),
 ];
 
-/// The bindings the engine binds for the kernel `key` (the global kernels' scratch and
-/// the register kernels' drive signal only for them: a pipeline's layout holds only what
-/// its entry point uses).
+/// The bindings the engine binds for the kernel `key`: the global kernels' scratch only
+/// for them, since a pipeline's layout holds only what its entry point uses. Every kernel
+/// binds the drive signal (the general path reads it; without a drive it is a placeholder).
 pub fn bindings_for(key: &KernelKey) -> impl Iterator<Item = Binding> + '_ {
-    BINDINGS.into_iter().filter(|b| match b.name {
-        "scratch" => key.uses_scratch(),
-        "drive_signal" => key.uses_drive_signal(),
-        _ => true,
-    })
+    BINDINGS.into_iter().filter(|b| b.name != "scratch" || key.uses_scratch())
 }
 
 /// Whether the GPU kernels can run `chain` under `plan` on `ctx`; the error says why not.
@@ -366,22 +362,11 @@ impl<'a> GpuRun<'a> {
             // One group per kernel; chains are sorted by length, so the group's last chain
             // is its longest and sets what each chain may need.
             let key = key_of(order[at]);
-            if key.damping.is_some() && !key.resident {
-                return Err(Error::invalid(
-                    "backend",
-                    format!(
-                        "damped, dragged or driven chains run on the GPU's register kernels only, which hold at \
-                         most {} grains; this one has {}: use --backend cpu",
-                        MAX_RESIDENT_GRAINS_PER_THREAD * max_threads,
-                        chains[order[at]].grains()
-                    ),
-                ));
-            }
             let group_end = (at..order.len()).find(|&i| key_of(order[i]) != key).unwrap_or(order.len());
             let longest = chains[order[group_end - 1]].grains();
-            // The largest per-chain bindings: the constants (4 rows), the global kernels'
-            // scratch, and the samples.
-            let rows = key.scratch_rows().max(4) as u64;
+            // The largest per-chain bindings: the constants, the state, the global
+            // kernels' scratch, and the samples.
+            let rows = key.scratch_rows().max(key.const_rows()).max(key.state_rows()) as u64;
             let need = (rows * key.padded(longest) as u64 * size).max(probes * sample_capacity * 2 * size);
             let mut fit =
                 (max_binding / need).min(limits.max_compute_workgroups_per_dimension as u64) as usize;

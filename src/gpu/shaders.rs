@@ -37,9 +37,9 @@ pub struct KernelKey {
     /// resident chains whose workgroup is one subgroup of the adapter (`workgroup_size`
     /// lanes, see `GpuContext::subgroup_size`).
     pub subgroup_halo: bool,
-    /// The general path (resident kernels only): forces that depend on velocity and
-    /// time, with this damping law, or `None` for a conservative chain. Driven chains take
-    /// it too, with their damping (which may be zero).
+    /// The general path: forces that depend on velocity and time, with this damping law,
+    /// or `None` for a conservative chain. Driven chains take it too, with their damping
+    /// (which may be zero).
     pub damping: Option<crate::model::DampingLaw>,
     /// A driven boundary (general path only): which end, prescribing what. Its signal
     /// comes from the host per dispatch, in `drive_signal`.
@@ -129,12 +129,6 @@ impl KernelKey {
         }
     }
 
-    /// Whether the kernel binds `drive_signal` (binding 9): the register kernels do (their
-    /// general path reads it; a conservative one gets a placeholder).
-    pub fn uses_drive_signal(&self) -> bool {
-        self.resident
-    }
-
     /// Whether the kernel binds the `scratch` buffer (binding 8): the global-memory
     /// kernels do.
     pub fn uses_scratch(&self) -> bool {
@@ -142,11 +136,16 @@ impl KernelKey {
     }
 
     /// Rows of `padded` values per chain in `scratch`: the global-memory kernels keep
-    /// their contact forces there, and RK4 also its stage displacements and a1, a2, a3.
+    /// their contact forces there, and RK4 also its stage displacements and a1, a2, a3; on
+    /// the general path also the dampers' powers, and Verlet its predicted velocities, RK4
+    /// its stage velocities and weighted stage powers.
     pub fn scratch_rows(&self) -> u32 {
+        let general = self.damping.is_some();
         match (self.resident, self.method) {
             (true, _) => 0,
+            (false, Method::Rk4) if general => 8,
             (false, Method::Rk4) => 5,
+            (false, _) if general => 3,
             (false, _) => 1,
         }
     }
