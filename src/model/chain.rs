@@ -2,6 +2,7 @@
 //! and per-contact constants, and [`ChainConstants`], the same in the integration precision.
 
 use crate::error::Result;
+use crate::model::energy::energy_scale;
 use crate::model::forces::{ContactLaw, Law};
 use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signal};
 use crate::model::params::{Bottom, ChainSpec};
@@ -34,6 +35,9 @@ pub struct Chain {
     pub load: Vec<f64>,
     /// Static overlap `delta_k = (L_k / eta_k)^(1/p)`.
     pub delta: Vec<f64>,
+    /// Each contact's energy scale `eta_k delta_k^(p+1)` (src/model/energy.rs): a power
+    /// per contact, computed once here rather than at every energy of the run.
+    pub energy_scale: Vec<f64>,
     /// The contact above grain 1, when a top wall is driven in displacement.
     pub top: Option<TopContact>,
 }
@@ -69,7 +73,8 @@ impl Chain {
             load.push(spec.precompression + spec.gravity * above);
         }
         let p = spec.exponent;
-        let delta = load.iter().zip(&eta).map(|(&l, &e)| (l / e).powf(1.0 / p)).collect();
+        let delta: Vec<f64> = load.iter().zip(&eta).map(|(&l, &e)| (l / e).powf(1.0 / p)).collect();
+        let energy_scale = eta.iter().zip(&delta).map(|(&e, &d)| energy_scale(e, p, d)).collect();
         let top = spec.has_top_wall().then(|| TopContact {
             eta: spec.eta,
             delta: (spec.precompression / spec.eta).powf(1.0 / p),
@@ -83,6 +88,7 @@ impl Chain {
             eta,
             load,
             delta,
+            energy_scale,
             top,
         })
     }

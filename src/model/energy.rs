@@ -13,35 +13,77 @@ use crate::real::Real;
 
 /// `phi(x) = ((1+x)_+^(p+1) - 1)/(p+1) - x`, accurate to a few ulps for all x.
 pub fn potential_shape(x: f64, p: f64) -> f64 {
-    if x <= -1.0 {
-        return -1.0 / (p + 1.0) - x;
-    }
-    if x.abs() < 0.5 {
-        // phi = sum_{n>=2} c_n x^n, c_2 = p/2, c_{n+1} = c_n (p - n + 1)/(n + 1).
-        let mut c = p / 2.0;
-        let mut xn = x * x;
-        let mut sum = 0.0;
-        for n in 2..400 {
-            let term = c * xn;
-            sum += term;
-            if term.abs() <= 1e-18 * sum.abs() {
-                break;
-            }
-            c *= (p - n as f64 + 1.0) / (n as f64 + 1.0);
-            xn *= x;
-        }
-        return sum;
-    }
-    ((1.0 + x).powf(p + 1.0) - 1.0) / (p + 1.0) - x
+    PotentialShape::new(p).at(x)
 }
 
-/// Potential energy stored in contact with static overlap `delta` and increment `u`,
-/// relative to its equilibrium.
-pub fn contact_potential(eta: f64, p: f64, delta: f64, u: f64) -> f64 {
+/// Series coefficients [`PotentialShape`] keeps: enough for |x| < 0.3 to full precision.
+const HEAD: usize = 32;
+
+/// `phi` for one exponent, with the first coefficients of its power series computed once
+/// (each by a division): a chain's energy evaluates it at every contact. The coefficients
+/// are those of the recurrence, so every value is what the recurrence alone would give.
+pub struct PotentialShape {
+    p: f64,
+    /// `c_2, c_3, ...`: `c_2 = p/2`, `c_{n+1} = c_n (p - n + 1)/(n + 1)`.
+    head: [f64; HEAD],
+}
+
+impl PotentialShape {
+    pub fn new(p: f64) -> PotentialShape {
+        let mut head = [p / 2.0; HEAD];
+        for i in 1..HEAD {
+            head[i] = head[i - 1] * next_ratio(p, i + 1);
+        }
+        PotentialShape { p, head }
+    }
+
+    /// `phi(x)`.
+    pub fn at(&self, x: f64) -> f64 {
+        let p = self.p;
+        if x <= -1.0 {
+            return -1.0 / (p + 1.0) - x;
+        }
+        if x.abs() < 0.5 {
+            // phi = sum_{n>=2} c_n x^n.
+            let mut c = self.head[0];
+            let mut xn = x * x;
+            let mut sum = 0.0;
+            for n in 2..400 {
+                let term = c * xn;
+                sum += term;
+                if term.abs() <= 1e-18 * sum.abs() {
+                    break;
+                }
+                c = match self.head.get(n - 1) {
+                    Some(&next) => next,
+                    None => c * next_ratio(p, n),
+                };
+                xn *= x;
+            }
+            return sum;
+        }
+        ((1.0 + x).powf(p + 1.0) - 1.0) / (p + 1.0) - x
+    }
+}
+
+/// `c_{n+1} / c_n = (p - n + 1)/(n + 1)`.
+fn next_ratio(p: f64, n: usize) -> f64 {
+    (p - n as f64 + 1.0) / (n as f64 + 1.0)
+}
+
+/// `eta delta^(p+1)`, the energy scale of a contact with static overlap `delta`.
+pub fn energy_scale(eta: f64, p: f64, delta: f64) -> f64 {
+    eta * delta.powf(p + 1.0)
+}
+
+/// Potential energy stored in contact with static overlap `delta`, energy scale `scale`
+/// ([`energy_scale`]) and increment `u`, relative to its equilibrium.
+pub fn contact_potential(phi: &PotentialShape, eta: f64, scale: f64, delta: f64, u: f64) -> f64 {
+    let p = phi.p;
     if delta == 0.0 {
         return eta / (p + 1.0) * u.max(0.0).powf(p + 1.0);
     }
-    eta * delta.powf(p + 1.0) * potential_shape(u / delta, p)
+    scale * phi.at(u / delta)
 }
 
 /// Total energy of the state `(psi, v)` of `chain` at time `t`, relative to equilibrium.
@@ -60,6 +102,7 @@ pub fn potential_energy<T: Real>(chain: &Chain, psi: &[T], t: f64) -> f64 {
     let p = chain.spec.exponent;
     let n = chain.grains();
     let wall = chain.spec.drive.as_ref().map(|d| d.signal.at(t).0).unwrap_or(0.0);
+    let phi = PotentialShape::new(p);
     let mut e = 0.0;
     for k in 0..n {
         let below = if k + 1 < n {
@@ -74,10 +117,17 @@ pub fn potential_energy<T: Real>(chain: &Chain, psi: &[T], t: f64) -> f64 {
         } else {
             break;
         };
-        e += contact_potential(chain.eta[k], p, chain.delta[k], psi[k].f64() - below);
+        e += contact_potential(
+            &phi,
+            chain.eta[k],
+            chain.energy_scale[k],
+            chain.delta[k],
+            psi[k].f64() - below,
+        );
     }
     if let Some(top) = &chain.top {
-        e += contact_potential(top.eta, p, top.delta, wall - psi[0].f64());
+        let scale = energy_scale(top.eta, p, top.delta);
+        e += contact_potential(&phi, top.eta, scale, top.delta, wall - psi[0].f64());
     }
     e
 }
@@ -85,6 +135,31 @@ pub fn potential_energy<T: Real>(chain: &Chain, psi: &[T], t: f64) -> f64 {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn potential_shape_table_gives_the_recurrences_values_bit_for_bit() {
+        // The series with every coefficient from the recurrence, as before the table.
+        fn by_recurrence(x: f64, p: f64) -> f64 {
+            let (mut c, mut xn, mut sum) = (p / 2.0, x * x, 0.0);
+            for n in 2..400 {
+                let term = c * xn;
+                sum += term;
+                if term.abs() <= 1e-18 * sum.abs() {
+                    break;
+                }
+                c *= (p - n as f64 + 1.0) / (n as f64 + 1.0);
+                xn *= x;
+            }
+            sum
+        }
+        for &p in &[1.0, 1.5, 2.0, 2.5, 2.3] {
+            let phi = PotentialShape::new(p);
+            // Up to |x| near 0.5, which takes more terms than the table holds.
+            for &x in &[1e-12, -3e-7, 1e-3, -0.01, 0.1, -0.25, 0.3, 0.49, -0.499] {
+                assert_eq!(phi.at(x).to_bits(), by_recurrence(x, p).to_bits(), "p={p} x={x}");
+            }
+        }
+    }
 
     #[test]
     fn potential_shape_matches_direct_form_away_from_zero() {
