@@ -176,25 +176,48 @@ fn fused_step<T: Real, L: Law<T>>(
     let n = chain.grains();
     let (psi, v, a1, a2, a3, sp) =
         (&mut psi[..n], &mut v[..n], &mut a1[..n], &mut a2[..n], &mut a3[..n], &mut sp[..n]);
-    chain.for_each_acceleration(psi, law, |j, a, psi_j| {
-        a1[j] = a;
-        sp[j] = *psi_j + h2 * v[j];
-    });
-    chain.for_each_acceleration(sp, law, |j, a, sp_j| {
-        a2[j] = a;
-        *sp_j = psi[j] + h2 * (v[j] + h2 * a1[j]);
-    });
-    chain.for_each_acceleration(sp, law, |j, a, sp_j| {
-        a3[j] = a;
-        *sp_j = psi[j] + h * (v[j] + h2 * a2[j]);
-    });
-    chain.for_each_acceleration(sp, law, |j, a4, _| {
-        let x2 = v[j] + h2 * a1[j];
-        let x3 = v[j] + h2 * a2[j];
-        let x4 = v[j] + h * a3[j];
-        psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
-        v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
-    });
+    // Each pass is compiled twice (the small-strain and the exact forces), and LLVM would
+    // then leave its closure out of line, called per grain without the caller's vector
+    // width: the exact RK4 ran 2.5x slower so.
+    chain.for_each_acceleration(
+        psi,
+        law,
+        #[inline(always)]
+        |j, a, psi_j| {
+            a1[j] = a;
+            sp[j] = *psi_j + h2 * v[j];
+        },
+    );
+    chain.for_each_acceleration(
+        sp,
+        law,
+        #[inline(always)]
+        |j, a, sp_j| {
+            a2[j] = a;
+            *sp_j = psi[j] + h2 * (v[j] + h2 * a1[j]);
+        },
+    );
+    chain.for_each_acceleration(
+        sp,
+        law,
+        #[inline(always)]
+        |j, a, sp_j| {
+            a3[j] = a;
+            *sp_j = psi[j] + h * (v[j] + h2 * a2[j]);
+        },
+    );
+    chain.for_each_acceleration(
+        sp,
+        law,
+        #[inline(always)]
+        |j, a4, _| {
+            let x2 = v[j] + h2 * a1[j];
+            let x3 = v[j] + h2 * a2[j];
+            let x4 = v[j] + h * a3[j];
+            psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
+            v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
+        },
+    );
 }
 
 impl<T: Real> FixedStep<T> for Rk4<T> {
