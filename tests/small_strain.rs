@@ -152,15 +152,38 @@ fn small_strain_runs_equal_the_exact_force_runs_to_1e_12_of_the_peak_in_f64() {
     }
 }
 
+/// The velocities of `spec`'s chain every 100 steps of f32 RK4 with `forces`, driving the
+/// integrator directly: runs (`gchain run`) keep the exact forms in f32 on the CPU, and
+/// these passes are the CPU twins of the GPU's f32 small-strain kernels.
+fn f32_rk4_velocities(spec: &ChainSpec, forces: Forces, steps: u64) -> Vec<Vec<f32>> {
+    use gchain::integrate::{FixedStep, Rk4, State};
+    let chain = common::chain(spec);
+    let constants = chain.constants_for::<f32>(forces);
+    assert_eq!(constants.small_strain.is_some(), forces == Forces::SmallStrain);
+    let (psi, v) = chain.initial_state::<f32>();
+    let mut state = State::new(psi, v);
+    let mut rk4 = Rk4::new(&constants, 1e-3);
+    (0..steps / 100)
+        .map(|_| {
+            rk4.advance(&constants, &mut state, 100);
+            state.v.clone()
+        })
+        .collect()
+}
+
 #[test]
-fn small_strain_runs_stay_within_the_f32_error_budget() {
+fn small_strain_f32_rk4_stays_within_the_f32_error_budget() {
     // f32 against its exact-force run: within 1e-4 of the peak, the bound the GPU's f32
-    // kernels are held to against the CPU's f32 (tests/gpu_engine.rs). RK4 only: f32
-    // Verlet runs keep the exact forms (src/simulate/cpu.rs); its small-strain pass is
-    // pinned contact by contact in tests/cpu_simd.rs.
+    // kernels are held to against the CPU's f32 (tests/gpu_engine.rs). Verlet's f32
+    // small-strain pass is pinned contact by contact in tests/cpu_simd.rs.
     for impulse in [0.1, 5.0] {
         let spec = ChainSpec { impulse, ..ChainSpec::default() };
-        let dev = both(&spec, Method::Rk4, Precision::F32);
+        let small = f32_rk4_velocities(&spec, Forces::SmallStrain, 3000);
+        let exact = f32_rk4_velocities(&spec, Forces::Exact, 3000);
+        let peak = exact.iter().flatten().fold(0.0f32, |m, v| m.max(v.abs()));
+        let worst =
+            small.iter().flatten().zip(exact.iter().flatten()).fold(0.0f32, |m, (s, e)| m.max((s - e).abs()));
+        let dev = f64::from(worst / peak);
         println!("v_i = {impulse}, rk4 f32: {dev:.2e} of the peak");
         assert!(dev > 0.0 && dev <= 1e-4, "v_i = {impulse}: {dev:e}");
     }

@@ -31,8 +31,8 @@ use serde::{Deserialize, Serialize};
 pub enum Forces {
     /// The polynomial for contacts with `|u/delta| <= r`, the exact form for the rest
     /// (same error: rounding only). p = k/2 and every static overlap positive; other
-    /// chains take the exact forces, and so do Bulirsch-Stoer and, on the CPU, f32 Verlet
-    /// (measured faster with them) and the GPU kernels on software adapters.
+    /// chains take the exact forces, and so do Bulirsch-Stoer, f32 on the CPU (measured
+    /// faster with them) and the GPU kernels on software adapters.
     #[default]
     SmallStrain,
     /// The exact, cancellation-free forms of [`crate::model::forces`] for every contact.

@@ -93,11 +93,10 @@ pub fn run_chain_in<T: Real>(
     stop: Option<&AtomicBool>,
 ) -> Option<ChainRecord> {
     let integration = &plan.integration;
-    // Bulirsch-Stoer, the reference, keeps the exact forms; so does f32 Verlet, whose
-    // exact loop (16 lanes, one pass) measured faster than the blocks of the polynomial
-    // on the development CPU (BENCHMARKS.md, "Small-strain forces").
-    let exact_only = integration.method == Method::Bs
-        || (integration.method == Method::Verlet && T::PRECISION == crate::real::Precision::F32);
+    // Bulirsch-Stoer, the reference, keeps the exact forms; so does f32, whose exact
+    // loops (16 lanes, one pass) measured faster than the blocks of the polynomial in both
+    // schemes on the development CPU (BENCHMARKS.md, "Small-strain forces").
+    let exact_only = integration.method == Method::Bs || T::PRECISION == crate::real::Precision::F32;
     let forces = if exact_only { Forces::Exact } else { integration.forces };
     let constants = chain.constants_for::<T>(forces);
     let (psi, v) = chain.initial_state::<T>();
