@@ -3,7 +3,8 @@
 //   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
 //   const TINY: real;  const DAMPING: u32;  const STATE_ROWS: u32;  const CONST_ROWS: u32;
 //   const DRIVE: u32;  const EVALUATIONS: u32;  const SMALL_STRAIN: bool;
-//   const SS_RADIUS: real;  fn small_strain_p(x: real) -> real;
+//   const SS_RADIUS: real;  const SS_INNER_RADIUS: real;  fn small_strain_p(x: real) -> real;
+//   fn small_strain_inner_p(x: real) -> real;
 // (G grains per thread, WG threads per chain, p = TWICE_P / 2, DAMPING 0 for the
 // conservative path, 1 for the general one with the hertz damping law, 2 with the linear
 // one; rows per chain of `state` and `grain_const`; DRIVE 0 for none, 1 top displacement,
@@ -113,11 +114,15 @@ fn contact_force(u: real, d: real, sd: real, sf: real, e: real) -> real {
 }
 
 // The conservative path's force: with small-strain forces the polynomial L x P(x),
-// x = u / delta, where |x| <= SS_RADIUS, else the exact form; each contact by its own x,
-// as SmallStrain::force_or (src/model/small_strain.rs).
+// x = u / delta, of the inner tier where |x| <= SS_INNER_RADIUS, of the outer one where
+// |x| <= SS_RADIUS, else the exact form; each contact by its own x, as
+// SmallStrain::force_or (src/model/small_strain.rs).
 fn conservative_force(u: real, d: real, sd: real, sf: real, e: real, inv_d: real) -> real {
     if (SMALL_STRAIN) {
         let x = u * inv_d;
+        if (abs(x) <= SS_INNER_RADIUS) {
+            return sf * (x * small_strain_inner_p(x));
+        }
         if (abs(x) <= SS_RADIUS) {
             return sf * (x * small_strain_p(x));
         }

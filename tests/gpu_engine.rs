@@ -695,12 +695,12 @@ fn damped_driven_chains_too_long_for_registers_run_on_the_global_memory_kernel()
 
 #[test]
 fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
-    // The kernels evaluate the small-strain polynomial contact by contact like the CPU
-    // (SmallStrain::force_or), its coefficients compiled in as exact literals: GPU and CPU
-    // twins agree to the f64 bound (measured on lavapipe: identical), and the GPU's
-    // small-strain run equals its exact-force run to rounding. Weak and strong pulses,
-    // register and global-memory kernels; taken here on any adapter (by default on
-    // hardware GPUs only).
+    // The kernels evaluate the small-strain polynomials (both tiers) contact by contact
+    // like the CPU (SmallStrain::force_or), their coefficients compiled in as exact
+    // literals: GPU and CPU twins agree to the f64 bound (measured on lavapipe: identical
+    // probe series, snapshots within 3e-18), and the GPU's small-strain run equals its
+    // exact-force run to rounding. Weak and strong pulses, register and global-memory
+    // kernels; taken here on any adapter (by default on hardware GPUs only).
     let Some(ctx) = gpu() else { return };
     let specs = vec![
         ChainSpec { grains: 700, impulse: 0.05, ..ChainSpec::default() },

@@ -66,11 +66,13 @@ fn p_reference(p: f64, x: f64) -> f64 {
     sum.0 + sum.1
 }
 
-/// Largest error of the polynomial of `law` in precision `T` over its interval, in ulps
-/// of the reference value (in `T`).
-fn worst_ulps<T: Real>(law: ContactLaw, p: f64) -> (f64, f64) {
+/// Largest error of the polynomial of `law` in precision `T` over its interval (the inner
+/// tier's over its own if `inner`), in ulps of the reference value (in `T`), and the
+/// interval's radius.
+fn worst_ulps<T: Real>(law: ContactLaw, p: f64, inner: bool) -> (f64, f64) {
     let ss = SmallStrain::<T>::for_law(law).expect("p = k/2 has a polynomial");
-    let r = ss.radius.f64();
+    let r = if inner { ss.inner_radius.f64() } else { ss.radius.f64() };
+    assert!(r > 0.0, "p = {p}: no inner tier");
     let mantissa = if T::PRECISION == Precision::F64 { 52 } else { 23 };
     let mut points: Vec<f64> = (0..=40_000).map(|i| r * (i as f64 / 20_000.0 - 1.0)).collect();
     // Near zero on a logarithmic scale, where the precursor lives.
@@ -79,7 +81,7 @@ fn worst_ulps<T: Real>(law: ContactLaw, p: f64) -> (f64, f64) {
     for x in points {
         let xt = T::of(x);
         let want = p_reference(p, xt.f64());
-        let got = ss.p_of(xt).f64();
+        let got = if inner { ss.inner_p_of(xt) } else { ss.p_of(xt) }.f64();
         let ulp = 2f64.powi(want.abs().log2().floor() as i32 - mantissa);
         worst = worst.max((got - want).abs() / ulp);
     }
@@ -96,13 +98,16 @@ fn polynomial_is_within_4_ulps_of_a_double_double_series_over_its_interval() {
         (ContactLaw::HalfInteger { twice_p: 4 }, 2.0),
     ];
     for (law, p) in laws {
-        let (f64_ulps, f64_r) = worst_ulps::<f64>(law, p);
-        let (f32_ulps, f32_r) = worst_ulps::<f32>(law, p);
-        println!(
-            "p = {p}: f64 {f64_ulps:.2} ulps on |x| <= {f64_r}, f32 {f32_ulps:.2} ulps on |x| <= {f32_r}"
-        );
-        assert!(f64_ulps <= 4.0, "p = {p}: f64 polynomial off by {f64_ulps} ulps");
-        assert!(f32_ulps <= 4.0, "p = {p}: f32 polynomial off by {f32_ulps} ulps");
+        for (inner, tier) in [(false, "outer"), (true, "inner")] {
+            let (f64_ulps, f64_r) = worst_ulps::<f64>(law, p, inner);
+            let (f32_ulps, f32_r) = worst_ulps::<f32>(law, p, inner);
+            println!(
+                "p = {p}, {tier} tier: f64 {f64_ulps:.2} ulps on |x| <= {f64_r}, f32 {f32_ulps:.2} ulps on |x| \
+                 <= {f32_r}"
+            );
+            assert!(f64_ulps <= 4.0, "p = {p}: f64 {tier} polynomial off by {f64_ulps} ulps");
+            assert!(f32_ulps <= 4.0, "p = {p}: f32 {tier} polynomial off by {f32_ulps} ulps");
+        }
     }
 }
 

@@ -7,7 +7,7 @@
 
 use crate::error::{Error, Result};
 use crate::integrate::Method;
-use crate::model::small_strain::{degree, SmallStrain};
+use crate::model::small_strain::{degree, inner_degree, SmallStrain};
 use crate::model::ContactLaw;
 use crate::model::{DriveKind, End};
 use crate::real::Precision;
@@ -202,33 +202,41 @@ pub fn source(key: &KernelKey) -> String {
     )
 }
 
-/// `SMALL_STRAIN`, `SS_RADIUS` and `small_strain_p(x)`, P(x) by Horner's rule in
-/// [`degree`] fused multiply-adds with the coefficients of [`SmallStrain::for_law`] as
-/// exact hexadecimal literals: the CPU twin's arithmetic, operation for operation.
+/// `SMALL_STRAIN`, `SS_RADIUS`, `SS_INNER_RADIUS`, `small_strain_p(x)` and
+/// `small_strain_inner_p(x)`: the two tiers' P(x) by Horner's rule in [`degree`] and
+/// [`inner_degree`] fused multiply-adds with the coefficients of [`SmallStrain::for_law`]
+/// as exact hexadecimal literals, the CPU twin's arithmetic, operation for operation.
 fn small_strain_source(key: &KernelKey) -> String {
-    fn horner<T: Real>(ss: Option<SmallStrain<T>>) -> String {
-        let Some(ss) = ss else {
-            return "const SMALL_STRAIN: bool = false;\nconst SS_RADIUS: real = real(0.0);\n\
-                    fn small_strain_p(x: real) -> real { return real(0.0); }\n"
-                .into();
-        };
-        let c = ss.coefficients.map(|c| hex_literal(c.f64(), T::PRECISION));
-        let mut body = format!("    var acc = {};\n", c[degree::<T>()]);
-        for k in (0..degree::<T>()).rev() {
+    fn horner<T: Real>(name: &str, c: &[T], degree: usize) -> String {
+        let c: Vec<String> = c.iter().map(|c| hex_literal(c.f64(), T::PRECISION)).collect();
+        let mut body = format!("    var acc = {};\n", c[degree]);
+        for k in (0..degree).rev() {
             body += &format!("    acc = fma(acc, x, {});\n", c[k]);
         }
+        format!("fn {name}(x: real) -> real {{\n{body}    return acc;\n}}\n")
+    }
+    fn tiers<T: Real>(ss: Option<SmallStrain<T>>) -> String {
+        let Some(ss) = ss else {
+            return "const SMALL_STRAIN: bool = false;\nconst SS_RADIUS: real = real(0.0);\n\
+                    const SS_INNER_RADIUS: real = real(0.0);\n\
+                    fn small_strain_p(x: real) -> real { return real(0.0); }\n\
+                    fn small_strain_inner_p(x: real) -> real { return real(0.0); }\n"
+                .into();
+        };
         format!(
-            "const SMALL_STRAIN: bool = true;\nconst SS_RADIUS: real = {};\n\
-             fn small_strain_p(x: real) -> real {{\n{body}    return acc;\n}}\n",
-            hex_literal(ss.radius.f64(), T::PRECISION)
+            "const SMALL_STRAIN: bool = true;\nconst SS_RADIUS: real = {};\nconst SS_INNER_RADIUS: real = {};\n{}{}",
+            hex_literal(ss.radius.f64(), T::PRECISION),
+            hex_literal(ss.inner_radius.f64(), T::PRECISION),
+            horner::<T>("small_strain_p", &ss.coefficients, degree::<T>()),
+            horner::<T>("small_strain_inner_p", &ss.inner_coefficients, inner_degree::<T>()),
         )
     }
     let law =
         if key.twice_p == 3 { ContactLaw::Hertz } else { ContactLaw::HalfInteger { twice_p: key.twice_p } };
     match (key.small_strain, key.precision) {
-        (false, _) => horner::<f64>(None),
-        (true, Precision::F32) => horner(SmallStrain::<f32>::for_law(law)),
-        (true, Precision::F64) => horner(SmallStrain::<f64>::for_law(law)),
+        (false, _) => tiers::<f64>(None),
+        (true, Precision::F32) => tiers(SmallStrain::<f32>::for_law(law)),
+        (true, Precision::F64) => tiers(SmallStrain::<f64>::for_law(law)),
     }
 }
 

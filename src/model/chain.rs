@@ -396,22 +396,31 @@ impl<T: Real> ChainConstants<T> {
         let xs: &[T; B] = x[j0..j0 + B].try_into().expect("a whole block");
         let below: &[T; B] = x[j0 + 1..j0 + B + 1].try_into().expect("a whole block");
         let (inv, loads) = (whole::<T, B>(&self.inv_delta, j0), whole::<T, B>(&self.static_force, j0));
-        // The polynomial for every contact with the count of those it covers, in one
+        // The inner tier for every contact with the count of those it covers, in one
         // loop (a count vectorises; a float min/max would not, for its NaN rule); the
-        // exact forms where it does not cover them all.
+        // outer tier where it does not cover them all, and the exact forms where that
+        // does not either.
         let (mut z, mut g) = ([T::zero(); B], [T::zero(); B]);
-        let mut covered = 0u32;
+        let mut inner = 0u32;
         for i in 0..B {
             z[i] = (xs[i] - below[i]) * inv[i];
-            covered += u32::from(ss.covers(z[i]));
-            g[i] = ss.force(z[i], loads[i]);
+            inner += u32::from(ss.inner_covers(z[i]));
+            g[i] = ss.inner_force(z[i], loads[i]);
         }
-        if covered < B as u32 {
-            let (d, sd) = (whole::<T, B>(&self.delta, j0), whole::<T, B>(&self.sqrt_delta, j0));
-            let eta = whole::<T, B>(&self.eta, j0);
+        if inner < B as u32 {
+            let mut covered = 0u32;
             for i in 0..B {
-                let exact = law.force(xs[i] - below[i], d[i], sd[i], loads[i], eta[i]);
-                g[i] = if ss.covers(z[i]) { g[i] } else { exact };
+                covered += u32::from(ss.covers(z[i]));
+                let outer = ss.force(z[i], loads[i]);
+                g[i] = if ss.inner_covers(z[i]) { g[i] } else { outer };
+            }
+            if covered < B as u32 {
+                let (d, sd) = (whole::<T, B>(&self.delta, j0), whole::<T, B>(&self.sqrt_delta, j0));
+                let eta = whole::<T, B>(&self.eta, j0);
+                for i in 0..B {
+                    let exact = law.force(xs[i] - below[i], d[i], sd[i], loads[i], eta[i]);
+                    g[i] = if ss.covers(z[i]) { g[i] } else { exact };
+                }
             }
         }
         let inv_m = whole::<T, B>(&self.inv_mass, j0);

@@ -17,9 +17,12 @@
 //! tests/small_strain.rs checks the result against a double-double evaluation of the series
 //! (at most 4 ulps over the interval) and the runs against the exact forces.
 //!
-//! `r` is a power of two, so `|x| <= r` is decided the same way in every precision and on
-//! the GPU; which formula a contact takes depends on its own `x` only, so the result of a
-//! force evaluation does not depend on how the contacts are grouped into vectors.
+//! Two tiers: an inner polynomial of lower degree ([`inner_degree`]) on a narrower interval
+//! `|x| <= r_inner`, where weak pulses, precursors and tails keep nearly every contact, and
+//! the outer one ([`degree`]) on `|x| <= r`; the exact forms beyond. Each radius is a power
+//! of two, so `|x| <= r` is decided the same way in every precision and on the GPU; which
+//! formula a contact takes depends on its own `x` only, so the result of a force
+//! evaluation does not depend on how the contacts are grouped into vectors.
 
 use crate::model::ContactLaw;
 use crate::real::Real;
@@ -58,8 +61,20 @@ pub const fn degree<T: Real>() -> usize {
     }
 }
 
+/// Degree of the inner tier's polynomial in precision `T` (see [`degree`]): in f64 it
+/// serves Hertz on |x| <= 2^-8, and it costs about half the outer one.
+pub const fn inner_degree<T: Real>() -> usize {
+    match T::PRECISION {
+        crate::real::Precision::F32 => 2,
+        crate::real::Precision::F64 => 5,
+    }
+}
+
 /// The largest [`degree`].
 pub const MAX_DEGREE: usize = 9;
+
+/// The narrowest inner interval tried: `|x| <= 2^-30`.
+const NARROWEST_INNER: i32 = 30;
 
 /// The widest interval tried: `|x| <= 1/8`.
 const WIDEST: f64 = 0.125;
@@ -75,6 +90,10 @@ pub struct SmallStrain<T> {
     /// P's coefficients by ascending power, `coefficients[0] = p`; zero above the degree
     /// the interval needs (a zero leading coefficient changes no result: `fma(0, x, c) = c`).
     pub coefficients: [T; MAX_DEGREE + 1],
+    /// The inner tier: contacts with `|x| <= inner_radius` (a power of two, at most
+    /// `radius`) take these coefficients, [`inner_degree`] of them past the constant.
+    pub inner_radius: T,
+    pub inner_coefficients: [T; MAX_DEGREE + 1],
 }
 
 impl<T: Real> SmallStrain<T> {
@@ -94,25 +113,20 @@ impl<T: Real> SmallStrain<T> {
     /// Economises P for exponent `p` on `[-radius, radius]` (`radius` a power of two, at
     /// most 1/8) to the least degree whose dropped terms are at most a quarter of `T`'s
     /// rounding unit relative to P; `None` if that needs more than [`degree::<T>()`](degree).
+    /// The inner tier is the same on the widest `2^-k <= radius` that
+    /// [`inner_degree::<T>()`](inner_degree) serves (none, radius 0, if even 2^-30 needs more).
     pub fn new(p: f64, radius: f64) -> Option<SmallStrain<T>> {
-        assert!(radius > 0.0 && radius <= WIDEST && radius.log2().fract() == 0.0, "radius {radius}");
-        let unit = T::epsilon().f64() / 2.0;
-        let s = scaled_series(p, radius);
-        let cheb = to_chebyshev(&s);
-        // S keeps Chebyshev terms below `terms`; P = p + x S has degree `terms`.
-        let terms = (0..=degree::<T>()).find(|&terms| {
-            let dropped: f64 = cheb[terms..].iter().map(|a| a.abs()).sum();
-            radius * dropped <= 0.25 * unit * p
-        })?;
-        let kept = from_chebyshev(&cheb[..terms]);
-        let mut coefficients = [T::zero(); MAX_DEGREE + 1];
-        coefficients[0] = T::of(p);
-        let mut scale = 1.0;
-        for (k, &c) in kept.iter().enumerate() {
-            coefficients[k + 1] = T::of(c / scale);
-            scale *= radius;
-        }
-        Some(SmallStrain { radius: T::of(radius), coefficients })
+        let coefficients = economise::<T>(p, radius, degree::<T>())?;
+        let (inner_radius, inner_coefficients) = (-radius.log2() as i32..=NARROWEST_INNER)
+            .map(|k| 2f64.powi(-k))
+            .find_map(|r| Some((r, economise::<T>(p, r, inner_degree::<T>())?)))
+            .unwrap_or((0.0, [T::zero(); MAX_DEGREE + 1]));
+        Some(SmallStrain {
+            radius: T::of(radius),
+            coefficients,
+            inner_radius: T::of(inner_radius),
+            inner_coefficients,
+        })
     }
 
     /// The degree the interval needs (the highest non-zero coefficient).
@@ -123,12 +137,25 @@ impl<T: Real> SmallStrain<T> {
     /// `P(x)` by Horner's rule in [`degree::<T>()`](degree) fused multiply-adds.
     #[inline(always)]
     pub fn p_of(&self, x: T) -> T {
-        let c = &self.coefficients;
-        let mut acc = c[degree::<T>()];
-        for k in (0..degree::<T>()).rev() {
-            acc = acc.mul_add(x, c[k]);
-        }
-        acc
+        horner::<T>(&self.coefficients, degree::<T>(), x)
+    }
+
+    /// The inner tier's `P(x)`, in [`inner_degree::<T>()`](inner_degree) fused multiply-adds.
+    #[inline(always)]
+    pub fn inner_p_of(&self, x: T) -> T {
+        horner::<T>(&self.inner_coefficients, inner_degree::<T>(), x)
+    }
+
+    /// The inner tier's force `L x P(x)`.
+    #[inline(always)]
+    pub fn inner_force(&self, x: T, static_force: T) -> T {
+        static_force * (x * self.inner_p_of(x))
+    }
+
+    /// Whether a contact with ratio `x` takes the inner tier (false for NaN).
+    #[inline(always)]
+    pub fn inner_covers(&self, x: T) -> bool {
+        x.abs() <= self.inner_radius
     }
 
     /// `x P(x)` for `W` ratios at once, lanes innermost (so that the loop vectorises):
@@ -152,16 +179,51 @@ impl<T: Real> SmallStrain<T> {
         x.abs() <= self.radius
     }
 
-    /// The force of a contact with ratio `x`: the polynomial where it covers `x`, else
-    /// `exact`, the exact form's.
+    /// The force of a contact with ratio `x`: the inner tier's where it covers `x`, else
+    /// the outer one's where that does, else `exact`, the exact form's.
     #[inline(always)]
     pub fn force_or(&self, x: T, static_force: T, exact: T) -> T {
-        if self.covers(x) {
+        if self.inner_covers(x) {
+            self.inner_force(x, static_force)
+        } else if self.covers(x) {
             self.force(x, static_force)
         } else {
             exact
         }
     }
+}
+
+/// `c_0 + x (c_1 + x (... c_degree))` in `degree` fused multiply-adds.
+#[inline(always)]
+fn horner<T: Real>(c: &[T; MAX_DEGREE + 1], degree: usize, x: T) -> T {
+    let mut acc = c[degree];
+    for k in (0..degree).rev() {
+        acc = acc.mul_add(x, c[k]);
+    }
+    acc
+}
+
+/// P for exponent `p` on `[-radius, radius]` economised to the least degree (at most
+/// `max_degree`) whose dropped terms are at most a quarter of `T`'s rounding unit relative
+/// to P, by ascending power; `None` if `max_degree` does not suffice.
+fn economise<T: Real>(p: f64, radius: f64, max_degree: usize) -> Option<[T; MAX_DEGREE + 1]> {
+    assert!(radius > 0.0 && radius <= WIDEST && radius.log2().fract() == 0.0, "radius {radius}");
+    let unit = T::epsilon().f64() / 2.0;
+    let cheb = to_chebyshev(&scaled_series(p, radius));
+    // S keeps Chebyshev terms below `terms`; P = p + x S has degree `terms`.
+    let terms = (0..=max_degree).find(|&terms| {
+        let dropped: f64 = cheb[terms..].iter().map(|a| a.abs()).sum();
+        radius * dropped <= 0.25 * unit * p
+    })?;
+    let kept = from_chebyshev(&cheb[..terms]);
+    let mut coefficients = [T::zero(); MAX_DEGREE + 1];
+    coefficients[0] = T::of(p);
+    let mut scale = 1.0;
+    for (k, &c) in kept.iter().enumerate() {
+        coefficients[k + 1] = T::of(c / scale);
+        scale *= radius;
+    }
+    Some(coefficients)
 }
 
 /// `s_k r^k` for `S(x) = sum_k s_k x^k = sum_k C(p, k + 2) x^k`, the series of S in
@@ -242,7 +304,9 @@ mod tests {
         // Hertz needs 9 on |x| <= 1/16 in f64 and 4 in f32; p = 5/2 needs 6 on 1/64.
         let f64_hertz = SmallStrain::<f64>::for_law(ContactLaw::Hertz).unwrap();
         assert_eq!((f64_hertz.radius, f64_hertz.needed_degree()), (1.0 / 16.0, 9));
+        assert_eq!(f64_hertz.inner_radius, 1.0 / 256.0);
         let f32_hertz = SmallStrain::<f32>::for_law(ContactLaw::Hertz).unwrap();
+        assert_eq!(f32_hertz.inner_radius, 1.0 / 128.0);
         assert_eq!((f32_hertz.radius, f32_hertz.needed_degree()), (1.0 / 16.0, 4));
         assert_eq!(SmallStrain::<f64>::new(1.5, 1.0 / 32.0).unwrap().needed_degree(), 7);
         assert_eq!(SmallStrain::<f64>::new(2.5, 1.0 / 64.0).unwrap().needed_degree(), 6);
