@@ -354,10 +354,11 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
 }
 
 /// The rate at which one core can do the only work a small-strain contact cannot share:
-/// its ratio `x = u / delta` (a multiply) and the force `L x P(x)` (the polynomial's
-/// fused multiply-adds and two multiplies), over 1000-grain arrays with the vector
-/// dispatch of the small-strain path. Every covered grain-step needs exactly this, so it
-/// bounds the small-strain step from above: the FMA ceiling. The fastest of three runs.
+/// its ratio `x = u / delta` (a multiply) and the force `L x P(x)` (the inner tier's fused
+/// multiply-adds, the shortest polynomial, and two multiplies), over 1000-grain arrays
+/// with the vector dispatch of the small-strain path. Every covered grain-step needs at
+/// least this, so it bounds the small-strain step from above: the FMA ceiling. The
+/// fastest of three runs.
 pub fn measure_small_strain_ceiling(precision: Precision, passes: u64) -> Measurement {
     fn go<T: Real>(passes: u64) -> f64 {
         const N: usize = 1000;
@@ -376,7 +377,7 @@ pub fn measure_small_strain_ceiling(precision: Precision, passes: u64) -> Measur
                     x[k] = u[k] * inv_d[k];
                 }
                 let mut g = [T::zero(); N];
-                ss.forces(&x, &mut g);
+                ss.inner_forces(&x, &mut g);
                 for k in 0..n {
                     out[k] = sf[k] * g[k];
                 }

@@ -158,12 +158,13 @@ impl<T: Real> SmallStrain<T> {
         x.abs() <= self.inner_radius
     }
 
-    /// `x P(x)` for `W` ratios at once, lanes innermost (so that the loop vectorises):
-    /// the force over the static load, as [`SmallStrain::force`] computes it.
+    /// The inner tier's `x P(x)` for `W` ratios at once, lanes innermost (so that the loop
+    /// vectorises): the force over the static load, as [`SmallStrain::inner_force`]
+    /// computes it, and the least work any contact's polynomial takes.
     #[inline(always)]
-    pub fn forces<const W: usize>(&self, x: &[T; W], out: &mut [T; W]) {
+    pub fn inner_forces<const W: usize>(&self, x: &[T; W], out: &mut [T; W]) {
         for i in 0..W {
-            out[i] = x[i] * self.p_of(x[i]);
+            out[i] = x[i] * self.inner_p_of(x[i]);
         }
     }
 
