@@ -168,6 +168,45 @@ fn rk4_global(inv: Invocation) {
     check_finite_global(n);
 }
 
+// Where rk4_global_general keeps its rows: the state's psi and v, and in `scratch` the
+// stage displacements and velocities, contact forces, dampers' powers and weighted powers.
+struct RowsRk4General {
+    psi0: u32,
+    v0: u32,
+    sp0: u32,
+    sv0: u32,
+    g0: u32,
+    pc0: u32,
+    weighted0: u32,
+}
+
+// Stage 2 or 3 of rk4_global_general: the accelerations into row `a_out` and twice the
+// powers into the weighted sums, then the next stage's displacements and velocities at
+// `dt_next` (dt/2 after stage 2, dt after stage 3, with the previous stage's slopes in
+// row `a_prev`); returns the drive's power at the driven grain (0 at other threads).
+fn rk4_global_general_middle(n: u32, rows: RowsRk4General, a_out: u32, a_prev: u32, dt_next: real,
+                             signal: vec2<real>) -> real {
+    let sp0 = rows.sp0;
+    let sv0 = rows.sv0;
+    global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), rows.g0, rows.pc0, signal);
+    storageBarrier();
+    var drive_power = real(0.0);
+    for (var j = thread; j < n; j += WG) {
+        let r = global_damped_acceleration(j, rows.g0, rows.pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
+        if (j == driven_grain()) {
+            drive_power = r.z;
+        }
+        scratch[a_out + j] = r.x;
+        scratch[rows.weighted0 + j] = scratch[rows.weighted0 + j] + real(2.0) * r.y;
+        let psi = state[rows.psi0 + j];
+        let v = state[rows.v0 + j];
+        scratch[sp0 + j] = psi + dt_next * (v + coeffs[1] * scratch[a_prev + j]);
+        scratch[sv0 + j] = v + dt_next * r.x;
+    }
+    storageBarrier();
+    return drive_power;
+}
+
 // The general path (damping, drag, a drive) in global memory, stage for stage as the
 // register kernel's. The thread of the driven grain keeps the drive's stage powers.
 fn rk4_global_general(n: u32) {
@@ -188,8 +227,7 @@ fn rk4_global_general(n: u32) {
     let h6 = coeffs[2];
     let driven = driven_grain();
     var q1 = real(0.0);
-    var q2 = real(0.0);
-    var q3 = real(0.0);
+    let rows = RowsRk4General(psi0, v0, sp0, sv0, g0, pc0, weighted0);
     var signal = vec2<real>(real(0.0), real(0.0));
     for (var s = 1u; s <= run.steps; s++) {
         let ev = (s - 1u) * EVALUATIONS;
@@ -212,32 +250,8 @@ fn rk4_global_general(n: u32) {
         if (DRIVE != 0u) {
             signal = drive_at(ev + 1u);
         }
-        global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), g0, pc0, signal);
-        storageBarrier();
-        for (var j = thread; j < n; j += WG) {
-            let r = global_damped_acceleration(j, g0, pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
-            if (j == driven) {
-                q2 = r.z;
-            }
-            scratch[a2 + j] = r.x;
-            scratch[weighted0 + j] = scratch[weighted0 + j] + real(2.0) * r.y;
-            scratch[sp0 + j] = state[psi0 + j] + h2 * (state[v0 + j] + h2 * scratch[a1 + j]);
-            scratch[sv0 + j] = state[v0 + j] + h2 * r.x;
-        }
-        storageBarrier();
-        global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), g0, pc0, signal);
-        storageBarrier();
-        for (var j = thread; j < n; j += WG) {
-            let r = global_damped_acceleration(j, g0, pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
-            if (j == driven) {
-                q3 = r.z;
-            }
-            scratch[a3 + j] = r.x;
-            scratch[weighted0 + j] = scratch[weighted0 + j] + real(2.0) * r.y;
-            scratch[sp0 + j] = state[psi0 + j] + h * (state[v0 + j] + h2 * scratch[a2 + j]);
-            scratch[sv0 + j] = state[v0 + j] + h * r.x;
-        }
-        storageBarrier();
+        let q2 = rk4_global_general_middle(n, rows, a2, a1, h2, signal);
+        let q3 = rk4_global_general_middle(n, rows, a3, a2, h, signal);
         if (DRIVE != 0u) {
             signal = drive_at(ev + 2u);
         }

@@ -178,7 +178,7 @@ fn fused_step<T: Real, L: Law<T>>(
         (&mut psi[..n], &mut v[..n], &mut a1[..n], &mut a2[..n], &mut a3[..n], &mut sp[..n]);
     // Each pass is compiled twice (the small-strain and the exact forces), and LLVM would
     // then leave its closure out of line, called per grain without the caller's vector
-    // width: the exact RK4 ran 2.5x slower so.
+    // width: the exact f32 RK4 ran 4.7x slower so.
     chain.for_each_acceleration(
         psi,
         law,
