@@ -62,6 +62,15 @@ fn precisions_methods_and_kernels() -> impl Iterator<Item = (Precision, Method, 
     })
 }
 
+/// Asserts a twin's probe and snapshot deviations within the GPU's bound against the CPU
+/// (1e-12 of the peak in f64, 1e-4 in f32), and returns the bound for the test's other
+/// checks.
+fn assert_within_twin_bound(precision: Precision, method: Method, chain: usize, dev: f64, snap: f64) -> f64 {
+    let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
+    assert!(dev <= tolerance && snap <= tolerance, "{method} chain {chain}: {dev:e} / {snap:e}");
+    tolerance
+}
+
 fn probes_plan(method: Method, precision: Precision, t_end: f64) -> RunPlan {
     let mut p = with_precision(plan(method, 1e-3, t_end, vec![1, 100, 300, 499, 700], 0.01), precision);
     p.observation.snapshot_times = vec![t_end];
@@ -570,12 +579,7 @@ fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
                  {work:.2e}",
                 gpu.chain
             );
-            let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
-            assert!(
-                dev <= tolerance && snap <= tolerance,
-                "{method} chain {}: {dev:e} / {snap:e}",
-                gpu.chain
-            );
+            let tolerance = assert_within_twin_bound(precision, method, gpu.chain, dev, snap);
             assert!(
                 work <= tolerance,
                 "{method} chain {}: dissipated work off by {work:e} of E(0)",
@@ -644,12 +648,7 @@ fn driven_chains_match_their_cpu_twins_with_the_drives_work() {
                  {work:.2e}, dissipated {dissipated:.2e}",
                 gpu.chain
             );
-            let tolerance = if precision == Precision::F64 { 1e-12 } else { 1e-4 };
-            assert!(
-                dev <= tolerance && snap <= tolerance,
-                "{method} chain {}: {dev:e} / {snap:e}",
-                gpu.chain
-            );
+            let tolerance = assert_within_twin_bound(precision, method, gpu.chain, dev, snap);
             assert!(cpu.work[last] != 0.0, "chain {}: the drive did work", gpu.chain);
             assert!(
                 work <= tolerance && dissipated <= tolerance,
