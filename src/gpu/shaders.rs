@@ -85,7 +85,8 @@ impl KernelKey {
     /// Rows of `padded` values per chain in `state`: psi, v, a; on the general path the
     /// work taken so far and the power at the last evaluation, per grain; with a drive
     /// the drive's work so far and its power at the last evaluation, per thread (at each
-    /// thread's first grain; only the thread of the driven grain has them nonzero).
+    /// thread's first grain, which on the global-memory kernels is the driven grain
+    /// itself; only the thread of the driven grain has them nonzero).
     pub fn state_rows(&self) -> u32 {
         match (self.damping, self.drive) {
             (None, _) => 3,
