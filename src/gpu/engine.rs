@@ -195,7 +195,7 @@ pub struct GpuRun<'a> {
     /// Whether the kernels take small-strain forces where the plan asks for them. By
     /// default only on hardware GPUs: a software adapter (lavapipe) runs a workgroup's
     /// threads as SIMD lanes and evaluates both sides of the per-contact branch, so there
-    /// the polynomial costs on top of the exact form (measured 5-30% slower, BENCHMARKS.md);
+    /// the polynomial costs on top of the exact form (measured 18-35% slower, BENCHMARKS.md);
     /// a GPU's warp skips the side none of its threads takes. The kernels themselves are
     /// the CPU's twins either way (tests/gpu_engine.rs, on lavapipe).
     pub small_strain_kernels: bool,
@@ -316,8 +316,8 @@ impl<'a> GpuRun<'a> {
         let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
         let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
         // Small-strain forces where the CPU twin takes them (`Chain::constants_for`), on
-        // adapters where they pay; decided once per chain, since finding the polynomial
-        // economises a series, too much for every comparison of the sort.
+        // adapters where they pay; decided once per chain (it reads every static overlap),
+        // not in every comparison of the sort.
         let small_strain: Vec<bool> = chains
             .iter()
             .map(|c| {

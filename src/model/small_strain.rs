@@ -99,15 +99,42 @@ pub struct SmallStrain<T> {
 impl<T: Real> SmallStrain<T> {
     /// The polynomial of `law` on the widest interval `|x| <= 2^-k` (at most 1/8) that
     /// [`degree::<T>()`](degree) serves to full precision, or `None` where the law is not
-    /// p = k/2 (or an integer p above the degree + 1, whose P is longer).
+    /// p = k/2 (or an integer p above the degree + 1, whose P is longer). Found once per
+    /// law and precision: every chain's constants and every GPU batch ask for it, and each
+    /// search economises several series.
     pub fn for_law(law: ContactLaw) -> Option<SmallStrain<T>> {
+        type Found = ((u32, crate::real::Precision), Option<SmallStrain<f64>>);
+        static FOUND: std::sync::Mutex<Vec<Found>> = std::sync::Mutex::new(Vec::new());
         let twice_p = match law {
             ContactLaw::Hertz => 3,
             ContactLaw::HalfInteger { twice_p } => twice_p,
             ContactLaw::General { .. } => return None,
         };
-        let p = f64::from(twice_p) / 2.0;
-        (3..=12).map(|k| 2f64.powi(-k)).find_map(|r| SmallStrain::new(p, r))
+        let key = (twice_p, T::PRECISION);
+        // A poisoned lock still holds whole entries: each is pushed complete.
+        let mut found = FOUND.lock().unwrap_or_else(|e| e.into_inner());
+        let ss = match found.iter().find(|(k, _)| *k == key) {
+            Some((_, ss)) => *ss,
+            None => {
+                let p = f64::from(twice_p) / 2.0;
+                let ss = (3..=12).map(|k| 2f64.powi(-k)).find_map(|r| SmallStrain::<T>::new(p, r));
+                let ss = ss.map(|s| s.convert::<f64>());
+                found.push((key, ss));
+                ss
+            }
+        };
+        ss.map(|s| s.convert::<T>())
+    }
+
+    /// The same numbers in precision `U` (exact between f32 and f64 when `U` holds `T`'s
+    /// values, as the cache of [`SmallStrain::for_law`] uses it).
+    fn convert<U: Real>(&self) -> SmallStrain<U> {
+        SmallStrain {
+            radius: U::of(self.radius.f64()),
+            coefficients: self.coefficients.map(|c| U::of(c.f64())),
+            inner_radius: U::of(self.inner_radius.f64()),
+            inner_coefficients: self.inner_coefficients.map(|c| U::of(c.f64())),
+        }
     }
 
     /// Economises P for exponent `p` on `[-radius, radius]` (`radius` a power of two, at
