@@ -46,7 +46,8 @@ struct Dispatch {
 // [chain][padded]: eta_k of the contact below each grain
 @group(0) @binding(3) var<storage, read> contact_eta: array<real>;
 // [chain][CONST_ROWS][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the
-// grain), and with small-strain forces 1/delta, or with damping the damper's coefficient (gamma p eta_k or c) and the drag zeta
+// grain), and with small-strain forces 1/delta, or with damping the damper's coefficient
+// (gamma p eta_k or c) and the drag zeta (KernelKey::const_rows)
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
 // [chain][STATE_ROWS][padded]: psi, v, a, and with damping the work W taken so far and the
 // power at the last evaluation (the contact below the grain and the grain's drag), and
@@ -385,28 +386,42 @@ fn check_finite(psi: ptr<function, array<real, G>>, v: ptr<function, array<real,
 // workgroup's accesses between phases. Each contact force is computed once, into a
 // `scratch` row, and read by both of its grains. The values are identical to the CPU's.
 
-// Contact forces of the current chain for displacements at `base` in `state`
-// (from_scratch false) or `scratch` (true), into scratch[g0 + k].
-fn global_contact_forces(n: u32, from_scratch: bool, base: u32, g0: u32) {
+// A row of values per chain in `state` or in `scratch` (stage values live in the one,
+// the state in the other, and WGSL passes no pointers to storage buffers): .x 1 for
+// `scratch`, .y the row's first index.
+fn in_state(at: u32) -> vec2<u32> {
+    return vec2<u32>(0u, at);
+}
+
+fn in_scratch(at: u32) -> vec2<u32> {
+    return vec2<u32>(1u, at);
+}
+
+fn global_value(row: vec2<u32>, k: u32) -> real {
+    if (row.x == 1u) {
+        return scratch[row.y + k];
+    }
+    return state[row.y + k];
+}
+
+// Contact forces of the current chain for displacements in row `x`, into
+// scratch[g0 + k].
+fn global_contact_forces(n: u32, x: vec2<u32>, g0: u32) {
     let c = chain_id * CONST_ROWS * run.padded;
     for (var k = thread; k < n; k += WG) {
         var g = real(0.0);
         if (k <= last_contact) {
-            var here: real;
             var below = real(0.0);
-            if (from_scratch) {
-                here = scratch[base + k];
-                if (k + 1u < n) { below = scratch[base + k + 1u]; }
-            } else {
-                here = state[base + k];
-                if (k + 1u < n) { below = state[base + k + 1u]; }
+            if (k + 1u < n) {
+                below = global_value(x, k + 1u);
             }
             var inv_d = real(0.0);
             if (SMALL_STRAIN) {
                 inv_d = grain_const[c + 4u * run.padded + k];
             }
-            g = conservative_force(here - below, grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
-                                   grain_const[c + 3u * run.padded + k], contact_eta[chain_id * run.padded + k], inv_d);
+            g = conservative_force(global_value(x, k) - below, grain_const[c + run.padded + k],
+                                   grain_const[c + 2u * run.padded + k], grain_const[c + 3u * run.padded + k],
+                                   contact_eta[chain_id * run.padded + k], inv_d);
         }
         scratch[g0 + k] = g;
     }
@@ -437,24 +452,6 @@ fn load_chain_global(chain: u32, t: u32) -> u32 {
 // contact's total force and its damper's power into `scratch`, then each grain's
 // acceleration and power from them. The drive's work is kept at the driven grain, in
 // `state` rows 5 and 6.
-
-// A row of values per chain in `state` or in `scratch` (stage values live in the one,
-// the state in the other, and WGSL passes no pointers to storage buffers): .x 1 for
-// `scratch`, .y the row's first index.
-fn in_state(at: u32) -> vec2<u32> {
-    return vec2<u32>(0u, at);
-}
-
-fn in_scratch(at: u32) -> vec2<u32> {
-    return vec2<u32>(1u, at);
-}
-
-fn global_value(row: vec2<u32>, k: u32) -> real {
-    if (row.x == 1u) {
-        return scratch[row.y + k];
-    }
-    return state[row.y + k];
-}
 
 // The grain a drive moves or pushes (0-based).
 fn driven_grain() -> u32 {

@@ -133,28 +133,28 @@ fn rk4_global(inv: Invocation) {
     let h = coeffs[0];
     let h2 = coeffs[1];
     for (var s = 1u; s <= run.steps; s++) {
-        global_contact_forces(n, false, psi0, g0);
+        global_contact_forces(n, in_state(psi0), g0);
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
             scratch[a1 + j] = global_acceleration(j, g0);
             scratch[sp0 + j] = state[psi0 + j] + h2 * state[v0 + j];
         }
         storageBarrier();
-        global_contact_forces(n, true, sp0, g0);
+        global_contact_forces(n, in_scratch(sp0), g0);
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
             scratch[a2 + j] = global_acceleration(j, g0);
             scratch[sp0 + j] = state[psi0 + j] + h2 * (state[v0 + j] + h2 * scratch[a1 + j]);
         }
         storageBarrier();
-        global_contact_forces(n, true, sp0, g0);
+        global_contact_forces(n, in_scratch(sp0), g0);
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
             scratch[a3 + j] = global_acceleration(j, g0);
             scratch[sp0 + j] = state[psi0 + j] + h * (state[v0 + j] + h2 * scratch[a2 + j]);
         }
         storageBarrier();
-        global_contact_forces(n, true, sp0, g0);
+        global_contact_forces(n, in_scratch(sp0), g0);
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
             let a4 = global_acceleration(j, g0);

@@ -172,7 +172,7 @@ fn verlet_global(inv: Invocation) {
     global_open(n, psi0, v0, a0);
     storageBarrier();
     for (var s = 1u; s <= run.steps; s++) {
-        global_contact_forces(n, false, psi0, g0);
+        global_contact_forces(n, in_state(psi0), g0);
         storageBarrier();
         let step = run.first_step + s;
         let whole = step % run.sample_stride == 0u || s == run.steps;
