@@ -343,11 +343,11 @@ impl<T: Real> ChainConstants<T> {
 
     /// [`ChainConstants::for_each_acceleration`] with small-strain forces, [`BLOCK`]
     /// contacts at a time (the rest in blocks of 8, the last few one by one): a block
-    /// whose contacts the polynomial all covers (most of a chain, most of the time)
-    /// evaluates it alone, one none of whose contacts it covers the exact forms alone, a
-    /// mixed one both, each contact keeping its own. So each contact's force is the
-    /// function of its own state that [`SmallStrain::force_or`] computes, whatever the
-    /// blocks (tests/cpu_simd.rs).
+    /// whose contacts the inner tier all covers (most of a chain, most of the time)
+    /// evaluates it alone; one it does not takes the outer tier too, and the exact forms
+    /// if that does not cover them all either, each contact keeping the formula its own x
+    /// selects. So each contact's force is the function of its own state that
+    /// [`SmallStrain::force_or`] computes, whatever the blocks (tests/cpu_simd.rs).
     #[inline(always)]
     fn for_each_acceleration_small_strain<L: Law<T>>(
         &self,
@@ -393,8 +393,7 @@ impl<T: Real> ChainConstants<T> {
         g_above: T,
         then: &mut impl FnMut(usize, T, &mut T),
     ) -> T {
-        let xs: &[T; B] = x[j0..j0 + B].try_into().expect("a whole block");
-        let below: &[T; B] = x[j0 + 1..j0 + B + 1].try_into().expect("a whole block");
+        let (xs, below) = (whole::<T, B>(x, j0), whole::<T, B>(x, j0 + 1));
         let (inv, loads) = (whole::<T, B>(&self.inv_delta, j0), whole::<T, B>(&self.static_force, j0));
         // The inner tier for every contact with the count of those it covers, in one
         // loop (a count vectorises; a float min/max would not, for its NaN rule); the
