@@ -391,7 +391,7 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     let table = String::from_utf8_lossy(&o.stdout);
     for line in [
         "f32: native Verlet on one thread, exact forces, reaches",
-        "f32: native Verlet on one thread, small-strain forces, reaches",
+        "f32: native CPU runs keep the exact forms",
         "f32: the exact-force Verlet kernel at 4096 x 2000 reaches",
         "f64: native Verlet on one thread, exact forces, reaches",
         "f64: native Verlet on one thread, small-strain forces, reaches",
@@ -409,15 +409,28 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
             .map(|r| r[col("path")].to_string())
             .collect()
     };
-    let mut expected: Vec<&str> = vec!["plain-noflush", "plain-loop", "ceiling", "fma-ceiling"];
-    for _ in ["verlet", "rk4"] {
-        // Each path with the exact forces beside the small-strain ones.
-        expected.extend(["cpu-exact", "cpu-exact", "cpu", "cpu", "gpu-exact", "gpu", "gpu-exact", "gpu"]);
-    }
-    expected.push("gpu-ceiling");
-    assert_eq!(paths("f32"), expected);
+    // Each path with the exact forces beside the small-strain ones, but for the CPU in
+    // f32, which takes the exact forms either way (and so has no FMA ceiling either).
+    let expected = |small_strain_cpu: bool| {
+        let mut expected: Vec<&str> = vec!["plain-noflush", "plain-loop", "ceiling"];
+        if small_strain_cpu {
+            expected.push("fma-ceiling");
+        }
+        for _ in ["verlet", "rk4"] {
+            let cpu: &[&str] = if small_strain_cpu {
+                &["cpu-exact", "cpu-exact", "cpu", "cpu"]
+            } else {
+                &["cpu-exact", "cpu-exact"]
+            };
+            expected.extend(cpu);
+            expected.extend(["gpu-exact", "gpu", "gpu-exact", "gpu"]);
+        }
+        expected.push("gpu-ceiling");
+        expected
+    };
+    assert_eq!(paths("f32"), expected(false));
     if ctx.supports_f64() {
-        assert_eq!(paths("f64"), expected);
+        assert_eq!(paths("f64"), expected(true));
     }
     for row in &rows {
         assert_eq!(&row[col("card")], ctx.describe(), "every row names the card");

@@ -4,6 +4,7 @@
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::model::Forces;
+use gchain::simulate::cpu;
 use gchain::throughput::{
     backend_name, cpu_device, fastest, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
     measure_small_strain_ceiling, measure_sqrt_div_ceiling, GpuTuning, Measurement,
@@ -58,12 +59,25 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         // The ceiling: one core doing nothing but each grain-step's sqrt and division.
         let ceiling = measure_sqrt_div_ceiling(precision, steps(1, grains));
         let per_core_ceiling = ceiling.rate();
-        // And the small-strain path's: one core doing nothing but each grain-step's
+        let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling];
+        // The forces the native CPU path takes by default: where that is the exact forms
+        // (f32), its small-strain rows would measure the same code again.
+        let cpu_default = cpu::forces_taken(Method::Verlet, precision, Forces::SmallStrain);
+        let cpu_forces: &[Forces] = match cpu_default {
+            Forces::SmallStrain => &[Forces::Exact, Forces::SmallStrain],
+            Forces::Exact => &[Forces::Exact],
+        };
+        // And the small-strain path's ceiling: one core doing nothing but each grain-step's
         // polynomial, in fused multiply-adds.
-        let fma_ceiling = measure_small_strain_ceiling(precision, steps(1, grains));
-        let per_core_fma_ceiling = fma_ceiling.rate();
-        let mut set =
-            vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling, fma_ceiling];
+        let per_core_fma_ceiling = match cpu_default {
+            Forces::SmallStrain => {
+                let fma_ceiling = measure_small_strain_ceiling(precision, steps(1, grains));
+                let rate = fma_ceiling.rate();
+                set.push(fma_ceiling);
+                Some(rate)
+            }
+            Forces::Exact => None,
+        };
         let gpu = gpu.as_ref().filter(|ctx| precision == Precision::F32 || ctx.supports_f64());
         let tuning = GpuTuning {
             steps_per_dispatch: a.steps_per_dispatch,
@@ -75,7 +89,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         for method in [Method::Verlet, Method::Rk4] {
             // Each path with the exact forces (the previous code) beside the small-strain
             // ones, measured one after the other.
-            for forces in [Forces::Exact, Forces::SmallStrain] {
+            for &forces in cpu_forces {
                 // The one-thread row is the numerator of the per-core ratio: timed like
                 // its denominator, the plain loop, as the fastest of three runs.
                 set.push(fastest(3, || {
@@ -125,12 +139,11 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                 .find(|m| m.backend == backend && m.method == method && m.device == cpu_device(n))
                 .map(|m| m.rate())
         };
-        let cpu_all = [
-            cpu_rate(Forces::SmallStrain, Method::Verlet, threads),
-            cpu_rate(Forces::SmallStrain, Method::Rk4, threads),
-        ];
+        let cpu_all =
+            [cpu_rate(cpu_default, Method::Verlet, threads), cpu_rate(cpu_default, Method::Rk4, threads)];
         let one_thread_verlet = cpu_rate(Forces::Exact, Method::Verlet, 1);
-        let one_thread_small_strain = cpu_rate(Forces::SmallStrain, Method::Verlet, 1);
+        let one_thread_small_strain =
+            per_core_fma_ceiling.zip(cpu_rate(Forces::SmallStrain, Method::Verlet, 1));
         for m in set {
             let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
             let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
@@ -161,11 +174,15 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                 100.0 * r / per_core_ceiling
             );
         }
-        if let Some(r) = one_thread_small_strain {
-            println!(
+        match one_thread_small_strain {
+            Some((ceiling, r)) => println!(
                 "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
-                100.0 * r / per_core_fma_ceiling
-            );
+                100.0 * r / ceiling
+            ),
+            None if cpu_default == Forces::Exact => println!(
+                "{precision}: native CPU runs keep the exact forms (measured faster there); small-strain rows are the GPU's"
+            ),
+            None => {}
         }
         if let (Some(ceiling), Some((r, timed))) = (gpu_ceiling, gpu_verlet) {
             println!(

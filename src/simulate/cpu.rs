@@ -85,6 +85,18 @@ enum Stepper<T: Real> {
     Adaptive(Box<BulirschStoer<T>>),
 }
 
+/// The forces a CPU run with `method` in `precision` evaluates when `asked` is asked for.
+/// Bulirsch-Stoer, the reference, keeps the exact forms; so does f32, whose exact loops
+/// (16 lanes, one pass) measured faster than the blocks of the polynomial in both fixed-step
+/// schemes on the development CPU (BENCHMARKS.md, "Small-strain forces").
+pub fn forces_taken(method: Method, precision: crate::real::Precision, asked: Forces) -> Forces {
+    if method == Method::Bs || precision == crate::real::Precision::F32 {
+        Forces::Exact
+    } else {
+        asked
+    }
+}
+
 /// Runs one chain in precision `T`; `None` if `stop` was set before it finished.
 pub fn run_chain_in<T: Real>(
     chain: &Chain,
@@ -93,12 +105,8 @@ pub fn run_chain_in<T: Real>(
     stop: Option<&AtomicBool>,
 ) -> Option<ChainRecord> {
     let integration = &plan.integration;
-    // Bulirsch-Stoer, the reference, keeps the exact forms; so does f32, whose exact
-    // loops (16 lanes, one pass) measured faster than the blocks of the polynomial in both
-    // schemes on the development CPU (BENCHMARKS.md, "Small-strain forces").
-    let exact_only = integration.method == Method::Bs || T::PRECISION == crate::real::Precision::F32;
-    let forces = if exact_only { Forces::Exact } else { integration.forces };
-    let constants = chain.constants_for::<T>(forces);
+    let constants =
+        chain.constants_for::<T>(forces_taken(integration.method, T::PRECISION, integration.forces));
     let (psi, v) = chain.initial_state::<T>();
     let mut state = State::new(psi, v);
     let mut stepper = match integration.method {
