@@ -699,7 +699,7 @@ fn a_general_chain_runs_from_flags_and_its_run_toml_resumes_it() {
     assert_eq!(&rows[1][column("taper")], "0.001");
     assert_eq!(&rows[1][column("drive")], "bottom:displacement:gaussian:0.0001:0.5:0.1");
     let err = stderr(&o);
-    assert!(err.contains("max |E+W-W_drive-E(0)|/E(0)"), "{err}");
+    assert!(err.contains("max |E+W-work-E(0)|/max(E(0), |work|)"), "{err}");
     let again = gchain(&[&args[..], &["--resume"]].concat());
     assert!(again.status.success(), "{}", stderr(&again));
 }

@@ -326,6 +326,35 @@ fn damped_and_driven_verlet_and_rk4_converge_to_bulirsch_stoer_at_orders_two_and
 }
 
 #[test]
+fn a_drive_only_chain_takes_its_tolerance_from_the_drive_and_bulirsch_stoer_matches_rk4() {
+    // No kick: the chain starts at rest and the displacement-driven top wall alone moves
+    // it. Bulirsch-Stoer's absolute tolerance scales with the wall's speed (with the kick's,
+    // zero, every step was refused down to underflow); its probes then agree with RK4's.
+    let spec = ChainSpec {
+        grains: 50,
+        impulse: 0.0,
+        impurities: Impurities { count: 0, ..Impurities::default() },
+        precompression: 1.0,
+        drive: Some(Drive {
+            end: End::Top,
+            kind: DriveKind::Displacement,
+            signal: Signal::Gaussian { amplitude: 1e-3, center: 0.5, width: 0.1 },
+        }),
+        ..ChainSpec::default()
+    };
+    let chain = common::chain(&spec);
+    let speed = 1e-3 * (-0.5f64).exp() / 0.1;
+    assert!((chain.velocity_scale() - speed).abs() <= 1e-15 * speed, "{}", chain.velocity_scale());
+    let bs = run(&spec, &plan(Method::Bs, 1e-3, 1.5, vec![1, 25, 50], 0.01));
+    let rk4 = run(&spec, &plan(Method::Rk4, 1e-3, 1.5, vec![1, 25, 50], 0.01));
+    let peak = rk4.probe_v.iter().flatten().fold(0.0f64, |m, v| m.max(v.abs()));
+    assert!(peak > 0.1 * speed, "the drive moved the chain: peak {peak:e}");
+    let dev = common::record_deviation(&bs, &rk4);
+    println!("drive-only chain: BS against RK4 (dt = 1e-3) {dev:.2e} of the peak");
+    assert!(dev < 1e-6, "{dev:e}");
+}
+
+#[test]
 fn energy_balances_with_dampers_drag_and_drive_as_each_scheme_promises() {
     // E(t) + W(t) - W_drive(t) = E(0): second order for Verlet (the trapezoidal work
     // over its evaluations), fourth for RK4, to the tolerance for BS.

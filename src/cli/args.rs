@@ -545,7 +545,7 @@ pub struct RunArgs {
     /// Relative tolerance of bs.
     #[arg(long, default_value_t = 1e-10, allow_negative_numbers = true)]
     pub rtol: f64,
-    /// Absolute tolerance of bs [default: rtol * |impulse|].
+    /// Absolute tolerance of bs [default: rtol * the largest kick, or the drive's speed].
     #[arg(long, allow_negative_numbers = true)]
     pub atol: Option<f64>,
     /// End time.

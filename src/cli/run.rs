@@ -87,7 +87,7 @@ fn balance_label(spec: &gchain::model::ChainSpec) -> &'static str {
     match (spec.damping.is_none(), spec.drive.is_none()) {
         (true, true) => "max |dE|/E",
         (false, true) => "max |E+W-E(0)|/E(0)",
-        _ => "max |E+W-W_drive-E(0)|/E(0)",
+        _ => "max |E+W-work-E(0)|/max(E(0), |work|)",
     }
 }
 

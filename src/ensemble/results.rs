@@ -90,16 +90,19 @@ impl ChainResult {
         self.failure.is_none()
     }
 
-    /// The energy balance's error, max_t |E(t) + W(t) - W_drive(t) - E(0)| / |E(0)|
-    /// (absolute where E(0) = 0), if energy was recorded; W and W_drive are zero for a
-    /// conservative chain, where this is the energy drift.
+    /// The energy balance's error, max_t |E(t) + W(t) - W_drive(t) - E(0)| relative to the
+    /// run's energy scale, max(|E(0)|, max_t |W_drive(t)|) (absolute where that is 0), if
+    /// energy was recorded; W and W_drive are zero for a conservative chain, where this is
+    /// the energy drift. The drive's work enters the scale because a chain the drive alone
+    /// moves starts with E(0) = 0, or rounding's worth of it.
     pub fn energy_drift(&self) -> Option<f64> {
         let e0 = *self.energy.first()?;
         let at = |i: usize| {
             self.dissipated.get(i).copied().unwrap_or(0.0) - self.work.get(i).copied().unwrap_or(0.0)
         };
         let drift = self.energy.iter().enumerate().map(|(i, x)| (x + at(i) - e0).abs()).fold(0.0, f64::max);
-        Some(if e0 != 0.0 { drift / e0.abs() } else { drift })
+        let scale = self.work.iter().fold(e0.abs(), |m, w| m.max(w.abs()));
+        Some(if scale != 0.0 { drift / scale } else { drift })
     }
 }
 

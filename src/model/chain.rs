@@ -151,6 +151,20 @@ impl Chain {
         c
     }
 
+    /// The scale of the chain's motion: its largest kick, or the speed its drive gives
+    /// ([`crate::model::Drive::velocity_scale`]) if that is larger. A drive-only chain starts
+    /// at rest, and this is what its tolerances and checks take as their scale.
+    pub fn velocity_scale(&self) -> f64 {
+        let drive = self.spec.drive.as_ref().map(|d| {
+            let grain = match d.end {
+                End::Top => 0,
+                End::Bottom => self.grains() - 1,
+            };
+            d.velocity_scale(self.mass[grain])
+        });
+        self.spec.largest_kick().max(drive.unwrap_or(0.0))
+    }
+
     /// Whether the small-strain polynomial serves this chain: every static overlap
     /// positive (x = u / delta is defined) and a conservative chain (the damped path keeps
     /// the exact forces).

@@ -295,6 +295,29 @@ impl Signal {
         }
     }
 
+    /// The largest |s(t)| and |s'(t)| the signal takes.
+    pub fn peaks(&self) -> (f64, f64) {
+        use std::f64::consts::PI;
+        match self {
+            Signal::Sine { amplitude, frequency } => {
+                (amplitude.abs(), amplitude.abs() * 2.0 * PI * frequency)
+            }
+            // |s'| is largest one width from the centre: A e^(-1/2) / w.
+            Signal::Gaussian { amplitude, width, .. } => {
+                (amplitude.abs(), amplitude.abs() * (-0.5f64).exp() / width)
+            }
+            Signal::HalfSine { amplitude, duration } => (amplitude.abs(), amplitude.abs() * PI / duration),
+            Signal::Samples { t, value, .. } => {
+                let peak = value.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+                let slope = t
+                    .windows(2)
+                    .zip(value.windows(2))
+                    .fold(0.0, |m: f64, (t, v)| m.max(((v[1] - v[0]) / (t[1] - t[0])).abs()));
+                (peak, slope)
+            }
+        }
+    }
+
     /// The shortest time scale the signal has, to be resolved by the step and the sampling.
     pub fn time_scale(&self) -> f64 {
         match self {
@@ -355,6 +378,19 @@ pub struct Drive {
     pub end: End,
     pub kind: DriveKind,
     pub signal: Signal,
+}
+
+impl Drive {
+    /// The scale of the velocities the drive gives a chain whose driven grain has mass
+    /// `mass`: a moving wall's largest speed, or for a force the speed its peak gives that
+    /// grain over the signal's time scale (the impulse of one pulse).
+    pub fn velocity_scale(&self, mass: f64) -> f64 {
+        let (peak, rate) = self.signal.peaks();
+        match self.kind {
+            DriveKind::Displacement => rate,
+            DriveKind::Force => peak * self.signal.time_scale() / mass,
+        }
+    }
 }
 
 /// `GRAIN:V`, as `--kick` reads it.

@@ -114,7 +114,7 @@ pub fn run_chain_in<T: Real>(
         Method::Rk4 => Stepper::Fixed(Box::new(Rk4::new(&constants, integration.dt))),
         Method::Bs => Stepper::Adaptive(Box::new(BulirschStoer::new(
             chain.grains(),
-            plan.tolerance(chain.spec.largest_kick()),
+            plan.tolerance(chain.velocity_scale()),
             integration.dt,
         ))),
     };

@@ -17,9 +17,10 @@ pub struct Integration {
     pub precision: Precision,
     /// Fixed step of Verlet and RK4 \[time\]; first guess for Bulirsch-Stoer. Default 1e-3.
     pub dt: f64,
-    /// Tolerances of Bulirsch-Stoer. Default rtol 1e-10, atol = rtol |v_i|.
+    /// Tolerances of Bulirsch-Stoer. Default rtol 1e-10, atol = rtol times each chain's
+    /// velocity scale (its largest kick, or its drive's speed: `Chain::velocity_scale`).
     pub rtol: f64,
-    /// Absolute tolerance; `None` means `rtol * |v_i|` of each chain.
+    /// Absolute tolerance; `None` means `rtol` times each chain's velocity scale.
     pub atol: Option<f64>,
     /// End time \[time\]. Default 20.
     pub t_end: f64,
@@ -140,7 +141,7 @@ impl RunPlan {
                 ));
             }
             if let Some(atol) = i.atol {
-                positive("atol", atol, "it defaults to rtol * |v_i|")?;
+                positive("atol", atol, "it defaults to rtol times the chain's largest kick or drive speed")?;
             }
         } else {
             whole_multiple("sample-dt", o.sample_dt, i.dt)?;
@@ -224,10 +225,11 @@ impl RunPlan {
         Ok(())
     }
 
-    /// The tolerance for a chain kicked with `impulse`.
-    pub fn tolerance(&self, impulse: f64) -> Tolerance {
+    /// The tolerance for a chain whose motion has velocity scale `scale`
+    /// (`Chain::velocity_scale`).
+    pub fn tolerance(&self, scale: f64) -> Tolerance {
         let rtol = self.integration.rtol;
-        let atol = self.integration.atol.unwrap_or(rtol * impulse.abs().max(f64::MIN_POSITIVE));
+        let atol = self.integration.atol.unwrap_or(rtol * scale.abs().max(f64::MIN_POSITIVE));
         Tolerance { rtol, atol }
     }
 

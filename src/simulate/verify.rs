@@ -48,8 +48,7 @@ pub struct Verification {
 pub fn pick_chains(chains: &[Chain], k: usize) -> Vec<usize> {
     let n = chains.len();
     let mut picks: Vec<usize> = Vec::new();
-    let strongest =
-        (0..n).max_by(|&a, &b| chains[a].spec.largest_kick().total_cmp(&chains[b].spec.largest_kick()));
+    let strongest = (0..n).max_by(|&a, &b| chains[a].velocity_scale().total_cmp(&chains[b].velocity_scale()));
     let longest = (0..n).max_by_key(|&i| chains[i].grains());
     for c in [Some(0), n.checked_sub(1), strongest, longest].into_iter().flatten() {
         if picks.len() < k && !picks.contains(&c) {
@@ -107,7 +106,7 @@ pub fn verify_chain(chain: &Chain, plan: &RunPlan, record: &ChainRecord) -> Veri
     let twin = cpu::run_chain(chain, &twin_plan, record.chain);
     twin_plan.integration.precision = Precision::F64;
     let twin64 = cpu::run_chain(chain, &twin_plan, record.chain);
-    let floor = PULSE_FLOOR * chain.spec.largest_kick();
+    let floor = PULSE_FLOOR * chain.velocity_scale();
     let (dev, compared) = deviation(record, &reference, floor);
     let (expected, _) = deviation(&twin, &reference, floor);
     let (truncation, _) = deviation(&twin64, &reference, floor);
