@@ -106,14 +106,15 @@ fn summarise(done: &RunOutcome) {
     for c in r.chains.iter().take(shown) {
         let spec = &r.specs[c.chain];
         if let (Some(e), Some(drift)) = (c.energy.first(), c.energy_drift()) {
+            let blocks: Vec<String> =
+                spec.all_blocks().map(|b| format!("{}x{} at {}", b.count, b.mass, b.depth)).collect();
+            let impurities = if blocks.is_empty() { "none".to_string() } else { blocks.join(", ") };
             eprintln!(
-                "  chain {}: N={} v_i={} impurities {}x{} at {}: energy {:.6e}, {} = {:.2e}",
+                "  chain {}: N={} v_i={} impurities {}: energy {:.6e}, {} = {:.2e}",
                 c.chain,
                 spec.grains,
                 spec.impulse,
-                spec.impurities.count,
-                spec.impurities.mass,
-                spec.impurities.depth,
+                impurities,
                 e,
                 balance_label(spec),
                 drift

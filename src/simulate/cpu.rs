@@ -146,7 +146,10 @@ pub fn run_chain_in<T: Real>(
                 BsFailure::StepUnderflow { time, step } => Failure {
                     time,
                     grain: 0,
-                    what: format!("Bulirsch-Stoer step size underflow (h = {step:e})"),
+                    what: format!(
+                        "Bulirsch-Stoer step size underflow (h = {step:e}): its tolerance cannot be met; \
+                         loosen --rtol or --atol (atol defaults to rtol times the largest kick or drive speed)"
+                    ),
                 },
             });
             break;
