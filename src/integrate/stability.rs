@@ -6,8 +6,9 @@
 //! `omega dt < 2`, classical RK4 for `omega dt < 2.785` (its stability interval on the
 //! imaginary axis is 2 sqrt 2).
 //!
-//! The compression `u` a contact reaches is estimated from the impulse: two grains of the
-//! lightest mass meeting at `v_i` store their relative kinetic energy
+//! The compression `u` a contact reaches is estimated from the impulse (the chain's velocity
+//! scale: its largest kick, or its drive's speed if larger): two grains of the lightest mass
+//! meeting at `v_i` store their relative kinetic energy
 //! `(m/2) v_i^2 / 2 = eta u^(p+1) / (p+1)`. For p > 1 the stiffness grows with
 //! compression, so this bounds the dynamic stiffness of a pulse that does not focus.
 //!
@@ -23,7 +24,7 @@ pub fn max_angular_frequency(chain: &Chain) -> f64 {
     let p = chain.spec.exponent;
     let eta_max = chain.eta.iter().cloned().fold(chain.spec.eta, f64::max);
     let m_min = chain.mass.iter().cloned().fold(f64::INFINITY, f64::min);
-    let v = chain.spec.largest_kick();
+    let v = chain.velocity_scale();
     let kick = ((p + 1.0) * 0.5 * m_min * v * v / (2.0 * eta_max)).powf(1.0 / (p + 1.0));
     let stiffness = |k: usize| p * chain.eta[k] * (chain.delta[k] + kick).powf(p - 1.0);
     let n = chain.grains();
@@ -62,5 +63,20 @@ mod tests {
         let chain = Chain::new(&ChainSpec::default()).unwrap();
         let limit = stable_dt_limit(&chain, Method::Verlet).unwrap();
         assert!(limit > 1e-3 && limit < 1e-2, "limit {limit}");
+    }
+
+    #[test]
+    fn a_fast_drive_lowers_the_limit_as_a_kick_of_its_speed_would() {
+        use crate::model::{Drive, DriveKind, End, Signal};
+        let rest = ChainSpec { impulse: 0.0, ..ChainSpec::default() };
+        let signal = Signal::Sine { amplitude: 0.1, frequency: 10.0 / (2.0 * std::f64::consts::PI) };
+        let drive = Drive { end: End::Top, kind: DriveKind::Displacement, signal };
+        let driven = ChainSpec { drive: Some(drive), precompression: 1.0, ..rest.clone() };
+        let kicked = ChainSpec { impulse: 1.0, precompression: 1.0, ..rest };
+        let limit = |spec: &ChainSpec| stable_dt_limit(&Chain::new(spec).unwrap(), Method::Verlet).unwrap();
+        let at_rest = ChainSpec { drive: None, ..driven.clone() };
+        // The wall's largest speed is 0.1 x 10 = 1: the bound of a kick of 1.
+        assert!(limit(&driven) < limit(&at_rest), "{} vs {}", limit(&driven), limit(&at_rest));
+        assert!((limit(&driven) - limit(&kicked)).abs() <= 1e-12 * limit(&kicked));
     }
 }
