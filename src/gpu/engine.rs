@@ -19,7 +19,7 @@ use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
 use crate::gpu::shaders::KernelKey;
 use crate::integrate::Method;
 use crate::model::energy::total_energy;
-use crate::model::{Chain, ContactLaw, End, Forces, Signal, SmallStrain};
+use crate::model::{Chain, ContactLaw, Forces, Signal, SmallStrain};
 use crate::real::{Precision, Real};
 use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{ChainRecord, Failure};
@@ -819,7 +819,7 @@ fn pack<T: Real>(
             }
             if let (Some((end, _)), true) = (key.drive, state_rows > 5) {
                 // The drive's power at t = 0, at the first grain of the driven grain's thread.
-                let grain = if end == End::Top { 0 } else { n - 1 };
+                let grain = end.grain(n);
                 let g = key.grains_per_thread as usize;
                 state[6 * np + grain / g * g] = T::of(power.drive);
             }

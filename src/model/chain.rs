@@ -155,13 +155,7 @@ impl Chain {
     /// ([`crate::model::Drive::velocity_scale`]) if that is larger. A drive-only chain starts
     /// at rest, and this is what its tolerances and checks take as their scale.
     pub fn velocity_scale(&self) -> f64 {
-        let drive = self.spec.drive.as_ref().map(|d| {
-            let grain = match d.end {
-                End::Top => 0,
-                End::Bottom => self.grains() - 1,
-            };
-            d.velocity_scale(self.mass[grain])
-        });
+        let drive = self.spec.drive.as_ref().map(|d| d.velocity_scale(self.mass[d.end.grain(self.grains())]));
         self.spec.largest_kick().max(drive.unwrap_or(0.0))
     }
 

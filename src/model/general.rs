@@ -230,6 +230,16 @@ pub enum End {
     Bottom,
 }
 
+impl End {
+    /// The grain (0-based) a drive at this end of a chain of `grains` moves or pushes.
+    pub fn grain(self, grains: usize) -> usize {
+        match self {
+            End::Top => 0,
+            End::Bottom => grains - 1,
+        }
+    }
+}
+
 /// What a drive prescribes.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
