@@ -182,7 +182,8 @@ impl ChainSpec {
             .chain(self.kicks.iter().copied())
     }
 
-    /// The largest initial speed, the scale of the motion.
+    /// The largest initial speed (with a drive, `Chain::velocity_scale` is the scale of
+    /// the motion).
     pub fn largest_kick(&self) -> f64 {
         self.all_kicks().map(|k| k.velocity.abs()).fold(0.0, f64::max)
     }

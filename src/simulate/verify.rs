@@ -48,7 +48,9 @@ pub struct Verification {
 pub fn pick_chains(chains: &[Chain], k: usize) -> Vec<usize> {
     let n = chains.len();
     let mut picks: Vec<usize> = Vec::new();
-    let strongest = (0..n).max_by(|&a, &b| chains[a].velocity_scale().total_cmp(&chains[b].velocity_scale()));
+    // Each chain's scale once (a sampled drive's is a pass over its samples), not per comparison.
+    let strongest =
+        (0..n).map(|i| (i, chains[i].velocity_scale())).max_by(|a, b| a.1.total_cmp(&b.1)).map(|(i, _)| i);
     let longest = (0..n).max_by_key(|&i| chains[i].grains());
     for c in [Some(0), n.checked_sub(1), strongest, longest].into_iter().flatten() {
         if picks.len() < k && !picks.contains(&c) {
