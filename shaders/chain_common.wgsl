@@ -4,7 +4,8 @@
 //   const TINY: real;  const DAMPING: u32;  const STATE_ROWS: u32;  const CONST_ROWS: u32;
 //   const DRIVE: u32;  const EVALUATIONS: u32;  const SMALL_STRAIN: bool;
 //   const SS_RADIUS: real;  const SS_INNER_RADIUS: real;  fn small_strain_p(x: real) -> real;
-//   fn small_strain_inner_p(x: real) -> real;
+//   fn small_strain_inner_p(x: real) -> real;  alias edge = real | vec2<real>;
+//   fn edge_of(x: real, v: real) -> edge;  fn edge_x(e: edge) -> real;  fn edge_v(e: edge) -> real;
 // (G grains per thread, WG threads per chain, p = TWICE_P / 2, DAMPING 0 for the
 // conservative path, 1 for the general one with the hertz damping law, 2 with the linear
 // one; rows per chain of `state` and `grain_const`; DRIVE 0 for none, 1 top displacement,
@@ -13,10 +14,19 @@
 //
 // One workgroup integrates one chain. Thread t owns grains t*G .. t*G+G-1 (0-based) and
 // keeps their state and constants in private arrays (registers). Each force evaluation
-// exchanges every thread's first and last displacement with its neighbours
-// (`exchange_edges`, from halo_workgroup.wgsl or halo_subgroup.wgsl, appended after this
-// file); a thread recomputes the contact above its first grain itself rather than
-// waiting for its neighbour's force.
+// exchanges every thread's first and last edge with its neighbours (`exchange_edges`,
+// from halo_workgroup.wgsl or halo_subgroup.wgsl, appended after this file); a thread
+// recomputes the contact above its first grain itself rather than waiting for its
+// neighbour's force. An edge is a displacement, and on the general path, whose dampers
+// need the velocities too, a (displacement, velocity) pair: one exchange (one barrier)
+// per evaluation on either path.
+
+// What one halo exchange brings a thread: the edge of the grain above its first grain and
+// of the grain below its last.
+struct Halo {
+    above: edge,
+    below: edge,
+}
 
 struct Dispatch {
     // Steps advanced by this dispatch.
@@ -47,11 +57,14 @@ struct Dispatch {
 @group(0) @binding(3) var<storage, read> contact_eta: array<real>;
 // [chain][CONST_ROWS][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the
 // grain), and with small-strain forces 1/delta, or with damping the damper's coefficient
-// (gamma p eta_k or c) and the drag zeta (KernelKey::const_rows)
+// (gamma p eta_k or c) and the drag zeta (the chain's one value, read at grain 0)
+// (KernelKey::const_rows)
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
 // [chain][STATE_ROWS][padded]: psi, v, a, and with damping the work W taken so far and the
-// power at the last evaluation (the contact below the grain and the grain's drag), and
-// with a drive its work and power (KernelKey::state_rows)
+// power at the last evaluation (by the contacts below the grains and their drag), each
+// thread's at its first grain (each grain's in the global-memory kernels), and with a
+// drive its work and power, at the first grain of the driven grain's thread
+// (KernelKey::state_rows)
 @group(0) @binding(5) var<storage, read_write> state: array<real>;
 // [chain][probe][sample][2]: v, psi
 @group(0) @binding(6) var<storage, read_write> samples: array<real>;
@@ -72,7 +85,8 @@ var<private> static_force: array<real, G>;
 var<private> inv_delta: array<real, G>;
 var<private> eta: array<real, G>;
 var<private> damp: array<real, G>;
-var<private> drag: array<real, G>;
+// The drag zeta, one for the whole chain.
+var<private> drag: real;
 // Constants of the contact above this thread's first grain.
 var<private> halo_delta: real;
 var<private> halo_sqrt_delta: real;
@@ -177,7 +191,6 @@ fn load_chain(chain: u32, t: u32) {
         }
         if (DAMPING != 0u) {
             damp[i] = grain_const[c + 4u * run.padded + j];
-            drag[i] = grain_const[c + 5u * run.padded + j];
         }
     }
     halo_delta = real(0.0);
@@ -186,6 +199,9 @@ fn load_chain(chain: u32, t: u32) {
     halo_eta = real(0.0);
     halo_inv_delta = real(0.0);
     halo_damp = real(0.0);
+    if (DAMPING != 0u) {
+        drag = grain_const[c + 5u * run.padded];
+    }
     if (t > 0u) {
         let j = first_grain - 1u;
         halo_delta = grain_const[c + run.padded + j];
@@ -203,9 +219,9 @@ fn load_chain(chain: u32, t: u32) {
 
 // Accelerations of this thread's grains for displacements `psi`; one halo exchange.
 fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
-    let edges = exchange_edges((*psi)[0], (*psi)[G - 1u]);
-    let above = edges.x;
-    let below = edges.y;
+    let halo = exchange_edges(edge_of((*psi)[0], real(0.0)), edge_of((*psi)[G - 1u], real(0.0)));
+    let above = edge_x(halo.above);
+    let below = edge_x(halo.below);
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
         g_above = conservative_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force, halo_eta,
@@ -257,28 +273,30 @@ fn drive_at(ev: u32) -> vec2<real> {
 }
 
 // Accelerations of this thread's grains for displacements `psi` and velocities `vel`
-// at force evaluation `ev`, with damping, drag and drive, and the power each grain's
-// contact below and drag take (the first grain's also a driven top wall's damper), into
-// `power`; returns the power the drive gives this thread's grains. Two halo exchanges
-// (displacements, velocities). CPU twin: ChainConstants::for_each_general_acceleration.
+// at force evaluation `ev`, with damping, drag and drive; returns the power the drive
+// gives this thread's grains and the power taken by their contacts below and their drag
+// (and by a driven top wall's damper), summed per thread: only the chain's total is
+// reported, and per-grain powers would cost a private array of them. One halo exchange
+// of (displacement, velocity) edges. CPU twin: ChainConstants::for_each_general_acceleration.
 fn damped_accelerations(
     psi: ptr<function, array<real, G>>,
     vel: ptr<function, array<real, G>>,
     acc: ptr<function, array<real, G>>,
-    power: ptr<function, array<real, G>>,
     ev: u32,
-) -> real {
-    let edges = exchange_edges((*psi)[0], (*psi)[G - 1u]);
-    let vedges = exchange_edges((*vel)[0], (*vel)[G - 1u]);
+) -> vec2<real> {
+    let halo = exchange_edges(edge_of((*psi)[0], (*vel)[0]), edge_of((*psi)[G - 1u], (*vel)[G - 1u]));
+    let above = vec2<real>(edge_x(halo.above), edge_v(halo.above));
+    let below = vec2<real>(edge_x(halo.below), edge_v(halo.below));
     var signal = vec2<real>(real(0.0), real(0.0));
     if (DRIVE != 0u) {
         signal = drive_at(ev);
     }
     var drive_power = real(0.0);
     var top_power = real(0.0);
+    var dissipated = real(0.0);
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
-        g_above = damped_contact_force(edges.x - (*psi)[0], vedges.x - (*vel)[0], halo_delta, halo_sqrt_delta,
+        g_above = damped_contact_force(above.x - (*psi)[0], above.y - (*vel)[0], halo_delta, halo_sqrt_delta,
                                        halo_static_force, halo_eta, halo_damp).x;
     }
     if (thread == 0u && DRIVE == 1u) {
@@ -293,8 +311,8 @@ fn damped_accelerations(
         drive_power = signal.x * (*vel)[0];
     }
     for (var i = 0u; i < G; i++) {
-        var next = edges.y;
-        var vnext = vedges.y;
+        var next = below.x;
+        var vnext = below.y;
         if (i + 1u < G) {
             next = (*psi)[min(i + 1u, G - 1u)];
             vnext = (*vel)[min(i + 1u, G - 1u)];
@@ -317,15 +335,12 @@ fn damped_accelerations(
             f = vec2<real>(signal.x, real(0.0));
             drive_power = -(signal.x * (*vel)[i]);
         }
-        let d = drag[i] * (*vel)[i];
-        (*power)[i] = f.y + d * (*vel)[i];
+        let d = drag * (*vel)[i];
+        dissipated = dissipated + (f.y + d * (*vel)[i]);
         (*acc)[i] = (g_above - f.x - d) * inv_mass[i];
         g_above = f.x;
     }
-    if (thread == 0u && DRIVE == 1u) {
-        (*power)[0] = (*power)[0] + top_power;
-    }
-    return drive_power;
+    return vec2<real>(drive_power, dissipated + top_power);
 }
 
 // One real per thread in `state` row `row`, at the thread's first grain.
@@ -443,6 +458,9 @@ fn load_chain_global(chain: u32, t: u32) -> u32 {
     last_contact = chain_u32[info + 1u];
     grains = chain_u32[info];
     load_top_wall();
+    if (DAMPING != 0u) {
+        drag = grain_const[chain * CONST_ROWS * run.padded + 5u * run.padded];
+    }
     return grains;
 }
 
@@ -519,7 +537,7 @@ fn global_damped_acceleration(j: u32, g0: u32, pc0: u32, x: real, vel: real, sig
             drive_power = -(signal.x * vel);
         }
     }
-    let d = grain_const[c + 5u * run.padded + j] * vel;
+    let d = drag * vel;
     var power = scratch[pc0 + j] + d * vel;
     if (j == 0u) {
         power = power + top_power;

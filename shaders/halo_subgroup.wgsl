@@ -15,8 +15,8 @@ fn thread_index(inv: Invocation) -> u32 {
 
 // As in halo_workgroup.wgsl. Every lane calls this at the same point of the same step, as
 // shuffles need.
-fn exchange_edges(first: real, last: real) -> vec2<real> {
+fn exchange_edges(first: edge, last: edge) -> Halo {
     let above = subgroupShuffleUp(last, 1u);
     let below = subgroupShuffleDown(first, 1u);
-    return vec2<real>(above, select(real(0.0), below, thread + 1u < WG));
+    return Halo(above, select(edge(0.0), below, thread + 1u < WG));
 }

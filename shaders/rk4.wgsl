@@ -5,8 +5,8 @@
 //   psi += dt/6 (v + 2 (x2 + x3) + x4),  v += dt/6 (a1 + 2 (a2 + a3) + a4),
 // each then flushed to zero below TINY (flush_tiny). On the general path
 // (Rk4::rk4_general_step: damping, drag, a drive) the stages' forces see their velocities
-// v, x2, x3, x4 at t, t + dt/2, t + dt/2, t + dt, each grain integrates its dampers' work
-// and each thread its drive's with the same weights.
+// v, x2, x3, x4 at t, t + dt/2, t + dt/2, t + dt, and each thread integrates the work its
+// grains' dampers and drag take, and its drive's, with the same weights.
 
 // The step's update of one grain from its stage slopes: (psi, v) at the step's end.
 fn rk4_update(psi: real, v: real, a1: real, a2: real, a3: real, a4: real) -> vec2<real> {
@@ -37,46 +37,40 @@ fn rk4(inv: Invocation) {
     var sp: array<real, G>;
     if (DAMPING != 0u) {
         var sv: array<real, G>;
-        var p: array<real, G>;
-        var weighted: array<real, G>;
-        var work: array<real, G>;
-        load_state(3u, &work);
+        var work = load_thread_value(3u);
         var drive_work = real(0.0);
         if (DRIVE != 0u) {
             drive_work = load_thread_value(5u);
         }
         for (var s = 1u; s <= run.steps; s++) {
             let ev = (s - 1u) * EVALUATIONS;
-            let q1 = damped_accelerations(&psi, &v, &a1, &p, ev);
+            let q1 = damped_accelerations(&psi, &v, &a1, ev);
             for (var i = 0u; i < G; i++) {
-                weighted[i] = p[i];
                 sp[i] = psi[i] + h2 * v[i];
                 sv[i] = v[i] + h2 * a1[i];
             }
-            let q2 = damped_accelerations(&sp, &sv, &a2, &p, ev + 1u);
+            let q2 = damped_accelerations(&sp, &sv, &a2, ev + 1u);
             for (var i = 0u; i < G; i++) {
-                weighted[i] = weighted[i] + real(2.0) * p[i];
                 sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
                 sv[i] = v[i] + h2 * a2[i];
             }
-            let q3 = damped_accelerations(&sp, &sv, &a3, &p, ev + 1u);
+            let q3 = damped_accelerations(&sp, &sv, &a3, ev + 1u);
             for (var i = 0u; i < G; i++) {
-                weighted[i] = weighted[i] + real(2.0) * p[i];
                 sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
                 sv[i] = v[i] + h * a3[i];
             }
-            let q4 = damped_accelerations(&sp, &sv, &a4, &p, ev + 2u);
+            let q4 = damped_accelerations(&sp, &sv, &a4, ev + 2u);
             for (var i = 0u; i < G; i++) {
                 let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
                 psi[i] = next.x;
                 v[i] = next.y;
-                work[i] = work[i] + h6 * (weighted[i] + p[i]);
             }
-            // As the CPU's f64 sum: dt/6 (q1 + 2 (q2 + q3) + q4).
-            drive_work = drive_work + h6 * (q1 + real(2.0) * (q2 + q3) + q4);
+            // As the CPU's f64 sums: dt/6 (q1 + 2 (q2 + q3) + q4).
+            work = work + h6 * (q1.y + real(2.0) * (q2.y + q3.y) + q4.y);
+            drive_work = drive_work + h6 * (q1.x + real(2.0) * (q2.x + q3.x) + q4.x);
             record(run.first_step + s, &psi, &v);
         }
-        store_state(3u, &work);
+        store_thread_value(3u, work);
         if (DRIVE != 0u) {
             store_thread_value(5u, drive_work);
         }

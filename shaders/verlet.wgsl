@@ -2,8 +2,9 @@
 // (src/integrate/verlet.rs), operation for operation:
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
 // On the general path (Verlet::run_general: damping, drag, a drive) the forces see the
-// predicted velocity v + dt/2 a at t + dt, each grain sums its dampers' work by the
-// trapezoidal rule, W += dt/2 (P_old + P_new), and each thread its drive's likewise.
+// predicted velocity v + dt/2 a at t + dt, and each thread sums the work its grains'
+// dampers and drag take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its
+// drive's likewise.
 
 @compute @workgroup_size(WG)
 fn verlet(inv: Invocation) {
@@ -17,12 +18,9 @@ fn verlet(inv: Invocation) {
     let dt = coeffs[0];
     let half_dt = coeffs[1];
     if (DAMPING != 0u) {
-        var work: array<real, G>;
-        var p_old: array<real, G>;
-        var p_new: array<real, G>;
         var predicted: array<real, G>;
-        load_state(3u, &work);
-        load_state(4u, &p_old);
+        var work = load_thread_value(3u);
+        var p_old = load_thread_value(4u);
         var drive_work = real(0.0);
         var q_old = real(0.0);
         if (DRIVE != 0u) {
@@ -35,18 +33,18 @@ fn verlet(inv: Invocation) {
                 psi[i] = flush_tiny(psi[i] + dt * v[i]);
                 predicted[i] = v[i] + half_dt * acc[i];
             }
-            let q_new = damped_accelerations(&psi, &predicted, &acc, &p_new, s - 1u);
+            let p_new = damped_accelerations(&psi, &predicted, &acc, s - 1u);
             for (var i = 0u; i < G; i++) {
                 v[i] = v[i] + half_dt * acc[i];
-                work[i] = work[i] + half_dt * (p_old[i] + p_new[i]);
-                p_old[i] = p_new[i];
             }
-            drive_work = drive_work + half_dt * (q_old + q_new);
-            q_old = q_new;
+            work = work + half_dt * (p_old + p_new.y);
+            p_old = p_new.y;
+            drive_work = drive_work + half_dt * (q_old + p_new.x);
+            q_old = p_new.x;
             record(run.first_step + s, &psi, &v);
         }
-        store_state(3u, &work);
-        store_state(4u, &p_old);
+        store_thread_value(3u, work);
+        store_thread_value(4u, p_old);
         if (DRIVE != 0u) {
             store_thread_value(5u, drive_work);
             store_thread_value(6u, q_old);

@@ -178,7 +178,8 @@ fn resident_kernels_at_the_largest_grains_per_thread_match_the_cpu() {
 
 /// A chain one subgroup holds exchanges halos by shuffles instead of workgroup memory and
 /// a barrier: the same arithmetic, so the same results as the workgroup exchange in the
-/// same layout and as the CPU, within the bounds of the tests above.
+/// same layout and as the CPU, within the bounds of the tests above. A damped chain's
+/// edges carry velocities beside displacements, exchanged the same ways.
 #[test]
 fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
     let Some(ctx) = gpu() else { return };
@@ -190,13 +191,23 @@ fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
     };
     let grains = 25 * lanes as usize;
     let impurities = Impurities { depth: grains / 2, ..Impurities::default() };
-    let spec = ChainSpec { grains, impulse: 1.0, impurities, ..ChainSpec::default() };
-    for precision in [Precision::F32, Precision::F64] {
-        for method in [Method::Verlet, Method::Rk4] {
+    let uniform = ChainSpec { grains, impulse: 1.0, impurities, ..ChainSpec::default() };
+    use gchain::model::{Damping, DampingLaw, Kick};
+    let damped = ChainSpec {
+        kicks: vec![Kick { grain: grains - 10, velocity: -0.5 }],
+        damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
+        ..uniform.clone()
+    };
+    for (spec, precision, method) in [&uniform, &damped].into_iter().flat_map(|spec| {
+        [Precision::F32, Precision::F64]
+            .into_iter()
+            .flat_map(move |p| [Method::Verlet, Method::Rk4].into_iter().map(move |m| (spec, p, m)))
+    }) {
+        {
             let probes = vec![1, grains / 4, grains / 2, grains];
             let mut plan = with_precision(plan(method, 1e-3, 2.5, probes, 0.01), precision);
             plan.observation.snapshot_times = vec![2.5];
-            let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+            let chains = cpu::prepare(std::slice::from_ref(spec), &plan).unwrap();
             let run_with = |workgroup_halo: bool| {
                 let mut run = GpuRun::new(&ctx);
                 run.grains_per_thread = 32;
@@ -218,10 +229,13 @@ fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
             for (against, other) in [("workgroup exchange", &exchanged), ("CPU", &cpu)] {
                 let dev = record_deviation(&shuffled, other);
                 let snap = relative_deviation(&other.snapshots[0].1, &shuffled.snapshots[0].1);
-                println!("{method} {precision}, {layout} against the {against}: probes {dev:.2e}, snapshot {snap:.2e}");
+                let what = if spec.damping.is_none() { "uniform" } else { "damped" };
+                println!(
+                    "{what} {method} {precision}, {layout} against the {against}: probes {dev:.2e}, snapshot {snap:.2e}"
+                );
                 assert!(
                     dev <= bound && snap <= bound,
-                    "{method} {precision} vs {against}: {dev:e} / {snap:e}"
+                    "{what} {method} {precision} vs {against}: {dev:e} / {snap:e}"
                 );
             }
         }

@@ -54,6 +54,8 @@ fn every_kernel_variant_validates_with_naga() {
                         module.entry_points.iter().any(|e| e.name == key.entry_point()),
                         "{key:?} lacks its entry point"
                     );
+                    // The engine sizes workgroups by what the host believes the kernel declares.
+                    assert_eq!(declared_workgroup_bytes(&module), key.workgroup_bytes(), "{key:?}");
                     count += 1;
                 }
             }
@@ -65,6 +67,18 @@ fn every_kernel_variant_validates_with_naga() {
         let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
         assert!(module.entry_points.iter().any(|e| e.name == gchain::gpu::ceiling::ENTRY_POINT));
     }
+}
+
+/// The workgroup memory a module declares, by naga's layout of its types.
+fn declared_workgroup_bytes(module: &naga::Module) -> u32 {
+    let mut layouter = naga::proc::Layouter::default();
+    layouter.update(module.to_ctx()).expect("naga lays out every type of a valid module");
+    module
+        .global_variables
+        .iter()
+        .filter(|(_, g)| g.space == naga::AddressSpace::WorkGroup)
+        .map(|(_, g)| layouter[g.ty].size)
+        .sum()
 }
 
 #[test]
@@ -84,6 +98,16 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         small_strain: false,
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
+    // The general path's edges carry velocities too: the engine gives its chains half the
+    // threads there, so that they fit as well.
+    use gchain::gpu::engine::halo_fitting;
+    let lavapipe = ((8, 1024), 32 * 1024);
+    assert_eq!(halo_fitting(lavapipe.0, lavapipe.1, Precision::F64, 1), (8, 1024));
+    let (_, most) = halo_fitting(lavapipe.0, lavapipe.1, Precision::F64, 2);
+    assert_eq!(most, 512);
+    let general = KernelKey { workgroup_size: most, damping: Some(gchain::model::DampingLaw::Hertz), ..key };
+    assert!(general.workgroup_bytes() <= 32 * 1024, "{} bytes", general.workgroup_bytes());
+    assert_eq!(halo_fitting(lavapipe.0, lavapipe.1, Precision::F32, 2), (8, 1024));
 }
 
 #[test]
@@ -219,7 +243,7 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
                 let (name, ty) = (&line[name_start..at], &line[at + 2..]);
                 if ty.starts_with("array<real, G>") {
                     arrays.push((name.to_string(), vec![&G_INDICES]));
-                } else if ty.starts_with("array<array<real, WG>, 2>") {
+                } else if ty.starts_with("array<array<edge, WG>, 2>") {
                     arrays.push((name.to_string(), vec![&PARITY_INDICES, &THREAD_INDICES]));
                 } else if ty.starts_with("ptr<function, array<real, G>>") {
                     arrays.push((format!("(*{name})"), vec![&G_INDICES]));

@@ -16,7 +16,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Error, Result};
 use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
-use crate::gpu::shaders::KernelKey;
+use crate::gpu::shaders::{halo_workgroup_bytes, KernelKey};
 use crate::integrate::Method;
 use crate::model::energy::total_energy;
 use crate::model::{Chain, ContactLaw, Forces, Signal, SmallStrain};
@@ -255,6 +255,23 @@ pub fn threads_per_chain(ctx: &GpuContext) -> (u32, u32) {
     (ctx.info.subgroup_max_size.clamp(1, 32).min(most), most)
 }
 
+/// `(fewest, most)` threads per chain ([`threads_per_chain`]) with the most halved until
+/// the workgroup halo exchange's arrays, edges of `edge_values` reals, fit `memory_bytes`
+/// of workgroup memory (chains too long for the threads left take the global-memory
+/// kernels).
+pub fn halo_fitting(
+    (fewest, most): (u32, u32),
+    memory_bytes: u32,
+    precision: Precision,
+    edge_values: u32,
+) -> (u32, u32) {
+    let mut most = most;
+    while most > fewest && halo_workgroup_bytes(precision, edge_values, most) > memory_bytes {
+        most /= 2;
+    }
+    (fewest, most.max(fewest))
+}
+
 /// Threads per chain and grains per thread for chains of up to `n` grains: about
 /// `target` grains per thread, threads a power of two within `(fewest, most)`
 /// ([`threads_per_chain`]).
@@ -334,8 +351,15 @@ impl<'a> GpuRun<'a> {
         });
         let (force_global, target) = (self.force_global, self.grains_per_thread);
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
+        // The general path's halo edges carry velocities too, so fewer of its threads fit
+        // the workgroup memory.
+        let range_for = |edge_values| {
+            halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edge_values)
+        };
+        let (conservative_range, general_range) = (range_for(1), range_for(2));
         let key_of = |i: usize| {
-            let (threads, g) = layout_for(chains[i].grains(), threads_range, target);
+            let range = if damping_of(&chains[i]).is_some() { general_range } else { conservative_range };
+            let (threads, g) = layout_for(chains[i].grains(), range, target);
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
                 method: plan.integration.method,
@@ -814,8 +838,12 @@ fn pack<T: Real>(
             state[np..][..n].copy_from_slice(&v);
             state[2 * np..][..n].copy_from_slice(&acc);
             if state_rows > 3 {
-                // The power of each grain at t = 0, which the trapezoidal work starts from.
-                state[4 * np..][..n].copy_from_slice(&g[..n]);
+                // The power taken at t = 0, which the trapezoidal work starts from: each
+                // thread's, at its first grain (one grain per thread in global memory).
+                let per_thread = key.grains_per_thread as usize;
+                for (at, grains) in g[..n].chunks(per_thread).enumerate() {
+                    state[4 * np + at * per_thread] = grains.iter().fold(T::zero(), |sum, &p| sum + p);
+                }
             }
             if let (Some((end, _)), true) = (key.drive, state_rows > 5) {
                 // The drive's power at t = 0, at the first grain of the driven grain's thread.

@@ -151,19 +151,35 @@ impl KernelKey {
         }
     }
 
+    /// Reals per edge of the halo exchange: the displacement, and on the general path the
+    /// velocity its dampers need.
+    pub fn edge_values(&self) -> u32 {
+        if self.damping.is_some() {
+            2
+        } else {
+            1
+        }
+    }
+
     /// Workgroup memory the kernel declares: two double-buffered edge arrays, or none with
     /// the subgroup halo exchange.
     pub fn workgroup_bytes(&self) -> u32 {
-        let size = match self.precision {
-            Precision::F32 => 4,
-            Precision::F64 => 8,
-        };
         if self.subgroup_halo {
             0
         } else {
-            2 * 2 * self.workgroup_size * size
+            halo_workgroup_bytes(self.precision, self.edge_values(), self.workgroup_size)
         }
     }
+}
+
+/// Workgroup memory of the workgroup halo exchange (`shaders/halo_workgroup.wgsl`) for
+/// `threads` threads and edges of `edge_values` reals: two double-buffered edge arrays.
+pub fn halo_workgroup_bytes(precision: Precision, edge_values: u32, threads: u32) -> u32 {
+    let real = match precision {
+        Precision::F32 => 4,
+        Precision::F64 => 8,
+    };
+    2 * 2 * threads * edge_values * real
 }
 
 /// The complete WGSL source of the kernel `key`.
@@ -178,8 +194,9 @@ pub fn source(key: &KernelKey) -> String {
          alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\
          const TINY: real = {tiny};\nconst DAMPING: u32 = {damping}u;\nconst STATE_ROWS: u32 = {state_rows}u;\n\
          const CONST_ROWS: u32 = {const_rows}u;\nconst DRIVE: u32 = {drive}u;\n\
-         const EVALUATIONS: u32 = {evaluations}u;\n{small_strain}\n{COMMON}\n{halo}\n{body}",
+         const EVALUATIONS: u32 = {evaluations}u;\n{small_strain}\n{edge}\n{COMMON}\n{halo}\n{body}",
         small_strain = small_strain_source(key),
+        edge = edge_source(key),
         drive = key.drive_code(),
         evaluations = key.evaluations_per_step(),
         damping = match key.damping {
@@ -201,6 +218,20 @@ pub fn source(key: &KernelKey) -> String {
             Precision::F64 => "0x1p-511lf",
         },
     )
+}
+
+/// `edge`, what one halo exchange carries per edge ([`KernelKey::edge_values`]), and its
+/// accessors: the displacement, and on the general path the velocity beside it, so that
+/// one exchange (one barrier) serves each force evaluation on either path.
+fn edge_source(key: &KernelKey) -> String {
+    if key.edge_values() == 2 {
+        "alias edge = vec2<real>;\nfn edge_of(x: real, v: real) -> edge { return edge(x, v); }\n\
+         fn edge_x(e: edge) -> real { return e.x; }\nfn edge_v(e: edge) -> real { return e.y; }\n"
+    } else {
+        "alias edge = real;\nfn edge_of(x: real, v: real) -> edge { return x; }\n\
+         fn edge_x(e: edge) -> real { return e; }\nfn edge_v(e: edge) -> real { return real(0.0); }\n"
+    }
+    .into()
 }
 
 /// `SMALL_STRAIN`, `SS_RADIUS`, `SS_INNER_RADIUS`, `small_strain_p(x)` and
