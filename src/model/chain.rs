@@ -465,7 +465,7 @@ impl<T: Real> ChainConstants<T> {
     /// A conservative chain ignores `v` and `t` and takes the fast path, leaving the
     /// contact forces in `g`; a general one leaves in `g[..N]` the power taken at each
     /// grain (its contact below, its drag, and for the first grain a driven top wall's
-    /// damper), which the GPU kernels keep per grain.
+    /// damper), from which the GPU engine starts the kernels' work integrals.
     #[inline(always)]
     pub fn dynamics(&self, psi: &[T], v: &[T], t: f64, g: &mut [T], acc: &mut [T]) -> Power {
         match &self.general {
