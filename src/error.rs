@@ -2,6 +2,15 @@
 
 use std::path::PathBuf;
 
+/// ` (grain N)`, or nothing for a failure of no grain in particular (grain 0).
+fn at_grain(grain: usize) -> String {
+    if grain == 0 {
+        String::new()
+    } else {
+        format!(" (grain {grain})")
+    }
+}
+
 /// Errors of the gchain library.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -11,8 +20,9 @@ pub enum Error {
 
     /// The integration produced NaN or infinity.
     #[error(
-        "integration blew up in chain {chain} at t = {time} (grain {grain}): {what}; \
-         results written so far are kept and marked incomplete. Reduce --dt or check the parameters"
+        "integration blew up in chain {chain} at t = {time}{}: {what}; \
+         results written so far are kept and marked incomplete",
+        at_grain(*.grain)
     )]
     NonFinite { chain: usize, time: f64, grain: usize, what: String },
 

@@ -110,6 +110,7 @@ fn blow_up_stops_the_run_names_chain_time_and_grain_and_keeps_what_was_written()
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("integration blew up in chain 0 at t = "), "{err}");
     assert!(err.contains("(grain "), "{err}");
+    assert!(err.contains("reduce --dt or check the parameters"), "the cure of a blow-up: {err}");
     let json: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
     assert_eq!(json["complete"], false);
@@ -117,6 +118,36 @@ fn blow_up_stops_the_run_names_chain_time_and_grain_and_keeps_what_was_written()
     let probes = std::fs::read_to_string(dir.join("probes.csv")).unwrap();
     assert!(probes.lines().count() > 1, "samples before the blow-up are kept");
     assert!(Path::new(&dir.join("snapshots.csv")).exists());
+}
+
+#[test]
+fn bulirsch_stoer_tolerance_it_cannot_meet_names_rtol_and_atol_not_the_step() {
+    let dir = temp_dir("underflow");
+    let o = gchain(&[
+        "run",
+        "--out",
+        dir.to_str().unwrap(),
+        "--backend",
+        "cpu",
+        "--method",
+        "bs",
+        "--rtol",
+        "1e-14",
+        "--atol",
+        "1e-300",
+        "--grains",
+        "50",
+        "--impurity-count",
+        "0",
+        "--probe",
+        "1,20",
+        "--t-end",
+        "1",
+    ]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(err.contains("step size underflow") && err.contains("loosen --rtol or --atol"), "{err}");
+    assert!(!err.contains("--dt") && !err.contains("(grain "), "advice that does not apply: {err}");
 }
 
 #[test]

@@ -472,13 +472,11 @@ impl<'a> GpuRun<'a> {
             }
             if status[c] != NO_FAILURE {
                 failed_at[c] = true;
-                record.failure = Some(Failure {
-                    time: (done.step + done.steps) as f64 * layout.dt,
-                    grain: status[c] as usize + 1,
-                    what: "displacement or velocity became NaN or infinite (detected at the end of a GPU \
-                           dispatch)"
-                        .into(),
-                });
+                record.failure = Some(Failure::blow_up(
+                    (done.step + done.steps) as f64 * layout.dt,
+                    status[c] as usize + 1,
+                    " (detected at the end of a GPU dispatch)",
+                ));
             }
         }
         Ok(())

@@ -138,11 +138,7 @@ pub fn run_chain_in<T: Real>(
         };
         if let Err(failure) = outcome {
             record.failure = Some(match failure {
-                BsFailure::NonFinite { time, grain } => Failure {
-                    time,
-                    grain: grain + 1,
-                    what: "displacement or velocity became NaN or infinite".into(),
-                },
+                BsFailure::NonFinite { time, grain } => Failure::blow_up(time, grain + 1, ""),
                 BsFailure::StepUnderflow { time, step } => Failure {
                     time,
                     grain: 0,

@@ -8,8 +8,25 @@ use crate::integrate::Stats;
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Failure {
     pub time: f64,
+    /// The grain (1-based) whose state failed first, or 0 when the failure is not one
+    /// grain's (a Bulirsch-Stoer step-size underflow).
     pub grain: usize,
+    /// What went wrong, and the cure.
     pub what: String,
+}
+
+impl Failure {
+    /// A blow-up: the state of grain `grain` (1-based) became NaN or infinite by `time`;
+    /// `seen` says where it was noticed, if anywhere particular.
+    pub fn blow_up(time: f64, grain: usize, seen: &str) -> Failure {
+        Failure {
+            time,
+            grain,
+            what: format!(
+                "displacement or velocity became NaN or infinite{seen}; reduce --dt or check the parameters"
+            ),
+        }
+    }
 }
 
 /// Observations of one chain of an ensemble.
