@@ -60,7 +60,7 @@ struct Dispatch {
 // (gamma p eta_k or c) and the drag zeta (the chain's one value, read at grain 0)
 // (KernelKey::const_rows)
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
-// [chain][STATE_ROWS][padded]: psi, v, a, and with damping the work W taken so far and the
+// [chain][STATE_ROWS][padded]: psi, v, a, and with damping the dissipated work W so far and the
 // power at the last evaluation (by the contacts below the grains and their drag), each
 // thread's at its first grain (each grain's in the global-memory kernels), and with a
 // drive its work and power, at the first grain of the driven grain's thread

@@ -37,10 +37,10 @@ fn rk4(inv: Invocation) {
     var sp: array<real, G>;
     if (DAMPING != 0u) {
         var sv: array<real, G>;
-        var work = load_thread_value(3u);
-        var drive_work = real(0.0);
+        var dissipated = load_thread_value(3u);
+        var work = real(0.0);
         if (DRIVE != 0u) {
-            drive_work = load_thread_value(5u);
+            work = load_thread_value(5u);
         }
         for (var s = 1u; s <= run.steps; s++) {
             let ev = (s - 1u) * EVALUATIONS;
@@ -66,13 +66,13 @@ fn rk4(inv: Invocation) {
                 v[i] = next.y;
             }
             // As the CPU's f64 sums: dt/6 (q1 + 2 (q2 + q3) + q4).
-            work = work + h6 * (q1.y + real(2.0) * (q2.y + q3.y) + q4.y);
-            drive_work = drive_work + h6 * (q1.x + real(2.0) * (q2.x + q3.x) + q4.x);
+            dissipated = dissipated + h6 * (q1.y + real(2.0) * (q2.y + q3.y) + q4.y);
+            work = work + h6 * (q1.x + real(2.0) * (q2.x + q3.x) + q4.x);
             record(run.first_step + s, &psi, &v);
         }
-        store_thread_value(3u, work);
+        store_thread_value(3u, dissipated);
         if (DRIVE != 0u) {
-            store_thread_value(5u, drive_work);
+            store_thread_value(5u, work);
         }
         store_state(0u, &psi);
         store_state(1u, &v);
@@ -206,8 +206,8 @@ fn rk4_global_general_middle(n: u32, rows: RowsRk4General, a_out: u32, a_prev: u
 fn rk4_global_general(n: u32) {
     let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
-    let work0 = v0 + 2u * run.padded;
-    let drive0 = work0 + 2u * run.padded;
+    let dissipated0 = v0 + 2u * run.padded;
+    let work0 = dissipated0 + 2u * run.padded;
     let sp0 = chain_id * 8u * run.padded;
     let a1 = sp0 + run.padded;
     let a2 = a1 + run.padded;
@@ -257,10 +257,10 @@ fn rk4_global_general(n: u32) {
                                   r.x);
             state[psi0 + j] = next.x;
             state[v0 + j] = next.y;
-            state[work0 + j] = state[work0 + j] + h6 * (scratch[weighted0 + j] + r.y);
+            state[dissipated0 + j] = state[dissipated0 + j] + h6 * (scratch[weighted0 + j] + r.y);
             if (DRIVE != 0u && j == driven) {
                 // As the CPU's f64 sum: dt/6 (q1 + 2 (q2 + q3) + q4).
-                state[drive0 + j] = state[drive0 + j] + h6 * (q1 + real(2.0) * (q2 + q3) + r.z);
+                state[work0 + j] = state[work0 + j] + h6 * (q1 + real(2.0) * (q2 + q3) + r.z);
             }
         }
         storageBarrier();

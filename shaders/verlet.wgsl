@@ -19,12 +19,12 @@ fn verlet(inv: Invocation) {
     let half_dt = coeffs[1];
     if (DAMPING != 0u) {
         var predicted: array<real, G>;
-        var work = load_thread_value(3u);
+        var dissipated = load_thread_value(3u);
         var p_old = load_thread_value(4u);
-        var drive_work = real(0.0);
+        var work = real(0.0);
         var q_old = real(0.0);
         if (DRIVE != 0u) {
-            drive_work = load_thread_value(5u);
+            work = load_thread_value(5u);
             q_old = load_thread_value(6u);
         }
         for (var s = 1u; s <= run.steps; s++) {
@@ -37,16 +37,16 @@ fn verlet(inv: Invocation) {
             for (var i = 0u; i < G; i++) {
                 v[i] = v[i] + half_dt * acc[i];
             }
-            work = work + half_dt * (p_old + p_new.y);
+            dissipated = dissipated + half_dt * (p_old + p_new.y);
             p_old = p_new.y;
-            drive_work = drive_work + half_dt * (q_old + p_new.x);
+            work = work + half_dt * (q_old + p_new.x);
             q_old = p_new.x;
             record(run.first_step + s, &psi, &v);
         }
-        store_thread_value(3u, work);
+        store_thread_value(3u, dissipated);
         store_thread_value(4u, p_old);
         if (DRIVE != 0u) {
-            store_thread_value(5u, drive_work);
+            store_thread_value(5u, work);
             store_thread_value(6u, q_old);
         }
     } else {
@@ -101,11 +101,11 @@ fn verlet_global_general(n: u32) {
     let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;
-    let work0 = a0 + run.padded;
-    let p0 = work0 + run.padded;
+    let dissipated0 = a0 + run.padded;
+    let p0 = dissipated0 + run.padded;
     // With a drive: its work so far and its power at the last evaluation.
-    let drive0 = p0 + run.padded;
-    let q0 = drive0 + run.padded;
+    let work0 = p0 + run.padded;
+    let q0 = work0 + run.padded;
     let g0 = chain_id * 3u * run.padded;
     let pc0 = g0 + run.padded;
     let pr0 = pc0 + run.padded;
@@ -127,10 +127,10 @@ fn verlet_global_general(n: u32) {
             let r = global_damped_acceleration(j, g0, pc0, state[psi0 + j], scratch[pr0 + j], signal);
             let a = r.x;
             let v = state[v0 + j] + half_dt * a;
-            state[work0 + j] = state[work0 + j] + half_dt * (state[p0 + j] + r.y);
+            state[dissipated0 + j] = state[dissipated0 + j] + half_dt * (state[p0 + j] + r.y);
             state[p0 + j] = r.y;
             if (DRIVE != 0u && j == driven) {
-                state[drive0 + j] = state[drive0 + j] + half_dt * (state[q0 + j] + r.z);
+                state[work0 + j] = state[work0 + j] + half_dt * (state[q0 + j] + r.z);
                 state[q0 + j] = r.z;
             }
             if (whole) {

@@ -150,7 +150,7 @@ impl<T: Real> BulirschStoer<T> {
         self.y0[..n].copy_from_slice(&state.psi);
         self.y0[n..2 * n].copy_from_slice(&state.v);
         self.y0[2 * n] = T::of(state.dissipated);
-        self.y0[2 * n + 1] = T::of(state.drive_work);
+        self.y0[2 * n + 1] = T::of(state.work);
         while *t < t_end {
             let remaining = t_end - *t;
             let natural = self.h_next;
@@ -170,7 +170,7 @@ impl<T: Real> BulirschStoer<T> {
         state.psi.copy_from_slice(&self.y0[..n]);
         state.v.copy_from_slice(&self.y0[n..2 * n]);
         state.dissipated = self.y0[2 * n].f64();
-        state.drive_work = self.y0[2 * n + 1].f64();
+        state.work = self.y0[2 * n + 1].f64();
         Ok(())
     }
 

@@ -26,13 +26,13 @@ pub struct State<T> {
     /// Work W taken by dampers and drag since t = 0 (zero for a conservative chain).
     pub dissipated: f64,
     /// Work done on the chain by its drive since t = 0.
-    pub drive_work: f64,
+    pub work: f64,
 }
 
 impl<T: Real> State<T> {
     /// The state `(psi, v)` at t = 0, before any work.
     pub fn new(psi: Vec<T>, v: Vec<T>) -> State<T> {
-        State { psi, v, dissipated: 0.0, drive_work: 0.0 }
+        State { psi, v, dissipated: 0.0, work: 0.0 }
     }
 
     /// Index of the first grain whose displacement or velocity is not finite.

@@ -156,7 +156,7 @@ impl<T: Real> Rk4<T> {
         );
         let sixth = h6.f64();
         state.dissipated += sixth * (p1.dissipated + 2.0 * (p2.dissipated + p3.dissipated) + p4.dissipated);
-        state.drive_work += sixth * (p1.drive + 2.0 * (p2.drive + p3.drive) + p4.drive);
+        state.work += sixth * (p1.drive + 2.0 * (p2.drive + p3.drive) + p4.drive);
     }
 }
 

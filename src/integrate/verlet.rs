@@ -109,7 +109,7 @@ impl<T: Real> Verlet<T> {
                     })
                 };
                 state.dissipated += h.f64() * (self.power.dissipated + power.dissipated);
-                state.drive_work += h.f64() * (self.power.drive + power.drive);
+                state.work += h.f64() * (self.power.drive + power.drive);
                 self.power = power;
             }
         });

@@ -67,7 +67,7 @@ fn record_event<T: Real>(
         record.energy_times.push(time);
         record.energy.push(total_energy(chain, &state.psi, &state.v, time));
         record.dissipated.push(state.dissipated);
-        record.work.push(state.drive_work);
+        record.work.push(state.work);
     }
     if event.snapshot.is_some() {
         record.snapshots.push((time, state.v.iter().map(|x| x.f64()).collect()));
