@@ -9,6 +9,7 @@
 //! Energies are always computed in f64.
 
 use crate::model::chain::Chain;
+use crate::model::End;
 use crate::real::Real;
 
 /// `phi(x) = ((1+x)_+^(p+1) - 1)/(p+1) - x`, accurate to a few ulps for all x.
@@ -101,33 +102,25 @@ pub fn kinetic_energy<T: Real>(chain: &Chain, v: &[T]) -> f64 {
 pub fn potential_energy<T: Real>(chain: &Chain, psi: &[T], t: f64) -> f64 {
     let p = chain.spec.exponent;
     let n = chain.grains();
-    let wall = chain.spec.drive.as_ref().map(|d| d.signal.at(t).0).unwrap_or(0.0);
     let phi = PotentialShape::new(p);
+    let contact =
+        |k: usize, u: f64| contact_potential(&phi, chain.eta[k], chain.energy_scale[k], chain.delta[k], u);
+    // A driven wall's displacement into the chain at t (0 for a fixed one).
+    let wall = |end: End| match &chain.spec.drive {
+        Some(d) if d.end == end => d.signal.at(t).0,
+        _ => 0.0,
+    };
     let mut e = 0.0;
-    for k in 0..n {
-        let below = if k + 1 < n {
-            psi[k + 1].f64()
-        } else if chain.has_wall() && !chain.has_bottom_piston() {
-            let driven = chain.spec.drive.as_ref().is_some_and(|d| d.end == crate::model::End::Bottom);
-            if driven {
-                -wall
-            } else {
-                0.0
-            }
-        } else {
-            break;
-        };
-        e += contact_potential(
-            &phi,
-            chain.eta[k],
-            chain.energy_scale[k],
-            chain.delta[k],
-            psi[k].f64() - below,
-        );
+    for k in 0..n - 1 {
+        e += contact(k, psi[k].f64() - psi[k + 1].f64());
+    }
+    if chain.has_wall() && !chain.has_bottom_piston() {
+        // The bottom wall sits `wall` above its rest place: u = psi_N + s.
+        e += contact(n - 1, psi[n - 1].f64() + wall(End::Bottom));
     }
     if let Some(top) = &chain.top {
         let scale = energy_scale(top.eta, p, top.delta);
-        e += contact_potential(&phi, top.eta, scale, top.delta, wall - psi[0].f64());
+        e += contact_potential(&phi, top.eta, scale, top.delta, wall(End::Top) - psi[0].f64());
     }
     e
 }
