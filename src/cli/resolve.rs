@@ -13,7 +13,7 @@ use gchain::experiment::sweep::Sweep;
 use gchain::integrate::Method;
 use gchain::io::Format;
 use gchain::model::general::Disorder;
-use gchain::model::{ChainSpec, Damping, Kick, Profile};
+use gchain::model::{ChainSpec, Damping, Drive, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
 use gchain::throughput::budget_steps;
@@ -69,9 +69,8 @@ fn ensemble_spec(a: &ChainArgs, explicit: Explicit) -> Result<EnsembleSpec> {
         Some((first, rest)) => (vec![first.velocity], first.grain, rest.to_vec()),
         None => (a.impulse.clone(), a.impulse_grain, Vec::new()),
     };
-    let blocks = g.impurity_block.iter().map(|b| general::parse_block(b)).collect::<Result<Vec<_>>>()?;
+    let (blocks, drive) = (blocks_of(g)?, drive_of(g)?);
     let profile = g.profile.iter().map(|p| general::read_profile(p)).collect::<Result<Vec<_>>>()?;
-    let drive = g.drive.as_deref().map(|d| general::parse_drive(d, Path::new("."))).transpose()?;
     let defaults = ChainSpec::default();
     Ok(EnsembleSpec {
         grains: a.grains.clone(),
@@ -380,7 +379,7 @@ fn sweep_base(g: &GeneralArgs) -> Result<ChainSpec> {
         }
     };
     Ok(ChainSpec {
-        blocks: g.impurity_block.iter().map(|b| general::parse_block(b)).collect::<Result<Vec<_>>>()?,
+        blocks: blocks_of(g)?,
         profile: Profile {
             taper: single("taper", &g.taper)?,
             decoration: single("decoration", &g.decoration)?,
@@ -401,9 +400,19 @@ fn sweep_base(g: &GeneralArgs) -> Result<ChainSpec> {
             law: g.damping_law.into(),
             drag: single("drag", &g.drag)?,
         },
-        drive: g.drive.as_deref().map(|d| general::parse_drive(d, Path::new("."))).transpose()?,
+        drive: drive_of(g)?,
         ..defaults
     })
+}
+
+/// The `--impurity-block` flags.
+fn blocks_of(g: &GeneralArgs) -> Result<Vec<Impurities>> {
+    g.impurity_block.iter().map(|b| general::parse_block(b)).collect()
+}
+
+/// The `--drive` flag (a samples file named relative to the working directory).
+fn drive_of(g: &GeneralArgs) -> Result<Option<Drive>> {
+    g.drive.as_deref().map(|d| general::parse_drive(d, Path::new("."))).transpose()
 }
 
 fn sweep_of_flags(a: &ScatterArgs) -> Result<Sweep> {
