@@ -123,27 +123,11 @@ fn blow_up_stops_the_run_names_chain_time_and_grain_and_keeps_what_was_written()
 #[test]
 fn bulirsch_stoer_tolerance_it_cannot_meet_names_rtol_and_atol_not_the_step() {
     let dir = temp_dir("underflow");
-    let o = gchain(&[
-        "run",
-        "--out",
-        dir.to_str().unwrap(),
-        "--backend",
-        "cpu",
-        "--method",
-        "bs",
-        "--rtol",
-        "1e-14",
-        "--atol",
-        "1e-300",
-        "--grains",
-        "50",
-        "--impurity-count",
-        "0",
-        "--probe",
-        "1,20",
-        "--t-end",
-        "1",
-    ]);
+    let flags = "--backend cpu --method bs --rtol 1e-14 --atol 1e-300 --grains 50 --impurity-count 0 \
+                 --probe 1,20 --t-end 1";
+    let mut args = vec!["run", "--out", dir.to_str().unwrap()];
+    args.extend(flags.split_whitespace());
+    let o = gchain(&args);
     let err = stderr(&o);
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("step size underflow") && err.contains("loosen --rtol or --atol"), "{err}");
