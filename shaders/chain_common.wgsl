@@ -21,6 +21,13 @@
 // need the velocities too, a (displacement, velocity) pair: one exchange (one barrier)
 // per evaluation on either path.
 
+// The power a thread's grains take by their dampers and drag, and the power its drive gives
+// them, at one force evaluation (CPU twin: model::chain::Power).
+struct Power {
+    dissipated: real,
+    drive: real,
+}
+
 // What one halo exchange brings a thread: the edge of the grain above its first grain and
 // of the grain below its last.
 struct Halo {
@@ -60,10 +67,10 @@ struct Dispatch {
 // (gamma p eta_k or c) and the drag zeta (the chain's one value, read at grain 0)
 // (KernelKey::const_rows)
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
-// [chain][STATE_ROWS][padded]: psi, v, a, and with damping the dissipated work W so far and the
-// power at the last evaluation (by the contacts below the grains and their drag), each
-// thread's at its first grain (each grain's in the global-memory kernels), and with a
-// drive its work and power, at the first grain of the driven grain's thread
+// [chain][STATE_ROWS][padded]: psi, v, a, and with damping the dissipated work W so far
+// and the power at the last evaluation (by the contacts below the grains and their drag),
+// each thread's at its first grain (each grain's in the global-memory kernels), and with
+// a drive its work and power, at the first grain of the driven grain's thread
 // (KernelKey::state_rows)
 @group(0) @binding(5) var<storage, read_write> state: array<real>;
 // [chain][probe][sample][2]: v, psi
@@ -273,17 +280,17 @@ fn drive_at(ev: u32) -> vec2<real> {
 }
 
 // Accelerations of this thread's grains for displacements `psi` and velocities `vel`
-// at force evaluation `ev`, with damping, drag and drive; returns the power the drive
-// gives this thread's grains and the power taken by their contacts below and their drag
-// (and by a driven top wall's damper), summed per thread: only the chain's total is
-// reported, and per-grain powers would cost a private array of them. One halo exchange
-// of (displacement, velocity) edges. CPU twin: ChainConstants::for_each_general_acceleration.
+// at force evaluation `ev`, with damping, drag and drive; returns the power taken by
+// their contacts below and their drag (and by a driven top wall's damper) and the power
+// the drive gives them, summed per thread: only the chain's total is reported, and
+// per-grain powers would cost a private array of them. One halo exchange of
+// (displacement, velocity) edges. CPU twin: ChainConstants::for_each_general_acceleration.
 fn damped_accelerations(
     psi: ptr<function, array<real, G>>,
     vel: ptr<function, array<real, G>>,
     acc: ptr<function, array<real, G>>,
     ev: u32,
-) -> vec2<real> {
+) -> Power {
     let halo = exchange_edges(edge_of((*psi)[0], (*vel)[0]), edge_of((*psi)[G - 1u], (*vel)[G - 1u]));
     let above = vec2<real>(edge_x(halo.above), edge_v(halo.above));
     let below = vec2<real>(edge_x(halo.below), edge_v(halo.below));
@@ -340,7 +347,7 @@ fn damped_accelerations(
         (*acc)[i] = (g_above - f.x - d) * inv_mass[i];
         g_above = f.x;
     }
-    return vec2<real>(drive_power, dissipated + top_power);
+    return Power(dissipated + top_power, drive_power);
 }
 
 // One real per thread in `state` row `row`, at the thread's first grain.

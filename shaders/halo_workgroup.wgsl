@@ -1,8 +1,7 @@
 // The halo exchange through workgroup memory, for chains held by several subgroups. Each
 // force evaluation publishes every thread's first and last edge (its displacement, and on
 // the general path its velocity too), double buffered, so one barrier per evaluation
-// suffices. The engine appends this file or
-// halo_subgroup.wgsl after chain_common.wgsl.
+// suffices. The engine appends this file or halo_subgroup.wgsl after chain_common.wgsl.
 
 struct Invocation {
     @builtin(workgroup_id) wid: vec3<u32>,

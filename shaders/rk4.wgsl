@@ -66,8 +66,9 @@ fn rk4(inv: Invocation) {
                 v[i] = next.y;
             }
             // As the CPU's f64 sums: dt/6 (q1 + 2 (q2 + q3) + q4).
-            dissipated = dissipated + h6 * (q1.y + real(2.0) * (q2.y + q3.y) + q4.y);
-            work = work + h6 * (q1.x + real(2.0) * (q2.x + q3.x) + q4.x);
+            let taken = q1.dissipated + real(2.0) * (q2.dissipated + q3.dissipated) + q4.dissipated;
+            dissipated = dissipated + h6 * taken;
+            work = work + h6 * (q1.drive + real(2.0) * (q2.drive + q3.drive) + q4.drive);
             record(run.first_step + s, &psi, &v);
         }
         store_thread_value(3u, dissipated);

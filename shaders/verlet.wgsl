@@ -20,12 +20,12 @@ fn verlet(inv: Invocation) {
     if (DAMPING != 0u) {
         var predicted: array<real, G>;
         var dissipated = load_thread_value(3u);
-        var p_old = load_thread_value(4u);
         var work = real(0.0);
-        var q_old = real(0.0);
+        // The powers at the last evaluation, the trapezoidal rule's other end.
+        var last = Power(load_thread_value(4u), real(0.0));
         if (DRIVE != 0u) {
             work = load_thread_value(5u);
-            q_old = load_thread_value(6u);
+            last.drive = load_thread_value(6u);
         }
         for (var s = 1u; s <= run.steps; s++) {
             for (var i = 0u; i < G; i++) {
@@ -33,21 +33,20 @@ fn verlet(inv: Invocation) {
                 psi[i] = flush_tiny(psi[i] + dt * v[i]);
                 predicted[i] = v[i] + half_dt * acc[i];
             }
-            let p_new = damped_accelerations(&psi, &predicted, &acc, s - 1u);
+            let power = damped_accelerations(&psi, &predicted, &acc, s - 1u);
             for (var i = 0u; i < G; i++) {
                 v[i] = v[i] + half_dt * acc[i];
             }
-            dissipated = dissipated + half_dt * (p_old + p_new.y);
-            p_old = p_new.y;
-            work = work + half_dt * (q_old + p_new.x);
-            q_old = p_new.x;
+            dissipated = dissipated + half_dt * (last.dissipated + power.dissipated);
+            work = work + half_dt * (last.drive + power.drive);
+            last = power;
             record(run.first_step + s, &psi, &v);
         }
         store_thread_value(3u, dissipated);
-        store_thread_value(4u, p_old);
+        store_thread_value(4u, last.dissipated);
         if (DRIVE != 0u) {
             store_thread_value(5u, work);
-            store_thread_value(6u, q_old);
+            store_thread_value(6u, last.drive);
         }
     } else {
         for (var s = 1u; s <= run.steps; s++) {
