@@ -16,7 +16,7 @@ use bytemuck::{Pod, Zeroable};
 
 use crate::error::{Error, Result};
 use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
-use crate::gpu::shaders::{halo_workgroup_bytes, KernelKey};
+use crate::gpu::shaders::{edge_values, halo_workgroup_bytes, KernelKey};
 use crate::integrate::Method;
 use crate::model::energy::total_energy;
 use crate::model::{Chain, ContactLaw, Forces, Signal, SmallStrain};
@@ -351,14 +351,12 @@ impl<'a> GpuRun<'a> {
         });
         let (force_global, target) = (self.force_global, self.grains_per_thread);
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
-        // The general path's halo edges carry velocities too, so fewer of its threads fit
-        // the workgroup memory.
-        let range_for = |edge_values| {
-            halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edge_values)
-        };
-        let (conservative_range, general_range) = (range_for(1), range_for(2));
         let key_of = |i: usize| {
-            let range = if damping_of(&chains[i]).is_some() { general_range } else { conservative_range };
+            // The general path's halo edges carry velocities too, so fewer of its threads
+            // fit the workgroup memory.
+            let edges = edge_values(damping_of(&chains[i]));
+            let range =
+                halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edges);
             let (threads, g) = layout_for(chains[i].grains(), range, target);
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {

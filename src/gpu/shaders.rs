@@ -151,14 +151,9 @@ impl KernelKey {
         }
     }
 
-    /// Reals per edge of the halo exchange: the displacement, and on the general path the
-    /// velocity its dampers need.
+    /// Reals per edge of the halo exchange ([`edge_values`]).
     pub fn edge_values(&self) -> u32 {
-        if self.damping.is_some() {
-            2
-        } else {
-            1
-        }
+        edge_values(self.damping)
     }
 
     /// Workgroup memory the kernel declares: two double-buffered edge arrays, or none with
@@ -169,6 +164,16 @@ impl KernelKey {
         } else {
             halo_workgroup_bytes(self.precision, self.edge_values(), self.workgroup_size)
         }
+    }
+}
+
+/// Reals per edge of the halo exchange of a kernel with `damping`: the displacement, and on
+/// the general path the velocity its dampers need.
+pub fn edge_values(damping: Option<crate::model::DampingLaw>) -> u32 {
+    if damping.is_some() {
+        2
+    } else {
+        1
     }
 }
 
