@@ -198,11 +198,10 @@ fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
         damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
         ..uniform.clone()
     };
-    for (spec, precision, method) in [&uniform, &damped].into_iter().flat_map(|spec| {
-        [Precision::F32, Precision::F64]
+    for spec in [&uniform, &damped] {
+        for (precision, method) in [Precision::F32, Precision::F64]
             .into_iter()
-            .flat_map(move |p| [Method::Verlet, Method::Rk4].into_iter().map(move |m| (spec, p, m)))
-    }) {
+            .flat_map(|p| [Method::Verlet, Method::Rk4].into_iter().map(move |m| (p, m)))
         {
             let probes = vec![1, grains / 4, grains / 2, grains];
             let mut plan = with_precision(plan(method, 1e-3, 2.5, probes, 0.01), precision);

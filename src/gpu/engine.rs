@@ -833,19 +833,17 @@ fn pack<T: Real>(
             state[..n].copy_from_slice(&psi);
             state[np..][..n].copy_from_slice(&v);
             state[2 * np..][..n].copy_from_slice(&acc);
+            // Per-thread values sit at the thread's first grain (every grain in global memory).
+            let per_thread = key.grains_per_thread as usize;
             if state_rows > 3 {
-                // The power taken at t = 0, which the trapezoidal work starts from: each
-                // thread's, at its first grain (one grain per thread in global memory).
-                let per_thread = key.grains_per_thread as usize;
+                // The power taken at t = 0, which the trapezoidal work starts from.
                 for (at, grains) in g[..n].chunks(per_thread).enumerate() {
                     state[4 * np + at * per_thread] = grains.iter().fold(T::zero(), |sum, &p| sum + p);
                 }
             }
             if let (Some((end, _)), true) = (key.drive, state_rows > 5) {
-                // The drive's power at t = 0, at the first grain of the driven grain's thread.
-                let grain = end.grain(n);
-                let g = key.grains_per_thread as usize;
-                state[6 * np + grain / g * g] = T::of(power.drive);
+                // The drive's power at t = 0, kept by the driven grain's thread.
+                state[6 * np + end.grain(n) / per_thread * per_thread] = T::of(power.drive);
             }
         });
     Packed { chain_u32, u32_stride, probe_slots, padded: np, contact_eta, grain_const, state }

@@ -180,10 +180,7 @@ pub fn edge_values(damping: Option<crate::model::DampingLaw>) -> u32 {
 /// Workgroup memory of the workgroup halo exchange (`shaders/halo_workgroup.wgsl`) for
 /// `threads` threads and edges of `edge_values` reals: two double-buffered edge arrays.
 pub fn halo_workgroup_bytes(precision: Precision, edge_values: u32, threads: u32) -> u32 {
-    let real = match precision {
-        Precision::F32 => 4,
-        Precision::F64 => 8,
-    };
+    let real = crate::with_real!(precision, T => std::mem::size_of::<T>()) as u32;
     2 * 2 * threads * edge_values * real
 }
 
