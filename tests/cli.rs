@@ -10,18 +10,12 @@ fn gchain(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_gchain")).args(args).output().expect("gchain runs")
 }
 
-fn temp_dir(name: &str) -> std::path::PathBuf {
-    let dir = std::env::temp_dir().join(format!("gchain-test-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    dir
-}
-
 fn stderr(o: &Output) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
 fn assert_rejected(args: &[&str], needle: &str) {
-    let dir = temp_dir("bad");
+    let (_guard, dir) = common::scratch("bad");
     let mut full = vec!["run", "--out", dir.to_str().unwrap()];
     if !args.contains(&"--t-end") {
         full.extend_from_slice(&["--t-end", "0.1"]);
@@ -66,7 +60,7 @@ fn bad_inputs_each_get_their_message() {
 
 #[test]
 fn default_run_writes_every_file_with_its_header() {
-    let dir = temp_dir("default");
+    let (_guard, dir) = common::scratch("default");
     let o = gchain(&["run", "--out", dir.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
     let header = |f: &str| {
@@ -91,7 +85,7 @@ fn default_run_writes_every_file_with_its_header() {
 
 #[test]
 fn blow_up_stops_the_run_names_chain_time_and_grain_and_keeps_what_was_written() {
-    let dir = temp_dir("nan");
+    let (_guard, dir) = common::scratch("nan");
     let o = gchain(&[
         "run",
         "--out",
@@ -122,7 +116,7 @@ fn blow_up_stops_the_run_names_chain_time_and_grain_and_keeps_what_was_written()
 
 #[test]
 fn bulirsch_stoer_tolerance_it_cannot_meet_names_rtol_and_atol_not_the_step() {
-    let dir = temp_dir("underflow");
+    let (_guard, dir) = common::scratch("underflow");
     let flags = "--backend cpu --method bs --rtol 1e-14 --atol 1e-300 --grains 50 --impurity-count 0 \
                  --probe 1,20 --t-end 1";
     let mut args = vec!["run", "--out", dir.to_str().unwrap()];
@@ -160,7 +154,7 @@ fn has_adapter() -> bool {
 
 #[test]
 fn list_valued_parameters_run_their_cartesian_product() {
-    let dir = temp_dir("ensemble");
+    let (_guard, dir) = common::scratch("ensemble");
     let o = gchain(&[
         "run",
         "--out",
@@ -191,7 +185,7 @@ fn auto_backend_without_a_hardware_gpu_says_so_and_uses_the_cpu() {
         eprintln!("SKIPPED: this machine has a hardware GPU, auto picks it");
         return;
     }
-    let dir = temp_dir("auto");
+    let (_guard, dir) = common::scratch("auto");
     let o = gchain(&["run", "--out", dir.to_str().unwrap(), "--t-end", "0.2"]);
     assert!(o.status.success(), "{}", stderr(&o));
     assert!(
@@ -207,7 +201,7 @@ fn gpu_backend_runs_on_any_adapter_and_records_it() {
     if !has_adapter() {
         return;
     }
-    let dir = temp_dir("gpu");
+    let (_guard, dir) = common::scratch("gpu");
     let o = gchain(&[
         "run",
         "--out",
@@ -261,7 +255,7 @@ fn verify_compares_with_bulirsch_stoer_and_passes_on_correct_results() {
     if !has_adapter() {
         return;
     }
-    let dir = temp_dir("verify");
+    let (_guard, dir) = common::scratch("verify");
     let o = gchain(&[
         "verify",
         "--chains",
@@ -290,7 +284,7 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
     if common::gpu().is_none() {
         return;
     }
-    let dir = temp_dir("bench");
+    let (_guard, dir) = common::scratch("bench");
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("bench.csv");
     let o = gchain(&[
@@ -344,7 +338,7 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
 
 #[test]
 fn quiet_leaves_stderr_empty_on_success_but_still_reports_errors() {
-    let dir = temp_dir("quiet");
+    let (_guard, dir) = common::scratch("quiet");
     std::fs::create_dir_all(&dir).unwrap();
     let (run_out, bench_out) = (dir.join("run"), dir.join("bench.csv"));
     let (run_out, bench_out) = (run_out.to_str().unwrap(), bench_out.to_str().unwrap());
@@ -399,7 +393,7 @@ fn quiet_leaves_stderr_empty_on_success_but_still_reports_errors() {
 #[test]
 fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     let Some(ctx) = common::gpu() else { return };
-    let dir = temp_dir("compare");
+    let (_guard, dir) = common::scratch("compare");
     let results = dir.join("nested").join("results.csv");
     let o = gchain(&["bench", "--compare", "--budget", "1e6", "--results", results.to_str().unwrap()]);
     assert!(o.status.success(), "{}", stderr(&o));
@@ -464,7 +458,7 @@ fn cpu_only_runs_open_no_gpu_adapter_and_quiet_runs_say_nothing() {
     // does `--backend cpu`: no adapter probe means none of Mesa's or wgpu's lines, and
     // `-q` leaves stderr empty (the backend's notes are the CLI's to print, not the library's).
     for backend in ["auto", "cpu"] {
-        let dir = temp_dir(&format!("cpu-only-{backend}"));
+        let (_guard, dir) = common::scratch(&format!("cpu-only-{backend}"));
         let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
             .args([
                 "-q",
@@ -531,7 +525,7 @@ fn csv_cells(path: &Path) -> Vec<Vec<String>> {
 
 #[test]
 fn parquet_files_hold_the_csv_values_typed() {
-    let (csv_dir, pq_dir) = (temp_dir("format-csv"), temp_dir("format-parquet"));
+    let ((_csv, csv_dir), (_pq, pq_dir)) = (common::scratch("format-csv"), common::scratch("format-parquet"));
     let run = ["run", "--backend", "cpu", "--grains", "200", "--impurity-depth", "100", "--probe", "30,90"];
     let run = [&run[..], &["--t-end", "2", "--impulse", "0.1,3", "--snapshot-at", "1,2"]].concat();
     for (dir, format) in [(&csv_dir, "csv"), (&pq_dir, "parquet")] {
@@ -561,7 +555,8 @@ fn parquet_files_hold_the_csv_values_typed() {
         std::fs::read(csv_dir.join("chains.csv")).unwrap()
     );
 
-    let (csv_sweep, pq_sweep) = (temp_dir("format-sweep-csv"), temp_dir("format-sweep-parquet"));
+    let ((_csv, csv_sweep), (_pq, pq_sweep)) =
+        (common::scratch("format-sweep-csv"), common::scratch("format-sweep-parquet"));
     for (dir, format) in [(&csv_sweep, "csv"), (&pq_sweep, "parquet")] {
         let o = gchain(&[
             "scatter",
@@ -606,7 +601,7 @@ fn bench_refuses_empty_ensembles_and_impossible_budgets() {
 
 #[test]
 fn bad_general_chain_inputs_name_the_parameter_exit_2_and_write_nothing() {
-    let files = temp_dir("general-files");
+    let (_guard, files) = common::scratch("general-files");
     std::fs::create_dir_all(&files).unwrap();
     let file = |name: &str, text: &str| {
         let p = files.join(name);
@@ -649,7 +644,7 @@ fn bad_general_chain_inputs_name_the_parameter_exit_2_and_write_nothing() {
         (vec!["--disorder", "1.5"], "invalid disorder"),
     ];
     for (args, needle) in cases {
-        let dir = temp_dir("general-bad");
+        let (_guard, dir) = common::scratch("general-bad");
         let mut full = vec!["run", "--out", dir.to_str().unwrap(), "--t-end", "0.1", "--backend", "cpu"];
         if !args.contains(&"--impurity-block") {
             full.extend_from_slice(&["--impurity-count", "0", "--probe", "1"]);
@@ -665,7 +660,7 @@ fn bad_general_chain_inputs_name_the_parameter_exit_2_and_write_nothing() {
 
 #[test]
 fn a_general_chain_runs_from_flags_and_its_run_toml_resumes_it() {
-    let dir = temp_dir("general-run");
+    let (_guard, dir) = common::scratch("general-run");
     let args = [
         "run",
         "--out",
@@ -721,7 +716,7 @@ fn a_general_chain_runs_from_flags_and_its_run_toml_resumes_it() {
 
 #[test]
 fn general_sections_of_run_and_sweep_files_reach_the_chains_and_round_trip() {
-    let dir = temp_dir("general-files-run");
+    let (_guard, dir) = common::scratch("general-files-run");
     std::fs::create_dir_all(&dir).unwrap();
     let run_file = dir.join("run.toml");
     std::fs::write(

@@ -3,6 +3,8 @@
 //! a 300-grain column so that the suite stays fast; the 1000-grain cases are in
 //! EXPERIMENTS.md). And the clear refusals of bad records and searches.
 
+mod common;
+
 use std::process::Command;
 
 use gchain::backend::Backend;
@@ -108,7 +110,7 @@ fn gchain_locate(dir: &std::path::Path, record: &str, extra: &[&str]) -> std::pr
 
 #[test]
 fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
-    let dir = std::env::temp_dir().join(format!("gchain-locate-bad-{}", std::process::id()));
+    let (_guard, dir) = common::scratch("locate-bad");
     let good: String = std::iter::once("t,v\n".to_string())
         .chain((0..=1600).map(|k| format!("{},{}\n", k as f64 * 0.01, 0.0)))
         .collect();
@@ -145,8 +147,7 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
 
 #[test]
 fn a_search_cut_short_continues_from_its_log_to_the_same_answer() {
-    let dir = std::env::temp_dir().join(format!("gchain-locate-durable-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let (_guard, dir) = common::scratch("locate-durable");
     let (rec, _) = record(150, 3, 0.23, 7);
     let whole = search(3).run_in(&rec, &Backend::Cpu, &Silent, &dir, false, None).unwrap();
     let log = dir.join("results.jsonl");

@@ -1,5 +1,7 @@
 //! Production sweeps: sweep files, durable and resumable output, shards and merge.
 
+mod common;
+
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
@@ -8,12 +10,6 @@ fn gchain() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_gchain"));
     c.env_remove("SLURM_ARRAY_TASK_ID").env_remove("SLURM_ARRAY_TASK_COUNT");
     c
-}
-
-fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("gchain-prod-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    d
 }
 
 fn ok(o: Output) -> Output {
@@ -54,12 +50,13 @@ fn intact_lines(path: &Path) -> usize {
 
 #[test]
 fn killed_sweep_resumes_to_the_same_results_as_an_uninterrupted_one() {
-    let whole = dir("whole");
+    let scratch = common::scratch_root();
+    let whole = scratch.path().join("whole");
     ok(scatter(&whole, &[]).output().unwrap());
     let total = lines(&whole.join("results.jsonl"));
     assert_eq!(total, 13);
 
-    let killed = dir("killed");
+    let killed = scratch.path().join("killed");
     let mut child = scatter(&killed, &[]).stderr(Stdio::null()).spawn().unwrap();
     let start = Instant::now();
     while lines(&killed.join("results.jsonl")) < 2 {
@@ -90,7 +87,8 @@ fn killed_sweep_resumes_to_the_same_results_as_an_uninterrupted_one() {
 
 #[test]
 fn resume_against_a_changed_configuration_is_refused() {
-    let out = dir("changed");
+    let scratch = common::scratch_root();
+    let out = scratch.path().join("changed");
     ok(scatter(&out, &["--impurity-depth", "300,400"]).output().unwrap());
     let o = scatter(&out, &["--impurity-depth", "300,400", "--resume", "--noise", "0.1"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
@@ -102,9 +100,10 @@ fn resume_against_a_changed_configuration_is_refused() {
 
 #[test]
 fn three_shards_merged_equal_the_unsharded_sweep_and_gaps_are_reported() {
-    let whole = dir("unsharded");
+    let scratch = common::scratch_root();
+    let whole = scratch.path().join("unsharded");
     ok(scatter(&whole, &[]).output().unwrap());
-    let shards: Vec<PathBuf> = (0..3).map(|i| dir(&format!("shard{i}"))).collect();
+    let shards: Vec<PathBuf> = (0..3).map(|i| scratch.path().join(format!("shard{i}"))).collect();
     let children: Vec<_> = shards
         .iter()
         .enumerate()
@@ -113,7 +112,7 @@ fn three_shards_merged_equal_the_unsharded_sweep_and_gaps_are_reported() {
     for c in children {
         ok(c.wait_with_output().unwrap());
     }
-    let merged = dir("merged");
+    let merged = scratch.path().join("merged");
     let mut m = gchain();
     m.arg("merge").args(&shards).arg("--out").arg(&merged);
     ok(m.output().unwrap());
@@ -121,18 +120,31 @@ fn three_shards_merged_equal_the_unsharded_sweep_and_gaps_are_reported() {
         std::fs::read_to_string(merged.join("scatter.csv")).unwrap(),
         std::fs::read_to_string(whole.join("scatter.csv")).unwrap()
     );
-    let o =
-        gchain().arg("merge").arg(&shards[0]).arg(&shards[2]).arg("--out").arg(dir("gap")).output().unwrap();
+    let o = gchain()
+        .arg("merge")
+        .arg(&shards[0])
+        .arg(&shards[2])
+        .arg("--out")
+        .arg(scratch.path().join("gap"))
+        .output()
+        .unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("points are missing") && stderr(&o).contains("1/3"), "{}", stderr(&o));
-    let o =
-        gchain().arg("merge").args(&shards).arg(&shards[1]).arg("--out").arg(dir("dup")).output().unwrap();
+    let o = gchain()
+        .arg("merge")
+        .args(&shards)
+        .arg(&shards[1])
+        .arg("--out")
+        .arg(scratch.path().join("dup"))
+        .output()
+        .unwrap();
     assert!(stderr(&o).contains("duplicated points"), "{}", stderr(&o));
 }
 
 #[test]
 fn slurm_array_variables_choose_the_shard() {
-    let out = dir("slurm");
+    let scratch = common::scratch_root();
+    let out = scratch.path().join("slurm");
     ok(scatter(&out, &[])
         .env("SLURM_ARRAY_TASK_ID", "2")
         .env("SLURM_ARRAY_TASK_COUNT", "4")
@@ -146,7 +158,8 @@ fn slurm_array_variables_choose_the_shard() {
 }
 
 fn config_error(text: &str) -> String {
-    let d = dir("config");
+    let scratch = common::scratch_root();
+    let d = scratch.path().join("config");
     std::fs::create_dir_all(&d).unwrap();
     let path = d.join("bad.toml");
     std::fs::write(&path, text).unwrap();
@@ -178,7 +191,8 @@ fn malformed_sweep_files_name_the_key_file_and_line() {
 
 #[test]
 fn command_line_flags_override_the_sweep_file_and_the_resolved_file_is_written() {
-    let out = dir("override");
+    let scratch = common::scratch_root();
+    let out = scratch.path().join("override");
     let cfg = out.with_extension("toml");
     std::fs::write(&cfg, "[sweep]\nimpurity_depth = [300, 400]\nimpulse = 1\n[measure]\nnoise = 0.1\n")
         .unwrap();
@@ -194,7 +208,7 @@ fn command_line_flags_override_the_sweep_file_and_the_resolved_file_is_written()
     assert!(resolved.contains("impulse = [0.2]"), "{resolved}");
     assert!(resolved.contains("noise = 0.1"), "{resolved}");
     // The resolved file is itself a valid sweep file that reproduces the run.
-    let again = dir("override-again");
+    let again = scratch.path().join("override-again");
     ok(gchain()
         .arg("scatter")
         .arg("--config")
@@ -234,9 +248,10 @@ fn every_example_sweep_file_parses() {
 
 #[test]
 fn ctrl_c_stops_after_the_current_group_saves_and_prints_the_resume_command() {
-    let whole = dir("int-whole");
+    let scratch = common::scratch_root();
+    let whole = scratch.path().join("int-whole");
     ok(scatter(&whole, &[]).output().unwrap());
-    let out = dir("interrupted");
+    let out = scratch.path().join("interrupted");
     let child = scatter(&out, &[]).stderr(Stdio::piped()).spawn().unwrap();
     let start = Instant::now();
     while lines(&out.join("results.jsonl")) < 1 {
@@ -260,6 +275,7 @@ fn ctrl_c_stops_after_the_current_group_saves_and_prints_the_resume_command() {
 
 #[test]
 fn gpu_faults_retry_smaller_then_fall_back_to_the_cpu_without_losing_results() {
+    let scratch = common::scratch_root();
     let o = gchain().arg("info").output().unwrap();
     if !String::from_utf8_lossy(&o.stdout).contains("adapter 0:") {
         assert!(std::env::var_os("GCHAIN_REQUIRE_GPU").is_none(), "GCHAIN_REQUIRE_GPU is set but no adapter");
@@ -268,12 +284,12 @@ fn gpu_faults_retry_smaller_then_fall_back_to_the_cpu_without_losing_results() {
     }
     // Exact forces on both: lavapipe's kernels keep them by default, the CPU's would take
     // the small-strain polynomial (the same results to rounding, not bit for bit).
-    let cpu = dir("fault-cpu");
+    let cpu = scratch.path().join("fault-cpu");
     ok(scatter(&cpu, &["--impurity-depth", "300,500", "--forces", "exact"]).output().unwrap());
     for (faults, expect) in
         [("1", "retrying with at most"), ("99", "all further chains on the native CPU integrators")]
     {
-        let out = dir(&format!("fault-{faults}"));
+        let out = scratch.path().join(format!("fault-{faults}"));
         let o = ok(scatter(&out, &["--impurity-depth", "300,500", "--backend", "gpu", "--forces", "exact"])
             .env("GCHAIN_INJECT_GPU_FAULTS", faults)
             .output()
@@ -290,19 +306,24 @@ fn gpu_faults_retry_smaller_then_fall_back_to_the_cpu_without_losing_results() {
     }
 }
 
-/// Mounts a tmpfs with `options`; `None` (with the reason printed) where mounting is not allowed.
+/// Mounts a tmpfs with `options`; `None` (with the reason printed) where mounting is not
+/// allowed. The guard unmounts it, then removes its mount point.
 fn tmpfs(name: &str, options: &str) -> Option<(PathBuf, impl Drop)> {
-    struct Unmount(PathBuf);
+    struct Unmount {
+        point: PathBuf,
+        _scratch: tempfile::TempDir,
+    }
     impl Drop for Unmount {
         fn drop(&mut self) {
-            let _ = Command::new("umount").arg(&self.0).status();
+            let _ = Command::new("umount").arg(&self.point).status();
         }
     }
-    let d = dir(name);
+    let scratch = common::scratch_root();
+    let d = scratch.path().join(name);
     std::fs::create_dir_all(&d).unwrap();
     let o = Command::new("mount").args(["-t", "tmpfs", "-o", options, "tmpfs"]).arg(&d).output();
     match o {
-        Ok(o) if o.status.success() => Some((d.clone(), Unmount(d))),
+        Ok(o) if o.status.success() => Some((d.clone(), Unmount { point: d, _scratch: scratch })),
         other => {
             eprintln!(
                 "SKIPPED: cannot mount a tmpfs here ({other:?}); this test needs root in a mount namespace"
@@ -379,10 +400,11 @@ fn same_run_files(a: &Path, b: &Path) {
 
 #[test]
 fn killed_run_ensemble_resumes_to_the_same_files() {
-    let whole = dir("run-whole");
+    let scratch = common::scratch_root();
+    let whole = scratch.path().join("run-whole");
     ok(run_ensemble(&whole, &[]).output().unwrap());
     assert_eq!(lines(&whole.join("results.jsonl")), 12);
-    let killed = dir("run-killed");
+    let killed = scratch.path().join("run-killed");
     let mut child = run_ensemble(&killed, &[]).stderr(Stdio::null()).spawn().unwrap();
     let start = Instant::now();
     while lines(&killed.join("results.jsonl")) < 2 {
@@ -400,22 +422,30 @@ fn killed_run_ensemble_resumes_to_the_same_files() {
 
 #[test]
 fn run_ensemble_shards_merge_to_the_unsharded_run() {
-    let whole = dir("run-unsharded");
+    let scratch = common::scratch_root();
+    let whole = scratch.path().join("run-unsharded");
     ok(run_ensemble(&whole, &[]).output().unwrap());
-    let shards: Vec<PathBuf> = (0..3).map(|i| dir(&format!("run-shard{i}"))).collect();
+    let shards: Vec<PathBuf> = (0..3).map(|i| scratch.path().join(format!("run-shard{i}"))).collect();
     for (i, d) in shards.iter().enumerate() {
         ok(run_ensemble(d, &["--shard", &format!("{i}/3")]).output().unwrap());
     }
-    let merged = dir("run-merged");
+    let merged = scratch.path().join("run-merged");
     ok(gchain().arg("merge").args(&shards).arg("--out").arg(&merged).output().unwrap());
     same_run_files(&merged, &whole);
-    let o = gchain().arg("merge").arg(&shards[1]).arg("--out").arg(dir("run-gap")).output().unwrap();
+    let o = gchain()
+        .arg("merge")
+        .arg(&shards[1])
+        .arg("--out")
+        .arg(scratch.path().join("run-gap"))
+        .output()
+        .unwrap();
     assert!(stderr(&o).contains("points are missing"), "{}", stderr(&o));
 }
 
 #[test]
 fn run_files_set_the_ensemble_and_name_bad_keys_with_their_line() {
-    let d = dir("runfile");
+    let scratch = common::scratch_root();
+    let d = scratch.path().join("runfile");
     std::fs::create_dir_all(&d).unwrap();
     let good = d.join("good.toml");
     std::fs::write(&good, "[sweep]\nimpulse = [0.1, 1]\ngrains = 300\nimpurity_depth = 100\n[integrator]\nt_end = 1\n[observe]\nprobe = [20]\nsnapshot_at = []\n").unwrap();

@@ -110,8 +110,7 @@ fn png_size(path: &std::path::Path) -> (u32, u32) {
 
 #[test]
 fn scatter_fit_and_figures_end_to_end_on_a_tiny_sweep() {
-    let dir = std::env::temp_dir().join(format!("gchain-scatter-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let (_guard, dir) = common::scratch("scatter");
     let gchain = env!("CARGO_BIN_EXE_gchain");
     let o = Command::new(gchain)
         .args(["scatter", "--impurity-depth", "300:500:100", "--impulse", "0.1", "--backend", "cpu", "--out"])
@@ -154,8 +153,7 @@ fn scatter_fit_and_figures_end_to_end_on_a_tiny_sweep() {
 
 #[test]
 fn reproduce_quick_writes_every_figure_and_the_report() {
-    let dir = std::env::temp_dir().join(format!("gchain-reproduce-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let (_guard, dir) = common::scratch("reproduce");
     let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
         .args(["reproduce", "--quick", "--backend", "cpu", "--out"])
         .arg(&dir)

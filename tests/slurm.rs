@@ -3,7 +3,8 @@
 //! single-node cluster (.ci/slurm-up) and sets GCHAIN_REQUIRE_SLURM; elsewhere the test is
 //! skipped with its reason when no cluster answers.
 
-use std::path::PathBuf;
+mod common;
+
 use std::process::Command;
 
 fn cluster_up() -> Result<(), String> {
@@ -28,9 +29,8 @@ fn slurm_array_job_shards_merge_to_the_unsharded_sweep() {
         return;
     }
     let gchain = env!("CARGO_BIN_EXE_gchain");
-    let dir: PathBuf = std::env::temp_dir().join(format!("gchain-slurm-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let scratch = common::scratch_root();
+    let dir = scratch.path();
     let sweep = "--impulse 0.1 --impurity-depth 300:1200:100 --sample-dt 0.01 --backend cpu";
     let whole = dir.join("whole");
     let o = Command::new("sh")
@@ -49,7 +49,7 @@ fn slurm_array_job_shards_merge_to_the_unsharded_sweep() {
         .args(["600", "sbatch", "--wait", "--array=0-2", "-o"])
         .arg(dir.join("slurm-%a.out"))
         .arg("-D")
-        .arg(&dir)
+        .arg(dir)
         .arg(&script)
         .output()
         .unwrap();

@@ -497,10 +497,8 @@ mod tests {
 
     /// The clap ids `resolve` asks about for `subcommand`, with an empty config file.
     fn asked(subcommand: &str) -> Vec<String> {
-        let file =
-            std::env::temp_dir().join(format!("gchain-overrides-{}-{subcommand}.toml", std::process::id()));
-        std::fs::write(&file, "").unwrap();
-        let cli = Cli::parse_from(["gchain", subcommand, "--config", file.to_str().unwrap()]);
+        let file = tempfile::Builder::new().suffix(".toml").tempfile().unwrap();
+        let cli = Cli::parse_from(["gchain", subcommand, "--config", file.path().to_str().unwrap()]);
         let ids = RefCell::new(Vec::new());
         let explicit = |id: &str| {
             ids.borrow_mut().push(id.to_string());
@@ -511,7 +509,6 @@ mod tests {
             Some(Command::Scatter(a)) => drop(ScatterConfig::from_args(&a, &explicit).unwrap()),
             _ => unreachable!(),
         }
-        std::fs::remove_file(&file).unwrap();
         ids.into_inner()
     }
 

@@ -79,3 +79,17 @@ pub fn record_deviation(a: &ChainRecord, b: &ChainRecord) -> f64 {
     assert_eq!(a.times.len(), b.times.len(), "records of different length");
     a.probe_v.iter().zip(&b.probe_v).map(|(x, y)| relative_deviation(y, x)).fold(0.0, f64::max)
 }
+
+/// A fresh scratch directory, removed with everything in it when the guard drops (also
+/// when the test fails), so that test runs leave nothing behind.
+pub fn scratch_root() -> tempfile::TempDir {
+    tempfile::Builder::new().prefix("gchain-test-").tempdir().expect("a temporary directory")
+}
+
+/// A scratch directory and inside it the not-yet-existing path `name`, for a command's
+/// `--out`: gchain creates its output folders itself and refuses some that exist.
+pub fn scratch(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
+    let root = scratch_root();
+    let path = root.path().join(name);
+    (root, path)
+}
