@@ -461,6 +461,8 @@ fn global_acceleration(j: u32, g0: u32) -> real {
 fn load_chain_global(chain: u32, t: u32) -> u32 {
     chain_id = chain;
     thread = t;
+    // Thread t's grains are t, t + WG, ...: its per-thread values sit at grain t.
+    first_grain = t;
     let info = chain * run.chain_u32_stride;
     last_contact = chain_u32[info + 1u];
     grains = chain_u32[info];
@@ -474,20 +476,17 @@ fn load_chain_global(chain: u32, t: u32) -> u32 {
 // ---- The general path in global memory ---------------------------------------------
 // Damping, drag and a drive on chains kept in global memory, with the arithmetic of
 // damped_accelerations (and so of the CPU's general pass), split in two phases: each
-// contact's total force and its damper's power into `scratch`, then each grain's
-// acceleration and power from them. The drive's work is kept at the driven grain, in
-// `state` rows 5 and 6.
+// contact's total force into `scratch`, then each grain's acceleration from them. Each
+// thread sums the powers its grains' dampers, drag and drive take or give and integrates
+// their work, as a register kernel's thread does (`state` rows 3 to 6 at its slot).
 
-// The grain a drive moves or pushes (0-based).
-fn driven_grain() -> u32 {
-    return select(grains - 1u, 0u, DRIVE == 1u || DRIVE == 2u);
-}
-
-// The damped contact forces of the current chain, and the powers their dampers take, for
-// displacements in row `x` and velocities in row `v`, with the drive's `signal` at a
-// driven bottom wall or piston; into scratch[g0 + k] and scratch[pc0 + k].
-fn global_damped_contact_forces(n: u32, x: vec2<u32>, v: vec2<u32>, g0: u32, pc0: u32, signal: vec2<real>) {
+// The damped contact forces of the current chain for displacements in row `x` and
+// velocities in row `v`, with the drive's `signal` at a driven bottom wall or piston,
+// into scratch[g0 + k]; returns the power this thread's contacts' dampers take (contact
+// k's is grain k's, and grain k is this thread's where contact k is).
+fn global_damped_contact_forces(n: u32, x: vec2<u32>, v: vec2<u32>, g0: u32, signal: vec2<real>) -> real {
     let c = chain_id * CONST_ROWS * run.padded;
+    var power = real(0.0);
     for (var k = thread; k < n; k += WG) {
         var f = vec2<real>(real(0.0), real(0.0));
         if (k <= last_contact) {
@@ -510,15 +509,15 @@ fn global_damped_contact_forces(n: u32, x: vec2<u32>, v: vec2<u32>, g0: u32, pc0
             f = vec2<real>(signal.x, real(0.0));
         }
         scratch[g0 + k] = f.x;
-        scratch[pc0 + k] = f.y;
+        power = power + f.y;
     }
+    return power;
 }
 
-// Grain j's acceleration, the power taken at it (its contact below, its drag, and at the
-// first grain a driven top wall's damper) and the power the drive gives it, from the
-// forces at scratch[g0 ..] and powers at scratch[pc0 ..], for its displacement `x` and
-// velocity `vel`.
-fn global_damped_acceleration(j: u32, g0: u32, pc0: u32, x: real, vel: real, signal: vec2<real>) -> vec3<real> {
+// Grain j's acceleration, the power taken at it beside its contact's damper (its drag, and
+// at the first grain a driven top wall's damper) and the power the drive gives it, from
+// the forces at scratch[g0 ..], for its displacement `x` and velocity `vel`.
+fn global_damped_acceleration(j: u32, g0: u32, x: real, vel: real, signal: vec2<real>) -> vec3<real> {
     let c = chain_id * CONST_ROWS * run.padded;
     var g_above = real(0.0);
     var top_power = real(0.0);
@@ -545,7 +544,7 @@ fn global_damped_acceleration(j: u32, g0: u32, pc0: u32, x: real, vel: real, sig
         }
     }
     let d = drag * vel;
-    var power = scratch[pc0 + j] + d * vel;
+    var power = d * vel;
     if (j == 0u) {
         power = power + top_power;
     }

@@ -107,8 +107,8 @@ fn rk4(inv: Invocation) {
 }
 
 // The same scheme on a chain kept in global memory. `scratch` rows, 5 per chain: stage
-// displacements, a1, a2, a3 and the contact forces (and on the general path 3 more: stage
-// velocities, the dampers' powers and each grain's weighted sum of its stages' powers).
+// displacements, a1, a2, a3 and the contact forces (and on the general path the stage
+// velocities).
 // Two barriers per force evaluation: one after the forces, one after the grains' updates.
 @compute @workgroup_size(WG)
 fn rk4_global(inv: Invocation) {
@@ -164,80 +164,73 @@ fn rk4_global(inv: Invocation) {
 }
 
 // Where rk4_global_general keeps its rows: the state's psi and v, and in `scratch` the
-// stage displacements and velocities, contact forces, dampers' powers and weighted powers.
+// stage displacements and velocities, and the contact forces.
 struct RowsRk4General {
     psi0: u32,
     v0: u32,
     sp0: u32,
     sv0: u32,
     g0: u32,
-    pc0: u32,
-    weighted0: u32,
 }
 
-// Stage 2 or 3 of rk4_global_general: the accelerations into row `a_out` and twice the
-// powers into the weighted sums, then the next stage's displacements and velocities at
-// `dt_next` (dt/2 after stage 2, dt after stage 3, with the previous stage's slopes in
-// row `a_prev`); returns the drive's power at the driven grain (0 at other threads).
+// Stage 2 or 3 of rk4_global_general: the accelerations into row `a_out`, then the next
+// stage's displacements and velocities at `dt_next` (dt/2 after stage 2, dt after stage
+// 3, with the previous stage's slopes in row `a_prev`); returns the power this thread's
+// grains take and its drive gives.
 fn rk4_global_general_middle(n: u32, rows: RowsRk4General, a_out: u32, a_prev: u32, dt_next: real,
-                             signal: vec2<real>) -> real {
+                             signal: vec2<real>) -> Power {
     let sp0 = rows.sp0;
     let sv0 = rows.sv0;
-    global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), rows.g0, rows.pc0, signal);
+    let contacts = global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), rows.g0, signal);
     storageBarrier();
-    var drive_power = real(0.0);
+    var power = Power(contacts, real(0.0));
     for (var j = thread; j < n; j += WG) {
-        let r = global_damped_acceleration(j, rows.g0, rows.pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
-        if (j == driven_grain()) {
-            drive_power = r.z;
-        }
+        let r = global_damped_acceleration(j, rows.g0, scratch[sp0 + j], scratch[sv0 + j], signal);
+        power.dissipated = power.dissipated + r.y;
+        power.drive = power.drive + r.z;
         scratch[a_out + j] = r.x;
-        scratch[rows.weighted0 + j] = scratch[rows.weighted0 + j] + real(2.0) * r.y;
         let psi = state[rows.psi0 + j];
         let v = state[rows.v0 + j];
         scratch[sp0 + j] = psi + dt_next * (v + coeffs[1] * scratch[a_prev + j]);
         scratch[sv0 + j] = v + dt_next * r.x;
     }
     storageBarrier();
-    return drive_power;
+    return power;
 }
 
 // The general path (damping, drag, a drive) in global memory, stage for stage as the
-// register kernel's. The thread of the driven grain keeps the drive's stage powers.
+// register kernel's; each thread sums the work of its grains' dampers, drag and drive.
 fn rk4_global_general(n: u32) {
     let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
-    let dissipated0 = v0 + 2u * run.padded;
-    let work0 = dissipated0 + 2u * run.padded;
-    let sp0 = chain_id * 8u * run.padded;
+    let sp0 = chain_id * 6u * run.padded;
     let a1 = sp0 + run.padded;
     let a2 = a1 + run.padded;
     let a3 = a2 + run.padded;
     let g0 = a3 + run.padded;
     let sv0 = g0 + run.padded;
-    let pc0 = sv0 + run.padded;
-    let weighted0 = pc0 + run.padded;
     let h = coeffs[0];
     let h2 = coeffs[1];
     let h6 = coeffs[2];
-    let driven = driven_grain();
-    var q1 = real(0.0);
-    let rows = RowsRk4General(psi0, v0, sp0, sv0, g0, pc0, weighted0);
+    var dissipated = load_thread_value(3u);
+    var work = real(0.0);
+    if (DRIVE != 0u) {
+        work = load_thread_value(5u);
+    }
+    let rows = RowsRk4General(psi0, v0, sp0, sv0, g0);
     var signal = vec2<real>(real(0.0), real(0.0));
     for (var s = 1u; s <= run.steps; s++) {
         let ev = (s - 1u) * EVALUATIONS;
         if (DRIVE != 0u) {
             signal = drive_at(ev);
         }
-        global_damped_contact_forces(n, in_state(psi0), in_state(v0), g0, pc0, signal);
+        var q1 = Power(global_damped_contact_forces(n, in_state(psi0), in_state(v0), g0, signal), real(0.0));
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
-            let r = global_damped_acceleration(j, g0, pc0, state[psi0 + j], state[v0 + j], signal);
-            if (j == driven) {
-                q1 = r.z;
-            }
+            let r = global_damped_acceleration(j, g0, state[psi0 + j], state[v0 + j], signal);
+            q1.dissipated = q1.dissipated + r.y;
+            q1.drive = q1.drive + r.z;
             scratch[a1 + j] = r.x;
-            scratch[weighted0 + j] = r.y;
             scratch[sp0 + j] = state[psi0 + j] + h2 * state[v0 + j];
             scratch[sv0 + j] = state[v0 + j] + h2 * r.x;
         }
@@ -250,21 +243,26 @@ fn rk4_global_general(n: u32) {
         if (DRIVE != 0u) {
             signal = drive_at(ev + 2u);
         }
-        global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), g0, pc0, signal);
+        var q4 = Power(global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), g0, signal), real(0.0));
         storageBarrier();
         for (var j = thread; j < n; j += WG) {
-            let r = global_damped_acceleration(j, g0, pc0, scratch[sp0 + j], scratch[sv0 + j], signal);
+            let r = global_damped_acceleration(j, g0, scratch[sp0 + j], scratch[sv0 + j], signal);
+            q4.dissipated = q4.dissipated + r.y;
+            q4.drive = q4.drive + r.z;
             let next = rk4_update(state[psi0 + j], state[v0 + j], scratch[a1 + j], scratch[a2 + j], scratch[a3 + j],
                                   r.x);
             state[psi0 + j] = next.x;
             state[v0 + j] = next.y;
-            state[dissipated0 + j] = state[dissipated0 + j] + h6 * (scratch[weighted0 + j] + r.y);
-            if (DRIVE != 0u && j == driven) {
-                // As the CPU's f64 sum: dt/6 (q1 + 2 (q2 + q3) + q4).
-                state[work0 + j] = state[work0 + j] + h6 * (q1 + real(2.0) * (q2 + q3) + r.z);
-            }
         }
+        // As the CPU's f64 sums: dt/6 (q1 + 2 (q2 + q3) + q4).
+        let taken = q1.dissipated + real(2.0) * (q2.dissipated + q3.dissipated) + q4.dissipated;
+        dissipated = dissipated + h6 * taken;
+        work = work + h6 * (q1.drive + real(2.0) * (q2.drive + q3.drive) + q4.drive);
         storageBarrier();
         record_global(run.first_step + s);
+    }
+    store_thread_value(3u, dissipated);
+    if (DRIVE != 0u) {
+        store_thread_value(5u, work);
     }
 }

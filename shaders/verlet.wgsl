@@ -95,22 +95,23 @@ fn global_open_general(n: u32, psi0: u32, v0: u32, a0: u32, pr0: u32) {
 }
 
 // The general path (damping, drag, a drive) in global memory, as the register kernel's:
-// `scratch` rows per chain: contact forces, their dampers' powers, predicted velocities.
+// `scratch` rows per chain: contact forces, predicted velocities.
+// Each thread sums the work of its grains' dampers, drag and drive, as there.
 fn verlet_global_general(n: u32) {
     let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;
-    let dissipated0 = a0 + run.padded;
-    let p0 = dissipated0 + run.padded;
-    // With a drive: its work so far and its power at the last evaluation.
-    let work0 = p0 + run.padded;
-    let q0 = work0 + run.padded;
-    let g0 = chain_id * 3u * run.padded;
-    let pc0 = g0 + run.padded;
-    let pr0 = pc0 + run.padded;
+    let g0 = chain_id * 2u * run.padded;
+    let pr0 = g0 + run.padded;
     let dt = coeffs[0];
     let half_dt = coeffs[1];
-    let driven = driven_grain();
+    var dissipated = load_thread_value(3u);
+    var work = real(0.0);
+    var last = Power(load_thread_value(4u), real(0.0));
+    if (DRIVE != 0u) {
+        work = load_thread_value(5u);
+        last.drive = load_thread_value(6u);
+    }
     global_open_general(n, psi0, v0, a0, pr0);
     storageBarrier();
     for (var s = 1u; s <= run.steps; s++) {
@@ -118,20 +119,17 @@ fn verlet_global_general(n: u32) {
         if (DRIVE != 0u) {
             signal = drive_at(s - 1u);
         }
-        global_damped_contact_forces(n, in_state(psi0), in_scratch(pr0), g0, pc0, signal);
+        let contacts = global_damped_contact_forces(n, in_state(psi0), in_scratch(pr0), g0, signal);
         storageBarrier();
         let step = run.first_step + s;
         let whole = step % run.sample_stride == 0u || s == run.steps;
+        var power = Power(contacts, real(0.0));
         for (var j = thread; j < n; j += WG) {
-            let r = global_damped_acceleration(j, g0, pc0, state[psi0 + j], scratch[pr0 + j], signal);
+            let r = global_damped_acceleration(j, g0, state[psi0 + j], scratch[pr0 + j], signal);
             let a = r.x;
             let v = state[v0 + j] + half_dt * a;
-            state[dissipated0 + j] = state[dissipated0 + j] + half_dt * (state[p0 + j] + r.y);
-            state[p0 + j] = r.y;
-            if (DRIVE != 0u && j == driven) {
-                state[work0 + j] = state[work0 + j] + half_dt * (state[q0 + j] + r.z);
-                state[q0 + j] = r.z;
-            }
+            power.dissipated = power.dissipated + r.y;
+            power.drive = power.drive + r.z;
             if (whole) {
                 state[v0 + j] = v;
                 state[a0 + j] = a;
@@ -142,6 +140,9 @@ fn verlet_global_general(n: u32) {
                 scratch[pr0 + j] = v_next + half_dt * a;
             }
         }
+        dissipated = dissipated + half_dt * (last.dissipated + power.dissipated);
+        work = work + half_dt * (last.drive + power.drive);
+        last = power;
         if (whole) {
             record_global(step);
             if (s < run.steps) {
@@ -149,6 +150,12 @@ fn verlet_global_general(n: u32) {
             }
         }
         storageBarrier();
+    }
+    store_thread_value(3u, dissipated);
+    store_thread_value(4u, last.dissipated);
+    if (DRIVE != 0u) {
+        store_thread_value(5u, work);
+        store_thread_value(6u, last.drive);
     }
 }
 

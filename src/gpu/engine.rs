@@ -746,7 +746,7 @@ impl<'a> GpuRun<'a> {
             if event.energy {
                 record.energy_times.push(event.time);
                 record.energy.push(total_energy(chains[c], psi, v, event.time));
-                // Each grain's share, summed here (zero rows without damping).
+                // Each thread's share at its slot, summed here (no rows without damping).
                 let row = |r: usize| if rows > r { &state[(c * rows + r) * np..][..n] } else { &[][..] };
                 record.dissipated.push(row(3).iter().map(|x| x.f64()).sum());
                 // The drive's work, kept by the thread of the driven grain.
@@ -833,17 +833,16 @@ fn pack<T: Real>(
             state[..n].copy_from_slice(&psi);
             state[np..][..n].copy_from_slice(&v);
             state[2 * np..][..n].copy_from_slice(&acc);
-            // Per-thread values sit at the thread's first grain (every grain in global memory).
-            let per_thread = key.grains_per_thread as usize;
             if state_rows > 3 {
-                // The power taken at t = 0, which the trapezoidal work starts from.
-                for (at, grains) in g[..n].chunks(per_thread).enumerate() {
-                    state[4 * np + at * per_thread] = grains.iter().fold(T::zero(), |sum, &p| sum + p);
+                // The power taken at t = 0, which the trapezoidal work starts from, summed
+                // per thread in the order the thread meets its grains.
+                for (j, &p) in g[..n].iter().enumerate() {
+                    state[4 * np + key.thread_slot(j)] += p;
                 }
             }
             if let (Some((end, _)), true) = (key.drive, state_rows > 5) {
                 // The drive's power at t = 0, kept by the driven grain's thread.
-                state[6 * np + end.grain(n) / per_thread * per_thread] = T::of(power.drive);
+                state[6 * np + key.thread_slot(end.grain(n))] = T::of(power.drive);
             }
         });
     Packed { chain_u32, u32_stride, probe_slots, padded: np, contact_eta, grain_const, state }

@@ -82,11 +82,23 @@ impl KernelKey {
         }
     }
 
+    /// Where, in a state row, the per-thread values of the thread that owns `grain` sit:
+    /// at that thread's first grain. A register kernel's thread holds G consecutive
+    /// grains; a global-memory kernel's thread t the grains t, t + WG, t + 2 WG, ...
+    pub fn thread_slot(&self, grain: usize) -> usize {
+        if self.resident {
+            let g = self.grains_per_thread as usize;
+            grain / g * g
+        } else {
+            grain % self.workgroup_size as usize
+        }
+    }
+
     /// Rows of `padded` values per chain in `state`: psi, v, a; on the general path the
-    /// work taken so far and the power at the last evaluation, per grain; with a drive
-    /// the drive's work so far and its power at the last evaluation, per thread (at each
-    /// thread's first grain, which on the global-memory kernels is the driven grain
-    /// itself; only the thread of the driven grain has them nonzero).
+    /// work its dampers and drag took so far and their power at the last evaluation, and
+    /// with a drive the drive's work so far and its power at the last evaluation, each
+    /// summed per thread ([`KernelKey::thread_slot`]; only the driven grain's thread has
+    /// the drive's nonzero).
     pub fn state_rows(&self) -> u32 {
         match (self.damping, self.drive) {
             (None, _) => 3,
@@ -138,15 +150,14 @@ impl KernelKey {
 
     /// Rows of `padded` values per chain in `scratch`: the global-memory kernels keep
     /// their contact forces there, and RK4 also its stage displacements and a1, a2, a3; on
-    /// the general path also the dampers' powers, and Verlet its predicted velocities, RK4
-    /// its stage velocities and weighted stage powers.
+    /// the general path Verlet its predicted velocities, RK4 its stage velocities.
     pub fn scratch_rows(&self) -> u32 {
         let general = self.damping.is_some();
         match (self.resident, self.method) {
             (true, _) => 0,
-            (false, Method::Rk4) if general => 8,
+            (false, Method::Rk4) if general => 6,
             (false, Method::Rk4) => 5,
-            (false, _) if general => 3,
+            (false, _) if general => 2,
             (false, _) => 1,
         }
     }
