@@ -181,9 +181,8 @@ fn rk4_global_general_middle(n: u32, rows: RowsRk4General, a_out: u32, a_prev: u
                              signal: vec2<real>) -> Power {
     let sp0 = rows.sp0;
     let sv0 = rows.sv0;
-    let contacts = global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), rows.g0, signal);
+    var power = Power(global_damped_contact_forces(n, in_scratch(sp0), in_scratch(sv0), rows.g0, signal), real(0.0));
     storageBarrier();
-    var power = Power(contacts, real(0.0));
     for (var j = thread; j < n; j += WG) {
         let r = global_damped_acceleration(j, rows.g0, scratch[sp0 + j], scratch[sv0 + j], signal);
         power.dissipated = power.dissipated + r.y;

@@ -95,8 +95,8 @@ fn global_open_general(n: u32, psi0: u32, v0: u32, a0: u32, pr0: u32) {
 }
 
 // The general path (damping, drag, a drive) in global memory, as the register kernel's:
-// `scratch` rows per chain: contact forces, predicted velocities.
-// Each thread sums the work of its grains' dampers, drag and drive, as there.
+// `scratch` rows per chain: contact forces, predicted velocities. Each thread sums the
+// work of its grains' dampers, drag and drive, as there.
 fn verlet_global_general(n: u32) {
     let psi0 = chain_id * STATE_ROWS * run.padded;
     let v0 = psi0 + run.padded;
@@ -119,11 +119,10 @@ fn verlet_global_general(n: u32) {
         if (DRIVE != 0u) {
             signal = drive_at(s - 1u);
         }
-        let contacts = global_damped_contact_forces(n, in_state(psi0), in_scratch(pr0), g0, signal);
+        var power = Power(global_damped_contact_forces(n, in_state(psi0), in_scratch(pr0), g0, signal), real(0.0));
         storageBarrier();
         let step = run.first_step + s;
         let whole = step % run.sample_stride == 0u || s == run.steps;
-        var power = Power(contacts, real(0.0));
         for (var j = thread; j < n; j += WG) {
             let r = global_damped_acceleration(j, g0, state[psi0 + j], scratch[pr0 + j], signal);
             let a = r.x;

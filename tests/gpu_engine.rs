@@ -695,14 +695,26 @@ fn damped_driven_chains_too_long_for_registers_run_on_the_global_memory_kernel()
     };
     let mut plan = with_precision(plan(Method::Verlet, 1e-3, 0.2, vec![1, 30, grains], 0.01), Precision::F32);
     plan.observation.snapshot_times = vec![0.2];
+    plan.observation.energy_dt = Some(0.1);
     let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
     let mut run = GpuRun::new(&ctx);
     let gpu = run.run(&chains, &plan).unwrap().remove(0);
     assert!(run.batches.iter().all(|(key, _)| !key.resident && key.damping.is_some()), "{:?}", run.batches);
     let cpu = cpu::run_chain(&chains[0], &plan, 0);
     let dev = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
-    println!("{grains} damped, driven grains on the global-memory kernel, f32: snapshot deviation {dev:.2e}");
+    // Each thread sums the powers of many grains here (t, t + WG, ...): the chain's work
+    // is the CPU's to the f32 rounding of those sums.
+    let last = cpu.energy.len() - 1;
+    let scale = cpu.energy[0].max(cpu.work[last].abs());
+    let work = (gpu.work[last] - cpu.work[last]).abs() / scale;
+    let dissipated = (gpu.dissipated[last] - cpu.dissipated[last]).abs() / scale;
+    println!(
+        "{grains} damped, driven grains on the global-memory kernel, f32: snapshot deviation {dev:.2e}, \
+         drive's work {work:.2e}, dissipated {dissipated:.2e}"
+    );
     assert!(dev <= 1e-4, "{dev:e}");
+    assert!(cpu.work[last] != 0.0 && cpu.dissipated[last] > 0.0, "the drive and the dampers did work");
+    assert!(work <= 1e-6 && dissipated <= 1e-6, "drive's work off by {work:e}, dissipated by {dissipated:e}");
 }
 
 #[test]
