@@ -84,19 +84,27 @@ fn raw_method_flags_overlapping_windows_that_the_twin_method_resolves() {
 
 #[test]
 fn arrival_estimates_match_simulated_leading_peaks() {
-    let spec =
+    // Under gravity, under a precompression that dominates the weight of 500 grains above,
+    // and on a horizontal chain held by its precompression alone.
+    let chain =
         ChainSpec { grains: 1500, impulse: 1e-3, impurities: Impurities::NONE, ..ChainSpec::default() };
+    let precompressed = ChainSpec { precompression: 500.0, ..chain.clone() };
+    let horizontal = ChainSpec { gravity: 0.0, precompression: 500.0, ..chain.clone() };
     let probes = vec![100, 400, 1000];
-    let mut plan = common::plan(gchain::integrate::Method::Verlet, 1e-3, 20.0, probes.clone(), 0.005);
-    plan.observation.snapshot_times.clear();
-    let r = common::run(&spec, &plan);
-    let arrivals = Arrivals::new(&spec, 1500);
-    for (i, &p) in probes.iter().enumerate() {
-        let v = &r.probe_v[i];
-        let peak = leading_peak(&r.times, v, 0.1 * v.iter().fold(0.0f64, |m, x| m.max(x.abs()))).unwrap();
-        let est = arrivals.incident(p);
-        println!("grain {p}: leading peak at {:.3}, estimate {est:.3}", peak.time);
-        assert!((peak.time / est - 1.0).abs() < 0.03, "grain {p}: {} vs {est}", peak.time);
+    for (name, spec, t_end) in
+        [("gravity", chain, 20.0), ("F0", precompressed, 20.0), ("F0, g = 0", horizontal, 20.0)]
+    {
+        let mut plan = common::plan(gchain::integrate::Method::Verlet, 1e-3, t_end, probes.clone(), 0.005);
+        plan.observation.snapshot_times.clear();
+        let r = common::run(&spec, &plan);
+        let arrivals = Arrivals::new(&spec, 1500);
+        for (i, &p) in probes.iter().enumerate() {
+            let v = &r.probe_v[i];
+            let peak = leading_peak(&r.times, v, 0.1 * v.iter().fold(0.0f64, |m, x| m.max(x.abs()))).unwrap();
+            let est = arrivals.incident(p);
+            println!("{name}, grain {p}: leading peak at {:.3}, estimate {est:.3}", peak.time);
+            assert!((peak.time / est - 1.0).abs() < 0.03, "{name}, grain {p}: {} vs {est}", peak.time);
+        }
     }
 }
 

@@ -2,8 +2,12 @@
 //!
 //! Weak pulses travel at the local long-wavelength sound speed of the precompressed chain,
 //! `c(h) = sqrt(k_h / m)` grains per time unit with contact stiffness
-//! `k_h = p eta delta_h^(p-1)`: for Hertz `c = 21.8 h^(1/6)` in program units, Hong's
-//! `h^((1/2)(1-1/p))`. Strong pulses are quasisolitary and move at least at Nesterenko's
+//! `k_h = p eta delta_h^(p-1)` and static overlap `delta_h = (L_h / eta)^(1/p)` under the
+//! load `L_h = F0 + m g h` (the precompression and the weight of the grains above): with
+//! gravity alone and Hertz `c = 21.8 h^(1/6)` in program units, Hong's
+//! `h^((1/2)(1-1/p))`; a precompression F0 dominates down to `h = F0 / (m g)`, and a
+//! horizontal chain (g = 0) has the one speed of its F0. The grains are taken as the
+//! chain's ordinary ones: a profile (taper, decoration, disorder) is not followed. Strong pulses are quasisolitary and move at least at Nesterenko's
 //! `V_s = (2/sqrt5)^(4/5) (eta/m)^(2/5) v_m^(1/5)` (= 28.99 v_m^(1/5)), with
 //! `v_m = 0.68 v_i`. A pulse's front is taken to move at `max(c(h), V_s)`, the
 //! earliest it can arrive; a weak reflected pulse returns at `c(h)`.
@@ -25,7 +29,7 @@ pub struct Arrivals {
 /// Local sound speed at depth `h` grains [grains per time unit].
 pub fn sound_speed(spec: &ChainSpec, h: f64) -> f64 {
     let (p, eta, m, g) = (spec.exponent, spec.eta, spec.grain_mass, spec.gravity);
-    let delta = (g * m * h / eta).powf(1.0 / p);
+    let delta = ((spec.precompression + g * m * h) / eta).powf(1.0 / p);
     (p * eta * delta.powf(p - 1.0) / m).sqrt()
 }
 
