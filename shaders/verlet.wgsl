@@ -6,6 +6,41 @@
 // dampers and drag take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its
 // drive's likewise.
 
+// A thread's work ledger on the general path: the work its grains' dampers and drag have
+// taken and its drive has given so far, and their powers at the last evaluation (the
+// trapezoidal rule's other end); in `state` rows 3 to 6 between dispatches.
+struct Ledger {
+    dissipated: real,
+    work: real,
+    last: Power,
+}
+
+fn load_ledger() -> Ledger {
+    var ledger = Ledger(load_thread_value(3u), real(0.0), Power(load_thread_value(4u), real(0.0)));
+    if (DRIVE != 0u) {
+        ledger.work = load_thread_value(5u);
+        ledger.last.drive = load_thread_value(6u);
+    }
+    return ledger;
+}
+
+// One step's work by the trapezoidal rule, W += dt/2 (P_old + P_new), for the dampers'
+// and the drive's, ending at the evaluation's `power`.
+fn add_to_ledger(ledger: ptr<function, Ledger>, power: Power) {
+    (*ledger).dissipated = (*ledger).dissipated + coeffs[1] * ((*ledger).last.dissipated + power.dissipated);
+    (*ledger).work = (*ledger).work + coeffs[1] * ((*ledger).last.drive + power.drive);
+    (*ledger).last = power;
+}
+
+fn store_ledger(ledger: Ledger) {
+    store_thread_value(3u, ledger.dissipated);
+    store_thread_value(4u, ledger.last.dissipated);
+    if (DRIVE != 0u) {
+        store_thread_value(5u, ledger.work);
+        store_thread_value(6u, ledger.last.drive);
+    }
+}
+
 @compute @workgroup_size(WG)
 fn verlet(inv: Invocation) {
     load_chain(inv.wid.x, thread_index(inv));
@@ -19,14 +54,7 @@ fn verlet(inv: Invocation) {
     let half_dt = coeffs[1];
     if (DAMPING != 0u) {
         var predicted: array<real, G>;
-        var dissipated = load_thread_value(3u);
-        var work = real(0.0);
-        // The powers at the last evaluation, the trapezoidal rule's other end.
-        var last = Power(load_thread_value(4u), real(0.0));
-        if (DRIVE != 0u) {
-            work = load_thread_value(5u);
-            last.drive = load_thread_value(6u);
-        }
+        var ledger = load_ledger();
         for (var s = 1u; s <= run.steps; s++) {
             for (var i = 0u; i < G; i++) {
                 v[i] = v[i] + half_dt * acc[i];
@@ -37,17 +65,10 @@ fn verlet(inv: Invocation) {
             for (var i = 0u; i < G; i++) {
                 v[i] = v[i] + half_dt * acc[i];
             }
-            dissipated = dissipated + half_dt * (last.dissipated + power.dissipated);
-            work = work + half_dt * (last.drive + power.drive);
-            last = power;
+            add_to_ledger(&ledger, power);
             record(run.first_step + s, &psi, &v);
         }
-        store_thread_value(3u, dissipated);
-        store_thread_value(4u, last.dissipated);
-        if (DRIVE != 0u) {
-            store_thread_value(5u, work);
-            store_thread_value(6u, last.drive);
-        }
+        store_ledger(ledger);
     } else {
         for (var s = 1u; s <= run.steps; s++) {
             for (var i = 0u; i < G; i++) {
@@ -105,13 +126,7 @@ fn verlet_global_general(n: u32) {
     let pr0 = g0 + run.padded;
     let dt = coeffs[0];
     let half_dt = coeffs[1];
-    var dissipated = load_thread_value(3u);
-    var work = real(0.0);
-    var last = Power(load_thread_value(4u), real(0.0));
-    if (DRIVE != 0u) {
-        work = load_thread_value(5u);
-        last.drive = load_thread_value(6u);
-    }
+    var ledger = load_ledger();
     global_open_general(n, psi0, v0, a0, pr0);
     storageBarrier();
     for (var s = 1u; s <= run.steps; s++) {
@@ -139,9 +154,7 @@ fn verlet_global_general(n: u32) {
                 scratch[pr0 + j] = v_next + half_dt * a;
             }
         }
-        dissipated = dissipated + half_dt * (last.dissipated + power.dissipated);
-        work = work + half_dt * (last.drive + power.drive);
-        last = power;
+        add_to_ledger(&ledger, power);
         if (whole) {
             record_global(step);
             if (s < run.steps) {
@@ -150,12 +163,7 @@ fn verlet_global_general(n: u32) {
         }
         storageBarrier();
     }
-    store_thread_value(3u, dissipated);
-    store_thread_value(4u, last.dissipated);
-    if (DRIVE != 0u) {
-        store_thread_value(5u, work);
-        store_thread_value(6u, last.drive);
-    }
+    store_ledger(ledger);
 }
 
 @compute @workgroup_size(WG)
