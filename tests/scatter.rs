@@ -9,7 +9,7 @@ use gchain::experiment::arrival::Arrivals;
 use gchain::experiment::peaks::leading_peak;
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
-use gchain::model::{ChainSpec, Impurities};
+use gchain::model::{ChainSpec, Impurities, Profile};
 
 #[test]
 fn ratios_are_independent_of_impulse_in_the_linear_regime() {
@@ -85,15 +85,22 @@ fn raw_method_flags_overlapping_windows_that_the_twin_method_resolves() {
 #[test]
 fn arrival_estimates_match_simulated_leading_peaks() {
     // Under gravity, under a precompression that dominates the weight of 500 grains above,
-    // and on a horizontal chain held by its precompression alone.
+    // on a horizontal chain held by its precompression alone, and along chains whose
+    // radii shrink (to 37% at grain 1000) or alternate.
     let chain =
         ChainSpec { grains: 1500, impulse: 1e-3, impurities: Impurities::NONE, ..ChainSpec::default() };
     let precompressed = ChainSpec { precompression: 500.0, ..chain.clone() };
     let horizontal = ChainSpec { gravity: 0.0, precompression: 500.0, ..chain.clone() };
+    let tapered = ChainSpec { profile: Profile { taper: 1e-3, ..Profile::default() }, ..chain.clone() };
+    let decorated = ChainSpec { profile: Profile { decoration: 0.7, ..Profile::default() }, ..chain.clone() };
     let probes = vec![100, 400, 1000];
-    for (name, spec, t_end) in
-        [("gravity", chain, 20.0), ("F0", precompressed, 20.0), ("F0, g = 0", horizontal, 20.0)]
-    {
+    for (name, spec, t_end) in [
+        ("gravity", chain, 20.0),
+        ("F0", precompressed, 20.0),
+        ("F0, g = 0", horizontal, 20.0),
+        ("taper", tapered, 20.0),
+        ("decorated", decorated, 20.0),
+    ] {
         let mut plan = common::plan(gchain::integrate::Method::Verlet, 1e-3, t_end, probes.clone(), 0.005);
         plan.observation.snapshot_times.clear();
         let r = common::run(&spec, &plan);

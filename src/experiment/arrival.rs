@@ -6,8 +6,12 @@
 //! load `L_h = F0 + m g h` (the precompression and the weight of the grains above): with
 //! gravity alone and Hertz `c = 21.8 h^(1/6)` in program units, Hong's
 //! `h^((1/2)(1-1/p))`; a precompression F0 dominates down to `h = F0 / (m g)`, and a
-//! horizontal chain (g = 0) has the one speed of its F0. The grains are taken as the
-//! chain's ordinary ones: a profile (taper, decoration, disorder) is not followed. Strong pulses are quasisolitary and move at least at Nesterenko's
+//! horizontal chain (g = 0) has the one speed of its F0. A chain with a radius or mass
+//! profile (taper, decoration, disorder) takes each step's speed from its impurity-free
+//! twin's own static stiffness and the mean mass of the step's two grains,
+//! `c = sqrt(k_h / m_h)`, which follows a taper slowly varying on the wavelength's scale
+//! and is the long-wavelength speed of an alternating chain; a profile file, which fixes
+//! the chain's length, is taken as a chain of ordinary grains. Strong pulses are quasisolitary and move at least at Nesterenko's
 //! `V_s = (2/sqrt5)^(4/5) (eta/m)^(2/5) v_m^(1/5)` (= 28.99 v_m^(1/5)), with
 //! `v_m = 0.68 v_i`. A pulse's front is taken to move at `max(c(h), V_s)`, the
 //! earliest it can arrive; a weak reflected pulse returns at `c(h)`.
@@ -15,7 +19,7 @@
 //! The estimates are checked against simulated arrivals in the tests (leading-peak times
 //! within a few per cent for weak pulses).
 
-use crate::model::ChainSpec;
+use crate::model::{Chain, ChainSpec, Impurities};
 
 /// Travel times along a chain of ordinary grains kicked at `impulse`.
 #[derive(Clone, Debug)]
@@ -44,15 +48,36 @@ pub fn solitary_speed(spec: &ChainSpec, v0: f64) -> f64 {
         * v_m.powf((p - 1.0) / (p + 1.0))
 }
 
+/// The weak-pulse speed of each step from grain h - 1 to grain h, h = 1 ..= `max_depth`
+/// (grain 0 is the top one).
+fn step_speeds(spec: &ChainSpec, max_depth: usize) -> Vec<f64> {
+    if !spec.profile.is_uniform() && spec.profile.listed.is_none() {
+        let twin = ChainSpec {
+            grains: max_depth + 1,
+            impurities: Impurities::NONE,
+            blocks: Vec::new(),
+            kicks: Vec::new(),
+            drive: None,
+            ..spec.clone()
+        };
+        if let Ok(chain) = Chain::new(&twin) {
+            let k: Vec<f64> = chain.static_stiffness().collect();
+            let m = &chain.mass;
+            return (1..=max_depth).map(|h| (2.0 * k[h - 1] / (m[h - 1] + m[h])).sqrt()).collect();
+        }
+    }
+    // Midpoint rule on dt/dh = 1/c(h); c(h) ~ h^(1/6) is integrable at 0.
+    (1..=max_depth).map(|h| sound_speed(spec, h as f64 - 0.5)).collect()
+}
+
 impl Arrivals {
     /// Travel times to every grain up to `max_depth` of a chain like `spec`.
     pub fn new(spec: &ChainSpec, max_depth: usize) -> Arrivals {
         let vs = solitary_speed(spec, spec.impulse);
         let mut linear = vec![0.0; max_depth + 1];
         let mut fastest = vec![0.0; max_depth + 1];
-        for h in 1..=max_depth {
-            // Midpoint rule on dt/dh = 1/c(h); c(h) ~ h^(1/6) is integrable at 0.
-            let c = sound_speed(spec, h as f64 - 0.5).max(1e-9);
+        for (h, c) in (1..=max_depth).zip(step_speeds(spec, max_depth)) {
+            let c = c.max(1e-9);
             linear[h] = linear[h - 1] + 1.0 / c;
             fastest[h] = fastest[h - 1] + 1.0 / c.max(vs);
         }
