@@ -69,9 +69,8 @@ struct Dispatch {
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
 // [chain][STATE_ROWS][padded]: psi, v, a, and with damping the dissipated work W so far
 // and the power at the last evaluation (by the contacts below the grains and their drag),
-// each thread's at its first grain (each grain's in the global-memory kernels), and with
-// a drive its work and power, at the first grain of the driven grain's thread
-// (KernelKey::state_rows)
+// and with a drive its work and power, each thread's at its first grain
+// (KernelKey::state_rows, KernelKey::thread_slot)
 @group(0) @binding(5) var<storage, read_write> state: array<real>;
 // [chain][probe][sample][2]: v, psi
 @group(0) @binding(6) var<storage, read_write> samples: array<real>;

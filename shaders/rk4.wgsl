@@ -20,6 +20,14 @@ fn rk4_update(psi: real, v: real, a1: real, a2: real, a3: real, a4: real) -> vec
                       flush_tiny(v + h6 * (a1 + real(2.0) * (a2 + a3) + a4)));
 }
 
+// One step's work from its stages' powers, dt/6 (q1 + 2 (q2 + q3) + q4) as the CPU's
+// f64 sums, for the dampers' and drag's and for the drive's.
+fn stage_weighted_work(q1: Power, q2: Power, q3: Power, q4: Power) -> Power {
+    let h6 = coeffs[2];
+    return Power(h6 * (q1.dissipated + real(2.0) * (q2.dissipated + q3.dissipated) + q4.dissipated),
+                 h6 * (q1.drive + real(2.0) * (q2.drive + q3.drive) + q4.drive));
+}
+
 @compute @workgroup_size(WG)
 fn rk4(inv: Invocation) {
     load_chain(inv.wid.x, thread_index(inv));
@@ -29,7 +37,6 @@ fn rk4(inv: Invocation) {
     load_state(1u, &v);
     let h = coeffs[0];
     let h2 = coeffs[1];
-    let h6 = coeffs[2];
     var a1: array<real, G>;
     var a2: array<real, G>;
     var a3: array<real, G>;
@@ -65,10 +72,9 @@ fn rk4(inv: Invocation) {
                 psi[i] = next.x;
                 v[i] = next.y;
             }
-            // As the CPU's f64 sums: dt/6 (q1 + 2 (q2 + q3) + q4).
-            let taken = q1.dissipated + real(2.0) * (q2.dissipated + q3.dissipated) + q4.dissipated;
-            dissipated = dissipated + h6 * taken;
-            work = work + h6 * (q1.drive + real(2.0) * (q2.drive + q3.drive) + q4.drive);
+            let step_work = stage_weighted_work(q1, q2, q3, q4);
+            dissipated = dissipated + step_work.dissipated;
+            work = work + step_work.drive;
             record(run.first_step + s, &psi, &v);
         }
         store_thread_value(3u, dissipated);
@@ -210,7 +216,6 @@ fn rk4_global_general(n: u32) {
     let sv0 = g0 + run.padded;
     let h = coeffs[0];
     let h2 = coeffs[1];
-    let h6 = coeffs[2];
     var dissipated = load_thread_value(3u);
     var work = real(0.0);
     if (DRIVE != 0u) {
@@ -253,10 +258,9 @@ fn rk4_global_general(n: u32) {
             state[psi0 + j] = next.x;
             state[v0 + j] = next.y;
         }
-        // As the CPU's f64 sums: dt/6 (q1 + 2 (q2 + q3) + q4).
-        let taken = q1.dissipated + real(2.0) * (q2.dissipated + q3.dissipated) + q4.dissipated;
-        dissipated = dissipated + h6 * taken;
-        work = work + h6 * (q1.drive + real(2.0) * (q2.drive + q3.drive) + q4.drive);
+        let step_work = stage_weighted_work(q1, q2, q3, q4);
+        dissipated = dissipated + step_work.dissipated;
+        work = work + step_work.drive;
         storageBarrier();
         record_global(run.first_step + s);
     }

@@ -94,14 +94,14 @@ fn arrival_estimates_match_simulated_leading_peaks() {
     let tapered = ChainSpec { profile: Profile { taper: 1e-3, ..Profile::default() }, ..chain.clone() };
     let decorated = ChainSpec { profile: Profile { decoration: 0.7, ..Profile::default() }, ..chain.clone() };
     let probes = vec![100, 400, 1000];
-    for (name, spec, t_end) in [
-        ("gravity", chain, 20.0),
-        ("F0", precompressed, 20.0),
-        ("F0, g = 0", horizontal, 20.0),
-        ("taper", tapered, 20.0),
-        ("decorated", decorated, 20.0),
+    for (name, spec) in [
+        ("gravity", chain),
+        ("F0", precompressed),
+        ("F0, g = 0", horizontal),
+        ("taper", tapered),
+        ("decorated", decorated),
     ] {
-        let mut plan = common::plan(gchain::integrate::Method::Verlet, 1e-3, t_end, probes.clone(), 0.005);
+        let mut plan = common::plan(gchain::integrate::Method::Verlet, 1e-3, 20.0, probes.clone(), 0.005);
         plan.observation.snapshot_times.clear();
         let r = common::run(&spec, &plan);
         let arrivals = Arrivals::new(&spec, 1500);

@@ -11,7 +11,9 @@
 //! twin's own static stiffness and the mean mass of the step's two grains,
 //! `c = sqrt(k_h / m_h)`, which follows a taper slowly varying on the wavelength's scale
 //! and is the long-wavelength speed of an alternating chain; a profile file, which fixes
-//! the chain's length, is taken as a chain of ordinary grains. Strong pulses are quasisolitary and move at least at Nesterenko's
+//! the chain's length, is taken as a chain of ordinary grains.
+//!
+//! Strong pulses are quasisolitary and move at least at Nesterenko's
 //! `V_s = (2/sqrt5)^(4/5) (eta/m)^(2/5) v_m^(1/5)` (= 28.99 v_m^(1/5)), with
 //! `v_m = 0.68 v_i`. A pulse's front is taken to move at `max(c(h), V_s)`, the
 //! earliest it can arrive; a weak reflected pulse returns at `c(h)`.
@@ -21,7 +23,8 @@
 
 use crate::model::{Chain, ChainSpec, Impurities};
 
-/// Travel times along a chain of ordinary grains kicked at `impulse`.
+/// Travel times along a chain like a spec (its load and profile, not its impurities),
+/// kicked at its `impulse`.
 #[derive(Clone, Debug)]
 pub struct Arrivals {
     /// `linear[h]`: time for a weak pulse to reach grain h (h = 0 is the kick).
@@ -49,7 +52,8 @@ pub fn solitary_speed(spec: &ChainSpec, v0: f64) -> f64 {
 }
 
 /// The weak-pulse speed of each step from grain h - 1 to grain h, h = 1 ..= `max_depth`
-/// (grain 0 is the top one).
+/// (grain 0 is the top one). A profiled twin the model refuses at that length (a taper
+/// shrinking a radius to nothing before `max_depth`) is estimated as ordinary grains.
 fn step_speeds(spec: &ChainSpec, max_depth: usize) -> Vec<f64> {
     if !spec.profile.is_uniform() && spec.profile.listed.is_none() {
         let twin = ChainSpec {
