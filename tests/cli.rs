@@ -518,9 +518,12 @@ fn parquet_cells(path: &Path) -> (Vec<(String, String)>, Vec<Vec<String>>) {
     (schema, rows)
 }
 
+/// A CSV file's cells, each number as the value it reads back as (in the notation
+/// [`parquet_cells`] gives it), so that the two files are compared value by value.
 fn csv_cells(path: &Path) -> Vec<Vec<String>> {
     let mut r = csv::Reader::from_path(path).unwrap();
-    r.records().map(|rec| rec.unwrap().iter().map(String::from).collect()).collect()
+    let value = |cell: &str| cell.parse::<f64>().map_or_else(|_| cell.to_string(), |x| x.to_string());
+    r.records().map(|rec| rec.unwrap().iter().map(value).collect()).collect()
 }
 
 #[test]

@@ -60,14 +60,20 @@ impl Column {
         self.len() == 0
     }
 
-    /// Row `i` as CSV writes it: Rust's shortest round-trip text, empty for a null.
-    pub fn cell(&self, i: usize) -> String {
+    /// Writes row `i`'s cell as one CSV field: reals as their shortest round-trip text
+    /// (zmij, as serde_json writes the durable log; an exponent below 1e-5 and from 1e16
+    /// on), empty for a null. Formatted on the stack: allocating a string per cell took a
+    /// tenth of a weak-pulse run (perf).
+    fn write_cell<W: std::io::Write>(&self, w: &mut csv::Writer<W>, i: usize) -> csv::Result<()> {
         match self {
-            Column::Whole(_, v) => v[i].to_string(),
-            Column::Real(_, v) => v[i].to_string(),
-            Column::MaybeReal(_, v) => v[i].map(|x| x.to_string()).unwrap_or_default(),
-            Column::Text(_, v) => v[i].clone(),
-            Column::Flag(_, v) => v[i].to_string(),
+            Column::Whole(_, v) => w.write_field(itoa::Buffer::new().format(v[i])),
+            Column::Real(_, v) => w.write_field(zmij::Buffer::new().format(v[i])),
+            Column::MaybeReal(_, v) => match v[i] {
+                Some(x) => w.write_field(zmij::Buffer::new().format(x)),
+                None => w.write_field(""),
+            },
+            Column::Text(_, v) => w.write_field(&v[i]),
+            Column::Flag(_, v) => w.write_field(if v[i] { "true" } else { "false" }),
         }
     }
 }
@@ -81,7 +87,10 @@ pub fn write_table(dir: &Path, name: &str, columns: Vec<Column>, format: Format)
             let rows = columns.first().map_or(0, Column::len);
             write_csv(&path, &header, |w| {
                 for i in 0..rows {
-                    w.write_record(columns.iter().map(|c| c.cell(i)))?;
+                    for c in &columns {
+                        c.write_cell(w, i)?;
+                    }
+                    w.write_record(None::<&[u8]>)?;
                 }
                 Ok(())
             })?;
