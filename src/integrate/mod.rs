@@ -38,9 +38,13 @@ impl<T: Real> State<T> {
     /// Index of the first grain whose displacement or velocity is not finite.
     pub fn first_non_finite(&self) -> Option<usize> {
         // A count vectorises where a search (a branch per grain) does not, and runs at
-        // every sample: it found none in 12% of an f32 Verlet run's time.
-        let bad: u32 =
-            self.psi.iter().zip(&self.v).map(|(p, v)| u32::from(!(p.is_finite() & v.is_finite()))).sum();
+        // every sample: it found none in 12% of an f32 Verlet run's time. At baseline
+        // width it still took 3% of a weak-pulse f64 run (perf), hence the wide vectors.
+        let mut bad = 0u32;
+        crate::integrate::simd::dispatch!(true, {
+            bad =
+                self.psi.iter().zip(&self.v).map(|(p, v)| u32::from(!(p.is_finite() & v.is_finite()))).sum();
+        });
         if bad == 0 {
             return None;
         }
