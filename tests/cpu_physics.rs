@@ -3,10 +3,11 @@
 
 mod common;
 
+use common::dd::Dd;
 use common::*;
 use gchain::experiment::{fit, peaks};
 use gchain::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Tolerance, Verlet};
-use gchain::model::energy::total_energy;
+use gchain::model::energy::{potential_shape, total_energy};
 use gchain::model::{Bottom, ChainSpec, Impurities};
 use gchain::Precision;
 use gchain::Real;
@@ -266,4 +267,43 @@ fn horizontal_chain_carries_nesterenko_solitary_wave() {
     );
     assert!((speed / theory - 1.0).abs() < 0.015, "speed {speed} vs Nesterenko {theory}");
     assert!((v_m / v0 - 0.68).abs() < 0.02, "v_m / v0 = {}", v_m / v0);
+}
+
+/// `phi(x) = ((1 + x)^(p+1) - 1)/(p + 1) - x = sum_{n>=2} c_n x^n` in double-double,
+/// `c_2 = p/2`, `c_{n+1} = c_n (p - n + 1)/(n + 1)`, summed until the terms fall below
+/// 2^-120 of the sum.
+fn phi_reference(p: f64, x: f64) -> f64 {
+    let (mut c, mut power, mut sum) = (Dd(p, 0.0).div(2.0), Dd(x, 0.0).mul(Dd(x, 0.0)), Dd(0.0, 0.0));
+    for n in 2..400 {
+        let term = c.mul(power);
+        sum = sum.add(term);
+        if term.0.abs() < 1e-36 * sum.0.abs() {
+            break;
+        }
+        c = c.mul(Dd(p, 0.0).add(Dd(1.0 - n as f64, 0.0))).div(n as f64 + 1.0);
+        power = power.mul(Dd(x, 0.0));
+    }
+    sum.0 + sum.1
+}
+
+#[test]
+fn contact_potential_is_within_4_ulps_of_a_double_double_series() {
+    // The energies take the series' first 32 terms for |x| <= 1/4 and 64 up to 1/2, by
+    // Horner's rule: both against the reference, across the switch, and deep into the
+    // precursor's tiny strains (log-spaced).
+    let mut points: Vec<f64> = (0..=20_000).map(|i| 0.499 * (i as f64 / 10_000.0 - 1.0)).collect();
+    points.extend((1..700).flat_map(|e| [0.25 * 0.8f64.powi(e), -0.25 * 0.8f64.powi(e)]));
+    points.extend([0.25, -0.25, 0.25f64.next_up(), (-0.25f64).next_down()]);
+    for &p in &[1.5, 1.0, 2.0, 2.5, 1.3, 2.3] {
+        let mut worst: f64 = 0.0;
+        for &x in &points {
+            let want = phi_reference(p, x);
+            if want == 0.0 {
+                continue;
+            }
+            let ulp = 2f64.powi(want.abs().log2().floor() as i32 - 52);
+            worst = worst.max((potential_shape(x, p) - want).abs() / ulp);
+        }
+        assert!(worst <= 4.0, "p = {p}: {worst} ulps");
+    }
 }

@@ -5,49 +5,11 @@
 
 mod common;
 
+use common::dd::Dd;
 use common::{plan, record_deviation, with_precision};
 use gchain::integrate::Method;
 use gchain::model::{ChainSpec, ContactLaw, Forces, SmallStrain};
 use gchain::{Precision, Real};
-
-/// A double-double number `hi + lo` (Dekker; Bailey's QD library): about 106 bits.
-#[derive(Clone, Copy, Debug)]
-struct Dd(f64, f64);
-
-fn quick_two_sum(a: f64, b: f64) -> Dd {
-    let s = a + b;
-    Dd(s, b - (s - a))
-}
-
-fn two_sum(a: f64, b: f64) -> Dd {
-    let s = a + b;
-    let bb = s - a;
-    Dd(s, (a - (s - bb)) + (b - bb))
-}
-
-fn two_prod(a: f64, b: f64) -> Dd {
-    let p = a * b;
-    Dd(p, a.mul_add(b, -p))
-}
-
-impl Dd {
-    fn add(self, o: Dd) -> Dd {
-        let s = two_sum(self.0, o.0);
-        quick_two_sum(s.0, s.1 + self.1 + o.1)
-    }
-    fn mul(self, o: Dd) -> Dd {
-        let p = two_prod(self.0, o.0);
-        quick_two_sum(p.0, p.1 + self.0 * o.1 + self.1 * o.0)
-    }
-    fn div(self, d: f64) -> Dd {
-        let q1 = self.0 / d;
-        let r = self.add(two_prod(q1, d).neg());
-        quick_two_sum(q1, r.0 / d)
-    }
-    fn neg(self) -> Dd {
-        Dd(-self.0, -self.1)
-    }
-}
 
 /// `P(x) = sum_{n>=1} C(p, n) x^(n-1)` in double-double, summed until the terms fall
 /// below 2^-120 of the sum (|x| <= 1/8 here, so about 40 terms).

@@ -18,11 +18,10 @@ use crate::error::{Error, Result};
 use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
 use crate::gpu::shaders::{edge_values, halo_workgroup_bytes, KernelKey};
 use crate::integrate::Method;
-use crate::model::energy::total_energy;
 use crate::model::{Chain, ContactLaw, Forces, Signal, SmallStrain};
 use crate::real::{Precision, Real};
 use crate::simulate::plan::{Event, RunPlan};
-use crate::simulate::record::{ChainRecord, Failure};
+use crate::simulate::record::{recorded_energy, ChainRecord, Failure};
 
 const NO_FAILURE: u32 = u32::MAX;
 
@@ -745,7 +744,7 @@ impl<'a> GpuRun<'a> {
             let v = &state[(c * rows + 1) * np..][..n];
             if event.energy {
                 record.energy_times.push(event.time);
-                record.energy.push(total_energy(chains[c], psi, v, event.time));
+                record.energy.push(recorded_energy(chains[c], psi, v, event.time));
                 // Each thread's share at its slot, summed here (no rows without damping).
                 let row = |r: usize| if rows > r { &state[(c * rows + r) * np..][..n] } else { &[][..] };
                 record.dissipated.push(row(3).iter().map(|x| x.f64()).sum());

@@ -8,11 +8,10 @@ use rayon::prelude::*;
 use crate::error::{Error, Result};
 use crate::integrate::bulirsch_stoer::BsFailure;
 use crate::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Verlet};
-use crate::model::energy::total_energy;
 use crate::model::{Chain, ChainSpec, Forces};
 use crate::real::Real;
 use crate::simulate::plan::{Event, RunPlan};
-use crate::simulate::record::{ChainRecord, Failure};
+use crate::simulate::record::{recorded_energy, ChainRecord, Failure};
 
 /// Validates `specs` against `plan` and resolves them into chains.
 pub fn prepare(specs: &[ChainSpec], plan: &RunPlan) -> Result<Vec<Chain>> {
@@ -65,7 +64,7 @@ fn record_event<T: Real>(
     }
     if event.energy {
         record.energy_times.push(time);
-        record.energy.push(total_energy(chain, &state.psi, &state.v, time));
+        record.energy.push(recorded_energy(chain, &state.psi, &state.v, time));
         record.dissipated.push(state.dissipated);
         record.work.push(state.work);
     }

@@ -1,8 +1,19 @@
-//! [`ChainRecord`]: what a run keeps of one chain.
+//! [`ChainRecord`]: what a run keeps of one chain, and the energy it keeps of a state.
 
 use serde::{Deserialize, Serialize};
 
 use crate::integrate::Stats;
+use crate::model::energy::total_energy;
+use crate::model::Chain;
+use crate::real::Real;
+
+/// The energy a record keeps of a state ([`total_energy`]), in the widest vectors the
+/// processor has: its passes over the contacts are hot loops too, one every `energy_dt`.
+pub fn recorded_energy<T: Real>(chain: &Chain, psi: &[T], v: &[T], t: f64) -> f64 {
+    let mut e = 0.0;
+    crate::integrate::simd::dispatch!(true, e = total_energy(chain, psi, v, t));
+    e
+}
 
 /// Why a chain's record stops before the end time.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]

@@ -1,6 +1,8 @@
 //! Helpers shared by the integration tests.
 #![allow(dead_code)]
 
+pub mod dd;
+
 use gchain::integrate::Method;
 use gchain::model::{Chain, ChainSpec};
 use gchain::simulate::{cpu, ChainRecord, RunPlan};
