@@ -194,3 +194,42 @@ fn reproduce_quick_writes_every_figure_and_the_report() {
         assert!(report.contains(needle), "report lacks {needle}");
     }
 }
+
+#[test]
+fn scatter_runs_horizontal_chains_of_other_grains_and_refuses_an_unloaded_one() {
+    let gchain = env!("CARGO_BIN_EXE_gchain");
+    let scatter = |dir: &std::path::Path, extra: &[&str]| {
+        Command::new(gchain)
+            .args(["scatter", "--impurity-depth", "300", "--impulse", "0.01", "--backend", "cpu"])
+            .args(extra)
+            .arg("--out")
+            .arg(dir)
+            .output()
+            .unwrap()
+    };
+    // A horizontal chain under F0 = 100, of heavier grains and stiffer contacts: the sweep
+    // keeps the flags, and the reflection arrives when its own sound speed says (its
+    // c = sqrt(p eta delta^(1/2) / m) = 33.9 grains per time unit, against 50-53 for the
+    // paper's column at these depths), not when the paper's column would return it.
+    let (_guard, dir) = common::scratch("scatter-horizontal");
+    let o =
+        scatter(&dir, &["--gravity", "0", "--precompression", "100", "--eta", "6000", "--grain-mass", "2"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let resolved = std::fs::read_to_string(dir.join("sweep.toml")).unwrap();
+    for line in ["eta = 6000.0", "gravity = 0.0", "grain_mass = 2.0", "precompression = 100.0"] {
+        assert!(resolved.lines().any(|l| l == line), "{line} not in\n{resolved}");
+    }
+    let table = gchain::experiment::files::read_scatter(&dir.join("scatter.csv")).unwrap();
+    let row = &table.rows[0];
+    let (measured, estimate) = (row.ref1_t.unwrap(), row.t_ref_estimate);
+    assert!((measured / estimate - 1.0).abs() < 0.02, "reflection at {measured}, estimated {estimate}");
+    assert!(estimate > 13.0, "{estimate}: the paper's column reflects near 10");
+
+    // Unloaded, it has no linear waves to time the windows by: refused, nothing written.
+    let (_guard, dir) = common::scratch("scatter-unloaded");
+    let out = dir.join("out");
+    let o = scatter(&out, &["--gravity", "0"]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("invalid precompression"));
+    assert!(!out.exists());
+}

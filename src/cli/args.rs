@@ -129,6 +129,15 @@ pub struct ScatterArgs {
     /// Contact exponents.
     #[arg(long, value_delimiter = ',', default_value = "1.5", allow_negative_numbers = true)]
     pub exponent: Vec<f64>,
+    /// Gravitational acceleration (0 = horizontal chain, which needs --precompression).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub gravity: f64,
+    /// Elastic constant eta.
+    #[arg(long, default_value_t = 5657.0, allow_negative_numbers = true)]
+    pub eta: f64,
+    /// Mass of an ordinary grain.
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    pub grain_mass: f64,
     /// How incident and reflected pulses are separated at the probe.
     #[arg(long, value_enum, default_value = "twin")]
     pub separation: SeparationArg,

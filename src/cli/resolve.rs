@@ -417,7 +417,12 @@ fn drive_of(g: &GeneralArgs) -> Result<Option<Drive>> {
 
 fn sweep_of_flags(a: &ScatterArgs) -> Result<Sweep> {
     Ok(Sweep {
-        base: sweep_base(&a.general)?,
+        base: ChainSpec {
+            gravity: a.gravity,
+            eta: a.eta,
+            grain_mass: a.grain_mass,
+            ..sweep_base(&a.general)?
+        },
         impurity_depth: parse_grains("impurity-depth", &a.impurity_depth)?,
         probe_distance: parse_grains("probe-distance", &a.probe_distance)?,
         impulse: a.impulse.clone(),
@@ -457,6 +462,9 @@ impl ScatterConfig {
                     "method" => sweep.integration.method, flags.integration.method;
                     "dt" => sweep.integration.dt, flags.integration.dt;
                     "precision" => sweep.integration.precision, flags.integration.precision;
+                    "gravity" => sweep.base.gravity, flags.base.gravity;
+                    "eta" => sweep.base.eta, flags.base.eta;
+                    "grain_mass" => sweep.base.grain_mass, flags.base.grain_mass;
                     "impurity_block" => sweep.base.blocks, flags.base.blocks;
                     "taper" => sweep.base.profile.taper, flags.base.profile.taper;
                     "decoration" => sweep.base.profile.decoration, flags.base.profile.decoration;

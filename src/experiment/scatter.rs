@@ -138,6 +138,15 @@ impl ScatterSetup {
                 ),
             ));
         }
+        if base.gravity == 0.0 && base.precompression == 0.0 {
+            // Its sound speed is zero: no window for a reflected pulse, nor a length that
+            // keeps the wall's echo out of it.
+            return Err(Error::invalid(
+                "precompression",
+                "a horizontal chain (gravity 0) with no precompression carries no linear waves, so the \
+                 reflected pulse has no arrival to time the windows by; give --precompression F0 > 0",
+            ));
+        }
         let (probe, first) = (probe as usize, first_impurity as usize);
         let spec0 = ChainSpec { exponent: point.exponent, impulse: point.impulse, ..base.clone() };
         let mut arrivals = Arrivals::new(&spec0, 4 * point.impurity_depth + 2000);
