@@ -327,12 +327,34 @@ def scatter(
     precision: str = "f64",
     backend: str = "auto",
     adapter: Optional[str] = None,
+    gravity: float = 1.0,
+    eta: float = 5657.0,
+    grain_mass: float = 1.0,
+    impurity_blocks: Sequence[Tuple[int, int, float]] = (),
+    taper: float = 0.0,
+    decoration: float = 1.0,
+    disorder: float = 0.0,
+    disorder_of: str = "mass",
+    disorder_law: str = "uniform",
+    disorder_seed: int = 0,
+    profile: Union[str, "os.PathLike[str]", None] = None,
+    precompression: float = 0.0,
+    damping: float = 0.0,
+    damping_law: str = "hertz",
+    drag: float = 0.0,
+    drive: Optional[str] = None,
 ) -> Table:
     """A scattering sweep, as ``gchain scatter`` runs it, in memory: one row per point
     with scatter.csv's columns (``d_imp``, ``d``, ``v_i``, ..., ``r11``, ``r22``, ``r21``,
     ``flags``). The probe sits at grain ``d_imp - d``; ``separation`` is "twin" (an
     impurity-free twin beside each chain) or "raw" (the paper's windows). ``grains`` and
     ``t_end`` default to what the physics needs for each point.
+
+    The chain beyond the swept axes takes one value of each of :func:`run`'s chain and
+    general-chain keywords (``gravity``, ``eta``, ``grain_mass``, ``impurity_blocks``,
+    ``taper``, ..., ``drive``), as ``gchain scatter``'s flags do; the impurity-free twin
+    keeps all of it but the impurity blocks. A horizontal chain (``gravity=0``) needs a
+    ``precompression``.
     """
     kw = {
         "impurity_depth": _wholes("impurity_depth", list(impurity_depth) if isinstance(impurity_depth, range) else impurity_depth),
@@ -352,6 +374,22 @@ def scatter(
         "precision": str(precision),
         "backend": str(backend),
         "adapter": adapter,
+        "gravity": float(gravity),
+        "eta": float(eta),
+        "grain_mass": float(grain_mass),
+        "impurity_blocks": [(int(d), int(c), float(m)) for d, c, m in impurity_blocks],
+        "taper": float(taper),
+        "decoration": float(decoration),
+        "disorder": float(disorder),
+        "disorder_of": str(disorder_of),
+        "disorder_law": str(disorder_law),
+        "disorder_seed": _wholes("disorder_seed", disorder_seed)[0],
+        "profile": None if profile is None else os.fspath(profile),
+        "precompression": float(precompression),
+        "damping": float(damping),
+        "damping_law": str(damping_law),
+        "drag": float(drag),
+        "drive": None if drive is None else str(drive),
     }
     native = _gchain.scatter(kw)
     return Table(native.columns(_SCATTER_COLUMNS), native)

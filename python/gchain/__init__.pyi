@@ -106,6 +106,22 @@ def scatter(
     precision: str = "f64",
     backend: str = "auto",
     adapter: Optional[str] = None,
+    gravity: float = 1.0,
+    eta: float = 5657.0,
+    grain_mass: float = 1.0,
+    impurity_blocks: Sequence[Tuple[int, int, float]] = (),
+    taper: float = 0.0,
+    decoration: float = 1.0,
+    disorder: float = 0.0,
+    disorder_of: str = "mass",
+    disorder_law: str = "uniform",
+    disorder_seed: int = 0,
+    profile: Union[str, os.PathLike[str], None] = None,
+    precompression: float = 0.0,
+    damping: float = 0.0,
+    damping_law: str = "hertz",
+    drag: float = 0.0,
+    drive: Optional[str] = None,
 ) -> Table: ...
 def fit(table: Union[Table, str, os.PathLike[str]], min_depth: int = 0) -> Table: ...
 class Located:

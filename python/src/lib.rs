@@ -114,18 +114,8 @@ fn backend(kw: &Bound<'_, PyDict>) -> PyResult<BackendChoice> {
 /// The ensemble of `gchain.run`'s keywords, as `gchain run` resolves its flags.
 fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
     let kicks: Vec<(usize, f64)> = get(kw, "kicks")?;
-    let blocks: Vec<(usize, usize, f64)> = get(kw, "impurity_blocks")?;
     let profile_files: Vec<String> = get(kw, "profile")?;
-    let profiles = profile_files
-        .iter()
-        .map(|p| gchain::config::general::read_profile(std::path::Path::new(p)))
-        .collect::<gchain::Result<Vec<_>>>()
-        .map_err(py_err)?;
-    let drive: Option<String> = get(kw, "drive")?;
-    let drive = drive
-        .map(|d| gchain::config::general::parse_drive(&d, std::path::Path::new(".")))
-        .transpose()
-        .map_err(py_err)?;
+    let profiles = profile_files.iter().map(|p| read_profile(p)).collect::<PyResult<Vec<_>>>()?;
     let spec = EnsembleSpec {
         grains: get(kw, "grains")?,
         exponent: get(kw, "exponent")?,
@@ -150,35 +140,10 @@ fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
             impulse_grain: get(kw, "impulse_grain")?,
             bottom: choice(kw, "bottom", &[("wall", Bottom::Wall), ("free", Bottom::Free)])?,
             kicks: kicks.into_iter().map(|(grain, velocity)| Kick { grain, velocity }).collect(),
-            blocks: blocks
-                .into_iter()
-                .map(|(depth, count, mass)| Impurities { depth, count, mass })
-                .collect(),
-            profile: Profile {
-                disorder: Disorder {
-                    of: choice(
-                        kw,
-                        "disorder_of",
-                        &[("mass", DisorderOf::Mass), ("radius", DisorderOf::Radius)],
-                    )?,
-                    law: choice(
-                        kw,
-                        "disorder_law",
-                        &[("uniform", DisorderLaw::Uniform), ("lognormal", DisorderLaw::Lognormal)],
-                    )?,
-                    ..Disorder::default()
-                },
-                ..Profile::default()
-            },
-            damping: Damping {
-                law: choice(
-                    kw,
-                    "damping_law",
-                    &[("hertz", DampingLaw::Hertz), ("linear", DampingLaw::Linear)],
-                )?,
-                ..Damping::default()
-            },
-            drive,
+            blocks: blocks(kw)?,
+            profile: Profile { disorder: disorder_shape(kw)?, ..Profile::default() },
+            damping: Damping { law: damping_law(kw)?, ..Damping::default() },
+            drive: drive(kw)?,
             ..ChainSpec::default()
         },
     };
@@ -208,6 +173,46 @@ fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
     ensemble.adapter = get(kw, "adapter")?;
     ensemble.f32_fallback = get(kw, "f32_fallback")?;
     Ok(ensemble)
+}
+
+/// The `impurity_blocks` keyword: `[(depth, count, mass), ...]`.
+fn blocks(kw: &Bound<'_, PyDict>) -> PyResult<Vec<Impurities>> {
+    let blocks: Vec<(usize, usize, f64)> = get(kw, "impurity_blocks")?;
+    Ok(blocks.into_iter().map(|(depth, count, mass)| Impurities { depth, count, mass }).collect())
+}
+
+/// The disorder's `disorder_of` and `disorder_law` keywords (its spread and seed are axes
+/// of an ensemble, one value each in a sweep).
+fn disorder_shape(kw: &Bound<'_, PyDict>) -> PyResult<Disorder> {
+    Ok(Disorder {
+        of: choice(kw, "disorder_of", &[("mass", DisorderOf::Mass), ("radius", DisorderOf::Radius)])?,
+        law: choice(
+            kw,
+            "disorder_law",
+            &[("uniform", DisorderLaw::Uniform), ("lognormal", DisorderLaw::Lognormal)],
+        )?,
+        ..Disorder::default()
+    })
+}
+
+/// The `damping_law` keyword.
+fn damping_law(kw: &Bound<'_, PyDict>) -> PyResult<DampingLaw> {
+    choice(kw, "damping_law", &[("hertz", DampingLaw::Hertz), ("linear", DampingLaw::Linear)])
+}
+
+/// The `drive` keyword, as `--drive` reads it (a samples file relative to the working
+/// directory).
+fn drive(kw: &Bound<'_, PyDict>) -> PyResult<Option<gchain::model::Drive>> {
+    let drive: Option<String> = get(kw, "drive")?;
+    drive
+        .map(|d| gchain::config::general::parse_drive(&d, std::path::Path::new(".")))
+        .transpose()
+        .map_err(py_err)
+}
+
+/// A `grain,radius[,mass]` profile file.
+fn read_profile(path: &str) -> PyResult<gchain::model::general::Listed> {
+    gchain::config::general::read_profile(std::path::Path::new(path)).map_err(py_err)
 }
 
 /// `values` as a 1-d numpy array.
@@ -403,6 +408,32 @@ impl NativeTable {
     }
 }
 
+/// A scattering sweep's chain beyond its axes, one value each, as `gchain scatter` takes
+/// it (the impurity-free twin keeps all of it but the impurity blocks).
+fn scatter_base(kw: &Bound<'_, PyDict>) -> PyResult<ChainSpec> {
+    let profile: Option<String> = get(kw, "profile")?;
+    Ok(ChainSpec {
+        gravity: get(kw, "gravity")?,
+        eta: get(kw, "eta")?,
+        grain_mass: get(kw, "grain_mass")?,
+        precompression: get(kw, "precompression")?,
+        blocks: blocks(kw)?,
+        profile: Profile {
+            taper: get(kw, "taper")?,
+            decoration: get(kw, "decoration")?,
+            disorder: Disorder {
+                spread: get(kw, "disorder")?,
+                seed: get(kw, "disorder_seed")?,
+                ..disorder_shape(kw)?
+            },
+            listed: profile.map(|p| read_profile(&p)).transpose()?,
+        },
+        damping: Damping { coefficient: get(kw, "damping")?, law: damping_law(kw)?, drag: get(kw, "drag")? },
+        drive: drive(kw)?,
+        ..ChainSpec::default()
+    })
+}
+
 /// `gchain.scatter`: a scattering sweep of the keywords, in memory.
 #[pyfunction]
 fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
@@ -426,7 +457,7 @@ fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
         noise: get(kw, "noise")?,
         integration,
         sample_dt: get(kw, "sample_dt")?,
-        ..Sweep::default()
+        base: scatter_base(kw)?,
     };
     let chosen = sweep
         .choose_backend(backend(kw)?, get::<Option<String>>(kw, "adapter")?.as_deref())

@@ -177,6 +177,23 @@ def test_scatter_and_fit_match_the_cli(tmp_path):
     assert len(t) == len(v) == len(twin)
 
 
+def test_scatter_takes_the_chain_and_general_keywords_as_the_cli_flags(tmp_path):
+    # A horizontal chain under F0 = 100, damped, of heavier grains: the same rows as the
+    # command line's; an unloaded horizontal chain is refused naming the precompression.
+    flags = ["--gravity", "0", "--precompression", "100", "--grain-mass", "2", "--damping", "1e-4", "--drag", "1e-3"]
+    cli("scatter", "--impurity-depth", "300", "--impulse", "0.01", "--backend", "cpu", *flags, "--out", str(tmp_path))
+    s = gchain.scatter(
+        impurity_depth=300, impulse=0.01, backend="cpu", gravity=0, precompression=100, grain_mass=2, damping=1e-4, drag=1e-3
+    )
+    row = read_csv(tmp_path / "scatter.csv")[0]
+    for name in ("r11", "r22", "ref1_t", "t_ref_estimate", "grains"):
+        assert float(row[name]) == pytest.approx(s[name][0], abs=0)
+    column = gchain.scatter(impurity_depth=300, impulse=0.01, backend="cpu")
+    assert s["t_ref_estimate"][0] > 1.3 * column["t_ref_estimate"][0]
+    with pytest.raises(ValueError, match="precompression"):
+        gchain.scatter(impurity_depth=300, impulse=0.01, backend="cpu", gravity=0)
+
+
 def test_to_pandas_tables():
     pd = pytest.importorskip("pandas")
     r = gchain.run(impulse=[0.1, 1.0], backend="cpu", **SMALL)
@@ -283,3 +300,21 @@ def test_a_driven_damped_chain_runs_on_the_gpu_as_on_the_cpu():
     work = np.asarray(cpu.energy["work"])
     assert work[-1] > 0
     assert np.max(np.abs(np.asarray(gpu.energy["work"]) - work)) < 1e-12 * work[-1]
+
+
+def test_the_shipped_stubs_declare_each_function_with_the_modules_parameters():
+    import ast
+    import inspect
+
+    stub = ast.parse(Path(gchain.__file__).with_suffix(".pyi").read_text())
+    declared = {n.name: n for n in stub.body if isinstance(n, ast.FunctionDef)}
+    public = [
+        name
+        for name, f in vars(gchain).items()
+        if inspect.isfunction(f) and not name.startswith("_") and f.__module__ == "gchain"
+    ]
+    assert public and set(public) <= set(declared), set(public) - set(declared)
+    for name in public:
+        a = declared[name].args
+        in_stub = [p.arg for p in a.posonlyargs + a.args + a.kwonlyargs]
+        assert in_stub == list(inspect.signature(getattr(gchain, name)).parameters), name
