@@ -9,6 +9,7 @@ use gchain::experiment::arrival::Arrivals;
 use gchain::experiment::peaks::leading_peak;
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
+use gchain::model::general::Listed;
 use gchain::model::{ChainSpec, Impurities, Profile};
 
 #[test]
@@ -86,13 +87,19 @@ fn raw_method_flags_overlapping_windows_that_the_twin_method_resolves() {
 fn arrival_estimates_match_simulated_leading_peaks() {
     // Under gravity, under a precompression that dominates the weight of 500 grains above,
     // on a horizontal chain held by its precompression alone, and along chains whose
-    // radii shrink (to 37% at grain 1000) or alternate.
+    // radii shrink (to 37% at grain 1000; by the flag and from a file) or alternate.
     let chain =
         ChainSpec { grains: 1500, impulse: 1e-3, impurities: Impurities::NONE, ..ChainSpec::default() };
     let precompressed = ChainSpec { precompression: 500.0, ..chain.clone() };
     let horizontal = ChainSpec { gravity: 0.0, precompression: 500.0, ..chain.clone() };
     let tapered = ChainSpec { profile: Profile { taper: 1e-3, ..Profile::default() }, ..chain.clone() };
     let decorated = ChainSpec { profile: Profile { decoration: 0.7, ..Profile::default() }, ..chain.clone() };
+    // The taper's radii as a profile file gives them, with masses of their own (R^3 again).
+    let radius = gchain::model::general::radii(&tapered.profile, 1500, chain.diameter);
+    let mass = radius.iter().map(|r| (r / radius[0]).powi(3)).collect();
+    let listed = Listed { source: "tapered.csv".into(), radius, mass };
+    let listed =
+        ChainSpec { profile: Profile { listed: Some(listed), ..Profile::default() }, ..chain.clone() };
     let probes = vec![100, 400, 1000];
     for (name, spec) in [
         ("gravity", chain),
@@ -100,6 +107,7 @@ fn arrival_estimates_match_simulated_leading_peaks() {
         ("F0, g = 0", horizontal),
         ("taper", tapered),
         ("decorated", decorated),
+        ("profile file", listed),
     ] {
         let mut plan = common::plan(gchain::integrate::Method::Verlet, 1e-3, 20.0, probes.clone(), 0.005);
         plan.observation.snapshot_times.clear();

@@ -10,8 +10,8 @@
 //! profile (taper, decoration, disorder) takes each step's speed from its impurity-free
 //! twin's own static stiffness and the mean mass of the step's two grains,
 //! `c = sqrt(k_h / m_h)`, which follows a taper slowly varying on the wavelength's scale
-//! and is the long-wavelength speed of an alternating chain; a profile file, which fixes
-//! the chain's length, is taken as a chain of ordinary grains.
+//! and is the long-wavelength speed of an alternating chain; a profile file's chain
+//! likewise, down to its last grain.
 //!
 //! Strong pulses are quasisolitary and move at least at Nesterenko's
 //! `V_s = (2/sqrt5)^(4/5) (eta/m)^(2/5) v_m^(1/5)` (= 28.99 v_m^(1/5)), with
@@ -52,26 +52,32 @@ pub fn solitary_speed(spec: &ChainSpec, v0: f64) -> f64 {
 }
 
 /// The weak-pulse speed of each step from grain h - 1 to grain h, h = 1 ..= `max_depth`
-/// (grain 0 is the top one). A profiled twin the model refuses at that length (a taper
-/// shrinking a radius to nothing before `max_depth`) is estimated as ordinary grains.
+/// (grain 0 is the top one). A profile file fixes its twin's length: steps deeper than
+/// it, which no such chain has, are estimated as ordinary grains, as is a profiled twin
+/// the model refuses (a taper shrinking a radius to nothing before `max_depth`).
 fn step_speeds(spec: &ChainSpec, max_depth: usize) -> Vec<f64> {
-    if !spec.profile.is_uniform() && spec.profile.listed.is_none() {
-        let twin = ChainSpec {
-            grains: max_depth + 1,
-            impurities: Impurities::NONE,
-            blocks: Vec::new(),
-            kicks: Vec::new(),
-            drive: None,
-            ..spec.clone()
-        };
-        if let Ok(chain) = Chain::new(&twin) {
-            let k: Vec<f64> = chain.static_stiffness().collect();
-            let m = &chain.mass;
-            return (1..=max_depth).map(|h| (2.0 * k[h - 1] / (m[h - 1] + m[h])).sqrt()).collect();
-        }
-    }
     // Midpoint rule on dt/dh = 1/c(h); c(h) ~ h^(1/6) is integrable at 0.
-    (1..=max_depth).map(|h| sound_speed(spec, h as f64 - 0.5)).collect()
+    let ordinary = |h: usize| sound_speed(spec, h as f64 - 0.5);
+    if spec.profile.is_uniform() {
+        return (1..=max_depth).map(ordinary).collect();
+    }
+    let grains = spec.profile.listed.as_ref().map_or(max_depth + 1, |l| l.radius.len());
+    let twin = ChainSpec {
+        grains,
+        impurities: Impurities::NONE,
+        blocks: Vec::new(),
+        kicks: Vec::new(),
+        drive: None,
+        ..spec.clone()
+    };
+    let Ok(chain) = Chain::new(&twin) else {
+        return (1..=max_depth).map(ordinary).collect();
+    };
+    let k: Vec<f64> = chain.static_stiffness().collect();
+    let m = &chain.mass;
+    (1..=max_depth)
+        .map(|h| if h < grains { (2.0 * k[h - 1] / (m[h - 1] + m[h])).sqrt() } else { ordinary(h) })
+        .collect()
 }
 
 impl Arrivals {
