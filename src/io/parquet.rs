@@ -62,8 +62,8 @@ impl Column {
 
     /// Writes row `i`'s cell as one CSV field: reals as their shortest round-trip text
     /// (zmij, as serde_json writes the durable log; an exponent below 1e-5 and from 1e16
-    /// on), empty for a null. Formatted on the stack: allocating a string per cell took a
-    /// tenth of a weak-pulse run (perf).
+    /// on), empty for a null. Formatted on the stack: a string per cell, from `Display`,
+    /// took 8.5% of a weak-pulse run (perf).
     fn write_cell<W: std::io::Write>(&self, w: &mut csv::Writer<W>, i: usize) -> csv::Result<()> {
         match self {
             Column::Whole(_, v) => w.write_field(itoa::Buffer::new().format(v[i])),
