@@ -217,8 +217,8 @@ fn scatter_runs_horizontal_chains_of_other_grains_and_refuses_an_unloaded_one() 
     };
     // A horizontal chain under F0 = 100, of heavier grains and stiffer contacts: the sweep
     // keeps the flags, and the reflection arrives when its own sound speed says (its
-    // c = sqrt(p eta delta^(1/2) / m) = 33.9 grains per time unit, against 50-53 for the
-    // paper's column at these depths), not when the paper's column would return it.
+    // c = sqrt(p eta delta^(1/2) / m) = 33.9 grains per time unit, against 47-56 for the
+    // paper's column at depths 100-300), not when the paper's column would return it.
     let (_guard, dir) = common::scratch("scatter-horizontal");
     let o =
         scatter(&dir, &["--gravity", "0", "--precompression", "100", "--eta", "6000", "--grain-mass", "2"]);
