@@ -173,17 +173,13 @@ fn between_grains<T: Real>(chain: &Chain, phi: &PotentialShape, psi: &[T]) -> f6
     for k in whole..contacts {
         near[k] = horner(head, x[k]);
     }
-    let mut far = 0u32;
     for ((h, &x), &scale) in near.iter_mut().zip(&x).zip(scale) {
-        far += u32::from(!phi.covers(x));
         *h = if phi.covers(x) { scale * (*h * (x * x)) } else { 0.0 };
     }
     let mut e = crate::real::lane_sum(&near);
-    if far > 0 {
-        for k in (0..contacts).filter(|&k| !phi.covers(x[k])) {
-            let u = psi[k].f64() - psi[k + 1].f64();
-            e += contact_potential(phi, chain.eta[k], scale[k], delta[k], u);
-        }
+    for k in (0..contacts).filter(|&k| !phi.covers(x[k])) {
+        let u = psi[k].f64() - psi[k + 1].f64();
+        e += contact_potential(phi, chain.eta[k], scale[k], delta[k], u);
     }
     e
 }
