@@ -130,6 +130,7 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
         (good.clone(), vec!["--probe", "30", "--mass-range", "1:0.5"], "invalid mass-range"),
         (good.clone(), vec!["--probe", "30", "--count-range", "3:1"], "invalid count-range"),
         (good.clone(), vec!["--probe", "30", "--depth-range", "31:200"], "reaches the probe"),
+        (good.clone(), vec!["--probe", "30", "--gravity", "0"], "invalid gravity"),
     ];
     for (k, (text, extra, needle)) in cases.iter().enumerate() {
         let o = gchain_locate(&dir.join(k.to_string()), text, extra);

@@ -33,6 +33,13 @@ pub struct Arrivals {
     fastest: Vec<f64>,
 }
 
+/// Whether weak pulses travel along a chain like `spec` at all: one with neither gravity
+/// nor precompression is unloaded, its sound speed zero, so no weak pulse or reflection
+/// ever arrives and no window or length can be sized from the estimates.
+pub fn carries_linear_waves(spec: &ChainSpec) -> bool {
+    spec.gravity > 0.0 || spec.precompression > 0.0
+}
+
 /// Local sound speed at depth `h` grains [grains per time unit].
 pub fn sound_speed(spec: &ChainSpec, h: f64) -> f64 {
     let (p, eta, m, g) = (spec.exponent, spec.eta, spec.grain_mass, spec.gravity);

@@ -34,7 +34,7 @@ use crate::backend::{Backend, BackendChoice, Chosen};
 use crate::durable::{hash_hex, Folder, Line, Manifest, Shard};
 use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
-use crate::experiment::arrival::Arrivals;
+use crate::experiment::arrival::{carries_linear_waves, Arrivals};
 use crate::model::{Chain, ChainSpec, Impurities};
 use crate::progress::Progress;
 use crate::simulate::{Integration, Observation, RunPlan};
@@ -252,6 +252,13 @@ impl Locate {
 
     /// Checks the search against the chain and the record; errors name the parameter.
     pub fn validate(&self, record: &Record) -> Result<()> {
+        if !carries_linear_waves(&self.chain) {
+            return Err(Error::invalid(
+                "gravity",
+                "a horizontal chain (gravity 0) with no precompression carries no linear waves, so no \
+                 reflection's arrival can be timed against the record; give --gravity > 0",
+            ));
+        }
         let n = self.chain.grains;
         if self.probe < 1 || self.probe > n {
             return Err(Error::invalid("probe", format!("grain {} is outside the chain 1..{n}", self.probe)));

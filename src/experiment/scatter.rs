@@ -30,7 +30,7 @@
 use serde::{Deserialize, Serialize};
 
 use crate::error::{Error, Result};
-use crate::experiment::arrival::Arrivals;
+use crate::experiment::arrival::{carries_linear_waves, Arrivals};
 use crate::experiment::peaks::{extrema, Peak};
 use crate::model::{ChainSpec, Impurities};
 
@@ -138,9 +138,7 @@ impl ScatterSetup {
                 ),
             ));
         }
-        if base.gravity == 0.0 && base.precompression == 0.0 {
-            // Its sound speed is zero: no window for a reflected pulse, nor a length that
-            // keeps the wall's echo out of it.
+        if !carries_linear_waves(base) {
             return Err(Error::invalid(
                 "precompression",
                 "a horizontal chain (gravity 0) with no precompression carries no linear waves, so the \
