@@ -73,6 +73,9 @@ pub trait Real:
     }
 }
 
+/// The independent sums of [`lane_sum`].
+pub const LANES: usize = 32;
+
 /// The sum of `x` in 32 interleaved partial sums, added in a fixed order at the end.
 ///
 /// One running sum is a chain of dependent additions (four cycles each), which in the
@@ -82,8 +85,8 @@ pub trait Real:
 /// run.
 #[inline(always)]
 pub fn lane_sum<T: Real>(x: &[T]) -> T {
-    let mut lanes = [T::zero(); 32];
-    let chunks = x.chunks_exact(32);
+    let mut lanes = [T::zero(); LANES];
+    let chunks = x.chunks_exact(LANES);
     let mut total = chunks.remainder().iter().fold(T::zero(), |s, &y| s + y);
     for chunk in chunks {
         for (lane, &y) in lanes.iter_mut().zip(chunk) {

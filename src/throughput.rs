@@ -142,12 +142,21 @@ impl Measurement {
 }
 
 /// The chain every benchmark integrates: the paper's, kicked hard enough that the pulse
-/// (and every branch of the force law) is busy from the first step.
+/// (and every branch of the force law) is busy from the first step, and every other
+/// grain set moving (alternately up and down at a hundredth of the kick), so that no
+/// grain rests: the fixed-step passes leave resting grains out
+/// ([`crate::integrate`]'s `rest`), and a benchmark measures the cost of the grain-steps
+/// it computes.
 pub fn bench_spec(grains: usize) -> ChainSpec {
+    let background = |j: usize| crate::model::general::Kick {
+        grain: j,
+        velocity: if j.is_multiple_of(2) { 1e-2 } else { -1e-2 },
+    };
     ChainSpec {
         grains,
         impulse: 1.0,
         impurities: crate::model::Impurities { depth: grains / 2, ..Default::default() },
+        kicks: (2..=grains).map(background).collect(),
         ..ChainSpec::default()
     }
 }

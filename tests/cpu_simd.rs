@@ -62,9 +62,12 @@ fn plain_loop_baseline_computes_the_same_step_bit_for_bit() {
     assert_eq!(a, b, "the benchmark baseline integrates a different step");
 }
 
-/// The benchmark chain (1000 grains, v_i = 1, impurities at depth 500), as `gchain bench`.
-fn bench_chain() -> gchain::model::Chain {
-    common::chain(&gchain::throughput::bench_spec(1000))
+/// The paper's chain kicked at the top (1000 grains, v_i = 1, impurities at depth 500),
+/// the rest at rest: ahead of the pulse its displacements fall off through the
+/// subnormal numbers.
+fn top_kicked_chain() -> gchain::model::Chain {
+    let impurities = gchain::model::Impurities { depth: 500, ..Default::default() };
+    common::chain(&ChainSpec { grains: 1000, impulse: 1.0, impurities, ..ChainSpec::default() })
 }
 
 fn subnormals<T: Real>(s: &State<T>) -> usize {
@@ -90,7 +93,7 @@ fn flushed_verlet<T: Real>(chain: &gchain::model::Chain, steps: u64) -> State<T>
 }
 
 fn flushed_state_holds_no_subnormals<T: Real>() {
-    let chain = bench_chain();
+    let chain = top_kicked_chain();
     // The band is there without the flush (else this test would show nothing)...
     assert!(subnormals(&unflushed_verlet::<T>(&chain, 2500)) > 0);
     // ... and absent with it, for both schemes, mid-flight.
@@ -118,7 +121,7 @@ fn flush_changes_f64_results_only_in_values_below_1e_120() {
     // On this chain and up to 10000 steps; measured: at most 7e-136 (2000 steps) and
     // 2e-131 (10000 steps) differ. Longer runs can carry the change into the signal at
     // the level of f64 rounding (see `flush_keeps_f64_within_rounding_over_long_runs`).
-    let chain = bench_chain();
+    let chain = top_kicked_chain();
     for steps in [2000, 10000] {
         let (a, b) = (flushed_verlet::<f64>(&chain, steps), unflushed_verlet::<f64>(&chain, steps));
         let pairs = a.psi.iter().chain(&a.v).zip(b.psi.iter().chain(&b.v));
@@ -154,7 +157,7 @@ fn flush_keeps_f32_within_its_own_rounding_error() {
     // in the order of the arithmetic would; the flush must not make f32 less accurate.
     // Measured largest velocity error against f64 after 10000 steps: 6.5e-6 flushed,
     // 7.1e-6 unflushed (peak velocity 0.2).
-    let chain = bench_chain();
+    let chain = top_kicked_chain();
     let steps = 10000;
     let reference = flushed_verlet::<f64>(&chain, steps);
     let error = |s: &State<f32>| {
@@ -261,4 +264,144 @@ fn rk4_matches_textbook<T: Real>() {
 fn rk4_fused_passes_equal_the_textbook_stage_order_bit_for_bit() {
     rk4_matches_textbook::<f32>();
     rk4_matches_textbook::<f64>();
+}
+
+/// Velocity Verlet for a general chain as separate steps over the whole chain, each
+/// evaluation by `ChainConstants::dynamics` (the work by the trapezoidal rule, as the
+/// scheme documents it).
+fn textbook_general_verlet<T: Real>(
+    c: &gchain::model::ChainConstants<T>,
+    s: &mut State<T>,
+    dt: f64,
+    steps: u64,
+) {
+    let n = c.grains();
+    let (h, h2) = (T::of(dt), T::of(0.5 * dt));
+    let (mut g, mut a, mut pred) = (vec![T::zero(); n + 1], vec![T::zero(); n], vec![T::zero(); n]);
+    let mut last = c.dynamics(&s.psi, &s.v, 0.0, &mut g, &mut a);
+    for step in 1..=steps {
+        for j in 0..n {
+            s.v[j] += h2 * a[j];
+            s.psi[j] = (s.psi[j] + h * s.v[j]).flush_tiny();
+            pred[j] = s.v[j] + h2 * a[j];
+        }
+        // Times in the scheme's precision's dt, as the integrators take them.
+        let power = c.dynamics(&s.psi, &pred, step as f64 * h.f64(), &mut g, &mut a);
+        for (v, &a) in s.v.iter_mut().zip(&a) {
+            *v += h2 * a;
+        }
+        s.dissipated += h2.f64() * (last.dissipated + power.dissipated);
+        s.work += h2.f64() * (last.drive + power.drive);
+        last = power;
+    }
+}
+
+/// Classical RK4 for a general chain as the textbook stages over the whole chain.
+fn textbook_general_rk4<T: Real>(
+    c: &gchain::model::ChainConstants<T>,
+    s: &mut State<T>,
+    dt: f64,
+    steps: u64,
+) {
+    let n = c.grains();
+    let (h, h2, h6, two) = (T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0), T::of(2.0));
+    let mut g = vec![T::zero(); n + 1];
+    let mut a = [vec![T::zero(); n], vec![T::zero(); n], vec![T::zero(); n], vec![T::zero(); n]];
+    for step in 0..steps {
+        let t = step as f64 * h.f64();
+        let (psi, v) = (s.psi.clone(), s.v.clone());
+        let p1 = c.dynamics(&psi, &v, t, &mut g, &mut a[0]);
+        let sp: Vec<T> = (0..n).map(|j| psi[j] + h2 * v[j]).collect();
+        let sv: Vec<T> = (0..n).map(|j| v[j] + h2 * a[0][j]).collect();
+        let p2 = c.dynamics(&sp, &sv, t + h2.f64(), &mut g, &mut a[1]);
+        let sp: Vec<T> = (0..n).map(|j| psi[j] + h2 * (v[j] + h2 * a[0][j])).collect();
+        let sv: Vec<T> = (0..n).map(|j| v[j] + h2 * a[1][j]).collect();
+        let p3 = c.dynamics(&sp, &sv, t + h2.f64(), &mut g, &mut a[2]);
+        let sp: Vec<T> = (0..n).map(|j| psi[j] + h * (v[j] + h2 * a[1][j])).collect();
+        let sv: Vec<T> = (0..n).map(|j| v[j] + h * a[2][j]).collect();
+        let p4 = c.dynamics(&sp, &sv, t + h.f64(), &mut g, &mut a[3]);
+        for j in 0..n {
+            let (x2, x3, x4) = (v[j] + h2 * a[0][j], v[j] + h2 * a[1][j], v[j] + h * a[2][j]);
+            s.psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
+            s.v[j] = (v[j] + h6 * (a[0][j] + two * (a[1][j] + a[2][j]) + a[3][j])).flush_tiny();
+        }
+        let sixth = h6.f64();
+        s.dissipated += sixth * (p1.dissipated + 2.0 * (p2.dissipated + p3.dissipated) + p4.dissipated);
+        s.work += sixth * (p1.drive + 2.0 * (p2.drive + p3.drive) + p4.drive);
+    }
+}
+
+#[test]
+fn passes_over_the_moving_grains_equal_whole_chain_steps_bit_for_bit() {
+    // The fixed-step schemes leave out the grains below a pulse that have not moved yet
+    // (integrate/rest.rs). Chains long enough that the pulse reaches only part of them
+    // within the run, advanced in calls of a few steps as a run samples them, must end
+    // exactly where whole-chain textbook steps end: conservative and general (damped
+    // both ways, dragged, precompressed, a driven top wall, a second kick deep down, a
+    // free bottom), both schemes, both precisions, the resting tail at every length.
+    use gchain::model::general::{Damping, DampingLaw, Drive, DriveKind, End, Kick, Signal};
+    fn check<T: Real>(spec: &ChainSpec, what: &str) {
+        let chain = common::chain(spec);
+        let c = chain.constants::<T>();
+        let (psi, v) = chain.initial_state::<T>();
+        let start = State::new(psi, v);
+        let (mut a, mut b) = (start.clone(), start.clone());
+        let mut fast = Verlet::new(&c, &a, 1e-3);
+        for _ in 0..150 {
+            fast.advance(&c, &mut a, 7);
+        }
+        if c.general.is_some() {
+            textbook_general_verlet(&c, &mut b, 1e-3, 1050);
+        } else {
+            textbook_verlet(&c, &mut b, 1e-3, 1050);
+        }
+        assert_same(&a, &b, &format!("Verlet {} {what}", T::PRECISION));
+        let resting = a.psi.iter().rev().take_while(|&&x| x == T::zero()).count();
+        assert!(resting > 50 && resting < spec.grains - 20, "{what}: {resting} grains at rest");
+        let (mut a, mut b) = (start.clone(), start);
+        let mut fast = Rk4::new(&c, 2e-3);
+        for _ in 0..100 {
+            fast.advance(&c, &mut a, 5);
+        }
+        if c.general.is_some() {
+            textbook_general_rk4(&c, &mut b, 2e-3, 500);
+        } else {
+            textbook_rk4(&c, &mut b, 2e-3, 500);
+        }
+        assert_same(&a, &b, &format!("RK4 {} {what}", T::PRECISION));
+    }
+    fn assert_same<T: Real>(a: &State<T>, b: &State<T>, what: &str) {
+        let first = |x: &[T], y: &[T]| x.iter().zip(y).position(|(p, q)| p != q);
+        assert_eq!(first(&a.psi, &b.psi), None, "{what}: first displacement that differs");
+        assert_eq!(first(&a.v, &b.v), None, "{what}: first velocity that differs");
+        assert_eq!((a.dissipated, a.work), (b.dissipated, b.work), "{what}: dissipated and drive work");
+    }
+    let impurities = gchain::model::Impurities { depth: 100, ..Default::default() };
+    let plain = ChainSpec { grains: 400, impulse: 1.0, impurities, ..ChainSpec::default() };
+    let general = |law| ChainSpec {
+        precompression: 0.5,
+        damping: Damping { coefficient: 1e-2, law, drag: 1e-2 },
+        kicks: vec![Kick { grain: 60, velocity: -0.5 }],
+        drive: Some(Drive {
+            end: End::Top,
+            kind: DriveKind::Displacement,
+            signal: Signal::Gaussian { amplitude: 1e-3, center: 0.3, width: 0.1 },
+        }),
+        ..plain.clone()
+    };
+    let free = ChainSpec {
+        gravity: 0.0,
+        bottom: gchain::model::Bottom::Free,
+        damping: Damping { coefficient: 5e-3, law: DampingLaw::Hertz, drag: 0.0 },
+        ..plain.clone()
+    };
+    for (spec, what) in [
+        (general(DampingLaw::Hertz), "hertz-damped, driven"),
+        (general(DampingLaw::Linear), "linearly damped, driven"),
+        (free, "unloaded, free bottom, damped"),
+        (plain, "conservative"),
+    ] {
+        check::<f32>(&spec, what);
+        check::<f64>(&spec, what);
+    }
 }

@@ -4,6 +4,7 @@
 //! Bulirsch-Stoer reference integrator.
 
 pub mod bulirsch_stoer;
+pub(crate) mod rest;
 pub mod rk4;
 pub(crate) mod simd;
 pub mod stability;

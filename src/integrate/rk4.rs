@@ -1,7 +1,7 @@
 //! Fixed-step classical fourth-order Runge-Kutta for `psi'' = a(psi)`. CPU twin of the
 //! `rk4` kernel: the stage arithmetic below is the kernel's, term for term.
 
-use crate::integrate::{FixedStep, State, Stats};
+use crate::integrate::{rest, FixedStep, State, Stats};
 use crate::model::forces::Law;
 use crate::model::ChainConstants;
 use crate::real::Real;
@@ -43,6 +43,13 @@ impl<T: Real> Rk4<T> {
     /// `psi += dt/6 (x_1 + 2 x_2 + 2 x_3 + x_4)`, `v += dt/6 (a_1 + 2 a_2 + 2 a_3 + a_4)`.
     #[inline(always)]
     pub fn rk4_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>) {
+        self.rk4_step_of(chain.grains(), chain, state);
+    }
+
+    /// [`Rk4::rk4_step`] over the first `moving` grains, the rest at rest
+    /// ([`crate::integrate::rest`]).
+    #[inline(always)]
+    fn rk4_step_of(&mut self, moving: usize, chain: &ChainConstants<T>, state: &mut State<T>) {
         let n = chain.grains();
         let (h, h2, h6) = (self.dt, self.half_dt, self.sixth_dt);
         let two = T::of(2.0);
@@ -53,24 +60,35 @@ impl<T: Real> Rk4<T> {
         let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
 
         let coefficients = (h, h2, h6, two);
-        crate::model::forces::with_law!(chain, law => fused_step(chain, (psi, v), (a1, a2, a3, sp), coefficients, law))
+        crate::model::forces::with_law!(chain, law => fused_step(chain, moving, (psi, v), (a1, a2, a3, sp), coefficients, law))
     }
 }
 
 impl<T: Real> Rk4<T> {
+    /// `steps` steps, each over the moving grains and the two resting ones below them that
+    /// its four evaluations can reach ([`rest`]).
     #[inline(always)]
     fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        let n = chain.grains();
+        let mut r = rest::resting_from(chain, &[&state.psi, &state.v]);
         for _ in 0..steps {
-            self.rk4_step(chain, state);
+            self.rk4_step_of(rest::moving(r, 2, n), chain, state);
+            r = rest::advanced(r, 2, n, &state.psi, &state.v);
         }
     }
 
     #[inline(always)]
     fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        let n = chain.grains();
+        let mut r = rest::resting_from(chain, &[&state.psi, &state.v]);
+        // Dampers and drag respond to the stage velocities, which move a grain further
+        // each stage.
+        let reach = 4;
         crate::model::forces::with_law!(chain, law => {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
-                self.rk4_general_step(chain, state, t, law);
+                self.rk4_general_step(chain, rest::moving(r, reach, n), state, t, law);
+                r = rest::advanced(r, reach, n, &state.psi, &state.v);
             }
         })
     }
@@ -85,12 +103,13 @@ impl<T: Real> Rk4<T> {
     fn rk4_general_step<L: Law<T>>(
         &mut self,
         chain: &ChainConstants<T>,
+        moving: usize,
         state: &mut State<T>,
         t: f64,
         law: L,
     ) {
         let Some(general) = chain.general.as_ref() else { return };
-        let n = chain.grains();
+        let n = moving;
         let (h, h2, h6) = (self.dt, self.half_dt, self.sixth_dt);
         let two = T::of(2.0);
         let [a1, a2, a3] = &mut self.a;
@@ -168,12 +187,13 @@ type Rows<'a, T> = (&'a mut [T], &'a mut [T], &'a mut [T], &'a mut [T]);
 #[inline(always)]
 fn fused_step<T: Real, L: Law<T>>(
     chain: &ChainConstants<T>,
+    moving: usize,
     (psi, v): (&mut [T], &mut [T]),
     (a1, a2, a3, sp): Rows<'_, T>,
     (h, h2, h6, two): (T, T, T, T),
     law: L,
 ) {
-    let n = chain.grains();
+    let n = moving;
     let (psi, v, a1, a2, a3, sp) =
         (&mut psi[..n], &mut v[..n], &mut a1[..n], &mut a2[..n], &mut a3[..n], &mut sp[..n]);
     // Each pass is compiled twice (the small-strain and the exact forces), and LLVM would

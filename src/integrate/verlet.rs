@@ -1,6 +1,6 @@
 //! Fixed-step velocity Verlet (kick-drift-kick). CPU twin of the `verlet` kernel.
 
-use crate::integrate::{FixedStep, State, Stats};
+use crate::integrate::{rest, FixedStep, State, Stats};
 use crate::model::chain::Power;
 use crate::model::ChainConstants;
 use crate::real::Real;
@@ -64,7 +64,8 @@ impl<T: Real> Verlet<T> {
     /// a = A(psi, v_half + dt/2 a, t + dt); v = v_half + dt/2 a`. The pass reads the
     /// displacements and predicted velocities it was given, so the next step's are
     /// written to a second buffer and the two swapped (the arithmetic is that of
-    /// separate steps, which the GPU twin checks).
+    /// separate steps, which the GPU twin checks). Each pass takes the moving grains and
+    /// the first resting one ([`rest`]).
     #[inline(always)]
     fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let Some(general) = chain.general.as_ref() else { return };
@@ -75,6 +76,7 @@ impl<T: Real> Verlet<T> {
         let (dt, h) = (self.dt, self.half_dt);
         let scratch = &mut self.general;
         scratch.resize(n);
+        let mut r = rest::resting_from(chain, &[&state.psi, &state.v, &self.acc]);
         {
             let (psi, v, acc, pred) =
                 (&mut state.psi[..n], &mut state.v[..n], &self.acc[..n], &mut scratch.pred[..n]);
@@ -83,15 +85,20 @@ impl<T: Real> Verlet<T> {
                 psi[j] = (psi[j] + dt * v[j]).flush_tiny();
                 pred[j] = v[j] + h * acc[j];
             }
+            // The passes leave the resting grains' entries as they are: zero, as a pass
+            // over them would write.
+            scratch.next_psi[r..].fill(T::zero());
+            scratch.next_pred[r..].fill(T::zero());
         }
         let t0 = self.stats.steps;
         crate::model::forces::with_law!(chain, law => {
             for s in 1..=steps {
                 let t = (t0 + s) as f64 * dt.f64();
-                let (psi, pred) = (&state.psi[..n], &scratch.pred[..n]);
-                let v = &mut state.v[..n];
+                let moving = rest::moving(r, 1, n);
+                let (psi, pred) = (&state.psi[..moving], &scratch.pred[..moving]);
+                let v = &mut state.v[..moving];
                 let power = if s < steps {
-                    let (next_psi, next_pred) = (&mut scratch.next_psi[..n], &mut scratch.next_pred[..n]);
+                    let (next_psi, next_pred) = (&mut scratch.next_psi[..moving], &mut scratch.next_pred[..moving]);
                     let power = chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
                         let closing = v[j] + h * a;
                         v[j] = closing + h * a;
@@ -100,9 +107,10 @@ impl<T: Real> Verlet<T> {
                     });
                     std::mem::swap(&mut state.psi, &mut scratch.next_psi);
                     std::mem::swap(&mut scratch.pred, &mut scratch.next_pred);
+                    r = rest::advanced(r, 1, n, &state.psi, &state.v);
                     power
                 } else {
-                    let acc = &mut self.acc[..n];
+                    let acc = &mut self.acc[..moving];
                     chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
                         acc[j] = a;
                         v[j] += h * a;
@@ -126,6 +134,7 @@ impl<T: Real> Verlet<T> {
     /// every rounding, is that of separate velocity Verlet steps (tests/cpu_simd.rs). One
     /// pass keeps the divide and square-root unit busy while the kicks and drifts run
     /// beside it: f64 went from 5.4e8 to 6.7e8 grain-steps/s per core (BENCHMARKS.md).
+    /// Each pass takes the moving grains and the first resting one ([`rest`]).
     #[inline(always)]
     fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         if steps == 0 {
@@ -134,20 +143,22 @@ impl<T: Real> Verlet<T> {
         let n = chain.grains();
         let (psi, v, acc) = (&mut state.psi[..n], &mut state.v[..n], &mut self.acc[..n]);
         let (dt, h) = (self.dt, self.half_dt);
-        for j in 0..n {
+        let mut r = rest::resting_from(chain, &[psi, v, acc]);
+        for j in 0..r {
             v[j] += h * acc[j];
             psi[j] = (psi[j] + dt * v[j]).flush_tiny();
         }
         crate::model::forces::with_law!(chain, law => {
             for _ in 1..steps {
-                chain.for_each_acceleration(psi, law, |j, a, psi_j| {
+                chain.for_each_acceleration(&mut psi[..rest::moving(r, 1, n)], law, |j, a, psi_j| {
                     let closing = v[j] + h * a;
                     v[j] = closing + h * a;
                     *psi_j = (*psi_j + dt * v[j]).flush_tiny();
                 });
+                r = rest::advanced(r, 1, n, psi, v);
             }
             // The last step's closing half kick, keeping the accelerations for the next call.
-            chain.for_each_acceleration(psi, law, |j, a, _| {
+            chain.for_each_acceleration(&mut psi[..rest::moving(r, 1, n)], law, |j, a, _| {
                 acc[j] = a;
                 v[j] += h * a;
             });

@@ -259,6 +259,13 @@ pub struct GeneralConstants<T> {
     pub drive: Option<(End, DriveKind, Signal)>,
 }
 
+impl<T> GeneralConstants<T> {
+    /// Whether the bottom wall moves or pushes: the last grain then never rests.
+    pub fn drives_bottom(&self) -> bool {
+        self.bottom_piston || matches!(self.drive, Some((End::Bottom, ..)))
+    }
+}
+
 /// Per-grain and per-contact constants in the integration precision: what a kernel reads.
 #[derive(Clone, Debug)]
 pub struct ChainConstants<T> {
@@ -312,17 +319,26 @@ impl<T: Real> ChainConstants<T> {
         g[n] = if self.wall { force(n - 1, psi[n - 1]) } else { T::zero() };
     }
 
-    /// Calls `then(j, a_j, &mut x[j])` for each grain j in order, with its acceleration
-    /// for displacements `x`, right after the contact below j is evaluated: `then` may
-    /// overwrite `x[j]`, which no later contact reads. The single-pass form of
+    /// Calls `then(j, a_j, &mut x[j])` for each grain j of `x` in order, with its
+    /// acceleration for displacements `x`, right after the contact below j is evaluated:
+    /// `then` may overwrite `x[j]`, which no later contact reads. The single-pass form of
     /// [`ChainConstants::accelerations`], with the same arithmetic: LLVM vectorises it,
-    /// the force carried from grain to grain as a first-order recurrence.
+    /// the force carried from grain to grain as a first-order recurrence. `x` may be the
+    /// chain's first grains only, when the chain below them is at rest: the last one's
+    /// contact below is then evaluated with the grain under it where it lies, at zero
+    /// (`integrate::rest`).
     #[inline(always)]
     pub fn for_each_acceleration<L: Law<T>>(&self, x: &mut [T], law: L, then: impl FnMut(usize, T, &mut T)) {
         match &self.small_strain {
             Some(ss) => self.for_each_acceleration_small_strain(x, law, ss, then),
             None => self.for_each_acceleration_exact(x, law, then),
         }
+    }
+
+    /// Whether the last of the first `moving` grains has a contact below it.
+    #[inline(always)]
+    fn contact_below(&self, moving: usize) -> bool {
+        self.wall || moving < self.grains()
     }
 
     #[inline(always)]
@@ -332,8 +348,7 @@ impl<T: Real> ChainConstants<T> {
         law: L,
         mut then: impl FnMut(usize, T, &mut T),
     ) {
-        let n = self.grains();
-        let x = &mut x[..n];
+        let n = x.len();
         let (d, sd, sf, inv_mass) =
             (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.inv_mass[..n]);
         let eta = &self.eta[..n];
@@ -344,8 +359,11 @@ impl<T: Real> ChainConstants<T> {
             g_above = g;
         }
         let last = n - 1;
-        let g =
-            if self.wall { law.force(x[last], d[last], sd[last], sf[last], eta[last]) } else { T::zero() };
+        let g = if self.contact_below(n) {
+            law.force(x[last], d[last], sd[last], sf[last], eta[last])
+        } else {
+            T::zero()
+        };
         then(last, (g_above - g) * inv_mass[last], &mut x[last]);
     }
 
@@ -364,8 +382,7 @@ impl<T: Real> ChainConstants<T> {
         ss: &SmallStrain<T>,
         mut then: impl FnMut(usize, T, &mut T),
     ) {
-        let n = self.grains();
-        let x = &mut x[..n];
+        let n = x.len();
         let mut g_above = T::zero();
         let mut j0 = 0;
         // Blocks of contacts all between grains.
@@ -384,7 +401,8 @@ impl<T: Real> ChainConstants<T> {
             g_above = g;
         }
         let last = n - 1;
-        let g = if self.wall { self.small_strain_force(ss, law, last, x[last]) } else { T::zero() };
+        let g =
+            if self.contact_below(n) { self.small_strain_force(ss, law, last, x[last]) } else { T::zero() };
         then(last, (g_above - g) * inv_mass[last], &mut x[last]);
     }
 
@@ -474,8 +492,9 @@ impl<T: Real> ChainConstants<T> {
                 Power::default()
             }
             Some(general) => {
-                // Cut to N: the pass then carries no bounds checks on it.
-                let acc = &mut acc[..self.grains()];
+                // Cut to N: the pass takes the whole chain and carries no bounds checks on it.
+                let n = self.grains();
+                let (psi, v, acc) = (&psi[..n], &v[..n], &mut acc[..n]);
                 crate::model::forces::with_law!(self, law => {
                     self.for_each_general_acceleration(general, (psi, v), t, g, law, #[inline(always)] |j, a| acc[j] = a)
                 })
@@ -490,6 +509,8 @@ impl<T: Real> ChainConstants<T> {
     /// power taken at each grain goes to `pw` (N + 1 entries) and is summed after, since a
     /// running sum would serialise the loop. The pass is compiled once per damping law, so
     /// callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per grain.
+    /// Like [`ChainConstants::for_each_acceleration`], `x` may be the first grains only,
+    /// the chain below them at rest.
     #[inline(always)]
     pub fn for_each_general_acceleration<L: Law<T>>(
         &self,
@@ -517,8 +538,15 @@ impl<T: Real> ChainConstants<T> {
         law: L,
         mut then: impl FnMut(usize, T),
     ) -> Power {
-        let n = self.grains();
-        let (psi, v, pw) = (&psi[..n], &v[..n], &mut pw[..n + 1]);
+        let n = psi.len();
+        // The whole chain, or its first n grains with an undriven contact below the last.
+        let whole = n == self.grains();
+        // Summed as the whole chain's powers would be: the resting grains' are zero, and a
+        // sum over whole chunks of lanes takes them in the same order.
+        let summed = if whole { n } else { n.next_multiple_of(crate::real::LANES).min(self.grains()) };
+        pw[n..summed].fill(T::zero());
+        let powers = pw;
+        let (psi, v, pw) = (&psi[..n], &v[..n], &mut powers[..n]);
         let (d, sd, sf, eta) =
             (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.eta[..n]);
         let (damp, inv_mass) = (&gen.damp[..n], &self.inv_mass[..n]);
@@ -562,13 +590,13 @@ impl<T: Real> ChainConstants<T> {
             g_above = gj;
         }
         let last = n - 1;
-        let (g_last, wall_power) = if !self.wall {
+        let (g_last, wall_power) = if whole && !self.wall {
             (T::zero(), T::zero())
-        } else if gen.bottom_piston {
+        } else if whole && gen.bottom_piston {
             drive -= s * v[last];
             (s, T::zero())
         } else {
-            let driven = end == Some(End::Bottom);
+            let driven = whole && end == Some(End::Bottom);
             let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
             let (f, power) = damped_force::<T, L, HERTZ>(law, &contact(last), u, du);
             if driven {
@@ -581,7 +609,7 @@ impl<T: Real> ChainConstants<T> {
         then(last, (g_above - g_last - drag) * inv_mass[last]);
         // The driven top wall's damper is the first grain's, as the kernels count it.
         pw[0] += top_power;
-        Power { dissipated: crate::real::lane_sum(&pw[..n]).f64(), drive: drive.f64() }
+        Power { dissipated: crate::real::lane_sum(&powers[..summed]).f64(), drive: drive.f64() }
     }
 }
 
