@@ -348,7 +348,8 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
         let start = Instant::now();
         for _ in 0..passes {
             crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, {
-                let (d, sd, out) = (&c.delta[..n], &c.sqrt_delta[..n], &mut out[..n]);
+                // Every slice cut to n: a bounds check left on one keeps the loop scalar.
+                let (u, d, sd, out) = (&u[..n], &c.delta[..n], &c.sqrt_delta[..n], &mut out[..n]);
                 for k in 0..n {
                     out[k] = u[k] / ((d[k] + u[k]).sqrt() + sd[k]);
                 }
