@@ -7,9 +7,9 @@
 //! ([`Real::flush_tiny`]) makes them exactly zero. So a grain whose displacement,
 //! velocity and acceleration are zero, with every grain below it the same, stays so
 //! through a force evaluation unless the grain above it moved: the pulse reaches at most
-//! one grain further per evaluation. A pass over the moving grains and the first resting one
-//! therefore computes what a pass over the whole chain computes, bit for bit, for a
-//! fraction of the work: a weak pulse in the paper's 1000-grain chain leaves a third of
+//! one grain further per evaluation. A pass over the moving grains and the resting ones a
+//! step can reach therefore computes what a pass over the whole chain computes, bit for
+//! bit, for a fraction of the work: a weak pulse in the paper's 1000-grain chain leaves a third of
 //! the grain-steps of a 20-unit run at rest (BENCHMARKS.md).
 //!
 //! A chain whose bottom wall is driven is never at rest at its bottom, and takes whole
