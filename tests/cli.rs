@@ -391,6 +391,32 @@ fn quiet_leaves_stderr_empty_on_success_but_still_reports_errors() {
 }
 
 #[test]
+fn compare_takes_the_precision_and_leaves_the_gpu_out_for_backend_cpu() {
+    let (_guard, dir) = common::scratch("compare-cpu");
+    let results = dir.join("results.csv");
+    let o = gchain(&[
+        "bench",
+        "--compare",
+        "--precision",
+        "f64",
+        "--backend",
+        "cpu",
+        "--budget",
+        "1e6",
+        "--results",
+        results.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let mut reader = csv::Reader::from_path(&results).unwrap();
+    let header = reader.headers().unwrap().clone();
+    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
+    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    assert!(rows.iter().all(|r| &r[col("precision")] == "f64"), "only f64 rows");
+    assert!(rows.iter().all(|r| !r[col("path")].starts_with("gpu")), "no GPU rows");
+    assert!(rows.iter().any(|r| &r[col("path")] == "cpu-exact"), "the CPU rows are there");
+}
+
+#[test]
 fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     let Some(ctx) = common::gpu() else { return };
     let (_guard, dir) = common::scratch("compare");

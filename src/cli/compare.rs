@@ -11,6 +11,7 @@ use gchain::throughput::{
 };
 use gchain::{Precision, Result};
 
+use crate::cli::args::BenchBackend;
 use crate::cli::resolve::BenchConfig;
 
 fn cpu_model() -> String {
@@ -26,11 +27,16 @@ fn cpu_model() -> String {
 
 pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     let threads = rayon::current_num_threads();
-    let gpu = match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
-        Ok(ctx) => Some(ctx),
-        Err(e) => {
-            crate::cli::summary(quiet, format_args!("no GPU in the comparison: {e}"));
-            None
+    // `--backend cpu` leaves the GPU out; the CPU rows are the baseline of every ratio.
+    let gpu = if a.backends_named && !a.backends.contains(&BenchBackend::Gpu) {
+        None
+    } else {
+        match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
+            Ok(ctx) => Some(ctx),
+            Err(e) => {
+                crate::cli::summary(quiet, format_args!("no GPU in the comparison: {e}"));
+                None
+            }
         }
     };
     let machine = format!("{}, {} threads", cpu_model(), threads);
@@ -51,7 +57,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         "x plain loop",
         "x cpu (all)"
     );
-    for precision in [Precision::F32, Precision::F64] {
+    for &precision in &a.precisions {
         // The baseline is the plain loop of the same step, flush included; the loop as
         // users write it (no flush) is shown beside it.
         let plain = measure_plain(precision, grains, steps(1, grains), true)?;
