@@ -27,10 +27,9 @@ fn cpu_model() -> String {
 
 pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     let threads = rayon::current_num_threads();
-    // `--backend cpu` leaves the GPU out; the CPU rows are the baseline of every ratio.
-    let gpu = if a.backends_named && !a.backends.contains(&BenchBackend::Gpu) {
-        None
-    } else {
+    // `--backend cpu` leaves the GPU out (the backends default to both); the CPU rows are
+    // the baseline of every ratio.
+    let gpu = if a.backends.contains(&BenchBackend::Gpu) {
         match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
             Ok(ctx) => Some(ctx),
             Err(e) => {
@@ -38,6 +37,8 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                 None
             }
         }
+    } else {
+        None
     };
     let machine = format!("{}, {} threads", cpu_model(), threads);
     let card = gpu.as_ref().map(|g| g.describe()).unwrap_or_else(|| "none".into());
