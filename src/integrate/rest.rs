@@ -46,11 +46,20 @@ pub fn resting_from<T: Real>(chain: &ChainConstants<T>, rows: &[&[T]]) -> usize 
     r
 }
 
+/// How many grains further a Verlet step can set moving: its one force evaluation's.
+pub const VERLET_REACH: usize = 1;
+
+/// How many grains further an RK4 step of a conservative chain can set moving: its stage
+/// displacements move a grain further every other stage.
+pub const RK4_REACH: usize = 2;
+
+/// The same where dampers or drag answer the stage velocities, which move a grain further
+/// every stage.
+pub const RK4_GENERAL_REACH: usize = 4;
+
 /// The resting tail's first grain after a step that began with it at `r` and in which
 /// the pulse could reach `reach` grains further: one past the last of those grains that
-/// moved. A Verlet step reaches 1 grain; an RK4 step 2 (its stage displacements move a
-/// grain further every other stage), or 4 where dampers or drag answer the stage
-/// velocities, which move it further every stage.
+/// moved.
 #[inline(always)]
 pub fn advanced<T: Real>(r: usize, reach: usize, n: usize, psi: &[T], v: &[T]) -> usize {
     (r..(r + reach).min(n)).rev().find(|&j| psi[j] != T::zero() || v[j] != T::zero()).map_or(r, |j| j + 1)

@@ -65,15 +65,15 @@ impl<T: Real> Rk4<T> {
 }
 
 impl<T: Real> Rk4<T> {
-    /// `steps` steps, each over the moving grains and the two resting ones below them that
-    /// its four evaluations can reach ([`rest`]).
+    /// `steps` steps, each over the moving grains and the resting ones below them that its
+    /// four evaluations can reach ([`rest`]).
     #[inline(always)]
     fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let n = chain.grains();
         let mut r = rest::resting_from(chain, &[&state.psi, &state.v]);
         for _ in 0..steps {
-            self.rk4_step_of(rest::moving(r, 2, n), chain, state);
-            r = rest::advanced(r, 2, n, &state.psi, &state.v);
+            self.rk4_step_of(rest::moving(r, rest::RK4_REACH, n), chain, state);
+            r = rest::advanced(r, rest::RK4_REACH, n, &state.psi, &state.v);
         }
     }
 
@@ -81,9 +81,7 @@ impl<T: Real> Rk4<T> {
     fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let n = chain.grains();
         let mut r = rest::resting_from(chain, &[&state.psi, &state.v]);
-        // Dampers and drag respond to the stage velocities, which move a grain further
-        // each stage.
-        let reach = 4;
+        let reach = rest::RK4_GENERAL_REACH;
         crate::model::forces::with_law!(chain, law => {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();

@@ -94,7 +94,7 @@ impl<T: Real> Verlet<T> {
         crate::model::forces::with_law!(chain, law => {
             for s in 1..=steps {
                 let t = (t0 + s) as f64 * dt.f64();
-                let moving = rest::moving(r, 1, n);
+                let moving = rest::moving(r, rest::VERLET_REACH, n);
                 let (psi, pred) = (&state.psi[..moving], &scratch.pred[..moving]);
                 let v = &mut state.v[..moving];
                 let power = if s < steps {
@@ -107,7 +107,7 @@ impl<T: Real> Verlet<T> {
                     });
                     std::mem::swap(&mut state.psi, &mut scratch.next_psi);
                     std::mem::swap(&mut scratch.pred, &mut scratch.next_pred);
-                    r = rest::advanced(r, 1, n, &state.psi, &state.v);
+                    r = rest::advanced(r, rest::VERLET_REACH, n, &state.psi, &state.v);
                     power
                 } else {
                     let acc = &mut self.acc[..moving];
@@ -150,15 +150,15 @@ impl<T: Real> Verlet<T> {
         }
         crate::model::forces::with_law!(chain, law => {
             for _ in 1..steps {
-                chain.for_each_acceleration(&mut psi[..rest::moving(r, 1, n)], law, |j, a, psi_j| {
+                chain.for_each_acceleration(&mut psi[..rest::moving(r, rest::VERLET_REACH, n)], law, |j, a, psi_j| {
                     let closing = v[j] + h * a;
                     v[j] = closing + h * a;
                     *psi_j = (*psi_j + dt * v[j]).flush_tiny();
                 });
-                r = rest::advanced(r, 1, n, psi, v);
+                r = rest::advanced(r, rest::VERLET_REACH, n, psi, v);
             }
             // The last step's closing half kick, keeping the accelerations for the next call.
-            chain.for_each_acceleration(&mut psi[..rest::moving(r, 1, n)], law, |j, a, _| {
+            chain.for_each_acceleration(&mut psi[..rest::moving(r, rest::VERLET_REACH, n)], law, |j, a, _| {
                 acc[j] = a;
                 v[j] += h * a;
             });

@@ -590,7 +590,7 @@ impl<T: Real> ChainConstants<T> {
             g_above = gj;
         }
         let last = n - 1;
-        let (g_last, wall_power) = if whole && !self.wall {
+        let (g_last, wall_power) = if !self.contact_below(n) {
             (T::zero(), T::zero())
         } else if whole && gen.bottom_piston {
             drive -= s * v[last];
