@@ -417,6 +417,24 @@ fn compare_takes_the_precision_and_leaves_the_gpu_out_for_backend_cpu() {
 }
 
 #[test]
+fn a_named_gpu_that_does_not_open_fails_bench_and_compare_alike() {
+    // No adapter's name contains this, so the GPU asked for cannot open on any machine: a
+    // failure of the run (exit 1, as `run --backend gpu` gives), not a silent CPU-only table.
+    let (_guard, dir) = common::scratch("bench-no-gpu");
+    let (table, results) = (dir.join("table.csv"), dir.join("results.csv"));
+    let common = ["bench", "--backend", "gpu", "--adapter", "no-such-adapter-gchain", "--budget", "1e6"];
+    for extra in
+        [vec!["--out", table.to_str().unwrap()], vec!["--compare", "--results", results.to_str().unwrap()]]
+    {
+        let o = gchain(&[&common[..], &extra[..]].concat());
+        assert_eq!(o.status.code(), Some(1), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("no-such-adapter-gchain"), "{extra:?}: {}", stderr(&o));
+    }
+    assert!(!table.exists() && !results.exists(), "nothing written");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     let Some(ctx) = common::gpu() else { return };
     let (_guard, dir) = common::scratch("compare");

@@ -322,8 +322,9 @@ pub struct BenchArgs {
     pub out: PathBuf,
     /// Side by side on this machine: the plain scalar loop, the native CPU path (one
     /// thread and all), and the GPU kernels, with ratios; appended to --results. It takes
-    /// --precision, and --backend cpu leaves the GPU out; it always measures both
-    /// integrators (its ratios are to the Verlet rows).
+    /// --precision, and --backend cpu leaves the GPU out (--backend gpu fails where none
+    /// opens, as without --compare); it always measures both integrators (its ratios are
+    /// to the Verlet rows).
     #[arg(long)]
     pub compare: bool,
     /// Where --compare appends its rows (created with a header when missing).

@@ -7,23 +7,29 @@ use gchain::{Precision, Result};
 use crate::cli::args::BenchBackend;
 use crate::cli::resolve::BenchConfig;
 
+/// The GPU the measurements take: none unless the backends include it; where it does not
+/// open, none if the backends were left at their default (both), an error if `--backend
+/// gpu` was asked for (the plain table and `--compare` alike).
+pub fn open_gpu(a: &BenchConfig, quiet: bool) -> Result<Option<GpuContext>> {
+    if !a.backends.contains(&BenchBackend::Gpu) {
+        return Ok(None);
+    }
+    match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
+        Ok(ctx) => Ok(Some(ctx)),
+        Err(e) if !a.backends_named => {
+            crate::cli::summary(quiet, format_args!("skipping the GPU: {e}"));
+            Ok(None)
+        }
+        Err(e) => Err(e),
+    }
+}
+
 pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     if a.compare {
         return crate::cli::compare::execute(a, quiet);
     }
     let backends = &a.backends;
-    let ctx = if backends.contains(&BenchBackend::Gpu) {
-        match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
-            Ok(ctx) => Some(ctx),
-            Err(e) if !a.backends_named => {
-                crate::cli::summary(quiet, format_args!("skipping the GPU: {e}"));
-                None
-            }
-            Err(e) => return Err(e),
-        }
-    } else {
-        None
-    };
+    let ctx = open_gpu(a, quiet)?;
     let targets = &a.grains_per_thread;
     let mut rows: Vec<Measurement> = Vec::new();
     println!(

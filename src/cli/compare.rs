@@ -1,7 +1,6 @@
 //! `gchain bench --compare`: the plain scalar loop, the native CPU path and the GPU
 //! kernels measured side by side on one machine, with ratios, appended to a results file.
 
-use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::integrate::Method;
 use gchain::model::Forces;
 use gchain::simulate::cpu;
@@ -11,7 +10,6 @@ use gchain::throughput::{
 };
 use gchain::{Precision, Result};
 
-use crate::cli::args::BenchBackend;
 use crate::cli::resolve::BenchConfig;
 
 fn cpu_model() -> String {
@@ -27,19 +25,8 @@ fn cpu_model() -> String {
 
 pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     let threads = rayon::current_num_threads();
-    // `--backend cpu` leaves the GPU out (the backends default to both); the CPU rows are
-    // the baseline of every ratio.
-    let gpu = if a.backends.contains(&BenchBackend::Gpu) {
-        match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
-            Ok(ctx) => Some(ctx),
-            Err(e) => {
-                crate::cli::summary(quiet, format_args!("no GPU in the comparison: {e}"));
-                None
-            }
-        }
-    } else {
-        None
-    };
+    // `--backend cpu` leaves the GPU out; the CPU rows are the baseline of every ratio.
+    let gpu = crate::cli::bench::open_gpu(a, quiet)?;
     let machine = format!("{}, {} threads", cpu_model(), threads);
     let card = gpu.as_ref().map(|g| g.describe()).unwrap_or_else(|| "none".into());
     let grains = 1000;
