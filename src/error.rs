@@ -60,6 +60,18 @@ impl Error {
         Error::Io { path: path.into(), source }
     }
 
+    /// The same error under the parameter name `to` where it names one of `from`: for a
+    /// front end that folded one parameter into others (the command line's first
+    /// `--kick` becomes the impulse and its grain), so that the error names what was given.
+    pub fn renamed(self, from: &[&str], to: &str) -> Error {
+        match self {
+            Error::InvalidParameter { name, message } if from.contains(&name.as_str()) => {
+                Error::InvalidParameter { name: to.to_string(), message }
+            }
+            other => other,
+        }
+    }
+
     /// True for errors caused by the user's input (exit code 2 on the command line).
     pub fn is_usage(&self) -> bool {
         matches!(self, Error::InvalidParameter { .. })

@@ -417,6 +417,23 @@ fn compare_takes_the_precision_and_leaves_the_gpu_out_for_backend_cpu() {
 }
 
 #[test]
+fn an_output_folder_that_cannot_be_made_is_reported_with_its_cause_once() {
+    let (_guard, dir) = common::scratch("unwritable");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("a-file");
+    std::fs::write(&file, "not a folder").unwrap();
+    let out = file.join("run");
+    let args = ["run", "--grains", "20", "--probe", "10", "--impurity-depth", "10", "--t-end", "0.1"];
+    let o = gchain(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
+    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    let err = stderr(&o);
+    let line = err.lines().find(|l| l.starts_with("gchain: error:")).expect("an error line");
+    assert!(line.contains(file.to_str().unwrap()), "the path is named: {line}");
+    assert_eq!(line.matches("os error").count(), 1, "the cause once: {line}");
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn a_named_gpu_that_does_not_open_fails_bench_and_compare_alike() {
     // No adapter's name contains this, so the GPU asked for cannot open on any machine: a
     // failure of the run (exit 1, as `run --backend gpu` gives), not a silent CPU-only table.
@@ -673,6 +690,10 @@ fn bad_general_chain_inputs_name_the_parameter_exit_2_and_write_nothing() {
         (vec!["--taper", "1.5"], "invalid taper: Q must be a finite number < 1"),
         (vec!["--diameter", "nan"], "invalid diameter"),
         (vec!["--kick", "1:1,1001:1"], "invalid kick: grain 1001 is outside the chain 1..1000"),
+        // A lone --kick becomes the impulse and its grain; its errors still name --kick.
+        (vec!["--kick", "2000:1"], "invalid kick: grain 2000 is outside the chain 1..1000"),
+        (vec!["--kick", "0:1"], "invalid kick: \"0:1\": grains are numbered from 1"),
+        (vec!["--kick", "1:nan"], "invalid kick: \"1:nan\": the velocity must be a finite number"),
         (vec!["--impulse-grain", "1001"], "invalid impulse-grain: grain 1001 is outside the chain 1..1000"),
         (vec!["--kick", "1:1", "--impulse", "0.5"], "invalid kick: --kick replaces --impulse"),
         (vec!["--kick", "1-1"], "invalid kick"),

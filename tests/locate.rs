@@ -137,6 +137,7 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(2), "case {k} ({needle}): {err}");
         assert!(err.contains(needle), "case {k}: expected {needle:?} in {err}");
+        assert_eq!(err.matches("invalid ").count(), 1, "case {k}: the parameter is named once: {err}");
         assert!(!dir.join(k.to_string()).join("out").join("locate.json").exists());
     }
     let o = Command::new(env!("CARGO_BIN_EXE_gchain"))

@@ -225,7 +225,16 @@ impl RunConfig {
             }
         };
         plan.validate()?;
-        let mut ensemble = Ensemble::new(&spec)?.plan(plan).backend(backend).verify(a.verify);
+        // The first --kick became the impulse and its grain (`ensemble_spec`).
+        let kicked = !a.chain.general.kick.is_empty();
+        let ensemble = Ensemble::new(&spec).map_err(|e| {
+            if kicked {
+                e.renamed(&["impulse", "impulse-grain"], "kick")
+            } else {
+                e
+            }
+        })?;
+        let mut ensemble = ensemble.plan(plan).backend(backend).verify(a.verify);
         ensemble.adapter = adapter;
         ensemble.f32_fallback = a.f32_fallback;
         Ok(RunConfig {

@@ -199,10 +199,23 @@ pub fn parse_kicks(text: &str) -> Result<Vec<Kick>> {
             let (g, v) = item.split_once(':').ok_or_else(|| {
                 Error::invalid("kick", format!("{item:?} is not GRAIN:V; the form is {FORM}"))
             })?;
-            Ok(Kick {
+            let kick = Kick {
                 grain: number("kick", g, "a grain number", FORM)?,
                 velocity: number("kick", v, "a velocity", FORM)?,
-            })
+            };
+            if kick.grain == 0 {
+                return Err(Error::invalid(
+                    "kick",
+                    format!("{item:?}: grains are numbered from 1 (the top)"),
+                ));
+            }
+            if !kick.velocity.is_finite() {
+                return Err(Error::invalid(
+                    "kick",
+                    format!("{item:?}: the velocity must be a finite number; the form is {FORM}"),
+                ));
+            }
+            Ok(kick)
         })
         .collect()
 }

@@ -124,7 +124,12 @@ impl Record {
             t.push(num(0)?);
             v.push(num(1)?);
         }
-        Record::new(t, v).map_err(|e| Error::invalid("measured", format!("{}: {e}", path.display())))
+        Record::new(t, v).map_err(|e| match e {
+            Error::InvalidParameter { name, message } => {
+                Error::InvalidParameter { name, message: format!("{}: {message}", path.display()) }
+            }
+            other => other,
+        })
     }
 
     pub fn sample_dt(&self) -> f64 {
