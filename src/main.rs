@@ -80,11 +80,16 @@ fn main() -> ExitCode {
         Err(err) => {
             // gchain's errors state their cause in their own message (Python shows only
             // that), so printing the chain after it would repeat the cause.
-            match err.downcast_ref::<gchain::Error>() {
-                Some(e) => eprintln!("gchain: error: {e}"),
-                None => eprintln!("gchain: error: {err:#}"),
-            }
-            let usage = err.downcast_ref::<gchain::Error>().is_some_and(|e| e.is_usage());
+            let usage = match err.downcast_ref::<gchain::Error>() {
+                Some(e) => {
+                    eprintln!("gchain: error: {e}");
+                    e.is_usage()
+                }
+                None => {
+                    eprintln!("gchain: error: {err:#}");
+                    false
+                }
+            };
             ExitCode::from(if usage { 2 } else { 1 })
         }
     }
