@@ -309,11 +309,7 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
         out.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let mut reader = csv::Reader::from_path(&out).unwrap();
-    let header = reader.headers().unwrap().clone();
-    let col =
-        |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
-    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    let (rows, col) = read_table(&out);
     assert_eq!(rows.len(), 6, "cpu, and gpu in two layouts, for verlet and rk4");
     let layouts: Vec<&str> = rows.iter().map(|r| &r[col("layout")]).collect();
     // 600 grains at about 3 and 5 per thread: 256 and 128 threads (powers of two).
@@ -407,10 +403,7 @@ fn compare_takes_the_precision_and_leaves_the_gpu_out_for_backend_cpu() {
         results.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", stderr(&o));
-    let mut reader = csv::Reader::from_path(&results).unwrap();
-    let header = reader.headers().unwrap().clone();
-    let col = |name: &str| header.iter().position(|h| h == name).unwrap();
-    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    let (rows, col) = read_table(&results);
     assert!(rows.iter().all(|r| &r[col("precision")] == "f64"), "only f64 rows");
     assert!(rows.iter().all(|r| !r[col("path")].starts_with("gpu")), "no GPU rows");
     assert!(rows.iter().any(|r| &r[col("path")] == "cpu-exact"), "the CPU rows are there");
@@ -468,11 +461,7 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     ] {
         assert!(table.contains(line), "no {line:?} in:\n{table}");
     }
-    let mut reader = csv::Reader::from_path(&results).unwrap();
-    let header = reader.headers().unwrap().clone();
-    let col =
-        |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
-    let rows: Vec<csv::StringRecord> = reader.records().map(|r| r.unwrap()).collect();
+    let (rows, col) = read_table(&results);
     let paths = |precision: &str| -> Vec<String> {
         rows.iter()
             .filter(|r| &r[col("precision")] == precision)
@@ -577,6 +566,16 @@ fn parquet_cells(path: &Path) -> (Vec<(String, String)>, Vec<Vec<String>>) {
         }
     }
     (schema, rows)
+}
+
+/// A CSV file's rows, and the index of each named column (a missing one fails the test).
+fn read_table(path: &Path) -> (Vec<csv::StringRecord>, impl Fn(&str) -> usize) {
+    let mut reader = csv::Reader::from_path(path).unwrap();
+    let header = reader.headers().unwrap().clone();
+    let rows = reader.records().map(|r| r.unwrap()).collect();
+    let col =
+        move |name: &str| header.iter().position(|h| h == name).unwrap_or_else(|| panic!("no column {name}"));
+    (rows, col)
 }
 
 /// A CSV file's cells, each number as the value it reads back as (in the notation

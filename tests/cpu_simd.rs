@@ -5,7 +5,7 @@
 mod common;
 
 use gchain::integrate::{FixedStep, Rk4, State, Verlet};
-use gchain::model::ChainSpec;
+use gchain::model::{ChainConstants, ChainSpec};
 use gchain::Real;
 
 fn compare<T: Real>() {
@@ -170,7 +170,7 @@ fn flush_keeps_f32_within_its_own_rounding_error() {
 }
 
 /// RK4 as the textbook writes it: whole-chain stages, one after another.
-fn textbook_rk4<T: Real>(c: &gchain::model::ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
+fn textbook_rk4<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2, h6, two) = (T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0), T::of(2.0));
     let mut g = vec![T::zero(); n + 1];
@@ -192,7 +192,7 @@ fn textbook_rk4<T: Real>(c: &gchain::model::ChainConstants<T>, s: &mut State<T>,
 }
 
 /// Velocity Verlet as the textbook writes it: whole-chain kick, drift, force, kick.
-fn textbook_verlet<T: Real>(c: &gchain::model::ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
+fn textbook_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2) = (T::of(dt), T::of(0.5 * dt));
     let mut g = vec![T::zero(); n + 1];
@@ -269,12 +269,7 @@ fn rk4_fused_passes_equal_the_textbook_stage_order_bit_for_bit() {
 /// Velocity Verlet for a general chain as separate steps over the whole chain, each
 /// evaluation by `ChainConstants::dynamics` (the work by the trapezoidal rule, as the
 /// scheme documents it).
-fn textbook_general_verlet<T: Real>(
-    c: &gchain::model::ChainConstants<T>,
-    s: &mut State<T>,
-    dt: f64,
-    steps: u64,
-) {
+fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2) = (T::of(dt), T::of(0.5 * dt));
     let (mut g, mut a, mut pred) = (vec![T::zero(); n + 1], vec![T::zero(); n], vec![T::zero(); n]);
@@ -297,12 +292,7 @@ fn textbook_general_verlet<T: Real>(
 }
 
 /// Classical RK4 for a general chain as the textbook stages over the whole chain.
-fn textbook_general_rk4<T: Real>(
-    c: &gchain::model::ChainConstants<T>,
-    s: &mut State<T>,
-    dt: f64,
-    steps: u64,
-) {
+fn textbook_general_rk4<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2, h6, two) = (T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0), T::of(2.0));
     let mut g = vec![T::zero(); n + 1];
@@ -345,30 +335,43 @@ fn passes_over_the_moving_grains_equal_whole_chain_steps_bit_for_bit() {
         let c = chain.constants::<T>();
         let (psi, v) = chain.initial_state::<T>();
         let start = State::new(psi, v);
-        let (mut a, mut b) = (start.clone(), start.clone());
-        let mut fast = Verlet::new(&c, &a, 1e-3);
-        for _ in 0..150 {
-            fast.advance(&c, &mut a, 7);
-        }
-        if c.general.is_some() {
-            textbook_general_verlet(&c, &mut b, 1e-3, 1050);
-        } else {
-            textbook_verlet(&c, &mut b, 1e-3, 1050);
-        }
-        assert_same(&a, &b, &format!("Verlet {} {what}", T::PRECISION));
+        let general = c.general.is_some();
+        let verlet = format!("Verlet {} {what}", T::PRECISION);
+        let a = same_as_textbook(&c, &start, Verlet::new(&c, &start, 1e-3), (150, 7), &verlet, |b| {
+            if general {
+                textbook_general_verlet(&c, b, 1e-3, 1050)
+            } else {
+                textbook_verlet(&c, b, 1e-3, 1050)
+            }
+        });
         let resting = a.psi.iter().rev().take_while(|&&x| x == T::zero()).count();
         assert!(resting > 50 && resting < spec.grains - 20, "{what}: {resting} grains at rest");
-        let (mut a, mut b) = (start.clone(), start);
-        let mut fast = Rk4::new(&c, 2e-3);
-        for _ in 0..100 {
-            fast.advance(&c, &mut a, 5);
+        let rk4 = format!("RK4 {} {what}", T::PRECISION);
+        same_as_textbook(&c, &start, Rk4::new(&c, 2e-3), (100, 5), &rk4, |b| {
+            if general {
+                textbook_general_rk4(&c, b, 2e-3, 500)
+            } else {
+                textbook_rk4(&c, b, 2e-3, 500)
+            }
+        });
+    }
+    /// `start` advanced by `fast` in `calls` calls of `per_call` steps, as a run samples
+    /// them, asserted bit for bit equal to `textbook`'s advance of it; the fast state.
+    fn same_as_textbook<T: Real>(
+        c: &ChainConstants<T>,
+        start: &State<T>,
+        mut fast: impl FixedStep<T>,
+        (calls, per_call): (u64, u64),
+        what: &str,
+        textbook: impl FnOnce(&mut State<T>),
+    ) -> State<T> {
+        let (mut a, mut b) = (start.clone(), start.clone());
+        for _ in 0..calls {
+            fast.advance(c, &mut a, per_call);
         }
-        if c.general.is_some() {
-            textbook_general_rk4(&c, &mut b, 2e-3, 500);
-        } else {
-            textbook_rk4(&c, &mut b, 2e-3, 500);
-        }
-        assert_same(&a, &b, &format!("RK4 {} {what}", T::PRECISION));
+        textbook(&mut b);
+        assert_same(&a, &b, what);
+        a
     }
     fn assert_same<T: Real>(a: &State<T>, b: &State<T>, what: &str) {
         let first = |x: &[T], y: &[T]| x.iter().zip(y).position(|(p, q)| p != q);
