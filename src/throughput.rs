@@ -142,9 +142,9 @@ impl Measurement {
 }
 
 /// The chain every benchmark integrates: the paper's, kicked hard enough that the pulse
-/// (and every branch of the force law) is busy from the first step, and every other
-/// grain set moving (alternately up and down at a hundredth of the kick), so that no
-/// grain rests: the fixed-step passes leave resting grains out
+/// (and every branch of the force law) is busy from the first step, and every grain
+/// below the kicked one set moving (alternately down and up at a hundredth of the kick),
+/// so that no grain rests: the fixed-step passes leave resting grains out
 /// ([`crate::integrate`]'s `rest`), and a benchmark measures the cost of the grain-steps
 /// it computes.
 pub fn bench_spec(grains: usize) -> ChainSpec {

@@ -540,10 +540,10 @@ impl<T: Real> ChainConstants<T> {
     ) -> Power {
         let n = psi.len();
         // The whole chain, or its first n grains with an undriven contact below the last.
-        let whole = n == self.grains();
+        let whole_chain = n == self.grains();
         // Summed as the whole chain's powers would be: the resting grains' are zero, and a
         // sum over whole chunks of lanes takes them in the same order.
-        let summed = if whole { n } else { n.next_multiple_of(crate::real::LANES).min(self.grains()) };
+        let summed = if whole_chain { n } else { n.next_multiple_of(crate::real::LANES).min(self.grains()) };
         pw[n..summed].fill(T::zero());
         let powers = pw;
         let (psi, v, pw) = (&psi[..n], &v[..n], &mut powers[..n]);
@@ -592,11 +592,11 @@ impl<T: Real> ChainConstants<T> {
         let last = n - 1;
         let (g_last, wall_power) = if !self.contact_below(n) {
             (T::zero(), T::zero())
-        } else if whole && gen.bottom_piston {
+        } else if whole_chain && gen.bottom_piston {
             drive -= s * v[last];
             (s, T::zero())
         } else {
-            let driven = whole && end == Some(End::Bottom);
+            let driven = whole_chain && end == Some(End::Bottom);
             let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
             let (f, power) = damped_force::<T, L, HERTZ>(law, &contact(last), u, du);
             if driven {
