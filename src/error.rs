@@ -11,6 +11,26 @@ fn at_grain(grain: usize) -> String {
     }
 }
 
+/// What to do about a write the disk refused; nothing where the cause already says it.
+fn io_fix(kind: std::io::ErrorKind) -> &'static str {
+    use std::io::ErrorKind::{FileTooLarge, QuotaExceeded, ReadOnlyFilesystem, StorageFull};
+    match kind {
+        StorageFull | QuotaExceeded | FileTooLarge => {
+            "; free space on that disk or choose another output folder (results saved so far are kept)"
+        }
+        ReadOnlyFilesystem => "; choose an output folder on a writable disk",
+        _ => "",
+    }
+}
+
+/// The I/O error inside a CSV error, if that is what it is.
+fn csv_fix(e: &csv::Error) -> &'static str {
+    match e.kind() {
+        csv::ErrorKind::Io(e) => io_fix(e.kind()),
+        _ => "",
+    }
+}
+
 /// Errors of the gchain library.
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
@@ -35,7 +55,7 @@ pub enum Error {
     Gpu(String),
 
     /// Reading or writing a file failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {source}{}", io_fix(source.kind()))]
     Io {
         path: PathBuf,
         #[source]
@@ -43,7 +63,7 @@ pub enum Error {
     },
 
     /// Writing CSV failed.
-    #[error("{path}: {source}")]
+    #[error("{path}: {source}{}", csv_fix(source))]
     Csv {
         path: PathBuf,
         #[source]
@@ -72,10 +92,62 @@ impl Error {
         }
     }
 
-    /// True for errors caused by the user's input (exit code 2 on the command line).
-    pub fn is_usage(&self) -> bool {
-        matches!(self, Error::InvalidParameter { .. })
+    /// True for errors the user must act on before the run can be done: invalid input, a
+    /// file that cannot be read or written (a full disk), a GPU that does not open (exit
+    /// code 2 on the command line). A blow-up is the run's own failure, its partial results
+    /// kept and marked; an interruption was asked for.
+    pub fn user_must_act(&self) -> bool {
+        matches!(self, Error::InvalidParameter { .. } | Error::Gpu(_) | Error::Io { .. } | Error::Csv { .. })
+    }
+
+    /// True for a write the disk refused for want of space (a full disk or quota): the
+    /// command line then says how to continue once there is room.
+    pub fn is_disk_full(&self) -> bool {
+        use std::io::ErrorKind::{QuotaExceeded, StorageFull};
+        let full = |e: &std::io::Error| matches!(e.kind(), StorageFull | QuotaExceeded);
+        match self {
+            Error::Io { source, .. } => full(source),
+            Error::Csv { source, .. } => matches!(source.kind(), csv::ErrorKind::Io(e) if full(e)),
+            _ => false,
+        }
     }
 }
 
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::ErrorKind;
+
+    #[test]
+    fn a_full_disk_says_to_free_space_through_io_and_csv_errors_alike() {
+        let full = || std::io::Error::from(ErrorKind::StorageFull);
+        let io = Error::io("out/probes.csv", full());
+        let csv = Error::Csv { path: "out/probes.csv".into(), source: csv::Error::from(full()) };
+        for e in [io, csv] {
+            assert!(e.to_string().starts_with("out/probes.csv: "), "{e}");
+            assert!(
+                e.to_string().ends_with(
+                    "free space on that disk or choose another output folder (results saved so far are kept)"
+                ),
+                "{e}"
+            );
+            assert!(e.is_disk_full() && e.user_must_act(), "{e}");
+        }
+    }
+
+    #[test]
+    fn an_io_error_with_nothing_to_add_is_its_cause_alone() {
+        let e = Error::io("in.csv", std::io::Error::from(ErrorKind::NotFound));
+        assert_eq!(e.to_string(), format!("in.csv: {}", std::io::Error::from(ErrorKind::NotFound)));
+        assert!(!e.is_disk_full() && e.user_must_act());
+    }
+
+    #[test]
+    fn a_blow_up_is_the_runs_own_failure_not_the_users() {
+        let e = Error::NonFinite { chain: 0, time: 1.0, grain: 3, what: "reduce --dt".into() };
+        assert!(!e.user_must_act() && !e.is_disk_full());
+        assert!(Error::Gpu("lost".into()).user_must_act());
+    }
+}

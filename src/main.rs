@@ -1,6 +1,9 @@
 //! The `gchain` command line: parse, resolve into a validated configuration, hand to the
-//! library. Data goes to files, logs and summaries to stderr. Exit codes: 0 success,
-//! 1 failure during the run (results kept, marked incomplete), 2 invalid input.
+//! library. Data goes to files, logs and summaries to stderr. Exit codes: 0 success;
+//! 1 the run failed on its own terms (a blow-up, a verification outside its tolerance:
+//! results kept, marked incomplete); 2 something the user must change first: invalid
+//! input, a file that cannot be read or written (a full disk), a GPU that does not open;
+//! 130 interrupted.
 
 mod cli;
 
@@ -32,6 +35,7 @@ fn main() -> ExitCode {
         }
         eprintln!("gchain: stopping after the current group (Ctrl-C again to abort)");
     });
+    let resumable = resumable(&cli.command);
     let result = match cli.command {
         Some(Command::Run(args)) => run(&args, &explicit_in(&matches, "run"), cli.quiet, stop),
         Some(Command::Verify(args)) => {
@@ -83,7 +87,10 @@ fn main() -> ExitCode {
             let usage = match err.downcast_ref::<gchain::Error>() {
                 Some(e) => {
                     eprintln!("gchain: error: {e}");
-                    e.is_usage()
+                    if e.is_disk_full() && resumable {
+                        eprintln!("gchain: once there is room, continue with:\n  {}", cli::resume_hint());
+                    }
+                    e.user_must_act()
                 }
                 None => {
                     eprintln!("gchain: error: {err:#}");
@@ -93,6 +100,14 @@ fn main() -> ExitCode {
             ExitCode::from(if usage { 2 } else { 1 })
         }
     }
+}
+
+/// Whether the command keeps its results in a folder that `--resume` continues.
+fn resumable(command: &Option<Command>) -> bool {
+    matches!(
+        command,
+        None | Some(Command::Run(_) | Command::Verify(_) | Command::Scatter(_) | Command::Locate(_))
+    )
 }
 
 /// Whether a flag of `subcommand` was given on the command line (not defaulted), so

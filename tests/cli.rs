@@ -418,7 +418,7 @@ fn an_output_folder_that_cannot_be_made_is_reported_with_its_cause_once() {
     let out = file.join("run");
     let args = ["run", "--grains", "20", "--probe", "10", "--impurity-depth", "10", "--t-end", "0.1"];
     let o = gchain(&[&args[..], &["--out", out.to_str().unwrap()]].concat());
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "the user must choose another folder: {}", stderr(&o));
     let err = stderr(&o);
     let line = err.lines().find(|l| l.starts_with("gchain: error:")).expect("an error line");
     assert!(line.contains(file.to_str().unwrap()), "the path is named: {line}");
@@ -429,7 +429,8 @@ fn an_output_folder_that_cannot_be_made_is_reported_with_its_cause_once() {
 #[test]
 fn a_named_gpu_that_does_not_open_fails_bench_and_compare_alike() {
     // No adapter's name contains this, so the GPU asked for cannot open on any machine: a
-    // failure of the run (exit 1, as `run --backend gpu` gives), not a silent CPU-only table.
+    // failure the user must act on (exit 2, as `run --backend gpu` gives: name another
+    // adapter or backend), not a silent CPU-only table.
     let (_guard, dir) = common::scratch("bench-no-gpu");
     let (table, results) = (dir.join("table.csv"), dir.join("results.csv"));
     let common = ["bench", "--backend", "gpu", "--adapter", "no-such-adapter-gchain", "--budget", "1e6"];
@@ -437,8 +438,9 @@ fn a_named_gpu_that_does_not_open_fails_bench_and_compare_alike() {
         [vec!["--out", table.to_str().unwrap()], vec!["--compare", "--results", results.to_str().unwrap()]]
     {
         let o = gchain(&[&common[..], &extra[..]].concat());
-        assert_eq!(o.status.code(), Some(1), "{extra:?}: {}", stderr(&o));
+        assert_eq!(o.status.code(), Some(2), "{extra:?}: {}", stderr(&o));
         assert!(stderr(&o).contains("no-such-adapter-gchain"), "{extra:?}: {}", stderr(&o));
+        assert!(stderr(&o).contains("or use --backend cpu"), "the fix: {extra:?}: {}", stderr(&o));
     }
     assert!(!table.exists() && !results.exists(), "nothing written");
     let _ = std::fs::remove_dir_all(&dir);

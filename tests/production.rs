@@ -338,19 +338,22 @@ fn read_only_output_folder_is_refused_before_work_starts() {
     let Some((d, _guard)) = tmpfs("readonly", "ro") else { return };
     let start = Instant::now();
     let o = scatter(&d.join("out"), &[]).output().unwrap();
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    assert_eq!(o.status.code(), Some(2), "the user must choose another folder: {}", stderr(&o));
     assert!(stderr(&o).contains("Read-only file system") && stderr(&o).contains("out"), "{}", stderr(&o));
+    assert!(stderr(&o).contains("choose an output folder on a writable disk"), "the fix: {}", stderr(&o));
     assert!(start.elapsed() < Duration::from_secs(5), "work started before the check");
 }
 
 #[test]
-fn full_disk_fails_clearly_and_leaves_no_corrupt_results() {
+fn full_disk_fails_clearly_leaves_no_corrupt_results_and_resumes_once_there_is_room() {
     let Some((d, _guard)) = tmpfs("full", "size=400k") else { return };
     let out = d.join("out");
     let o = scatter(&out, &[]).output().unwrap();
     let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "a 400 KiB disk cannot hold this sweep: {err}");
+    assert_eq!(o.status.code(), Some(2), "a 400 KiB disk cannot hold this sweep: {err}");
     assert!(err.contains("No space left on device"), "{err}");
+    assert!(err.contains("free space on that disk or choose another output folder"), "the fix: {err}");
+    assert!(err.contains("once there is room, continue with:") && err.contains("--resume"), "{err}");
     // Whatever was written is whole: scatter.csv parses, every intact results line too.
     if let Ok(text) = std::fs::read_to_string(out.join("scatter.csv")) {
         let mut r = csv::Reader::from_reader(text.as_bytes());
@@ -363,6 +366,15 @@ fn full_disk_fails_clearly_and_leaves_no_corrupt_results() {
     for line in complete_lines {
         serde_json::from_str::<serde_json::Value>(line).expect("an intact results line parses");
     }
+    // With room again, the printed continuation finishes the sweep as one run would have.
+    let grown = Command::new("mount").args(["-o", "remount,size=64m"]).arg(&d).status().unwrap();
+    assert!(grown.success(), "remounting the tmpfs larger");
+    let o = scatter(&out, &["--resume"]).output().unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let whole = d.join("whole");
+    assert!(scatter(&whole, &[]).output().unwrap().status.success());
+    let table = |dir: &Path| std::fs::read_to_string(dir.join("scatter.csv")).unwrap();
+    assert_eq!(table(&out), table(&whole), "the resumed sweep's table");
 }
 
 // ---- run ensembles -----------------------------------------------------------------
