@@ -9,7 +9,7 @@ use std::process::Command;
 
 use gchain::backend::Backend;
 use gchain::experiment::locate::{Locate, Record};
-use gchain::model::{ChainSpec, Impurities};
+use gchain::model::{ChainSpec, Damping, DampingLaw, Impurities, Profile};
 use gchain::progress::Silent;
 use gchain::simulate::Integration;
 use gchain::Ensemble;
@@ -26,7 +26,11 @@ fn chain() -> ChainSpec {
 
 /// The probe's velocity in a column with `impurities`, sampled every 0.01 to `T_END`.
 fn simulate(impurities: Impurities) -> (Vec<f64>, Vec<f64>) {
-    let spec = ChainSpec { impurities, ..chain() };
+    simulate_column(ChainSpec { impurities, ..chain() })
+}
+
+/// The probe's velocity in the column `spec`, sampled every 0.01 to `T_END`.
+fn simulate_column(spec: ChainSpec) -> (Vec<f64>, Vec<f64>) {
     let r = Ensemble::of_chains(vec![spec])
         .t_end(T_END)
         .probes(&[PROBE])
@@ -108,6 +112,53 @@ fn gchain_locate(dir: &std::path::Path, record: &str, extra: &[&str]) -> std::pr
         .unwrap()
 }
 
+/// A record file's text: `t,v` rows.
+fn record_text(t: &[f64], v: &[f64]) -> String {
+    std::iter::once("t,v\n".to_string()).chain(t.iter().zip(v).map(|(t, v)| format!("{t},{v}\n"))).collect()
+}
+
+#[test]
+fn a_block_in_a_precompressed_damped_tapered_horizontal_column_is_found_from_the_command_line() {
+    // The column's general-chain flags describe it to the search as they do to run: no
+    // gravity, a precompression F0 = 100 (linear sound speed about 47 grains per unit time),
+    // hertz dampers and a slight taper. Noise of 2% of the reflected peak, as above.
+    let column = ChainSpec {
+        gravity: 0.0,
+        precompression: 100.0,
+        damping: Damping { coefficient: 1e-4, law: DampingLaw::Hertz, drag: 0.0 },
+        profile: Profile { taper: 1e-4, ..Profile::default() },
+        ..chain()
+    };
+    let (depth, count, mass) = (150, 3, 0.23);
+    let (t, v) =
+        simulate_column(ChainSpec { impurities: Impurities { count, mass, depth }, ..column.clone() });
+    let (_, clean) = simulate_column(column);
+    let peak = v.iter().zip(&clean).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let (_guard, dir) = common::scratch("locate-general");
+    let flags = "--probe 30 --impurity-count 3 --gravity 0 --precompression 100 --damping 1e-4 --taper 1e-4";
+    let args: Vec<&str> = flags.split_whitespace().collect();
+    let o = gchain_locate(&dir, &record_text(&t, &noisy(&v, 0.02 * peak, 7)), &args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let found: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("out").join("locate.json")).unwrap()).unwrap();
+    let case = format!("block of {count} x {mass} at {depth}: {found}");
+    assert_eq!(found["detected"], true, "{case}");
+    assert!(found["depth"].as_u64().unwrap().abs_diff(depth as u64) <= 2, "{case}");
+    assert!((found["mass"].as_f64().unwrap() / mass - 1.0).abs() < 0.1, "{case}");
+    let noise = |found: &serde_json::Value| found["noise"].as_f64().unwrap() / (0.02 * peak);
+    assert!((noise(&found) - 1.0).abs() < 0.2, "the clean model is the column's: {case}");
+    // The same record read as the paper's column (gravity, no dampers): its clean model
+    // misses the incident pulse, whose misfit then counts as noise. The flags reached it.
+    let plain = ["--probe", "30", "--impurity-count", "3", "--depth-range", "40:290"];
+    let o = gchain_locate(&dir.join("plain"), &record_text(&t, &noisy(&v, 0.02 * peak, 7)), &plain);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let plain: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(dir.join("plain").join("out").join("locate.json")).unwrap(),
+    )
+    .unwrap();
+    assert!(noise(&plain) > 3.0, "{plain}");
+}
+
 #[test]
 fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
     let (_guard, dir) = common::scratch("locate-bad");
@@ -131,6 +182,15 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
         (good.clone(), vec!["--probe", "30", "--count-range", "3:1"], "invalid count-range"),
         (good.clone(), vec!["--probe", "30", "--depth-range", "31:200"], "reaches the probe"),
         (good.clone(), vec!["--probe", "30", "--gravity", "0"], "invalid gravity"),
+        (
+            good.clone(),
+            vec!["--probe", "30", "--damping", "1e-4,2e-4"],
+            "locate takes one value of --damping",
+        ),
+        (good.clone(), vec!["--probe", "30", "--kick", "1:0.1"], "invalid kick"),
+        (good.clone(), vec!["--probe", "30", "--impurity-block", "200:1:2"], "invalid impurity-block"),
+        (good.clone(), vec!["--probe", "30", "--damping", "-1"], "invalid damping"),
+        (good.clone(), vec!["--probe", "30", "--taper", "1.5"], "invalid taper"),
     ];
     for (k, (text, extra, needle)) in cases.iter().enumerate() {
         let o = gchain_locate(&dir.join(k.to_string()), text, extra);

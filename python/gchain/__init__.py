@@ -467,11 +467,27 @@ def locate(
     precision: str = "f64",
     backend: str = "auto",
     adapter: Optional[str] = None,
+    taper: float = 0.0,
+    decoration: float = 1.0,
+    disorder: float = 0.0,
+    disorder_of: str = "mass",
+    disorder_law: str = "uniform",
+    disorder_seed: int = 0,
+    profile: Union[str, "os.PathLike[str]", None] = None,
+    precompression: float = 0.0,
+    damping: float = 0.0,
+    damping_law: str = "hertz",
+    drag: float = 0.0,
+    drive: Optional[str] = None,
 ) -> Located:
     """Finds the impurity block buried in a known column from the velocity ``v`` of grain
     ``probe`` at times ``t`` (uniform from 0, the kick), as ``gchain locate`` does: its
     depth, mass and size (``count_range=(a, b)`` searches it) with 95% intervals, or
-    that there is none. ``depth_range`` defaults to every depth below the probe."""
+    that there is none. ``depth_range`` defaults to every depth below the probe.
+
+    The known column takes one value of each of :func:`run`'s general-chain keywords
+    (``taper``, ..., ``drive``) but kicks and further blocks, as ``gchain locate``'s flags
+    do. A horizontal column (``gravity=0``) needs a ``precompression``."""
     kw = {
         "probe": _wholes("probe", probe)[0],
         "grains": _wholes("grains", grains)[0],
@@ -491,6 +507,19 @@ def locate(
         "precision": str(precision),
         "backend": str(backend),
         "adapter": adapter,
+        "impurity_blocks": [],
+        "taper": float(taper),
+        "decoration": float(decoration),
+        "disorder": float(disorder),
+        "disorder_of": str(disorder_of),
+        "disorder_law": str(disorder_law),
+        "disorder_seed": _wholes("disorder_seed", disorder_seed)[0],
+        "profile": None if profile is None else os.fspath(profile),
+        "precompression": float(precompression),
+        "damping": float(damping),
+        "damping_law": str(damping_law),
+        "drag": float(drag),
+        "drive": None if drive is None else str(drive),
     }
     for name, pair in (("count_range", kw["count_range"]), ("depth_range", kw["depth_range"]), ("mass_range", kw["mass_range"])):
         if pair is not None and len(pair) != 2:

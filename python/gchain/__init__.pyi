@@ -165,6 +165,18 @@ def locate(
     precision: str = "f64",
     backend: str = "auto",
     adapter: Optional[str] = None,
+    taper: float = 0.0,
+    decoration: float = 1.0,
+    disorder: float = 0.0,
+    disorder_of: str = "mass",
+    disorder_law: str = "uniform",
+    disorder_seed: int = 0,
+    profile: Union[str, "os.PathLike[str]", None] = None,
+    precompression: float = 0.0,
+    damping: float = 0.0,
+    damping_law: str = "hertz",
+    drag: float = 0.0,
+    drive: Optional[str] = None,
 ) -> Located: ...
 def info() -> List[Dict[str, Any]]: ...
 def bench(

@@ -408,9 +408,9 @@ impl NativeTable {
     }
 }
 
-/// A scattering sweep's chain beyond its axes, one value each, as `gchain scatter` takes
-/// it (the impurity-free twin keeps all of it but the impurity blocks).
-fn scatter_base(kw: &Bound<'_, PyDict>) -> PyResult<ChainSpec> {
+/// A chain beyond what is swept or searched, one value each, as `gchain scatter` and
+/// `gchain locate` take it (a sweep's impurity-free twin keeps all of it but the blocks).
+fn one_chain(kw: &Bound<'_, PyDict>) -> PyResult<ChainSpec> {
     let profile: Option<String> = get(kw, "profile")?;
     Ok(ChainSpec {
         gravity: get(kw, "gravity")?,
@@ -457,7 +457,7 @@ fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
         noise: get(kw, "noise")?,
         integration,
         sample_dt: get(kw, "sample_dt")?,
-        base: scatter_base(kw)?,
+        base: one_chain(kw)?,
     };
     let chosen = sweep
         .choose_backend(backend(kw)?, get::<Option<String>>(kw, "adapter")?.as_deref())
@@ -481,13 +481,10 @@ fn locate<'py>(
         grains: get(kw, "grains")?,
         impulse: get(kw, "impulse")?,
         impulse_grain: get(kw, "impulse_grain")?,
-        gravity: get(kw, "gravity")?,
-        eta: get(kw, "eta")?,
         exponent: get(kw, "exponent")?,
-        grain_mass: get(kw, "grain_mass")?,
         bottom: choice(kw, "bottom", &[("wall", Bottom::Wall), ("free", Bottom::Free)])?,
         impurities: gchain::model::Impurities::NONE,
-        ..ChainSpec::default()
+        ..one_chain(kw)?
     };
     chain.validate().map_err(py_err)?;
     let probe: usize = get(kw, "probe")?;

@@ -247,6 +247,26 @@ def test_locate_finds_a_buried_block_in_a_noisy_record_and_rejects_bad_ones():
         gchain.locate(with_block.t, noisy, probe=301, grains=300)
 
 
+def test_locate_takes_the_columns_general_chain_keywords():
+    # As tests/locate.rs: a horizontal column held by F0 = 100, with hertz dampers and a
+    # slight taper, described to the search by the keywords that built the record.
+    column = dict(gravity=0.0, precompression=100.0, damping=1e-4, taper=1e-4)
+    kw = dict(grains=300, probes=30, t_end=16.0, backend="cpu", **column)
+    with_block = gchain.run(impurity_depth=150, impurity_count=3, impurity_mass=0.23, **kw)
+    clean = gchain.run(impurity_count=0, **kw)
+    v, c = with_block.v[0, 0], clean.v[0, 0]
+    sigma = 0.02 * np.abs(v - c).max()
+    noisy = v + np.random.default_rng(7).normal(0.0, sigma, v.size)
+    found = gchain.locate(with_block.t, noisy, probe=30, grains=300, impurity_count=3, backend="cpu", **column)
+    assert found.detected
+    assert abs(found.depth - 150) <= 2 and abs(found.mass / 0.23 - 1) < 0.1
+    assert abs(found.noise / sigma - 1) < 0.2, "the clean model is the column's"
+    with pytest.raises(ValueError, match="invalid gravity"):
+        gchain.locate(with_block.t, noisy, probe=30, grains=300, gravity=0.0)
+    with pytest.raises(ValueError, match="invalid damping"):
+        gchain.locate(with_block.t, noisy, probe=30, grains=300, damping=-1.0)
+
+
 def test_bench_refuses_what_the_cli_refuses():
     for kwargs, needle in [(dict(chains=0), "invalid chains"), (dict(budget=float("nan")), "invalid budget")]:
         with pytest.raises(ValueError, match=needle):

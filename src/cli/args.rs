@@ -247,6 +247,9 @@ pub struct LocateArgs {
     /// it anyway; a folder of another search is refused without it).
     #[arg(long)]
     pub resume: bool,
+    /// The column's general-chain parts, one value each (no further kicks or blocks).
+    #[command(flatten)]
+    pub general: GeneralArgs,
     #[command(flatten)]
     pub engine: EngineArgs,
     /// Output folder: locate.json, candidates.csv, fit.png and fit.svg, run.json, and the

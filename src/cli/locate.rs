@@ -11,7 +11,7 @@ use gchain::model::{ChainSpec, Impurities};
 use gchain::{Error, Result};
 
 use crate::cli::args::LocateArgs;
-use crate::cli::resolve::engine;
+use crate::cli::resolve::{engine, one_chain, OneChain};
 use crate::cli::{summary, Bar};
 
 /// A validated `gchain locate`.
@@ -33,6 +33,20 @@ fn range<T: std::str::FromStr>(name: &str, text: &str) -> Result<(T, T)> {
 
 impl LocateConfig {
     pub fn from_args(a: &LocateArgs) -> Result<LocateConfig> {
+        let g = &a.general;
+        if !g.kick.is_empty() {
+            return Err(Error::invalid(
+                "kick",
+                "locate's column is kicked once, by --impulse at --impulse-grain, as the record was",
+            ));
+        }
+        if !g.impurity_block.is_empty() {
+            return Err(Error::invalid(
+                "impurity-block",
+                "locate searches for one block in a column otherwise free of impurities; a known \
+                 further block is not taken (give the column's grains with --profile instead)",
+            ));
+        }
         let chain = ChainSpec {
             grains: a.grains,
             impulse: a.impulse,
@@ -43,7 +57,7 @@ impl LocateConfig {
             grain_mass: a.grain_mass,
             bottom: a.bottom.into(),
             impurities: Impurities::NONE,
-            ..ChainSpec::default()
+            ..one_chain(g, OneChain { command: "locate", why: "the measured column is one chain" })?
         };
         chain.validate()?;
         let count_range = match &a.count_range {

@@ -358,15 +358,66 @@ pub fn engine(e: &EngineArgs) -> Integration {
     }
 }
 
-/// The one value of a general-chain flag in a sweep (its axes are the impurity's).
-fn single(flag: &str, values: &[f64]) -> Result<f64> {
+/// A command whose chain takes one value of each general-chain flag, and why (for the
+/// error that refuses a list).
+#[derive(Clone, Copy)]
+pub struct OneChain {
+    pub command: &'static str,
+    pub why: &'static str,
+}
+
+/// `scatter`: its axes are the impurity's.
+const SCATTER: OneChain =
+    OneChain { command: "scatter", why: "its axes are the impurity's; use gchain run to vary it" };
+
+/// The one value of a general-chain flag.
+fn single(of: OneChain, flag: &str, values: &[f64]) -> Result<f64> {
     match values {
         [x] => Ok(*x),
-        _ => Err(Error::invalid(
-            flag,
-            format!("scatter takes one value of --{flag} (its axes are the impurity's); use gchain run to vary it"),
-        )),
+        _ => Err(Error::invalid(flag, format!("{} takes one value of --{flag} ({})", of.command, of.why))),
     }
+}
+
+/// The general-chain flags but the kicks, one value each, into a chain.
+pub fn one_chain(g: &GeneralArgs, of: OneChain) -> Result<ChainSpec> {
+    let defaults = ChainSpec::default();
+    let profile = match &g.profile[..] {
+        [] => None,
+        [one] => Some(general::read_profile(one)?),
+        _ => {
+            return Err(Error::invalid("profile", format!("{} takes one --profile ({})", of.command, of.why)))
+        }
+    };
+    Ok(ChainSpec {
+        blocks: blocks_of(g)?,
+        profile: Profile {
+            taper: single(of, "taper", &g.taper)?,
+            decoration: single(of, "decoration", &g.decoration)?,
+            disorder: Disorder {
+                spread: single(of, "disorder", &g.disorder)?,
+                seed: match &g.disorder_seed[..] {
+                    [s] => *s,
+                    _ => {
+                        return Err(Error::invalid(
+                            "disorder-seed",
+                            format!("{} takes one --disorder-seed ({})", of.command, of.why),
+                        ))
+                    }
+                },
+                of: g.disorder_of.into(),
+                law: g.disorder_law.into(),
+            },
+            listed: profile,
+        },
+        precompression: single(of, "precompression", &g.precompression)?,
+        damping: Damping {
+            coefficient: single(of, "damping", &g.damping)?,
+            law: g.damping_law.into(),
+            drag: single(of, "drag", &g.drag)?,
+        },
+        drive: drive_of(g)?,
+        ..defaults
+    })
 }
 
 /// The general-chain flags of `scatter`, into the sweep's base chain (the impurity-free
@@ -379,39 +430,7 @@ fn sweep_base(g: &GeneralArgs) -> Result<ChainSpec> {
              file's [general] section",
         ));
     }
-    let defaults = ChainSpec::default();
-    let profile = match &g.profile[..] {
-        [] => None,
-        [one] => Some(general::read_profile(one)?),
-        _ => {
-            return Err(Error::invalid("profile", "scatter takes one --profile; use gchain run for several"))
-        }
-    };
-    Ok(ChainSpec {
-        blocks: blocks_of(g)?,
-        profile: Profile {
-            taper: single("taper", &g.taper)?,
-            decoration: single("decoration", &g.decoration)?,
-            disorder: Disorder {
-                spread: single("disorder", &g.disorder)?,
-                seed: match &g.disorder_seed[..] {
-                    [s] => *s,
-                    _ => return Err(Error::invalid("disorder-seed", "scatter takes one --disorder-seed")),
-                },
-                of: g.disorder_of.into(),
-                law: g.disorder_law.into(),
-            },
-            listed: profile,
-        },
-        precompression: single("precompression", &g.precompression)?,
-        damping: Damping {
-            coefficient: single("damping", &g.damping)?,
-            law: g.damping_law.into(),
-            drag: single("drag", &g.drag)?,
-        },
-        drive: drive_of(g)?,
-        ..defaults
-    })
+    one_chain(g, SCATTER)
 }
 
 /// The `--impurity-block` flags.

@@ -261,7 +261,7 @@ impl Locate {
             return Err(Error::invalid(
                 "gravity",
                 "a horizontal chain (gravity 0) with no precompression carries no linear waves, so no \
-                 reflection's arrival can be timed against the record; give --gravity > 0",
+                 reflection's arrival can be timed against the record; give --gravity > 0 or --precompression > 0",
             ));
         }
         let n = self.chain.grains;
