@@ -191,6 +191,11 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
         (good.clone(), vec!["--probe", "30", "--impurity-block", "200:1:2"], "invalid impurity-block"),
         (good.clone(), vec!["--probe", "30", "--damping", "-1"], "invalid damping"),
         (good.clone(), vec!["--probe", "30", "--taper", "1.5"], "invalid taper"),
+        (
+            good.clone(),
+            vec!["--probe", "30", "--drive", "top:force:sine:1e-3:100"],
+            "a record sampled every 0.01 with model steps of 0.001 cannot resolve; give a record sampled every 5.0e-3 or less",
+        ),
     ];
     for (k, (text, extra, needle)) in cases.iter().enumerate() {
         let o = gchain_locate(&dir.join(k.to_string()), text, extra);
