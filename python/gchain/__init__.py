@@ -308,6 +308,26 @@ def run(
     return Result(**d)
 
 
+def _one_chain(given: Dict[str, Any]) -> Dict[str, Any]:
+    """The general-chain keywords of a sweep's or a search's chain (one value each), from
+    the caller's arguments, as the native module takes them."""
+    profile, drive = given["profile"], given["drive"]
+    return {
+        "taper": float(given["taper"]),
+        "decoration": float(given["decoration"]),
+        "disorder": float(given["disorder"]),
+        "disorder_of": str(given["disorder_of"]),
+        "disorder_law": str(given["disorder_law"]),
+        "disorder_seed": _wholes("disorder_seed", given["disorder_seed"])[0],
+        "profile": None if profile is None else os.fspath(profile),
+        "precompression": float(given["precompression"]),
+        "damping": float(given["damping"]),
+        "damping_law": str(given["damping_law"]),
+        "drag": float(given["drag"]),
+        "drive": None if drive is None else str(drive),
+    }
+
+
 def scatter(
     impurity_depth: Axis = range(300, 1101, 100),
     probe_distance: Axis = 200,
@@ -378,18 +398,7 @@ def scatter(
         "eta": float(eta),
         "grain_mass": float(grain_mass),
         "impurity_blocks": [(int(d), int(c), float(m)) for d, c, m in impurity_blocks],
-        "taper": float(taper),
-        "decoration": float(decoration),
-        "disorder": float(disorder),
-        "disorder_of": str(disorder_of),
-        "disorder_law": str(disorder_law),
-        "disorder_seed": _wholes("disorder_seed", disorder_seed)[0],
-        "profile": None if profile is None else os.fspath(profile),
-        "precompression": float(precompression),
-        "damping": float(damping),
-        "damping_law": str(damping_law),
-        "drag": float(drag),
-        "drive": None if drive is None else str(drive),
+        **_one_chain(locals()),
     }
     native = _gchain.scatter(kw)
     return Table(native.columns(_SCATTER_COLUMNS), native)
@@ -508,18 +517,7 @@ def locate(
         "backend": str(backend),
         "adapter": adapter,
         "impurity_blocks": [],
-        "taper": float(taper),
-        "decoration": float(decoration),
-        "disorder": float(disorder),
-        "disorder_of": str(disorder_of),
-        "disorder_law": str(disorder_law),
-        "disorder_seed": _wholes("disorder_seed", disorder_seed)[0],
-        "profile": None if profile is None else os.fspath(profile),
-        "precompression": float(precompression),
-        "damping": float(damping),
-        "damping_law": str(damping_law),
-        "drag": float(drag),
-        "drive": None if drive is None else str(drive),
+        **_one_chain(locals()),
     }
     for name, pair in (("count_range", kw["count_range"]), ("depth_range", kw["depth_range"]), ("mass_range", kw["mass_range"])):
         if pair is not None and len(pair) != 2:
