@@ -195,7 +195,10 @@ pub struct FitArgs {
     pub out: Option<PathBuf>,
 }
 
+// The known column is kicked once and holds no block but the one searched, so the
+// general-chain flags that add kicks or blocks are refused here, and hidden from help.
 #[derive(Args, Debug, Clone)]
+#[command(mut_arg("kick", |a| a.hide(true)), mut_arg("impurity_block", |a| a.hide(true)))]
 pub struct LocateArgs {
     /// The measured record: a CSV file with header `t,v` (time from the kick, velocity of
     /// the probe grain), uniformly sampled from t = 0.
