@@ -13,9 +13,9 @@ fn at_grain(grain: usize) -> String {
 
 /// What to do about a write the disk refused; nothing where the cause already says it.
 fn io_fix(kind: std::io::ErrorKind) -> &'static str {
-    use std::io::ErrorKind::{FileTooLarge, QuotaExceeded, ReadOnlyFilesystem, StorageFull};
+    use std::io::ErrorKind::{QuotaExceeded, ReadOnlyFilesystem, StorageFull};
     match kind {
-        StorageFull | QuotaExceeded | FileTooLarge => {
+        StorageFull | QuotaExceeded => {
             "; free space on that disk or choose another output folder (results saved so far are kept)"
         }
         ReadOnlyFilesystem => "; choose an output folder on a writable disk",

@@ -84,7 +84,7 @@ fn main() -> ExitCode {
         Err(err) => {
             // gchain's errors state their cause in their own message (Python shows only
             // that), so printing the chain after it would repeat the cause.
-            let usage = match err.downcast_ref::<gchain::Error>() {
+            let user_must_act = match err.downcast_ref::<gchain::Error>() {
                 Some(e) => {
                     eprintln!("gchain: error: {e}");
                     if e.is_disk_full() && resumable {
@@ -97,7 +97,7 @@ fn main() -> ExitCode {
                     false
                 }
             };
-            ExitCode::from(if usage { 2 } else { 1 })
+            ExitCode::from(if user_must_act { 2 } else { 1 })
         }
     }
 }

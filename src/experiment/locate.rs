@@ -299,23 +299,22 @@ impl Locate {
                 format!("a block of {chi} around grain {hi} does not fit in the chain of {n} grains"),
             ));
         }
-        if let Some(drive) = &self.chain.drive {
-            // Said here in the record's terms: the sampling is the record's, not a flag's.
-            let (scale, sample_dt, dt) = (drive.signal.time_scale(), record.sample_dt(), self.integration.dt);
-            if scale < 2.0 * sample_dt || scale < 10.0 * dt {
-                return Err(Error::invalid(
-                    "drive",
-                    format!(
-                        "its shortest time scale (period, width, duration or sample spacing) is {scale}, which \
-                         a record sampled every {sample_dt} with model steps of {dt} cannot resolve; give a \
-                         record sampled every {:.1e} or less (and --dt at most {:.1e}), or check the drive",
-                        scale / 2.0,
-                        scale / 10.0
-                    ),
-                ));
-            }
+        let plan = self.plan(record);
+        // Said here in the record's terms: the sampling is the record's, not a flag's.
+        if let Some(scale) = self.chain.drive.as_ref().and_then(|d| plan.unresolved_drive_scale(d)) {
+            let (sample_dt, dt) = (record.sample_dt(), self.integration.dt);
+            return Err(Error::invalid(
+                "drive",
+                format!(
+                    "its shortest time scale (period, width, duration or sample spacing) is {scale}, which \
+                     a record sampled every {sample_dt} with model steps of {dt} cannot resolve; give a \
+                     record sampled every {:.1e} or less (and --dt at most {:.1e}), or check the drive",
+                    scale / 2.0,
+                    scale / 10.0
+                ),
+            ));
         }
-        self.plan(record).validate()?;
+        plan.validate()?;
         // The record must reach the earliest return of a reflection from the deepest
         // candidate, plus the time the reflection takes to rise.
         let arrivals = Arrivals::new(&self.chain, n);

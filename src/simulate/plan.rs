@@ -5,7 +5,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{Error, Result};
 use crate::integrate::stability::stable_dt_limit;
 use crate::integrate::{Method, Tolerance};
-use crate::model::{Chain, Forces};
+use crate::model::{Chain, Drive, Forces};
 use crate::real::Precision;
 
 /// How to integrate.
@@ -170,13 +170,17 @@ impl RunPlan {
         self.validate_for_stability(chain)
     }
 
-    /// A drive's shortest time scale must span two probe samples (Nyquist) and ten steps.
+    /// The shortest time scale of `drive` where this plan cannot resolve it: a drive's
+    /// must span two probe samples (Nyquist) and ten steps.
+    pub fn unresolved_drive_scale(&self, drive: &Drive) -> Option<f64> {
+        let scale = drive.signal.time_scale();
+        (scale < 2.0 * self.observation.sample_dt || scale < 10.0 * self.integration.dt).then_some(scale)
+    }
+
     fn validate_drive(&self, chain: &Chain) -> Result<()> {
         let Some(drive) = &chain.spec.drive else { return Ok(()) };
-        let scale = drive.signal.time_scale();
-        let sample_dt = self.observation.sample_dt;
-        let dt = self.integration.dt;
-        if scale < 2.0 * sample_dt || scale < 10.0 * dt {
+        let (sample_dt, dt) = (self.observation.sample_dt, self.integration.dt);
+        if let Some(scale) = self.unresolved_drive_scale(drive) {
             return Err(Error::invalid(
                 "drive",
                 format!(
