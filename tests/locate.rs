@@ -86,6 +86,20 @@ fn a_light_block_and_a_heavy_grain_are_found_within_two_grains_and_ten_percent_i
 }
 
 #[test]
+fn a_record_without_noise_is_located_to_its_digits_not_lost_to_a_zero_noise() {
+    // A simulated record matches the clean column exactly before any reflection, so its
+    // quiet part measures no noise; the floor (a billionth of the peak) keeps chi2 finite.
+    let (t, v) = simulate(Impurities { count: 3, mass: 0.23, depth: 150 });
+    let peak = v.iter().fold(0.0, |m: f64, x| m.max(x.abs()));
+    let found = search(3).run(&Record::new(t, v).unwrap(), &Backend::Cpu, &Silent, None).unwrap();
+    assert!(found.detected && found.depth == 150 && found.depth_interval == [150, 150], "{found:?}");
+    assert!((found.mass / 0.23 - 1.0).abs() < 1e-6, "{found:?}");
+    assert!(found.mass_interval[0] <= 0.23 && 0.23 <= found.mass_interval[1], "{found:?}");
+    assert_eq!(found.noise, gchain::experiment::locate::NOISE_FLOOR * peak);
+    assert!(found.misfit.is_finite() && found.misfit_clean.is_finite(), "{found:?}");
+}
+
+#[test]
 fn a_clean_column_is_not_reported_as_holding_an_impurity() {
     // The noise of the light block's case, on a column without impurities.
     let (_, sigma) = record(150, 3, 0.23, 7);

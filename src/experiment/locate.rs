@@ -48,6 +48,13 @@ pub const DETECTION_THRESHOLD: f64 = 30.0;
 /// The chi-square quantile of one parameter at 95%.
 pub const INTERVAL_DELTA: f64 = 3.84;
 
+/// The least noise a record is taken to carry, relative to its peak |v|. A record made
+/// without noise (a simulation) matches the clean column to rounding in its quiet part,
+/// and that rounding (1e-12 of the peak between schemes and backends, or none at all)
+/// would be the scale of every chi2; below a billionth of the peak the record's own
+/// digits, not noise, set what can be told apart.
+pub const NOISE_FLOOR: f64 = 1e-9;
+
 /// A measured probe record: velocities `v` at uniformly spaced times `t` from 0.
 #[derive(Clone, Debug)]
 pub struct Record {
@@ -360,7 +367,14 @@ impl Locate {
             ));
         }
         let noise = (quiet.iter().map(|r| r * r).sum::<f64>() / quiet.len() as f64).sqrt();
-        Ok((noise.max(f64::MIN_POSITIVE), quiet_until))
+        let floor = NOISE_FLOOR * record.v.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        if noise < floor {
+            log::warn!(
+                "the record's quiet part matches the clean column to {noise:.3e} (rms): a record without \
+                 noise; its noise is taken as {NOISE_FLOOR:e} of its peak, {floor:.3e}"
+            );
+        }
+        Ok((noise.max(floor).max(f64::MIN_POSITIVE), quiet_until))
     }
 
     /// Runs the search on `backend`, in memory; once `stop` is set (if given) it ends
