@@ -162,22 +162,21 @@ fn a_block_in_a_precompressed_damped_tapered_horizontal_column_is_found_from_the
     let noise = |found: &serde_json::Value| found["noise"].as_f64().unwrap() / (0.02 * peak);
     assert!((noise(&found) - 1.0).abs() < 0.2, "the clean model is the column's: {case}");
     // The same record read as the paper's column (gravity, no dampers): its clean model
-    // misses the incident pulse, whose misfit then counts as noise. The flags reached it.
+    // misses the incident pulse by more than the pulse's own size, so the record is refused
+    // as another column's rather than searched. The flags reached the model.
     let plain = ["--probe", "30", "--impurity-count", "3", "--depth-range", "40:290"];
     let o = gchain_locate(&dir.join("plain"), &record_text(&t, &noisy(&v, 0.02 * peak, 7)), &plain);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let plain: serde_json::Value = serde_json::from_str(
-        &std::fs::read_to_string(dir.join("plain").join("out").join("locate.json")).unwrap(),
-    )
-    .unwrap();
-    assert!(noise(&plain) > 3.0, "{plain}");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("invalid measured") && err.contains("it is not a record of this column"), "{err}");
+    assert!(!dir.join("plain").join("out").join("locate.json").exists());
 }
 
 #[test]
 fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
     let (_guard, dir) = common::scratch("locate-bad");
     let good: String = std::iter::once("t,v\n".to_string())
-        .chain((0..=1600).map(|k| format!("{},{}\n", k as f64 * 0.01, 0.0)))
+        .chain((0..=1600).map(|k| format!("{},{}\n", k as f64 * 0.01, if k == 1 { 1e-3 } else { 0.0 })))
         .collect();
     let cases: Vec<(String, Vec<&str>, &str)> = vec![
         (good.replace("t,v", "time,v"), vec!["--probe", "30"], "the header is \"time,v\"; write `t,v`"),
@@ -190,6 +189,12 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
             vec!["--probe", "30"],
             "before a reflection from depth",
         ),
+        (
+            good.lines().map(|l| format!("{}\n", l.replace("0.01,0.001", "0.01,0"))).collect(),
+            vec!["--probe", "30"],
+            "every velocity is zero: the probe never moved",
+        ),
+        (good.clone(), vec!["--probe", "30"], "it is not a record of this column"),
         (good.clone(), vec!["--probe", "400"], "invalid probe"),
         (good.clone(), vec!["--probe", "30", "--depth-range", "200:100"], "invalid depth-range"),
         (good.clone(), vec!["--probe", "30", "--mass-range", "1:0.5"], "invalid mass-range"),

@@ -55,6 +55,10 @@ pub const INTERVAL_DELTA: f64 = 3.84;
 /// digits, not noise, set what can be told apart.
 pub const NOISE_FLOOR: f64 = 1e-9;
 
+/// The largest quiet-part residual, relative to the clean column's incident pulse there
+/// (rms over rms), that a record of the column is taken to have.
+pub const MISMATCH: f64 = 0.5;
+
 /// A measured probe record: velocities `v` at uniformly spaced times `t` from 0.
 #[derive(Clone, Debug)]
 pub struct Record {
@@ -91,6 +95,11 @@ impl Record {
                     w[1] - w[0]
                 )));
             }
+        }
+        if v.iter().all(|&x| x == 0.0) {
+            return Err(bad(
+                "every velocity is zero: the probe never moved; check the record's v column".into()
+            ));
         }
         Ok(Record { t, v })
     }
@@ -354,8 +363,14 @@ impl Locate {
         let lo = self.depth_range.0;
         let first = first_grain(lo, self.count_range.1).max(1) as usize;
         let quiet_until = arrivals.reflected(first, self.probe) * 0.9;
-        let quiet: Vec<f64> =
-            residual.iter().zip(&record.t).filter(|(_, &t)| t < quiet_until).map(|(r, _)| *r).collect();
+        // (residual, clean column's velocity) of each quiet sample.
+        let quiet: Vec<(f64, f64)> = residual
+            .iter()
+            .zip(&record.v)
+            .zip(&record.t)
+            .filter(|(_, &t)| t < quiet_until)
+            .map(|((&r, &v), _)| (r, v - r))
+            .collect();
         if quiet.len() < 10 {
             return Err(Error::invalid(
                 "depth-range",
@@ -366,7 +381,25 @@ impl Locate {
                 ),
             ));
         }
-        let noise = (quiet.iter().map(|r| r * r).sum::<f64>() / quiet.len() as f64).sqrt();
+        let rms = |x: fn(&(f64, f64)) -> f64| {
+            (quiet.iter().map(|q| x(q).powi(2)).sum::<f64>() / quiet.len() as f64).sqrt()
+        };
+        let (noise, pulse) = (rms(|q| q.0), rms(|q| q.1));
+        // The quiet part holds the incident pulse, which the clean column must explain: a
+        // residual as large as that pulse is a record of another column (or noise no
+        // reflection, smaller than the pulse, could be told from).
+        if noise > MISMATCH * pulse && pulse > 0.0 {
+            return Err(Error::invalid(
+                "measured",
+                format!(
+                    "before any reflection can arrive (t < {quiet_until:.2}) the record differs from the clean \
+                     column's probe velocity by rms {noise:.3e}, {:.0}% of that velocity's own rms ({pulse:.3e}): \
+                     it is not a record of this column (check --probe, --impulse, --impulse-grain and the \
+                     column's flags) or its noise drowns the pulse",
+                    100.0 * noise / pulse
+                ),
+            ));
+        }
         let floor = NOISE_FLOOR * record.v.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
         if noise < floor {
             log::warn!(
