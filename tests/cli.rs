@@ -53,6 +53,8 @@ fn bad_inputs_each_get_their_message() {
         "invalid dt: 0.01 exceeds the estimated stability limit",
     );
     assert_rejected(&["--sample-dt", "0.0015"], "invalid sample-dt: 0.0015 is not a whole multiple of dt");
+    assert_rejected(&["--energy-dt", "-1"], "invalid energy-dt: must be a finite number > 0, got -1");
+    assert_rejected(&["--energy-dt", "0"], "invalid energy-dt: must be a finite number > 0, got 0");
     assert_rejected(&["--snapshot-at", "5"], "invalid snapshot-at: time 5 is outside the run");
     assert_rejected(&["--method", "bs", "--rtol", "2"], "invalid rtol");
     assert_rejected(&["--impulse", "nan"], "invalid impulse: must be finite");

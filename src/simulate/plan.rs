@@ -130,6 +130,9 @@ impl RunPlan {
         positive("dt", i.dt, "1e-3 is typical for the paper's chains")?;
         positive("t-end", i.t_end, "the paper's Fig. 1 runs to 20")?;
         positive("sample-dt", o.sample_dt, "0.01 resolves the paper's velocity curves")?;
+        if let Some(e) = o.energy_dt {
+            positive("energy-dt", e, "0.1 gives 10 energy rows per time unit")?;
+        }
         if i.method == Method::Bs {
             if !(i.rtol.is_finite() && i.rtol > 0.0 && i.rtol < 1.0) {
                 return Err(Error::invalid("rtol", format!("must lie in (0, 1), got {}; try 1e-10", i.rtol)));
@@ -148,9 +151,6 @@ impl RunPlan {
             if let Some(e) = o.energy_dt {
                 whole_multiple("energy-dt", e, i.dt)?;
             }
-        }
-        if let Some(e) = o.energy_dt {
-            positive("energy-dt", e, "0.1 gives 10 energy rows per time unit")?;
         }
         for &t in &o.snapshot_times {
             if !(t.is_finite() && (0.0..=i.t_end).contains(&t)) {
