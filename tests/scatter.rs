@@ -172,6 +172,22 @@ fn scatter_fit_and_figures_end_to_end_on_a_tiny_sweep() {
     let table = String::from_utf8_lossy(&o.stdout);
     assert!(table.lines().filter(|l| l.starts_with("r")).count() >= 3, "{table}");
     assert_eq!(std::fs::read_to_string(dir.join("refit.csv")).unwrap().lines().count(), 1 + 3);
+    // Two depths left fit nothing: said on stderr, and fit.csv keeps its header.
+    let o = Command::new(gchain)
+        .arg("fit")
+        .arg(dir.join("scatter.csv"))
+        .args(["--min-depth", "400", "--out"])
+        .arg(dir.join("none.csv"))
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert!(String::from_utf8_lossy(&o.stderr)
+        .contains("no power law fitted: a fit takes 3 or more impurity depths"));
+    let refit = std::fs::read_to_string(dir.join("refit.csv")).unwrap();
+    assert_eq!(
+        std::fs::read_to_string(dir.join("none.csv")).unwrap(),
+        refit.lines().next().unwrap().to_string() + "\n"
+    );
 }
 
 #[test]

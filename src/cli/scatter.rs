@@ -64,6 +64,7 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Scat
     if c.shard == Shard::WHOLE {
         let table = read_scatter(&c.out.join("scatter.csv"))?;
         let fits = fit(&table, 0);
+        crate::cli::fit::note_if_none(quiet, &fits);
         write_fits(&c.out.join("fit.csv"), &fits)?;
         let mut panels = Vec::new();
         for &d in &sweep.probe_distance {

@@ -14,7 +14,7 @@ use crate::io::{read_rows, write_rows, Format};
 
 /// Writes scatter.csv from rows in point order.
 pub fn write_scatter<'a>(path: &Path, rows: impl Iterator<Item = &'a ScatterRow>) -> Result<()> {
-    write_rows(path, &rows.collect::<Vec<_>>())
+    write_rows(path, rows)
 }
 
 /// Writes `dir/point-<index>.csv` (or `.parquet`) with the series behind one row.

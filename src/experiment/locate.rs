@@ -183,7 +183,7 @@ pub struct Locate {
 }
 
 /// One candidate column and how well it fits.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize)]
 pub struct Candidate {
     pub depth: usize,
     pub count: usize,

@@ -106,14 +106,32 @@ pub fn append_csv(
 }
 
 /// Writes serde rows as CSV, the header from their field names, atomically.
-pub fn write_rows<R: Serialize>(path: &Path, rows: &[R]) -> Result<()> {
+pub fn write_rows<'a, R: Serialize + Default + 'a>(
+    path: &Path,
+    rows: impl IntoIterator<Item = &'a R>,
+) -> Result<()> {
     write_atomically(path, |w| {
         let mut out = csv::Writer::from_writer(w);
+        let mut empty = true;
         for r in rows {
             out.serialize(r).map_err(csv_err(path))?;
+            empty = false;
+        }
+        if empty {
+            // The writer takes the header from the first row; a table of none still has one.
+            out.write_record(&header_of::<R>()?).map_err(csv_err(path))?;
         }
         out.flush().map_err(|e| Error::io(path, e))
     })
+}
+
+/// The CSV header serde gives rows of `R` (their field names).
+fn header_of<R: Serialize + Default>() -> Result<csv::StringRecord> {
+    let in_memory = Path::new("(in memory)");
+    let mut w = csv::Writer::from_writer(Vec::new());
+    w.serialize(R::default()).map_err(csv_err(in_memory))?;
+    let text = w.into_inner().map_err(|e| Error::io(in_memory, e.into_error()))?;
+    csv::Reader::from_reader(text.as_slice()).headers().cloned().map_err(csv_err(in_memory))
 }
 
 /// Reads serde rows from a CSV file with a header.

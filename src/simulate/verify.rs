@@ -28,7 +28,7 @@ pub const REFERENCE_RTOL: f64 = 1e-11;
 pub const PULSE_FLOOR: f64 = 1e-3;
 
 /// How one chain's result compares with the reference.
-#[derive(Clone, Debug, Serialize)]
+#[derive(Clone, Debug, Default, Serialize)]
 pub struct Verification {
     pub chain: usize,
     /// max over reached probes of max_t |v - v_ref| / max_t |v_ref|.
