@@ -196,6 +196,11 @@ fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
         ),
         (good.clone(), vec!["--probe", "30"], "it is not a record of this column"),
         (good.clone(), vec!["--probe", "400"], "invalid probe"),
+        (
+            good.clone(),
+            vec!["--probe", "30", "--dt", "0.003"],
+            "the record's spacing 0.01 is not a whole multiple of the model step dt = 0.003",
+        ),
         (good.clone(), vec!["--probe", "30", "--depth-range", "200:100"], "invalid depth-range"),
         (good.clone(), vec!["--probe", "30", "--mass-range", "1:0.5"], "invalid mass-range"),
         (good.clone(), vec!["--probe", "30", "--count-range", "3:1"], "invalid count-range"),

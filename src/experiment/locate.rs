@@ -35,8 +35,10 @@ use crate::durable::{hash_hex, Folder, Line, Manifest, Shard};
 use crate::ensemble::Ensemble;
 use crate::error::{Error, Result};
 use crate::experiment::arrival::{carries_linear_waves, Arrivals};
+use crate::integrate::Method;
 use crate::model::{Chain, ChainSpec, Impurities};
 use crate::progress::Progress;
+use crate::simulate::plan::is_whole_multiple;
 use crate::simulate::{Integration, Observation, RunPlan};
 
 /// Lowering of chi2 below the impurity-free chain's that counts as a detection. With
@@ -315,10 +317,22 @@ impl Locate {
                 format!("a block of {chi} around grain {hi} does not fit in the chain of {n} grains"),
             ));
         }
+        let (sample_dt, dt) = (record.sample_dt(), self.integration.dt);
+        // A step that is no number at all is the plan's to refuse, below.
+        let fixed_step = self.integration.method != Method::Bs && dt.is_finite() && dt > 0.0;
+        if fixed_step && !is_whole_multiple(sample_dt, dt) {
+            return Err(Error::invalid(
+                "dt",
+                format!(
+                    "the record's spacing {sample_dt} is not a whole multiple of the model step dt = {dt}, so the \
+                     models cannot be sampled at its times; give a --dt that divides it, e.g. --dt {:.3e}",
+                    sample_dt / (sample_dt / dt).ceil()
+                ),
+            ));
+        }
         let plan = self.plan(record);
         // Said here in the record's terms: the sampling is the record's, not a flag's.
         if let Some(scale) = self.chain.drive.as_ref().and_then(|d| plan.unresolved_drive_scale(d)) {
-            let (sample_dt, dt) = (record.sample_dt(), self.integration.dt);
             return Err(Error::invalid(
                 "drive",
                 format!(

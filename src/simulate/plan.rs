@@ -76,9 +76,15 @@ pub fn default_snapshots(t_end: f64) -> Vec<f64> {
     DEFAULT_SNAPSHOTS.iter().copied().filter(|&t| t <= t_end).collect()
 }
 
+/// Whether `interval` is a whole number (>= 1) of steps `dt`, to rounding.
+pub fn is_whole_multiple(interval: f64, dt: f64) -> bool {
+    let steps = interval / dt;
+    steps.round() >= 1.0 && (steps - steps.round()).abs() <= 1e-6 * steps
+}
+
 fn whole_multiple(name: &str, interval: f64, dt: f64) -> Result<()> {
     let steps = interval / dt;
-    if !(steps.round() >= 1.0 && (steps - steps.round()).abs() <= 1e-6 * steps) {
+    if !is_whole_multiple(interval, dt) {
         return Err(Error::invalid(
             name,
             format!(
