@@ -371,7 +371,8 @@ impl Locate {
 
     /// The noise level (rms of the record minus the clean chain) over the quiet part,
     /// before the earliest reflection from the shallowest candidate can arrive, and the
-    /// end of that part.
+    /// end of that part; a record the clean chain does not explain there is refused (see
+    /// [`MISMATCH`]), and a noise below [`NOISE_FLOOR`] is raised to it.
     fn quiet_noise(&self, record: &Record, residual: &[f64]) -> Result<(f64, f64)> {
         let arrivals = Arrivals::new(&self.chain, self.chain.grains);
         let lo = self.depth_range.0;
