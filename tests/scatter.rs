@@ -191,6 +191,27 @@ fn scatter_fit_and_figures_end_to_end_on_a_tiny_sweep() {
 }
 
 #[test]
+fn a_pulse_that_has_not_reached_the_probe_by_t_end_is_flagged_not_measured() {
+    // By t = 3 the pulse has passed grain 100 (depth 300, d = 200) but not grains 200 and
+    // 300: their series end on the precursor, still rising, which is no incident peak.
+    let (_guard, dir) = common::scratch("scatter-short");
+    let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
+        .args(["scatter", "--impurity-depth", "300:500:100", "--impulse", "0.1", "--t-end", "3"])
+        .args(["--backend", "cpu", "--out"])
+        .arg(&dir)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let table = gchain::experiment::files::read_scatter(&dir.join("scatter.csv")).unwrap();
+    let flags: Vec<(usize, &str, bool)> =
+        table.rows.iter().map(|r| (r.d_imp, r.flags.as_str(), r.inc1.is_some())).collect();
+    assert_eq!(flags[0], (300, "no-ref1;no-ref2", true), "{flags:?}");
+    for row in &flags[1..] {
+        assert_eq!((row.1, row.2), ("no-inc1;no-inc2;no-ref1;no-ref2", false), "{flags:?}");
+    }
+}
+
+#[test]
 fn reproduce_quick_writes_every_figure_and_the_report() {
     let (_guard, dir) = common::scratch("reproduce");
     let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
