@@ -173,6 +173,22 @@ fn a_block_in_a_precompressed_damped_tapered_horizontal_column_is_found_from_the
 }
 
 #[test]
+fn models_that_miss_a_record_by_more_than_its_noise_are_warned_of() {
+    // A record without noise, searched with f32 models: their rounding, not the record's
+    // noise, decides the fit, and the intervals would claim more than the record holds.
+    // With noise of 1e-4 (well above that rounding) there is nothing to warn of.
+    let (t, v) = simulate(Impurities { count: 3, mass: 0.23, depth: 150 });
+    let (_guard, dir) = common::scratch("locate-misfit");
+    let flags = ["--probe", "30", "--impurity-count", "3", "--depth-range", "140:160", "--precision", "f32"];
+    for (sub, record, warned) in [("exact", v.clone(), true), ("noisy", noisy(&v, 1e-4, 7), false)] {
+        let o = gchain_locate(&dir.join(sub), &record_text(&t, &record), &flags);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(o.status.success(), "{err}");
+        assert_eq!(err.contains("the models miss the record by more than its noise"), warned, "{sub}: {err}");
+    }
+}
+
+#[test]
 fn bad_records_and_searches_are_refused_with_the_parameter_and_the_fix() {
     let (_guard, dir) = common::scratch("locate-bad");
     let good: String = std::iter::once("t,v\n".to_string())

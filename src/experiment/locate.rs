@@ -61,6 +61,10 @@ pub const NOISE_FLOOR: f64 = 1e-9;
 /// (rms over rms), that a record of the column is taken to have.
 pub const MISMATCH: f64 = 0.5;
 
+/// The best candidate's chi2 per sample (about 1 for a model that leaves only the noise)
+/// above which the search warns that its models do not fit the record to its noise.
+pub const MISFIT_WARNING: f64 = 4.0;
+
 /// A measured probe record: velocities `v` at uniformly spaced times `t` from 0.
 #[derive(Clone, Debug)]
 pub struct Record {
@@ -734,6 +738,15 @@ impl Search<'_> {
             })
             .collect();
         let delta = (chi2_clean - best) * scale;
+        if best / samples > MISFIT_WARNING {
+            log::warn!(
+                "the best candidate leaves {:.1} times the quiet part's noise power: the models miss the \
+                 record by more than its noise (another scheme, step or precision than the record's, or a \
+                 column not fully described), and the intervals, which take the misfit as noise, are \
+                 narrower than the record supports",
+                best / samples
+            );
+        }
         Ok(Located {
             detected: delta > DETECTION_THRESHOLD,
             depth: bd,
