@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import warnings
 from dataclasses import dataclass, field
 from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
@@ -524,7 +525,16 @@ def locate(
             raise ValueError(f"invalid {name}: give two values (lo, hi)")
     d = _gchain.locate(_floats("t", t), _floats("v", v), kw)
     summary = json.loads(d.pop("summary"))
-    return Located(**summary, **d)
+    found = Located(**summary, **d)
+    if found.misfit > _gchain.MISFIT_WARNING:
+        # What the command line logs; here a warning, since a log line would not reach Python.
+        warnings.warn(
+            f"the best candidate leaves {found.misfit:.1f} times the quiet part's noise power: the models "
+            "miss the record by more than its noise (another scheme, step or precision than the record's, "
+            "or a column not fully described), and the intervals are narrower than the record supports",
+            stacklevel=2,
+        )
+    return found
 
 
 def info() -> List[Dict[str, Any]]:

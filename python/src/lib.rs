@@ -634,6 +634,7 @@ fn rayon_threads() -> usize {
 #[pymodule]
 fn _gchain(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GpuError", m.py().get_type::<GpuError>())?;
+    m.add("MISFIT_WARNING", gchain::experiment::locate::MISFIT_WARNING)?;
     m.add_class::<NativeTable>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(scatter, m)?)?;

@@ -267,6 +267,16 @@ def test_locate_takes_the_columns_general_chain_keywords():
         gchain.locate(with_block.t, noisy, probe=30, grains=300, damping=-1.0)
 
 
+def test_locate_warns_when_its_models_miss_a_record_by_more_than_its_noise():
+    # As tests/locate.rs: a record without noise searched with f32 models.
+    kw = dict(grains=300, probes=30, t_end=16.0, backend="cpu")
+    r = gchain.run(impurity_depth=150, impurity_count=3, impurity_mass=0.23, **kw)
+    search = dict(probe=30, grains=300, impurity_count=3, depth_range=(140, 160), backend="cpu")
+    with pytest.warns(UserWarning, match="miss the record by more than its noise"):
+        found = gchain.locate(r.t, r.v[0, 0], precision="f32", **search)
+    assert found.misfit > 4
+
+
 def test_bench_refuses_what_the_cli_refuses():
     for kwargs, needle in [(dict(chains=0), "invalid chains"), (dict(budget=float("nan")), "invalid budget")]:
         with pytest.raises(ValueError, match=needle):
