@@ -11,24 +11,33 @@ fn at_grain(grain: usize) -> String {
     }
 }
 
+/// A write refused for want of space: a full disk or quota.
+fn is_full(kind: std::io::ErrorKind) -> bool {
+    matches!(kind, std::io::ErrorKind::StorageFull | std::io::ErrorKind::QuotaExceeded)
+}
+
 /// What to do about a write the disk refused; nothing where the cause already says it.
 fn io_fix(kind: std::io::ErrorKind) -> &'static str {
-    use std::io::ErrorKind::{QuotaExceeded, ReadOnlyFilesystem, StorageFull};
-    match kind {
-        StorageFull | QuotaExceeded => {
-            "; free space on that disk or choose another output folder (results saved so far are kept)"
-        }
-        ReadOnlyFilesystem => "; choose an output folder on a writable disk",
-        _ => "",
+    if is_full(kind) {
+        "; free space on that disk or choose another output folder (results saved so far are kept)"
+    } else if kind == std::io::ErrorKind::ReadOnlyFilesystem {
+        "; choose an output folder on a writable disk"
+    } else {
+        ""
     }
 }
 
 /// The I/O error inside a CSV error, if that is what it is.
-fn csv_fix(e: &csv::Error) -> &'static str {
+fn csv_io(e: &csv::Error) -> Option<&std::io::Error> {
     match e.kind() {
-        csv::ErrorKind::Io(e) => io_fix(e.kind()),
-        _ => "",
+        csv::ErrorKind::Io(e) => Some(e),
+        _ => None,
     }
+}
+
+/// [`io_fix`] of the I/O error inside a CSV error.
+fn csv_fix(e: &csv::Error) -> &'static str {
+    csv_io(e).map_or("", |e| io_fix(e.kind()))
 }
 
 /// Errors of the gchain library.
@@ -103,11 +112,9 @@ impl Error {
     /// True for a write the disk refused for want of space (a full disk or quota): the
     /// command line then says how to continue once there is room.
     pub fn is_disk_full(&self) -> bool {
-        use std::io::ErrorKind::{QuotaExceeded, StorageFull};
-        let full = |e: &std::io::Error| matches!(e.kind(), StorageFull | QuotaExceeded);
         match self {
-            Error::Io { source, .. } => full(source),
-            Error::Csv { source, .. } => matches!(source.kind(), csv::ErrorKind::Io(e) if full(e)),
+            Error::Io { source, .. } => is_full(source.kind()),
+            Error::Csv { source, .. } => csv_io(source).is_some_and(|e| is_full(e.kind())),
             _ => false,
         }
     }
