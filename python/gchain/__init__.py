@@ -525,16 +525,11 @@ def locate(
             raise ValueError(f"invalid {name}: give two values (lo, hi)")
     d = _gchain.locate(_floats("t", t), _floats("v", v), kw)
     summary = json.loads(d.pop("summary"))
-    found = Located(**summary, **d)
-    if found.misfit > _gchain.MISFIT_WARNING:
+    misfit_warning = d.pop("misfit_warning")
+    if misfit_warning is not None:
         # What the command line logs; here a warning, since a log line would not reach Python.
-        warnings.warn(
-            f"the best candidate leaves {found.misfit:.1f} times the quiet part's noise power: the models "
-            "miss the record by more than its noise (another scheme, step or precision than the record's, "
-            "or a column not fully described), and the intervals are narrower than the record supports",
-            stacklevel=2,
-        )
-    return found
+        warnings.warn(misfit_warning, stacklevel=2)
+    return Located(**summary, **d)
 
 
 def info() -> List[Dict[str, Any]]:

@@ -515,6 +515,7 @@ fn locate<'py>(
         interruptible(py, stop, || search.run(&record, &backend, &gchain::progress::Silent, Some(flag)))?;
     let d = PyDict::new(py);
     d.set_item("summary", serde_json::to_string(&found).expect("results serialise"))?;
+    d.set_item("misfit_warning", found.misfit_warning())?;
     let c = &found.candidates;
     let candidates = PyDict::new(py);
     candidates.set_item("depth", array(py, c.iter().map(|x| x.depth as u64).collect()))?;
@@ -634,7 +635,6 @@ fn rayon_threads() -> usize {
 #[pymodule]
 fn _gchain(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add("GpuError", m.py().get_type::<GpuError>())?;
-    m.add("MISFIT_WARNING", gchain::experiment::locate::MISFIT_WARNING)?;
     m.add_class::<NativeTable>()?;
     m.add_function(wrap_pyfunction!(run, m)?)?;
     m.add_function(wrap_pyfunction!(scatter, m)?)?;

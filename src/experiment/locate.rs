@@ -233,6 +233,23 @@ pub struct Located {
     pub clean_fit: Vec<f64>,
 }
 
+impl Located {
+    /// What to tell the user when the best model misses the record by more than its
+    /// noise ([`MISFIT_WARNING`]): the intervals, which take the misfit as noise, are then
+    /// narrower than the record supports.
+    pub fn misfit_warning(&self) -> Option<String> {
+        (self.misfit > MISFIT_WARNING).then(|| {
+            format!(
+                "the best candidate leaves {:.1} times the quiet part's noise power: the models miss the \
+                 record by more than its noise (another scheme, step or precision than the record's, or a \
+                 column not fully described), and the intervals, which take the misfit as noise, are \
+                 narrower than the record supports",
+                self.misfit
+            )
+        })
+    }
+}
+
 /// `count` grains centred at `depth`: its first grain, as `Impurities::grains` places it.
 fn first_grain(depth: usize, count: usize) -> i64 {
     depth as i64 - (count / 2) as i64
@@ -738,16 +755,7 @@ impl Search<'_> {
             })
             .collect();
         let delta = (chi2_clean - best) * scale;
-        if best / samples > MISFIT_WARNING {
-            log::warn!(
-                "the best candidate leaves {:.1} times the quiet part's noise power: the models miss the \
-                 record by more than its noise (another scheme, step or precision than the record's, or a \
-                 column not fully described), and the intervals, which take the misfit as noise, are \
-                 narrower than the record supports",
-                best / samples
-            );
-        }
-        Ok(Located {
+        let found = Located {
             detected: delta > DETECTION_THRESHOLD,
             depth: bd,
             count: bc,
@@ -764,7 +772,11 @@ impl Search<'_> {
             candidates,
             best_fit,
             clean_fit: self.clean_fit,
-        })
+        };
+        if let Some(warning) = found.misfit_warning() {
+            log::warn!("{warning}");
+        }
+        Ok(found)
     }
 }
 
