@@ -73,6 +73,12 @@ pub trait Real:
     }
 }
 
+/// The largest magnitude in `x` (0 for none): a series' peak |v|, the scale of a
+/// threshold or a floor. A NaN is passed over, as `f64::max` does.
+pub fn max_abs(x: &[f64]) -> f64 {
+    x.iter().fold(0.0, |m: f64, v| m.max(v.abs()))
+}
+
 /// The independent sums of [`lane_sum`].
 pub const LANES: usize = 32;
 

@@ -38,6 +38,7 @@ use crate::experiment::arrival::{carries_linear_waves, Arrivals};
 use crate::integrate::Method;
 use crate::model::{Chain, ChainSpec, Impurities};
 use crate::progress::Progress;
+use crate::real::max_abs;
 use crate::simulate::plan::is_whole_multiple;
 use crate::simulate::{Integration, Observation, RunPlan};
 
@@ -436,7 +437,7 @@ impl Locate {
                 ),
             ));
         }
-        let floor = NOISE_FLOOR * record.v.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+        let floor = NOISE_FLOOR * max_abs(&record.v);
         if noise < floor {
             log::warn!(
                 "the record's quiet part matches the clean column to {noise:.3e} (rms): a record without \

@@ -33,6 +33,7 @@ use crate::error::{Error, Result};
 use crate::experiment::arrival::{carries_linear_waves, Arrivals};
 use crate::experiment::peaks::{extrema, Peak};
 use crate::model::{ChainSpec, Impurities};
+use crate::real::max_abs;
 
 /// How incident and reflected pulses are told apart.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, Serialize, Deserialize)]
@@ -194,10 +195,6 @@ impl ScatterSetup {
     pub fn twin(&self) -> ChainSpec {
         self.spec.without_impurities()
     }
-}
-
-fn max_abs(v: &[f64]) -> f64 {
-    v.iter().fold(0.0f64, |m, x| m.max(x.abs()))
 }
 
 /// First and second extrema of `v` over `range` above `noise` of its largest magnitude there.

@@ -318,7 +318,7 @@ impl Signal {
             }
             Signal::HalfSine { amplitude, duration } => (amplitude.abs(), amplitude.abs() * PI / duration),
             Signal::Samples { t, value, .. } => {
-                let peak = value.iter().fold(0.0, |m: f64, v| m.max(v.abs()));
+                let peak = crate::real::max_abs(value);
                 let slope = t
                     .windows(2)
                     .zip(value.windows(2))

@@ -15,7 +15,7 @@ use serde::Serialize;
 
 use crate::integrate::Method;
 use crate::model::Chain;
-use crate::real::Precision;
+use crate::real::{max_abs, Precision};
 use crate::simulate::cpu;
 use crate::simulate::plan::RunPlan;
 use crate::simulate::record::ChainRecord;
@@ -74,14 +74,13 @@ pub fn pick_chains(chains: &[Chain], k: usize) -> Vec<usize> {
 /// The largest relative deviation of `a` from `reference` over the probes the pulse
 /// reached (peak at least `floor` and 1e-3 of the largest), and how many those are.
 fn deviation(a: &ChainRecord, reference: &ChainRecord, floor: f64) -> (f64, usize) {
-    let peak = |v: &[f64]| v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let largest = reference.probe_v.iter().map(|v| peak(v)).fold(0.0, f64::max);
+    let largest = reference.probe_v.iter().map(|v| max_abs(v)).fold(0.0, f64::max);
     let reached = (1e-3 * largest).max(floor);
     let mut worst: f64 = 0.0;
     let mut compared = 0;
     let len = a.times.len().min(reference.times.len());
     for (x, r) in a.probe_v.iter().zip(&reference.probe_v) {
-        let p = peak(r);
+        let p = max_abs(r);
         if p < reached || p == 0.0 {
             continue;
         }
