@@ -151,7 +151,8 @@ fn a_block_in_a_precompressed_damped_tapered_horizontal_column_is_found_from_the
     let (_guard, dir) = common::scratch("locate-general");
     let flags = "--probe 30 --impurity-count 3 --gravity 0 --precompression 100 --damping 1e-4 --taper 1e-4";
     let args: Vec<&str> = flags.split_whitespace().collect();
-    let o = gchain_locate(&dir, &record_text(&t, &noisy(&v, 0.02 * peak, 7)), &args);
+    let record = record_text(&t, &noisy(&v, 0.02 * peak, 7));
+    let o = gchain_locate(&dir, &record, &args);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let found: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("out").join("locate.json")).unwrap()).unwrap();
@@ -165,7 +166,7 @@ fn a_block_in_a_precompressed_damped_tapered_horizontal_column_is_found_from_the
     // misses the incident pulse by more than the pulse's own size, so the record is refused
     // as another column's rather than searched. The flags reached the model.
     let plain = ["--probe", "30", "--impurity-count", "3", "--depth-range", "40:290"];
-    let o = gchain_locate(&dir.join("plain"), &record_text(&t, &noisy(&v, 0.02 * peak, 7)), &plain);
+    let o = gchain_locate(&dir.join("plain"), &record, &plain);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(err.contains("invalid measured") && err.contains("it is not a record of this column"), "{err}");
