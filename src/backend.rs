@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::gpu::{gpu_supports, AdapterChoice, GpuContext, GpuRun};
 use crate::model::Chain;
 use crate::real::Precision;
-use crate::simulate::{cpu, ChainRecord, RunPlan};
+use crate::simulate::{cpu, ChainRecord, Integration, RunPlan};
 
 /// Which engine ran the chains, as recorded in run.json.
 #[derive(Clone, Debug, PartialEq, Serialize)]
@@ -20,6 +20,18 @@ pub struct BackendInfo {
     pub backend: String,
     /// Adapter name and type for the GPU; the CPU description otherwise.
     pub device: String,
+    /// The contact forces the backend takes for the plan's forces ("auto" resolved on
+    /// this hardware): "small-strain" or "exact". Chains the polynomial does not serve
+    /// (damped, driven, another law, an unloaded contact) keep the exact forms either way.
+    /// A merged run keeps the plan's own forces, which its shards resolved each on theirs.
+    pub forces: String,
+}
+
+impl BackendInfo {
+    /// "cpu: native CPU integrators, 2 threads, exact forces", for a run's summary line.
+    pub fn describe(&self) -> String {
+        format!("{}: {}, {} forces", self.backend, self.device, self.forces)
+    }
 }
 
 /// A backend opened for a plan, and what the user should know about the choice (why
@@ -101,13 +113,20 @@ impl Backend {
         Ok(Chosen { backend, notes })
     }
 
-    pub fn info(&self) -> BackendInfo {
+    /// What run.json records of this backend running `integration`.
+    pub fn info(&self, integration: &Integration) -> BackendInfo {
+        let Integration { method, precision, forces, .. } = *integration;
         match self {
             Backend::Cpu => BackendInfo {
                 backend: "cpu".into(),
                 device: format!("native CPU integrators, {} threads", rayon::current_num_threads()),
+                forces: cpu::forces_taken(method, precision, forces).name().into(),
             },
-            Backend::Gpu(ctx, _) => BackendInfo { backend: "gpu".into(), device: ctx.describe() },
+            Backend::Gpu(ctx, _) => BackendInfo {
+                backend: "gpu".into(),
+                device: ctx.describe(),
+                forces: GpuRun::new(ctx).forces_taken(forces).name().into(),
+            },
         }
     }
 

@@ -64,9 +64,6 @@ pub struct GpuTuning {
     /// Workgroup memory for the halo exchange even where one subgroup holds the chain
     /// ([`GpuRun::workgroup_halo`]).
     pub workgroup_halo: bool,
-    /// The small-strain kernels on any adapter, lavapipe included
-    /// ([`GpuRun::small_strain_kernels`]); by default hardware GPUs only.
-    pub small_strain_kernels: bool,
 }
 
 impl Default for GpuTuning {
@@ -76,7 +73,6 @@ impl Default for GpuTuning {
             grains_per_thread: None,
             force_global: false,
             workgroup_halo: false,
-            small_strain_kernels: false,
         }
     }
 }
@@ -198,7 +194,6 @@ pub fn measure_gpu(
         run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
         run.force_global = tuning.force_global;
         run.workgroup_halo = tuning.workgroup_halo;
-        run.small_strain_kernels |= tuning.small_strain_kernels;
         run
     };
     tuned().run(&prepared, &warm)?;
@@ -434,11 +429,11 @@ pub fn measure_cpu_ensemble(
     ))
 }
 
-/// A measured path's name: `cpu`, `gpu` with the default small-strain forces, `cpu-exact`,
-/// `gpu-exact` with the exact forms everywhere.
+/// A measured path's name: `cpu`, `gpu` with the forces left to the path
+/// ([`Forces::Auto`]), `cpu-small-strain`, `gpu-exact`, ... with the forces named.
 pub fn backend_name(backend: &str, forces: Forces) -> String {
     match forces {
-        Forces::SmallStrain => backend.to_string(),
-        Forces::Exact => format!("{backend}-exact"),
+        Forces::Auto => backend.to_string(),
+        named => format!("{backend}-{}", named.name()),
     }
 }

@@ -6,6 +6,10 @@ mod common;
 use std::path::Path;
 use std::process::{Command, Output};
 
+use gchain::integrate::Method;
+use gchain::model::Forces;
+use gchain::real::Precision;
+
 fn gchain(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_gchain")).args(args).output().expect("gchain runs")
 }
@@ -196,6 +200,9 @@ fn auto_backend_without_a_hardware_gpu_says_so_and_uses_the_cpu() {
         stderr(&o)
     );
     assert_eq!(run_json(&dir)["backend"]["backend"], "cpu");
+    // And which contact forces "auto" took on this processor.
+    let taken = gchain::simulate::cpu::forces_taken(Method::Verlet, Precision::F64, Forces::Auto);
+    assert_eq!(run_json(&dir)["backend"]["forces"], taken.name());
 }
 
 #[test]
@@ -462,6 +469,7 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
         "f32: the exact-force Verlet kernel at 4096 x 2000 reaches",
         "f64: native Verlet on one thread, exact forces, reaches",
         "f64: native Verlet on one thread, small-strain forces, reaches",
+        "f64: native CPU runs on this processor take the",
     ] {
         assert!(table.contains(line), "no {line:?} in:\n{table}");
     }
@@ -473,7 +481,8 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
             .collect()
     };
     // Each path with the exact forces beside the small-strain ones, but for the CPU in
-    // f32, which takes the exact forms either way (and so has no FMA ceiling either).
+    // f32, whose loops no processor measured faster with the polynomial (and so no FMA
+    // ceiling either).
     let expected = |small_strain_cpu: bool| {
         let mut expected: Vec<&str> = vec!["plain-noflush", "plain-loop", "ceiling"];
         if small_strain_cpu {
@@ -481,12 +490,12 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
         }
         for _ in ["verlet", "rk4"] {
             let cpu: &[&str] = if small_strain_cpu {
-                &["cpu-exact", "cpu-exact", "cpu", "cpu"]
+                &["cpu-exact", "cpu-exact", "cpu-small-strain", "cpu-small-strain"]
             } else {
                 &["cpu-exact", "cpu-exact"]
             };
             expected.extend(cpu);
-            expected.extend(["gpu-exact", "gpu", "gpu-exact", "gpu"]);
+            expected.extend(["gpu-exact", "gpu-small-strain", "gpu-exact", "gpu-small-strain"]);
         }
         expected.push("gpu-ceiling");
         expected

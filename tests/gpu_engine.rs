@@ -724,7 +724,8 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
     // literals: GPU and CPU twins agree to the f64 bound (measured on lavapipe: identical
     // probe series, snapshots within 3e-18), and the GPU's small-strain run equals its
     // exact-force run to rounding. Weak and strong pulses, register and global-memory
-    // kernels; taken here on any adapter (by default on hardware GPUs only).
+    // kernels; asked for by name, so taken on any adapter (left to the engine, on
+    // hardware GPUs only).
     let Some(ctx) = gpu() else { return };
     let specs = vec![
         ChainSpec { grains: 700, impulse: 0.05, ..ChainSpec::default() },
@@ -734,8 +735,8 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
         for force_global in [false, true] {
             let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 50, 333], 0.01), Precision::F64);
             plan.observation.snapshot_times = vec![1.0];
+            plan.integration.forces = gchain::model::Forces::SmallStrain;
             let mut run = gpu_run_of(&ctx, 300, force_global);
-            run.small_strain_kernels = true;
             let small = against_cpu_twins(&mut run, &specs, &plan);
             assert!(
                 run.batches.iter().all(|(key, _)| key.small_strain),
@@ -748,6 +749,7 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
                 );
                 assert!(*dev <= 1e-12 && *snap <= 1e-12, "{method} chain {}: {dev:e} / {snap:e}", gpu.chain);
             }
+            // Exact forces asked for, even where the engine would choose the polynomial.
             plan.integration.forces = gchain::model::Forces::Exact;
             let mut run = gpu_run_of(&ctx, 300, force_global);
             run.small_strain_kernels = true;

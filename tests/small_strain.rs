@@ -168,3 +168,26 @@ fn chains_with_an_unloaded_contact_or_another_law_take_the_exact_forces() {
     assert!(hertz.constants_for::<f64>(Forces::SmallStrain).small_strain.is_some());
     assert!(hertz.constants_for::<f64>(Forces::Exact).small_strain.is_none());
 }
+
+#[test]
+fn auto_forces_take_the_polynomial_only_where_it_measured_faster() {
+    // BENCHMARKS.md, "Small-strain forces": the polynomial paid in f64 on an AVX-512 Xeon
+    // and lost on an AVX2 Zen 3 and in f32 on both; forces named are taken as named, but
+    // Bulirsch-Stoer, the reference, keeps the exact forms.
+    use gchain::simulate::cpu::forces_taken;
+    let f64_auto = if gchain::integrate::has_512_bit_vectors() { Forces::SmallStrain } else { Forces::Exact };
+    for method in [Method::Verlet, Method::Rk4] {
+        assert_eq!(forces_taken(method, Precision::F64, Forces::Auto), f64_auto, "{method}");
+        assert_eq!(forces_taken(method, Precision::F32, Forces::Auto), Forces::Exact, "{method}");
+        for precision in [Precision::F32, Precision::F64] {
+            for named in [Forces::SmallStrain, Forces::Exact] {
+                assert_eq!(forces_taken(method, precision, named), named, "{method} {precision}");
+            }
+        }
+    }
+    assert_eq!(forces_taken(Method::Bs, Precision::F64, Forces::SmallStrain), Forces::Exact);
+    // A run honours a name: f32 named small-strain takes the polynomial (its records
+    // differ from the exact forms', by rounding only).
+    let dev = both(&ChainSpec::default(), Method::Verlet, Precision::F32);
+    assert!(dev > 0.0 && dev <= 1e-4, "f32 Verlet small-strain against exact: {dev:e}");
+}

@@ -236,7 +236,7 @@ def run(
     f32_fallback: bool = False,
     verify: int = 0,
     allow_unstable: bool = False,
-    forces: str = "small-strain",
+    forces: str = "auto",
 ) -> Result:
     """Integrates one chain or an ensemble, as ``gchain run`` does.
 
@@ -248,7 +248,8 @@ def run(
     adapter, lavapipe included). ``probes`` are grain numbers, ``snapshot_at`` times of
     whole-chain velocity snapshots (default 5, 10, 15, 20 within ``t_end``). With
     ``verify=K``, K chains are re-run on the CPU reference and compared. ``forces`` is
-    "small-strain" (the polynomial where |u/delta| <= 1/16, the default) or "exact".
+    "small-strain" (the polynomial where |u/delta| <= 1/16), "exact", or "auto" (the
+    default: whichever measured faster on such hardware, the same results to rounding).
 
     General chains (PHYSICS.md, "General chains"; as ``gchain run``'s flags): ``kicks``
     further initial velocities ``[(grain, v), ...]`` beside ``impulse``;

@@ -85,7 +85,7 @@ def run(
     f32_fallback: bool = False,
     verify: int = 0,
     allow_unstable: bool = False,
-    forces: str = "small-strain",
+    forces: str = "auto",
 ) -> Result: ...
 def scatter(
     impurity_depth: Union[Axis, range] = ...,

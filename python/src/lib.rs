@@ -96,7 +96,7 @@ fn method(kw: &Bound<'_, PyDict>) -> PyResult<Method> {
 }
 
 fn forces(kw: &Bound<'_, PyDict>) -> PyResult<Forces> {
-    choice(kw, "forces", &[("small-strain", Forces::SmallStrain), ("exact", Forces::Exact)])
+    choice(kw, "forces", &[Forces::Auto, Forces::SmallStrain, Forces::Exact].map(|f| (f.name(), f)))
 }
 
 fn precision(kw: &Bound<'_, PyDict>) -> PyResult<Precision> {
@@ -596,15 +596,10 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
             rows.push(match (b.as_str(), &ctx) {
                 ("gpu", Some(ctx)) => {
                     let tuning = GpuTuning { steps_per_dispatch: 2000, ..GpuTuning::default() };
-                    measure_gpu(
-                        ctx,
-                        (precision, method, Forces::SmallStrain),
-                        (chains, grains, steps),
-                        tuning,
-                    )?
+                    measure_gpu(ctx, (precision, method, Forces::Auto), (chains, grains, steps), tuning)?
                 }
                 _ => measure_cpu_ensemble(
-                    (precision, method, Forces::SmallStrain),
+                    (precision, method, Forces::Auto),
                     chains,
                     grains,
                     steps,

@@ -68,8 +68,9 @@ pub struct EngineArgs {
     /// Arithmetic precision.
     #[arg(long, value_enum, default_value = "f64")]
     pub precision: PrecisionArg,
-    /// Contact forces: the small-strain polynomial where it covers a contact, or exact.
-    #[arg(long, value_enum, default_value = "small-strain")]
+    /// Contact forces: the small-strain polynomial where it covers a contact, the exact
+    /// forms, or whichever measured faster on this kind of hardware.
+    #[arg(long, value_enum, default_value = "auto")]
     pub forces: ForcesArg,
     #[command(flatten)]
     pub device: DeviceArgs,
@@ -313,13 +314,11 @@ pub struct BenchArgs {
     /// default those use subgroup shuffles, with no barrier).
     #[arg(long)]
     pub workgroup_halo: bool,
-    /// Contact forces of the measured runs (--compare measures both).
-    #[arg(long, value_enum, default_value = "small-strain")]
+    /// Contact forces of the measured runs (--compare measures both); small-strain takes
+    /// the polynomial on any adapter, lavapipe included, where auto leaves a software
+    /// adapter (which evaluates both sides of the branch) the exact forms.
+    #[arg(long, value_enum, default_value = "auto")]
     pub forces: ForcesArg,
-    /// Small-strain forces in the GPU kernels on any adapter, lavapipe included (by default
-    /// hardware GPUs only: a software adapter evaluates both sides of the branch).
-    #[arg(long)]
-    pub small_strain_kernels: bool,
     /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
     #[arg(long)]
     pub adapter: Option<String>,
@@ -368,6 +367,8 @@ pub enum MethodArg {
 
 #[derive(ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ForcesArg {
+    /// Whichever measured faster on this kind of hardware.
+    Auto,
     /// The polynomial of u/delta where |u/delta| <= 1/16, the exact forms elsewhere.
     SmallStrain,
     /// The exact, cancellation-free forms for every contact.
@@ -377,6 +378,7 @@ pub enum ForcesArg {
 impl From<ForcesArg> for gchain::model::Forces {
     fn from(f: ForcesArg) -> Self {
         match f {
+            ForcesArg::Auto => gchain::model::Forces::Auto,
             ForcesArg::SmallStrain => gchain::model::Forces::SmallStrain,
             ForcesArg::Exact => gchain::model::Forces::Exact,
         }
@@ -600,8 +602,10 @@ pub struct RunArgs {
     #[arg(long)]
     pub allow_unstable: bool,
     /// How verlet/rk4 evaluate contact forces: the small-strain polynomial where it covers
-    /// a contact, or the exact forms everywhere (the same error, rounding only).
-    #[arg(long, value_enum, default_value = "small-strain")]
+    /// a contact, the exact forms everywhere (the same error, rounding only), or whichever
+    /// measured faster on this kind of hardware (auto: the polynomial for f64 on CPUs with
+    /// AVX-512 and on hardware GPUs).
+    #[arg(long, value_enum, default_value = "auto")]
     pub forces: ForcesArg,
 }
 

@@ -71,7 +71,6 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                                             grains_per_thread: g,
                                             force_global: a.global_kernel,
                                             workgroup_halo: a.workgroup_halo,
-                                            small_strain_kernels: a.small_strain_kernels,
                                         };
                                         measure_gpu(
                                             ctx,

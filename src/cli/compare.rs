@@ -54,31 +54,28 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         let ceiling = measure_sqrt_div_ceiling(precision, steps(1, grains));
         let per_core_ceiling = ceiling.rate();
         let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling];
-        // The forces the native CPU path takes by default: where that is the exact forms
-        // (f32), its small-strain rows would measure the same code again.
-        let cpu_default = cpu::forces_taken(Method::Verlet, precision, Forces::SmallStrain);
-        let cpu_forces: &[Forces] = match cpu_default {
-            Forces::SmallStrain => &[Forces::Exact, Forces::SmallStrain],
-            Forces::Exact => &[Forces::Exact],
+        // The forces the native CPU path takes by default on this processor, and the
+        // forces measured: both in f64, the exact forms alone in f32, whose CPU loops no
+        // processor measured faster with the polynomial.
+        let cpu_default = cpu::forces_taken(Method::Verlet, precision, Forces::Auto);
+        let cpu_forces: &[Forces] = match precision {
+            Precision::F64 => &[Forces::Exact, Forces::SmallStrain],
+            Precision::F32 => &[Forces::Exact],
         };
         // And the small-strain path's ceiling: one core doing nothing but each grain-step's
         // polynomial, in fused multiply-adds.
-        let per_core_fma_ceiling = match cpu_default {
-            Forces::SmallStrain => {
-                let fma_ceiling = measure_small_strain_ceiling(precision, steps(1, grains));
-                let rate = fma_ceiling.rate();
-                set.push(fma_ceiling);
-                Some(rate)
-            }
-            Forces::Exact => None,
-        };
+        let per_core_fma_ceiling = cpu_forces.contains(&Forces::SmallStrain).then(|| {
+            let fma_ceiling = measure_small_strain_ceiling(precision, steps(1, grains));
+            let rate = fma_ceiling.rate();
+            set.push(fma_ceiling);
+            rate
+        });
         let gpu = gpu.as_ref().filter(|ctx| precision == Precision::F32 || ctx.supports_f64());
         let tuning = GpuTuning {
             steps_per_dispatch: a.steps_per_dispatch,
             grains_per_thread: a.grains_per_thread.first().copied().flatten(),
             force_global: a.global_kernel,
             workgroup_halo: a.workgroup_halo,
-            small_strain_kernels: a.small_strain_kernels,
         };
         for method in [Method::Verlet, Method::Rk4] {
             // Each path with the exact forces (the previous code) beside the small-strain
@@ -142,7 +139,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
             let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
             let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
             let path = match m.backend.as_str() {
-                cpu @ ("cpu" | "cpu-exact") => {
+                cpu if cpu.starts_with("cpu") => {
                     format!("{cpu} x{}", if m.device == cpu_device(threads) { threads } else { 1 })
                 }
                 other => other.to_string(),
@@ -173,11 +170,14 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                 "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
                 100.0 * r / ceiling
             ),
-            None if cpu_default == Forces::Exact => println!(
+            None => println!(
                 "{precision}: native CPU runs keep the exact forms (measured faster there); small-strain rows are the GPU's"
             ),
-            None => {}
         }
+        println!(
+            "{precision}: native CPU runs on this processor take the {} forces by default",
+            cpu_default.name()
+        );
         if let (Some(ceiling), Some((r, timed))) = (gpu_ceiling, gpu_verlet) {
             println!(
                 "{precision}: the exact-force Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",

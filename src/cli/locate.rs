@@ -101,11 +101,11 @@ pub fn execute(c: &LocateConfig, quiet: bool, stop: Arc<AtomicBool>) -> Result<E
     let l = &c.locate;
     let chosen = l.choose_backend(c.backend, c.adapter.as_deref())?;
     crate::cli::notes(quiet, &chosen.notes);
-    let info = chosen.backend.info();
+    let info = chosen.backend.info(&l.integration);
     summary(
         quiet,
         format_args!(
-            "locating a block of {}..{} grains at depth {}..{}, mass {}..{}, from grain {} ({} samples) on {}: {}",
+            "locating a block of {}..{} grains at depth {}..{}, mass {}..{}, from grain {} ({} samples) on {}",
             l.count_range.0,
             l.count_range.1,
             l.depth_range.0,
@@ -114,8 +114,7 @@ pub fn execute(c: &LocateConfig, quiet: bool, stop: Arc<AtomicBool>) -> Result<E
             l.mass_range.1,
             l.probe,
             c.record.t.len(),
-            info.backend,
-            info.device
+            info.describe()
         ),
     );
     let start = std::time::Instant::now();

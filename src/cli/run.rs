@@ -25,19 +25,18 @@ pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<
     gchain::io::prepare_dir(&config.out)?;
     let chosen = config.ensemble.open_backend(&chains)?;
     crate::cli::notes(quiet, &chosen.notes);
-    let info = chosen.backend.info();
+    let info = chosen.backend.info(&config.ensemble.plan.integration);
     let i = &config.ensemble.plan.integration;
     summary(
         quiet,
         format_args!(
-            "{} chain(s), {} {} dt={} t_end={} on {}: {}",
+            "{} chain(s), {} {} dt={} t_end={} on {}",
             chains.len(),
             i.method,
             i.precision,
             i.dt,
             i.t_end,
-            info.backend,
-            info.device
+            info.describe()
         ),
     );
     let bar = Bar::new(quiet);

@@ -25,7 +25,7 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Scat
     let sweep = &c.sweep;
     let chosen = sweep.choose_backend(c.backend, c.adapter.as_deref())?;
     crate::cli::notes(quiet, &chosen.notes);
-    let info = chosen.backend.info();
+    let info = chosen.backend.info(&sweep.integration);
     let points = sweep.points()?.len();
     let shard = if c.shard == Shard::WHOLE {
         String::new()
@@ -35,10 +35,9 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Scat
     summary(
         quiet,
         format_args!(
-            "scatter sweep of {points} point(s){shard} ({} separation) on {}: {}",
+            "scatter sweep of {points} point(s){shard} ({} separation) on {}",
             sweep.separation.name(),
-            info.backend,
-            info.device
+            info.describe()
         ),
     );
     let bar = Bar::new(quiet);

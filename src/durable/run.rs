@@ -68,7 +68,7 @@ impl DurableRun<'_> {
         let records: Vec<ChainRecord> = finished.items.into_values().collect();
         let verification =
             if finished.interrupted { Vec::new() } else { ensemble.verification(chains, &records) };
-        let mut results = ensemble.results(records, backend.info(), wall);
+        let mut results = ensemble.results(records, backend.info(&ensemble.plan.integration), wall);
         results.verification = verification;
         let files = crate::io::write_run(&self.durable.dir, &results, self.durable.format)?;
         Ok(RunOutcome {
@@ -86,7 +86,13 @@ pub fn merge_run(dirs: &[PathBuf], out: &Path, format: Format) -> Result<Vec<Pat
     let (_, records) = merge::<ChainRecord>(dirs, "run", "run.toml", out)?;
     let resolved = ResolvedRun::read(&out.join("run.toml"))?;
     let ensemble = Ensemble::new(&resolved.ensemble)?.plan(resolved.plan);
-    let info = BackendInfo { backend: "merged".into(), device: format!("{} shard folder(s)", dirs.len()) };
+    // The shards may have run on different hardware, each resolving "auto" its own way
+    // (their own run.json says how), so the merged record keeps what the plan asked.
+    let info = BackendInfo {
+        backend: "merged".into(),
+        device: format!("{} shard folder(s)", dirs.len()),
+        forces: ensemble.plan.integration.forces.name().into(),
+    };
     let results = ensemble.results(records.into_values().collect(), info, 0.0);
     crate::io::write_run(out, &results, format)
 }

@@ -154,7 +154,7 @@ impl Ensemble {
         let records = self.run_batch(backend, chains, &all)?;
         let wall = start.elapsed().as_secs_f64();
         let verification = self.verification(chains, &records);
-        let mut results = self.results(records, backend.info(), wall);
+        let mut results = self.results(records, backend.info(&self.plan.integration), wall);
         results.verification = verification;
         Ok(results)
     }

@@ -80,7 +80,7 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
     let json = SweepJson {
         gchain_version: env!("CARGO_PKG_VERSION"),
         git_commit: env!("GCHAIN_GIT_COMMIT"),
-        backend: backend.info(),
+        backend: backend.info(&sweep.integration),
         precision: sweep.integration.precision,
         manifest: &finished.manifest,
         sweep,

@@ -191,7 +191,8 @@ pub struct GpuRun<'a> {
     pub max_chains_per_batch: Option<usize>,
     /// Use the global-memory kernels even for chains that fit in registers.
     pub force_global: bool,
-    /// Whether the kernels take small-strain forces where the plan asks for them. By
+    /// Whether the kernels take small-strain forces where the plan leaves the choice to
+    /// the engine ([`Forces::Auto`]; asked for by name, they are taken on any adapter). By
     /// default only on hardware GPUs: a software adapter (lavapipe) runs a workgroup's
     /// threads as SIMD lanes and evaluates both sides of the per-contact branch, so there
     /// the polynomial costs on top of the exact form (measured 18-35% slower, BENCHMARKS.md);
@@ -297,6 +298,16 @@ impl<'a> GpuRun<'a> {
         }
     }
 
+    /// The forces the kernels take when `asked` is asked for: [`Forces::Auto`] resolved
+    /// by [`GpuRun::small_strain_kernels`], a named one as named.
+    pub fn forces_taken(&self, asked: Forces) -> Forces {
+        match asked {
+            Forces::Auto if self.small_strain_kernels => Forces::SmallStrain,
+            Forces::Auto => Forces::Exact,
+            named => named,
+        }
+    }
+
     /// The most steps one dispatch of `plan` runs: no more than the run has, so the
     /// samples buffer is sized by the run, not by a large `max_steps_per_dispatch`.
     fn steps_per_dispatch(&self, plan: &RunPlan) -> u64 {
@@ -331,17 +342,14 @@ impl<'a> GpuRun<'a> {
         // The general path (velocity- and time-dependent forces) and its damping law.
         let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
         let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
-        // Small-strain forces where the CPU twin takes them (`Chain::constants_for`), on
-        // adapters where they pay; decided once per chain (it reads every static overlap),
-        // not in every comparison of the sort.
+        // Small-strain forces where asked for, or left to the engine on adapters where
+        // they pay, for the chains the CPU twin takes them for (`Chain::constants_for`);
+        // decided once per chain (it reads every static overlap), not in every comparison
+        // of the sort.
+        let asked = self.forces_taken(plan.integration.forces) == Forces::SmallStrain;
         let small_strain: Vec<bool> = chains
             .iter()
-            .map(|c| {
-                self.small_strain_kernels
-                    && plan.integration.forces == Forces::SmallStrain
-                    && c.takes_small_strain()
-                    && SmallStrain::<T>::for_law(c.law).is_some()
-            })
+            .map(|c| asked && c.takes_small_strain() && SmallStrain::<T>::for_law(c.law).is_some())
             .collect();
         order.sort_by_key(|&i| {
             let c = &chains[i];

@@ -17,6 +17,7 @@ use crate::real::Real;
 
 pub use bulirsch_stoer::{BulirschStoer, Tolerance};
 pub use rk4::Rk4;
+pub use simd::has_512_bit_vectors;
 pub use verlet::Verlet;
 
 /// The state of one chain: displacements from equilibrium and velocities, by grain.

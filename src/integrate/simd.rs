@@ -27,7 +27,7 @@ macro_rules! dispatch {
             fn with_avx512(f: impl FnOnce()) {
                 f()
             }
-            if $wide && std::arch::is_x86_feature_detected!("avx512f") {
+            if $wide && $crate::integrate::has_512_bit_vectors() {
                 // SAFETY: the processor supports AVX-512F, checked just above.
                 unsafe {
                     with_avx512(
@@ -58,6 +58,19 @@ macro_rules! dispatch {
 }
 
 pub(crate) use dispatch;
+
+/// Whether this processor has 512-bit vectors (AVX-512F), which [`dispatch!`] takes where
+/// a loop gains from them.
+pub fn has_512_bit_vectors() -> bool {
+    #[cfg(target_arch = "x86_64")]
+    {
+        std::arch::is_x86_feature_detected!("avx512f")
+    }
+    #[cfg(not(target_arch = "x86_64"))]
+    {
+        false
+    }
+}
 
 /// Whether the fixed-step schemes advance `chain` in 512-bit vectors where the processor
 /// has them: the general path and the small-strain pass always (both are bound by their

@@ -141,7 +141,10 @@ impl Chain {
         }
     }
 
-    /// The chain's constants in precision `T`, its forces evaluated as `forces` says.
+    /// The chain's constants in precision `T`, its forces evaluated as `forces` says: the
+    /// polynomial for [`Forces::SmallStrain`] where it serves the chain. Which forces
+    /// [`Forces::Auto`] means is the backend's to decide (`simulate::cpu::forces_taken`),
+    /// so here it takes the exact forms.
     pub fn constants_for<T: Real>(&self, forces: Forces) -> ChainConstants<T> {
         let mut c = self.constants();
         c.small_strain = match forces {

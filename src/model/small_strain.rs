@@ -28,15 +28,21 @@ use crate::model::ContactLaw;
 use crate::real::Real;
 use serde::{Deserialize, Serialize};
 
-/// How the fixed-step schemes evaluate contact forces.
+/// How the fixed-step schemes evaluate contact forces. Both forms give the same results
+/// to rounding; they differ in speed, and which is faster depends on the processor.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Forces {
+    /// Whichever of the two was measured faster on hardware like this: the native CPU
+    /// path takes the polynomial in f64 where the processor has 512-bit vectors and the
+    /// exact forms otherwise (`simulate::cpu::forces_taken`), the GPU kernels take it on
+    /// hardware adapters (`GpuRun::small_strain_kernels`).
+    #[default]
+    Auto,
     /// The polynomial for contacts with `|u/delta| <= r`, the exact form for the rest
     /// (same error: rounding only). p = k/2 and every static overlap positive; other
-    /// chains take the exact forces, and so do Bulirsch-Stoer, f32 on the CPU (measured
-    /// faster with them) and the GPU kernels on software adapters.
-    #[default]
+    /// chains take the exact forces, and so do Bulirsch-Stoer and the GPU kernels on
+    /// software adapters.
     SmallStrain,
     /// The exact, cancellation-free forms of [`crate::model::forces`] for every contact.
     Exact,
@@ -45,6 +51,7 @@ pub enum Forces {
 impl Forces {
     pub fn name(self) -> &'static str {
         match self {
+            Forces::Auto => "auto",
             Forces::SmallStrain => "small-strain",
             Forces::Exact => "exact",
         }

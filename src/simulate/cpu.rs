@@ -85,14 +85,23 @@ enum Stepper<T: Real> {
 }
 
 /// The forces a CPU run with `method` in `precision` evaluates when `asked` is asked for.
-/// Bulirsch-Stoer, the reference, keeps the exact forms; so does f32, whose exact loops
-/// (16 lanes, one pass) measured faster than the blocks of the polynomial in both fixed-step
-/// schemes on the development CPU (BENCHMARKS.md, "Small-strain forces").
+/// Bulirsch-Stoer, the reference, keeps the exact forms. [`Forces::Auto`] takes the
+/// polynomial only in f64 on a processor with 512-bit vectors, the one kind of CPU where
+/// it measured faster: on an AVX-512 Xeon f64 Verlet gained 1.26-1.58x from it (RK4
+/// 1.09-1.13x), while f32 (whose exact loops run 16 lanes in one pass) lost, and on an AVX2
+/// Zen 3, whose square root and division nearly keep up with its fused multiply-adds, f64
+/// Verlet ran 0.97-1.05x (weak pulses) and 0.94x (strong) with it (BENCHMARKS.md, "Forces
+/// chosen by the hardware").
 pub fn forces_taken(method: Method, precision: crate::real::Precision, asked: Forces) -> Forces {
-    if method == Method::Bs || precision == crate::real::Precision::F32 {
-        Forces::Exact
-    } else {
-        asked
+    match asked {
+        _ if method == Method::Bs => Forces::Exact,
+        Forces::Auto
+            if precision == crate::real::Precision::F64 && crate::integrate::has_512_bit_vectors() =>
+        {
+            Forces::SmallStrain
+        }
+        Forces::Auto => Forces::Exact,
+        explicit => explicit,
     }
 }
 
