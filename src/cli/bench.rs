@@ -33,7 +33,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     let targets = &a.grains_per_thread;
     let mut rows: Vec<Measurement> = Vec::new();
     println!(
-        "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10} {:>14} {:>14} {:>10} {:>8}",
+        "{:16} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10} {:>14} {:>14} {:>10} {:>8}",
         "backend",
         "prec",
         "method",
@@ -85,7 +85,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                         };
                         for m in measured {
                             println!(
-                                "{:7} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10.4} {:>14.3e} {:>14} {:>10} {:>8}",
+                                "{:16} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10.4} {:>14.3e} {:>14} {:>10} {:>8}",
                                 m.backend,
                                 m.precision.name(),
                                 m.method.name(),

@@ -34,7 +34,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     let mut rows: Vec<(Measurement, Option<f64>, Option<f64>)> = Vec::new();
     println!("machine: {machine}\ncard: {card}\n");
     println!(
-        "{:13} {:4} {:6} {:>6} {:>6} {:>14} {:>14} {:>12} {:>11}",
+        "{:19} {:4} {:6} {:>6} {:>6} {:>14} {:>14} {:>12} {:>11}",
         "path",
         "prec",
         "method",
@@ -146,7 +146,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
             };
             let f = |x: Option<f64>| x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
             println!(
-                "{:13} {:4} {:6} {:>6} {:>6} {:>14.3e} {:>14} {:>12} {:>11}",
+                "{:19} {:4} {:6} {:>6} {:>6} {:>14.3e} {:>14} {:>12} {:>11}",
                 path,
                 m.precision.name(),
                 m.method.name(),
