@@ -85,6 +85,20 @@ def test_default_run_is_the_paper_fig1_setup_with_its_shape():
     assert abs(e - e[0]).max() / e[0] < 1e-3
 
 
+def test_forces_named_are_taken_and_auto_is_resolved_to_one_of_them():
+    # Both forms give the same records to rounding; info says which one ran.
+    runs = {f: gchain.run(backend="cpu", forces=f, **SMALL) for f in ["auto", "small-strain", "exact"]}
+    assert runs["small-strain"].info["backend"]["forces"] == "small-strain"
+    assert runs["exact"].info["backend"]["forces"] == "exact"
+    taken = runs["auto"].info["backend"]["forces"]
+    assert taken in ("small-strain", "exact")
+    assert np.array_equal(runs["auto"].v, runs[taken].v)
+    peak = np.abs(runs["exact"].v).max()
+    assert 0 < np.abs(runs["small-strain"].v - runs["exact"].v).max() <= 1e-12 * peak
+    with pytest.raises(ValueError, match="invalid forces"):
+        gchain.run(backend="cpu", forces="fast", **SMALL)
+
+
 @pytest.mark.skipif(not has_adapter() and not os.environ.get("GCHAIN_REQUIRE_GPU"), reason="no wgpu adapter")
 def test_gpu_runs_through_lavapipe_and_matches_the_cpu():
     cpu = gchain.run(impulse=[0.1, 1.0], backend="cpu", **SMALL)
