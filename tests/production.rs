@@ -194,19 +194,23 @@ fn command_line_flags_override_the_sweep_file_and_the_resolved_file_is_written()
     let scratch = common::scratch_root();
     let out = scratch.path().join("override");
     let cfg = out.with_extension("toml");
-    std::fs::write(&cfg, "[sweep]\nimpurity_depth = [300, 400]\nimpulse = 1\n[measure]\nnoise = 0.1\n")
-        .unwrap();
+    std::fs::write(
+        &cfg,
+        "[sweep]\nimpurity_depth = [300, 400]\nimpulse = 1\n[measure]\nnoise = 0.1\n[integrator]\nforces = \"small-strain\"\n",
+    )
+    .unwrap();
     ok(gchain()
         .arg("scatter")
         .arg("--config")
         .arg(&cfg)
-        .args(["--impulse", "0.2", "--backend", "cpu", "--out"])
+        .args(["--impulse", "0.2", "--forces", "exact", "--backend", "cpu", "--out"])
         .arg(&out)
         .output()
         .unwrap());
     let resolved = std::fs::read_to_string(out.join("sweep.toml")).unwrap();
     assert!(resolved.contains("impulse = [0.2]"), "{resolved}");
     assert!(resolved.contains("noise = 0.1"), "{resolved}");
+    assert!(resolved.contains("forces = \"exact\""), "{resolved}");
     // The resolved file is itself a valid sweep file that reproduces the run.
     let again = scratch.path().join("override-again");
     ok(gchain()
@@ -460,7 +464,7 @@ fn run_files_set_the_ensemble_and_name_bad_keys_with_their_line() {
     let d = scratch.path().join("runfile");
     std::fs::create_dir_all(&d).unwrap();
     let good = d.join("good.toml");
-    std::fs::write(&good, "[sweep]\nimpulse = [0.1, 1]\ngrains = 300\nimpurity_depth = 100\n[integrator]\nt_end = 1\n[observe]\nprobe = [20]\nsnapshot_at = []\n").unwrap();
+    std::fs::write(&good, "[sweep]\nimpulse = [0.1, 1]\ngrains = 300\nimpurity_depth = 100\n[integrator]\nt_end = 1\nforces = \"small-strain\"\n[observe]\nprobe = [20]\nsnapshot_at = []\n").unwrap();
     let out = d.join("out");
     ok(gchain()
         .args(["run", "--backend", "cpu", "--config"])
@@ -474,11 +478,28 @@ fn run_files_set_the_ensemble_and_name_bad_keys_with_their_line() {
     let chains = std::fs::read_to_string(out.join("chains.csv")).unwrap();
     assert_eq!(chains.lines().count(), 4, "the --impulse flag overrides the file's list: {chains}");
     assert!(chains.lines().nth(1).unwrap().starts_with("0,300,"), "{chains}");
+    let forces_of = |dir: &Path| -> String {
+        let json: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap();
+        json["backend"]["forces"].as_str().unwrap().to_string()
+    };
+    assert_eq!(forces_of(&out), "small-strain", "the file's forces are taken");
+    // And a flag overrides the file's forces as any other key (it was once ignored).
+    let exact = d.join("exact");
+    ok(gchain()
+        .args(["run", "--backend", "cpu", "--forces", "exact", "--config"])
+        .arg(&good)
+        .arg("--out")
+        .arg(&exact)
+        .output()
+        .unwrap());
+    assert_eq!(forces_of(&exact), "exact");
     let bad = d.join("bad.toml");
     for (text, needle) in [
         ("[sweep]\nimpulse = [0.1]\nimpurity_mass = -1\n", "bad.toml:3"),
         ("[observe]\n\nprobe = \"top\"\n", "bad.toml:3"),
         ("[integrator]\nsteps = 4\n", "unknown field `steps`"),
+        ("[integrator]\nforces = \"fast\"\n", "bad.toml:2"),
         ("[sweep]\ngrains = []\n", "invalid grains"),
     ] {
         std::fs::write(&bad, text).unwrap();

@@ -215,6 +215,7 @@ impl RunConfig {
                     "rtol" => p.integration.rtol, flags_plan.integration.rtol;
                     "atol" => p.integration.atol, flags_plan.integration.atol;
                     "t_end" => p.integration.t_end, flags_plan.integration.t_end;
+                    "forces" => p.integration.forces, flags_plan.integration.forces;
                     "allow_unstable" => p.integration.allow_unstable, flags_plan.integration.allow_unstable;
                     "probe" => p.observation.probes, flags_plan.observation.probes;
                     "sample_dt" => p.observation.sample_dt, flags_plan.observation.sample_dt;
@@ -488,6 +489,7 @@ impl ScatterConfig {
                     "method" => sweep.integration.method, flags.integration.method;
                     "dt" => sweep.integration.dt, flags.integration.dt;
                     "precision" => sweep.integration.precision, flags.integration.precision;
+                    "forces" => sweep.integration.forces, flags.integration.forces;
                     "gravity" => sweep.base.gravity, flags.base.gravity;
                     "eta" => sweep.base.eta, flags.base.eta;
                     "grain_mass" => sweep.base.grain_mass, flags.base.grain_mass;

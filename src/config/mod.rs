@@ -14,7 +14,7 @@
 //!
 //! [chain]                                  # eta, gravity, grain_mass; grains, t_end override
 //! [measure]                                # separation ("twin" | "raw"), noise, sample_dt
-//! [integrator]                             # method ("verlet" | "rk4"), dt, precision
+//! [integrator]                             # method ("verlet" | "rk4"), dt, precision, forces
 //! [run]                                    # backend, adapter, out
 //! ```
 //!
@@ -33,6 +33,7 @@ use serde::{Deserialize, Serialize};
 use toml::Spanned;
 
 use crate::error::{Error, Result};
+use crate::model::Forces;
 use crate::real::Precision;
 
 pub use run_file::{
@@ -155,6 +156,20 @@ impl Source<'_> {
             "f64" => Ok(Precision::F64),
             other => self.err("precision", p.span(), format!("{other:?}: use \"f32\" or \"f64\"")),
         }
+    }
+
+    pub(crate) fn forces(&self, f: &Spanned<String>) -> Result<Forces> {
+        let all = [Forces::Auto, Forces::SmallStrain, Forces::Exact];
+        all.into_iter().find(|x| x.name() == f.get_ref()).map_or_else(
+            || {
+                self.err(
+                    "forces",
+                    f.span(),
+                    format!("{:?}: use \"auto\", \"small-strain\" or \"exact\"", f.get_ref()),
+                )
+            },
+            Ok,
+        )
     }
 
     /// A finite number > 0 (or >= 0 with `zero_ok`).

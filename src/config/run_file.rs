@@ -47,6 +47,7 @@ pub struct RunIntegratorSection {
     pub atol: Option<Spanned<f64>>,
     pub t_end: Option<Spanned<f64>>,
     pub precision: Option<Spanned<String>>,
+    pub forces: Option<Spanned<String>>,
     pub allow_unstable: Option<bool>,
 }
 
@@ -242,6 +243,9 @@ fn apply_run_integrator(src: &Source, i: &RunIntegratorSection, mut plan: RunPla
     }
     if let Some(p) = &i.precision {
         plan.integration.precision = src.precision(p)?;
+    }
+    if let Some(f) = &i.forces {
+        plan.integration.forces = src.forces(f)?;
     }
     if let Some(a) = i.allow_unstable {
         plan.integration.allow_unstable = a;

@@ -49,6 +49,7 @@ pub struct IntegratorSection {
     pub method: Option<Spanned<String>>,
     pub dt: Option<Spanned<f64>>,
     pub precision: Option<Spanned<String>>,
+    pub forces: Option<Spanned<String>>,
 }
 
 /// A sweep file as written.
@@ -211,6 +212,9 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
     }
     if let Some(p) = &i.precision {
         sweep.integration.precision = src.precision(p)?;
+    }
+    if let Some(f) = &i.forces {
+        sweep.integration.forces = src.forces(f)?;
     }
     Ok((sweep, file.run.clone()))
 }

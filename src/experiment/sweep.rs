@@ -357,6 +357,7 @@ pub struct ResolvedIntegrator {
     pub method: String,
     pub dt: f64,
     pub precision: String,
+    pub forces: String,
 }
 
 impl ResolvedConfig {
@@ -388,6 +389,7 @@ impl ResolvedConfig {
                 method: s.integration.method.name().into(),
                 dt: s.integration.dt,
                 precision: s.integration.precision.name().into(),
+                forces: s.integration.forces.name().into(),
             },
             general: ResolvedGeneral::of(&s.base),
         }
