@@ -549,6 +549,38 @@ mod tests {
     }
 
     #[test]
+    fn every_flag_a_file_can_also_set_overrides_the_file() {
+        // A flag whose key a run or sweep file may hold must be asked whether it was given,
+        // or the file silently wins over it (as --forces once did). The rest act on their
+        // own: files do not carry them (scatter refuses --kick).
+        let own = [
+            "batch",
+            "config",
+            "f32_fallback",
+            "format",
+            "help",
+            "quiet",
+            "resume",
+            "shard",
+            "verbose",
+            "verify",
+        ];
+        for subcommand in ["run", "scatter"] {
+            let command = Cli::command();
+            let sub = command.find_subcommand(subcommand).unwrap();
+            let ids = asked(subcommand);
+            for arg in sub.get_arguments() {
+                let id = arg.get_id().as_str();
+                let refused = subcommand == "scatter" && id == "kick";
+                assert!(
+                    ids.iter().any(|x| x == id) || own.contains(&id) || refused,
+                    "{subcommand}: --{id} is given with --config but never asked about"
+                );
+            }
+        }
+    }
+
+    #[test]
     fn every_explicit_flag_override_id_is_a_real_clap_id() {
         for subcommand in ["run", "scatter"] {
             let command = Cli::command();
