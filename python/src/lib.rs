@@ -96,7 +96,7 @@ fn method(kw: &Bound<'_, PyDict>) -> PyResult<Method> {
 }
 
 fn forces(kw: &Bound<'_, PyDict>) -> PyResult<Forces> {
-    choice(kw, "forces", &[Forces::Auto, Forces::SmallStrain, Forces::Exact].map(|f| (f.name(), f)))
+    choice(kw, "forces", &Forces::ALL.map(|f| (f.name(), f)))
 }
 
 fn precision(kw: &Bound<'_, PyDict>) -> PyResult<Precision> {

@@ -25,8 +25,8 @@ pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<
     gchain::io::prepare_dir(&config.out)?;
     let chosen = config.ensemble.open_backend(&chains)?;
     crate::cli::notes(quiet, &chosen.notes);
-    let info = chosen.backend.info(&config.ensemble.plan.integration);
     let i = &config.ensemble.plan.integration;
+    let info = chosen.backend.info(i);
     summary(
         quiet,
         format_args!(

@@ -158,18 +158,15 @@ impl Source<'_> {
         }
     }
 
+    /// `forces`, spelled as the flag takes it.
     pub(crate) fn forces(&self, f: &Spanned<String>) -> Result<Forces> {
-        let all = [Forces::Auto, Forces::SmallStrain, Forces::Exact];
-        all.into_iter().find(|x| x.name() == f.get_ref()).map_or_else(
-            || {
-                self.err(
-                    "forces",
-                    f.span(),
-                    format!("{:?}: use \"auto\", \"small-strain\" or \"exact\"", f.get_ref()),
-                )
-            },
-            Ok,
-        )
+        match Forces::ALL.into_iter().find(|x| x.name() == f.get_ref()) {
+            Some(forces) => Ok(forces),
+            None => {
+                let names: Vec<String> = Forces::ALL.iter().map(|x| format!("{:?}", x.name())).collect();
+                self.err("forces", f.span(), format!("{:?}: use {}", f.get_ref(), names.join(", ")))
+            }
+        }
     }
 
     /// A finite number > 0 (or >= 0 with `zero_ok`).

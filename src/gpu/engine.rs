@@ -346,10 +346,10 @@ impl<'a> GpuRun<'a> {
         // they pay, for the chains the CPU twin takes them for (`Chain::constants_for`);
         // decided once per chain (it reads every static overlap), not in every comparison
         // of the sort.
-        let asked = self.forces_taken(plan.integration.forces) == Forces::SmallStrain;
+        let polynomial = self.forces_taken(plan.integration.forces) == Forces::SmallStrain;
         let small_strain: Vec<bool> = chains
             .iter()
-            .map(|c| asked && c.takes_small_strain() && SmallStrain::<T>::for_law(c.law).is_some())
+            .map(|c| polynomial && c.takes_small_strain() && SmallStrain::<T>::for_law(c.law).is_some())
             .collect();
         order.sort_by_key(|&i| {
             let c = &chains[i];

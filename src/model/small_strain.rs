@@ -49,6 +49,10 @@ pub enum Forces {
 }
 
 impl Forces {
+    /// Every choice, in the order the flag lists them.
+    pub const ALL: [Forces; 3] = [Forces::Auto, Forces::SmallStrain, Forces::Exact];
+
+    /// The choice's name, as the flag, the files and the Python keyword spell it.
     pub fn name(self) -> &'static str {
         match self {
             Forces::Auto => "auto",
