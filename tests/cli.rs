@@ -185,6 +185,23 @@ fn list_valued_parameters_run_their_cartesian_product() {
 }
 
 #[test]
+fn info_names_the_forces_auto_takes_on_this_processor() {
+    let o = gchain(&["info"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let taken = |p| gchain::simulate::cpu::forces_taken(Method::Verlet, p, Forces::Auto).name();
+    let line = format!(
+        "--forces auto takes the {} forces in f64, the {} in f32",
+        taken(Precision::F64),
+        taken(Precision::F32)
+    );
+    assert!(
+        String::from_utf8_lossy(&o.stdout).contains(&line),
+        "no {line:?} in {}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+}
+
+#[test]
 fn auto_backend_without_a_hardware_gpu_says_so_and_uses_the_cpu() {
     let o = gchain(&["info"]);
     if String::from_utf8_lossy(&o.stdout).contains("hardware GPU: yes") {

@@ -10,18 +10,8 @@ use gchain::throughput::{
 };
 use gchain::{Precision, Result};
 
+use crate::cli::cpu_model;
 use crate::cli::resolve::BenchConfig;
-
-fn cpu_model() -> String {
-    std::fs::read_to_string("/proc/cpuinfo")
-        .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
-        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
-}
 
 pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     let threads = rayon::current_num_threads();

@@ -1,8 +1,22 @@
-//! `gchain info`: the adapters wgpu sees, their features and the limits that matter here.
+//! `gchain info`: the processor and what `--forces auto` takes on it, the adapters wgpu
+//! sees, their features and the limits that matter here.
 
 use gchain::gpu::context::adapter_summaries;
+use gchain::integrate::{has_512_bit_vectors, Method};
+use gchain::model::Forces;
+use gchain::simulate::cpu::forces_taken;
+use gchain::Precision;
 
 pub fn execute() {
+    let auto = |p: Precision| forces_taken(Method::Verlet, p, Forces::Auto).name();
+    println!(
+        "cpu: {}, {} threads, 512-bit vectors: {}; --forces auto takes the {} forces in f64, the {} in f32",
+        crate::cli::cpu_model(),
+        rayon::current_num_threads(),
+        if has_512_bit_vectors() { "yes" } else { "no" },
+        auto(Precision::F64),
+        auto(Precision::F32)
+    );
     let adapters = adapter_summaries();
     if adapters.is_empty() {
         println!("no wgpu adapters (install a Vulkan driver; for a software one: apt-get install mesa-vulkan-drivers)");

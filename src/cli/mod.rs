@@ -17,6 +17,18 @@ pub mod scatter;
 
 use std::io::IsTerminal;
 
+/// The processor's model name (Linux), or its architecture.
+pub fn cpu_model() -> String {
+    std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
+        })
+        .unwrap_or_else(|| std::env::consts::ARCH.to_string())
+}
+
 /// A summary line on stderr ("wrote ...", "merged ..."), which `--quiet` silences. Errors
 /// and the resume hint of an interrupted run are printed regardless.
 pub fn summary(quiet: bool, message: std::fmt::Arguments) {
