@@ -93,6 +93,8 @@ fn resume_against_a_changed_configuration_is_refused() {
     let o = scatter(&out, &["--impurity-depth", "300,400", "--resume", "--noise", "0.1"]).output().unwrap();
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("refusing to resume"), "{}", stderr(&o));
+    // It names what changed, from the folder's sweep.toml, so the user knows what to set.
+    assert!(stderr(&o).contains("it differs in measure.noise (0.05, now 0.1)"), "{}", stderr(&o));
     // The complete results of the same configuration are reused, not recomputed.
     let o = ok(scatter(&out, &["--impurity-depth", "300,400"]).output().unwrap());
     assert!(stderr(&o).contains("(2 resumed)"), "{}", stderr(&o));

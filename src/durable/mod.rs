@@ -187,10 +187,11 @@ impl Folder {
                 return Err(Error::invalid(
                     "out",
                     format!(
-                        "{} holds the results of another configuration or shard (config {}); choose another --out, \
+                        "{} holds the results of another configuration or shard (config {}){}; choose another --out, \
                          or remove the folder to start over",
                         dir.display(),
-                        &m.config_hash[..12]
+                        &m.config_hash[..12],
+                        differences(&dir.join(config_file), resolved_config)
                     ),
                 ))
             }
@@ -199,14 +200,15 @@ impl Folder {
                     "resume",
                     format!(
                         "refusing to resume: {} holds results of a different configuration or shard (config {}, shard {}/{}; \
-                         now config {}, shard {}/{}); use another --out",
+                         now config {}, shard {}/{}){}; use another --out",
                         dir.display(),
                         &old.config_hash[..12],
                         old.shard.index,
                         old.shard.count,
                         &manifest.config_hash[..12],
                         manifest.shard.index,
-                        manifest.shard.count
+                        manifest.shard.count,
+                        differences(&dir.join(config_file), resolved_config)
                     ),
                 ))
             }
@@ -243,6 +245,56 @@ impl Folder {
         log.write_all(text.as_bytes())
             .and_then(|()| log.sync_data())
             .map_err(|e| Error::io(&self.log_path, e))
+    }
+}
+
+/// Where the configuration a folder holds (`old_file`) and the one now asked for differ,
+/// as ": it differs in plan.integration.forces (\"small-strain\", now \"auto\"), ...", so
+/// that the refusal names what to change to continue it; empty where the file is missing
+/// or unreadable (the refusal stands on the hashes alone).
+fn differences(old_file: &Path, now: &str) -> String {
+    let parse = |text: &str| text.parse::<toml::Table>().ok();
+    let Some((old, now)) = fs::read_to_string(old_file).ok().and_then(|t| parse(&t)).zip(parse(now)) else {
+        return String::new();
+    };
+    let mut found = Vec::new();
+    differing(&toml::Value::Table(old), &toml::Value::Table(now), String::new(), &mut found);
+    const SHOWN: usize = 4;
+    let more = found.len().saturating_sub(SHOWN);
+    let mut said: Vec<String> = found.into_iter().take(SHOWN).collect();
+    if more > 0 {
+        said.push(format!("{more} more"));
+    }
+    if said.is_empty() {
+        String::new()
+    } else {
+        format!(": it differs in {}", said.join(", "))
+    }
+}
+
+/// The dotted keys under `path` whose values differ between `old` and `now`, with both.
+fn differing(old: &toml::Value, now: &toml::Value, path: String, found: &mut Vec<String>) {
+    let key = |k: &str| if path.is_empty() { k.to_string() } else { format!("{path}.{k}") };
+    // Long lists (an axis of many values) are cut: the key is what the user needs.
+    let shown = |v: Option<&toml::Value>| match v.map(|v| v.to_string()) {
+        None => "absent".to_string(),
+        Some(text) if text.chars().count() > 40 => {
+            format!("{}...", text.chars().take(37).collect::<String>())
+        }
+        Some(text) => text,
+    };
+    match (old, now) {
+        (toml::Value::Table(a), toml::Value::Table(b)) => {
+            let keys: std::collections::BTreeSet<&String> = a.keys().chain(b.keys()).collect();
+            for k in keys {
+                match (a.get(k), b.get(k)) {
+                    (Some(x), Some(y)) => differing(x, y, key(k), found),
+                    (x, y) => found.push(format!("{} ({}, now {})", key(k), shown(x), shown(y))),
+                }
+            }
+        }
+        (a, b) if a != b => found.push(format!("{path} ({}, now {})", shown(Some(a)), shown(Some(b)))),
+        _ => {}
     }
 }
 
