@@ -40,9 +40,8 @@ pub enum Forces {
     #[default]
     Auto,
     /// The polynomial for contacts with `|u/delta| <= r`, the exact form for the rest
-    /// (same error: rounding only). p = k/2 and every static overlap positive; other
-    /// chains take the exact forces, and so do Bulirsch-Stoer and the GPU kernels on
-    /// software adapters.
+    /// (same error: rounding only), on any backend and adapter. p = k/2 and every static
+    /// overlap positive; other chains take the exact forces, and so does Bulirsch-Stoer.
     SmallStrain,
     /// The exact, cancellation-free forms of [`crate::model::forces`] for every contact.
     Exact,
