@@ -516,3 +516,44 @@ fn run_files_set_the_ensemble_and_name_bad_keys_with_their_line() {
         assert!(stderr(&o).contains(needle), "{text}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn a_runs_own_record_runs_again_as_a_run_file_and_flags_vary_it() {
+    let scratch = common::scratch_root();
+    let d = scratch.path().join("record");
+    let first = d.join("first");
+    // A general chain, so that the record carries more than the uniform defaults.
+    ok(gchain()
+        .args(["run", "--backend", "cpu", "--grains", "300", "--impurity-depth", "100", "--t-end", "1"])
+        .args(["--kick", "1:0.5,300:-0.2", "--taper", "1e-3", "--damping", "0,1e-3", "--probe", "50"])
+        .arg("--out")
+        .arg(&first)
+        .output()
+        .unwrap());
+    let again = d.join("again");
+    ok(gchain()
+        .args(["run", "--backend", "cpu", "--config"])
+        .arg(first.join("run.toml"))
+        .arg("--out")
+        .arg(&again)
+        .output()
+        .unwrap());
+    assert_eq!(
+        std::fs::read_to_string(first.join("run.toml")).unwrap(),
+        std::fs::read_to_string(again.join("run.toml")).unwrap(),
+        "the record resolves to itself"
+    );
+    same_run_files(&first, &again);
+    let varied = d.join("varied");
+    ok(gchain()
+        .args(["run", "--backend", "cpu", "--damping", "2e-3", "--config"])
+        .arg(first.join("run.toml"))
+        .arg("--out")
+        .arg(&varied)
+        .output()
+        .unwrap());
+    let chains = std::fs::read_to_string(varied.join("chains.csv")).unwrap();
+    assert_eq!(chains.lines().count(), 2, "--damping replaces the record's two values: {chains}");
+    let record = std::fs::read_to_string(varied.join("run.toml")).unwrap();
+    assert!(record.contains("damping = [0.002]") && record.contains("taper = [0.001]"), "{record}");
+}

@@ -21,7 +21,8 @@
 //! Unknown keys, wrong types and impossible values are errors naming the key, the file
 //! and the line. The fully expanded configuration a sweep writes next to its results
 //! (`experiment::sweep::ResolvedConfig`) parses back as a sweep file. Run files
-//! (`gchain run --config`) are read by [`load_run`].
+//! (`gchain run --config`) are read by [`load_run`], which takes a run's own `run.toml`
+//! as well.
 
 pub mod general;
 pub mod run_file;

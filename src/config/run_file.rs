@@ -1,6 +1,7 @@
 //! Run files (`gchain run --config`): sections `[sweep]` (the ensemble's axes, with
 //! `zip`), `[chain]`, `[integrator]`, `[observe]` and `[run]`, applied on top of an
-//! [`EnsembleSpec`] and a [`RunPlan`].
+//! [`EnsembleSpec`] and a [`RunPlan`]. A run's own record (`run.toml`) is read as a run
+//! file too.
 
 use std::path::Path;
 
@@ -9,7 +10,7 @@ use toml::Spanned;
 
 use crate::config::general::GeneralSection;
 use crate::config::{parse, Axis, RunSection, Source};
-use crate::ensemble::EnsembleSpec;
+use crate::ensemble::{EnsembleSpec, ResolvedRun};
 use crate::error::{Error, Result};
 use crate::integrate::Method;
 use crate::model::Bottom;
@@ -86,6 +87,9 @@ pub fn load_run(
     plan: RunPlan,
 ) -> Result<(EnsembleSpec, RunPlan, RunSection)> {
     let text = std::fs::read_to_string(path).map_err(|e| Error::io(path, e))?;
+    if is_run_record(&text) {
+        return record_as_run_file(path, &text);
+    }
     let file: RunFile = parse(path, &text)?;
     let src = Source { path, text: &text };
     let ensemble = apply_run_axes(&src, &file.sweep, ensemble)?;
@@ -97,6 +101,23 @@ pub fn load_run(
         return Err(Error::invalid("config", format!("{}: {e}", path.display())));
     }
     Ok((ensemble, plan, file.run))
+}
+
+/// Whether `text` is a run's own record (`run.toml`: `[ensemble]` and `[plan]`, the
+/// resolved axes and plan) rather than a run file, so that a recorded run can be run
+/// again, or varied by flags, from the file it left.
+fn is_run_record(text: &str) -> bool {
+    text.parse::<toml::Table>().is_ok_and(|t| t.contains_key("ensemble") && t.contains_key("plan"))
+}
+
+/// A run's record as a run file: its ensemble and plan exactly; where to run and the
+/// output folder are not part of the record, so they come from the flags.
+fn record_as_run_file(path: &Path, text: &str) -> Result<(EnsembleSpec, RunPlan, RunSection)> {
+    let record: ResolvedRun = parse(path, text)?;
+    if let Err(e) = record.plan.validate() {
+        return Err(Error::invalid("config", format!("{}: {e}", path.display())));
+    }
+    Ok((record.ensemble, record.plan, RunSection::default()))
 }
 
 fn whole(x: f64) -> bool {
