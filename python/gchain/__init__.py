@@ -365,6 +365,7 @@ def scatter(
     damping_law: str = "hertz",
     drag: float = 0.0,
     drive: Optional[str] = None,
+    forces: str = "auto",
 ) -> Table:
     """A scattering sweep, as ``gchain scatter`` runs it, in memory: one row per point
     with scatter.csv's columns (``d_imp``, ``d``, ``v_i``, ..., ``r11``, ``r22``, ``r21``,
@@ -376,7 +377,7 @@ def scatter(
     general-chain keywords (``gravity``, ``eta``, ``grain_mass``, ``impurity_blocks``,
     ``taper``, ..., ``drive``), as ``gchain scatter``'s flags do; the impurity-free twin
     keeps all of it but the impurity blocks. A horizontal chain (``gravity=0``) needs a
-    ``precompression``.
+    ``precompression``. ``forces`` is as in :func:`run`.
     """
     kw = {
         "impurity_depth": _wholes("impurity_depth", list(impurity_depth) if isinstance(impurity_depth, range) else impurity_depth),
@@ -400,6 +401,7 @@ def scatter(
         "eta": float(eta),
         "grain_mass": float(grain_mass),
         "impurity_blocks": [(int(d), int(c), float(m)) for d, c, m in impurity_blocks],
+        "forces": str(forces),
         **_one_chain(locals()),
     }
     native = _gchain.scatter(kw)
@@ -490,6 +492,7 @@ def locate(
     damping_law: str = "hertz",
     drag: float = 0.0,
     drive: Optional[str] = None,
+    forces: str = "auto",
 ) -> Located:
     """Finds the impurity block buried in a known column from the velocity ``v`` of grain
     ``probe`` at times ``t`` (uniform from 0, the kick), as ``gchain locate`` does: its
@@ -498,7 +501,8 @@ def locate(
 
     The known column takes one value of each of :func:`run`'s general-chain keywords
     (``taper``, ..., ``drive``) but kicks and further blocks, as ``gchain locate``'s flags
-    do. A horizontal column (``gravity=0``) needs a ``precompression``."""
+    do. A horizontal column (``gravity=0``) needs a ``precompression``. ``forces`` is as
+    in :func:`run`."""
     kw = {
         "probe": _wholes("probe", probe)[0],
         "grains": _wholes("grains", grains)[0],
@@ -519,6 +523,7 @@ def locate(
         "backend": str(backend),
         "adapter": adapter,
         "impurity_blocks": [],
+        "forces": str(forces),
         **_one_chain(locals()),
     }
     for name, pair in (("count_range", kw["count_range"]), ("depth_range", kw["depth_range"]), ("mass_range", kw["mass_range"])):

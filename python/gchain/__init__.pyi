@@ -122,6 +122,7 @@ def scatter(
     damping_law: str = "hertz",
     drag: float = 0.0,
     drive: Optional[str] = None,
+    forces: str = "auto",
 ) -> Table: ...
 def fit(table: Union[Table, str, os.PathLike[str]], min_depth: int = 0) -> Table: ...
 class Located:
@@ -177,6 +178,7 @@ def locate(
     damping_law: str = "hertz",
     drag: float = 0.0,
     drive: Optional[str] = None,
+    forces: str = "auto",
 ) -> Located: ...
 def info() -> List[Dict[str, Any]]: ...
 def bench(

@@ -441,6 +441,7 @@ fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
         method: method(kw)?,
         precision: precision(kw)?,
         dt: get(kw, "dt")?,
+        forces: forces(kw)?,
         ..Integration::default()
     };
     let sweep = Sweep {
@@ -501,6 +502,7 @@ fn locate<'py>(
             method: method(kw)?,
             precision: precision(kw)?,
             dt: get(kw, "dt")?,
+            forces: forces(kw)?,
             ..Integration::default()
         },
         coarse_step: get(kw, "coarse_step")?,

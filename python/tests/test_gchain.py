@@ -208,6 +208,21 @@ def test_scatter_takes_the_chain_and_general_keywords_as_the_cli_flags(tmp_path)
         gchain.scatter(impurity_depth=300, impulse=0.01, backend="cpu", gravity=0)
 
 
+def test_scatter_and_locate_take_the_forces_as_the_cli_flag(tmp_path):
+    # A named form is taken as `--forces` takes it (the CLI's row exactly); the two forms
+    # differ by rounding only, so the ratios agree far inside any physical tolerance.
+    cli("scatter", "--impurity-depth", "300", "--impulse", "0.1", "--backend", "cpu", "--forces", "small-strain", "--out", str(tmp_path))
+    row = read_csv(tmp_path / "scatter.csv")[0]
+    rows = {f: gchain.scatter(impurity_depth=300, impulse=0.1, backend="cpu", forces=f) for f in ("small-strain", "exact")}
+    for name in ("r11", "r22", "inc1"):
+        assert float(row[name]) == pytest.approx(rows["small-strain"][name][0], abs=0)
+        assert rows["small-strain"][name][0] == pytest.approx(rows["exact"][name][0], rel=1e-9)
+    with pytest.raises(ValueError, match="invalid forces"):
+        gchain.scatter(impurity_depth=300, impulse=0.1, backend="cpu", forces="fast")
+    with pytest.raises(ValueError, match="invalid forces"):
+        gchain.locate(np.arange(50) * 0.01, np.linspace(0, 1e-3, 50), probe=100, backend="cpu", forces="fast")
+
+
 def test_to_pandas_tables():
     pd = pytest.importorskip("pandas")
     r = gchain.run(impulse=[0.1, 1.0], backend="cpu", **SMALL)
