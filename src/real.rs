@@ -105,6 +105,42 @@ pub fn lane_sum<T: Real>(x: &[T]) -> T {
     total
 }
 
+/// A per-grain array of `values` (the constants, the state and the integrators' scratch),
+/// allocated a little longer than it is so that arrays allocated one after another do
+/// not start at the same offset within a 4 KiB page.
+///
+/// The force passes stream a dozen such arrays at the same index. Where each is a whole
+/// number of pages long (N a multiple of 512 grains in f64, 1024 in f32) the allocator
+/// lays them out one after another at nearly the same page offset, and their accesses at
+/// one index then collide in the low 12 address bits (a store holding up the loads that
+/// seem to match it, or lines sharing one L1 set; the machine we measured on has no
+/// counters to say which): on dev-epyc one damped f64 Verlet chain of 1024 grains ran at
+/// 2.5e8 grain-steps/s against 3.5e8 at 1000 and 1100 grains, and 3.5e8 at 1024 with this
+/// padding (BENCHMARKS.md). The padding makes each allocation step the next one 1088
+/// bytes through the page, which spreads sixteen arrays over distinct offsets whatever N is.
+pub fn stream<T: Copy>(values: impl IntoIterator<Item = T, IntoIter: ExactSizeIterator>) -> Vec<T> {
+    let values = values.into_iter();
+    let mut v = Vec::with_capacity(staggered_capacity::<T>(values.len()));
+    v.extend(values);
+    v
+}
+
+/// `n` zeros as a [`stream`].
+pub fn zeros<T: Real>(n: usize) -> Vec<T> {
+    stream(std::iter::repeat_n(T::zero(), n))
+}
+
+/// The length whose allocation, with the allocator's 16-byte header, advances the next
+/// allocation's page offset by 1088 bytes (17 cache lines).
+fn staggered_capacity<T>(n: usize) -> usize {
+    const PAGE: usize = 4096;
+    const STEP: usize = 1088;
+    let size = std::mem::size_of::<T>().max(1);
+    let stride = n * size + 16;
+    let pad = (STEP + PAGE - stride % PAGE) % PAGE;
+    n + pad.div_ceil(size)
+}
+
 impl Real for f32 {
     const PRECISION: Precision = Precision::F32;
     const TINY: f32 = 1.0842022e-19;
@@ -182,6 +218,23 @@ mod tests {
         for n in [0usize, 1, 31, 32, 33, 63, 1000] {
             let x: Vec<f64> = (1..=n).map(|i| i as f64).collect();
             assert_eq!(lane_sum(&x), (n * (n + 1) / 2) as f64, "n = {n}");
+        }
+    }
+
+    #[test]
+    fn streams_hold_their_values_and_step_the_next_allocation_1088_bytes_through_the_page() {
+        fn check<T: Real>(n: usize) {
+            let v: Vec<T> = stream((0..n).map(|i| T::of(i as f64)));
+            assert_eq!(v.len(), n);
+            assert!(v.iter().enumerate().all(|(i, &x)| x == T::of(i as f64)));
+            let size = std::mem::size_of::<T>();
+            let step = (v.capacity() * size + 16) % 4096;
+            assert!((1088..1088 + size).contains(&step), "n = {n}: {step}");
+            assert_eq!(zeros::<T>(n).capacity(), v.capacity());
+        }
+        for n in [0, 1, 100, 512, 1000, 1024, 2048, 4096, 100_000] {
+            check::<f32>(n);
+            check::<f64>(n);
         }
     }
 

@@ -23,7 +23,7 @@ pub struct Rk4<T> {
 impl<T: Real> Rk4<T> {
     pub fn new(chain: &ChainConstants<T>, dt: f64) -> Rk4<T> {
         let n = chain.grains();
-        let z = || vec![T::zero(); n];
+        let z = || crate::real::zeros(n);
         Rk4 {
             dt: T::of(dt),
             half_dt: T::of(0.5 * dt),
@@ -33,7 +33,7 @@ impl<T: Real> Rk4<T> {
             stage_v: z(),
             stage_psi2: z(),
             stage_v2: z(),
-            force: vec![T::zero(); n + 1],
+            force: crate::real::zeros(n + 1),
             stats: Stats::default(),
         }
     }

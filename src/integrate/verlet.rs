@@ -36,7 +36,9 @@ struct Buffers<T> {
 impl<T: Real> Buffers<T> {
     fn resize(&mut self, n: usize) {
         for b in [&mut self.pred, &mut self.next_psi, &mut self.next_pred] {
-            b.resize(n, T::zero());
+            if b.len() != n {
+                *b = crate::real::zeros(n);
+            }
         }
     }
 }
@@ -44,8 +46,8 @@ impl<T: Real> Buffers<T> {
 impl<T: Real> Verlet<T> {
     pub fn new(chain: &ChainConstants<T>, state: &State<T>, dt: f64) -> Verlet<T> {
         let n = chain.grains();
-        let mut acc = vec![T::zero(); n];
-        let mut force = vec![T::zero(); n + 1];
+        let mut acc = crate::real::zeros(n);
+        let mut force = crate::real::zeros(n + 1);
         let power = chain.dynamics(&state.psi, &state.v, 0.0, &mut force, &mut acc);
         Verlet {
             dt: T::of(dt),

@@ -7,7 +7,7 @@ use crate::model::forces::{ContactLaw, Law};
 use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signal};
 use crate::model::params::{Bottom, ChainSpec};
 use crate::model::small_strain::{Forces, SmallStrain};
-use crate::real::Real;
+use crate::real::{stream, Real};
 
 /// The contact above grain 1 of a chain whose top wall is driven in displacement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -116,11 +116,11 @@ impl Chain {
     /// The initial state: equilibrium, with every kicked grain at its velocity.
     pub fn initial_state<T: Real>(&self) -> (Vec<T>, Vec<T>) {
         let n = self.grains();
-        let mut v = vec![T::zero(); n];
+        let mut v = crate::real::zeros(n);
         for kick in self.spec.all_kicks() {
             v[kick.grain - 1] = T::of(kick.velocity);
         }
-        (vec![T::zero(); n], v)
+        (crate::real::zeros(n), v)
     }
 
     /// The chain's constants in precision `T`.
@@ -130,12 +130,12 @@ impl Chain {
             law: self.law,
             wall: self.has_wall(),
             exponent: T::of(self.spec.exponent),
-            eta: self.eta.iter().map(|&e| T::of(e)).collect(),
-            inv_mass: self.mass.iter().map(|&m| T::of(1.0 / m)).collect(),
-            delta: self.delta.iter().map(|&d| T::of(d)).collect(),
-            sqrt_delta: self.delta.iter().map(|&d| T::of(d.sqrt())).collect(),
-            inv_delta: self.delta.iter().map(|&d| T::of(1.0 / d)).collect(),
-            static_force: self.load.iter().map(|&l| T::of(l)).collect(),
+            eta: stream(self.eta.iter().map(|&e| T::of(e))),
+            inv_mass: stream(self.mass.iter().map(|&m| T::of(1.0 / m))),
+            delta: stream(self.delta.iter().map(|&d| T::of(d))),
+            sqrt_delta: stream(self.delta.iter().map(|&d| T::of(d.sqrt()))),
+            inv_delta: stream(self.delta.iter().map(|&d| T::of(1.0 / d))),
+            static_force: stream(self.load.iter().map(|&l| T::of(l))),
             small_strain: None,
             general,
         }
@@ -179,7 +179,7 @@ impl Chain {
         let drive = self.spec.drive.as_ref().map(|d| (d.end, d.kind, d.signal.clone()));
         GeneralConstants {
             damping_law: d.law,
-            damp: self.eta.iter().map(|&e| damp(e)).collect(),
+            damp: stream(self.eta.iter().map(|&e| damp(e))),
             drag: T::of(d.drag),
             top: self.top.map(|t| Contact {
                 eta: T::of(t.eta),
