@@ -61,6 +61,11 @@ fn bad_inputs_each_get_their_message() {
     assert_rejected(&["--energy-dt", "0"], "invalid energy-dt: must be a finite number > 0, got 0");
     assert_rejected(&["--snapshot-at", "5"], "invalid snapshot-at: time 5 is outside the run");
     assert_rejected(&["--method", "bs", "--rtol", "2"], "invalid rtol");
+    // Below ten rounding units the step size would crawl at the time's resolution.
+    assert_rejected(
+        &["--method", "bs", "--rtol", "1e-20"],
+        "invalid rtol: 1e-20 is below what f64 can resolve",
+    );
     assert_rejected(&["--impulse", "nan"], "invalid impulse: must be finite");
 }
 

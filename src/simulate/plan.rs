@@ -8,6 +8,21 @@ use crate::integrate::{Method, Tolerance};
 use crate::model::{Chain, Drive, Forces};
 use crate::real::Precision;
 
+/// `x` as a message shows it: as written where that is short (0.1, 2.5), else with an
+/// exponent and at most four digits (a tapered chain's last mass 8.292e-14, an rtol
+/// 1e-20, rather than a dozen zeros first).
+fn readable(x: f64) -> String {
+    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
+        return x.to_string();
+    }
+    let text = format!("{x:.3e}");
+    let (mantissa, exponent) = text.split_once('e').expect("an exponent format has an e");
+    format!("{}e{exponent}", mantissa.trim_end_matches('0').trim_end_matches('.'))
+}
+
+/// The tightest relative tolerance Bulirsch-Stoer takes in f64: ten rounding units.
+pub const F64_RTOL_FLOOR: f64 = 10.0 * f64::EPSILON;
+
 /// How to integrate.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Integration {
@@ -149,6 +164,20 @@ impl RunPlan {
                     format!("{} is below what f32 can resolve; use --precision f64 or rtol >= 1e-6", i.rtol),
                 ));
             }
+            // Below ten rounding units the extrapolation's own rounding exceeds the
+            // tolerance: the step size then shrinks towards the time's resolution, where
+            // steps of 1e-15 crawl rather than fail (rtol 1e-20 ran for minutes).
+            if i.rtol < F64_RTOL_FLOOR {
+                return Err(Error::invalid(
+                    "rtol",
+                    format!(
+                        "{} is below what f64 can resolve (ten times its rounding unit); use rtol >= {:.1e} \
+                         (1e-12 is already a tight reference)",
+                        readable(i.rtol),
+                        F64_RTOL_FLOOR
+                    ),
+                ));
+            }
             if let Some(atol) = i.atol {
                 positive("atol", atol, "it defaults to rtol times the chain's largest kick or drive speed")?;
             }
@@ -226,7 +255,7 @@ impl RunPlan {
                         i.dt,
                         limit,
                         i.method,
-                        chain.mass.iter().cloned().fold(f64::INFINITY, f64::min),
+                        readable(chain.mass.iter().cloned().fold(f64::INFINITY, f64::min)),
                         limit * 0.5
                     ),
                 ));
