@@ -137,6 +137,17 @@ fn bulirsch_stoer_tolerance_it_cannot_meet_names_rtol_and_atol_not_the_step() {
     assert_eq!(o.status.code(), Some(1), "{err}");
     assert!(err.contains("step size underflow") && err.contains("loosen --rtol or --atol"), "{err}");
     assert!(!err.contains("--dt") && !err.contains("(grain "), "advice that does not apply: {err}");
+    // -q silences the summaries, not the reason for exit status 1 (a batch job's log).
+    let (_quiet_guard, quiet_dir) = common::scratch("underflow-quiet");
+    let mut args = vec!["-q", "run", "--out", quiet_dir.to_str().unwrap()];
+    args.extend(flags.split_whitespace());
+    let o = gchain(&args);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("gchain: error: integration blew up in chain 0") && err.contains("step size underflow"),
+        "{err}"
+    );
 }
 
 #[test]

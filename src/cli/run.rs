@@ -63,6 +63,7 @@ pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<
         }
         summarise(&done);
     }
+    report_failures(&done.results);
     if done.interrupted {
         eprintln!(
             "gchain: interrupted: {} chain(s) are saved in {}; continue with:\n  {}",
@@ -123,10 +124,15 @@ fn summarise(done: &RunOutcome) {
     if r.chains.len() > shown {
         eprintln!("  ... and {} more chains (see chains.csv, run.json)", r.chains.len() - shown);
     }
+}
+
+/// Each failed chain's cause, printed with or without `-q`: the run exits 1 for it, and a
+/// batch job's log must say why.
+fn report_failures(r: &Results) {
     for c in &r.chains {
         if let Some(f) = &c.failure {
             eprintln!(
-                "{}",
+                "gchain: error: {}",
                 Error::NonFinite { chain: c.chain, time: f.time, grain: f.grain, what: f.what.clone() }
             );
         }
