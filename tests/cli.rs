@@ -67,6 +67,16 @@ fn bad_inputs_each_get_their_message() {
         "invalid rtol: 1e-20 is below what f64 can resolve",
     );
     assert_rejected(&["--impulse", "nan"], "invalid impulse: must be finite");
+    // Refused before any allocation, rather than exhausting memory.
+    assert_rejected(
+        &["--grains", "3000000000"],
+        "invalid grains: 3000000000 grains would take at least 450 GB",
+    );
+    assert_rejected(&["--grains", "4"], "the block is longer than the chain: use --grains 5 or more");
+    assert_rejected(
+        &["--sample-dt", "1.5e-9"],
+        "invalid sample-dt: 1.5e-9 is not a whole multiple of dt = 0.001",
+    );
 }
 
 #[test]

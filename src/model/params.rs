@@ -77,6 +77,10 @@ impl Default for Impurities {
     }
 }
 
+/// The longest chain gchain takes: 1e8 grains, 15 GB or more in f64. Longer ones would
+/// exhaust memory before the first step rather than fail with a message.
+pub const MAX_GRAINS: usize = 100_000_000;
+
 /// One chain: its grains, contacts, impurities and initial impulse.
 ///
 /// Defaults are the seed paper's Fig. 1 setup.
@@ -217,6 +221,17 @@ impl ChainSpec {
                 format!("a chain needs at least 2 grains, got {}; pass --grains 2 or more", self.grains),
             ));
         }
+        if self.grains > MAX_GRAINS {
+            return Err(Error::invalid(
+                "grains",
+                format!(
+                    "{} grains would take at least {:.0} GB (about 150 bytes a grain for its constants, \
+                     state and scheme); a chain has at most {MAX_GRAINS} grains",
+                    self.grains,
+                    self.grains as f64 * 150.0 / 1e9
+                ),
+            ));
+        }
         if !(self.exponent.is_finite() && self.exponent >= 1.0) {
             return Err(Error::invalid(
                 "exponent",
@@ -248,18 +263,21 @@ impl ChainSpec {
             finite_positive("impurity-mass", imp.mass, "impurities in the paper have mass 0.1")?;
             let (first, last) = imp.span();
             if first < 1 || last > self.grains as i64 {
+                let (lo, hi) =
+                    (1 + imp.count / 2, self.grains as i64 - (imp.count as i64 - 1 - (imp.count / 2) as i64));
+                let cure = if (lo as i64) <= hi {
+                    format!("choose a depth between {lo} and {hi}, or a longer chain")
+                } else {
+                    format!(
+                        "the block is longer than the chain: use --grains {} or more, or --impurity-count 0",
+                        imp.count
+                    )
+                };
                 return Err(Error::invalid(
                     "impurity-depth",
                     format!(
-                        "{} impurities around depth {} occupy grains {}..{}, outside the chain 1..{}; \
-                         choose a depth between {} and {} or more grains",
-                        imp.count,
-                        imp.depth,
-                        first,
-                        last,
-                        self.grains,
-                        1 + imp.count / 2,
-                        self.grains as i64 - (imp.count as i64 - 1 - (imp.count / 2) as i64)
+                        "{} impurities around depth {} occupy grains {}..{}, outside the chain 1..{}; {cure}",
+                        imp.count, imp.depth, first, last, self.grains,
                     ),
                 ));
             }

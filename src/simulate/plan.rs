@@ -103,8 +103,10 @@ fn whole_multiple(name: &str, interval: f64, dt: f64) -> Result<()> {
         return Err(Error::invalid(
             name,
             format!(
-                "{interval} is not a whole multiple of dt = {dt}; choose e.g. --{name} {}",
-                dt * steps.round().max(1.0)
+                "{} is not a whole multiple of dt = {}; choose e.g. --{name} {}",
+                readable(interval),
+                readable(dt),
+                readable(dt * steps.round().max(1.0))
             ),
         ));
     }
