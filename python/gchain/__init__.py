@@ -63,6 +63,23 @@ def _wholes(name: str, value: Axis) -> List[int]:
     return out
 
 
+def _tuples(name: str, items: Iterable[Any], form: str, kinds: Sequence[type]) -> List[Tuple[Any, ...]]:
+    """Each item of ``items`` as a tuple of ``kinds`` (the flag ``form`` names them)."""
+    out = []
+    for item in items:
+        try:
+            if len(item) != len(kinds):
+                raise ValueError
+            out.append(tuple(kind(x) for kind, x in zip(kinds, item)))
+        except (TypeError, ValueError):
+            raise ValueError(f"invalid {name}: {item!r} is not {form}") from None
+    return out
+
+
+def _blocks(impurity_blocks: Iterable[Any]) -> List[Tuple[Any, ...]]:
+    return _tuples("impurity_blocks", impurity_blocks, "(depth, count, mass)", (int, int, float))
+
+
 def _names(name: str, value: Union[str, Iterable[str]]) -> List[str]:
     return [value] if isinstance(value, str) else [str(v) for v in value]
 
@@ -273,8 +290,8 @@ def run(
         "diameter": float(diameter),
         "impulse_grain": _wholes("impulse_grain", impulse_grain)[0],
         "bottom": str(bottom),
-        "kicks": [(int(g), float(v)) for g, v in kicks],
-        "impurity_blocks": [(int(d), int(c), float(m)) for d, c, m in impurity_blocks],
+        "kicks": _tuples("kicks", kicks, "(grain, velocity)", (int, float)),
+        "impurity_blocks": _blocks(impurity_blocks),
         "taper": _floats("taper", taper),
         "decoration": _floats("decoration", decoration),
         "disorder": _floats("disorder", disorder),
@@ -400,7 +417,7 @@ def scatter(
         "gravity": float(gravity),
         "eta": float(eta),
         "grain_mass": float(grain_mass),
-        "impurity_blocks": [(int(d), int(c), float(m)) for d, c, m in impurity_blocks],
+        "impurity_blocks": _blocks(impurity_blocks),
         "forces": str(forces),
         **_one_chain(locals()),
     }
