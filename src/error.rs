@@ -2,6 +2,18 @@
 
 use std::path::PathBuf;
 
+/// `x` as a message shows it: as written where that is short (0.1, 2.5), else with an
+/// exponent and at most four digits (a tapered chain's last mass 8.292e-14, an rtol
+/// 1e-20, rather than a dozen zeros first).
+pub(crate) fn readable(x: f64) -> String {
+    if !x.is_finite() || x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
+        return x.to_string();
+    }
+    let text = format!("{x:.3e}");
+    let (mantissa, exponent) = text.split_once('e').expect("an exponent format has an e");
+    format!("{}e{exponent}", mantissa.trim_end_matches('0').trim_end_matches('.'))
+}
+
 /// ` (grain N)`, or nothing for a failure of no grain in particular (grain 0).
 fn at_grain(grain: usize) -> String {
     if grain == 0 {
@@ -126,6 +138,24 @@ pub type Result<T, E = Error> = std::result::Result<T, E>;
 mod tests {
     use super::*;
     use std::io::ErrorKind;
+
+    #[test]
+    fn messages_show_ordinary_numbers_as_written_and_tiny_or_huge_ones_with_four_digits() {
+        for (x, shown) in [
+            (0.0, "0"),
+            (0.1, "0.1"),
+            (2.5, "2.5"),
+            (5657.0, "5657"),
+            (1e-20, "1e-20"),
+            (8.292361160943689e-14, "8.292e-14"),
+            (-1.5e-9, "-1.5e-9"),
+            (3e9, "3e9"),
+            (f64::NAN, "NaN"),
+            (f64::INFINITY, "inf"),
+        ] {
+            assert_eq!(readable(x), shown);
+        }
+    }
 
     #[test]
     fn a_full_disk_says_to_free_space_through_io_and_csv_errors_alike() {

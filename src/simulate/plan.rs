@@ -2,23 +2,11 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::error::{Error, Result};
+use crate::error::{readable, Error, Result};
 use crate::integrate::stability::stable_dt_limit;
 use crate::integrate::{Method, Tolerance};
 use crate::model::{Chain, Drive, Forces};
 use crate::real::Precision;
-
-/// `x` as a message shows it: as written where that is short (0.1, 2.5), else with an
-/// exponent and at most four digits (a tapered chain's last mass 8.292e-14, an rtol
-/// 1e-20, rather than a dozen zeros first).
-fn readable(x: f64) -> String {
-    if x == 0.0 || (1e-3..1e6).contains(&x.abs()) {
-        return x.to_string();
-    }
-    let text = format!("{x:.3e}");
-    let (mantissa, exponent) = text.split_once('e').expect("an exponent format has an e");
-    format!("{}e{exponent}", mantissa.trim_end_matches('0').trim_end_matches('.'))
-}
 
 /// The tightest relative tolerance Bulirsch-Stoer takes in f64: ten rounding units.
 pub const F64_RTOL_FLOOR: f64 = 10.0 * f64::EPSILON;
