@@ -167,6 +167,28 @@ fn unwritable_output_folder_is_refused_before_work_starts() {
     assert!(stderr(&o).contains("/proc/gchain-cannot-write-here"), "{}", stderr(&o));
 }
 
+#[test]
+fn an_output_path_that_is_a_file_is_refused_naming_out() {
+    let (_guard, dir) = common::scratch("out-is-a-file");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("results");
+    std::fs::write(&file, "not a folder").unwrap();
+    for command in ["run", "scatter"] {
+        let mut args = vec![command, "--out", file.to_str().unwrap(), "--t-end", "0.1", "--backend", "cpu"];
+        if command == "scatter" {
+            args.extend(["--impurity-depth", "300"]);
+        }
+        let o = gchain(&args);
+        assert_eq!(o.status.code(), Some(2), "{command}: {}", stderr(&o));
+        assert!(
+            stderr(&o).contains("invalid out:") && stderr(&o).contains("is a file, not a folder"),
+            "{}",
+            stderr(&o)
+        );
+    }
+    assert_eq!(std::fs::read_to_string(&file).unwrap(), "not a folder", "the file is left as it was");
+}
+
 fn run_json(dir: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(dir.join("run.json")).unwrap()).unwrap()
 }

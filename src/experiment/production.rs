@@ -54,6 +54,8 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
     let config = ResolvedConfig::of(sweep).to_toml();
     let setups = sweep.setups()?;
     let job = Job { kind: "scatter", config_file: "sweep.toml", config: &config, items: setups.len() };
+    // The folder first, so that an --out that cannot be one is named as such.
+    crate::io::prepare_dir(&durable.dir)?;
     let series_dir = durable.dir.join("series");
     std::fs::create_dir_all(&series_dir).map_err(|e| crate::Error::io(&series_dir, e))?;
     let per_point = if sweep.separation == Separation::Twin { 2.0 } else { 1.0 };

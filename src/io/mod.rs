@@ -45,6 +45,15 @@ impl Format {
 
 /// Checks that `dir` can be created and written, before any work starts.
 pub fn prepare_dir(dir: &Path) -> Result<()> {
+    if dir.exists() && !dir.is_dir() {
+        return Err(Error::invalid(
+            "out",
+            format!(
+                "{} is a file, not a folder; choose another --out (a folder is made if missing)",
+                dir.display()
+            ),
+        ));
+    }
     fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let probe = dir.join(".gchain-write-test");
     File::create(&probe).and_then(|mut f| f.write_all(b"ok")).map_err(|e| Error::io(&probe, e))?;
