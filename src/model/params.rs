@@ -440,7 +440,8 @@ impl ChainSpec {
                 return Err(Error::invalid(
                     "impurity-block",
                     format!(
-                        "{} grains around depth {} occupy grains {first}..{last}, outside the chain 1..{}",
+                        "{} grains around depth {} occupy grains {first}..{last}, outside the chain 1..{}; \
+                         move the block inside the chain or lengthen it",
                         b.count, b.depth, self.grains
                     ),
                 ));
