@@ -64,7 +64,8 @@ def _wholes(name: str, value: Axis) -> List[int]:
 
 
 def _tuples(name: str, items: Iterable[Any], form: str, kinds: Sequence[type]) -> List[Tuple[Any, ...]]:
-    """Each item of ``items`` as a tuple of ``kinds`` (the flag ``form`` names them)."""
+    """Each item of ``items`` as a tuple of ``kinds``; an item of another shape raises,
+    naming the shape expected (``form``)."""
     out = []
     for item in items:
         try:

@@ -306,11 +306,11 @@ impl Locate {
         }
         let n = self.chain.grains;
         if self.probe < 1 || self.probe > n {
-            return Err(Error::invalid("probe", format!(
-                    "grain {} is outside the chain 1..{n}; the probe is the grain the record was measured at, \
-                     numbered from the top",
-                    self.probe
-                )));
+            let cure = "the probe is the grain the record was measured at, numbered from the top";
+            return Err(Error::invalid(
+                "probe",
+                format!("grain {} is outside the chain 1..{n}; {cure}", self.probe),
+            ));
         }
         let (lo, hi) = self.depth_range;
         let (clo, chi) = self.count_range;
