@@ -169,9 +169,8 @@ fn unwritable_output_folder_is_refused_before_work_starts() {
 
 #[test]
 fn an_output_path_that_is_a_file_is_refused_naming_out() {
-    let (_guard, dir) = common::scratch("out-is-a-file");
-    std::fs::create_dir_all(&dir).unwrap();
-    let file = dir.join("results");
+    let root = common::scratch_root();
+    let file = root.path().join("results");
     std::fs::write(&file, "not a folder").unwrap();
     for command in ["run", "scatter"] {
         let mut args = vec![command, "--out", file.to_str().unwrap(), "--t-end", "0.1", "--backend", "cpu"];
