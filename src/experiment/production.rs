@@ -54,10 +54,7 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
     let config = ResolvedConfig::of(sweep).to_toml();
     let setups = sweep.setups()?;
     let job = Job { kind: "scatter", config_file: "sweep.toml", config: &config, items: setups.len() };
-    // The folder first, so that an --out that cannot be one is named as such.
-    crate::io::prepare_dir(&durable.dir)?;
     let series_dir = durable.dir.join("series");
-    std::fs::create_dir_all(&series_dir).map_err(|e| crate::Error::io(&series_dir, e))?;
     let per_point = if sweep.separation == Separation::Twin { 2.0 } else { 1.0 };
     let scatter = durable.dir.join("scatter.csv");
     let finished = durable.drive(
@@ -66,6 +63,9 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
         |i| point_hash(sweep, &setups[i]),
         |todo| sweep.groups(&setups, todo),
         |group| {
+            // Made here, once the durable folder is open (and checked, and not refused):
+            // before it, an --out that is a file failed as `series: Not a directory`.
+            std::fs::create_dir_all(&series_dir).map_err(|e| crate::Error::io(&series_dir, e))?;
             let mut items = Vec::new();
             let mut grain_steps = 0.0;
             for (i, row, series) in sweep.run_group(backend, &setups, group)? {
