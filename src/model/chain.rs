@@ -7,7 +7,7 @@ use crate::model::forces::{ContactLaw, Law};
 use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signal};
 use crate::model::params::{Bottom, ChainSpec};
 use crate::model::small_strain::{Forces, SmallStrain};
-use crate::real::{stream, Real};
+use crate::real::{stream, zeros, Real};
 
 /// The contact above grain 1 of a chain whose top wall is driven in displacement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -116,11 +116,11 @@ impl Chain {
     /// The initial state: equilibrium, with every kicked grain at its velocity.
     pub fn initial_state<T: Real>(&self) -> (Vec<T>, Vec<T>) {
         let n = self.grains();
-        let mut v = crate::real::zeros(n);
+        let mut v = zeros(n);
         for kick in self.spec.all_kicks() {
             v[kick.grain - 1] = T::of(kick.velocity);
         }
-        (crate::real::zeros(n), v)
+        (zeros(n), v)
     }
 
     /// The chain's constants in precision `T`.
