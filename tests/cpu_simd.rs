@@ -5,7 +5,7 @@
 mod common;
 
 use gchain::integrate::{FixedStep, Rk4, State, Verlet};
-use gchain::model::{ChainConstants, ChainSpec};
+use gchain::model::{ChainConstants, ChainSpec, ForceScratch};
 use gchain::Real;
 
 fn compare<T: Real>() {
@@ -272,8 +272,8 @@ fn rk4_fused_passes_equal_the_textbook_stage_order_bit_for_bit() {
 fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2) = (T::of(dt), T::of(0.5 * dt));
-    let (mut g, mut a, mut pred) = (vec![T::zero(); n + 1], vec![T::zero(); n], vec![T::zero(); n]);
-    let mut last = c.dynamics(&s.psi, &s.v, 0.0, &mut g, &mut a);
+    let (mut scratch, mut a, mut pred) = (ForceScratch::default(), vec![T::zero(); n], vec![T::zero(); n]);
+    let mut last = c.dynamics(&s.psi, &s.v, 0.0, &mut scratch, &mut a);
     for step in 1..=steps {
         for j in 0..n {
             s.v[j] += h2 * a[j];
@@ -281,7 +281,7 @@ fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt:
             pred[j] = s.v[j] + h2 * a[j];
         }
         // Times in the scheme's precision's dt, as the integrators take them.
-        let power = c.dynamics(&s.psi, &pred, step as f64 * h.f64(), &mut g, &mut a);
+        let power = c.dynamics(&s.psi, &pred, step as f64 * h.f64(), &mut scratch, &mut a);
         for (v, &a) in s.v.iter_mut().zip(&a) {
             *v += h2 * a;
         }
@@ -295,21 +295,21 @@ fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt:
 fn textbook_general_rk4<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2, h6, two) = (T::of(dt), T::of(0.5 * dt), T::of(dt / 6.0), T::of(2.0));
-    let mut g = vec![T::zero(); n + 1];
+    let mut scratch = ForceScratch::default();
     let mut a = [vec![T::zero(); n], vec![T::zero(); n], vec![T::zero(); n], vec![T::zero(); n]];
     for step in 0..steps {
         let t = step as f64 * h.f64();
         let (psi, v) = (s.psi.clone(), s.v.clone());
-        let p1 = c.dynamics(&psi, &v, t, &mut g, &mut a[0]);
+        let p1 = c.dynamics(&psi, &v, t, &mut scratch, &mut a[0]);
         let sp: Vec<T> = (0..n).map(|j| psi[j] + h2 * v[j]).collect();
         let sv: Vec<T> = (0..n).map(|j| v[j] + h2 * a[0][j]).collect();
-        let p2 = c.dynamics(&sp, &sv, t + h2.f64(), &mut g, &mut a[1]);
+        let p2 = c.dynamics(&sp, &sv, t + h2.f64(), &mut scratch, &mut a[1]);
         let sp: Vec<T> = (0..n).map(|j| psi[j] + h2 * (v[j] + h2 * a[0][j])).collect();
         let sv: Vec<T> = (0..n).map(|j| v[j] + h2 * a[1][j]).collect();
-        let p3 = c.dynamics(&sp, &sv, t + h2.f64(), &mut g, &mut a[2]);
+        let p3 = c.dynamics(&sp, &sv, t + h2.f64(), &mut scratch, &mut a[2]);
         let sp: Vec<T> = (0..n).map(|j| psi[j] + h * (v[j] + h2 * a[1][j])).collect();
         let sv: Vec<T> = (0..n).map(|j| v[j] + h * a[2][j]).collect();
-        let p4 = c.dynamics(&sp, &sv, t + h.f64(), &mut g, &mut a[3]);
+        let p4 = c.dynamics(&sp, &sv, t + h.f64(), &mut scratch, &mut a[3]);
         for j in 0..n {
             let (x2, x3, x4) = (v[j] + h2 * a[0][j], v[j] + h2 * a[1][j], v[j] + h * a[2][j]);
             s.psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();

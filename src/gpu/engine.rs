@@ -834,16 +834,16 @@ fn pack<T: Real>(
                 }
             }
             let (psi, v) = chain.initial_state::<T>();
-            let mut g = vec![T::zero(); n + 1];
+            let mut scratch = crate::model::ForceScratch::default();
             let mut acc = vec![T::zero(); n];
-            let power = k.dynamics(&psi, &v, 0.0, &mut g, &mut acc);
+            let power = k.dynamics(&psi, &v, 0.0, &mut scratch, &mut acc);
             state[..n].copy_from_slice(&psi);
             state[np..][..n].copy_from_slice(&v);
             state[2 * np..][..n].copy_from_slice(&acc);
             if state_rows > 3 {
                 // The power taken at t = 0, which the trapezoidal work starts from, summed
                 // per thread in the order the thread meets its grains.
-                for (j, &p) in g[..n].iter().enumerate() {
+                for (j, &p) in scratch.power[..n].iter().enumerate() {
                     state[4 * np + key.thread_slot(j)] += p;
                 }
             }

@@ -19,7 +19,7 @@
 
 use crate::integrate::{State, Stats};
 use crate::model::chain::Power;
-use crate::model::ChainConstants;
+use crate::model::{ChainConstants, ForceScratch};
 use crate::real::Real;
 
 const KMAX: usize = 8;
@@ -74,7 +74,7 @@ pub struct BulirschStoer<T> {
     /// Time at `y0`.
     t0: f64,
     acc: Vec<T>,
-    force: Vec<T>,
+    scratch: ForceScratch<T>,
     stats: Stats,
 }
 
@@ -116,7 +116,7 @@ impl<T: Real> BulirschStoer<T> {
             power0: Power::default(),
             t0: 0.0,
             acc: z(grains),
-            force: z(grains + 1),
+            scratch: ForceScratch::default(),
             stats: Stats::default(),
         }
     }
@@ -192,7 +192,7 @@ impl<T: Real> BulirschStoer<T> {
         for m in 1..steps {
             let t = self.t0 + big_h * m as f64 / steps as f64;
             let (psi, v) = self.z_cur[..2 * n].split_at(n);
-            let power = chain.dynamics(psi, v, t, &mut self.force, &mut self.acc);
+            let power = chain.dynamics(psi, v, t, &mut self.scratch, &mut self.acc);
             let (zp, zc, acc) = (&mut self.z_prev, &self.z_cur, &self.acc);
             for i in 0..n {
                 zp[i] += two_h * zc[n + i];
@@ -247,7 +247,7 @@ impl<T: Real> BulirschStoer<T> {
     ) -> Result<f64, BsFailure> {
         let n = self.n;
         let (psi, v) = self.y0[..2 * n].split_at(n);
-        self.power0 = chain.dynamics(psi, v, t, &mut self.force, &mut self.acc0);
+        self.power0 = chain.dynamics(psi, v, t, &mut self.scratch, &mut self.acc0);
         self.t0 = t;
         self.stats.force_evaluations += 1;
         let mut hopt = [0.0f64; IMAX];

@@ -2,9 +2,10 @@
 //! `rk4` kernel: the stage arithmetic below is the kernel's, term for term.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
+use crate::model::chain::AHEAD;
 use crate::model::forces::Law;
-use crate::model::ChainConstants;
-use crate::real::Real;
+use crate::model::{ChainConstants, ForceScratch};
+use crate::real::{Precision, Real};
 
 pub struct Rk4<T> {
     dt: T,
@@ -12,11 +13,11 @@ pub struct Rk4<T> {
     sixth_dt: T,
     stage_psi: Vec<T>,
     a: [Vec<T>; 3],
-    /// The general path's stage velocities, a second stage buffer and force scratch.
+    /// The general path's stage velocities, a second stage buffer and the passes' arrays.
     stage_v: Vec<T>,
     stage_psi2: Vec<T>,
     stage_v2: Vec<T>,
-    force: Vec<T>,
+    scratch: ForceScratch<T>,
     stats: Stats,
 }
 
@@ -33,7 +34,7 @@ impl<T: Real> Rk4<T> {
             stage_v: z(),
             stage_psi2: z(),
             stage_v2: z(),
-            force: crate::real::zeros(n + 1),
+            scratch: ForceScratch::default(),
             stats: Stats::default(),
         }
     }
@@ -85,7 +86,14 @@ impl<T: Real> Rk4<T> {
         crate::model::forces::with_law!(chain, law => {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
-                self.rk4_general_step(chain, rest::moving(r, reach, n), state, t, law);
+                let moving = rest::moving(r, reach, n);
+                // Staged in f64 only: measured on dev-epyc, f32 damped RK4 ran 13% slower
+                // staged, f64 as fast, and unstaged f64 5% slower (BENCHMARKS.md).
+                if T::PRECISION == Precision::F64 {
+                    self.rk4_general_step::<_, AHEAD>(chain, moving, state, t, law);
+                } else {
+                    self.rk4_general_step::<_, 0>(chain, moving, state, t, law);
+                }
                 r = rest::advanced(r, reach, n, &state.psi, &state.v);
             }
         })
@@ -98,7 +106,7 @@ impl<T: Real> Rk4<T> {
     /// once the contact below a grain is done. A pass reads the stage it was given, so
     /// the stages alternate between two buffers.
     #[inline(always)]
-    fn rk4_general_step<L: Law<T>>(
+    fn rk4_general_step<L: Law<T>, const A: usize>(
         &mut self,
         chain: &ChainConstants<T>,
         moving: usize,
@@ -114,13 +122,13 @@ impl<T: Real> Rk4<T> {
         let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
         let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
         let (sp2, sv2) = (&mut self.stage_psi2[..n], &mut self.stage_v2[..n]);
-        let g = &mut self.force;
+        let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let p1 = chain.for_each_general_acceleration(
+        let p1 = chain.for_each_general_acceleration::<_, A>(
             general,
             (psi, v),
             t,
-            g,
+            scratch,
             law,
             #[inline(always)]
             |j, a| {
@@ -129,11 +137,11 @@ impl<T: Real> Rk4<T> {
                 sv[j] = v[j] + h2 * a;
             },
         );
-        let p2 = chain.for_each_general_acceleration(
+        let p2 = chain.for_each_general_acceleration::<_, A>(
             general,
             (sp, sv),
             t + h2.f64(),
-            g,
+            scratch,
             law,
             #[inline(always)]
             |j, a| {
@@ -142,11 +150,11 @@ impl<T: Real> Rk4<T> {
                 sv2[j] = v[j] + h2 * a;
             },
         );
-        let p3 = chain.for_each_general_acceleration(
+        let p3 = chain.for_each_general_acceleration::<_, A>(
             general,
             (sp2, sv2),
             t + h2.f64(),
-            g,
+            scratch,
             law,
             #[inline(always)]
             |j, a| {
@@ -156,11 +164,11 @@ impl<T: Real> Rk4<T> {
             },
         );
         let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let p4 = chain.for_each_general_acceleration(
+        let p4 = chain.for_each_general_acceleration::<_, A>(
             general,
             (sp, sv),
             t + h.f64(),
-            g,
+            scratch,
             law,
             #[inline(always)]
             |j, a4| {

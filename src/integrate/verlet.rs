@@ -1,8 +1,8 @@
 //! Fixed-step velocity Verlet (kick-drift-kick). CPU twin of the `verlet` kernel.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::Power;
-use crate::model::ChainConstants;
+use crate::model::chain::{Power, AHEAD};
+use crate::model::{ChainConstants, ForceScratch};
 use crate::real::Real;
 
 /// Velocity Verlet with step `dt`. It keeps the accelerations of the current state, so
@@ -17,9 +17,9 @@ pub struct Verlet<T> {
     dt: T,
     half_dt: T,
     acc: Vec<T>,
-    /// The general path's: power at the last evaluation, and force scratch.
+    /// The general path's: power at the last evaluation, and the passes' arrays.
     power: Power,
-    force: Vec<T>,
+    scratch: ForceScratch<T>,
     general: Buffers<T>,
     stats: Stats,
 }
@@ -47,14 +47,14 @@ impl<T: Real> Verlet<T> {
     pub fn new(chain: &ChainConstants<T>, state: &State<T>, dt: f64) -> Verlet<T> {
         let n = chain.grains();
         let mut acc = crate::real::zeros(n);
-        let mut force = crate::real::zeros(n + 1);
-        let power = chain.dynamics(&state.psi, &state.v, 0.0, &mut force, &mut acc);
+        let mut scratch = ForceScratch::default();
+        let power = chain.dynamics(&state.psi, &state.v, 0.0, &mut scratch, &mut acc);
         Verlet {
             dt: T::of(dt),
             half_dt: T::of(0.5 * dt),
             acc,
             power,
-            force,
+            scratch,
             general: Buffers::default(),
             stats: Stats { force_evaluations: 1, ..Stats::default() },
         }
@@ -101,7 +101,7 @@ impl<T: Real> Verlet<T> {
                 let v = &mut state.v[..moving];
                 let power = if s < steps {
                     let (next_psi, next_pred) = (&mut scratch.next_psi[..moving], &mut scratch.next_pred[..moving]);
-                    let power = chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration::<_, AHEAD>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let closing = v[j] + h * a;
                         v[j] = closing + h * a;
                         next_psi[j] = (psi[j] + dt * v[j]).flush_tiny();
@@ -113,7 +113,7 @@ impl<T: Real> Verlet<T> {
                     power
                 } else {
                     let acc = &mut self.acc[..moving];
-                    chain.for_each_general_acceleration(general, (psi, pred), t, &mut self.force, law, #[inline(always)] |j, a| {
+                    chain.for_each_general_acceleration::<_, AHEAD>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         acc[j] = a;
                         v[j] += h * a;
                     })

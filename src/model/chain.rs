@@ -240,6 +240,46 @@ pub struct Power {
     pub drive: f64,
 }
 
+/// What the force passes write besides the accelerations, kept by their callers from
+/// pass to pass: the contact forces and, for a general chain, the power taken at each
+/// grain and the roots its pass takes ahead of the contacts it completes.
+#[derive(Clone, Debug, Default)]
+pub struct ForceScratch<T> {
+    /// `g[k]`, the dynamic force of contact k (1-based), as
+    /// [`ChainConstants::contact_forces`] writes them: N + 1 entries, `g[0]` the top's.
+    /// A general pass leaves each contact's total force here, damper included.
+    pub forces: Vec<T>,
+    /// The power the dampers and drag take at each grain (its contact below, its drag and,
+    /// for the first grain, a driven top wall's damper) at the last general pass; empty
+    /// for a conservative chain.
+    pub power: Vec<T>,
+    /// [`Law::root`] of each contact's overlap, by the grain above it.
+    roots: Vec<T>,
+}
+
+impl<T: Real> ForceScratch<T> {
+    /// Sizes the arrays for `chain`; the passes call it, and find them sized after the
+    /// first.
+    #[inline(always)]
+    fn fit(&mut self, chain: &ChainConstants<T>) {
+        let n = chain.grains();
+        let general = if chain.general.is_some() { n } else { 0 };
+        for (b, len) in [(&mut self.forces, n + 1), (&mut self.power, general), (&mut self.roots, general)] {
+            if b.len() != len {
+                *b = crate::real::zeros(len);
+            }
+        }
+    }
+}
+
+/// How many contacts ahead of the grain it updates the general pass divides (and twice
+/// as many, takes the root): the square root and division, tens of cycles each, are then
+/// done by the time their force is needed, instead of holding up the grains' updates
+/// queued behind them (BENCHMARKS.md, "Damped chains: the force ahead of the update").
+/// The vectoriser takes vectors no wider than this distance, so it is the widest there
+/// is (16 lanes: f32 at 512 bits); 8 ran as fast in f64 at 256 bits.
+pub const AHEAD: usize = 16;
+
 /// One contact's constants, as [`damped_force`] takes them.
 #[derive(Clone, Copy, Debug)]
 pub struct Contact<T> {
@@ -483,15 +523,22 @@ impl<T: Real> ChainConstants<T> {
 
     /// Accelerations for displacements `psi` and velocities `v` at time `t`, and the power
     /// the dampers and drag take and the drive gives: the right-hand side of every scheme.
-    /// A conservative chain ignores `v` and `t` and takes the fast path, leaving the
-    /// contact forces in `g`; a general one leaves in `g[..N]` the power taken at each
-    /// grain (its contact below, its drag, and for the first grain a driven top wall's
-    /// damper), from which the GPU engine starts the kernels' work integrals.
+    /// A conservative chain ignores `v` and `t` and takes the fast path; a general one
+    /// leaves in `scratch.power` the power taken at each grain, from which the GPU engine
+    /// starts the kernels' work integrals.
     #[inline(always)]
-    pub fn dynamics(&self, psi: &[T], v: &[T], t: f64, g: &mut [T], acc: &mut [T]) -> Power {
+    pub fn dynamics(
+        &self,
+        psi: &[T],
+        v: &[T],
+        t: f64,
+        scratch: &mut ForceScratch<T>,
+        acc: &mut [T],
+    ) -> Power {
+        scratch.fit(self);
         match &self.general {
             None => {
-                self.accelerations(psi, g, acc);
+                self.accelerations(psi, &mut scratch.forces, acc);
                 Power::default()
             }
             Some(general) => {
@@ -499,7 +546,7 @@ impl<T: Real> ChainConstants<T> {
                 let n = self.grains();
                 let (psi, v, acc) = (&psi[..n], &v[..n], &mut acc[..n]);
                 crate::model::forces::with_law!(self, law => {
-                    self.for_each_general_acceleration(general, (psi, v), t, g, law, #[inline(always)] |j, a| acc[j] = a)
+                    self.for_each_general_acceleration::<_, AHEAD>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
                 })
             }
         }
@@ -508,36 +555,38 @@ impl<T: Real> ChainConstants<T> {
     /// The general chain's accelerations in one pass over the grains, like
     /// [`ChainConstants::for_each_acceleration`]: `then(j, a_j)` is called for each grain in
     /// order right after the contact below it, each contact's total force carried to the
-    /// grain below. The loop has no branches (selects only) so that LLVM vectorises it; the
-    /// power taken at each grain goes to `pw` (N + 1 entries) and is summed after, since a
-    /// running sum would serialise the loop. The pass is compiled once per damping law, so
-    /// callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per grain.
+    /// grain below. The loops have no branches (selects only) so that LLVM vectorises
+    /// them; the power taken at each grain goes to `scratch.power` and is summed after,
+    /// since a running sum would serialise the loop. The pass is compiled once per damping
+    /// law, so callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per
+    /// grain.
     /// Like [`ChainConstants::for_each_acceleration`], `x` may be the first grains only,
     /// the chain below them at rest.
     #[inline(always)]
-    pub fn for_each_general_acceleration<L: Law<T>>(
+    pub fn for_each_general_acceleration<L: Law<T>, const A: usize>(
         &self,
         gen: &GeneralConstants<T>,
         x: (&[T], &[T]),
         t: f64,
-        pw: &mut [T],
+        scratch: &mut ForceScratch<T>,
         law: L,
         then: impl FnMut(usize, T),
     ) -> Power {
+        scratch.fit(self);
         // The damping law as a constant of the loop, so that it carries no test of it.
         match gen.damping_law {
-            DampingLaw::Hertz => self.general_pass::<L, true>(gen, x, t, pw, law, then),
-            DampingLaw::Linear => self.general_pass::<L, false>(gen, x, t, pw, law, then),
+            DampingLaw::Hertz => self.general_pass::<L, true, A>(gen, x, t, scratch, law, then),
+            DampingLaw::Linear => self.general_pass::<L, false, A>(gen, x, t, scratch, law, then),
         }
     }
 
     #[inline(always)]
-    fn general_pass<L: Law<T>, const HERTZ: bool>(
+    fn general_pass<L: Law<T>, const HERTZ: bool, const A: usize>(
         &self,
         gen: &GeneralConstants<T>,
         (psi, v): (&[T], &[T]),
         t: f64,
-        pw: &mut [T],
+        scratch: &mut ForceScratch<T>,
         law: L,
         mut then: impl FnMut(usize, T),
     ) -> Power {
@@ -547,13 +596,9 @@ impl<T: Real> ChainConstants<T> {
         // Summed as the whole chain's powers would be: the resting grains' are zero, and a
         // sum over whole chunks of lanes takes them in the same order.
         let summed = if whole_chain { n } else { n.next_multiple_of(crate::real::LANES).min(self.grains()) };
-        pw[n..summed].fill(T::zero());
-        let powers = pw;
-        let (psi, v, pw) = (&psi[..n], &v[..n], &mut powers[..n]);
-        let (d, sd, sf, eta) =
-            (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.eta[..n]);
-        let (damp, inv_mass) = (&gen.damp[..n], &self.inv_mass[..n]);
-        let zeta = gen.drag;
+        let ForceScratch { forces, power, roots } = scratch;
+        power[n..summed].fill(T::zero());
+        let (psi, v) = (&psi[..n], &v[..n]);
         let mut top_power = T::zero();
         let mut drive = T::zero();
         let (end, kind, s, rate) = match &gen.drive {
@@ -563,7 +608,7 @@ impl<T: Real> ChainConstants<T> {
             }
             None => (None, None, T::zero(), T::zero()),
         };
-        let mut g_above = match (end, kind) {
+        let g_top = match (end, kind) {
             (Some(End::Top), Some(DriveKind::Force)) => {
                 drive += s * v[0];
                 s
@@ -577,21 +622,16 @@ impl<T: Real> ChainConstants<T> {
             }
             _ => T::zero(),
         };
-        let contact = |k: usize| Contact {
-            eta: eta[k],
-            delta: d[k],
-            sqrt_delta: sd[k],
-            static_force: sf[k],
-            damp: damp[k],
-        };
-        for j in 0..n - 1 {
-            let (gj, power) =
-                damped_force::<T, L, HERTZ>(law, &contact(j), psi[j] - psi[j + 1], v[j] - v[j + 1]);
-            let drag = zeta * v[j];
-            pw[j] = power + drag * v[j];
-            then(j, (g_above - gj - drag) * inv_mass[j]);
-            g_above = gj;
-        }
+        forces[0] = g_top;
+        let g_above = self.inner_contacts::<L, HERTZ, A>(
+            gen,
+            (psi, v),
+            law,
+            &mut roots[..n],
+            &mut forces[..n + 1],
+            &mut power[..n],
+            &mut then,
+        );
         let last = n - 1;
         let (g_last, wall_power) = if !self.contact_below(n) {
             (T::zero(), T::zero())
@@ -601,18 +641,127 @@ impl<T: Real> ChainConstants<T> {
         } else {
             let driven = whole_chain && end == Some(End::Bottom);
             let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
-            let (f, power) = damped_force::<T, L, HERTZ>(law, &contact(last), u, du);
+            let (f, power) = damped_force::<T, L, HERTZ>(law, &self.contact(gen, last), u, du);
             if driven {
                 drive += f * rate;
             }
             (f, power)
         };
-        let drag = zeta * v[last];
-        pw[last] = wall_power + drag * v[last];
-        then(last, (g_above - g_last - drag) * inv_mass[last]);
+        forces[n] = g_last;
+        let drag = gen.drag * v[last];
+        power[last] = wall_power + drag * v[last];
+        then(last, (g_above - g_last - drag) * self.inv_mass[last]);
         // The driven top wall's damper is the first grain's, as the kernels count it.
-        pw[0] += top_power;
-        Power { dissipated: crate::real::lane_sum(&powers[..summed]).f64(), drive: drive.f64() }
+        power[0] += top_power;
+        Power { dissipated: crate::real::lane_sum(&power[..summed]).f64(), drive: drive.f64() }
+    }
+
+    /// Contact `k`'s constants, by the grain above it.
+    #[inline(always)]
+    fn contact(&self, gen: &GeneralConstants<T>, k: usize) -> Contact<T> {
+        Contact {
+            eta: self.eta[k],
+            delta: self.delta[k],
+            sqrt_delta: self.sqrt_delta[k],
+            static_force: self.static_force[k],
+            damp: gen.damp[k],
+        }
+    }
+
+    /// The contacts between the grains of `x`, each grain handed to `then` once the
+    /// contact below it is done, as three stages a fixed distance apart: contact
+    /// `j + 2 A`'s root, contact `j + A`'s force and power, then grain `j`. Returns
+    /// the force of the contact below the last grain but one. The scratch arrays come as
+    /// arguments of their own so that LLVM knows they alias nothing else.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize>(
+        &self,
+        gen: &GeneralConstants<T>,
+        (psi, v): (&[T], &[T]),
+        law: L,
+        roots: &mut [T],
+        forces: &mut [T],
+        power: &mut [T],
+        then: &mut impl FnMut(usize, T),
+    ) -> T {
+        let n = psi.len();
+        let inner = n - 1;
+        let c = Contacts {
+            psi,
+            v: &v[..n],
+            eta: &self.eta[..n],
+            delta: &self.delta[..n],
+            sqrt_delta: &self.sqrt_delta[..n],
+            static_force: &self.static_force[..n],
+            damp: &gen.damp[..n],
+            drag: gen.drag,
+        };
+        let (roots, forces, power, inv_mass) =
+            (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &self.inv_mass[..n]);
+        for (k, root) in roots[..(2 * A).min(inner)].iter_mut().enumerate() {
+            *root = c.root(law, k);
+        }
+        for k in 0..A.min(inner) {
+            (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
+        }
+        let mut g_above = forces[0];
+        let steady = inner.saturating_sub(2 * A);
+        for j in 0..steady {
+            roots[j + 2 * A] = c.root(law, j + 2 * A);
+            let k = j + A;
+            (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            let g = forces[j + 1];
+            then(j, (g_above - g - c.drag * c.v[j]) * inv_mass[j]);
+            g_above = g;
+        }
+        for k in (steady + A).max(A.min(inner))..inner {
+            (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
+        }
+        for j in steady..inner {
+            let g = forces[j + 1];
+            then(j, (g_above - g - c.drag * c.v[j]) * inv_mass[j]);
+            g_above = g;
+        }
+        g_above
+    }
+}
+
+/// What [`ChainConstants::inner_contacts`] reads, cut to the grains it takes so that its
+/// loops carry no bounds checks.
+struct Contacts<'a, T> {
+    psi: &'a [T],
+    v: &'a [T],
+    eta: &'a [T],
+    delta: &'a [T],
+    sqrt_delta: &'a [T],
+    static_force: &'a [T],
+    damp: &'a [T],
+    drag: T,
+}
+
+impl<T: Real> Contacts<'_, T> {
+    /// [`Law::root`] of contact `k`'s overlap (by the grain above it).
+    #[inline(always)]
+    fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
+        law.root((self.delta[k] + (self.psi[k] - self.psi[k + 1])).max(T::zero()))
+    }
+
+    /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
+    /// its drag), given the contact's root.
+    #[inline(always)]
+    fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
+        let contact = Contact {
+            eta: self.eta[k],
+            delta: self.delta[k],
+            sqrt_delta: self.sqrt_delta[k],
+            static_force: self.static_force[k],
+            damp: self.damp[k],
+        };
+        let (u, du) = (self.psi[k] - self.psi[k + 1], self.v[k] - self.v[k + 1]);
+        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &contact, u, du, root);
+        let drag = self.drag * self.v[k];
+        (g, p + drag * self.v[k])
     }
 }
 
@@ -620,17 +769,33 @@ impl<T: Real> ChainConstants<T> {
 /// damper takes: the elastic force plus the damper's while the contact is closed, never
 /// below -L_k (never attractive). Selects, no branches, so that a loop over the contacts
 /// vectorises; the kernels' `damped_contact_force` is its twin. `HERTZ` picks the hertz
-/// damping law (the damper scaled by the overlap^(p-1)) over the linear one.
+/// damping law (the damper scaled by the overlap^(p-1)) over the linear one. An open
+/// contact's damper coefficient is zeroed, where the kernel selects the elastic force:
+/// the same force (-L_k) for any finite `du`, one select fewer.
 #[inline(always)]
 pub fn damped_force<T: Real, L: Law<T>, const HERTZ: bool>(law: L, c: &Contact<T>, u: T, du: T) -> (T, T) {
-    let (elastic, shape) = law.force_and_shape(u, c.delta, c.sqrt_delta, c.static_force, c.eta);
+    let root = law.root((c.delta + u).max(T::zero()));
+    damped_force_at::<T, L, HERTZ>(law, c, u, du, root)
+}
+
+/// [`damped_force`] given [`Law::root`] of the contact's overlap.
+#[inline(always)]
+fn damped_force_at<T: Real, L: Law<T>, const HERTZ: bool>(
+    law: L,
+    c: &Contact<T>,
+    u: T,
+    du: T,
+    root: T,
+) -> (T, T) {
+    let (elastic, shape) = law.force_and_shape_at(u, root, c.delta, c.sqrt_delta, c.static_force, c.eta);
     let scale = if HERTZ { shape } else { T::one() };
+    let closed = c.delta + u > T::zero();
+    let coefficient = std::hint::select_unpredictable(closed, c.damp * scale, T::zero());
     let floor = -c.static_force;
     // A compare and select rather than `max`, whose NaN rule costs two more instructions
     // per vector; a NaN force still comes out as NaN.
-    let damped = elastic + c.damp * scale * du;
-    let total = if damped < floor { floor } else { damped };
-    let g = if c.delta + u > T::zero() { total } else { elastic };
+    let damped = elastic + coefficient * du;
+    let g = std::hint::select_unpredictable(damped < floor, floor, damped);
     (g, (g - elastic) * du)
 }
 
@@ -645,6 +810,80 @@ mod tests {
         assert_eq!(chain.load[9], 10.0);
         let d = chain.delta[9];
         assert!((5657.0 * d.powf(1.5) - 10.0).abs() < 1e-12);
+    }
+
+    /// [`ChainConstants::inner_contacts`] over `psi` and `v` (the first grains of `c`)
+    /// against the plain pass: for each contact in order, [`damped_force`] and the drag,
+    /// then the grain above it, compared bit for bit.
+    fn staged_equals_plain<L: Law<f64>, const HERTZ: bool, const A: usize>(
+        c: &ChainConstants<f64>,
+        law: L,
+        psi: &[f64],
+        v: &[f64],
+    ) {
+        let gen = c.general.as_ref().unwrap();
+        let n = psi.len();
+        let mut scratch = ForceScratch::default();
+        scratch.fit(c);
+        let ForceScratch { forces, power, roots } = &mut scratch;
+        forces[0] = 0.25;
+        let mut staged = vec![f64::NAN; n];
+        let last = c.inner_contacts::<L, HERTZ, A>(gen, (psi, v), law, roots, forces, power, &mut |j, a| {
+            staged[j] = a
+        });
+        let mut g_above = 0.25;
+        for j in 0..n - 1 {
+            let (g, p) =
+                damped_force::<f64, L, HERTZ>(law, &c.contact(gen, j), psi[j] - psi[j + 1], v[j] - v[j + 1]);
+            let drag = gen.drag * v[j];
+            let what = format!("grain {j} of {n}");
+            assert_eq!(forces[j + 1].to_bits(), g.to_bits(), "force, {what}");
+            assert_eq!(power[j].to_bits(), (p + drag * v[j]).to_bits(), "power, {what}");
+            assert_eq!(
+                staged[j].to_bits(),
+                ((g_above - g - drag) * c.inv_mass[j]).to_bits(),
+                "acceleration, {what}"
+            );
+            g_above = g;
+        }
+        assert_eq!(last.to_bits(), g_above.to_bits());
+    }
+
+    /// The staged pass at lengths on both sides of each stage's distance, over whole
+    /// chains and first grains, both damping laws, two contact laws, and displacements
+    /// that open some contacts.
+    #[test]
+    fn staged_contacts_equal_contact_by_contact_evaluation_bit_for_bit() {
+        use crate::model::forces::{HalfInteger, Hertz};
+        for exponent in [1.5, 2.5] {
+            for law in [DampingLaw::Hertz, DampingLaw::Linear] {
+                let damping = crate::model::Damping { coefficient: 3e-3, law, drag: 2e-3 };
+                let spec =
+                    ChainSpec { grains: 3 * AHEAD + 5, exponent, damping, ..ChainSpec::default_small() };
+                let c = Chain::new(&spec).unwrap().constants::<f64>();
+                let grains = c.grains();
+                // Increments up to 5e-3 of the overlap, and every ninth contact opened.
+                let psi: Vec<f64> = (0..grains)
+                    .map(|j| {
+                        if j % 9 == 4 {
+                            -1.5 * c.delta[j]
+                        } else {
+                            1e-3 * ((j * 7 % 11) as f64 - 5.0) * c.delta[j]
+                        }
+                    })
+                    .collect();
+                let v: Vec<f64> = (0..grains).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
+                for n in [1, 2, 3, AHEAD, AHEAD + 1, 2 * AHEAD, 2 * AHEAD + 1, 2 * AHEAD + 2, grains] {
+                    let (psi, v) = (&psi[..n], &v[..n]);
+                    match (exponent == 1.5, law == DampingLaw::Hertz) {
+                        (true, true) => staged_equals_plain::<_, true, AHEAD>(&c, Hertz, psi, v),
+                        (true, false) => staged_equals_plain::<_, false, AHEAD>(&c, Hertz, psi, v),
+                        (false, true) => staged_equals_plain::<_, true, AHEAD>(&c, HalfInteger(5), psi, v),
+                        (false, false) => staged_equals_plain::<_, false, 0>(&c, HalfInteger(5), psi, v),
+                    }
+                }
+            }
+        }
     }
 
     #[test]

@@ -54,15 +54,16 @@ impl ContactLaw {
 /// `static_force` is `eta delta^(3/2)`, the load the contact carries at rest.
 #[inline(always)]
 pub fn hertz_force<T: Real>(u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T {
+    hertz_force_at(u, (delta + u).max(T::zero()).sqrt(), delta, sqrt_delta, static_force, eta)
+}
+
+/// [`hertz_force`] given `s = sqrt(max(0, delta + u))`.
+#[inline(always)]
+fn hertz_force_at<T: Real>(u: T, s: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T {
     let a = delta + u;
-    let closed = a > T::zero();
-    let s = a.max(T::zero()).sqrt();
     let increment = eta * u * (a + s * sqrt_delta + delta) / (s + sqrt_delta);
-    if closed {
-        increment
-    } else {
-        -static_force
-    }
+    // A select, never a branch: LLVM would otherwise load eta and sqrt_delta under a mask.
+    std::hint::select_unpredictable(a > T::zero(), increment, -static_force)
 }
 
 /// Dynamic force for p = twice_p / 2 with square roots only.
@@ -75,10 +76,14 @@ pub fn half_integer_force<T: Real>(
     eta: T,
     twice_p: u32,
 ) -> T {
+    let s = (delta + u).max(T::zero()).sqrt();
+    half_integer_force_at(u, s, delta, sqrt_delta, static_force, eta, twice_p)
+}
+
+/// [`half_integer_force`] given `s = sqrt(max(0, delta + u))`.
+#[inline(always)]
+fn half_integer_force_at<T: Real>(u: T, s: T, delta: T, t: T, static_force: T, eta: T, twice_p: u32) -> T {
     let a = delta + u;
-    let closed = a > T::zero();
-    let s = a.max(T::zero()).sqrt();
-    let t = sqrt_delta;
     // S_k = sum_{i<k} s^i t^(k-1-i) by S_1 = 1, S_{m+1} = s^m + t S_m.
     let mut sum = T::one();
     let mut s_pow = s;
@@ -87,11 +92,7 @@ pub fn half_integer_force<T: Real>(
         s_pow *= s;
     }
     let increment = eta * u * sum / (s + t);
-    if closed {
-        increment
-    } else {
-        -static_force
-    }
+    std::hint::select_unpredictable(a > T::zero(), increment, -static_force)
 }
 
 /// Dynamic force for any p >= 1 through `expm1(p ln1p(u/delta))`.
@@ -134,16 +135,18 @@ pub(crate) use with_law;
 /// A force law as the hot loops see it: `force(u, delta, sqrt(delta), eta delta^p, eta)`.
 pub trait Law<T: Real>: Copy {
     fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T;
-    /// `a^(p-1)` for an overlap `a > 0`: the elastic stiffness over `p eta`, which the
-    /// hertz damping law scales.
-    fn stiffness_shape(self, a: T) -> T;
-    /// The force and `max(0, delta + u)^(p-1)` together (a law may share the work).
+    /// The part of [`Law::force_and_shape`] that takes longest, for an overlap `a >= 0`:
+    /// `sqrt(a)` for the square-root laws, `a` itself for the general law. The general
+    /// pass takes it some contacts ahead of the rest of the force.
+    fn root(self, a: T) -> T;
+    /// The force and `max(0, delta + u)^(p-1)` (the elastic stiffness over `p eta`, which
+    /// the hertz damping law scales), given `root` of `max(0, delta + u)`.
+    fn force_and_shape_at(self, u: T, root: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T);
+    /// The force and `max(0, delta + u)^(p-1)` together.
     #[inline(always)]
     fn force_and_shape(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
-        (
-            self.force(u, delta, sqrt_delta, static_force, eta),
-            self.stiffness_shape((delta + u).max(T::zero())),
-        )
+        let root = self.root((delta + u).max(T::zero()));
+        self.force_and_shape_at(u, root, delta, sqrt_delta, static_force, eta)
     }
 }
 
@@ -165,16 +168,13 @@ impl<T: Real> Law<T> for Hertz {
         hertz_force(u, delta, sqrt_delta, static_force, eta)
     }
     #[inline(always)]
-    fn stiffness_shape(self, a: T) -> T {
+    fn root(self, a: T) -> T {
         a.sqrt()
     }
-    /// One square root for both: `sqrt(delta + u)` is the hertz force's own.
+    /// The shape is the root: `sqrt(delta + u)` is the hertz force's own.
     #[inline(always)]
-    fn force_and_shape(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
-        let a = delta + u;
-        let s = a.max(T::zero()).sqrt();
-        let increment = eta * u * (a + s * sqrt_delta + delta) / (s + sqrt_delta);
-        (if a > T::zero() { increment } else { -static_force }, s)
+    fn force_and_shape_at(self, u: T, s: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
+        (hertz_force_at(u, s, delta, sqrt_delta, static_force, eta), s)
     }
 }
 
@@ -184,13 +184,16 @@ impl<T: Real> Law<T> for HalfInteger {
         half_integer_force(u, delta, sqrt_delta, static_force, eta, self.0)
     }
     #[inline(always)]
-    fn stiffness_shape(self, a: T) -> T {
-        let s = a.sqrt();
-        let mut x = T::one();
+    fn root(self, a: T) -> T {
+        a.sqrt()
+    }
+    #[inline(always)]
+    fn force_and_shape_at(self, u: T, s: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
+        let mut shape = T::one();
         for _ in 2..self.0 {
-            x *= s;
+            shape *= s;
         }
-        x
+        (half_integer_force_at(u, s, delta, sqrt_delta, static_force, eta, self.0), shape)
     }
 }
 
@@ -200,8 +203,12 @@ impl<T: Real> Law<T> for General<T> {
         general_force(u, delta, static_force, eta, self.0)
     }
     #[inline(always)]
-    fn stiffness_shape(self, a: T) -> T {
-        a.powf(self.0 - T::one())
+    fn root(self, a: T) -> T {
+        a
+    }
+    #[inline(always)]
+    fn force_and_shape_at(self, u: T, a: T, delta: T, _sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
+        (general_force(u, delta, static_force, eta, self.0), a.powf(self.0 - T::one()))
     }
 }
 

@@ -15,7 +15,7 @@ pub mod general;
 pub mod params;
 pub mod small_strain;
 
-pub use chain::{Chain, ChainConstants};
+pub use chain::{Chain, ChainConstants, ForceScratch};
 pub use forces::ContactLaw;
 pub use general::{Damping, DampingLaw, Drive, DriveKind, End, Kick, Profile, Signal};
 pub use params::{Bottom, ChainSpec, Impurities};
