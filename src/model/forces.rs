@@ -135,19 +135,13 @@ pub(crate) use with_law;
 /// A force law as the hot loops see it: `force(u, delta, sqrt(delta), eta delta^p, eta)`.
 pub trait Law<T: Real>: Copy {
     fn force(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> T;
-    /// The part of [`Law::force_and_shape`] that takes longest, for an overlap `a >= 0`:
-    /// `sqrt(a)` for the square-root laws, `a` itself for the general law. The general
-    /// pass takes it some contacts ahead of the rest of the force.
+    /// The part of [`Law::force_and_shape_at`] that takes longest, for an overlap
+    /// `a >= 0`: `sqrt(a)` for the square-root laws, `a` itself for the general law. The
+    /// general pass takes it some contacts ahead of the rest of the force.
     fn root(self, a: T) -> T;
     /// The force and `max(0, delta + u)^(p-1)` (the elastic stiffness over `p eta`, which
     /// the hertz damping law scales), given `root` of `max(0, delta + u)`.
     fn force_and_shape_at(self, u: T, root: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T);
-    /// The force and `max(0, delta + u)^(p-1)` together.
-    #[inline(always)]
-    fn force_and_shape(self, u: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T) {
-        let root = self.root((delta + u).max(T::zero()));
-        self.force_and_shape_at(u, root, delta, sqrt_delta, static_force, eta)
-    }
 }
 
 /// p = 3/2, see [`hertz_force`].
