@@ -101,6 +101,19 @@ fn resume_against_a_changed_configuration_is_refused() {
 }
 
 #[test]
+fn resume_into_a_folder_without_results_says_it_starts_afresh() {
+    let scratch = common::scratch_root();
+    let out = scratch.path().join("never-run");
+    let o = ok(scatter(&out, &["--impurity-depth", "300", "--resume"]).output().unwrap());
+    assert!(
+        stderr(&o).contains("holds no earlier results, so --resume starts the run afresh"),
+        "{}",
+        stderr(&o)
+    );
+    assert_eq!(lines(&out.join("results.jsonl")), 1);
+}
+
+#[test]
 fn three_shards_merged_equal_the_unsharded_sweep_and_gaps_are_reported() {
     let scratch = common::scratch_root();
     let whole = scratch.path().join("unsharded");

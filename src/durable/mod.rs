@@ -173,6 +173,10 @@ impl Folder {
             let in_shard = (0..manifest.total_items).filter(|&i| manifest.shard.contains(i)).count();
             read_log::<serde::de::IgnoredAny>(&log_path)?.0.len() >= in_shard
         };
+        if resume && old.is_none() {
+            // A typo in --out would otherwise start a second run without a word.
+            log::warn!("{} holds no earlier results, so --resume starts the run afresh there", dir.display());
+        }
         match old {
             Some(ref m) if !resume && !complete && same(m) => {
                 return Err(Error::invalid(
