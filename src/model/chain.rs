@@ -535,9 +535,9 @@ impl<T: Real> ChainConstants<T> {
         scratch: &mut ForceScratch<T>,
         acc: &mut [T],
     ) -> Power {
-        scratch.fit(self);
         match &self.general {
             None => {
+                scratch.fit(self);
                 self.accelerations(psi, &mut scratch.forces, acc);
                 Power::default()
             }
@@ -623,9 +623,9 @@ impl<T: Real> ChainConstants<T> {
             _ => T::zero(),
         };
         forces[0] = g_top;
+        let c = self.contacts(gen, (psi, v));
         let g_above = self.inner_contacts::<L, HERTZ, A>(
-            gen,
-            (psi, v),
+            &c,
             law,
             &mut roots[..n],
             &mut forces[..n + 1],
@@ -641,7 +641,7 @@ impl<T: Real> ChainConstants<T> {
         } else {
             let driven = whole_chain && end == Some(End::Bottom);
             let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
-            let (f, power) = damped_force::<T, L, HERTZ>(law, &self.contact(gen, last), u, du);
+            let (f, power) = damped_force::<T, L, HERTZ>(law, &c.contact(last), u, du);
             if driven {
                 drive += f * rate;
             }
@@ -656,38 +656,11 @@ impl<T: Real> ChainConstants<T> {
         Power { dissipated: crate::real::lane_sum(&power[..summed]).f64(), drive: drive.f64() }
     }
 
-    /// Contact `k`'s constants, by the grain above it.
+    /// What a general pass over the grains of `x` reads, cut to them.
     #[inline(always)]
-    fn contact(&self, gen: &GeneralConstants<T>, k: usize) -> Contact<T> {
-        Contact {
-            eta: self.eta[k],
-            delta: self.delta[k],
-            sqrt_delta: self.sqrt_delta[k],
-            static_force: self.static_force[k],
-            damp: gen.damp[k],
-        }
-    }
-
-    /// The contacts between the grains of `x`, each grain handed to `then` once the
-    /// contact below it is done, as three stages a fixed distance apart: contact
-    /// `j + 2 A`'s root, contact `j + A`'s force and power, then grain `j`. Returns
-    /// the force of the contact below the last grain but one. The scratch arrays come as
-    /// arguments of their own so that LLVM knows they alias nothing else.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize>(
-        &self,
-        gen: &GeneralConstants<T>,
-        (psi, v): (&[T], &[T]),
-        law: L,
-        roots: &mut [T],
-        forces: &mut [T],
-        power: &mut [T],
-        then: &mut impl FnMut(usize, T),
-    ) -> T {
+    fn contacts<'a>(&'a self, gen: &'a GeneralConstants<T>, (psi, v): (&'a [T], &'a [T])) -> Contacts<'a, T> {
         let n = psi.len();
-        let inner = n - 1;
-        let c = Contacts {
+        Contacts {
             psi,
             v: &v[..n],
             eta: &self.eta[..n],
@@ -696,7 +669,27 @@ impl<T: Real> ChainConstants<T> {
             static_force: &self.static_force[..n],
             damp: &gen.damp[..n],
             drag: gen.drag,
-        };
+        }
+    }
+
+    /// The contacts between the grains of `c`, each grain handed to `then` once the
+    /// contact below it is done, as three stages a fixed distance apart: contact
+    /// `j + 2 A`'s root, contact `j + A`'s force and power, then grain `j`. Returns
+    /// the force of the contact below the last grain but one. The scratch arrays come as
+    /// arguments of their own so that LLVM knows they alias nothing else.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize>(
+        &self,
+        c: &Contacts<'_, T>,
+        law: L,
+        roots: &mut [T],
+        forces: &mut [T],
+        power: &mut [T],
+        then: &mut impl FnMut(usize, T),
+    ) -> T {
+        let n = c.psi.len();
+        let inner = n - 1;
         let (roots, forces, power, inv_mass) =
             (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &self.inv_mass[..n]);
         for (k, root) in roots[..(2 * A).min(inner)].iter_mut().enumerate() {
@@ -727,8 +720,8 @@ impl<T: Real> ChainConstants<T> {
     }
 }
 
-/// What [`ChainConstants::inner_contacts`] reads, cut to the grains it takes so that its
-/// loops carry no bounds checks.
+/// What a general pass reads ([`ChainConstants::contacts`]), cut to the grains it takes so
+/// that the loops of [`ChainConstants::inner_contacts`] carry no bounds checks.
 struct Contacts<'a, T> {
     psi: &'a [T],
     v: &'a [T],
@@ -741,6 +734,18 @@ struct Contacts<'a, T> {
 }
 
 impl<T: Real> Contacts<'_, T> {
+    /// Contact `k`'s constants, by the grain above it.
+    #[inline(always)]
+    fn contact(&self, k: usize) -> Contact<T> {
+        Contact {
+            eta: self.eta[k],
+            delta: self.delta[k],
+            sqrt_delta: self.sqrt_delta[k],
+            static_force: self.static_force[k],
+            damp: self.damp[k],
+        }
+    }
+
     /// [`Law::root`] of contact `k`'s overlap (by the grain above it).
     #[inline(always)]
     fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
@@ -751,15 +756,8 @@ impl<T: Real> Contacts<'_, T> {
     /// its drag), given the contact's root.
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
-        let contact = Contact {
-            eta: self.eta[k],
-            delta: self.delta[k],
-            sqrt_delta: self.sqrt_delta[k],
-            static_force: self.static_force[k],
-            damp: self.damp[k],
-        };
         let (u, du) = (self.psi[k] - self.psi[k + 1], self.v[k] - self.v[k + 1]);
-        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &contact, u, du, root);
+        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), u, du, root);
         let drag = self.drag * self.v[k];
         (g, p + drag * self.v[k])
     }
@@ -828,13 +826,17 @@ mod tests {
         let ForceScratch { forces, power, roots } = &mut scratch;
         forces[0] = 0.25;
         let mut staged = vec![f64::NAN; n];
-        let last = c.inner_contacts::<L, HERTZ, A>(gen, (psi, v), law, roots, forces, power, &mut |j, a| {
-            staged[j] = a
-        });
+        let contacts = c.contacts(gen, (psi, v));
+        let last =
+            c.inner_contacts::<L, HERTZ, A>(&contacts, law, roots, forces, power, &mut |j, a| staged[j] = a);
         let mut g_above = 0.25;
         for j in 0..n - 1 {
-            let (g, p) =
-                damped_force::<f64, L, HERTZ>(law, &c.contact(gen, j), psi[j] - psi[j + 1], v[j] - v[j + 1]);
+            let (g, p) = damped_force::<f64, L, HERTZ>(
+                law,
+                &contacts.contact(j),
+                psi[j] - psi[j + 1],
+                v[j] - v[j + 1],
+            );
             let drag = gen.drag * v[j];
             let what = format!("grain {j} of {n}");
             assert_eq!(forces[j + 1].to_bits(), g.to_bits(), "force, {what}");
@@ -851,7 +853,7 @@ mod tests {
 
     /// The staged pass at lengths on both sides of each stage's distance, over whole
     /// chains and first grains, both damping laws, two contact laws, and displacements
-    /// that open some contacts.
+    /// that open some contacts; one case takes the unstaged form (A = 0) f32 RK4 uses.
     #[test]
     fn staged_contacts_equal_contact_by_contact_evaluation_bit_for_bit() {
         use crate::model::forces::{HalfInteger, Hertz};
