@@ -105,32 +105,64 @@ pub fn lane_sum<T: Real>(x: &[T]) -> T {
     total
 }
 
-/// A per-grain array of `values` (the constants, the state and the integrators' scratch),
-/// allocated a little longer than it is so that arrays allocated one after another do
-/// not start at the same offset within a 4 KiB page.
+/// A per-grain array: the constants, the state and the integrators' scratch that the
+/// force passes stream, each starting on a cache line and placed a little apart from the
+/// arrays allocated before it.
 ///
-/// The force passes stream a dozen such arrays at the same index. Where each is a whole
-/// number of pages long (N a multiple of 512 grains in f64, 1024 in f32) the allocator
-/// lays them out one after another at nearly the same page offset, and their accesses at
-/// one index then collide in the low 12 address bits (a store holding up the loads that
-/// seem to match it, or lines sharing one L1 set; the machine we measured on has no
-/// counters to say which): on dev-epyc one damped f64 Verlet chain of 1024 grains ran at
-/// 2.5e8 grain-steps/s against 3.5e8 at 1000 and 1100 grains, and 3.5e8 at 1024 with this
-/// padding (BENCHMARKS.md). The padding makes each allocation step the next one 1088
-/// bytes through the page, which spreads sixteen arrays over distinct offsets whatever N is.
-pub fn stream<T: Copy>(values: impl IntoIterator<Item = T, IntoIter: ExactSizeIterator>) -> Vec<T> {
-    let values = values.into_iter();
-    let mut v = Vec::with_capacity(staggered_capacity::<T>(values.len()));
-    v.extend(values);
-    v
+/// Both rules are the passes' speed, not their results:
+/// - The start on a 64-byte line. The allocator aligns to 16 bytes, so a 256-bit load
+///   from an array that starts 16 or 48 bytes into a line straddles two lines every
+///   other time (a 512-bit one whenever the start is off the line). On dev-epyc one
+///   damped f64 Verlet chain of 1000 grains ran at 3.9e8-4.3e8 grain-steps/s with its
+///   arrays 16 or 48 bytes into a line and at 4.4e8-5.0e8 with them 0 or 32 bytes in;
+///   f32 6.4e8-7.0e8 against 7.2e8-7.8e8 (BENCHMARKS.md, "Arrays on cache lines").
+///   Which of the two a chain got depended on what had been allocated before it.
+/// - The page stagger. The passes stream a dozen such arrays at the same index. Where each
+///   is a whole number of pages long (N a multiple of 512 grains in f64, 1024 in f32) the
+///   allocator lays them out one after another at nearly the same page offset, and their
+///   accesses at one index then collide in the low 12 address bits (a store holding up
+///   the loads that seem to match it, or lines sharing one L1 set; the machine we measured
+///   on has no counters to say which): on dev-epyc one damped f64 Verlet chain of 1024
+///   grains ran at 2.5e8 grain-steps/s against 3.5e8 at 1000 and 1100 grains, and 3.5e8
+///   at 1024 with the stagger (BENCHMARKS.md). Each allocation is sized so that the next
+///   one starts 1088 bytes further through the page, which spreads sixteen arrays over
+///   distinct offsets whatever N is.
+///
+/// The start is found within an ordinary allocation rather than asked of the allocator
+/// (as an over-aligned `Vec` would): glibc serves over-aligned requests by splitting
+/// chunks, which would undo the stagger. `Stream` dereferences to a slice.
+pub struct Stream<T> {
+    buf: Vec<T>,
+    start: usize,
 }
 
-/// `n` zeros as a [`stream`].
-pub fn zeros<T: Real>(n: usize) -> Vec<T> {
+/// A [`Stream`] of `values`.
+pub fn stream<T: Real>(values: impl IntoIterator<Item = T, IntoIter: ExactSizeIterator>) -> Stream<T> {
+    let values = values.into_iter();
+    let (mut buf, start) = lined::<T>(values.len());
+    buf.extend(std::iter::repeat_n(T::zero(), start));
+    buf.extend(values);
+    Stream { buf, start }
+}
+
+/// `n` zeros as a [`Stream`].
+pub fn zeros<T: Real>(n: usize) -> Stream<T> {
     stream(std::iter::repeat_n(T::zero(), n))
 }
 
-/// The length whose allocation, with the allocator's 16-byte header, advances the next
+/// The cache line a [`Stream`] starts on, in bytes.
+const LINE: usize = 64;
+
+/// An empty allocation for `n` values after a lead, staggered, and the length of the lead
+/// that puts the first value on a cache line.
+fn lined<T>(n: usize) -> (Vec<T>, usize) {
+    let size = std::mem::size_of::<T>().max(1);
+    let buf = Vec::with_capacity(staggered_capacity::<T>(n + LINE / size));
+    let start = (LINE - buf.as_ptr() as usize % LINE) % LINE / size;
+    (buf, start)
+}
+
+/// The capacity whose allocation, with the allocator's 16-byte header, advances the next
 /// allocation's page offset by 1088 bytes (17 cache lines).
 fn staggered_capacity<T>(n: usize) -> usize {
     const PAGE: usize = 4096;
@@ -139,6 +171,85 @@ fn staggered_capacity<T>(n: usize) -> usize {
     let stride = n * size + 16;
     let pad = (STEP + PAGE - stride % PAGE) % PAGE;
     n + pad.div_ceil(size)
+}
+
+impl<T> std::ops::Deref for Stream<T> {
+    type Target = [T];
+    fn deref(&self) -> &[T] {
+        &self.buf[self.start..]
+    }
+}
+
+impl<T> std::ops::DerefMut for Stream<T> {
+    fn deref_mut(&mut self) -> &mut [T] {
+        &mut self.buf[self.start..]
+    }
+}
+
+/// A copy is a new stream: a copied `Vec` would start wherever its allocation fell.
+impl<T: Clone> Clone for Stream<T> {
+    fn clone(&self) -> Stream<T> {
+        let Some(first) = self.first() else {
+            return Stream::default();
+        };
+        let (mut buf, start) = lined::<T>(self.len());
+        // The lead before the start is never read; any value fills it.
+        buf.extend(std::iter::repeat_n(first.clone(), start));
+        buf.extend_from_slice(self);
+        Stream { buf, start }
+    }
+}
+
+impl<'a, T> IntoIterator for &'a Stream<T> {
+    type Item = &'a T;
+    type IntoIter = std::slice::Iter<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter()
+    }
+}
+
+impl<'a, T> IntoIterator for &'a mut Stream<T> {
+    type Item = &'a mut T;
+    type IntoIter = std::slice::IterMut<'a, T>;
+    fn into_iter(self) -> Self::IntoIter {
+        self.iter_mut()
+    }
+}
+
+impl<T> Default for Stream<T> {
+    fn default() -> Stream<T> {
+        Stream { buf: Vec::new(), start: 0 }
+    }
+}
+
+impl<T: Debug> Debug for Stream<T> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_list().entries(self.iter()).finish()
+    }
+}
+
+impl<T: PartialEq> PartialEq for Stream<T> {
+    fn eq(&self, other: &Stream<T>) -> bool {
+        **self == **other
+    }
+}
+
+impl<T: Real> From<Vec<T>> for Stream<T> {
+    fn from(values: Vec<T>) -> Stream<T> {
+        stream(values)
+    }
+}
+
+impl<T: Real> From<&[T]> for Stream<T> {
+    fn from(values: &[T]) -> Stream<T> {
+        stream(values.iter().copied())
+    }
+}
+
+impl<T: Clone> From<Stream<T>> for Vec<T> {
+    fn from(values: Stream<T>) -> Vec<T> {
+        values.to_vec()
+    }
 }
 
 impl Real for f32 {
@@ -222,15 +333,22 @@ mod tests {
     }
 
     #[test]
-    fn streams_hold_their_values_and_step_the_next_allocation_1088_bytes_through_the_page() {
+    fn streams_hold_their_values_start_on_a_cache_line_and_step_the_next_allocation_1088_bytes_through_the_page(
+    ) {
         fn check<T: Real>(n: usize) {
-            let v: Vec<T> = stream((0..n).map(|i| T::of(i as f64)));
+            let v: Stream<T> = stream((0..n).map(|i| T::of(i as f64)));
             assert_eq!(v.len(), n);
             assert!(v.iter().enumerate().all(|(i, &x)| x == T::of(i as f64)));
+            assert_eq!(v.as_ptr() as usize % LINE, 0, "n = {n}");
             let size = std::mem::size_of::<T>();
-            let step = (v.capacity() * size + 16) % 4096;
+            let step = (v.buf.capacity() * size + 16) % 4096;
             assert!((1088..1088 + size).contains(&step), "n = {n}: {step}");
-            assert_eq!(zeros::<T>(n).capacity(), v.capacity());
+            assert_eq!(zeros::<T>(n).buf.capacity(), v.buf.capacity());
+            let copy = v.clone();
+            assert_eq!(copy, v);
+            // An empty copy allocates nothing, so it has no line to start on.
+            assert!(n == 0 || (copy.as_ptr() as usize).is_multiple_of(LINE), "n = {n}");
+            assert_eq!(Vec::from(copy), (0..n).map(|i| T::of(i as f64)).collect::<Vec<_>>());
         }
         for n in [0, 1, 100, 512, 1000, 1024, 2048, 4096, 100_000] {
             check::<f32>(n);

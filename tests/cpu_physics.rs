@@ -52,7 +52,10 @@ fn final_state<T: Real>(spec: &ChainSpec, method: Method, dt: f64, t_end: f64) -
         Method::Rk4 => Rk4::new(&c, dt).advance(&c, &mut state, steps),
         Method::Bs => unreachable!(),
     }
-    State::new(state.psi.iter().map(|x| x.f64()).collect(), state.v.iter().map(|x| x.f64()).collect())
+    State::new(
+        gchain::real::stream(state.psi.iter().map(|x| x.f64())),
+        gchain::real::stream(state.v.iter().map(|x| x.f64())),
+    )
 }
 
 fn bs_final_state(spec: &ChainSpec, rtol: f64, t_end: f64) -> State<f64> {

@@ -133,7 +133,7 @@ fn f32_rk4_velocities(spec: &ChainSpec, forces: Forces, steps: u64) -> Vec<Vec<f
     (0..steps / 100)
         .map(|_| {
             rk4.advance(&constants, &mut state, 100);
-            state.v.clone()
+            state.v.to_vec()
         })
         .collect()
 }

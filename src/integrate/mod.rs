@@ -13,7 +13,7 @@ pub mod verlet;
 use serde::{Deserialize, Serialize};
 
 use crate::model::ChainConstants;
-use crate::real::Real;
+use crate::real::{Real, Stream};
 
 pub use bulirsch_stoer::{BulirschStoer, Tolerance};
 pub use rk4::Rk4;
@@ -23,8 +23,8 @@ pub use verlet::Verlet;
 /// The state of one chain: displacements from equilibrium and velocities, by grain.
 #[derive(Clone, Debug, PartialEq)]
 pub struct State<T> {
-    pub psi: Vec<T>,
-    pub v: Vec<T>,
+    pub psi: Stream<T>,
+    pub v: Stream<T>,
     /// Work W taken by dampers and drag since t = 0 (zero for a conservative chain).
     pub dissipated: f64,
     /// Work done on the chain by its drive since t = 0.
@@ -33,8 +33,8 @@ pub struct State<T> {
 
 impl<T: Real> State<T> {
     /// The state `(psi, v)` at t = 0, before any work.
-    pub fn new(psi: Vec<T>, v: Vec<T>) -> State<T> {
-        State { psi, v, dissipated: 0.0, work: 0.0 }
+    pub fn new(psi: impl Into<Stream<T>>, v: impl Into<Stream<T>>) -> State<T> {
+        State { psi: psi.into(), v: v.into(), dissipated: 0.0, work: 0.0 }
     }
 
     /// Index of the first grain whose displacement or velocity is not finite.

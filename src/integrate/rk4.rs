@@ -5,18 +5,18 @@ use crate::integrate::{rest, FixedStep, State, Stats};
 use crate::model::chain::AHEAD;
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
-use crate::real::{Precision, Real};
+use crate::real::{Precision, Real, Stream};
 
 pub struct Rk4<T> {
     dt: T,
     half_dt: T,
     sixth_dt: T,
-    stage_psi: Vec<T>,
-    a: [Vec<T>; 3],
+    stage_psi: Stream<T>,
+    a: [Stream<T>; 3],
     /// The general path's stage velocities, a second stage buffer and the passes' arrays.
-    stage_v: Vec<T>,
-    stage_psi2: Vec<T>,
-    stage_v2: Vec<T>,
+    stage_v: Stream<T>,
+    stage_psi2: Stream<T>,
+    stage_v2: Stream<T>,
     scratch: ForceScratch<T>,
     stats: Stats,
 }

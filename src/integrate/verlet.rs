@@ -3,7 +3,7 @@
 use crate::integrate::{rest, FixedStep, State, Stats};
 use crate::model::chain::{Power, AHEAD};
 use crate::model::{ChainConstants, ForceScratch};
-use crate::real::Real;
+use crate::real::{Real, Stream};
 
 /// Velocity Verlet with step `dt`. It keeps the accelerations of the current state, so
 /// each step costs one force evaluation.
@@ -16,7 +16,7 @@ use crate::real::Real;
 pub struct Verlet<T> {
     dt: T,
     half_dt: T,
-    acc: Vec<T>,
+    acc: Stream<T>,
     /// The general path's: power at the last evaluation, and the passes' arrays.
     power: Power,
     scratch: ForceScratch<T>,
@@ -28,9 +28,9 @@ pub struct Verlet<T> {
 /// predicted velocities; empty until a general chain is advanced.
 #[derive(Default)]
 struct Buffers<T> {
-    pred: Vec<T>,
-    next_psi: Vec<T>,
-    next_pred: Vec<T>,
+    pred: Stream<T>,
+    next_psi: Stream<T>,
+    next_pred: Stream<T>,
 }
 
 impl<T: Real> Buffers<T> {

@@ -7,7 +7,7 @@ use crate::model::forces::{ContactLaw, Law};
 use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signal};
 use crate::model::params::{Bottom, ChainSpec};
 use crate::model::small_strain::{Forces, SmallStrain};
-use crate::real::{stream, zeros, Real};
+use crate::real::{stream, zeros, Real, Stream};
 
 /// The contact above grain 1 of a chain whose top wall is driven in displacement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -114,7 +114,7 @@ impl Chain {
     }
 
     /// The initial state: equilibrium, with every kicked grain at its velocity.
-    pub fn initial_state<T: Real>(&self) -> (Vec<T>, Vec<T>) {
+    pub fn initial_state<T: Real>(&self) -> (Stream<T>, Stream<T>) {
         let n = self.grains();
         let mut v = zeros(n);
         for kick in self.spec.all_kicks() {
@@ -248,13 +248,13 @@ pub struct ForceScratch<T> {
     /// `g[k]`, the dynamic force of contact k (1-based), as
     /// [`ChainConstants::contact_forces`] writes them: N + 1 entries, `g[0]` the top's.
     /// A general pass leaves each contact's total force here, damper included.
-    pub forces: Vec<T>,
+    pub forces: Stream<T>,
     /// The power the dampers and drag take at each grain (its contact below, its drag and,
     /// for the first grain, a driven top wall's damper) at the last general pass; empty
     /// for a conservative chain.
-    pub power: Vec<T>,
+    pub power: Stream<T>,
     /// [`Law::root`] of each contact's overlap, by the grain above it.
-    roots: Vec<T>,
+    roots: Stream<T>,
 }
 
 impl<T: Real> ForceScratch<T> {
@@ -295,7 +295,7 @@ pub struct Contact<T> {
 pub struct GeneralConstants<T> {
     pub damping_law: DampingLaw,
     /// Per contact: gamma p eta_k (hertz law) or c (linear law).
-    pub damp: Vec<T>,
+    pub damp: Stream<T>,
     pub drag: T,
     pub top: Option<Contact<T>>,
     pub bottom_piston: bool,
@@ -316,15 +316,15 @@ pub struct ChainConstants<T> {
     pub wall: bool,
     pub exponent: T,
     /// eta_k of each contact.
-    pub eta: Vec<T>,
-    pub inv_mass: Vec<T>,
-    pub delta: Vec<T>,
-    pub sqrt_delta: Vec<T>,
+    pub eta: Stream<T>,
+    pub inv_mass: Stream<T>,
+    pub delta: Stream<T>,
+    pub sqrt_delta: Stream<T>,
     /// `1 / delta_k` (infinite for an unloaded contact): `x = u / delta` of the
     /// small-strain forces without a division.
-    pub inv_delta: Vec<T>,
+    pub inv_delta: Stream<T>,
     /// `eta delta^p`, which equals the static load exactly; stored as the load.
-    pub static_force: Vec<T>,
+    pub static_force: Stream<T>,
     /// The small-strain polynomial the conservative passes use where it covers a contact;
     /// `None` for exact forces everywhere ([`Chain::constants_for`]).
     pub small_strain: Option<SmallStrain<T>>,
