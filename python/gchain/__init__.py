@@ -370,6 +370,7 @@ def scatter(
     gravity: float = 1.0,
     eta: float = 5657.0,
     grain_mass: float = 1.0,
+    kicks: Sequence[Tuple[int, float]] = (),
     impurity_blocks: Sequence[Tuple[int, int, float]] = (),
     taper: float = 0.0,
     decoration: float = 1.0,
@@ -394,8 +395,11 @@ def scatter(
     The chain beyond the swept axes takes one value of each of :func:`run`'s chain and
     general-chain keywords (``gravity``, ``eta``, ``grain_mass``, ``impurity_blocks``,
     ``taper``, ..., ``drive``), as ``gchain scatter``'s flags do; the impurity-free twin
-    keeps all of it but the impurity blocks. A horizontal chain (``gravity=0``) needs a
-    ``precompression``. ``forces`` is as in :func:`run`.
+    keeps all of it but the impurity blocks. ``kicks`` are further initial velocities
+    ``[(grain, v), ...]`` beside the swept ``impulse`` of grain 1, as a sweep file's
+    ``[general] kick`` (``gchain scatter`` takes them from the file, not as ``--kick``).
+    A horizontal chain (``gravity=0``) needs a ``precompression``. ``forces`` is as in
+    :func:`run`.
     """
     kw = {
         "impurity_depth": _wholes("impurity_depth", list(impurity_depth) if isinstance(impurity_depth, range) else impurity_depth),
@@ -419,6 +423,7 @@ def scatter(
         "eta": float(eta),
         "grain_mass": float(grain_mass),
         "impurity_blocks": _blocks(impurity_blocks),
+        "kicks": _tuples("kicks", kicks, "(grain, velocity)", (int, float)),
         "forces": str(forces),
         **_one_chain(locals()),
     }

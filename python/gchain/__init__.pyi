@@ -109,6 +109,7 @@ def scatter(
     gravity: float = 1.0,
     eta: float = 5657.0,
     grain_mass: float = 1.0,
+    kicks: Sequence[Tuple[int, float]] = (),
     impurity_blocks: Sequence[Tuple[int, int, float]] = (),
     taper: float = 0.0,
     decoration: float = 1.0,

@@ -111,9 +111,14 @@ fn backend(kw: &Bound<'_, PyDict>) -> PyResult<BackendChoice> {
     )
 }
 
+/// The `kicks` keyword: further initial velocities `(grain, v)`.
+fn kicks(kw: &Bound<'_, PyDict>) -> PyResult<Vec<Kick>> {
+    let kicks: Vec<(usize, f64)> = get(kw, "kicks")?;
+    Ok(kicks.into_iter().map(|(grain, velocity)| Kick { grain, velocity }).collect())
+}
+
 /// The ensemble of `gchain.run`'s keywords, as `gchain run` resolves its flags.
 fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
-    let kicks: Vec<(usize, f64)> = get(kw, "kicks")?;
     let profile_files: Vec<String> = get(kw, "profile")?;
     let profiles = profile_files.iter().map(|p| read_profile(p)).collect::<PyResult<Vec<_>>>()?;
     let spec = EnsembleSpec {
@@ -139,7 +144,7 @@ fn ensemble_of(kw: &Bound<'_, PyDict>) -> PyResult<Ensemble> {
             diameter: get(kw, "diameter")?,
             impulse_grain: get(kw, "impulse_grain")?,
             bottom: choice(kw, "bottom", &[("wall", Bottom::Wall), ("free", Bottom::Free)])?,
-            kicks: kicks.into_iter().map(|(grain, velocity)| Kick { grain, velocity }).collect(),
+            kicks: kicks(kw)?,
             blocks: blocks(kw)?,
             profile: Profile { disorder: disorder_shape(kw)?, ..Profile::default() },
             damping: Damping { law: damping_law(kw)?, ..Damping::default() },
@@ -458,7 +463,7 @@ fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
         noise: get(kw, "noise")?,
         integration,
         sample_dt: get(kw, "sample_dt")?,
-        base: one_chain(kw)?,
+        base: ChainSpec { kicks: kicks(kw)?, ..one_chain(kw)? },
     };
     let chosen = sweep
         .choose_backend(backend(kw)?, get::<Option<String>>(kw, "adapter")?.as_deref())

@@ -210,6 +210,24 @@ def test_scatter_takes_the_chain_and_general_keywords_as_the_cli_flags(tmp_path)
         gchain.scatter(impurity_depth=300, impulse=0.01, backend="cpu", gravity=0)
 
 
+def test_scatter_takes_further_kicks_as_a_sweep_files_general_kick(tmp_path):
+    # `gchain scatter` refuses --kick but takes `[general] kick` from a sweep file; the
+    # keyword gives the same row, a kick changes the record, and one outside the chain
+    # is refused naming the kick.
+    (tmp_path / "sweep.toml").write_text(
+        '[sweep]\nimpurity_depth = 300\nimpulse = 0.1\n\n[general]\nkick = ["250:-0.05"]\n'
+    )
+    cli("scatter", "--config", str(tmp_path / "sweep.toml"), "--backend", "cpu", "--out", str(tmp_path / "out"))
+    row = read_csv(tmp_path / "out" / "scatter.csv")[0]
+    s = gchain.scatter(impurity_depth=300, impulse=0.1, backend="cpu", kicks=[(250, -0.05)])
+    for name in ("r11", "r22", "inc1", "ref1_t", "grains"):
+        assert float(row[name]) == pytest.approx(s[name][0], abs=0)
+    plain = gchain.scatter(impurity_depth=300, impulse=0.1, backend="cpu")
+    assert s["inc1"][0] != plain["inc1"][0]
+    with pytest.raises(ValueError, match="kick"):
+        gchain.scatter(impurity_depth=300, impulse=0.1, backend="cpu", kicks=[(100000, 1.0)])
+
+
 def test_scatter_and_locate_take_the_forces_as_the_cli_flag(tmp_path):
     # A named form is taken as `--forces` takes it (the CLI's row exactly); the two forms
     # differ by rounding only, so the ratios agree far inside any physical tolerance.
