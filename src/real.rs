@@ -1,4 +1,5 @@
-//! The floating-point switch between f32 and f64 (rapier's `Real`, made generic).
+//! The floating-point switch between f32 and f64 (rapier's `Real`, made generic), and the
+//! per-grain arrays of such numbers that the CPU force passes stream ([`Stream`]).
 //!
 //! Every integrator and force law is written once over [`Real`], so the CPU can run
 //! in f32 exactly the arithmetic an f32 GPU kernel performs, and in f64 as the
