@@ -20,7 +20,7 @@
 use crate::integrate::{State, Stats};
 use crate::model::chain::Power;
 use crate::model::{ChainConstants, ForceScratch};
-use crate::real::Real;
+use crate::real::{Real, Stream};
 
 const KMAX: usize = 8;
 /// Components after psi and v: the dampers' work and the drive's, integrated with the
@@ -63,17 +63,17 @@ pub struct BulirschStoer<T> {
     first_step: bool,
     prev_reject: bool,
     /// y = [psi | v] at the step start, the extrapolated result, and the table rows.
-    y0: Vec<T>,
-    y: Vec<T>,
-    table: Vec<Vec<T>>,
-    z_prev: Vec<T>,
-    z_cur: Vec<T>,
-    acc0: Vec<T>,
+    y0: Stream<T>,
+    y: Stream<T>,
+    table: Vec<Stream<T>>,
+    z_prev: Stream<T>,
+    z_cur: Stream<T>,
+    acc0: Stream<T>,
     /// Power at `y0`, the slope of the work components.
     power0: Power,
     /// Time at `y0`.
     t0: f64,
-    acc: Vec<T>,
+    acc: Stream<T>,
     scratch: ForceScratch<T>,
     stats: Stats,
 }
@@ -96,7 +96,7 @@ impl<T: Real> BulirschStoer<T> {
         }
         let log_fact = -tol.rtol.max(1e-12).log10() * 0.6 + 0.5;
         let k_targ = (log_fact as usize).clamp(1, KMAX - 1);
-        let z = |len: usize| vec![T::zero(); len];
+        let z = crate::real::zeros::<T>;
         BulirschStoer {
             tol,
             n: grains,
@@ -182,18 +182,21 @@ impl<T: Real> BulirschStoer<T> {
         let two_h = T::of(2.0 * big_h / steps as f64);
         // z_0 = y0, z_1 = y0 + h f(y0).
         self.z_prev.copy_from_slice(&self.y0);
+        // Slices, not the streams, in the loops: LLVM does not hoist a stream's slice out
+        // of a loop that indexes the stream, and such loops ran at 0.86x the old ones.
+        let (zc, y0, acc0) = (&mut self.z_cur[..], &self.y0[..], &self.acc0[..]);
         for i in 0..n {
-            self.z_cur[i] = self.y0[i] + h * self.y0[n + i];
-            self.z_cur[n + i] = self.y0[n + i] + h * self.acc0[i];
+            zc[i] = y0[i] + h * y0[n + i];
+            zc[n + i] = y0[n + i] + h * acc0[i];
         }
-        self.z_cur[2 * n] = self.y0[2 * n] + h * T::of(self.power0.dissipated);
-        self.z_cur[2 * n + 1] = self.y0[2 * n + 1] + h * T::of(self.power0.drive);
+        zc[2 * n] = y0[2 * n] + h * T::of(self.power0.dissipated);
+        zc[2 * n + 1] = y0[2 * n + 1] + h * T::of(self.power0.drive);
         // z_{m+1} = z_{m-1} + 2h f(z_m).
         for m in 1..steps {
             let t = self.t0 + big_h * m as f64 / steps as f64;
             let (psi, v) = self.z_cur[..2 * n].split_at(n);
             let power = chain.dynamics(psi, v, t, &mut self.scratch, &mut self.acc);
-            let (zp, zc, acc) = (&mut self.z_prev, &self.z_cur, &self.acc);
+            let (zp, zc, acc) = (&mut self.z_prev[..], &self.z_cur[..], &self.acc[..]);
             for i in 0..n {
                 zp[i] += two_h * zc[n + i];
                 zp[n + i] += two_h * acc[i];
