@@ -259,22 +259,27 @@ pub fn plain_verlet_steps<T: Real, const FLUSH: bool>(
 ) {
     let n = c.grains();
     let (dt, h) = (T::of(dt), T::of(0.5 * dt));
+    // The arrays as a user's `Vec`s would be: slices, indexed (a `Stream` indexed in the
+    // loop would derive its slice at every index).
+    let (psi, v) = (&mut s.psi[..], &mut s.v[..]);
+    let (delta, sqrt_delta, static_force, eta, inv_mass) =
+        (&c.delta[..], &c.sqrt_delta[..], &c.static_force[..], &c.eta[..], &c.inv_mass[..]);
     for _ in 0..steps {
         for j in 0..n {
-            s.v[j] += h * acc[j];
-            let psi = s.psi[j] + dt * s.v[j];
-            s.psi[j] = if FLUSH { psi.flush_tiny() } else { psi };
+            v[j] += h * acc[j];
+            let moved = psi[j] + dt * v[j];
+            psi[j] = if FLUSH { moved.flush_tiny() } else { moved };
         }
         let mut g_above = T::zero();
         for j in 0..n {
-            let u = s.psi[j] - if j + 1 < n { s.psi[j + 1] } else { T::zero() };
+            let u = psi[j] - if j + 1 < n { psi[j + 1] } else { T::zero() };
             let g = if j + 1 < n || c.wall {
-                crate::model::forces::hertz_force(u, c.delta[j], c.sqrt_delta[j], c.static_force[j], c.eta[j])
+                crate::model::forces::hertz_force(u, delta[j], sqrt_delta[j], static_force[j], eta[j])
             } else {
                 T::zero()
             };
-            acc[j] = (g_above - g) * c.inv_mass[j];
-            s.v[j] += h * acc[j];
+            acc[j] = (g_above - g) * inv_mass[j];
+            v[j] += h * acc[j];
             g_above = g;
         }
     }
