@@ -209,14 +209,6 @@ impl<'a, T> IntoIterator for &'a Stream<T> {
     }
 }
 
-impl<'a, T> IntoIterator for &'a mut Stream<T> {
-    type Item = &'a mut T;
-    type IntoIter = std::slice::IterMut<'a, T>;
-    fn into_iter(self) -> Self::IntoIter {
-        self.iter_mut()
-    }
-}
-
 impl<T> Default for Stream<T> {
     fn default() -> Stream<T> {
         Stream { buf: Vec::new(), start: 0 }
@@ -238,18 +230,6 @@ impl<T: PartialEq> PartialEq for Stream<T> {
 impl<T: Real> From<Vec<T>> for Stream<T> {
     fn from(values: Vec<T>) -> Stream<T> {
         stream(values)
-    }
-}
-
-impl<T: Real> From<&[T]> for Stream<T> {
-    fn from(values: &[T]) -> Stream<T> {
-        stream(values.iter().copied())
-    }
-}
-
-impl<T: Clone> From<Stream<T>> for Vec<T> {
-    fn from(values: Stream<T>) -> Vec<T> {
-        values.to_vec()
     }
 }
 
@@ -349,7 +329,7 @@ mod tests {
             assert_eq!(copy, v);
             // An empty copy allocates nothing, so it has no line to start on.
             assert!(n == 0 || (copy.as_ptr() as usize).is_multiple_of(LINE), "n = {n}");
-            assert_eq!(Vec::from(copy), (0..n).map(|i| T::of(i as f64)).collect::<Vec<_>>());
+            assert_eq!(copy.to_vec(), (0..n).map(|i| T::of(i as f64)).collect::<Vec<_>>());
         }
         for n in [0, 1, 100, 512, 1000, 1024, 2048, 4096, 100_000] {
             check::<f32>(n);
