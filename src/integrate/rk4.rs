@@ -2,7 +2,7 @@
 //! `rk4` kernel: the stage arithmetic below is the kernel's, term for term.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::AHEAD;
+use crate::model::chain::{cells, AHEAD};
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Precision, Real, Stream};
@@ -13,10 +13,8 @@ pub struct Rk4<T> {
     sixth_dt: T,
     stage_psi: Stream<T>,
     a: [Stream<T>; 3],
-    /// The general path's stage velocities, a second stage buffer and the passes' arrays.
+    /// The general path's stage velocities, and the passes' arrays.
     stage_v: Stream<T>,
-    stage_psi2: Stream<T>,
-    stage_v2: Stream<T>,
     scratch: ForceScratch<T>,
     stats: Stats,
 }
@@ -32,8 +30,6 @@ impl<T: Real> Rk4<T> {
             stage_psi: z(),
             a: [z(), z(), z()],
             stage_v: z(),
-            stage_psi2: z(),
-            stage_v2: z(),
             scratch: ForceScratch::default(),
             stats: Stats::default(),
         }
@@ -103,8 +99,8 @@ impl<T: Real> Rk4<T> {
     /// (damping, drag, a drive), from time `t`; the dampers' and drive's work is a fifth
     /// and sixth component of the state, integrated by the same stages. Fused like
     /// [`fused_step`]: each pass writes the next stage's displacements and velocities
-    /// once the contact below a grain is done. A pass reads the stage it was given, so
-    /// the stages alternate between two buffers.
+    /// once the contact below a grain is done, over the stage it reads once it has read
+    /// the grain's ([`crate::model::chain::Values`]).
     #[inline(always)]
     fn rk4_general_step<L: Law<T>, const A: usize>(
         &mut self,
@@ -121,10 +117,9 @@ impl<T: Real> Rk4<T> {
         let [a1, a2, a3] = &mut self.a;
         let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
         let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
-        let (sp2, sv2) = (&mut self.stage_psi2[..n], &mut self.stage_v2[..n]);
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let p1 = chain.for_each_general_acceleration::<_, A>(
+        let p1 = chain.for_each_general_acceleration::<_, A, _>(
             general,
             (psi, v),
             t,
@@ -137,7 +132,8 @@ impl<T: Real> Rk4<T> {
                 sv[j] = v[j] + h2 * a;
             },
         );
-        let p2 = chain.for_each_general_acceleration::<_, A>(
+        let (sp, sv) = (cells(sp), cells(sv));
+        let p2 = chain.for_each_general_acceleration::<_, A, _>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -146,25 +142,26 @@ impl<T: Real> Rk4<T> {
             #[inline(always)]
             |j, a| {
                 a2[j] = a;
-                sp2[j] = psi[j] + h2 * (v[j] + h2 * a1[j]);
-                sv2[j] = v[j] + h2 * a;
+                sp[j].set(psi[j] + h2 * (v[j] + h2 * a1[j]));
+                sv[j].set(v[j] + h2 * a);
             },
         );
-        let p3 = chain.for_each_general_acceleration::<_, A>(
+        let p3 = chain.for_each_general_acceleration::<_, A, _>(
             general,
-            (sp2, sv2),
+            (sp, sv),
             t + h2.f64(),
             scratch,
             law,
             #[inline(always)]
             |j, a| {
                 a3[j] = a;
-                sp[j] = psi[j] + h * (v[j] + h2 * a2[j]);
-                sv[j] = v[j] + h * a;
+                sp[j].set(psi[j] + h * (v[j] + h2 * a2[j]));
+                sv[j].set(v[j] + h * a);
             },
         );
+        let (sp, sv) = (&self.stage_psi[..n], &self.stage_v[..n]);
         let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let p4 = chain.for_each_general_acceleration::<_, A>(
+        let p4 = chain.for_each_general_acceleration::<_, A, _>(
             general,
             (sp, sv),
             t + h.f64(),

@@ -1,7 +1,7 @@
 //! Fixed-step velocity Verlet (kick-drift-kick). CPU twin of the `verlet` kernel.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{Power, AHEAD};
+use crate::model::chain::{cells, Power, AHEAD};
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Real, Stream};
 
@@ -20,27 +20,10 @@ pub struct Verlet<T> {
     /// The general path's: power at the last evaluation, and the passes' arrays.
     power: Power,
     scratch: ForceScratch<T>,
-    general: Buffers<T>,
-    stats: Stats,
-}
-
-/// The general path's predicted velocities, and the next step's displacements and
-/// predicted velocities; empty until a general chain is advanced.
-#[derive(Default)]
-struct Buffers<T> {
+    /// The general path's predicted velocities `v + dt a`; empty until a general chain is
+    /// advanced.
     pred: Stream<T>,
-    next_psi: Stream<T>,
-    next_pred: Stream<T>,
-}
-
-impl<T: Real> Buffers<T> {
-    fn resize(&mut self, n: usize) {
-        for b in [&mut self.pred, &mut self.next_psi, &mut self.next_pred] {
-            if b.len() != n {
-                *b = crate::real::zeros(n);
-            }
-        }
-    }
+    stats: Stats,
 }
 
 impl<T: Real> Verlet<T> {
@@ -55,7 +38,7 @@ impl<T: Real> Verlet<T> {
             acc,
             power,
             scratch,
-            general: Buffers::default(),
+            pred: Stream::default(),
             stats: Stats { force_evaluations: 1, ..Stats::default() },
         }
     }
@@ -63,11 +46,11 @@ impl<T: Real> Verlet<T> {
     /// The general path, for chains whose forces depend on velocity or time, fused like
     /// [`Verlet::run`]: each force pass closes one step and opens the next for every
     /// grain once the contact below it is done, `v_half = v + dt/2 a; psi += dt v_half;
-    /// a = A(psi, v_half + dt/2 a, t + dt); v = v_half + dt/2 a`. The pass reads the
-    /// displacements and predicted velocities it was given, so the next step's are
-    /// written to a second buffer and the two swapped (the arithmetic is that of
-    /// separate steps, which the GPU twin checks). Each pass takes the moving grains and
-    /// the first resting one ([`rest`]).
+    /// a = A(psi, v_half + dt/2 a, t + dt); v = v_half + dt/2 a`. The pass hands each grain
+    /// over once it has read the grain's displacement and predicted velocity, so the next
+    /// step's overwrite them in place (the arithmetic is that of separate steps, which the
+    /// GPU twin checks). Each pass takes the moving grains and the first resting one
+    /// ([`rest`]).
     #[inline(always)]
     fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let Some(general) = chain.general.as_ref() else { return };
@@ -76,44 +59,40 @@ impl<T: Real> Verlet<T> {
         }
         let n = chain.grains();
         let (dt, h) = (self.dt, self.half_dt);
-        let scratch = &mut self.general;
-        scratch.resize(n);
+        if self.pred.len() != n {
+            self.pred = crate::real::zeros(n);
+        }
         let mut r = rest::resting_from(chain, &[&state.psi, &state.v, &self.acc]);
         {
+            // The resting grains' entries stay as these write them, zero, until a pass takes
+            // them, as a pass over them would.
             let (psi, v, acc, pred) =
-                (&mut state.psi[..n], &mut state.v[..n], &self.acc[..n], &mut scratch.pred[..n]);
+                (&mut state.psi[..n], &mut state.v[..n], &self.acc[..n], &mut self.pred[..n]);
             for j in 0..n {
                 v[j] += h * acc[j];
                 psi[j] = (psi[j] + dt * v[j]).flush_tiny();
                 pred[j] = v[j] + h * acc[j];
             }
-            // The passes leave the resting grains' entries as they are: zero, as a pass
-            // over them would write.
-            scratch.next_psi[r..].fill(T::zero());
-            scratch.next_pred[r..].fill(T::zero());
         }
         let t0 = self.stats.steps;
         crate::model::forces::with_law!(chain, law => {
             for s in 1..=steps {
                 let t = (t0 + s) as f64 * dt.f64();
                 let moving = rest::moving(r, rest::VERLET_REACH, n);
-                let (psi, pred) = (&state.psi[..moving], &scratch.pred[..moving]);
+                let (psi, pred) = (cells(&mut state.psi[..moving]), cells(&mut self.pred[..moving]));
                 let v = &mut state.v[..moving];
                 let power = if s < steps {
-                    let (next_psi, next_pred) = (&mut scratch.next_psi[..moving], &mut scratch.next_pred[..moving]);
-                    let power = chain.for_each_general_acceleration::<_, AHEAD>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let closing = v[j] + h * a;
                         v[j] = closing + h * a;
-                        next_psi[j] = (psi[j] + dt * v[j]).flush_tiny();
-                        next_pred[j] = v[j] + h * a;
+                        psi[j].set((psi[j].get() + dt * v[j]).flush_tiny());
+                        pred[j].set(v[j] + h * a);
                     });
-                    std::mem::swap(&mut state.psi, &mut scratch.next_psi);
-                    std::mem::swap(&mut scratch.pred, &mut scratch.next_pred);
                     r = rest::advanced(r, rest::VERLET_REACH, n, &state.psi, &state.v);
                     power
                 } else {
                     let acc = &mut self.acc[..moving];
-                    chain.for_each_general_acceleration::<_, AHEAD>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         acc[j] = a;
                         v[j] += h * a;
                     })

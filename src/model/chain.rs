@@ -8,6 +8,7 @@ use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signa
 use crate::model::params::{Bottom, ChainSpec};
 use crate::model::small_strain::{Forces, SmallStrain};
 use crate::real::{stream, zeros, Real, Stream};
+use std::cell::Cell;
 
 /// The contact above grain 1 of a chain whose top wall is driven in displacement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -280,6 +281,53 @@ impl<T: Real> ForceScratch<T> {
 /// is (16 lanes: f32 at 512 bits); 8 ran as fast in f64 at 256 bits.
 pub const AHEAD: usize = 16;
 
+/// The displacements or velocities a general pass reads: a slice, or cells that the
+/// pass's `then` overwrites grain by grain. The pass calls `then(j, ..)` after its last
+/// read of grain j, so a scheme can write the next stage over the one being read, and
+/// keeps one buffer per quantity instead of two that alternate.
+pub trait Values<T>: Copy {
+    fn count(self) -> usize;
+    fn at(self, k: usize) -> T;
+    /// The first `n` values.
+    fn first(self, n: usize) -> Self;
+}
+
+impl<T: Copy> Values<T> for &[T] {
+    #[inline(always)]
+    fn count(self) -> usize {
+        self.len()
+    }
+    #[inline(always)]
+    fn at(self, k: usize) -> T {
+        self[k]
+    }
+    #[inline(always)]
+    fn first(self, n: usize) -> Self {
+        &self[..n]
+    }
+}
+
+impl<T: Copy> Values<T> for &[Cell<T>] {
+    #[inline(always)]
+    fn count(self) -> usize {
+        self.len()
+    }
+    #[inline(always)]
+    fn at(self, k: usize) -> T {
+        self[k].get()
+    }
+    #[inline(always)]
+    fn first(self, n: usize) -> Self {
+        &self[..n]
+    }
+}
+
+/// `x` as cells, for a general pass whose `then` writes over what it reads ([`Values`]).
+#[inline(always)]
+pub fn cells<T>(x: &mut [T]) -> &[Cell<T>] {
+    Cell::from_mut(x).as_slice_of_cells()
+}
+
 /// One contact's constants, as [`damped_force`] takes them.
 #[derive(Clone, Copy, Debug)]
 pub struct Contact<T> {
@@ -546,7 +594,7 @@ impl<T: Real> ChainConstants<T> {
                 let n = self.grains();
                 let (psi, v, acc) = (&psi[..n], &v[..n], &mut acc[..n]);
                 crate::model::forces::with_law!(self, law => {
-                    self.for_each_general_acceleration::<_, AHEAD>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
+                    self.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
                 })
             }
         }
@@ -555,7 +603,8 @@ impl<T: Real> ChainConstants<T> {
     /// The general chain's accelerations in one pass over the grains, like
     /// [`ChainConstants::for_each_acceleration`]: `then(j, a_j)` is called for each grain in
     /// order right after the contact below it, each contact's total force carried to the
-    /// grain below. The loops have no branches (selects only) so that LLVM vectorises
+    /// grain below, and after the pass's last read of grain j's displacement and velocity
+    /// in `x`, which `then` may overwrite when they are cells ([`Values`]). The loops have no branches (selects only) so that LLVM vectorises
     /// them; the power taken at each grain goes to `scratch.power` and is summed after,
     /// since a running sum would serialise the loop. The pass is compiled once per damping
     /// law, so callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per
@@ -563,10 +612,10 @@ impl<T: Real> ChainConstants<T> {
     /// Like [`ChainConstants::for_each_acceleration`], `x` may be the first grains only,
     /// the chain below them at rest.
     #[inline(always)]
-    pub fn for_each_general_acceleration<L: Law<T>, const A: usize>(
+    pub fn for_each_general_acceleration<L: Law<T>, const A: usize, S: Values<T>>(
         &self,
         gen: &GeneralConstants<T>,
-        x: (&[T], &[T]),
+        x: (S, S),
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
@@ -575,22 +624,22 @@ impl<T: Real> ChainConstants<T> {
         scratch.fit(self);
         // The damping law as a constant of the loop, so that it carries no test of it.
         match gen.damping_law {
-            DampingLaw::Hertz => self.general_pass::<L, true, A>(gen, x, t, scratch, law, then),
-            DampingLaw::Linear => self.general_pass::<L, false, A>(gen, x, t, scratch, law, then),
+            DampingLaw::Hertz => self.general_pass::<L, true, A, S>(gen, x, t, scratch, law, then),
+            DampingLaw::Linear => self.general_pass::<L, false, A, S>(gen, x, t, scratch, law, then),
         }
     }
 
     #[inline(always)]
-    fn general_pass<L: Law<T>, const HERTZ: bool, const A: usize>(
+    fn general_pass<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>>(
         &self,
         gen: &GeneralConstants<T>,
-        (psi, v): (&[T], &[T]),
+        (psi, v): (S, S),
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
         mut then: impl FnMut(usize, T),
     ) -> Power {
-        let n = psi.len();
+        let n = psi.count();
         // The whole chain, or its first n grains with an undriven contact below the last.
         let whole_chain = n == self.grains();
         // Summed as the whole chain's powers would be: the resting grains' are zero, and a
@@ -598,7 +647,7 @@ impl<T: Real> ChainConstants<T> {
         let summed = if whole_chain { n } else { n.next_multiple_of(crate::real::LANES).min(self.grains()) };
         let ForceScratch { forces, power, roots } = scratch;
         power[n..summed].fill(T::zero());
-        let (psi, v) = (&psi[..n], &v[..n]);
+        let (psi, v) = (psi.first(n), v.first(n));
         let mut top_power = T::zero();
         let mut drive = T::zero();
         let (end, kind, s, rate) = match &gen.drive {
@@ -610,12 +659,12 @@ impl<T: Real> ChainConstants<T> {
         };
         let g_top = match (end, kind) {
             (Some(End::Top), Some(DriveKind::Force)) => {
-                drive += s * v[0];
+                drive += s * v.at(0);
                 s
             }
             (Some(End::Top), Some(DriveKind::Displacement)) => {
                 let top = gen.top.as_ref().expect("a top wall driven in displacement has a contact");
-                let (f, power) = damped_force::<T, L, HERTZ>(law, top, s - psi[0], rate - v[0]);
+                let (f, power) = damped_force::<T, L, HERTZ>(law, top, s - psi.at(0), rate - v.at(0));
                 top_power = power;
                 drive += f * rate;
                 f
@@ -624,7 +673,7 @@ impl<T: Real> ChainConstants<T> {
         };
         forces[0] = g_top;
         let c = self.contacts(gen, (psi, v));
-        let g_above = self.inner_contacts::<L, HERTZ, A>(
+        let g_above = self.inner_contacts::<L, HERTZ, A, S>(
             &c,
             law,
             &mut roots[..n],
@@ -636,11 +685,12 @@ impl<T: Real> ChainConstants<T> {
         let (g_last, wall_power) = if !self.contact_below(n) {
             (T::zero(), T::zero())
         } else if whole_chain && gen.bottom_piston {
-            drive -= s * v[last];
+            drive -= s * v.at(last);
             (s, T::zero())
         } else {
             let driven = whole_chain && end == Some(End::Bottom);
-            let (u, du) = if driven { (psi[last] + s, v[last] + rate) } else { (psi[last], v[last]) };
+            let (u, du) =
+                if driven { (psi.at(last) + s, v.at(last) + rate) } else { (psi.at(last), v.at(last)) };
             let (f, power) = damped_force::<T, L, HERTZ>(law, &c.contact(last), u, du);
             if driven {
                 drive += f * rate;
@@ -648,8 +698,8 @@ impl<T: Real> ChainConstants<T> {
             (f, power)
         };
         forces[n] = g_last;
-        let drag = gen.drag * v[last];
-        power[last] = wall_power + drag * v[last];
+        let drag = gen.drag * v.at(last);
+        power[last] = wall_power + drag * v.at(last);
         then(last, (g_above - g_last - drag) * self.inv_mass[last]);
         // The driven top wall's damper is the first grain's, as the kernels count it.
         power[0] += top_power;
@@ -658,11 +708,15 @@ impl<T: Real> ChainConstants<T> {
 
     /// What a general pass over the grains of `x` reads, cut to them.
     #[inline(always)]
-    fn contacts<'a>(&'a self, gen: &'a GeneralConstants<T>, (psi, v): (&'a [T], &'a [T])) -> Contacts<'a, T> {
-        let n = psi.len();
+    fn contacts<'a, S: Values<T>>(
+        &'a self,
+        gen: &'a GeneralConstants<T>,
+        (psi, v): (S, S),
+    ) -> Contacts<'a, T, S> {
+        let n = psi.count();
         Contacts {
             psi,
-            v: &v[..n],
+            v: v.first(n),
             eta: &self.eta[..n],
             delta: &self.delta[..n],
             sqrt_delta: &self.sqrt_delta[..n],
@@ -679,16 +733,16 @@ impl<T: Real> ChainConstants<T> {
     /// arguments of their own so that LLVM knows they alias nothing else.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize>(
+    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>>(
         &self,
-        c: &Contacts<'_, T>,
+        c: &Contacts<'_, T, S>,
         law: L,
         roots: &mut [T],
         forces: &mut [T],
         power: &mut [T],
         then: &mut impl FnMut(usize, T),
     ) -> T {
-        let n = c.psi.len();
+        let n = c.psi.count();
         let inner = n - 1;
         let (roots, forces, power, inv_mass) =
             (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &self.inv_mass[..n]);
@@ -705,7 +759,7 @@ impl<T: Real> ChainConstants<T> {
             let k = j + A;
             (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
             let g = forces[j + 1];
-            then(j, (g_above - g - c.drag * c.v[j]) * inv_mass[j]);
+            then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
             g_above = g;
         }
         for k in (steady + A).max(A.min(inner))..inner {
@@ -713,7 +767,7 @@ impl<T: Real> ChainConstants<T> {
         }
         for j in steady..inner {
             let g = forces[j + 1];
-            then(j, (g_above - g - c.drag * c.v[j]) * inv_mass[j]);
+            then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
             g_above = g;
         }
         g_above
@@ -722,9 +776,9 @@ impl<T: Real> ChainConstants<T> {
 
 /// What a general pass reads ([`ChainConstants::contacts`]), cut to the grains it takes so
 /// that the loops of [`ChainConstants::inner_contacts`] carry no bounds checks.
-struct Contacts<'a, T> {
-    psi: &'a [T],
-    v: &'a [T],
+struct Contacts<'a, T, S> {
+    psi: S,
+    v: S,
     eta: &'a [T],
     delta: &'a [T],
     sqrt_delta: &'a [T],
@@ -733,7 +787,7 @@ struct Contacts<'a, T> {
     drag: T,
 }
 
-impl<T: Real> Contacts<'_, T> {
+impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     /// Contact `k`'s constants, by the grain above it.
     #[inline(always)]
     fn contact(&self, k: usize) -> Contact<T> {
@@ -749,17 +803,17 @@ impl<T: Real> Contacts<'_, T> {
     /// [`Law::root`] of contact `k`'s overlap (by the grain above it).
     #[inline(always)]
     fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
-        law.root((self.delta[k] + (self.psi[k] - self.psi[k + 1])).max(T::zero()))
+        law.root((self.delta[k] + (self.psi.at(k) - self.psi.at(k + 1))).max(T::zero()))
     }
 
     /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
     /// its drag), given the contact's root.
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
-        let (u, du) = (self.psi[k] - self.psi[k + 1], self.v[k] - self.v[k + 1]);
+        let (u, du) = (self.psi.at(k) - self.psi.at(k + 1), self.v.at(k) - self.v.at(k + 1));
         let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), u, du, root);
-        let drag = self.drag * self.v[k];
-        (g, p + drag * self.v[k])
+        let drag = self.drag * self.v.at(k);
+        (g, p + drag * self.v.at(k))
     }
 }
 
@@ -828,7 +882,9 @@ mod tests {
         let mut staged = vec![f64::NAN; n];
         let contacts = c.contacts(gen, (psi, v));
         let last =
-            c.inner_contacts::<L, HERTZ, A>(&contacts, law, roots, forces, power, &mut |j, a| staged[j] = a);
+            c.inner_contacts::<L, HERTZ, A, &[f64]>(&contacts, law, roots, forces, power, &mut |j, a| {
+                staged[j] = a
+            });
         let mut g_above = 0.25;
         for j in 0..n - 1 {
             let (g, p) = damped_force::<f64, L, HERTZ>(
@@ -883,6 +939,71 @@ mod tests {
                         (false, true) => staged_equals_plain::<_, true, AHEAD>(&c, HalfInteger(5), psi, v),
                         (false, false) => staged_equals_plain::<_, false, 0>(&c, HalfInteger(5), psi, v),
                     }
+                }
+            }
+        }
+    }
+
+    /// The contract of [`Values`]: a pass over cells whose `then` spoils grain j's
+    /// displacement and velocity (NaN) gives the accelerations and power of a pass over
+    /// slices bit for bit, so it never reads a grain after handing it over. Both damping
+    /// laws, staged and unstaged, whole chains and first grains.
+    #[test]
+    fn a_general_pass_reads_each_grain_before_handing_it_over() {
+        use crate::model::forces::Hertz;
+        for law in [DampingLaw::Hertz, DampingLaw::Linear] {
+            let damping = crate::model::Damping { coefficient: 3e-3, law, drag: 2e-3 };
+            let spec = ChainSpec { grains: 3 * AHEAD + 5, damping, ..ChainSpec::default_small() };
+            let c = Chain::new(&spec).unwrap().constants::<f64>();
+            let gen = c.general.as_ref().unwrap();
+            let grains = c.grains();
+            let psi: Vec<f64> =
+                (0..grains).map(|j| 1e-3 * ((j * 7 % 11) as f64 - 5.0) * c.delta[j]).collect();
+            let v: Vec<f64> = (0..grains).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
+            for n in [1, 2, AHEAD + 1, 2 * AHEAD + 1, grains] {
+                let (psi, v) = (&psi[..n], &v[..n]);
+                let mut read = vec![f64::NAN; n];
+                let mut scratch = ForceScratch::default();
+                let p_read = c.for_each_general_acceleration::<_, AHEAD, _>(
+                    gen,
+                    (psi, v),
+                    0.5,
+                    &mut scratch,
+                    Hertz,
+                    |j, a| read[j] = a,
+                );
+                for staged in [true, false] {
+                    let (mut psi2, mut v2) = (psi.to_vec(), v.to_vec());
+                    let (pc, vc) = (cells(&mut psi2), cells(&mut v2));
+                    let mut spoiled = vec![f64::NAN; n];
+                    let spoil = |j: usize, a: f64, spoiled: &mut [f64]| {
+                        spoiled[j] = a;
+                        pc[j].set(f64::NAN);
+                        vc[j].set(f64::NAN);
+                    };
+                    let mut scratch = ForceScratch::default();
+                    let p_spoiled = if staged {
+                        c.for_each_general_acceleration::<_, AHEAD, _>(
+                            gen,
+                            (pc, vc),
+                            0.5,
+                            &mut scratch,
+                            Hertz,
+                            |j, a| spoil(j, a, &mut spoiled),
+                        )
+                    } else {
+                        c.for_each_general_acceleration::<_, 0, _>(
+                            gen,
+                            (pc, vc),
+                            0.5,
+                            &mut scratch,
+                            Hertz,
+                            |j, a| spoil(j, a, &mut spoiled),
+                        )
+                    };
+                    let bits = |x: &[f64]| x.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                    assert_eq!(bits(&spoiled), bits(&read), "{law:?}, {n} grains, staged {staged}");
+                    assert_eq!(p_spoiled.dissipated.to_bits(), p_read.dissipated.to_bits());
                 }
             }
         }
