@@ -57,7 +57,8 @@ impl<T: Real> Rk4<T> {
         let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
 
         let coefficients = (h, h2, h6, two);
-        crate::model::forces::with_law!(chain, law => fused_step(chain, moving, (psi, v), (a1, a2, a3, sp), coefficients, law))
+        let scratch = &mut self.scratch;
+        crate::model::forces::with_law!(chain, law => fused_step(chain, moving, (psi, v), (a1, a2, a3, sp), scratch, coefficients, law))
     }
 }
 
@@ -193,6 +194,7 @@ fn fused_step<T: Real, L: Law<T>>(
     moving: usize,
     (psi, v): (&mut [T], &mut [T]),
     (a1, a2, a3, sp): Rows<'_, T>,
+    scratch: &mut ForceScratch<T>,
     (h, h2, h6, two): (T, T, T, T),
     law: L,
 ) {
@@ -201,37 +203,42 @@ fn fused_step<T: Real, L: Law<T>>(
         (&mut psi[..n], &mut v[..n], &mut a1[..n], &mut a2[..n], &mut a3[..n], &mut sp[..n]);
     // Each pass is compiled twice (the small-strain and the exact forces), and LLVM would
     // then leave its closure out of line, called per grain without the caller's vector
-    // width: the exact f32 RK4 ran 4.7x slower so.
-    chain.for_each_acceleration(
+    // width: the exact f32 RK4 ran 4.7x slower so. Unstaged (A = 0): staged, f64 ran as
+    // fast and f32 15% slower on dev-epyc (BENCHMARKS.md, "The conservative pass staged").
+    chain.for_each_acceleration::<_, 0>(
         psi,
         law,
+        scratch,
         #[inline(always)]
         |j, a, psi_j| {
             a1[j] = a;
             sp[j] = *psi_j + h2 * v[j];
         },
     );
-    chain.for_each_acceleration(
+    chain.for_each_acceleration::<_, 0>(
         sp,
         law,
+        scratch,
         #[inline(always)]
         |j, a, sp_j| {
             a2[j] = a;
             *sp_j = psi[j] + h2 * (v[j] + h2 * a1[j]);
         },
     );
-    chain.for_each_acceleration(
+    chain.for_each_acceleration::<_, 0>(
         sp,
         law,
+        scratch,
         #[inline(always)]
         |j, a, sp_j| {
             a3[j] = a;
             *sp_j = psi[j] + h * (v[j] + h2 * a2[j]);
         },
     );
-    chain.for_each_acceleration(
+    chain.for_each_acceleration::<_, 0>(
         sp,
         law,
+        scratch,
         #[inline(always)]
         |j, a4, _| {
             let x2 = v[j] + h2 * a1[j];

@@ -3,7 +3,7 @@
 use crate::integrate::{rest, FixedStep, State, Stats};
 use crate::model::chain::{cells, Power, AHEAD};
 use crate::model::{ChainConstants, ForceScratch};
-use crate::real::{Real, Stream};
+use crate::real::{Precision, Real, Stream};
 
 /// Velocity Verlet with step `dt`. It keeps the accelerations of the current state, so
 /// each step costs one force evaluation.
@@ -118,11 +118,25 @@ impl<T: Real> Verlet<T> {
     /// Each pass takes the moving grains and the first resting one ([`rest`]).
     #[inline(always)]
     fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+        // Staged in f64 only: measured on dev-epyc, f64 ran 1.18x faster staged, f32 as
+        // fast (BENCHMARKS.md, "The conservative pass staged").
+        if T::PRECISION == Precision::F64 {
+            self.run_with::<AHEAD>(chain, state, steps);
+        } else {
+            self.run_with::<0>(chain, state, steps);
+        }
+    }
+
+    /// [`Verlet::run`] with exact forces evaluated in stages `A` contacts apart
+    /// ([`ChainConstants::for_each_acceleration`]).
+    #[inline(always)]
+    fn run_with<const A: usize>(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         if steps == 0 {
             return;
         }
         let n = chain.grains();
         let (psi, v, acc) = (&mut state.psi[..n], &mut state.v[..n], &mut self.acc[..n]);
+        let scratch = &mut self.scratch;
         let (dt, h) = (self.dt, self.half_dt);
         let mut r = rest::resting_from(chain, &[psi, v, acc]);
         for j in 0..r {
@@ -131,7 +145,7 @@ impl<T: Real> Verlet<T> {
         }
         crate::model::forces::with_law!(chain, law => {
             for _ in 1..steps {
-                chain.for_each_acceleration(&mut psi[..rest::moving(r, rest::VERLET_REACH, n)], law, |j, a, psi_j| {
+                chain.for_each_acceleration::<_, A>(&mut psi[..rest::moving(r, rest::VERLET_REACH, n)], law, scratch, |j, a, psi_j| {
                     let closing = v[j] + h * a;
                     v[j] = closing + h * a;
                     *psi_j = (*psi_j + dt * v[j]).flush_tiny();
@@ -139,7 +153,7 @@ impl<T: Real> Verlet<T> {
                 r = rest::advanced(r, rest::VERLET_REACH, n, psi, v);
             }
             // The last step's closing half kick, keeping the accelerations for the next call.
-            chain.for_each_acceleration(&mut psi[..rest::moving(r, rest::VERLET_REACH, n)], law, |j, a, _| {
+            chain.for_each_acceleration::<_, A>(&mut psi[..rest::moving(r, rest::VERLET_REACH, n)], law, scratch, |j, a, _| {
                 acc[j] = a;
                 v[j] += h * a;
             });

@@ -265,7 +265,7 @@ impl<T: Real> ForceScratch<T> {
     fn fit(&mut self, chain: &ChainConstants<T>) {
         let n = chain.grains();
         let general = if chain.general.is_some() { n } else { 0 };
-        for (b, len) in [(&mut self.forces, n + 1), (&mut self.power, general), (&mut self.roots, general)] {
+        for (b, len) in [(&mut self.forces, n + 1), (&mut self.power, general), (&mut self.roots, n)] {
             if b.len() != len {
                 *b = crate::real::zeros(len);
             }
@@ -418,11 +418,27 @@ impl<T: Real> ChainConstants<T> {
     /// chain's first grains only, when the chain below them is at rest: the last one's
     /// contact below is then evaluated with the grain under it where it lies, at zero
     /// (`integrate::rest`).
+    ///
+    /// With exact forces and `A > 0`, the pass runs in stages `A` contacts apart
+    /// ([`ChainConstants::for_each_acceleration_staged`]), its roots and forces kept in
+    /// `scratch`; `A = 0` is the single loop.
     #[inline(always)]
-    pub fn for_each_acceleration<L: Law<T>>(&self, x: &mut [T], law: L, then: impl FnMut(usize, T, &mut T)) {
+    pub fn for_each_acceleration<L: Law<T>, const A: usize>(
+        &self,
+        x: &mut [T],
+        law: L,
+        scratch: &mut ForceScratch<T>,
+        then: impl FnMut(usize, T, &mut T),
+    ) {
         match &self.small_strain {
             Some(ss) => self.for_each_acceleration_small_strain(x, law, ss, then),
-            None => self.for_each_acceleration_exact(x, law, then),
+            None if A == 0 => self.for_each_acceleration_exact(x, law, then),
+            None => {
+                scratch.fit(self);
+                let n = x.len();
+                let ForceScratch { forces, roots, .. } = scratch;
+                self.for_each_acceleration_staged::<L, A>(x, law, &mut roots[..n], &mut forces[..n + 1], then)
+            }
         }
     }
 
@@ -446,6 +462,62 @@ impl<T: Real> ChainConstants<T> {
         let mut g_above = T::zero();
         for j in 0..n - 1 {
             let g = law.force(x[j] - x[j + 1], d[j], sd[j], sf[j], eta[j]);
+            then(j, (g_above - g) * inv_mass[j], &mut x[j]);
+            g_above = g;
+        }
+        let last = n - 1;
+        let g = if self.contact_below(n) {
+            law.force(x[last], d[last], sd[last], sf[last], eta[last])
+        } else {
+            T::zero()
+        };
+        then(last, (g_above - g) * inv_mass[last], &mut x[last]);
+    }
+
+    /// The exact pass in three stages a fixed distance apart, as the general pass
+    /// ([`ChainConstants::inner_contacts`]): contact `j + 2 A`'s root, contact `j + A`'s
+    /// force, then grain `j`, so that a grain's update does not wait for its own
+    /// contact's square root and division: the same arithmetic as
+    /// [`ChainConstants::for_each_acceleration_exact`]. Measured on dev-epyc, f64 Verlet
+    /// ran 1.18x faster so, f32 Verlet and f64 RK4 as fast, and f32 RK4 15% slower
+    /// (BENCHMARKS.md, "The conservative pass staged").
+    #[inline(always)]
+    fn for_each_acceleration_staged<L: Law<T>, const A: usize>(
+        &self,
+        x: &mut [T],
+        law: L,
+        roots: &mut [T],
+        forces: &mut [T],
+        mut then: impl FnMut(usize, T, &mut T),
+    ) {
+        let n = x.len();
+        let (d, sd, sf, inv_mass) =
+            (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.inv_mass[..n]);
+        let eta = &self.eta[..n];
+        let (roots, forces) = (&mut roots[..n], &mut forces[..n]);
+        let inner = n - 1;
+        let c = Exact { delta: d, sqrt_delta: sd, static_force: sf, eta };
+        for (k, root) in roots[..(2 * A).min(inner)].iter_mut().enumerate() {
+            *root = c.root(law, x, k);
+        }
+        for k in 0..A.min(inner) {
+            forces[k + 1] = c.force(law, x, k, roots[k]);
+        }
+        let mut g_above = T::zero();
+        let steady = inner.saturating_sub(2 * A);
+        for j in 0..steady {
+            roots[j + 2 * A] = c.root(law, x, j + 2 * A);
+            let k = j + A;
+            forces[k + 1] = c.force(law, x, k, roots[k]);
+            let g = forces[j + 1];
+            then(j, (g_above - g) * inv_mass[j], &mut x[j]);
+            g_above = g;
+        }
+        for k in (steady + A).max(A.min(inner))..inner {
+            forces[k + 1] = c.force(law, x, k, roots[k]);
+        }
+        for j in steady..inner {
+            let g = forces[j + 1];
             then(j, (g_above - g) * inv_mass[j], &mut x[j]);
             g_above = g;
         }
@@ -774,6 +846,30 @@ impl<T: Real> ChainConstants<T> {
     }
 }
 
+/// The constants the staged exact pass reads, cut to its grains
+/// ([`ChainConstants::for_each_acceleration`]).
+struct Exact<'a, T> {
+    delta: &'a [T],
+    sqrt_delta: &'a [T],
+    static_force: &'a [T],
+    eta: &'a [T],
+}
+
+impl<T: Real> Exact<'_, T> {
+    /// [`Law::root`] of contact `k`'s overlap for displacements `x`.
+    #[inline(always)]
+    fn root<L: Law<T>>(&self, law: L, x: &[T], k: usize) -> T {
+        law.root((self.delta[k] + (x[k] - x[k + 1])).max(T::zero()))
+    }
+
+    /// Contact `k`'s force given its root.
+    #[inline(always)]
+    fn force<L: Law<T>>(&self, law: L, x: &[T], k: usize, root: T) -> T {
+        let (d, sd, sf, eta) = (self.delta[k], self.sqrt_delta[k], self.static_force[k], self.eta[k]);
+        law.force_and_shape_at(x[k] - x[k + 1], root, d, sd, sf, eta).0
+    }
+}
+
 /// What a general pass reads ([`ChainConstants::contacts`]), cut to the grains it takes so
 /// that the loops of [`ChainConstants::inner_contacts`] carry no bounds checks.
 struct Contacts<'a, T, S> {
@@ -939,6 +1035,55 @@ mod tests {
                         (false, true) => staged_equals_plain::<_, true, AHEAD>(&c, HalfInteger(5), psi, v),
                         (false, false) => staged_equals_plain::<_, false, 0>(&c, HalfInteger(5), psi, v),
                     }
+                }
+            }
+        }
+    }
+
+    /// The staged exact pass against the single loop, bit for bit: each grain's
+    /// acceleration, with `then` overwriting the grain's displacement as Verlet does, at
+    /// lengths on both sides of each stage's distance, over whole chains (a wall below)
+    /// and first grains, three contact laws, and displacements that open some contacts.
+    #[test]
+    fn staged_exact_pass_equals_the_single_loop_bit_for_bit() {
+        use crate::model::forces::{General, HalfInteger, Hertz};
+        fn both<L: Law<f64>>(c: &ChainConstants<f64>, law: L, x: &[f64]) {
+            let n = x.len();
+            let (mut plain, mut staged) = (vec![f64::NAN; n], vec![f64::NAN; n]);
+            let (mut x1, mut x2) = (x.to_vec(), x.to_vec());
+            let spoil = |j: usize| -1e3 * j as f64;
+            c.for_each_acceleration_exact(&mut x1, law, |j, a, x_j| {
+                plain[j] = a;
+                *x_j = spoil(j);
+            });
+            let mut scratch = ForceScratch::default();
+            c.for_each_acceleration::<L, AHEAD>(&mut x2, law, &mut scratch, |j, a, x_j| {
+                staged[j] = a;
+                *x_j = spoil(j);
+            });
+            let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&staged), bits(&plain), "{n} grains");
+            assert!(plain.iter().all(|a| a.is_finite()));
+        }
+        for exponent in [1.5, 2.5, 1.3] {
+            let spec = ChainSpec { grains: 3 * AHEAD + 5, exponent, ..ChainSpec::default_small() };
+            let c = Chain::new(&spec).unwrap().constants_for::<f64>(Forces::Exact);
+            assert!(c.wall && c.small_strain.is_none());
+            let grains = c.grains();
+            let x: Vec<f64> = (0..grains)
+                .map(|j| {
+                    if j % 9 == 4 {
+                        -1.5 * c.delta[j]
+                    } else {
+                        1e-2 * ((j * 7 % 11) as f64 - 5.0) * c.delta[j]
+                    }
+                })
+                .collect();
+            for n in [1, 2, 3, AHEAD, AHEAD + 1, 2 * AHEAD, 2 * AHEAD + 1, 2 * AHEAD + 2, grains] {
+                match exponent {
+                    1.5 => both(&c, Hertz, &x[..n]),
+                    2.5 => both(&c, HalfInteger(5), &x[..n]),
+                    _ => both(&c, General(1.3), &x[..n]),
                 }
             }
         }
