@@ -242,13 +242,14 @@ pub struct Power {
 }
 
 /// What the force passes write besides the accelerations, kept by their callers from
-/// pass to pass: the contact forces and, for a general chain, the power taken at each
-/// grain and the roots its pass takes ahead of the contacts it completes.
+/// pass to pass: the contact forces, the roots a staged pass takes ahead of the contacts
+/// it completes and, for a general chain, the power taken at each grain.
 #[derive(Clone, Debug, Default)]
 pub struct ForceScratch<T> {
     /// `g[k]`, the dynamic force of contact k (1-based), as
     /// [`ChainConstants::contact_forces`] writes them: N + 1 entries, `g[0]` the top's.
-    /// A general pass leaves each contact's total force here, damper included.
+    /// A general pass leaves each contact's total force here, damper included; a staged
+    /// conservative pass, those of the contacts between the grains it took.
     pub forces: Stream<T>,
     /// The power the dampers and drag take at each grain (its contact below, its drag and,
     /// for the first grain, a driven top wall's damper) at the last general pass; empty
