@@ -449,6 +449,32 @@ impl<T: Real> ChainConstants<T> {
         self.wall || moving < self.grains()
     }
 
+    /// The last grain of an exact pass over `x`, `g_above` the force of the contact above
+    /// it: its contact below, where it has one, taken with the grain under it at rest.
+    #[inline(always)]
+    fn exact_last_grain<L: Law<T>>(
+        &self,
+        x: &mut [T],
+        law: L,
+        g_above: T,
+        then: &mut impl FnMut(usize, T, &mut T),
+    ) {
+        let n = x.len();
+        let last = n - 1;
+        let g = if self.contact_below(n) {
+            law.force(
+                x[last],
+                self.delta[last],
+                self.sqrt_delta[last],
+                self.static_force[last],
+                self.eta[last],
+            )
+        } else {
+            T::zero()
+        };
+        then(last, (g_above - g) * self.inv_mass[last], &mut x[last]);
+    }
+
     #[inline(always)]
     fn for_each_acceleration_exact<L: Law<T>>(
         &self,
@@ -466,13 +492,7 @@ impl<T: Real> ChainConstants<T> {
             then(j, (g_above - g) * inv_mass[j], &mut x[j]);
             g_above = g;
         }
-        let last = n - 1;
-        let g = if self.contact_below(n) {
-            law.force(x[last], d[last], sd[last], sf[last], eta[last])
-        } else {
-            T::zero()
-        };
-        then(last, (g_above - g) * inv_mass[last], &mut x[last]);
+        self.exact_last_grain(x, law, g_above, &mut then);
     }
 
     /// The exact pass in three stages a fixed distance apart, as the general pass
@@ -522,13 +542,7 @@ impl<T: Real> ChainConstants<T> {
             then(j, (g_above - g) * inv_mass[j], &mut x[j]);
             g_above = g;
         }
-        let last = n - 1;
-        let g = if self.contact_below(n) {
-            law.force(x[last], d[last], sd[last], sf[last], eta[last])
-        } else {
-            T::zero()
-        };
-        then(last, (g_above - g) * inv_mass[last], &mut x[last]);
+        self.exact_last_grain(x, law, g_above, &mut then);
     }
 
     /// [`ChainConstants::for_each_acceleration`] with small-strain forces, [`BLOCK`]
@@ -961,6 +975,25 @@ mod tests {
         assert!((5657.0 * d.powf(1.5) - 10.0).abs() < 1e-12);
     }
 
+    /// Displacements of increments up to `5 scale` of each contact's overlap, with every
+    /// ninth contact opened.
+    fn displacements(c: &ChainConstants<f64>, scale: f64) -> Vec<f64> {
+        (0..c.grains())
+            .map(|j| {
+                if j % 9 == 4 {
+                    -1.5 * c.delta[j]
+                } else {
+                    scale * ((j * 7 % 11) as f64 - 5.0) * c.delta[j]
+                }
+            })
+            .collect()
+    }
+
+    /// Pass lengths on both sides of each stage's distance, and the whole chain.
+    fn stage_lengths(grains: usize) -> [usize; 9] {
+        [1, 2, 3, AHEAD, AHEAD + 1, 2 * AHEAD, 2 * AHEAD + 1, 2 * AHEAD + 2, grains]
+    }
+
     /// [`ChainConstants::inner_contacts`] over `psi` and `v` (the first grains of `c`)
     /// against the plain pass: for each contact in order, [`damped_force`] and the drag,
     /// then the grain above it, compared bit for bit.
@@ -1017,18 +1050,9 @@ mod tests {
                     ChainSpec { grains: 3 * AHEAD + 5, exponent, damping, ..ChainSpec::default_small() };
                 let c = Chain::new(&spec).unwrap().constants::<f64>();
                 let grains = c.grains();
-                // Increments up to 5e-3 of the overlap, and every ninth contact opened.
-                let psi: Vec<f64> = (0..grains)
-                    .map(|j| {
-                        if j % 9 == 4 {
-                            -1.5 * c.delta[j]
-                        } else {
-                            1e-3 * ((j * 7 % 11) as f64 - 5.0) * c.delta[j]
-                        }
-                    })
-                    .collect();
+                let psi = displacements(&c, 1e-3);
                 let v: Vec<f64> = (0..grains).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
-                for n in [1, 2, 3, AHEAD, AHEAD + 1, 2 * AHEAD, 2 * AHEAD + 1, 2 * AHEAD + 2, grains] {
+                for n in stage_lengths(grains) {
                     let (psi, v) = (&psi[..n], &v[..n]);
                     match (exponent == 1.5, law == DampingLaw::Hertz) {
                         (true, true) => staged_equals_plain::<_, true, AHEAD>(&c, Hertz, psi, v),
@@ -1070,17 +1094,8 @@ mod tests {
             let spec = ChainSpec { grains: 3 * AHEAD + 5, exponent, ..ChainSpec::default_small() };
             let c = Chain::new(&spec).unwrap().constants_for::<f64>(Forces::Exact);
             assert!(c.wall && c.small_strain.is_none());
-            let grains = c.grains();
-            let x: Vec<f64> = (0..grains)
-                .map(|j| {
-                    if j % 9 == 4 {
-                        -1.5 * c.delta[j]
-                    } else {
-                        1e-2 * ((j * 7 % 11) as f64 - 5.0) * c.delta[j]
-                    }
-                })
-                .collect();
-            for n in [1, 2, 3, AHEAD, AHEAD + 1, 2 * AHEAD, 2 * AHEAD + 1, 2 * AHEAD + 2, grains] {
+            let x = displacements(&c, 1e-2);
+            for n in stage_lengths(c.grains()) {
                 match exponent {
                     1.5 => both(&c, Hertz, &x[..n]),
                     2.5 => both(&c, HalfInteger(5), &x[..n]),
@@ -1097,16 +1112,33 @@ mod tests {
     #[test]
     fn a_general_pass_reads_each_grain_before_handing_it_over() {
         use crate::model::forces::Hertz;
+        fn spoiling<const A: usize>(c: &ChainConstants<f64>, psi: &[f64], v: &[f64]) -> (Vec<f64>, Power) {
+            let (mut psi, mut v) = (psi.to_vec(), v.to_vec());
+            let (pc, vc) = (cells(&mut psi), cells(&mut v));
+            let mut spoiled = vec![f64::NAN; pc.len()];
+            let gen = c.general.as_ref().unwrap();
+            let power = c.for_each_general_acceleration::<_, A, _>(
+                gen,
+                (pc, vc),
+                0.5,
+                &mut ForceScratch::default(),
+                Hertz,
+                |j, a| {
+                    spoiled[j] = a;
+                    pc[j].set(f64::NAN);
+                    vc[j].set(f64::NAN);
+                },
+            );
+            (spoiled, power)
+        }
         for law in [DampingLaw::Hertz, DampingLaw::Linear] {
             let damping = crate::model::Damping { coefficient: 3e-3, law, drag: 2e-3 };
             let spec = ChainSpec { grains: 3 * AHEAD + 5, damping, ..ChainSpec::default_small() };
             let c = Chain::new(&spec).unwrap().constants::<f64>();
             let gen = c.general.as_ref().unwrap();
-            let grains = c.grains();
-            let psi: Vec<f64> =
-                (0..grains).map(|j| 1e-3 * ((j * 7 % 11) as f64 - 5.0) * c.delta[j]).collect();
-            let v: Vec<f64> = (0..grains).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
-            for n in [1, 2, AHEAD + 1, 2 * AHEAD + 1, grains] {
+            let psi = displacements(&c, 1e-3);
+            let v: Vec<f64> = (0..c.grains()).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
+            for n in stage_lengths(c.grains()) {
                 let (psi, v) = (&psi[..n], &v[..n]);
                 let mut read = vec![f64::NAN; n];
                 let mut scratch = ForceScratch::default();
@@ -1118,38 +1150,12 @@ mod tests {
                     Hertz,
                     |j, a| read[j] = a,
                 );
-                for staged in [true, false] {
-                    let (mut psi2, mut v2) = (psi.to_vec(), v.to_vec());
-                    let (pc, vc) = (cells(&mut psi2), cells(&mut v2));
-                    let mut spoiled = vec![f64::NAN; n];
-                    let spoil = |j: usize, a: f64, spoiled: &mut [f64]| {
-                        spoiled[j] = a;
-                        pc[j].set(f64::NAN);
-                        vc[j].set(f64::NAN);
-                    };
-                    let mut scratch = ForceScratch::default();
-                    let p_spoiled = if staged {
-                        c.for_each_general_acceleration::<_, AHEAD, _>(
-                            gen,
-                            (pc, vc),
-                            0.5,
-                            &mut scratch,
-                            Hertz,
-                            |j, a| spoil(j, a, &mut spoiled),
-                        )
-                    } else {
-                        c.for_each_general_acceleration::<_, 0, _>(
-                            gen,
-                            (pc, vc),
-                            0.5,
-                            &mut scratch,
-                            Hertz,
-                            |j, a| spoil(j, a, &mut spoiled),
-                        )
-                    };
-                    let bits = |x: &[f64]| x.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                let bits = |x: &[f64]| x.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
+                for (staged, (spoiled, p)) in
+                    [(true, spoiling::<AHEAD>(&c, psi, v)), (false, spoiling::<0>(&c, psi, v))]
+                {
                     assert_eq!(bits(&spoiled), bits(&read), "{law:?}, {n} grains, staged {staged}");
-                    assert_eq!(p_spoiled.dissipated.to_bits(), p_read.dissipated.to_bits());
+                    assert_eq!(p.dissipated.to_bits(), p_read.dissipated.to_bits());
                 }
             }
         }
