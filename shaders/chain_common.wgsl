@@ -233,18 +233,43 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
         g_above = conservative_force(above - (*psi)[0], halo_delta, halo_sqrt_delta, halo_static_force, halo_eta,
                                      halo_inv_delta);
     }
+    if (SMALL_STRAIN && all_inner(psi, below)) {
+        for (var i = 0u; i < G; i++) {
+            let x = ((*psi)[i] - next_displacement(psi, below, i)) * inv_delta[i];
+            let g = select(real(0.0), static_force[i] * (x * small_strain_inner_p(x)), first_grain + i <= last_contact);
+            (*acc)[i] = (g_above - g) * inv_mass[i];
+            g_above = g;
+        }
+        return;
+    }
     for (var i = 0u; i < G; i++) {
-        var next = below;
-        if (i + 1u < G) {
-            next = (*psi)[min(i + 1u, G - 1u)];
-        }
-        var g = real(0.0);
-        if (first_grain + i <= last_contact) {
-            g = conservative_force((*psi)[i] - next, delta[i], sqrt_delta[i], static_force[i], eta[i], inv_delta[i]);
-        }
+        let next = next_displacement(psi, below, i);
+        let force = conservative_force((*psi)[i] - next, delta[i], sqrt_delta[i], static_force[i], eta[i], inv_delta[i]);
+        // A select, not a branch: lanes run in lockstep, so evaluating the padded grains'
+        // contacts and dropping them costs nothing, where a branch costs lavapipe a mask.
+        let g = select(real(0.0), force, first_grain + i <= last_contact);
         (*acc)[i] = (g_above - g) * inv_mass[i];
         g_above = g;
     }
+}
+
+// The displacement of the grain below this thread's grain i.
+fn next_displacement(psi: ptr<function, array<real, G>>, below: real, i: u32) -> real {
+    return select(below, (*psi)[min(i + 1u, G - 1u)], i + 1u < G);
+}
+
+// Whether every active contact below this thread's grains is within the inner tier,
+// where conservative_force takes the inner polynomial: one test for the thread, so that
+// where all lanes of a subgroup (a warp) pass, the loop that tests each contact and
+// holds the exact form is skipped as a whole, by a uniform branch. The forces are the
+// same either way.
+fn all_inner(psi: ptr<function, array<real, G>>, below: real) -> bool {
+    var inner = true;
+    for (var i = 0u; i < G; i++) {
+        let x = ((*psi)[i] - next_displacement(psi, below, i)) * inv_delta[i];
+        inner = inner && (abs(x) <= SS_INNER_RADIUS || first_grain + i > last_contact);
+    }
+    return inner;
 }
 
 // The total dynamic force of a damped contact and the power its damper takes, as

@@ -6,7 +6,7 @@ mod common;
 use common::*;
 use gchain::gpu::GpuRun;
 use gchain::integrate::Method;
-use gchain::model::{Bottom, Chain, ChainSpec, Impurities};
+use gchain::model::{Bottom, Chain, ChainSpec, Forces, Impurities};
 use gchain::simulate::{cpu, ChainRecord, RunPlan};
 use gchain::Precision;
 
@@ -341,11 +341,13 @@ fn ensemble_of_4096_chains_of_1000_grains_completes_batched() {
     let records = run.run(&chains, &plan).unwrap();
     println!("4096 chains x 1000 grains, f64: {} batches, {:?}", run.timings.batches, run.timings);
     assert_eq!(records.len(), 4096);
-    // Each chain's constants take 4 x 1024 padded grains x 8 bytes; a batch holds what
-    // the device's largest storage binding allows.
+    // Each chain's constants take rows x 1024 padded grains x 8 bytes (4 rows, 5 with
+    // the small-strain kernels' 1/delta); a batch holds what the device's largest storage
+    // binding allows.
     let limits = ctx.device.limits();
     let binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-    let expected = (4096u64 * 4 * 1024 * 8).div_ceil(binding / (4 * 1024 * 8) * (4 * 1024 * 8));
+    let chain_bytes = u64::from(run.batches[0].0.const_rows()) * 1024 * 8;
+    let expected = (4096 * chain_bytes).div_ceil(binding / chain_bytes * chain_bytes);
     assert_eq!(run.timings.batches, expected, "batches for a {binding}-byte binding");
     for i in [0, 1234, 4095] {
         let cpu = cpu::run_chain(&chains[i], &plan, i);
@@ -720,7 +722,9 @@ fn damped_driven_chains_too_long_for_registers_run_on_the_global_memory_kernel()
 #[test]
 fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
     // The kernels evaluate the small-strain polynomials (both tiers) contact by contact
-    // like the CPU (SmallStrain::force_or), their coefficients compiled in as exact
+    // like the CPU (SmallStrain::force_or), a thread whose contacts are all within the
+    // inner tier without testing each (the same forces; here the top threads hold the
+    // pulse and test, the deeper ones do not), their coefficients compiled in as exact
     // literals: GPU and CPU twins agree to the f64 bound (measured on lavapipe: identical
     // probe series, snapshots within 3e-18), and the GPU's small-strain run equals its
     // exact-force run to rounding. Weak and strong pulses, register and global-memory
@@ -765,8 +769,15 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
 }
 
 #[test]
-fn software_adapters_keep_the_exact_force_kernels_by_default() {
+fn auto_forces_take_the_small_strain_kernels_only_where_untaken_branches_are_skipped() {
+    // Hardware GPUs and lavapipe from Mesa 25 (gpu::context::skips_untaken_branches);
+    // Debian 12's lavapipe (Mesa 22.3, as CI has it) keeps the exact kernels.
     let Some(ctx) = gpu() else { return };
     let run = GpuRun::new(&ctx);
-    assert_eq!(run.small_strain_kernels, ctx.is_hardware());
+    assert_eq!(run.small_strain_kernels, ctx.skips_untaken_branches());
+    let auto = if ctx.skips_untaken_branches() { Forces::SmallStrain } else { Forces::Exact };
+    assert_eq!(run.forces_taken(Forces::Auto), auto);
+    for named in [Forces::SmallStrain, Forces::Exact] {
+        assert_eq!(run.forces_taken(named), named);
+    }
 }

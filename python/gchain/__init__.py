@@ -563,7 +563,8 @@ def locate(
 
 def info() -> List[Dict[str, Any]]:
     """The adapters wgpu sees, as ``gchain info`` lists them: name, description,
-    hardware (used by ``backend="auto"``), shader_f64, subgroup sizes and limits."""
+    hardware (used by ``backend="auto"``), small_strain_kernels (whether
+    ``forces="auto"`` takes them there), shader_f64, subgroup sizes and limits."""
     return json.loads(_gchain.info())
 
 

@@ -315,8 +315,8 @@ pub struct BenchArgs {
     #[arg(long)]
     pub workgroup_halo: bool,
     /// Contact forces of the measured runs (--compare measures both); small-strain takes
-    /// the polynomial on any adapter, lavapipe included, where auto leaves a software
-    /// adapter (which evaluates both sides of the branch) the exact forms.
+    /// the polynomial on any adapter, where auto leaves an adapter that evaluates both
+    /// sides of a branch (lavapipe before Mesa 25, see `gchain info`) the exact forms.
     #[arg(long, value_enum, default_value = "auto")]
     pub forces: ForcesArg,
     /// GPU adapter name substring (also WGPU_ADAPTER_NAME).
@@ -604,7 +604,7 @@ pub struct RunArgs {
     /// How verlet/rk4 evaluate contact forces: the small-strain polynomial where it covers
     /// a contact, the exact forms everywhere (the same error, rounding only), or whichever
     /// measured faster on this kind of hardware (auto: the polynomial for f64 on CPUs with
-    /// AVX-512 and on hardware GPUs).
+    /// AVX-512, and on hardware GPUs and lavapipe from Mesa 25).
     #[arg(long, value_enum, default_value = "auto")]
     pub forces: ForcesArg,
 }

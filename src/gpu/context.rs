@@ -64,6 +64,9 @@ pub struct AdapterSummary {
     pub description: String,
     /// Used by `--backend auto` (a hardware GPU), or only by `--backend gpu`.
     pub hardware: bool,
+    /// Whether `--forces auto` takes the small-strain kernels there
+    /// ([`skips_untaken_branches`]).
+    pub small_strain_kernels: bool,
     pub shader_f64: bool,
     pub timestamp_query: bool,
     pub subgroup: bool,
@@ -85,6 +88,7 @@ pub fn adapter_summaries() -> Vec<AdapterSummary> {
                 name: info.name.clone(),
                 description: describe(&info),
                 hardware: is_hardware(&info),
+                small_strain_kernels: skips_untaken_branches(&info),
                 shader_f64: f.contains(wgpu::Features::SHADER_F64),
                 timestamp_query: f.contains(wgpu::Features::TIMESTAMP_QUERY),
                 subgroup: f.contains(wgpu::Features::SUBGROUP),
@@ -104,6 +108,23 @@ pub fn is_hardware(info: &wgpu::AdapterInfo) -> bool {
         info.device_type,
         wgpu::DeviceType::DiscreteGpu | wgpu::DeviceType::IntegratedGpu | wgpu::DeviceType::VirtualGpu
     )
+}
+
+/// Whether the adapter skips a branch side that no lane of a subgroup takes, as the
+/// small-strain kernels need to gain: every hardware GPU (a warp branches as one), and
+/// lavapipe from Mesa 25, which tests the lanes' mask before each side. Older lavapipe runs
+/// both sides under the mask, so there the polynomial costs on top of the exact form
+/// (BENCHMARKS.md, "Small-strain kernels on lavapipe": Mesa 22.3 0.58-0.86x, Mesa 25.0
+/// 1.45-2.27x whole runs); Mesa 23 and 24 are unmeasured and keep the exact kernels.
+pub fn skips_untaken_branches(info: &wgpu::AdapterInfo) -> bool {
+    is_hardware(info) || (info.driver == "llvmpipe" && mesa_major(&info.driver_info).is_some_and(|v| v >= 25))
+}
+
+/// The major version of a Mesa driver from its `driver_info` ("Mesa 25.0.7-2~bpo12+1
+/// (LLVM 15.0.6)").
+fn mesa_major(driver_info: &str) -> Option<u32> {
+    let version = driver_info.split_whitespace().skip_while(|w| *w != "Mesa").nth(1)?;
+    version.split('.').next()?.parse().ok()
 }
 
 fn preference(info: &wgpu::AdapterInfo) -> u32 {
@@ -189,6 +210,11 @@ impl GpuContext {
 
     pub fn is_hardware(&self) -> bool {
         is_hardware(&self.info)
+    }
+
+    /// [`skips_untaken_branches`] of this adapter.
+    pub fn skips_untaken_branches(&self) -> bool {
+        skips_untaken_branches(&self.info)
     }
 
     /// The lanes of every subgroup, where the device has subgroup operations and all its
@@ -383,5 +409,30 @@ impl KernelTimer {
         let ticks: Vec<u64> = GpuContext::take(&self.read)?;
         let period = ctx.queue.get_timestamp_period() as f64;
         Ok(ticks[1].saturating_sub(ticks[0]) as f64 * period * 1e-9)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn adapter(device_type: wgpu::DeviceType, driver: &str, driver_info: &str) -> wgpu::AdapterInfo {
+        let mut info = wgpu::AdapterInfo::new(device_type, wgpu::Backend::Vulkan);
+        (info.driver, info.driver_info) = (driver.into(), driver_info.into());
+        info
+    }
+
+    #[test]
+    fn small_strain_kernels_go_where_untaken_branch_sides_are_skipped() {
+        // The drivers measured (BENCHMARKS.md, "Small-strain kernels on lavapipe"): Debian
+        // 12's Mesa 22.3 runs both sides under a mask, its backport 25.0 skips.
+        let lavapipe = |info: &str| adapter(wgpu::DeviceType::Cpu, "llvmpipe", info);
+        assert!(!skips_untaken_branches(&lavapipe("Mesa 22.3.6 (LLVM 15.0.6)")));
+        assert!(!skips_untaken_branches(&lavapipe("Mesa 24.2.8-1 (LLVM 19.1.7)")));
+        assert!(skips_untaken_branches(&lavapipe("Mesa 25.0.7-2~bpo12+1 (LLVM 15.0.6)")));
+        assert!(skips_untaken_branches(&lavapipe("Mesa 26.1.0-devel (git-1234abcd)")));
+        assert!(!skips_untaken_branches(&lavapipe("")));
+        assert!(!skips_untaken_branches(&adapter(wgpu::DeviceType::Cpu, "SwiftShader", "Mesa 25.0")));
+        assert!(skips_untaken_branches(&adapter(wgpu::DeviceType::DiscreteGpu, "NVIDIA", "575.57.08")));
     }
 }

@@ -193,11 +193,11 @@ pub struct GpuRun<'a> {
     pub force_global: bool,
     /// Whether the kernels take small-strain forces where the plan leaves the choice to
     /// the engine ([`Forces::Auto`]; asked for by name, they are taken on any adapter). By
-    /// default only on hardware GPUs: a software adapter (lavapipe) runs a workgroup's
-    /// threads as SIMD lanes and evaluates both sides of the per-contact branch, so there
-    /// the polynomial costs on top of the exact form (measured 18-35% slower, BENCHMARKS.md);
-    /// a GPU's warp skips the side none of its threads takes. The kernels themselves are
-    /// the CPU's twins either way (tests/gpu_engine.rs, on lavapipe).
+    /// default where the adapter skips a branch side that none of a subgroup's lanes take
+    /// ([`skips_untaken_branches`](crate::gpu::context::skips_untaken_branches): hardware
+    /// GPUs, lavapipe from Mesa 25): elsewhere the polynomial costs on top of the exact
+    /// form. The kernels themselves are the CPU's twins either way (tests/gpu_engine.rs,
+    /// on lavapipe).
     pub small_strain_kernels: bool,
     /// About how many grains each thread keeps in registers (a tuning knob: fewer means
     /// more threads per chain and more halo exchange, more means more registers).
@@ -289,7 +289,7 @@ impl<'a> GpuRun<'a> {
             max_steps_per_dispatch: STEPS_PER_DISPATCH,
             max_chains_per_batch: None,
             force_global: false,
-            small_strain_kernels: ctx.is_hardware(),
+            small_strain_kernels: ctx.skips_untaken_branches(),
             grains_per_thread: default_grains_per_thread(ctx),
             workgroup_halo: false,
             timings: GpuTimings::default(),

@@ -36,7 +36,8 @@ pub enum Forces {
     /// Whichever of the two was measured faster on hardware like this: the native CPU
     /// path takes the polynomial in f64 where the processor has 512-bit vectors and the
     /// exact forms otherwise (`simulate::cpu::forces_taken`), the GPU kernels take it on
-    /// hardware adapters (`GpuRun::small_strain_kernels`).
+    /// adapters that skip a branch side no lane takes: hardware GPUs, lavapipe from Mesa 25
+    /// (`GpuRun::small_strain_kernels`).
     #[default]
     Auto,
     /// The polynomial for contacts with `|u/delta| <= r`, the exact form for the rest
