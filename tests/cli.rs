@@ -241,11 +241,17 @@ fn info_names_the_forces_auto_takes_on_this_processor() {
         taken(Precision::F64),
         taken(Precision::F32)
     );
-    assert!(
-        String::from_utf8_lossy(&o.stdout).contains(&line),
-        "no {line:?} in {}",
-        String::from_utf8_lossy(&o.stdout)
-    );
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains(&line), "no {line:?} in {stdout}");
+    // And each adapter's: the GPU kernels' choice (gpu::context::skips_untaken_branches).
+    let kernels: Vec<&str> =
+        stdout.lines().filter(|l| l.contains("--forces auto takes the")).skip(1).collect();
+    let adapters = gchain::gpu::context::adapter_summaries();
+    assert_eq!(kernels.len(), adapters.len(), "{stdout}");
+    for (line, a) in kernels.iter().zip(&adapters) {
+        let taken = if a.small_strain_kernels { "small-strain" } else { "exact" };
+        assert!(line.contains(&format!("takes the {taken} kernels")), "{line}");
+    }
 }
 
 #[test]

@@ -728,8 +728,8 @@ fn small_strain_kernels_match_their_cpu_twins_and_the_exact_forces() {
     // literals: GPU and CPU twins agree to the f64 bound (measured on lavapipe: identical
     // probe series, snapshots within 3e-18), and the GPU's small-strain run equals its
     // exact-force run to rounding. Weak and strong pulses, register and global-memory
-    // kernels; asked for by name, so taken on any adapter (left to the engine, on
-    // hardware GPUs only).
+    // kernels; asked for by name, so taken on any adapter (left to the engine, where
+    // the adapter skips untaken branch sides).
     let Some(ctx) = gpu() else { return };
     let specs = vec![
         ChainSpec { grains: 700, impulse: 0.05, ..ChainSpec::default() },
