@@ -114,8 +114,9 @@ pub fn is_hardware(info: &wgpu::AdapterInfo) -> bool {
 /// small-strain kernels need to gain: every hardware GPU (a warp branches as one), and
 /// lavapipe from Mesa 25, which tests the lanes' mask before each side. Older lavapipe runs
 /// both sides under the mask, so there the polynomial costs on top of the exact form
-/// (BENCHMARKS.md, "Small-strain kernels on lavapipe": Mesa 22.3 0.58-0.86x, Mesa 25.0
-/// 1.45-2.27x whole runs); Mesa 23 and 24 are unmeasured and keep the exact kernels.
+/// (BENCHMARKS.md, "Small-strain kernels on lavapipe", whole runs: Mesa 22.3 0.75x in
+/// f64 and 0.97x in f32, Mesa 25.0 1.58x and 1.55x); Mesa 23 and 24 are unmeasured and
+/// keep the exact kernels.
 pub fn skips_untaken_branches(info: &wgpu::AdapterInfo) -> bool {
     is_hardware(info) || (info.driver == "llvmpipe" && mesa_major(&info.driver_info).is_some_and(|v| v >= 25))
 }
