@@ -142,13 +142,18 @@ fn conservative_force(u: real, d: real, sd: real, sf: real, e: real, inv_d: real
     if (SMALL_STRAIN) {
         let x = u * inv_d;
         if (abs(x) <= SS_INNER_RADIUS) {
-            return sf * (x * small_strain_inner_p(x));
+            return inner_tier_force(x, sf);
         }
         if (abs(x) <= SS_RADIUS) {
             return sf * (x * small_strain_p(x));
         }
     }
     return contact_force(u, d, sd, sf, e);
+}
+
+// The inner tier's L x P(x), x = u / delta.
+fn inner_tier_force(x: real, sf: real) -> real {
+    return sf * (x * small_strain_inner_p(x));
 }
 
 // Zero for |x| < TINY, the square root of the smallest normal number, as
@@ -234,9 +239,11 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
                                      halo_inv_delta);
     }
     if (SMALL_STRAIN && all_inner(psi, below)) {
+        // x again rather than kept from all_inner: a private array of G would cost
+        // registers for one subtraction and one multiplication a grain.
         for (var i = 0u; i < G; i++) {
             let x = ((*psi)[i] - next_displacement(psi, below, i)) * inv_delta[i];
-            let g = select(real(0.0), static_force[i] * (x * small_strain_inner_p(x)), first_grain + i <= last_contact);
+            let g = select(real(0.0), inner_tier_force(x, static_force[i]), first_grain + i <= last_contact);
             (*acc)[i] = (g_above - g) * inv_mass[i];
             g_above = g;
         }

@@ -244,8 +244,7 @@ fn info_names_the_forces_auto_takes_on_this_processor() {
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert!(stdout.contains(&line), "no {line:?} in {stdout}");
     // And each adapter's: the GPU kernels' choice (gpu::context::skips_untaken_branches).
-    let kernels: Vec<&str> =
-        stdout.lines().filter(|l| l.contains("--forces auto takes the")).skip(1).collect();
+    let kernels: Vec<&str> = stdout.lines().filter(|l| l.starts_with("  --forces auto takes the")).collect();
     let adapters = gchain::gpu::context::adapter_summaries();
     assert_eq!(kernels.len(), adapters.len(), "{stdout}");
     for (line, a) in kernels.iter().zip(&adapters) {

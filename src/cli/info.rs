@@ -27,15 +27,12 @@ pub fn execute() {
             "  hardware GPU: {}",
             if a.hardware { "yes (used by --backend auto)" } else { "no (used by --backend gpu only)" }
         );
-        println!(
-            "  --forces auto takes the {} kernels ({})",
-            if a.small_strain_kernels { "small-strain" } else { "exact" },
-            if a.small_strain_kernels {
-                "the adapter skips a branch side no lane takes"
-            } else {
-                "this adapter is not known to skip a branch side no lane takes"
-            }
-        );
+        let (kernels, why) = if a.small_strain_kernels {
+            ("small-strain", "the adapter skips a branch side no lane takes")
+        } else {
+            ("exact", "this adapter is not known to skip a branch side no lane takes")
+        };
+        println!("  --forces auto takes the {kernels} kernels ({why})");
         println!(
             "  SHADER_F64: {}   TIMESTAMP_QUERY: {}   SUBGROUP: {} ({}..{} lanes)",
             a.shader_f64, a.timestamp_query, a.subgroup, a.subgroup_sizes.0, a.subgroup_sizes.1

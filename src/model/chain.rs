@@ -691,9 +691,10 @@ impl<T: Real> ChainConstants<T> {
     /// [`ChainConstants::for_each_acceleration`]: `then(j, a_j)` is called for each grain in
     /// order right after the contact below it, each contact's total force carried to the
     /// grain below, and after the pass's last read of grain j's displacement and velocity
-    /// in `x`, which `then` may overwrite when they are cells ([`Values`]). The loops have no branches (selects only) so that LLVM vectorises
-    /// them; the power taken at each grain goes to `scratch.power` and is summed after,
-    /// since a running sum would serialise the loop. The pass is compiled once per damping
+    /// in `x`, which `then` may overwrite when they are cells ([`Values`]). The loops have
+    /// no branches (selects only) so that LLVM vectorises them; the power taken at each
+    /// grain goes to `scratch.power` and is summed after, since a running sum would
+    /// serialise the loop. The pass is compiled once per damping
     /// law, so callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per
     /// grain.
     /// Like [`ChainConstants::for_each_acceleration`], `x` may be the first grains only,
