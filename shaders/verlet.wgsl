@@ -2,9 +2,9 @@
 // (src/integrate/verlet.rs), operation for operation:
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
 // On the general path (Verlet::run_general: damping, drag, a drive) the forces see the
-// predicted velocity v + dt/2 a at t + dt, and each thread sums the work its grains'
-// dampers and drag take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its
-// drive's likewise.
+// predicted velocity v + dt/2 a at t + dt (the half-kicked and predicted velocities
+// flushed like psi, as there), and each thread sums the work its grains' dampers and drag
+// take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its drive's likewise.
 
 // A thread's work ledger on the general path: the work its grains' dampers and drag have
 // taken and its drive has given so far, and their powers at the last evaluation (the
@@ -57,9 +57,9 @@ fn verlet(inv: Invocation) {
         var ledger = load_ledger();
         for (var s = 1u; s <= run.steps; s++) {
             for (var i = 0u; i < G; i++) {
-                v[i] = v[i] + half_dt * acc[i];
+                v[i] = flush_tiny(v[i] + half_dt * acc[i]);
                 psi[i] = flush_tiny(psi[i] + dt * v[i]);
-                predicted[i] = v[i] + half_dt * acc[i];
+                predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
             }
             let power = damped_accelerations(&psi, &predicted, &acc, s - 1u);
             for (var i = 0u; i < G; i++) {
@@ -108,10 +108,10 @@ fn global_open(n: u32, psi0: u32, v0: u32, a0: u32) {
 fn global_open_general(n: u32, psi0: u32, v0: u32, a0: u32, pr0: u32) {
     for (var j = thread; j < n; j += WG) {
         let a = state[a0 + j];
-        let v = state[v0 + j] + coeffs[1] * a;
+        let v = flush_tiny(state[v0 + j] + coeffs[1] * a);
         state[v0 + j] = v;
         state[psi0 + j] = flush_tiny(state[psi0 + j] + coeffs[0] * v);
-        scratch[pr0 + j] = v + coeffs[1] * a;
+        scratch[pr0 + j] = flush_tiny(v + coeffs[1] * a);
     }
 }
 
@@ -148,10 +148,10 @@ fn verlet_global_general(n: u32) {
                 state[v0 + j] = v;
                 state[a0 + j] = a;
             } else {
-                let v_next = v + half_dt * a;
+                let v_next = flush_tiny(v + half_dt * a);
                 state[v0 + j] = v_next;
                 state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * v_next);
-                scratch[pr0 + j] = v_next + half_dt * a;
+                scratch[pr0 + j] = flush_tiny(v_next + half_dt * a);
             }
         }
         add_to_ledger(&ledger, power);

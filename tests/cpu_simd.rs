@@ -5,7 +5,7 @@
 mod common;
 
 use gchain::integrate::{FixedStep, Rk4, State, Verlet};
-use gchain::model::{ChainConstants, ChainSpec, ForceScratch};
+use gchain::model::{ChainConstants, ChainSpec, Damping, DampingLaw, ForceScratch};
 use gchain::Real;
 
 fn compare<T: Real>() {
@@ -96,14 +96,20 @@ fn flushed_state_holds_no_subnormals<T: Real>() {
     let chain = top_kicked_chain();
     // The band is there without the flush (else this test would show nothing)...
     assert!(subnormals(&unflushed_verlet::<T>(&chain, 2500)) > 0);
-    // ... and absent with it, for both schemes, mid-flight.
-    assert_eq!(subnormals(&flushed_verlet::<T>(&chain, 2500)), 0, "Verlet {}", T::PRECISION);
-    let c = chain.constants::<T>();
-    let (psi, v) = chain.initial_state::<T>();
-    let mut s = State::new(psi, v);
-    Rk4::new(&c, 4e-3).advance(&c, &mut s, 600);
-    assert!(s.v.iter().any(|&x| x != T::zero()));
-    assert_eq!(subnormals(&s), 0, "RK4 {}", T::PRECISION);
+    // ... and absent with it, for both schemes, mid-flight, and on the general path,
+    // where the dampers and drag spread velocities ahead of the pulse (unflushed, a band
+    // of a few subnormal velocities rode ahead of it there).
+    let damping = Damping { coefficient: 1e-4, law: DampingLaw::Hertz, drag: 1e-3 };
+    let damped = common::chain(&ChainSpec { damping, ..chain.spec.clone() });
+    for (chain, which) in [(&chain, "conservative"), (&damped, "damped")] {
+        assert_eq!(subnormals(&flushed_verlet::<T>(chain, 2500)), 0, "Verlet {} {which}", T::PRECISION);
+        let c = chain.constants::<T>();
+        let (psi, v) = chain.initial_state::<T>();
+        let mut s = State::new(psi, v);
+        Rk4::new(&c, 4e-3).advance(&c, &mut s, 600);
+        assert!(s.v.iter().any(|&x| x != T::zero()));
+        assert_eq!(subnormals(&s), 0, "RK4 {} {which}", T::PRECISION);
+    }
 }
 
 #[test]
@@ -268,7 +274,7 @@ fn rk4_fused_passes_equal_the_textbook_stage_order_bit_for_bit() {
 
 /// Velocity Verlet for a general chain as separate steps over the whole chain, each
 /// evaluation by `ChainConstants::dynamics` (the work by the trapezoidal rule, as the
-/// scheme documents it).
+/// scheme documents it), the velocities flushed as the scheme documents too.
 fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2) = (T::of(dt), T::of(0.5 * dt));
@@ -276,9 +282,9 @@ fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt:
     let mut last = c.dynamics(&s.psi, &s.v, 0.0, &mut scratch, &mut a);
     for step in 1..=steps {
         for j in 0..n {
-            s.v[j] += h2 * a[j];
+            s.v[j] = (s.v[j] + h2 * a[j]).flush_tiny();
             s.psi[j] = (s.psi[j] + h * s.v[j]).flush_tiny();
-            pred[j] = s.v[j] + h2 * a[j];
+            pred[j] = (s.v[j] + h2 * a[j]).flush_tiny();
         }
         // Times in the scheme's precision's dt, as the integrators take them.
         let power = c.dynamics(&s.psi, &pred, step as f64 * h.f64(), &mut scratch, &mut a);
@@ -329,7 +335,7 @@ fn passes_over_the_moving_grains_equal_whole_chain_steps_bit_for_bit() {
     // exactly where whole-chain textbook steps end: conservative and general (damped
     // both ways, dragged, precompressed, a driven top wall, a second kick deep down, a
     // free bottom), both schemes, both precisions, the resting tail at every length.
-    use gchain::model::general::{Damping, DampingLaw, Drive, DriveKind, End, Kick, Signal};
+    use gchain::model::general::{Drive, DriveKind, End, Kick, Signal};
     fn check<T: Real>(spec: &ChainSpec, what: &str) {
         let chain = common::chain(spec);
         let c = chain.constants::<T>();

@@ -13,6 +13,9 @@ use crate::real::{Precision, Real, Stream};
 /// `v + dt a` instead (the half-kicked velocity plus another half kick), so the error is
 /// still O(dt^3) per step: second order, measured in tests/general_chains.rs. The work
 /// of dampers and drive is summed by the trapezoidal rule over the same evaluations.
+/// There the half-kicked and predicted velocities are flushed below [`Real::TINY`] like
+/// the displacements: dampers and drag spread velocity ahead of a pulse, where nothing
+/// else would keep it out of subnormal range.
 pub struct Verlet<T> {
     dt: T,
     half_dt: T,
@@ -69,9 +72,9 @@ impl<T: Real> Verlet<T> {
             let (psi, v, acc, pred) =
                 (&mut state.psi[..n], &mut state.v[..n], &self.acc[..n], &mut self.pred[..n]);
             for j in 0..n {
-                v[j] += h * acc[j];
+                v[j] = (v[j] + h * acc[j]).flush_tiny();
                 psi[j] = (psi[j] + dt * v[j]).flush_tiny();
-                pred[j] = v[j] + h * acc[j];
+                pred[j] = (v[j] + h * acc[j]).flush_tiny();
             }
         }
         let t0 = self.stats.steps;
@@ -84,9 +87,9 @@ impl<T: Real> Verlet<T> {
                 let power = if s < steps {
                     let power = chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let closing = v[j] + h * a;
-                        v[j] = closing + h * a;
+                        v[j] = (closing + h * a).flush_tiny();
                         psi[j].set((psi[j].get() + dt * v[j]).flush_tiny());
-                        pred[j].set(v[j] + h * a);
+                        pred[j].set((v[j] + h * a).flush_tiny());
                     });
                     r = rest::advanced(r, rest::VERLET_REACH, n, &state.psi, &state.v);
                     power
