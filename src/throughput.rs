@@ -157,6 +157,49 @@ pub fn bench_spec(grains: usize) -> ChainSpec {
     }
 }
 
+/// [`bench_spec`] with the general path's terms: hertz damping (gamma 1e-4) and drag
+/// (zeta 1e-3), which make every force pass the general one, and per-grain constants
+/// from a taper (radii down 10% along the chain, whatever its length) and a
+/// precompression (F0 = 1e-3). What the issue of general chains calls "all features on
+/// but drives", less the extra impurity blocks, which change only the constants as the
+/// taper does.
+pub fn general_bench_spec(grains: usize) -> ChainSpec {
+    let mut spec = bench_spec(grains);
+    spec.profile.taper = 0.1 / grains as f64;
+    spec.precompression = 1e-3;
+    spec.damping =
+        crate::model::Damping { coefficient: 1e-4, law: crate::model::DampingLaw::Hertz, drag: 1e-3 };
+    spec
+}
+
+/// The chain a measurement integrates.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchChain {
+    /// [`bench_spec`].
+    Uniform,
+    /// [`general_bench_spec`].
+    General,
+}
+
+impl BenchChain {
+    pub fn spec(self, grains: usize) -> ChainSpec {
+        match self {
+            BenchChain::Uniform => bench_spec(grains),
+            BenchChain::General => general_bench_spec(grains),
+        }
+    }
+
+    /// The measured path's name: [`backend_name`] for the uniform chain, `cpu-general` or
+    /// `gpu-general` for the general one, whose passes keep the exact forms whatever the
+    /// forces asked.
+    pub fn path(self, backend: &str, forces: Forces) -> String {
+        match self {
+            BenchChain::Uniform => backend_name(backend, forces),
+            BenchChain::General => format!("{backend}-general"),
+        }
+    }
+}
+
 /// A plan of `steps` steps with one probe sampled at the end and nothing else recorded.
 fn bench_plan(precision: Precision, method: Method, forces: Forces, steps: u64) -> RunPlan {
     let mut plan = RunPlan::default();
@@ -171,16 +214,16 @@ fn bench_plan(precision: Precision, method: Method, forces: Forces, steps: u64) 
     plan
 }
 
-/// The GPU engine on `ctx` as a run uses it: `steps` steps in dispatches of at most
-/// `tuning.steps_per_dispatch`, one probe read back after each.
+/// The GPU engine on `ctx` as a run uses it: `steps` steps of `chains` copies of `chain`
+/// in dispatches of at most `tuning.steps_per_dispatch`, one probe read back after each.
 pub fn measure_gpu(
     ctx: &GpuContext,
-    (precision, method, forces): (Precision, Method, Forces),
+    (chain, precision, method, forces): (BenchChain, Precision, Method, Forces),
     (chains, grains, steps): (usize, usize, u64),
     tuning: GpuTuning,
 ) -> Result<Measurement> {
     let plan = bench_plan(precision, method, forces, steps);
-    let specs = vec![bench_spec(grains); chains];
+    let specs = vec![chain.spec(grains); chains];
     let prepared = cpu::prepare(&specs, &plan)?;
     // Warm-up: compiles the kernel and touches every buffer path.
     let mut warm = plan.clone();
@@ -202,7 +245,7 @@ pub fn measure_gpu(
     run.run(&prepared, &plan)?;
     let wall_s = start.elapsed().as_secs_f64();
     let device_s = ctx.supports_timestamps().then_some(run.timings.device_s);
-    let backend = backend_name("gpu", forces);
+    let backend = chain.path("gpu", forces);
     let mut m = Measurement::new(
         &backend,
         ctx.describe(),
@@ -406,16 +449,16 @@ pub fn cpu_device(threads: usize) -> String {
     format!("native CPU, {threads} thread(s)")
 }
 
-/// The native CPU ensemble path on `threads` threads.
+/// The native CPU ensemble path on `threads` threads, over `chains` copies of `chain`.
 pub fn measure_cpu_ensemble(
-    (precision, method, forces): (Precision, Method, Forces),
+    (chain, precision, method, forces): (BenchChain, Precision, Method, Forces),
     chains: usize,
     grains: usize,
     steps: u64,
     threads: usize,
 ) -> Result<Measurement> {
     let plan = bench_plan(precision, method, forces, steps);
-    let prepared = cpu::prepare(&vec![bench_spec(grains); chains], &plan)?;
+    let prepared = cpu::prepare(&vec![chain.spec(grains); chains], &plan)?;
     let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().expect("a thread pool starts");
     let wall_s = pool.install(|| {
         let start = Instant::now();
@@ -424,7 +467,7 @@ pub fn measure_cpu_ensemble(
     });
     let device = cpu_device(threads);
     Ok(Measurement::new(
-        &backend_name("cpu", forces),
+        &chain.path("cpu", forces),
         device,
         precision,
         method,
@@ -440,5 +483,26 @@ pub fn backend_name(backend: &str, forces: Forces) -> String {
     match forces {
         Forces::Auto => backend.to_string(),
         named => format!("{backend}-{}", named.name()),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_general_bench_chain_takes_the_general_path_and_keeps_its_taper_at_any_length() {
+        for grains in [10, 1000, 40000] {
+            let chain = Chain::new(&general_bench_spec(grains)).expect("a valid chain");
+            assert!(chain.constants::<f64>().general.is_some(), "{grains} grains: the general path");
+            // Radii 10% down along the chain, whatever its length.
+            let shrink = chain.radius[grains - 1] / chain.radius[0];
+            let want = (1.0 - 0.1 / grains as f64).powi(grains as i32 - 1);
+            assert!((shrink - want).abs() < 1e-12 && (0.9..0.96).contains(&shrink), "{grains}: {shrink}");
+            // Every grain moving, as in the uniform benchmark chain.
+            let (_, v) = chain.initial_state::<f64>();
+            assert!(v.iter().all(|&v| v != 0.0), "{grains} grains");
+        }
+        assert!(Chain::new(&bench_spec(1000)).unwrap().constants::<f64>().general.is_none());
     }
 }

@@ -411,6 +411,26 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
 }
 
 #[test]
+fn bench_general_measures_the_general_chain_on_each_backend() {
+    let (_guard, dir) = common::scratch("bench-general");
+    let out = dir.join("bench.csv");
+    let backends = if common::gpu().is_some() { "cpu,gpu" } else { "cpu" };
+    let args = ["bench", "--general", "--backend", backends, "--precision", "f32", "--method", "verlet,rk4"];
+    let size = ["--chains", "2", "--grains", "300", "--budget", "6e4", "--out", out.to_str().unwrap()];
+    let o = gchain(&[&args[..], &size[..]].concat());
+    assert!(o.status.success(), "{}", stderr(&o));
+    let (rows, col) = read_table(&out);
+    let expected: Vec<String> =
+        backends.split(',').flat_map(|b| [format!("{b}-general"), format!("{b}-general")]).collect();
+    assert_eq!(rows.iter().map(|r| r[col("backend")].to_string()).collect::<Vec<_>>(), expected);
+    for row in &rows {
+        let rate: f64 = row[col("grain_steps_per_s")].parse().unwrap();
+        assert!(rate.is_finite() && rate > 0.0, "{row:?}");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
+
+#[test]
 fn quiet_leaves_stderr_empty_on_success_but_still_reports_errors() {
     let (_guard, dir) = common::scratch("quiet");
     std::fs::create_dir_all(&dir).unwrap();
@@ -485,6 +505,11 @@ fn compare_takes_the_precision_and_leaves_the_gpu_out_for_backend_cpu() {
     assert!(rows.iter().all(|r| &r[col("precision")] == "f64"), "only f64 rows");
     assert!(rows.iter().all(|r| !r[col("path")].starts_with("gpu")), "no GPU rows");
     assert!(rows.iter().any(|r| &r[col("path")] == "cpu-exact"), "the CPU rows are there");
+    assert!(rows.iter().any(|r| &r[col("path")] == "cpu-general"), "the general chain's row is there");
+    let table = String::from_utf8_lossy(&o.stdout);
+    let general =
+        table.lines().find(|l| l.starts_with("f64: verlet: the general chain")).expect("the general line");
+    assert!(general.contains("x on one CPU thread") && !general.contains("kernels"), "{general}");
 }
 
 #[test]
@@ -542,6 +567,21 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     ] {
         assert!(table.contains(line), "no {line:?} in:\n{table}");
     }
+    // The general chain's price beside the uniform one's, on each path, per scheme.
+    for precision in ["f32", "f64"].into_iter().filter(|&p| p == "f32" || ctx.supports_f64()) {
+        for method in ["verlet", "rk4"] {
+            let line = format!(
+                "{precision}: {method}: the general chain (damping, drag, taper, precompression) against the uniform one"
+            );
+            let line = table
+                .lines()
+                .find(|l| l.starts_with(&line))
+                .unwrap_or_else(|| panic!("no {line:?} in:\n{table}"));
+            for part in ["x on one CPU thread", "x on the kernels at 256 chains"] {
+                assert!(line.contains(part), "no {part:?} in {line:?}");
+            }
+        }
+    }
     let (rows, col) = read_table(&results);
     let paths = |precision: &str| -> Vec<String> {
         rows.iter()
@@ -564,7 +604,14 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
                 &["cpu-exact", "cpu-exact"]
             };
             expected.extend(cpu);
-            expected.extend(["gpu-exact", "gpu-small-strain", "gpu-exact", "gpu-small-strain"]);
+            expected.push("cpu-general");
+            expected.extend([
+                "gpu-exact",
+                "gpu-small-strain",
+                "gpu-exact",
+                "gpu-small-strain",
+                "gpu-general",
+            ]);
         }
         expected.push("gpu-ceiling");
         expected

@@ -575,9 +575,13 @@ def bench(
     chains: Axis = (1, 16, 256),
     grains: Axis = 1000,
     budget: float = 2e8,
+    general: bool = False,
 ) -> Table:
     """Throughput in grain-steps per second, as ``gchain bench`` measures it, for every
-    combination of the lists; each measurement integrates about ``budget`` grain-steps."""
+    combination of the lists; each measurement integrates about ``budget`` grain-steps.
+    ``general=True`` measures the general chain (hertz damping, drag, a taper and a
+    precompression), as ``gchain bench --general``; its backend column reads
+    ``cpu-general`` or ``gpu-general``."""
     kw = {
         "backend": _names("backend", backend),
         "precision": _names("precision", precision),
@@ -585,6 +589,7 @@ def bench(
         "chains": _wholes("chains", chains),
         "grains": _wholes("grains", grains),
         "budget": float(budget),
+        "general": bool(general),
     }
     rows = json.loads(_gchain.bench(kw))
     names = list(rows[0]) if rows else []

@@ -189,4 +189,5 @@ def bench(
     chains: Axis = (1, 16, 256),
     grains: Axis = 1000,
     budget: float = 2e8,
+    general: bool = False,
 ) -> Table: ...

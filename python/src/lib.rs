@@ -24,7 +24,9 @@ use gchain::model::general::{Disorder, DisorderLaw, DisorderOf};
 use gchain::model::{Bottom, ChainSpec, Damping, DampingLaw, Forces, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
-use gchain::throughput::{budget_steps, measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
+use gchain::throughput::{
+    budget_steps, measure_cpu_ensemble, measure_gpu, BenchChain, GpuTuning, Measurement,
+};
 use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Results};
 
 create_exception!(
@@ -563,6 +565,7 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
     let chains: Vec<usize> = get(kw, "chains")?;
     let grains: Vec<usize> = get(kw, "grains")?;
     let budget: f64 = get(kw, "budget")?;
+    let chain = if get::<bool>(kw, "general")? { BenchChain::General } else { BenchChain::Uniform };
     let parse_precision = |p: &str| match p {
         "f32" => Ok(Precision::F32),
         "f64" => Ok(Precision::F64),
@@ -603,10 +606,15 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
             rows.push(match (b.as_str(), &ctx) {
                 ("gpu", Some(ctx)) => {
                     let tuning = GpuTuning { steps_per_dispatch: 2000, ..GpuTuning::default() };
-                    measure_gpu(ctx, (precision, method, Forces::Auto), (chains, grains, steps), tuning)?
+                    measure_gpu(
+                        ctx,
+                        (chain, precision, method, Forces::Auto),
+                        (chains, grains, steps),
+                        tuning,
+                    )?
                 }
                 _ => measure_cpu_ensemble(
-                    (precision, method, Forces::Auto),
+                    (chain, precision, method, Forces::Auto),
                     chains,
                     grains,
                     steps,

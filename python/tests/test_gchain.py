@@ -258,6 +258,15 @@ def test_bench_reports_throughput():
     b = gchain.bench(backend="cpu", precision="f64", method="verlet", chains=[1, 4], grains=200, budget=1e6)
     assert len(b) == 2
     assert (b["grain_steps_per_s"] > 0).all()
+    assert list(b["backend"]) == ["cpu", "cpu"]
+
+
+def test_bench_measures_the_general_chain_as_the_cli_does():
+    b = gchain.bench(
+        backend="cpu", precision="f32", method=["verlet", "rk4"], chains=2, grains=200, budget=1e5, general=True
+    )
+    assert list(b["backend"]) == ["cpu-general", "cpu-general"]
+    assert (b["grain_steps_per_s"] > 0).all()
 
 
 def test_parquet_files_read_by_pandas_equal_the_csv_files(tmp_path):

@@ -294,6 +294,11 @@ pub struct BenchArgs {
     /// Chain lengths.
     #[arg(long, value_delimiter = ',', default_value = "1000,5000")]
     pub grains: Vec<usize>,
+    /// Measure the general chain (hertz damping, drag, a taper and a precompression: the
+    /// general path's passes and kernels) instead of the uniform one; --compare measures
+    /// both.
+    #[arg(long)]
+    pub general: bool,
     /// Grain-steps per measurement; steps = budget / (chains x grains), between 10 and 20000.
     #[arg(long, default_value_t = 2e8)]
     pub budget: f64,
@@ -326,7 +331,8 @@ pub struct BenchArgs {
     #[arg(long, default_value = "gchain-bench.csv")]
     pub out: PathBuf,
     /// Side by side on this machine: the plain scalar loop, the native CPU path (one
-    /// thread and all), and the GPU kernels, with ratios; appended to --results. It takes
+    /// thread and all), and the GPU kernels, with ratios, and the general chain beside
+    /// the uniform one on each path; appended to --results. It takes
     /// --precision, and --backend cpu leaves the GPU out (--backend gpu fails where none
     /// opens, as without --compare); it always measures both integrators (its ratios are
     /// to the Verlet rows).

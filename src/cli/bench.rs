@@ -55,7 +55,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                         let steps = a.steps(chains, grains);
                         let measured: Vec<Measurement> = match backend {
                             BenchBackend::Cpu => vec![measure_cpu_ensemble(
-                                (precision, method, a.forces),
+                                (a.chain, precision, method, a.forces),
                                 chains,
                                 grains,
                                 steps,
@@ -74,7 +74,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                                         };
                                         measure_gpu(
                                             ctx,
-                                            (precision, method, a.forces),
+                                            (a.chain, precision, method, a.forces),
                                             (chains, grains, steps),
                                             tuning,
                                         )

@@ -6,7 +6,7 @@ use gchain::model::Forces;
 use gchain::simulate::cpu;
 use gchain::throughput::{
     backend_name, cpu_device, fastest, measure_cpu_ensemble, measure_gpu, measure_gpu_ceiling, measure_plain,
-    measure_small_strain_ceiling, measure_sqrt_div_ceiling, GpuTuning, Measurement,
+    measure_small_strain_ceiling, measure_sqrt_div_ceiling, BenchChain, GpuTuning, Measurement,
 };
 use gchain::{Precision, Result};
 
@@ -74,23 +74,52 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                 // The one-thread row is the numerator of the per-core ratio: timed like
                 // its denominator, the plain loop, as the fastest of three runs.
                 set.push(fastest(3, || {
-                    measure_cpu_ensemble((precision, method, forces), 32, grains, steps(32, grains), 1)
+                    measure_cpu_ensemble(
+                        (BenchChain::Uniform, precision, method, forces),
+                        32,
+                        grains,
+                        steps(32, grains),
+                        1,
+                    )
                 })?);
                 set.push(measure_cpu_ensemble(
-                    (precision, method, forces),
+                    (BenchChain::Uniform, precision, method, forces),
                     64 * threads,
                     grains,
                     steps(64 * threads, grains),
                     threads,
                 )?);
             }
+            // The general chain, whose passes keep the exact forms, beside the uniform
+            // one's exact rows: one thread timed as those are, and the kernels at 256 x 1000.
+            set.push(fastest(3, || {
+                measure_cpu_ensemble(
+                    (BenchChain::General, precision, method, Forces::Exact),
+                    32,
+                    grains,
+                    steps(32, grains),
+                    1,
+                )
+            })?);
             if let Some(ctx) = gpu {
                 for (chains, g) in [(256, 1000), (4096, 2000)] {
                     for forces in [Forces::Exact, Forces::SmallStrain] {
                         let shape = (chains, g, steps(chains, g));
-                        set.push(measure_gpu(ctx, (precision, method, forces), shape, tuning)?);
+                        set.push(measure_gpu(
+                            ctx,
+                            (BenchChain::Uniform, precision, method, forces),
+                            shape,
+                            tuning,
+                        )?);
                     }
                 }
+                let shape = (256, grains, steps(256, grains));
+                set.push(measure_gpu(
+                    ctx,
+                    (BenchChain::General, precision, method, Forces::Exact),
+                    shape,
+                    tuning,
+                )?);
             }
         }
         // The card's ceiling in the layout of the largest ensemble: the sqrt and division
@@ -123,6 +152,8 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         let cpu_all =
             [cpu_rate(cpu_default, Method::Verlet, threads), cpu_rate(cpu_default, Method::Rk4, threads)];
         let one_thread_verlet = cpu_rate(Forces::Exact, Method::Verlet, 1);
+        let general_costs: Vec<String> =
+            [Method::Verlet, Method::Rk4].into_iter().map(|method| general_cost(&set, method)).collect();
         let one_thread_small_strain =
             per_core_fma_ceiling.zip(cpu_rate(Forces::SmallStrain, Method::Verlet, 1));
         for m in set {
@@ -168,6 +199,9 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
             "{precision}: native CPU runs on this processor take the {} forces by default",
             cpu_default.name()
         );
+        for line in &general_costs {
+            println!("{precision}: {line}");
+        }
         if let (Some(ceiling), Some((r, timed))) = (gpu_ceiling, gpu_verlet) {
             println!(
                 "{precision}: the exact-force Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
@@ -216,4 +250,39 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
     })?;
     crate::cli::summary(quiet, format_args!("appended {} rows to {}", rows.len(), path.display()));
     Ok(())
+}
+
+/// What the general chain costs per grain-step against the uniform one with the same
+/// (exact) forces, as measured in `set`: on one CPU thread and, where the set has them,
+/// on the kernels at 256 chains.
+fn general_cost(set: &[Measurement], method: Method) -> String {
+    let rate = |chain: BenchChain, backend: &str, chains: usize, device: Option<&str>| {
+        let path = chain.path(backend, Forces::Exact);
+        set.iter()
+            .find(|m| {
+                m.backend == path
+                    && m.method == method
+                    && m.chains == chains
+                    && device.is_none_or(|d| m.device == d)
+            })
+            .map(|m| m.device_rate().unwrap_or(m.rate()))
+    };
+    let one_thread = cpu_device(1);
+    let ratio = |backend: &str, chains: usize, device: Option<&str>| {
+        rate(BenchChain::Uniform, backend, chains, device)
+            .zip(rate(BenchChain::General, backend, chains, device))
+            .map(|(uniform, general)| uniform / general)
+    };
+    let mut parts = Vec::new();
+    if let Some(r) = ratio("cpu", 32, Some(&one_thread)) {
+        parts.push(format!("{r:.2}x on one CPU thread"));
+    }
+    if let Some(r) = ratio("gpu", 256, None) {
+        parts.push(format!("{r:.2}x on the kernels at 256 chains"));
+    }
+    format!(
+        "{}: the general chain (damping, drag, taper, precompression) against the uniform one per grain-step, both with exact forces: {}",
+        method.name(),
+        if parts.is_empty() { "-".to_string() } else { parts.join(", ") }
+    )
 }

@@ -16,7 +16,7 @@ use gchain::model::general::Disorder;
 use gchain::model::{ChainSpec, Damping, Drive, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
-use gchain::throughput::budget_steps;
+use gchain::throughput::{budget_steps, BenchChain};
 use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Result};
 
 use crate::cli::args::{
@@ -259,6 +259,7 @@ pub struct BenchConfig {
     pub methods: Vec<Method>,
     pub chains: Vec<usize>,
     pub grains: Vec<usize>,
+    pub chain: BenchChain,
     pub budget: f64,
     /// The layouts to sweep: `None` is the engine's default for the adapter.
     pub grains_per_thread: Vec<Option<u32>>,
@@ -293,6 +294,7 @@ impl BenchConfig {
             methods: a.method.iter().map(|&m| m.into()).collect(),
             chains: a.chains.clone(),
             grains: a.grains.clone(),
+            chain: if a.general { BenchChain::General } else { BenchChain::Uniform },
             budget: a.budget,
             grains_per_thread: if a.grains_per_thread.is_empty() {
                 vec![None]
