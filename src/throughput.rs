@@ -142,7 +142,8 @@ impl Measurement {
 /// below the kicked one set moving (alternately down and up at a hundredth of the kick),
 /// so that no grain rests: the fixed-step passes leave resting grains out
 /// ([`crate::integrate`]'s `rest`), and a benchmark measures the cost of the grain-steps
-/// it computes.
+/// it computes. Chains too short for the paper's block of 5 impurities (under 6 grains)
+/// have none.
 pub fn bench_spec(grains: usize) -> ChainSpec {
     let background = |j: usize| crate::model::general::Kick {
         grain: j,
@@ -151,7 +152,11 @@ pub fn bench_spec(grains: usize) -> ChainSpec {
     ChainSpec {
         grains,
         impulse: 1.0,
-        impurities: crate::model::Impurities { depth: grains / 2, ..Default::default() },
+        impurities: if grains >= 6 {
+            crate::model::Impurities { depth: grains / 2, ..Default::default() }
+        } else {
+            crate::model::Impurities::NONE
+        },
         kicks: (2..=grains).map(background).collect(),
         ..ChainSpec::default()
     }
@@ -491,8 +496,9 @@ mod tests {
     use super::*;
 
     #[test]
-    fn the_general_bench_chain_takes_the_general_path_and_keeps_its_taper_at_any_length() {
-        for grains in [10, 1000, 40000] {
+    fn bench_chains_are_valid_at_any_length_and_the_general_one_takes_the_general_path() {
+        for grains in [2, 5, 6, 1000, 40000] {
+            Chain::new(&bench_spec(grains)).expect("a valid chain");
             let chain = Chain::new(&general_bench_spec(grains)).expect("a valid chain");
             assert!(chain.constants::<f64>().general.is_some(), "{grains} grains: the general path");
             // Radii 10% down along the chain, whatever its length.
