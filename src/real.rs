@@ -38,7 +38,7 @@ pub trait Real:
     /// answer velocities (the general path), velocity differences carry the precursor too,
     /// falling off only geometrically, so Verlet flushes its velocities and predicted
     /// velocities as well (RK4 flushes both halves of the state on every path): without
-    /// that, whole runs of a damped f64 chain ran 1.55x slower, f32 1.7x (BENCHMARKS.md,
+    /// that, whole runs of a damped f64 chain ran 1.55x slower, f32 1.8x (BENCHMARKS.md,
     /// "Damped velocities flushed"). Zeroing values this
     /// far below the pulse changes results only at the level of the precision's own
     /// rounding error, as any reordering of the arithmetic would (tests/cpu_simd.rs).
