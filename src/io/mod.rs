@@ -61,12 +61,18 @@ pub fn prepare_dir(dir: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Writes `path` through `fill`, atomically, making its folder where it is missing (as
-/// [`append_csv`] does: `gchain bench --out new/table.csv`).
-pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
+/// Makes the folder `path` is to be written in, where it is missing (`gchain bench --out
+/// new/table.csv`).
+fn make_parent(path: &Path) -> Result<()> {
+    match path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        Some(dir) => fs::create_dir_all(dir).map_err(|e| Error::io(dir, e)),
+        None => Ok(()),
     }
+}
+
+/// Writes `path` through `fill`, atomically, making its folder where it is missing.
+pub fn write_atomically(path: &Path, fill: impl FnOnce(&mut BufWriter<File>) -> Result<()>) -> Result<()> {
+    make_parent(path)?;
     let tmp = path.with_extension("tmp");
     let file = File::create(&tmp).map_err(|e| Error::io(&tmp, e))?;
     let mut w = BufWriter::new(file);
@@ -95,15 +101,14 @@ pub fn write_csv(
 }
 
 /// Appends the records `rows` writes to the CSV file `path`, with `header` first when the
-/// file is new, and syncs them: for logs of measurements that grow over sessions.
+/// file is new, and syncs them: for logs of measurements that grow over sessions. Makes
+/// the folder where it is missing, as [`write_atomically`] does.
 pub fn append_csv(
     path: &Path,
     header: &[&str],
     rows: impl FnOnce(&mut csv::Writer<&mut File>) -> csv::Result<()>,
 ) -> Result<()> {
-    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
-        fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
-    }
+    make_parent(path)?;
     let new = !path.exists();
     let mut file =
         fs::OpenOptions::new().create(true).append(true).open(path).map_err(|e| Error::io(path, e))?;
