@@ -567,6 +567,7 @@ fn compare_measures_every_path_side_by_side_and_appends_them_with_provenance() {
     ] {
         assert!(table.contains(line), "no {line:?} in:\n{table}");
     }
+    assert!(!table.contains("f32: native CPU runs on this processor take the"), "said once:\n{table}");
     // The general chain's price beside the uniform one's, on each path, per scheme.
     for precision in ["f32", "f64"].into_iter().filter(|&p| p == "f32" || ctx.supports_f64()) {
         for method in ["verlet", "rk4"] {

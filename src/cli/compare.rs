@@ -133,21 +133,12 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
             }
             None => None,
         };
-        let gpu_verlet = set
-            .iter()
-            .find(|m| {
-                m.backend == backend_name("gpu", Forces::Exact)
-                    && m.method == Method::Verlet
-                    && m.chains == 4096
-            })
+        let gpu_verlet = row(&set, &backend_name("gpu", Forces::Exact), Method::Verlet, Some(4096), None)
             .map(|m| (m.device_rate().unwrap_or(m.rate()), m.device_rate().is_some()));
         // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
         // threads with the same scheme.
         let cpu_rate = |forces: Forces, method: Method, n: usize| {
-            let backend = backend_name("cpu", forces);
-            set.iter()
-                .find(|m| m.backend == backend && m.method == method && m.device == cpu_device(n))
-                .map(|m| m.rate())
+            row(&set, &backend_name("cpu", forces), method, None, Some(&cpu_device(n))).map(|m| m.rate())
         };
         let cpu_all =
             [cpu_rate(cpu_default, Method::Verlet, threads), cpu_rate(cpu_default, Method::Rk4, threads)];
@@ -186,19 +177,23 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
                 100.0 * r / per_core_ceiling
             );
         }
+        // Where the CPU measured both forms, which one runs take here; else they keep one.
         match one_thread_small_strain {
-            Some((ceiling, r)) => println!(
-                "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
-                100.0 * r / ceiling
-            ),
+            Some((ceiling, r)) => {
+                println!(
+                    "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
+                    100.0 * r / ceiling
+                );
+                println!(
+                    "{precision}: native CPU runs on this processor take the {} forces by default",
+                    cpu_default.name()
+                );
+            }
             None => println!(
-                "{precision}: native CPU runs keep the exact forms (measured faster there); small-strain rows are the GPU's"
+                "{precision}: native CPU runs keep the {} forms (measured faster there); small-strain rows are the GPU's",
+                cpu_default.name()
             ),
         }
-        println!(
-            "{precision}: native CPU runs on this processor take the {} forces by default",
-            cpu_default.name()
-        );
         for line in &general_costs {
             println!("{precision}: {line}");
         }
@@ -257,14 +252,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
 /// on the kernels at 256 chains.
 fn general_cost(set: &[Measurement], method: Method) -> String {
     let rate = |chain: BenchChain, backend: &str, chains: usize, device: Option<&str>| {
-        let path = chain.path(backend, Forces::Exact);
-        set.iter()
-            .find(|m| {
-                m.backend == path
-                    && m.method == method
-                    && m.chains == chains
-                    && device.is_none_or(|d| m.device == d)
-            })
+        row(set, &chain.path(backend, Forces::Exact), method, Some(chains), device)
             .map(|m| m.device_rate().unwrap_or(m.rate()))
     };
     let one_thread = cpu_device(1);
@@ -285,4 +273,21 @@ fn general_cost(set: &[Measurement], method: Method) -> String {
         method.name(),
         if parts.is_empty() { "-".to_string() } else { parts.join(", ") }
     )
+}
+
+/// The first row of `set` on `path` with `method` and, where given, with `chains` chains
+/// on `device`: how every ratio finds its rows.
+fn row<'a>(
+    set: &'a [Measurement],
+    path: &str,
+    method: Method,
+    chains: Option<usize>,
+    device: Option<&str>,
+) -> Option<&'a Measurement> {
+    set.iter().find(|m| {
+        m.backend == path
+            && m.method == method
+            && chains.is_none_or(|c| m.chains == c)
+            && device.is_none_or(|d| m.device == d)
+    })
 }
