@@ -875,7 +875,7 @@ impl<T: Real> Exact<'_, T> {
     /// [`Law::root`] of contact `k`'s overlap for displacements `x`.
     #[inline(always)]
     fn root<L: Law<T>>(&self, law: L, x: &[T], k: usize) -> T {
-        law.root((self.delta[k] + (x[k] - x[k + 1])).max(T::zero()))
+        law.overlap_root(self.delta[k], x[k] - x[k + 1])
     }
 
     /// Contact `k`'s force given its root.
@@ -915,7 +915,7 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     /// [`Law::root`] of contact `k`'s overlap (by the grain above it).
     #[inline(always)]
     fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
-        law.root((self.delta[k] + (self.psi.at(k) - self.psi.at(k + 1))).max(T::zero()))
+        law.overlap_root(self.delta[k], self.psi.at(k) - self.psi.at(k + 1))
     }
 
     /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
@@ -938,7 +938,7 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
 /// the same force (-L_k) for any finite `du`, one select fewer.
 #[inline(always)]
 pub fn damped_force<T: Real, L: Law<T>, const HERTZ: bool>(law: L, c: &Contact<T>, u: T, du: T) -> (T, T) {
-    let root = law.root((c.delta + u).max(T::zero()));
+    let root = law.overlap_root(c.delta, u);
     damped_force_at::<T, L, HERTZ>(law, c, u, du, root)
 }
 

@@ -139,6 +139,12 @@ pub trait Law<T: Real>: Copy {
     /// `a >= 0`: `sqrt(a)` for the square-root laws, `a` itself for the general law. The
     /// general pass takes it some contacts ahead of the rest of the force.
     fn root(self, a: T) -> T;
+    /// [`Law::root`] of the overlap `max(0, delta + u)` of a contact compressed by `u`
+    /// beyond its static overlap `delta`.
+    #[inline(always)]
+    fn overlap_root(self, delta: T, u: T) -> T {
+        self.root((delta + u).max(T::zero()))
+    }
     /// The force and `max(0, delta + u)^(p-1)` (the elastic stiffness over `p eta`, which
     /// the hertz damping law scales), given `root` of `max(0, delta + u)`.
     fn force_and_shape_at(self, u: T, root: T, delta: T, sqrt_delta: T, static_force: T, eta: T) -> (T, T);
