@@ -72,9 +72,7 @@ impl<T: Real> Verlet<T> {
             let (psi, v, acc, pred) =
                 (&mut state.psi[..n], &mut state.v[..n], &self.acc[..n], &mut self.pred[..n]);
             for j in 0..n {
-                v[j] = (v[j] + h * acc[j]).flush_tiny();
-                psi[j] = (psi[j] + dt * v[j]).flush_tiny();
-                pred[j] = (v[j] + h * acc[j]).flush_tiny();
+                (v[j], psi[j], pred[j]) = drift_and_predict(v[j] + h * acc[j], psi[j], acc[j], (h, dt));
             }
         }
         let t0 = self.stats.steps;
@@ -87,9 +85,10 @@ impl<T: Real> Verlet<T> {
                 let power = if s < steps {
                     let power = chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let closing = v[j] + h * a;
-                        v[j] = (closing + h * a).flush_tiny();
-                        psi[j].set((psi[j].get() + dt * v[j]).flush_tiny());
-                        pred[j].set((v[j] + h * a).flush_tiny());
+                        let (v_half, psi_j, pred_j) = drift_and_predict(closing + h * a, psi[j].get(), a, (h, dt));
+                        v[j] = v_half;
+                        psi[j].set(psi_j);
+                        pred[j].set(pred_j);
                     });
                     r = rest::advanced(r, rest::VERLET_REACH, n, &state.psi, &state.v);
                     power
@@ -162,6 +161,15 @@ impl<T: Real> Verlet<T> {
             });
         });
     }
+}
+
+/// The general path's opening of a step for one grain, given its half-kicked velocity
+/// and its acceleration `a`: the half-kicked velocity, the drifted displacement and the
+/// predicted velocity `v_half + dt/2 a`, each flushed below [`Real::TINY`].
+#[inline(always)]
+fn drift_and_predict<T: Real>(v_half: T, psi: T, a: T, (h, dt): (T, T)) -> (T, T, T) {
+    let v = v_half.flush_tiny();
+    (v, (psi + dt * v).flush_tiny(), (v + h * a).flush_tiny())
 }
 
 impl<T: Real> FixedStep<T> for Verlet<T> {
