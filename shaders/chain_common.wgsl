@@ -260,9 +260,10 @@ fn accelerations(psi: ptr<function, array<real, G>>, acc: ptr<function, array<re
     }
 }
 
-// The displacement of the grain below this thread's grain i.
-fn next_displacement(psi: ptr<function, array<real, G>>, below: real, i: u32) -> real {
-    return select(below, (*psi)[min(i + 1u, G - 1u)], i + 1u < G);
+// The displacement (or, given velocities, the velocity) of the grain below this thread's
+// grain i: `below` is the next thread's first.
+fn next_displacement(x: ptr<function, array<real, G>>, below: real, i: u32) -> real {
+    return select(below, (*x)[min(i + 1u, G - 1u)], i + 1u < G);
 }
 
 // Whether every active contact below this thread's grains is within the inner tier,
@@ -349,23 +350,20 @@ fn damped_accelerations(
         drive_power = signal.x * (*vel)[0];
     }
     for (var i = 0u; i < G; i++) {
-        var next = below.x;
-        var vnext = below.y;
-        if (i + 1u < G) {
-            next = (*psi)[min(i + 1u, G - 1u)];
-            vnext = (*vel)[min(i + 1u, G - 1u)];
-        }
+        var next = next_displacement(psi, below.x, i);
+        var vnext = next_displacement(vel, below.y, i);
         let bottom = first_grain + i + 1u == grains;
         if (DRIVE == 3u && bottom) {
             // The wall at -s below the last grain: u = psi + s, du = v + rate.
             next = -signal.x;
             vnext = -signal.y;
         }
-        var f = vec2<real>(real(0.0), real(0.0));
-        if (first_grain + i <= last_contact) {
-            f = damped_contact_force((*psi)[i] - next, (*vel)[i] - vnext, delta[i], sqrt_delta[i], static_force[i],
-                                     eta[i], damp[i]);
-        }
+        // A select, not a branch, as in accelerations: the padded grains' contacts are
+        // evaluated and dropped.
+        var f = select(vec2<real>(real(0.0), real(0.0)),
+                       damped_contact_force((*psi)[i] - next, (*vel)[i] - vnext, delta[i], sqrt_delta[i],
+                                            static_force[i], eta[i], damp[i]),
+                       first_grain + i <= last_contact);
         if (DRIVE == 3u && bottom) {
             drive_power = f.x * signal.y;
         }

@@ -579,6 +579,16 @@ fn damped_chains_with_drag_match_their_cpu_twins_and_balance_energy() {
             impurities: Impurities { depth: 150, count: 5, mass: 0.1 },
             ..ChainSpec::default()
         },
+        // Horizontal with a free bottom: the last grain has no contact below it.
+        ChainSpec {
+            grains: 200,
+            gravity: 0.0,
+            impulse: 0.5,
+            bottom: Bottom::Free,
+            impurities: Impurities { depth: 100, count: 3, mass: 0.3 },
+            damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.05 },
+            ..ChainSpec::default()
+        },
     ];
     for (precision, method, force_global) in precisions_methods_and_kernels() {
         let mut plan = with_precision(plan(method, 1e-3, 1.0, vec![1, 100, 170, 200], 0.01), precision);
