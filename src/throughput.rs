@@ -135,6 +135,12 @@ impl Measurement {
     pub fn device_rate(&self) -> Option<f64> {
         self.device_s.filter(|&s| s > 0.0).map(|s| self.grain_steps() / s)
     }
+
+    /// [`Measurement::device_rate`] where kernel time is measured, else [`Measurement::rate`]:
+    /// what a ratio between kernels compares.
+    pub fn device_rate_or_rate(&self) -> f64 {
+        self.device_rate().unwrap_or(self.rate())
+    }
 }
 
 /// The chain every benchmark integrates: the paper's, kicked hard enough that the pulse

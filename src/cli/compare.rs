@@ -127,14 +127,14 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         let gpu_ceiling = match gpu {
             Some(ctx) => {
                 let m = measure_gpu_ceiling(ctx, precision, (4096, 2000, steps(4096, 2000)), tuning)?;
-                let rate = m.device_rate().unwrap_or(m.rate());
+                let rate = m.device_rate_or_rate();
                 set.push(m);
                 Some(rate)
             }
             None => None,
         };
         let gpu_verlet = row(&set, &backend_name("gpu", Forces::Exact), Method::Verlet, Some(4096), None)
-            .map(|m| (m.device_rate().unwrap_or(m.rate()), m.device_rate().is_some()));
+            .map(|m| (m.device_rate_or_rate(), m.device_rate().is_some()));
         // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
         // threads with the same scheme.
         let cpu_rate = |forces: Forces, method: Method, n: usize| {
@@ -253,7 +253,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
 fn general_cost(set: &[Measurement], method: Method) -> String {
     let rate = |chain: BenchChain, backend: &str, chains: usize, device: Option<&str>| {
         row(set, &chain.path(backend, Forces::Exact), method, Some(chains), device)
-            .map(|m| m.device_rate().unwrap_or(m.rate()))
+            .map(Measurement::device_rate_or_rate)
     };
     let one_thread = cpu_device(1);
     let ratio = |backend: &str, chains: usize, device: Option<&str>| {
