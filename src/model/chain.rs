@@ -509,6 +509,25 @@ impl<T: Real> ChainConstants<T> {
         law: L,
         roots: &mut [T],
         forces: &mut [T],
+        then: impl FnMut(usize, T, &mut T),
+    ) {
+        let inner = x.len() - 1;
+        if inner >= 2 * A {
+            self.staged_in(x, law, Schedule::<A, true> { inner }, roots, forces, then)
+        } else {
+            self.staged_in(x, law, Schedule::<A, false> { inner }, roots, forces, then)
+        }
+    }
+
+    /// [`ChainConstants::for_each_acceleration_staged`] in the stages of `s`.
+    #[inline(always)]
+    fn staged_in<L: Law<T>, const A: usize, const LONG: bool>(
+        &self,
+        x: &mut [T],
+        law: L,
+        s: Schedule<A, LONG>,
+        roots: &mut [T],
+        forces: &mut [T],
         mut then: impl FnMut(usize, T, &mut T),
     ) {
         let n = x.len();
@@ -516,17 +535,15 @@ impl<T: Real> ChainConstants<T> {
             (&self.delta[..n], &self.sqrt_delta[..n], &self.static_force[..n], &self.inv_mass[..n]);
         let eta = &self.eta[..n];
         let (roots, forces) = (&mut roots[..n], &mut forces[..n]);
-        let inner = n - 1;
         let c = Exact { delta: d, sqrt_delta: sd, static_force: sf, eta };
-        for (k, root) in roots[..(2 * A).min(inner)].iter_mut().enumerate() {
+        for (k, root) in roots[s.first_roots()].iter_mut().enumerate() {
             *root = c.root(law, x, k);
         }
-        for k in 0..A.min(inner) {
+        for k in s.first_forces() {
             forces[k + 1] = c.force(law, x, k, roots[k]);
         }
         let mut g_above = T::zero();
-        let steady = inner.saturating_sub(2 * A);
-        for j in 0..steady {
+        for j in 0..s.steady() {
             roots[j + 2 * A] = c.root(law, x, j + 2 * A);
             let k = j + A;
             forces[k + 1] = c.force(law, x, k, roots[k]);
@@ -534,10 +551,10 @@ impl<T: Real> ChainConstants<T> {
             then(j, (g_above - g) * inv_mass[j], &mut x[j]);
             g_above = g;
         }
-        for k in (steady + A).max(A.min(inner))..inner {
+        for k in s.last_forces() {
             forces[k + 1] = c.force(law, x, k, roots[k]);
         }
-        for j in steady..inner {
+        for j in s.last_grains() {
             let g = forces[j + 1];
             then(j, (g_above - g) * inv_mass[j], &mut x[j]);
             g_above = g;
@@ -830,19 +847,54 @@ impl<T: Real> ChainConstants<T> {
         power: &mut [T],
         then: &mut impl FnMut(usize, T),
     ) -> T {
+        let inner = c.psi.count() - 1;
+        if inner >= 2 * A {
+            self.inner_contacts_in::<L, HERTZ, A, S, true>(
+                c,
+                law,
+                Schedule { inner },
+                roots,
+                forces,
+                power,
+                then,
+            )
+        } else {
+            self.inner_contacts_in::<L, HERTZ, A, S, false>(
+                c,
+                law,
+                Schedule { inner },
+                roots,
+                forces,
+                power,
+                then,
+            )
+        }
+    }
+
+    /// [`ChainConstants::inner_contacts`] in the stages of `s`.
+    #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
+    fn inner_contacts_in<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>, const LONG: bool>(
+        &self,
+        c: &Contacts<'_, T, S>,
+        law: L,
+        s: Schedule<A, LONG>,
+        roots: &mut [T],
+        forces: &mut [T],
+        power: &mut [T],
+        then: &mut impl FnMut(usize, T),
+    ) -> T {
         let n = c.psi.count();
-        let inner = n - 1;
         let (roots, forces, power, inv_mass) =
             (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &self.inv_mass[..n]);
-        for (k, root) in roots[..(2 * A).min(inner)].iter_mut().enumerate() {
+        for (k, root) in roots[s.first_roots()].iter_mut().enumerate() {
             *root = c.root(law, k);
         }
-        for k in 0..A.min(inner) {
+        for k in s.first_forces() {
             (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
         }
         let mut g_above = forces[0];
-        let steady = inner.saturating_sub(2 * A);
-        for j in 0..steady {
+        for j in 0..s.steady() {
             roots[j + 2 * A] = c.root(law, j + 2 * A);
             let k = j + A;
             (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
@@ -850,15 +902,61 @@ impl<T: Real> ChainConstants<T> {
             then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
             g_above = g;
         }
-        for k in (steady + A).max(A.min(inner))..inner {
+        for k in s.last_forces() {
             (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
         }
-        for j in steady..inner {
+        for j in s.last_grains() {
             let g = forces[j + 1];
             then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
             g_above = g;
         }
         g_above
+    }
+}
+
+/// The stages of a staged pass over `inner` contacts (each with the grain above it):
+/// contact `j + 2 A`'s root, contact `j + A`'s force, then grain `j`, in a steady loop
+/// that the first roots and forces lead into and the last forces and grains close.
+/// `LONG` says that `inner >= 2 A`: the leading and closing loops then have `A` or `2 A`
+/// iterations, a count LLVM sees, so it vectorises them whole; with counts it cannot see
+/// they ran one by one, and in the general f32 Verlet pass over 1000 grains cost a fifth
+/// of the time (BENCHMARKS.md, "The staged passes' ends vectorised").
+#[derive(Clone, Copy)]
+struct Schedule<const A: usize, const LONG: bool> {
+    inner: usize,
+}
+
+impl<const A: usize, const LONG: bool> Schedule<A, LONG> {
+    /// The contacts whose roots the steady loop finds taken.
+    #[inline(always)]
+    fn first_roots(self) -> std::ops::Range<usize> {
+        0..if LONG { 2 * A } else { (2 * A).min(self.inner) }
+    }
+
+    /// The contacts whose forces the steady loop finds taken.
+    #[inline(always)]
+    fn first_forces(self) -> std::ops::Range<usize> {
+        0..if LONG { A } else { A.min(self.inner) }
+    }
+
+    /// The grains of the steady loop, from the first.
+    #[inline(always)]
+    fn steady(self) -> usize {
+        self.inner.saturating_sub(2 * A)
+    }
+
+    /// The contacts whose forces the steady loop leaves.
+    #[inline(always)]
+    fn last_forces(self) -> std::ops::Range<usize> {
+        let start = if LONG { self.inner - A } else { (self.steady() + A).max(A.min(self.inner)) };
+        start..self.inner
+    }
+
+    /// The grains the steady loop leaves (but the last, which has no contact of the pass
+    /// below it).
+    #[inline(always)]
+    fn last_grains(self) -> std::ops::Range<usize> {
+        (if LONG { self.inner - 2 * A } else { self.steady() })..self.inner
     }
 }
 
