@@ -117,8 +117,12 @@ var<private> exchanges: u32;
 // src/model/forces.rs (hertz_force, half_integer_force): with s = sqrt(delta+u),
 // t = sqrt(delta): s^k - t^k = u / (s + t) * sum_{i<k} s^i t^(k-1-i), k = 2p.
 fn contact_force(u: real, d: real, sd: real, sf: real, e: real) -> real {
+    return contact_force_at(u, sqrt(max(d + u, real(0.0))), d, sd, sf, e);
+}
+
+// contact_force given s = sqrt(max(0, d + u)).
+fn contact_force_at(u: real, s: real, d: real, sd: real, sf: real, e: real) -> real {
     let a = d + u;
-    let s = sqrt(max(a, real(0.0)));
     var increment: real;
     if (TWICE_P == 3u) {
         increment = e * u * (a + s * sd + d) / (s + sd);
@@ -284,12 +288,12 @@ fn all_inner(psi: ptr<function, array<real, G>>, below: real) -> bool {
 // damped_force and ChainConstants::general_dynamics (src/model/chain.rs): the elastic
 // force plus c scale du while closed, never below -sf (never attractive).
 fn damped_contact_force(u: real, du: real, d: real, sd: real, sf: real, e: real, c: real) -> vec2<real> {
-    let elastic = contact_force(u, d, sd, sf, e);
     let a = d + u;
+    let s = sqrt(max(a, real(0.0)));
+    let elastic = contact_force_at(u, s, d, sd, sf, e);
     var scale = real(1.0);
     if (DAMPING == 1u) {
-        // a^(p-1) = s^(2p-2), s = sqrt(a) as in contact_force.
-        let s = sqrt(max(a, real(0.0)));
+        // a^(p-1) = s^(2p-2).
         scale = s;
         if (TWICE_P != 3u) {
             scale = real(1.0);
