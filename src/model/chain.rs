@@ -511,12 +511,7 @@ impl<T: Real> ChainConstants<T> {
         forces: &mut [T],
         then: impl FnMut(usize, T, &mut T),
     ) {
-        let inner = x.len() - 1;
-        if inner >= 2 * A {
-            self.staged_in(x, law, Schedule::<A, true> { inner }, roots, forces, then)
-        } else {
-            self.staged_in(x, law, Schedule::<A, false> { inner }, roots, forces, then)
-        }
+        with_schedule!(A, x.len() - 1, s => self.staged_in(x, law, s, roots, forces, then))
     }
 
     /// [`ChainConstants::for_each_acceleration_staged`] in the stages of `s`.
@@ -847,28 +842,9 @@ impl<T: Real> ChainConstants<T> {
         power: &mut [T],
         then: &mut impl FnMut(usize, T),
     ) -> T {
-        let inner = c.psi.count() - 1;
-        if inner >= 2 * A {
-            self.inner_contacts_in::<L, HERTZ, A, S, true>(
-                c,
-                law,
-                Schedule { inner },
-                roots,
-                forces,
-                power,
-                then,
-            )
-        } else {
-            self.inner_contacts_in::<L, HERTZ, A, S, false>(
-                c,
-                law,
-                Schedule { inner },
-                roots,
-                forces,
-                power,
-                then,
-            )
-        }
+        with_schedule!(A, c.psi.count() - 1, s => {
+            self.inner_contacts_in::<L, HERTZ, A, S, _>(c, law, s, roots, forces, power, then)
+        })
     }
 
     /// [`ChainConstants::inner_contacts`] in the stages of `s`.
@@ -913,6 +889,23 @@ impl<T: Real> ChainConstants<T> {
         g_above
     }
 }
+
+/// Evaluates `$body` with `$s` bound to the [`Schedule`] of a pass over `$inner`
+/// contacts with stages `$a` apart, in its `LONG` form where the pass is that long.
+macro_rules! with_schedule {
+    ($a:expr, $inner:expr, $s:ident => $body:expr) => {{
+        let inner = $inner;
+        if inner >= 2 * $a {
+            let $s = Schedule::<{ $a }, true> { inner };
+            $body
+        } else {
+            let $s = Schedule::<{ $a }, false> { inner };
+            $body
+        }
+    }};
+}
+
+use with_schedule;
 
 /// The stages of a staged pass over `inner` contacts (each with the grain above it):
 /// contact `j + 2 A`'s root, contact `j + A`'s force, then grain `j`, in a steady loop
