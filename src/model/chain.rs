@@ -912,7 +912,7 @@ use with_schedule;
 /// that the first roots and forces lead into and the last forces and grains close.
 /// `LONG` says that `inner >= 2 A`: the leading and closing loops then have `A` or `2 A`
 /// iterations, a count LLVM sees, so it vectorises them whole; with counts it cannot see
-/// they ran one by one, and in the general f32 Verlet pass over 1000 grains cost a fifth
+/// they ran one by one, and in the general f32 Verlet pass over 1000 grains cost a sixth
 /// of the time (BENCHMARKS.md, "The staged passes' ends vectorised").
 #[derive(Clone, Copy)]
 struct Schedule<const A: usize, const LONG: bool> {
@@ -945,8 +945,8 @@ impl<const A: usize, const LONG: bool> Schedule<A, LONG> {
         start..self.inner
     }
 
-    /// The grains the steady loop leaves (but the last, which has no contact of the pass
-    /// below it).
+    /// The grains the steady loop leaves, but the pass's last, which the caller takes
+    /// with the contact below it.
     #[inline(always)]
     fn last_grains(self) -> std::ops::Range<usize> {
         (if LONG { self.inner - 2 * A } else { self.steady() })..self.inner
