@@ -53,20 +53,42 @@ fn verlet(inv: Invocation) {
     let dt = coeffs[0];
     let half_dt = coeffs[1];
     if (DAMPING != 0u) {
+        // The closing half kick of a step and the opening half kick, drift and
+        // prediction of the next share one loop, but at sample steps and the dispatch's
+        // last step, where the state must be whole (as in the global kernel): the same
+        // arithmetic, and on lavapipe 17% faster in f64, as fast in f32 (BENCHMARKS.md).
         var predicted: array<real, G>;
         var ledger = load_ledger();
-        for (var s = 1u; s <= run.steps; s++) {
+        if (run.steps > 0u) {
             for (var i = 0u; i < G; i++) {
                 v[i] = flush_tiny(v[i] + half_dt * acc[i]);
                 psi[i] = flush_tiny(psi[i] + dt * v[i]);
                 predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
             }
+        }
+        for (var s = 1u; s <= run.steps; s++) {
             let power = damped_accelerations(&psi, &predicted, &acc, s - 1u);
-            for (var i = 0u; i < G; i++) {
-                v[i] = v[i] + half_dt * acc[i];
-            }
             add_to_ledger(&ledger, power);
-            record(run.first_step + s, &psi, &v);
+            let step = run.first_step + s;
+            if (s < run.steps && step % run.sample_stride != 0u) {
+                for (var i = 0u; i < G; i++) {
+                    v[i] = flush_tiny(v[i] + half_dt * acc[i] + half_dt * acc[i]);
+                    psi[i] = flush_tiny(psi[i] + dt * v[i]);
+                    predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
+                }
+            } else {
+                for (var i = 0u; i < G; i++) {
+                    v[i] = v[i] + half_dt * acc[i];
+                }
+                record(step, &psi, &v);
+                if (s < run.steps) {
+                    for (var i = 0u; i < G; i++) {
+                        v[i] = flush_tiny(v[i] + half_dt * acc[i]);
+                        psi[i] = flush_tiny(psi[i] + dt * v[i]);
+                        predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
+                    }
+                }
+            }
         }
         store_ledger(ledger);
     } else {
