@@ -41,6 +41,18 @@ fn store_ledger(ledger: Ledger) {
     }
 }
 
+// The general path's opening of a step for this thread's grains, from their
+// accelerations: the half kick, the drift, and the velocity v + dt/2 a the forces see
+// (global_open_general's twin).
+fn open_general(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>,
+                predicted: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
+    for (var i = 0u; i < G; i++) {
+        (*v)[i] = flush_tiny((*v)[i] + coeffs[1] * (*acc)[i]);
+        (*psi)[i] = flush_tiny((*psi)[i] + coeffs[0] * (*v)[i]);
+        (*predicted)[i] = flush_tiny((*v)[i] + coeffs[1] * (*acc)[i]);
+    }
+}
+
 @compute @workgroup_size(WG)
 fn verlet(inv: Invocation) {
     load_chain(inv.wid.x, thread_index(inv));
@@ -59,34 +71,25 @@ fn verlet(inv: Invocation) {
         // arithmetic, and on lavapipe 17% faster in f64, as fast in f32 (BENCHMARKS.md).
         var predicted: array<real, G>;
         var ledger = load_ledger();
-        if (run.steps > 0u) {
-            for (var i = 0u; i < G; i++) {
-                v[i] = flush_tiny(v[i] + half_dt * acc[i]);
-                psi[i] = flush_tiny(psi[i] + dt * v[i]);
-                predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
-            }
-        }
+        open_general(&psi, &v, &predicted, &acc);
         for (var s = 1u; s <= run.steps; s++) {
             let power = damped_accelerations(&psi, &predicted, &acc, s - 1u);
             add_to_ledger(&ledger, power);
             let step = run.first_step + s;
-            if (s < run.steps && step % run.sample_stride != 0u) {
-                for (var i = 0u; i < G; i++) {
-                    v[i] = flush_tiny(v[i] + half_dt * acc[i] + half_dt * acc[i]);
-                    psi[i] = flush_tiny(psi[i] + dt * v[i]);
-                    predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
-                }
-            } else {
+            let whole = step % run.sample_stride == 0u || s == run.steps;
+            if (whole) {
                 for (var i = 0u; i < G; i++) {
                     v[i] = v[i] + half_dt * acc[i];
                 }
                 record(step, &psi, &v);
                 if (s < run.steps) {
-                    for (var i = 0u; i < G; i++) {
-                        v[i] = flush_tiny(v[i] + half_dt * acc[i]);
-                        psi[i] = flush_tiny(psi[i] + dt * v[i]);
-                        predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
-                    }
+                    open_general(&psi, &v, &predicted, &acc);
+                }
+            } else {
+                for (var i = 0u; i < G; i++) {
+                    v[i] = flush_tiny(v[i] + half_dt * acc[i] + half_dt * acc[i]);
+                    psi[i] = flush_tiny(psi[i] + dt * v[i]);
+                    predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
                 }
             }
         }
