@@ -383,7 +383,24 @@ fn passes_over_the_moving_grains_equal_whole_chain_steps_bit_for_bit() {
         let first = |x: &[T], y: &[T]| x.iter().zip(y).position(|(p, q)| p != q);
         assert_eq!(first(&a.psi, &b.psi), None, "{what}: first displacement that differs");
         assert_eq!(first(&a.v, &b.v), None, "{what}: first velocity that differs");
-        assert_eq!((a.dissipated, a.work), (b.dissipated, b.work), "{what}: dissipated and drive work");
+        assert_eq!(a.work, b.work, "{what}: drive work");
+        // The schemes tally the dampers' power per grain over up to TALLY_PASSES passes,
+        // then sum the grains in LANES partial sums; the textbook sums each pass's grains
+        // so. The same terms, none negative, in another order: they agree to the
+        // recursive sums' bound, (TALLY_PASSES + 2 (N / LANES + LANES)) unit roundoffs.
+        let unit = match T::PRECISION {
+            gchain::Precision::F32 => f64::from(f32::EPSILON) / 2.0,
+            gchain::Precision::F64 => f64::EPSILON / 2.0,
+        };
+        let lanes = gchain::real::LANES;
+        let terms = gchain::model::chain::TALLY_PASSES as usize + 2 * (a.psi.len() / lanes + lanes);
+        let off = (a.dissipated - b.dissipated).abs();
+        assert!(
+            off <= terms as f64 * unit * b.dissipated,
+            "{what}: dissipated work {} against {}, {off:e} apart",
+            a.dissipated,
+            b.dissipated
+        );
     }
     let impurities = gchain::model::Impurities { depth: 100, ..Default::default() };
     let plain = ChainSpec { grains: 400, impulse: 1.0, impurities, ..ChainSpec::default() };

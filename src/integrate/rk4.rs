@@ -2,7 +2,7 @@
 //! `rk4` kernel: the stage arithmetic below is the kernel's, term for term.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, AHEAD};
+use crate::model::chain::{cells, AHEAD, TALLY_PASSES};
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Precision, Real, Stream};
@@ -92,13 +92,18 @@ impl<T: Real> Rk4<T> {
                     self.rk4_general_step::<_, 0>(chain, moving, state, t, law);
                 }
                 r = rest::advanced(r, reach, n, &state.psi, &state.v);
+                // Four passes a step, their power tallied with the weights of the stages.
+                if (s + 1) % (TALLY_PASSES / 4) == 0 || s + 1 == steps {
+                    state.dissipated += self.sixth_dt.f64() * self.scratch.take_tally();
+                }
             }
         })
     }
 
     /// One step of the same scheme for chains whose forces depend on velocity or time
     /// (damping, drag, a drive), from time `t`; the dampers' and drive's work is a fifth
-    /// and sixth component of the state, integrated by the same stages. Fused like
+    /// and sixth component of the state, integrated by the same stages (the dampers'
+    /// power tallied per grain, stage 2 and 3 twice, [`ForceScratch::take_tally`]). Fused like
     /// [`fused_step`]: each pass writes the next stage's displacements and velocities
     /// once the contact below a grain is done, over the stage it reads once it has read
     /// the grain's ([`crate::model::chain::Values`]).
@@ -120,7 +125,7 @@ impl<T: Real> Rk4<T> {
         let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let p1 = chain.for_each_general_acceleration::<_, A, _>(
+        let drive1 = chain.tally_general_acceleration::<_, A, _, 1>(
             general,
             (psi, v),
             t,
@@ -134,7 +139,7 @@ impl<T: Real> Rk4<T> {
             },
         );
         let (sp, sv) = (cells(sp), cells(sv));
-        let p2 = chain.for_each_general_acceleration::<_, A, _>(
+        let drive2 = chain.tally_general_acceleration::<_, A, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -147,7 +152,7 @@ impl<T: Real> Rk4<T> {
                 sv[j].set(v[j] + h2 * a);
             },
         );
-        let p3 = chain.for_each_general_acceleration::<_, A, _>(
+        let drive3 = chain.tally_general_acceleration::<_, A, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -162,7 +167,7 @@ impl<T: Real> Rk4<T> {
         );
         let (sp, sv) = (&self.stage_psi[..n], &self.stage_v[..n]);
         let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let p4 = chain.for_each_general_acceleration::<_, A, _>(
+        let drive4 = chain.tally_general_acceleration::<_, A, _, 1>(
             general,
             (sp, sv),
             t + h.f64(),
@@ -177,9 +182,7 @@ impl<T: Real> Rk4<T> {
                 v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
             },
         );
-        let sixth = h6.f64();
-        state.dissipated += sixth * (p1.dissipated + 2.0 * (p2.dissipated + p3.dissipated) + p4.dissipated);
-        state.work += sixth * (p1.drive + 2.0 * (p2.drive + p3.drive) + p4.drive);
+        state.work += h6.f64() * (drive1 + 2.0 * (drive2 + drive3) + drive4);
     }
 }
 

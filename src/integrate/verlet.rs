@@ -1,7 +1,7 @@
 //! Fixed-step velocity Verlet (kick-drift-kick). CPU twin of the `verlet` kernel.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, Power, AHEAD};
+use crate::model::chain::{cells, Power, AHEAD, TALLY_PASSES};
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Precision, Real, Stream};
 
@@ -76,14 +76,19 @@ impl<T: Real> Verlet<T> {
             }
         }
         let t0 = self.stats.steps;
+        // The dampers' work by the trapezoidal rule, h (P_0 + 2 (P_1 + .. + P_{steps-1}) +
+        // P_steps): the passes between the first and last evaluations tally their power
+        // per grain, summed every TALLY_PASSES passes and after the last of them.
+        let h64 = h.f64();
+        state.dissipated += h64 * self.power.dissipated;
         crate::model::forces::with_law!(chain, law => {
             for s in 1..=steps {
                 let t = (t0 + s) as f64 * dt.f64();
                 let moving = rest::moving(r, rest::VERLET_REACH, n);
                 let (psi, pred) = (cells(&mut state.psi[..moving]), cells(&mut self.pred[..moving]));
                 let v = &mut state.v[..moving];
-                let power = if s < steps {
-                    let power = chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                if s < steps {
+                    let drive = chain.tally_general_acceleration::<_, AHEAD, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let closing = v[j] + h * a;
                         let (v_half, psi_j, pred_j) = drift_and_predict(closing + h * a, psi[j].get(), a, (h, dt));
                         v[j] = v_half;
@@ -91,17 +96,21 @@ impl<T: Real> Verlet<T> {
                         pred[j].set(pred_j);
                     });
                     r = rest::advanced(r, rest::VERLET_REACH, n, &state.psi, &state.v);
-                    power
+                    if s % TALLY_PASSES == 0 || s + 1 == steps {
+                        state.dissipated += 2.0 * h64 * self.scratch.take_tally();
+                    }
+                    state.work += h64 * (self.power.drive + drive);
+                    self.power.drive = drive;
                 } else {
                     let acc = &mut self.acc[..moving];
-                    chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         acc[j] = a;
                         v[j] += h * a;
-                    })
-                };
-                state.dissipated += h.f64() * (self.power.dissipated + power.dissipated);
-                state.work += h.f64() * (self.power.drive + power.drive);
-                self.power = power;
+                    });
+                    state.dissipated += h64 * power.dissipated;
+                    state.work += h64 * (self.power.drive + power.drive);
+                    self.power = power;
+                }
             }
         });
     }

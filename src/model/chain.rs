@@ -252,9 +252,14 @@ pub struct ForceScratch<T> {
     /// conservative pass, those of the contacts between the grains it took.
     pub forces: Stream<T>,
     /// The power the dampers and drag take at each grain (its contact below, its drag and,
-    /// for the first grain, a driven top wall's damper) at the last general pass; empty
-    /// for a conservative chain.
+    /// for the first grain, a driven top wall's damper) at the last general pass that
+    /// writes it ([`ChainConstants::for_each_general_acceleration`]); empty for a
+    /// conservative chain.
     pub power: Stream<T>,
+    /// The power taken at each grain summed over the passes that tally it, each counted
+    /// its weight of times ([`ChainConstants::tally_general_acceleration`]), until
+    /// [`ForceScratch::take_tally`]; empty for a conservative chain.
+    tally: Stream<T>,
     /// [`Law::root`] of each contact's overlap, by the grain above it.
     roots: Stream<T>,
 }
@@ -266,13 +271,32 @@ impl<T: Real> ForceScratch<T> {
     fn fit(&mut self, chain: &ChainConstants<T>) {
         let n = chain.grains();
         let general = if chain.general.is_some() { n } else { 0 };
-        for (b, len) in [(&mut self.forces, n + 1), (&mut self.power, general), (&mut self.roots, n)] {
+        let arrays = [
+            (&mut self.forces, n + 1),
+            (&mut self.power, general),
+            (&mut self.tally, general),
+            (&mut self.roots, n),
+        ];
+        for (b, len) in arrays {
             if b.len() != len {
                 *b = crate::real::zeros(len);
             }
         }
     }
+
+    /// The tallied power summed over the grains, the tally then cleared.
+    pub fn take_tally(&mut self) -> f64 {
+        let total = crate::real::lane_sum(&self.tally).f64();
+        self.tally.fill(T::zero());
+        total
+    }
 }
+
+/// How many passes the fixed-step schemes tally the dampers' power over before summing it
+/// ([`ForceScratch::take_tally`]): rarely enough that the sums cost little (summed every
+/// pass, they took an eighth of the f32 Verlet pass), often enough that each grain's f32
+/// tally adds few terms, each rounding at most 2^-24 of the tally.
+pub const TALLY_PASSES: u64 = 32;
 
 /// How many contacts ahead of the grain it updates the general pass divides (and twice
 /// as many, takes the root): the square root and division, tens of cycles each, are then
@@ -721,16 +745,58 @@ impl<T: Real> ChainConstants<T> {
         law: L,
         then: impl FnMut(usize, T),
     ) -> Power {
+        let n = x.0.count();
+        let drive = self.general_pass_with::<L, A, S, 0>(gen, x, t, scratch, law, then);
+        // Summed as the whole chain's powers would be: the resting grains' are zero, and a
+        // sum over whole chunks of lanes takes them in the same order.
+        let summed =
+            if n == self.grains() { n } else { n.next_multiple_of(crate::real::LANES).min(self.grains()) };
+        scratch.power[n..summed].fill(T::zero());
+        Power { dissipated: crate::real::lane_sum(&scratch.power[..summed]).f64(), drive }
+    }
+
+    /// [`ChainConstants::for_each_general_acceleration`] that adds the power taken at each
+    /// grain `W` times to the scratch's tally ([`ForceScratch::take_tally`]) instead of
+    /// summing it: a sum over the grains at every pass cost the f32 Verlet pass an eighth
+    /// of its time, and the tally is summed once for many passes. Returns the drive's
+    /// power.
+    #[inline(always)]
+    pub fn tally_general_acceleration<L: Law<T>, const A: usize, S: Values<T>, const W: u32>(
+        &self,
+        gen: &GeneralConstants<T>,
+        x: (S, S),
+        t: f64,
+        scratch: &mut ForceScratch<T>,
+        law: L,
+        then: impl FnMut(usize, T),
+    ) -> f64 {
+        const { assert!(W > 0, "a tallied pass counts its power at least once") };
+        self.general_pass_with::<L, A, S, W>(gen, x, t, scratch, law, then)
+    }
+
+    /// The general pass with the damping law as a constant of the loop, so that it
+    /// carries no test of it.
+    #[inline(always)]
+    fn general_pass_with<L: Law<T>, const A: usize, S: Values<T>, const W: u32>(
+        &self,
+        gen: &GeneralConstants<T>,
+        x: (S, S),
+        t: f64,
+        scratch: &mut ForceScratch<T>,
+        law: L,
+        then: impl FnMut(usize, T),
+    ) -> f64 {
         scratch.fit(self);
-        // The damping law as a constant of the loop, so that it carries no test of it.
         match gen.damping_law {
-            DampingLaw::Hertz => self.general_pass::<L, true, A, S>(gen, x, t, scratch, law, then),
-            DampingLaw::Linear => self.general_pass::<L, false, A, S>(gen, x, t, scratch, law, then),
+            DampingLaw::Hertz => self.general_pass::<L, true, A, S, W>(gen, x, t, scratch, law, then),
+            DampingLaw::Linear => self.general_pass::<L, false, A, S, W>(gen, x, t, scratch, law, then),
         }
     }
 
     #[inline(always)]
-    fn general_pass<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>>(
+    /// The general pass, its power at each grain written to `scratch.power` (`W = 0`) or
+    /// added `W` times to `scratch.tally`; returns the drive's power.
+    fn general_pass<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>, const W: u32>(
         &self,
         gen: &GeneralConstants<T>,
         (psi, v): (S, S),
@@ -738,15 +804,12 @@ impl<T: Real> ChainConstants<T> {
         scratch: &mut ForceScratch<T>,
         law: L,
         mut then: impl FnMut(usize, T),
-    ) -> Power {
+    ) -> f64 {
         let n = psi.count();
         // The whole chain, or its first n grains with an undriven contact below the last.
         let whole_chain = n == self.grains();
-        // Summed as the whole chain's powers would be: the resting grains' are zero, and a
-        // sum over whole chunks of lanes takes them in the same order.
-        let summed = if whole_chain { n } else { n.next_multiple_of(crate::real::LANES).min(self.grains()) };
-        let ForceScratch { forces, power, roots } = scratch;
-        power[n..summed].fill(T::zero());
+        let ForceScratch { forces, power, tally, roots } = scratch;
+        let power = if W == 0 { power } else { tally };
         let (psi, v) = (psi.first(n), v.first(n));
         let mut top_power = T::zero();
         let mut drive = T::zero();
@@ -773,7 +836,7 @@ impl<T: Real> ChainConstants<T> {
         };
         forces[0] = g_top;
         let c = self.contacts(gen, (psi, v));
-        let g_above = self.inner_contacts::<L, HERTZ, A, S>(
+        let g_above = self.inner_contacts::<L, HERTZ, A, S, W>(
             &c,
             law,
             &mut roots[..n],
@@ -799,11 +862,12 @@ impl<T: Real> ChainConstants<T> {
         };
         forces[n] = g_last;
         let drag = gen.drag * v.at(last);
-        power[last] = wall_power + drag * v.at(last);
+        power[last] = tallied::<T, W>(power[last], wall_power + drag * v.at(last));
         then(last, (g_above - g_last - drag) * self.inv_mass[last]);
         // The driven top wall's damper is the first grain's, as the kernels count it.
-        power[0] += top_power;
-        Power { dissipated: crate::real::lane_sum(&power[..summed]).f64(), drive: drive.f64() }
+        // Added to the grain's own in either form: a tally counts it W times (exactly).
+        power[0] += T::of(W.max(1) as f64) * top_power;
+        drive.f64()
     }
 
     /// What a general pass over the grains of `x` reads, cut to them.
@@ -833,7 +897,7 @@ impl<T: Real> ChainConstants<T> {
     /// arguments of their own so that LLVM knows they alias nothing else.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>>(
+    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>, const W: u32>(
         &self,
         c: &Contacts<'_, T, S>,
         law: L,
@@ -843,14 +907,21 @@ impl<T: Real> ChainConstants<T> {
         then: &mut impl FnMut(usize, T),
     ) -> T {
         with_schedule!(A, c.psi.count() - 1, s => {
-            self.inner_contacts_in::<L, HERTZ, A, S, _>(c, law, s, roots, forces, power, then)
+            self.inner_contacts_in::<L, HERTZ, A, S, W, _>(c, law, s, roots, forces, power, then)
         })
     }
 
     /// [`ChainConstants::inner_contacts`] in the stages of `s`.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn inner_contacts_in<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>, const LONG: bool>(
+    fn inner_contacts_in<
+        L: Law<T>,
+        const HERTZ: bool,
+        const A: usize,
+        S: Values<T>,
+        const W: u32,
+        const LONG: bool,
+    >(
         &self,
         c: &Contacts<'_, T, S>,
         law: L,
@@ -867,19 +938,25 @@ impl<T: Real> ChainConstants<T> {
             *root = c.root(law, k);
         }
         for k in s.first_forces() {
-            (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            let p;
+            (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            power[k] = tallied::<T, W>(power[k], p);
         }
         let mut g_above = forces[0];
         for j in 0..s.steady() {
             roots[j + 2 * A] = c.root(law, j + 2 * A);
             let k = j + A;
-            (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            let p;
+            (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            power[k] = tallied::<T, W>(power[k], p);
             let g = forces[j + 1];
             then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
             g_above = g;
         }
         for k in s.last_forces() {
-            (forces[k + 1], power[k]) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            let p;
+            (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            power[k] = tallied::<T, W>(power[k], p);
         }
         for j in s.last_grains() {
             let g = forces[j + 1];
@@ -887,6 +964,17 @@ impl<T: Real> ChainConstants<T> {
             g_above = g;
         }
         g_above
+    }
+}
+
+/// `p` as a pass leaves it over `was`, the power at a grain: written (`W = 0`) or added
+/// `W` times to the tally.
+#[inline(always)]
+fn tallied<T: Real, const W: u32>(was: T, p: T) -> T {
+    match W {
+        0 => p,
+        1 => was + p,
+        _ => was + T::of(W as f64) * p,
     }
 }
 
@@ -1099,12 +1187,12 @@ mod tests {
         let n = psi.len();
         let mut scratch = ForceScratch::default();
         scratch.fit(c);
-        let ForceScratch { forces, power, roots } = &mut scratch;
+        let ForceScratch { forces, power, roots, .. } = &mut scratch;
         forces[0] = 0.25;
         let mut staged = vec![f64::NAN; n];
         let contacts = c.contacts(gen, (psi, v));
         let last =
-            c.inner_contacts::<L, HERTZ, A, &[f64]>(&contacts, law, roots, forces, power, &mut |j, a| {
+            c.inner_contacts::<L, HERTZ, A, &[f64], 0>(&contacts, law, roots, forces, power, &mut |j, a| {
                 staged[j] = a
             });
         let mut g_above = 0.25;
@@ -1251,6 +1339,51 @@ mod tests {
                 }
             }
         }
+    }
+
+    #[test]
+    fn a_tallied_pass_adds_its_weight_times_the_power_a_written_pass_leaves() {
+        use crate::model::forces::Hertz;
+        use crate::model::general::{Drive, DriveKind, End, Signal};
+        let drive = Drive {
+            end: End::Top,
+            kind: DriveKind::Displacement,
+            signal: Signal::Gaussian { amplitude: 1e-3, center: 0.5, width: 0.2 },
+        };
+        let damping = crate::model::Damping { coefficient: 3e-3, law: DampingLaw::Hertz, drag: 2e-3 };
+        let spec =
+            ChainSpec { grains: 3 * AHEAD + 5, damping, drive: Some(drive), ..ChainSpec::default_small() };
+        let c = Chain::new(&spec).unwrap().constants::<f64>();
+        let gen = c.general.as_ref().unwrap();
+        let psi = displacements(&c, 1e-3);
+        let v: Vec<f64> = (0..c.grains()).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
+        let mut scratch = ForceScratch::default();
+        let (mut written, mut tallied) = (vec![0.0; c.grains()], vec![0.0; c.grains()]);
+        let power = c.for_each_general_acceleration::<_, AHEAD, _>(
+            gen,
+            (&psi[..], &v[..]),
+            0.4,
+            &mut scratch,
+            Hertz,
+            |j, a| written[j] = a,
+        );
+        assert!(power.dissipated > 0.0 && power.drive != 0.0, "{power:?}");
+        for _ in 0..2 {
+            let drive = c.tally_general_acceleration::<_, AHEAD, _, 2>(
+                gen,
+                (&psi[..], &v[..]),
+                0.4,
+                &mut scratch,
+                Hertz,
+                |j, a| tallied[j] = a,
+            );
+            assert_eq!(drive.to_bits(), power.drive.to_bits());
+            assert_eq!(tallied, written);
+        }
+        // Twice two times each grain's power, exactly; a sum of them, four times the sum.
+        assert!(scratch.tally.iter().zip(scratch.power.iter()).all(|(t, p)| *t == 4.0 * p));
+        assert_eq!(scratch.take_tally().to_bits(), (4.0 * power.dissipated).to_bits());
+        assert!(scratch.tally.iter().all(|&t| t == 0.0), "taking the tally clears it");
     }
 
     #[test]
