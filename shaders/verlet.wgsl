@@ -2,8 +2,8 @@
 // (src/integrate/verlet.rs), operation for operation:
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
 // On the general path (Verlet::run_general: damping, drag, a drive) the forces see the
-// predicted velocity v + dt/2 a at t + dt (the half-kicked and predicted velocities
-// flushed like psi, as there), and each thread sums the work its grains' dampers and drag
+// predicted velocity v + dt/2 a at t + dt (the half kicks dt/2 a flushed like psi, as
+// there: half_kick), and each thread sums the work its grains' dampers and drag
 // take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its drive's likewise.
 
 // A thread's work ledger on the general path: the work its grains' dampers and drag have
@@ -41,15 +41,22 @@ fn store_ledger(ledger: Ledger) {
     }
 }
 
+// The general path's half kick dt/2 a, flushed: the velocities, sums of these, are
+// never subnormal (verlet.rs's half_kick).
+fn half_kick(a: real) -> real {
+    return flush_tiny(coeffs[1] * a);
+}
+
 // The general path's opening of a step for this thread's grains, from their
 // accelerations: the half kick, the drift, and the velocity v + dt/2 a the forces see
 // (global_open_general's twin).
 fn open_general(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>,
                 predicted: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
     for (var i = 0u; i < G; i++) {
-        (*v)[i] = flush_tiny((*v)[i] + coeffs[1] * (*acc)[i]);
+        let kick = half_kick((*acc)[i]);
+        (*v)[i] = (*v)[i] + kick;
         (*psi)[i] = flush_tiny((*psi)[i] + coeffs[0] * (*v)[i]);
-        (*predicted)[i] = flush_tiny((*v)[i] + coeffs[1] * (*acc)[i]);
+        (*predicted)[i] = (*v)[i] + kick;
     }
 }
 
@@ -79,7 +86,7 @@ fn verlet(inv: Invocation) {
             let whole = step % run.sample_stride == 0u || s == run.steps;
             if (whole) {
                 for (var i = 0u; i < G; i++) {
-                    v[i] = v[i] + half_dt * acc[i];
+                    v[i] = v[i] + half_kick(acc[i]);
                 }
                 record(step, &psi, &v);
                 if (s < run.steps) {
@@ -87,9 +94,10 @@ fn verlet(inv: Invocation) {
                 }
             } else {
                 for (var i = 0u; i < G; i++) {
-                    v[i] = flush_tiny(v[i] + half_dt * acc[i] + half_dt * acc[i]);
+                    let kick = half_kick(acc[i]);
+                    v[i] = v[i] + kick + kick;
                     psi[i] = flush_tiny(psi[i] + dt * v[i]);
-                    predicted[i] = flush_tiny(v[i] + half_dt * acc[i]);
+                    predicted[i] = v[i] + kick;
                 }
             }
         }
@@ -132,11 +140,11 @@ fn global_open(n: u32, psi0: u32, v0: u32, a0: u32) {
 // v + dt/2 a its forces see, into scratch[pr0 ..].
 fn global_open_general(n: u32, psi0: u32, v0: u32, a0: u32, pr0: u32) {
     for (var j = thread; j < n; j += WG) {
-        let a = state[a0 + j];
-        let v = flush_tiny(state[v0 + j] + coeffs[1] * a);
+        let kick = half_kick(state[a0 + j]);
+        let v = state[v0 + j] + kick;
         state[v0 + j] = v;
         state[psi0 + j] = flush_tiny(state[psi0 + j] + coeffs[0] * v);
-        scratch[pr0 + j] = flush_tiny(v + coeffs[1] * a);
+        scratch[pr0 + j] = v + kick;
     }
 }
 
@@ -150,7 +158,6 @@ fn verlet_global_general(n: u32) {
     let g0 = chain_id * 2u * run.padded;
     let pr0 = g0 + run.padded;
     let dt = coeffs[0];
-    let half_dt = coeffs[1];
     var ledger = load_ledger();
     global_open_general(n, psi0, v0, a0, pr0);
     storageBarrier();
@@ -166,17 +173,18 @@ fn verlet_global_general(n: u32) {
         for (var j = thread; j < n; j += WG) {
             let r = global_damped_acceleration(j, g0, state[psi0 + j], scratch[pr0 + j], signal);
             let a = r.x;
-            let v = state[v0 + j] + half_dt * a;
+            let kick = half_kick(a);
+            let v = state[v0 + j] + kick;
             power.dissipated = power.dissipated + r.y;
             power.drive = power.drive + r.z;
             if (whole) {
                 state[v0 + j] = v;
                 state[a0 + j] = a;
             } else {
-                let v_next = flush_tiny(v + half_dt * a);
+                let v_next = v + kick;
                 state[v0 + j] = v_next;
                 state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * v_next);
-                scratch[pr0 + j] = flush_tiny(v_next + half_dt * a);
+                scratch[pr0 + j] = v_next + kick;
             }
         }
         add_to_ledger(&ledger, power);

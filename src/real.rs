@@ -36,10 +36,10 @@ pub trait Real:
     /// 60% (f32) faster with the flush, RK4 30% and 65% (BENCHMARKS.md). Products of
     /// values above `TINY` are normal, so the band does not reappear. Where dampers or drag
     /// answer velocities (the general path), velocity differences carry the precursor too,
-    /// falling off only geometrically, so Verlet flushes its velocities and predicted
-    /// velocities as well (RK4 flushes both halves of the state on every path): without
-    /// that, whole runs of a damped f64 chain ran 1.55x slower, f32 1.8x (BENCHMARKS.md,
-    /// "Damped velocities flushed"). Zeroing values this
+    /// falling off only geometrically, so Verlet flushes its half kicks `dt/2 a` as well,
+    /// of which its velocities are sums (RK4 flushes both halves of the state on every
+    /// path): without that, whole runs of a damped f64 chain ran 1.55x slower, f32 1.8x
+    /// (BENCHMARKS.md, "Damped velocities flushed", "Half kicks flushed"). Zeroing values this
     /// far below the pulse changes results only at the level of the precision's own
     /// rounding error, as any reordering of the arithmetic would (tests/cpu_simd.rs).
     /// Measured in f64: over 10000 steps of the benchmark chain only values below 1e-130

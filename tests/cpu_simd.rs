@@ -274,7 +274,7 @@ fn rk4_fused_passes_equal_the_textbook_stage_order_bit_for_bit() {
 
 /// Velocity Verlet for a general chain as separate steps over the whole chain, each
 /// evaluation by `ChainConstants::dynamics` (the work by the trapezoidal rule, as the
-/// scheme documents it), the velocities flushed as the scheme documents too.
+/// scheme documents it), the half kicks flushed as the scheme documents too.
 fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2) = (T::of(dt), T::of(0.5 * dt));
@@ -282,14 +282,15 @@ fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt:
     let mut last = c.dynamics(&s.psi, &s.v, 0.0, &mut scratch, &mut a);
     for step in 1..=steps {
         for j in 0..n {
-            s.v[j] = (s.v[j] + h2 * a[j]).flush_tiny();
+            let kick = (h2 * a[j]).flush_tiny();
+            s.v[j] += kick;
             s.psi[j] = (s.psi[j] + h * s.v[j]).flush_tiny();
-            pred[j] = (s.v[j] + h2 * a[j]).flush_tiny();
+            pred[j] = s.v[j] + kick;
         }
         // Times in the scheme's precision's dt, as the integrators take them.
         let power = c.dynamics(&s.psi, &pred, step as f64 * h.f64(), &mut scratch, &mut a);
         for (v, &a) in s.v.iter_mut().zip(&a) {
-            *v += h2 * a;
+            *v += (h2 * a).flush_tiny();
         }
         s.dissipated += h2.f64() * (last.dissipated + power.dissipated);
         s.work += h2.f64() * (last.drive + power.drive);

@@ -13,9 +13,9 @@ use crate::real::{Precision, Real, Stream};
 /// `v + dt a` instead (the half-kicked velocity plus another half kick), so the error is
 /// still O(dt^3) per step: second order, measured in tests/general_chains.rs. The work
 /// of dampers and drive is summed by the trapezoidal rule over the same evaluations.
-/// There the half-kicked and predicted velocities are flushed below [`Real::TINY`] like
-/// the displacements: dampers and drag spread velocity ahead of a pulse, where nothing
-/// else would keep it out of subnormal range.
+/// There the half kicks `dt/2 a` are flushed below [`Real::TINY`] as the displacements
+/// are: dampers and drag spread velocity ahead of a pulse, where nothing else would keep
+/// it out of subnormal range.
 pub struct Verlet<T> {
     dt: T,
     half_dt: T,
@@ -72,7 +72,7 @@ impl<T: Real> Verlet<T> {
             let (psi, v, acc, pred) =
                 (&mut state.psi[..n], &mut state.v[..n], &self.acc[..n], &mut self.pred[..n]);
             for j in 0..n {
-                (v[j], psi[j], pred[j]) = drift_and_predict(v[j] + h * acc[j], psi[j], acc[j], (h, dt));
+                (v[j], psi[j], pred[j]) = drift_and_predict(v[j], psi[j], half_kick(h, acc[j]), dt);
             }
         }
         let t0 = self.stats.steps;
@@ -89,8 +89,8 @@ impl<T: Real> Verlet<T> {
                 let v = &mut state.v[..moving];
                 if s < steps {
                     let drive = chain.tally_general_acceleration::<_, AHEAD, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
-                        let closing = v[j] + h * a;
-                        let (v_half, psi_j, pred_j) = drift_and_predict(closing + h * a, psi[j].get(), a, (h, dt));
+                        let kick = half_kick(h, a);
+                        let (v_half, psi_j, pred_j) = drift_and_predict(v[j] + kick, psi[j].get(), kick, dt);
                         v[j] = v_half;
                         psi[j].set(psi_j);
                         pred[j].set(pred_j);
@@ -105,7 +105,7 @@ impl<T: Real> Verlet<T> {
                     let acc = &mut self.acc[..moving];
                     let power = chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         acc[j] = a;
-                        v[j] += h * a;
+                        v[j] += half_kick(h, a);
                     });
                     state.dissipated += h64 * power.dissipated;
                     state.work += h64 * (self.power.drive + power.drive);
@@ -172,13 +172,22 @@ impl<T: Real> Verlet<T> {
     }
 }
 
-/// The general path's opening of a step for one grain, given its half-kicked velocity
-/// and its acceleration `a`: the half-kicked velocity, the drifted displacement and the
-/// predicted velocity `v_half + dt/2 a`, each flushed below [`Real::TINY`].
+/// The general path's half kick `dt/2 a`, flushed below [`Real::TINY`]: the velocities
+/// are sums of these and so never subnormal (each kick a multiple of its ulp, at least
+/// 2^-23 `TINY` in f32, 2^-52 `TINY` in f64), and a kick this small is dropped as the
+/// flush of the velocities dropped it before (BENCHMARKS.md, "Half kicks flushed").
 #[inline(always)]
-fn drift_and_predict<T: Real>(v_half: T, psi: T, a: T, (h, dt): (T, T)) -> (T, T, T) {
-    let v = v_half.flush_tiny();
-    (v, (psi + dt * v).flush_tiny(), (v + h * a).flush_tiny())
+fn half_kick<T: Real>(h: T, a: T) -> T {
+    (h * a).flush_tiny()
+}
+
+/// The general path's opening of a step for one grain, given its velocity `v` at the
+/// start of the step and its half kick: the half-kicked velocity, the drifted
+/// displacement (flushed below [`Real::TINY`]) and the predicted velocity `v_half + kick`.
+#[inline(always)]
+fn drift_and_predict<T: Real>(v: T, psi: T, kick: T, dt: T) -> (T, T, T) {
+    let v_half = v + kick;
+    (v_half, (psi + dt * v_half).flush_tiny(), v_half + kick)
 }
 
 impl<T: Real> FixedStep<T> for Verlet<T> {
