@@ -1091,10 +1091,13 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
         }
     }
 
-    /// [`Law::root`] of contact `k`'s overlap (by the grain above it).
+    /// [`Law::root`] of contact `k`'s `delta + u` (by the grain above it), not floored
+    /// at zero as [`Law::overlap_root`] floors it: an open contact's root (a square
+    /// root's NaN) is read only under the contact's closed test, which selects its force
+    /// and zeroes its damper, so the floor would be an operation a grain for nothing.
     #[inline(always)]
     fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
-        law.overlap_root(self.delta[k], self.psi.at(k) - self.psi.at(k + 1))
+        law.root(self.delta[k] + (self.psi.at(k) - self.psi.at(k + 1)))
     }
 
     /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
