@@ -906,9 +906,36 @@ impl<T: Real> ChainConstants<T> {
         power: &mut [T],
         then: &mut impl FnMut(usize, T),
     ) -> T {
+        if A == 0 {
+            return self.inner_contacts_unstaged::<L, HERTZ, S, W>(c, law, forces, power, then);
+        }
         with_schedule!(A, c.psi.count() - 1, s => {
             self.inner_contacts_in::<L, HERTZ, A, S, W, _>(c, law, s, roots, forces, power, then)
         })
+    }
+
+    /// [`ChainConstants::inner_contacts`] with no stages (`A = 0`): each contact's root
+    /// taken with its force, from the same overlap, and kept in no array.
+    #[inline(always)]
+    fn inner_contacts_unstaged<L: Law<T>, const HERTZ: bool, S: Values<T>, const W: u32>(
+        &self,
+        c: &Contacts<'_, T, S>,
+        law: L,
+        forces: &mut [T],
+        power: &mut [T],
+        then: &mut impl FnMut(usize, T),
+    ) -> T {
+        let n = c.psi.count();
+        let (forces, power, inv_mass) = (&mut forces[..n + 1], &mut power[..n], &self.inv_mass[..n]);
+        let mut g_above = forces[0];
+        for j in 0..n - 1 {
+            let (g, p) = c.finish_with_root::<L, HERTZ>(law, j);
+            forces[j + 1] = g;
+            power[j] = tallied::<T, W>(power[j], p);
+            then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
+            g_above = g;
+        }
+        g_above
     }
 
     /// [`ChainConstants::inner_contacts`] in the stages of `s`.
@@ -1104,7 +1131,20 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     /// its drag), given the contact's root.
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
-        let (u, du) = (self.psi.at(k) - self.psi.at(k + 1), self.v.at(k) - self.v.at(k + 1));
+        self.finish_at::<L, HERTZ>(law, k, self.psi.at(k) - self.psi.at(k + 1), root)
+    }
+
+    /// [`Contacts::finish`] taking the root ([`Contacts::root`]) from the same overlap.
+    #[inline(always)]
+    fn finish_with_root<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize) -> (T, T) {
+        let u = self.psi.at(k) - self.psi.at(k + 1);
+        self.finish_at::<L, HERTZ>(law, k, u, law.root(self.delta[k] + u))
+    }
+
+    /// [`Contacts::finish`] given the contact's `u` too.
+    #[inline(always)]
+    fn finish_at<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, u: T, root: T) -> (T, T) {
+        let du = self.v.at(k) - self.v.at(k + 1);
         let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), u, du, root);
         let drag = self.drag * self.v.at(k);
         (g, p + drag * self.v.at(k))
