@@ -39,9 +39,10 @@ pub trait Real:
     /// falling off only geometrically, so Verlet flushes its half kicks `dt/2 a` as well,
     /// of which its velocities are sums (RK4 flushes both halves of the state on every
     /// path): without that, whole runs of a damped f64 chain ran 1.55x slower, f32 1.8x
-    /// (BENCHMARKS.md, "Damped velocities flushed", "Half kicks flushed"). Zeroing values this
-    /// far below the pulse changes results only at the level of the precision's own
-    /// rounding error, as any reordering of the arithmetic would (tests/cpu_simd.rs).
+    /// (BENCHMARKS.md, "Damped velocities flushed" and "The general pass: power tallied,
+    /// half kicks flushed"). Zeroing values this far below the pulse changes results only
+    /// at the level of the precision's own rounding error, as any reordering of the
+    /// arithmetic would (tests/cpu_simd.rs).
     /// Measured in f64: over 10000 steps of the benchmark chain only values below 1e-130
     /// changed; over one 22500-step point of the reproduction, velocities by 1.4e-13 of
     /// their peak; over all of `gchain reproduce`, reflection ratios by at most 4e-13 and

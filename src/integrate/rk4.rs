@@ -125,7 +125,7 @@ impl<T: Real> Rk4<T> {
         let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let drive1 = chain.tally_general_acceleration::<_, A, _, 1>(
+        let drive1 = chain.general_pass_into::<_, A, _, 1>(
             general,
             (psi, v),
             t,
@@ -139,7 +139,7 @@ impl<T: Real> Rk4<T> {
             },
         );
         let (sp, sv) = (cells(sp), cells(sv));
-        let drive2 = chain.tally_general_acceleration::<_, A, _, 2>(
+        let drive2 = chain.general_pass_into::<_, A, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -152,7 +152,7 @@ impl<T: Real> Rk4<T> {
                 sv[j].set(v[j] + h2 * a);
             },
         );
-        let drive3 = chain.tally_general_acceleration::<_, A, _, 2>(
+        let drive3 = chain.general_pass_into::<_, A, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -167,7 +167,7 @@ impl<T: Real> Rk4<T> {
         );
         let (sp, sv) = (&self.stage_psi[..n], &self.stage_v[..n]);
         let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let drive4 = chain.tally_general_acceleration::<_, A, _, 1>(
+        let drive4 = chain.general_pass_into::<_, A, _, 1>(
             general,
             (sp, sv),
             t + h.f64(),

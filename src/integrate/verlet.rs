@@ -88,7 +88,7 @@ impl<T: Real> Verlet<T> {
                 let (psi, pred) = (cells(&mut state.psi[..moving]), cells(&mut self.pred[..moving]));
                 let v = &mut state.v[..moving];
                 if s < steps {
-                    let drive = chain.tally_general_acceleration::<_, AHEAD, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let drive = chain.general_pass_into::<_, AHEAD, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let kick = half_kick(h, a);
                         let (v_half, psi_j, pred_j) = drift_and_predict(v[j] + kick, psi[j].get(), kick, dt);
                         v[j] = v_half;
@@ -175,7 +175,8 @@ impl<T: Real> Verlet<T> {
 /// The general path's half kick `dt/2 a`, flushed below [`Real::TINY`]: the velocities
 /// are sums of these and so never subnormal (each kick a multiple of its ulp, at least
 /// 2^-23 `TINY` in f32, 2^-52 `TINY` in f64), and a kick this small is dropped as the
-/// flush of the velocities dropped it before (BENCHMARKS.md, "Half kicks flushed").
+/// flush of the velocities dropped it before (BENCHMARKS.md, "The general pass: power
+/// tallied, half kicks flushed").
 #[inline(always)]
 fn half_kick<T: Real>(h: T, a: T) -> T {
     (h * a).flush_tiny()

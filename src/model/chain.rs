@@ -257,7 +257,7 @@ pub struct ForceScratch<T> {
     /// conservative chain.
     pub power: Stream<T>,
     /// The power taken at each grain summed over the passes that tally it, each counted
-    /// its weight of times ([`ChainConstants::tally_general_acceleration`]), until
+    /// its weight of times ([`ChainConstants::general_pass_into`]), until
     /// [`ForceScratch::take_tally`]; empty for a conservative chain.
     tally: Stream<T>,
     /// [`Law::root`] of each contact's overlap, by the grain above it.
@@ -746,7 +746,7 @@ impl<T: Real> ChainConstants<T> {
         then: impl FnMut(usize, T),
     ) -> Power {
         let n = x.0.count();
-        let drive = self.general_pass_with::<L, A, S, 0>(gen, x, t, scratch, law, then);
+        let drive = self.general_pass_into::<L, A, S, 0>(gen, x, t, scratch, law, then);
         // Summed as the whole chain's powers would be: the resting grains' are zero, and a
         // sum over whole chunks of lanes takes them in the same order.
         let summed =
@@ -755,29 +755,14 @@ impl<T: Real> ChainConstants<T> {
         Power { dissipated: crate::real::lane_sum(&scratch.power[..summed]).f64(), drive }
     }
 
-    /// [`ChainConstants::for_each_general_acceleration`] that adds the power taken at each
-    /// grain `W` times to the scratch's tally ([`ForceScratch::take_tally`]) instead of
-    /// summing it: a sum over the grains at every pass cost the f32 Verlet pass an eighth
-    /// of its time, and the tally is summed once for many passes. Returns the drive's
-    /// power.
+    /// The pass of [`ChainConstants::for_each_general_acceleration`], the power taken at
+    /// each grain written to `scratch.power` (`W = 0`) or added `W` times to the scratch's
+    /// tally ([`ForceScratch::take_tally`]) and not summed: a sum over the grains at every
+    /// pass cost the f32 Verlet pass an eighth of its time, and a tally is summed once for
+    /// many passes. Returns the drive's power. The damping law is a constant of the loop,
+    /// so that it carries no test of it.
     #[inline(always)]
-    pub fn tally_general_acceleration<L: Law<T>, const A: usize, S: Values<T>, const W: u32>(
-        &self,
-        gen: &GeneralConstants<T>,
-        x: (S, S),
-        t: f64,
-        scratch: &mut ForceScratch<T>,
-        law: L,
-        then: impl FnMut(usize, T),
-    ) -> f64 {
-        const { assert!(W > 0, "a tallied pass counts its power at least once") };
-        self.general_pass_with::<L, A, S, W>(gen, x, t, scratch, law, then)
-    }
-
-    /// The general pass with the damping law as a constant of the loop, so that it
-    /// carries no test of it.
-    #[inline(always)]
-    fn general_pass_with<L: Law<T>, const A: usize, S: Values<T>, const W: u32>(
+    pub fn general_pass_into<L: Law<T>, const A: usize, S: Values<T>, const W: u32>(
         &self,
         gen: &GeneralConstants<T>,
         x: (S, S),
@@ -793,9 +778,8 @@ impl<T: Real> ChainConstants<T> {
         }
     }
 
+    /// [`ChainConstants::general_pass_into`] for one damping law.
     #[inline(always)]
-    /// The general pass, its power at each grain written to `scratch.power` (`W = 0`) or
-    /// added `W` times to `scratch.tally`; returns the drive's power.
     fn general_pass<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>, const W: u32>(
         &self,
         gen: &GeneralConstants<T>,
@@ -995,13 +979,13 @@ impl<T: Real> ChainConstants<T> {
 }
 
 /// `p` as a pass leaves it over `was`, the power at a grain: written (`W = 0`) or added
-/// `W` times to the tally.
+/// `W` times to the tally (LLVM drops a multiplication by one).
 #[inline(always)]
 fn tallied<T: Real, const W: u32>(was: T, p: T) -> T {
-    match W {
-        0 => p,
-        1 => was + p,
-        _ => was + T::of(W as f64) * p,
+    if W == 0 {
+        p
+    } else {
+        was + T::of(W as f64) * p
     }
 }
 
@@ -1412,7 +1396,7 @@ mod tests {
         );
         assert!(power.dissipated > 0.0 && power.drive != 0.0, "{power:?}");
         for _ in 0..2 {
-            let drive = c.tally_general_acceleration::<_, AHEAD, _, 2>(
+            let drive = c.general_pass_into::<_, AHEAD, _, 2>(
                 gen,
                 (&psi[..], &v[..]),
                 0.4,
