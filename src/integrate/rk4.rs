@@ -85,7 +85,9 @@ impl<T: Real> Rk4<T> {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
                 let moving = rest::moving(r, reach, n);
                 // Staged in f64 only: measured on dev-epyc, f32 damped RK4 ran 13% slower
-                // staged, f64 as fast, and unstaged f64 5% slower (BENCHMARKS.md).
+                // staged, f64 as fast, and unstaged f64 5% slower (BENCHMARKS.md); on
+                // dev-cpu, with the unstaged pass a loop of its own, f64 as fast either way
+                // (1.49e8 staged, 1.47e8 unstaged).
                 if T::PRECISION == Precision::F64 {
                     self.rk4_general_step::<_, AHEAD>(chain, moving, state, t, law);
                 } else {
