@@ -916,7 +916,7 @@ impl<T: Real> ChainConstants<T> {
             let (g, p) = c.finish_with_root::<L, HERTZ>(law, j);
             forces[j + 1] = g;
             power[j] = tallied::<T, W>(power[j], p);
-            then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
+            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
             g_above = g;
         }
         g_above
@@ -961,7 +961,7 @@ impl<T: Real> ChainConstants<T> {
             (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
             power[k] = tallied::<T, W>(power[k], p);
             let g = forces[j + 1];
-            then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
+            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
             g_above = g;
         }
         for k in s.last_forces() {
@@ -971,7 +971,7 @@ impl<T: Real> ChainConstants<T> {
         }
         for j in s.last_grains() {
             let g = forces[j + 1];
-            then(j, (g_above - g - c.drag * c.v.at(j)) * inv_mass[j]);
+            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
             g_above = g;
         }
         g_above
@@ -1116,6 +1116,13 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
         self.finish_at::<L, HERTZ>(law, k, self.psi.at(k) - self.psi.at(k + 1), root)
+    }
+
+    /// Grain `j`'s acceleration from the total forces of its contacts above and below,
+    /// its drag and its inverse mass.
+    #[inline(always)]
+    fn acceleration(&self, j: usize, g_above: T, g: T, inv_mass: T) -> T {
+        (g_above - g - self.drag * self.v.at(j)) * inv_mass
     }
 
     /// [`Contacts::finish`] taking the root ([`Contacts::root`]) from the same overlap.
