@@ -1108,14 +1108,26 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     /// and zeroes its damper, so the floor would be an operation a grain for nothing.
     #[inline(always)]
     fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
-        law.root(self.delta[k] + (self.psi.at(k) - self.psi.at(k + 1)))
+        self.root_at(law, k, self.u(k))
+    }
+
+    /// [`Contacts::root`] given the contact's `u`.
+    #[inline(always)]
+    fn root_at<L: Law<T>>(&self, law: L, k: usize, u: T) -> T {
+        law.root(self.delta[k] + u)
+    }
+
+    /// Contact `k`'s `u`: the grain above's displacement less the grain below's.
+    #[inline(always)]
+    fn u(&self, k: usize) -> T {
+        self.psi.at(k) - self.psi.at(k + 1)
     }
 
     /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
     /// its drag), given the contact's root.
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
-        self.finish_at::<L, HERTZ>(law, k, self.psi.at(k) - self.psi.at(k + 1), root)
+        self.finish_at::<L, HERTZ>(law, k, self.u(k), root)
     }
 
     /// Grain `j`'s acceleration from the total forces of its contacts above and below,
@@ -1128,8 +1140,8 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     /// [`Contacts::finish`] taking the root ([`Contacts::root`]) from the same overlap.
     #[inline(always)]
     fn finish_with_root<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize) -> (T, T) {
-        let u = self.psi.at(k) - self.psi.at(k + 1);
-        self.finish_at::<L, HERTZ>(law, k, u, law.root(self.delta[k] + u))
+        let u = self.u(k);
+        self.finish_at::<L, HERTZ>(law, k, u, self.root_at(law, k, u))
     }
 
     /// [`Contacts::finish`] given the contact's `u` too.
