@@ -5,7 +5,7 @@ use crate::integrate::{rest, FixedStep, State, Stats};
 use crate::model::chain::{cells, AHEAD, TALLY_PASSES};
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
-use crate::real::{Precision, Real, Stream};
+use crate::real::{Real, Stream};
 
 pub struct Rk4<T> {
     dt: T,
@@ -84,15 +84,10 @@ impl<T: Real> Rk4<T> {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
                 let moving = rest::moving(r, reach, n);
-                // Staged in f64 only: measured on dev-epyc, f32 damped RK4 ran 13% slower
-                // staged, f64 as fast, and unstaged f64 5% slower (BENCHMARKS.md); on
-                // dev-cpu, with the unstaged pass a loop of its own, f64 as fast either way
-                // (1.49e8 staged, 1.47e8 unstaged).
-                if T::PRECISION == Precision::F64 {
-                    self.rk4_general_step::<_, AHEAD>(chain, moving, state, t, law);
-                } else {
-                    self.rk4_general_step::<_, 0>(chain, moving, state, t, law);
-                }
+                // Staged in both precisions, as Verlet: on dev-zen1 f32 ran 1.17x faster
+                // staged than unstaged (BENCHMARKS.md, "dev-zen1"), where dev-epyc had
+                // measured it 0.97x before the staged passes' ends were vectorised.
+                self.rk4_general_step::<_, AHEAD>(chain, moving, state, t, law);
                 r = rest::advanced(r, reach, n, &state.psi, &state.v);
                 // Four passes a step, their power tallied with the weights of the stages.
                 if (s + 1) % (TALLY_PASSES / 4) == 0 || s + 1 == steps {

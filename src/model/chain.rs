@@ -890,36 +890,9 @@ impl<T: Real> ChainConstants<T> {
         power: &mut [T],
         then: &mut impl FnMut(usize, T),
     ) -> T {
-        if A == 0 {
-            return self.inner_contacts_unstaged::<L, HERTZ, S, W>(c, law, forces, power, then);
-        }
         with_schedule!(A, c.psi.count() - 1, s => {
             self.inner_contacts_in::<L, HERTZ, A, S, W, _>(c, law, s, roots, forces, power, then)
         })
-    }
-
-    /// [`ChainConstants::inner_contacts`] with no stages (`A = 0`): each contact's root
-    /// taken with its force, from the same overlap, and kept in no array.
-    #[inline(always)]
-    fn inner_contacts_unstaged<L: Law<T>, const HERTZ: bool, S: Values<T>, const W: u32>(
-        &self,
-        c: &Contacts<'_, T, S>,
-        law: L,
-        forces: &mut [T],
-        power: &mut [T],
-        then: &mut impl FnMut(usize, T),
-    ) -> T {
-        let n = c.psi.count();
-        let (forces, power, inv_mass) = (&mut forces[..n + 1], &mut power[..n], &self.inv_mass[..n]);
-        let mut g_above = forces[0];
-        for j in 0..n - 1 {
-            let (g, p) = c.finish_with_root::<L, HERTZ>(law, j);
-            forces[j + 1] = g;
-            power[j] = tallied::<T, W>(power[j], p);
-            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
-            g_above = g;
-        }
-        g_above
     }
 
     /// [`ChainConstants::inner_contacts`] in the stages of `s`.
@@ -1108,13 +1081,7 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     /// and zeroes its damper, so the floor would be an operation a grain for nothing.
     #[inline(always)]
     fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
-        self.root_at(law, k, self.u(k))
-    }
-
-    /// [`Contacts::root`] given the contact's `u`.
-    #[inline(always)]
-    fn root_at<L: Law<T>>(&self, law: L, k: usize, u: T) -> T {
-        law.root(self.delta[k] + u)
+        law.root(self.delta[k] + self.u(k))
     }
 
     /// Contact `k`'s `u`: the grain above's displacement less the grain below's.
@@ -1127,7 +1094,10 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     /// its drag), given the contact's root.
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
-        self.finish_at::<L, HERTZ>(law, k, self.u(k), root)
+        let du = self.v.at(k) - self.v.at(k + 1);
+        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), self.u(k), du, root);
+        let drag = self.drag * self.v.at(k);
+        (g, p + drag * self.v.at(k))
     }
 
     /// Grain `j`'s acceleration from the total forces of its contacts above and below,
@@ -1135,22 +1105,6 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     #[inline(always)]
     fn acceleration(&self, j: usize, g_above: T, g: T, inv_mass: T) -> T {
         (g_above - g - self.drag * self.v.at(j)) * inv_mass
-    }
-
-    /// [`Contacts::finish`] taking the root ([`Contacts::root`]) from the same overlap.
-    #[inline(always)]
-    fn finish_with_root<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize) -> (T, T) {
-        let u = self.u(k);
-        self.finish_at::<L, HERTZ>(law, k, u, self.root_at(law, k, u))
-    }
-
-    /// [`Contacts::finish`] given the contact's `u` too.
-    #[inline(always)]
-    fn finish_at<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, u: T, root: T) -> (T, T) {
-        let du = self.v.at(k) - self.v.at(k + 1);
-        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), u, du, root);
-        let drag = self.drag * self.v.at(k);
-        (g, p + drag * self.v.at(k))
     }
 }
 
@@ -1265,7 +1219,7 @@ mod tests {
 
     /// The staged pass at lengths on both sides of each stage's distance, over whole
     /// chains and first grains, both damping laws, two contact laws, and displacements
-    /// that open some contacts; one case takes the unstaged form (A = 0) f32 RK4 uses.
+    /// that open some contacts; one case at distance 0 (A = 0).
     #[test]
     fn staged_contacts_equal_contact_by_contact_evaluation_bit_for_bit() {
         use crate::model::forces::{HalfInteger, Hertz};
@@ -1334,7 +1288,7 @@ mod tests {
     /// The contract of [`Values`]: a pass over cells whose `then` spoils grain j's
     /// displacement and velocity (NaN) gives the accelerations and power of a pass over
     /// slices bit for bit, so it never reads a grain after handing it over. Both damping
-    /// laws, staged and unstaged, whole chains and first grains.
+    /// laws, stages apart and at distance 0, whole chains and first grains.
     #[test]
     fn a_general_pass_reads_each_grain_before_handing_it_over() {
         use crate::model::forces::Hertz;
