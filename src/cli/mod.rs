@@ -17,16 +17,30 @@ pub mod scatter;
 
 use std::io::IsTerminal;
 
-/// The processor's model name (Linux), or its architecture.
+/// The processor's model name with its family and model numbers (Linux), or its
+/// architecture. The numbers tell apart processors a virtual machine names alike ("AMD
+/// EPYC" is Zen 1 at family 23 model 1 and Zen 3 at family 25 model 1), whose benchmark
+/// rows are not comparable.
 pub fn cpu_model() -> String {
     std::fs::read_to_string("/proc/cpuinfo")
         .ok()
-        .and_then(|t| {
-            t.lines()
-                .find(|l| l.starts_with("model name"))
-                .map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())
-        })
+        .and_then(|t| cpu_model_of(&t))
         .unwrap_or_else(|| std::env::consts::ARCH.to_string())
+}
+
+/// [`cpu_model`] from the text of `/proc/cpuinfo`.
+fn cpu_model_of(cpuinfo: &str) -> Option<String> {
+    let field = |key: &str| {
+        cpuinfo.lines().find_map(|l| {
+            let (k, v) = l.split_once(':')?;
+            (k.trim() == key).then(|| v.trim().to_string())
+        })
+    };
+    let name = field("model name")?;
+    Some(match (field("cpu family"), field("model")) {
+        (Some(family), Some(model)) => format!("{name} (family {family} model {model})"),
+        _ => name,
+    })
 }
 
 /// A summary line on stderr ("wrote ...", "merged ..."), which `--quiet` silences. Errors
@@ -84,5 +98,16 @@ impl gchain::progress::Progress for Bar {
 
     fn finish(&self) {
         self.0.finish_and_clear();
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_processor_is_named_with_its_family_and_model() {
+        let cpuinfo = "processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 23\nmodel\t\t: 1\nmodel name\t: AMD EPYC\nstepping\t: 2\n";
+        assert_eq!(super::cpu_model_of(cpuinfo).as_deref(), Some("AMD EPYC (family 23 model 1)"));
+        assert_eq!(super::cpu_model_of("model name\t: Some CPU\n").as_deref(), Some("Some CPU"));
+        assert_eq!(super::cpu_model_of("processor\t: 0\n"), None);
     }
 }
