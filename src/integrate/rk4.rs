@@ -84,9 +84,9 @@ impl<T: Real> Rk4<T> {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
                 let moving = rest::moving(r, reach, n);
-                // Staged in both precisions, as Verlet: on dev-zen1 f32 ran 1.17x faster
-                // staged than unstaged (BENCHMARKS.md, "dev-zen1"), where dev-epyc had
-                // measured it 0.97x before the staged passes' ends were vectorised.
+                // Staged in both precisions, as Verlet: on dev-zen1 f32 ran 1.13x faster
+                // staged than unstaged (BENCHMARKS.md, "The general chain on Zen 1"), where
+                // dev-epyc had measured it 0.97x before the staged ends were vectorised.
                 self.rk4_general_step::<_, AHEAD>(chain, moving, state, t, law);
                 r = rest::advanced(r, reach, n, &state.psi, &state.v);
                 // Four passes a step, their power tallied with the weights of the stages.
