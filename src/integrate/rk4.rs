@@ -84,10 +84,7 @@ impl<T: Real> Rk4<T> {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
                 let moving = rest::moving(r, reach, n);
-                // Staged in both precisions, as Verlet: on dev-zen1 f32 ran 1.13x faster
-                // staged than unstaged (BENCHMARKS.md, "The general chain on Zen 1"), where
-                // dev-epyc had measured it 0.97x before the staged ends were vectorised.
-                self.rk4_general_step::<_, AHEAD>(chain, moving, state, t, law);
+                self.rk4_general_step(chain, moving, state, t, law);
                 r = rest::advanced(r, reach, n, &state.psi, &state.v);
                 // Four passes a step, their power tallied with the weights of the stages.
                 if (s + 1) % (TALLY_PASSES / 4) == 0 || s + 1 == steps {
@@ -103,9 +100,12 @@ impl<T: Real> Rk4<T> {
     /// power tallied per grain, stage 2 and 3 twice, [`ForceScratch::take_tally`]). Fused like
     /// [`fused_step`]: each pass writes the next stage's displacements and velocities
     /// once the contact below a grain is done, over the stage it reads once it has read
-    /// the grain's ([`crate::model::chain::Values`]).
+    /// the grain's ([`crate::model::chain::Values`]). The passes are staged `AHEAD` apart in
+    /// both precisions, as Verlet's: on dev-zen1 f32 ran 1.13x faster staged than unstaged
+    /// (BENCHMARKS.md, "The general chain on Zen 1"), where dev-epyc had measured it 0.97x
+    /// before the staged ends were vectorised.
     #[inline(always)]
-    fn rk4_general_step<L: Law<T>, const A: usize>(
+    fn rk4_general_step<L: Law<T>>(
         &mut self,
         chain: &ChainConstants<T>,
         moving: usize,
@@ -122,7 +122,7 @@ impl<T: Real> Rk4<T> {
         let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let drive1 = chain.general_pass_into::<_, A, _, 1>(
+        let drive1 = chain.general_pass_into::<_, AHEAD, _, 1>(
             general,
             (psi, v),
             t,
@@ -136,7 +136,7 @@ impl<T: Real> Rk4<T> {
             },
         );
         let (sp, sv) = (cells(sp), cells(sv));
-        let drive2 = chain.general_pass_into::<_, A, _, 2>(
+        let drive2 = chain.general_pass_into::<_, AHEAD, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -149,7 +149,7 @@ impl<T: Real> Rk4<T> {
                 sv[j].set(v[j] + h2 * a);
             },
         );
-        let drive3 = chain.general_pass_into::<_, A, _, 2>(
+        let drive3 = chain.general_pass_into::<_, AHEAD, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -164,7 +164,7 @@ impl<T: Real> Rk4<T> {
         );
         let (sp, sv) = (&self.stage_psi[..n], &self.stage_v[..n]);
         let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let drive4 = chain.general_pass_into::<_, A, _, 1>(
+        let drive4 = chain.general_pass_into::<_, AHEAD, _, 1>(
             general,
             (sp, sv),
             t + h.f64(),
