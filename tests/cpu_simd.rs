@@ -284,7 +284,8 @@ fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt:
         for j in 0..n {
             let kick = (h2 * a[j]).flush_tiny();
             s.v[j] += kick;
-            s.psi[j] = (s.psi[j] + h * s.v[j]).flush_tiny();
+            // The general path drifts with a fused multiply-add (integrate/verlet.rs).
+            s.psi[j] = h.mul_add(s.v[j], s.psi[j]).flush_tiny();
             pred[j] = s.v[j] + kick;
         }
         // Times in the scheme's precision's dt, as the integrators take them.

@@ -184,11 +184,12 @@ fn half_kick<T: Real>(h: T, a: T) -> T {
 
 /// The general path's opening of a step for one grain, given its velocity `v` at the
 /// start of the step and its half kick: the half-kicked velocity, the drifted
-/// displacement (flushed below [`Real::TINY`]) and the predicted velocity `v_half + kick`.
+/// displacement (flushed below [`Real::TINY`], the drift a fused multiply-add as the
+/// general pass's damper and drag are) and the predicted velocity `v_half + kick`.
 #[inline(always)]
 fn drift_and_predict<T: Real>(v: T, psi: T, kick: T, dt: T) -> (T, T, T) {
     let v_half = v + kick;
-    (v_half, (psi + dt * v_half).flush_tiny(), v_half + kick)
+    (v_half, dt.mul_add(v_half, psi).flush_tiny(), v_half + kick)
 }
 
 impl<T: Real> FixedStep<T> for Verlet<T> {

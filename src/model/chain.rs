@@ -846,8 +846,8 @@ impl<T: Real> ChainConstants<T> {
         };
         forces[n] = g_last;
         let drag = gen.drag * v.at(last);
-        power[last] = tallied::<T, W>(power[last], wall_power + drag * v.at(last));
-        then(last, (g_above - g_last - drag) * self.inv_mass[last]);
+        power[last] = tallied::<T, W>(power[last], drag.mul_add(v.at(last), wall_power));
+        then(last, (-gen.drag).mul_add(v.at(last), g_above - g_last) * self.inv_mass[last]);
         // The driven top wall's damper is the first grain's, as the kernels count it.
         // Added to the grain's own in either form: a tally counts it W times (exactly).
         power[0] += T::of(W.max(1) as f64) * top_power;
@@ -952,13 +952,13 @@ impl<T: Real> ChainConstants<T> {
 }
 
 /// `p` as a pass leaves it over `was`, the power at a grain: written (`W = 0`) or added
-/// `W` times to the tally (LLVM drops a multiplication by one).
+/// `W` times to the tally, with a fused multiply-add where `W > 1`.
 #[inline(always)]
 fn tallied<T: Real, const W: u32>(was: T, p: T) -> T {
-    if W == 0 {
-        p
-    } else {
-        was + T::of(W as f64) * p
+    match W {
+        0 => p,
+        1 => was + p,
+        _ => T::of(W as f64).mul_add(p, was),
     }
 }
 
@@ -1091,20 +1091,20 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     }
 
     /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
-    /// its drag), given the contact's root.
+    /// its drag, added with a fused multiply-add), given the contact's root.
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
         let du = self.v.at(k) - self.v.at(k + 1);
         let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), self.u(k), du, root);
         let drag = self.drag * self.v.at(k);
-        (g, p + drag * self.v.at(k))
+        (g, drag.mul_add(self.v.at(k), p))
     }
 
     /// Grain `j`'s acceleration from the total forces of its contacts above and below,
-    /// its drag and its inverse mass.
+    /// its drag (taken off with a fused multiply-add) and its inverse mass.
     #[inline(always)]
     fn acceleration(&self, j: usize, g_above: T, g: T, inv_mass: T) -> T {
-        (g_above - g - self.drag * self.v.at(j)) * inv_mass
+        (-self.drag).mul_add(self.v.at(j), g_above - g) * inv_mass
     }
 }
 
@@ -1114,7 +1114,11 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
 /// vectorises; the kernels' `damped_contact_force` is its twin. `HERTZ` picks the hertz
 /// damping law (the damper scaled by the overlap^(p-1)) over the linear one. An open
 /// contact's damper coefficient is zeroed, where the kernel selects the elastic force:
-/// the same force (-L_k) for any finite `du`, one select fewer.
+/// the same force (-L_k) for any finite `du`, one select fewer. The damper's force is
+/// added with a fused multiply-add, as the drag is in [`Contacts::finish`] and
+/// [`Contacts::acceleration`]: the general pass is bound by its count of operations more
+/// than by the divider on processors with 128-bit units, where each removed operation a
+/// contact gained about 3% (BENCHMARKS.md, "The general pass's fused multiply-adds").
 #[inline(always)]
 pub fn damped_force<T: Real, L: Law<T>, const HERTZ: bool>(law: L, c: &Contact<T>, u: T, du: T) -> (T, T) {
     let root = law.overlap_root(c.delta, u);
@@ -1137,7 +1141,7 @@ fn damped_force_at<T: Real, L: Law<T>, const HERTZ: bool>(
     let floor = -c.static_force;
     // A compare and select rather than `max`, whose NaN rule costs two more instructions
     // per vector; a NaN force still comes out as NaN.
-    let damped = elastic + coefficient * du;
+    let damped = coefficient.mul_add(du, elastic);
     let g = std::hint::select_unpredictable(damped < floor, floor, damped);
     (g, (g - elastic) * du)
 }
@@ -1206,10 +1210,10 @@ mod tests {
             let drag = gen.drag * v[j];
             let what = format!("grain {j} of {n}");
             assert_eq!(forces[j + 1].to_bits(), g.to_bits(), "force, {what}");
-            assert_eq!(power[j].to_bits(), (p + drag * v[j]).to_bits(), "power, {what}");
+            assert_eq!(power[j].to_bits(), drag.mul_add(v[j], p).to_bits(), "power, {what}");
             assert_eq!(
                 staged[j].to_bits(),
-                ((g_above - g - drag) * c.inv_mass[j]).to_bits(),
+                ((-gen.drag).mul_add(v[j], g_above - g) * c.inv_mass[j]).to_bits(),
                 "acceleration, {what}"
             );
             g_above = g;
