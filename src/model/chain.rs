@@ -1117,8 +1117,9 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
 /// the same force (-L_k) for any finite `du`, one select fewer. The damper's force is
 /// added with a fused multiply-add, as the drag is in [`Contacts::finish`] and
 /// [`Contacts::acceleration`]: the general pass is bound by its count of operations more
-/// than by the divider on processors with 128-bit units, where each removed operation a
-/// contact gained about 3% (BENCHMARKS.md, "The general pass's fused multiply-adds").
+/// than by the divider on processors with 128-bit units (on dev-zen1 the three a vector
+/// these save gained f64 Verlet 4%; BENCHMARKS.md, "The general pass's fused
+/// multiply-adds").
 #[inline(always)]
 pub fn damped_force<T: Real, L: Law<T>, const HERTZ: bool>(law: L, c: &Contact<T>, u: T, du: T) -> (T, T) {
     let root = law.overlap_root(c.delta, u);
