@@ -17,7 +17,22 @@ use clap::{CommandFactory, FromArgMatches};
 use cli::args::{Cli, Command, RunArgs};
 use cli::resolve::{RunConfig, ScatterConfig};
 
+/// Mesa's Vulkan device-selection layer asks the display server which GPU drives the
+/// screen. Without a session (no `XDG_RUNTIME_DIR`: a cluster node, a batch job, CI) it
+/// cannot connect, and libwayland prints "error: XDG_RUNTIME_DIR is invalid or not set"
+/// on stderr, gchain's log stream, several times per adapter scan. gchain chooses its
+/// adapter itself (`gpu::context`), so there the layer is switched off by its own
+/// variable, unless the user steers it (`MESA_VK_DEVICE_SELECT`, `NODEVICE_SELECT`).
+/// First in `main`: the environment is set before any thread exists to read it.
+fn headless_vulkan_without_display_probe() {
+    let unset = |name: &str| std::env::var_os(name).is_none();
+    if unset("XDG_RUNTIME_DIR") && unset("NODEVICE_SELECT") && unset("MESA_VK_DEVICE_SELECT") {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
+}
+
 fn main() -> ExitCode {
+    headless_vulkan_without_display_probe();
     let matches = Cli::command().get_matches();
     let cli = Cli::from_arg_matches(&matches).unwrap_or_else(|e| e.exit());
     let level = if cli.quiet { "error" } else { ["warn", "info", "debug"][usize::from(cli.verbose).min(2)] };

@@ -663,6 +663,22 @@ fn cpu_only_runs_open_no_gpu_adapter_and_quiet_runs_say_nothing() {
     }
 }
 
+#[test]
+fn adapter_scans_without_a_display_session_print_no_display_errors() {
+    // Mesa's device-selection layer probes the display server on every adapter scan and,
+    // with no session, libwayland prints an error line per probe on stderr; gchain turns
+    // the layer off there (main.rs), so `info`, which scans every adapter, prints only its
+    // own lines. Where no Vulkan driver is installed there is nothing to probe either.
+    let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
+        .arg("info")
+        .env_remove("XDG_RUNTIME_DIR")
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", stderr(&o));
+    let all = format!("{}{}", String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(!all.contains("XDG_RUNTIME_DIR"), "a display probe printed:\n{all}");
+}
+
 /// The columns of a Parquet file as text cells (Rust's shortest round-trip form, as the
 /// CSV writer prints them) with the schema's types.
 fn parquet_cells(path: &Path) -> (Vec<(String, String)>, Vec<Vec<String>>) {
