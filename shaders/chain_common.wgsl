@@ -285,11 +285,11 @@ fn all_inner(psi: ptr<function, array<real, G>>, below: real) -> bool {
 }
 
 // The total dynamic force of a damped contact and the power its damper takes, as
-// damped_force and ChainConstants::general_dynamics (src/model/chain.rs): the elastic
-// force plus c scale du while closed, never below -sf (never attractive). The CPU adds
-// the damper's force, and the drag's force and power, with fused multiply-adds; written
-// unfused here, they are the driver's to contract (SPIR-V allows it), so the twins agree
-// to rounding, within the tests' bounds.
+// damped_force and ChainConstants::for_each_general_acceleration (src/model/chain.rs):
+// the elastic force plus c scale du while closed, never below -sf (never attractive). The
+// CPU adds the damper's force, and the drag's force and power, with fused multiply-adds;
+// written unfused here, they are the driver's to contract (SPIR-V allows it), so the
+// twins agree to rounding, within the tests' bounds.
 fn damped_contact_force(u: real, du: real, d: real, sd: real, sf: real, e: real, c: real) -> vec2<real> {
     let a = d + u;
     let s = sqrt(max(a, real(0.0)));

@@ -5,8 +5,8 @@
 // predicted velocity v + dt/2 a at t + dt (the half kicks dt/2 a flushed like psi, as
 // there: half_kick), and each thread sums the work its grains' dampers and drag
 // take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its drive's likewise.
-// There the CPU drifts with a fused multiply-add, which the driver may contract this
-// drift into or not.
+// On that path the CPU drifts with a fused multiply-add; the driver may or may not
+// contract this drift into one.
 
 // A thread's work ledger on the general path: the work its grains' dampers and drag have
 // taken and its drive has given so far, and their powers at the last evaluation (the
