@@ -845,9 +845,8 @@ impl<T: Real> ChainConstants<T> {
             (f, power)
         };
         forces[n] = g_last;
-        let drag = gen.drag * v.at(last);
-        power[last] = tallied::<T, W>(power[last], drag.mul_add(v.at(last), wall_power));
-        then(last, (-gen.drag).mul_add(v.at(last), g_above - g_last) * self.inv_mass[last]);
+        power[last] = tallied::<T, W>(power[last], c.with_drag_power(last, wall_power));
+        then(last, c.acceleration(last, g_above, g_last, self.inv_mass[last]));
         // The driven top wall's damper is the first grain's, as the kernels count it.
         // Added to the grain's own in either form: a tally counts it W times (exactly).
         power[0] += T::of(W.max(1) as f64) * top_power;
@@ -1091,13 +1090,19 @@ impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
     }
 
     /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
-    /// its drag, added with a fused multiply-add), given the contact's root.
+    /// its drag), given the contact's root.
     #[inline(always)]
     fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
         let du = self.v.at(k) - self.v.at(k + 1);
         let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), self.u(k), du, root);
-        let drag = self.drag * self.v.at(k);
-        (g, drag.mul_add(self.v.at(k), p))
+        (g, self.with_drag_power(k, p))
+    }
+
+    /// `p`, the power taken by grain `k`'s contact below, with its drag's added (a fused
+    /// multiply-add).
+    #[inline(always)]
+    fn with_drag_power(&self, k: usize, p: T) -> T {
+        (self.drag * self.v.at(k)).mul_add(self.v.at(k), p)
     }
 
     /// Grain `j`'s acceleration from the total forces of its contacts above and below,
