@@ -237,18 +237,20 @@ impl Folder {
         Ok((Folder { dir: dir.to_path_buf(), manifest, log_path }, lines))
     }
 
-    /// Appends finished items and syncs them to disk.
+    /// Appends finished items and syncs them to disk. The lines are written as they are
+    /// serialised: a batch of long records as one text took twice their memory again (a
+    /// line is a record's numbers in decimal). A line cut short by a crash is dropped when
+    /// the folder is next opened, as it would be from a single write.
     pub fn append<R: Serialize>(&self, lines: &[Line<R>]) -> Result<()> {
-        let mut text = String::new();
-        for line in lines {
-            text.push_str(&serde_json::to_string(line).map_err(|e| Error::io(&self.log_path, e.into()))?);
-            text.push('\n');
-        }
-        let mut log =
+        let log =
             OpenOptions::new().append(true).open(&self.log_path).map_err(|e| Error::io(&self.log_path, e))?;
-        log.write_all(text.as_bytes())
-            .and_then(|()| log.sync_data())
-            .map_err(|e| Error::io(&self.log_path, e))
+        let mut w = std::io::BufWriter::new(log);
+        for line in lines {
+            serde_json::to_writer(&mut w, line).map_err(|e| Error::io(&self.log_path, e.into()))?;
+            w.write_all(b"\n").map_err(|e| Error::io(&self.log_path, e))?;
+        }
+        let log = w.into_inner().map_err(|e| Error::io(&self.log_path, e.into_error()))?;
+        log.sync_data().map_err(|e| Error::io(&self.log_path, e))
     }
 }
 

@@ -523,13 +523,13 @@ impl<'a> GpuRun<'a> {
         let mut failed_at = vec![false; chains.len()];
         let mut step: u64 = 0;
         // Samples are recorded by the kernel: the host stops only where it must read state.
-        let events = plan.events();
-        let last = events.len() - 1;
-        let stops = events
-            .into_iter()
-            .enumerate()
-            .filter(|(i, e)| *i == last || e.step == 0 || e.energy || e.snapshot.is_some())
-            .map(|(_, e)| e);
+        let mut events = plan.events().peekable();
+        let stops = std::iter::from_fn(|| loop {
+            let e = events.next()?;
+            if events.peek().is_none() || e.step == 0 || e.energy || e.snapshot.is_some() {
+                return Some(e);
+            }
+        });
         // The host reads a dispatch's results while the next one runs.
         let mut in_flight: Option<InFlight> = None;
         for event in stops {

@@ -262,57 +262,145 @@ impl RunPlan {
         Tolerance { rtol, atol }
     }
 
-    /// Number of sample times, `0, sample_dt, ...` up to `t_end`.
     /// The step a fixed-step scheme ends on: t_end / dt, rounded up past rounding noise.
     pub fn end_step(&self) -> u64 {
         (self.integration.t_end / self.integration.dt * (1.0 - 1e-12)).ceil() as u64
     }
 
+    /// Number of sample times, `0, sample_dt, ...` up to `t_end`.
     pub fn sample_count(&self) -> usize {
         let o = &self.observation;
         (self.integration.t_end / o.sample_dt * (1.0 + 1e-12)).floor() as usize + 1
     }
 
     /// The ordered moments to stop at: samples, snapshots, energies and the end, one event
-    /// per distinct time with its flags merged.
-    pub fn events(&self) -> Vec<Event> {
+    /// per distinct time with its flags merged. They are made as a run takes them: a long
+    /// run has as many as samples, and a list of them would take more memory than one
+    /// probe's record.
+    pub fn events(&self) -> Events<'_> {
         let i = &self.integration;
         let o = &self.observation;
         let fixed = i.method != Method::Bs;
-        let at = |t: f64| -> (u64, f64) {
+        let dt = i.dt;
+        let at = move |t: f64| -> (u64, f64) {
             if fixed {
-                let step = (t / i.dt).round() as u64;
-                (step, step as f64 * i.dt)
+                let step = (t / dt).round() as u64;
+                (step, step as f64 * dt)
             } else {
                 (0, t)
             }
         };
         let blank =
             |(step, time): (u64, f64)| Event { step, time, sample: false, snapshot: None, energy: false };
-        let mut events: Vec<Event> = Vec::new();
         let stride = self.steps_per_sample();
-        for s in 0..self.sample_count() {
+        let sample_dt = o.sample_dt;
+        let samples = (0..self.sample_count()).map(move |s| {
             let when = if fixed {
-                (s as u64 * stride, s as f64 * stride as f64 * i.dt)
+                (s as u64 * stride, s as f64 * stride as f64 * dt)
             } else {
-                at(s as f64 * o.sample_dt)
+                at(s as f64 * sample_dt)
             };
-            events.push(Event { sample: true, ..blank(when) });
-        }
-        for (idx, &t) in o.snapshot_times.iter().enumerate() {
-            events.push(Event { snapshot: Some(idx), ..blank(at(t)) });
-        }
-        if let Some(e) = o.energy_dt {
-            let count = (i.t_end / e * (1.0 + 1e-12)).floor() as usize + 1;
-            for k in 0..count {
-                events.push(Event { energy: true, ..blank(at(k as f64 * e)) });
+            Event { sample: true, ..blank(when) }
+        });
+        let mut snapshots: Vec<Event> = o
+            .snapshot_times
+            .iter()
+            .enumerate()
+            .map(|(idx, &t)| Event { snapshot: Some(idx), ..blank(at(t)) })
+            .collect();
+        snapshots.sort_by(|a, b| a.time.total_cmp(&b.time));
+        let energies = o.energy_dt.map_or(0, |e| (i.t_end / e * (1.0 + 1e-12)).floor() as usize + 1);
+        let energy_dt = o.energy_dt.unwrap_or(0.0);
+        let energies = (0..energies).map(move |k| Event { energy: true, ..blank(at(k as f64 * energy_dt)) });
+        let end_step = self.end_step();
+        let end = blank(if fixed { (end_step, end_step as f64 * dt) } else { (0, i.t_end) });
+        // In the order a stable sort by time keeps the events of one time in.
+        let streams: [Box<dyn Iterator<Item = Event> + '_>; 4] = [
+            Box::new(samples),
+            Box::new(snapshots.into_iter()),
+            Box::new(energies),
+            Box::new(std::iter::once(end)),
+        ];
+        Events { streams: streams.map(Iterator::peekable) }
+    }
+}
+
+/// [`RunPlan::events`]: four streams each in time order (samples, snapshots, energies, the
+/// end), merged as they are taken.
+pub struct Events<'a> {
+    streams: [std::iter::Peekable<Box<dyn Iterator<Item = Event> + 'a>>; 4],
+}
+
+impl Events<'_> {
+    /// The stream whose next event comes first; of several at one time, the first stream.
+    fn first(&mut self) -> Option<usize> {
+        let mut first: Option<(usize, f64)> = None;
+        for (k, stream) in self.streams.iter_mut().enumerate() {
+            if let Some(e) = stream.peek() {
+                if first.is_none_or(|(_, t)| e.time.total_cmp(&t).is_lt()) {
+                    first = Some((k, e.time));
+                }
             }
         }
-        let end_step = self.end_step();
-        events.push(blank(if fixed { (end_step, end_step as f64 * i.dt) } else { (0, i.t_end) }));
-        events.sort_by(|a, b| a.time.total_cmp(&b.time));
-        let mut merged: Vec<Event> = Vec::with_capacity(events.len());
-        for e in events {
+        first.map(|(k, _)| k)
+    }
+}
+
+impl Iterator for Events<'_> {
+    type Item = Event;
+
+    fn next(&mut self) -> Option<Event> {
+        let k = self.first()?;
+        let mut merged = self.streams[k].next()?;
+        while let Some(k) = self.first() {
+            let e = *self.streams[k].peek().expect("the first stream has an event");
+            if merged.step != e.step || (merged.time - e.time).abs() > 1e-12 * e.time.abs() {
+                break;
+            }
+            self.streams[k].next();
+            merged.sample |= e.sample;
+            merged.energy |= e.energy;
+            merged.snapshot = merged.snapshot.or(e.snapshot);
+        }
+        Some(merged)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The moments as a list: every sample, snapshot, energy and the end, sorted by time
+    /// (stably), those of one step and time merged into one (how the events were made
+    /// before they were made as a run takes them).
+    fn sorted_and_merged(plan: &RunPlan) -> Vec<Event> {
+        let (i, o) = (&plan.integration, &plan.observation);
+        let fixed = i.method != Method::Bs;
+        let at = |t: f64| if fixed { ((t / i.dt).round() as u64, (t / i.dt).round() * i.dt) } else { (0, t) };
+        let blank = |(step, time)| Event { step, time, sample: false, snapshot: None, energy: false };
+        let stride = plan.steps_per_sample();
+        let mut all: Vec<Event> = (0..plan.sample_count())
+            .map(|s| {
+                let when = if fixed {
+                    (s as u64 * stride, s as f64 * stride as f64 * i.dt)
+                } else {
+                    at(s as f64 * o.sample_dt)
+                };
+                Event { sample: true, ..blank(when) }
+            })
+            .collect();
+        all.extend(
+            o.snapshot_times.iter().enumerate().map(|(k, &t)| Event { snapshot: Some(k), ..blank(at(t)) }),
+        );
+        if let Some(e) = o.energy_dt {
+            let count = (i.t_end / e * (1.0 + 1e-12)).floor() as usize + 1;
+            all.extend((0..count).map(|k| Event { energy: true, ..blank(at(k as f64 * e)) }));
+        }
+        let end = plan.end_step();
+        all.push(blank(if fixed { (end, end as f64 * i.dt) } else { (0, i.t_end) }));
+        all.sort_by(|a, b| a.time.total_cmp(&b.time));
+        let mut merged: Vec<Event> = Vec::new();
+        for e in all {
             match merged.last_mut() {
                 Some(last) if last.step == e.step && (last.time - e.time).abs() <= 1e-12 * e.time.abs() => {
                     last.sample |= e.sample;
@@ -323,5 +411,40 @@ impl RunPlan {
             }
         }
         merged
+    }
+
+    #[test]
+    fn events_are_every_moment_in_time_order_each_time_once() {
+        for method in [Method::Verlet, Method::Bs] {
+            for energy_dt in [None, Some(0.1), Some(0.35)] {
+                let plan = RunPlan {
+                    integration: Integration { method, t_end: 2.05, ..Integration::default() },
+                    observation: Observation {
+                        sample_dt: 0.05,
+                        // Unsorted, repeated, between steps, at a sample, at the end.
+                        snapshot_times: vec![1.5, 0.3, 0.3, 0.12345, 2.05, 0.0],
+                        energy_dt,
+                        ..Observation::default()
+                    },
+                };
+                let events: Vec<Event> = plan.events().collect();
+                assert_eq!(events, sorted_and_merged(&plan), "{method:?}, energy every {energy_dt:?}");
+                assert!(
+                    events.windows(2).all(|w| w[0].time < w[1].time),
+                    "{method:?}: strictly in time order"
+                );
+                assert_eq!(events.iter().filter(|e| e.sample).count(), plan.sample_count());
+                let seen: Vec<usize> = events.iter().filter_map(|e| e.snapshot).collect();
+                assert_eq!(seen.len(), 5, "the repeated snapshot time is one event: {seen:?}");
+                assert_eq!(
+                    events.last().map(|e| e.time),
+                    Some(2.05f64).map(|t| if method == Method::Bs {
+                        t
+                    } else {
+                        plan.end_step() as f64 * plan.integration.dt
+                    })
+                );
+            }
+        }
     }
 }
