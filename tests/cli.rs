@@ -160,6 +160,20 @@ fn bulirsch_stoer_tolerance_it_cannot_meet_names_rtol_and_atol_not_the_step() {
     );
 }
 
+/// A mistyped end time once made a run that grew its record until the system ended it,
+/// minutes in, with only the header printed; now it is refused before anything is written.
+#[test]
+fn a_run_whose_record_exceeds_the_machine_is_refused_before_anything_is_written() {
+    let (_guard, dir) = common::scratch("too-long");
+    let out = dir.join("never");
+    let o = gchain(&["run", "--backend", "cpu", "--t-end", "1e12", "--out", out.to_str().unwrap()]);
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("invalid sample-dt: the run would hold") && err.contains("1e14 samples"), "{err}");
+    assert!(err.contains("raise --sample-dt") && err.contains("--t-end"), "{err}");
+    assert!(!out.exists(), "nothing written");
+}
+
 #[test]
 fn unwritable_output_folder_is_refused_before_work_starts() {
     let o = gchain(&["run", "--out", "/proc/gchain-cannot-write-here", "--t-end", "0.1"]);

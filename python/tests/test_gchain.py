@@ -129,6 +129,7 @@ def test_verification_table_against_bulirsch_stoer():
         (dict(dt=0.05, sample_dt=0.05), "invalid dt: 0.05 exceeds the estimated stability limit"),
         (dict(kicks=[(1,)]), r"invalid kicks: \(1,\) is not \(grain, velocity\)"),
         (dict(impurity_blocks=[(300, "five", 1.0)]), "invalid impurity_blocks"),
+        (dict(t_end=1e12), "invalid sample-dt: the run would hold"),
     ],
 )
 def test_bad_input_raises_value_error_naming_the_parameter(kwargs, needle):

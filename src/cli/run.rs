@@ -22,6 +22,8 @@ pub enum Ending {
 
 pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending> {
     let chains = config.ensemble.prepare()?;
+    // Before anything is written; the durable run checks it again for library callers.
+    config.ensemble.plan.validate_memory(config.shard.of(&chains).map(gchain::model::Chain::grains))?;
     gchain::io::prepare_dir(&config.out)?;
     let chosen = config.ensemble.open_backend(&chains)?;
     crate::cli::notes(quiet, &chosen.notes);

@@ -80,6 +80,12 @@ impl Shard {
     pub fn contains(&self, item: usize) -> bool {
         item % self.count == self.index
     }
+
+    /// The items of `all` in this shard.
+    pub fn of<'a, T>(&self, all: &'a [T]) -> impl Iterator<Item = &'a T> + use<'a, T> {
+        let shard = *self;
+        all.iter().enumerate().filter(move |(i, _)| shard.contains(*i)).map(|(_, x)| x)
+    }
 }
 
 /// What a folder holds.

@@ -37,6 +37,7 @@ impl DurableRun<'_> {
     /// Runs (or resumes) the prepared `chains` of the ensemble on `backend`.
     pub fn run(&self, chains: &[Chain], backend: &Backend) -> Result<RunOutcome> {
         let ensemble = self.ensemble;
+        ensemble.plan.validate_memory(self.durable.shard.of(chains).map(Chain::grains))?;
         let spec = ensemble.spec.clone().ok_or_else(|| {
             Error::invalid(
                 "ensemble",

@@ -149,6 +149,7 @@ impl Ensemble {
     }
 
     fn run_prepared(&self, backend: &Backend, chains: &[Chain]) -> Result<Results> {
+        self.plan.validate_memory(chains.iter().map(Chain::grains))?;
         let start = Instant::now();
         let all: Vec<usize> = (0..chains.len()).collect();
         let records = self.run_batch(backend, chains, &all)?;

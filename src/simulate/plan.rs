@@ -79,6 +79,29 @@ pub fn default_snapshots(t_end: f64) -> Vec<f64> {
     DEFAULT_SNAPSHOTS.iter().copied().filter(|&t| t <= t_end).collect()
 }
 
+const GIB: f64 = (1u64 << 30) as f64;
+
+/// A run's peak memory over its records' numbers: the records, the growth of their
+/// vectors, and the results' arrays and file tables made from them at the end. Measured
+/// with valgrind's massif (2026-12-23): 61.6 MB at the peak of a `gchain run` whose one
+/// record holds 24.3 MB of numbers (1e6 samples of one probe).
+const RECORD_PEAK: f64 = 2.5;
+
+/// This machine's physical memory in bytes, where the system says.
+fn physical_memory() -> Option<f64> {
+    #[cfg(unix)]
+    {
+        // SAFETY: sysconf only reads system configuration; it has no preconditions.
+        let (pages, page) =
+            unsafe { (libc::sysconf(libc::_SC_PHYS_PAGES), libc::sysconf(libc::_SC_PAGESIZE)) };
+        (pages > 0 && page > 0).then_some(pages as f64 * page as f64)
+    }
+    #[cfg(not(unix))]
+    {
+        None
+    }
+}
+
 /// Whether `interval` is a whole number (>= 1) of steps `dt`, to rounding.
 pub fn is_whole_multiple(interval: f64, dt: f64) -> bool {
     let steps = interval / dt;
@@ -188,11 +211,67 @@ impl RunPlan {
         Ok(())
     }
 
-    /// Checks the settings against one chain: probes inside it, a stable step.
+    /// Checks the settings against one chain: probes inside it, a stable step, a record
+    /// that fits in memory.
     pub fn validate_for(&self, chain: &Chain) -> Result<()> {
         self.validate_probes(chain)?;
         self.validate_drive(chain)?;
-        self.validate_for_stability(chain)
+        self.validate_for_stability(chain)?;
+        self.validate_memory([chain.grains()])
+    }
+
+    /// Bytes a run holds at its peak for one chain of `grains`: its record (the sample
+    /// times, each probe's velocity and displacement at them, the energy series of time,
+    /// energy, dissipated and drive work, and the snapshots), held until the run ends, and
+    /// the results' arrays gathered from it ([`RECORD_PEAK`]).
+    pub fn memory_per_chain(&self, grains: usize) -> f64 {
+        let (i, o) = (&self.integration, &self.observation);
+        // In f64 throughout: a mistyped t_end makes counts beyond usize.
+        let count = |interval: f64| (i.t_end / interval * (1.0 + 1e-12)).floor() + 1.0;
+        let samples = count(o.sample_dt);
+        let energies = o.energy_dt.map_or(0.0, count);
+        let snapshots = o.snapshot_times.len() as f64;
+        let values = samples * (1.0 + 2.0 * o.probes.len() as f64)
+            + 4.0 * energies
+            + snapshots * (1.0 + grains as f64);
+        RECORD_PEAK * 8.0 * values
+    }
+
+    /// Checks that what a run of chains of `grains` holds until it ends
+    /// ([`RunPlan::memory_per_chain`], summed) fits in this machine's memory: a run that
+    /// cannot would be ended by the system, hours in and with nothing written, where this
+    /// names the setting to change.
+    pub fn validate_memory(&self, grains: impl IntoIterator<Item = usize>) -> Result<()> {
+        let Some(memory) = physical_memory() else { return Ok(()) };
+        let (mut needed, mut chains) = (0.0, 0);
+        for n in grains {
+            needed += self.memory_per_chain(n);
+            chains += 1;
+        }
+        if needed <= memory {
+            return Ok(());
+        }
+        let o = &self.observation;
+        let samples = (self.integration.t_end / o.sample_dt).floor() + 1.0;
+        // A power of ten that would fit with room to spare (and is a whole number of any
+        // decimal step).
+        let coarser = 10f64.powf((o.sample_dt * (2.0 * needed / memory).max(2.0)).log10().ceil());
+        Err(Error::invalid(
+            "sample-dt",
+            format!(
+                "the run would hold {} GiB in memory ({} samples to t_end = {} for each of {} chain(s), \
+                 with {} probe(s), the energy series and snapshots), more than this machine's {} GiB; \
+                 raise --sample-dt (and --energy-dt) to {} or more, record fewer probes or chains at a time, \
+                 or lower --t-end",
+                readable((needed / GIB * 10.0).round() / 10.0),
+                readable(samples),
+                readable(self.integration.t_end),
+                chains,
+                o.probes.len(),
+                readable((memory / GIB * 10.0).round() / 10.0),
+                readable(coarser),
+            ),
+        ))
     }
 
     /// The shortest time scale of `drive` where this plan cannot resolve it: a drive's
@@ -369,6 +448,7 @@ impl Iterator for Events<'_> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::model::ChainSpec;
 
     /// The moments as a list: every sample, snapshot, energy and the end, sorted by time
     /// (stably), those of one step and time merged into one (how the events were made
@@ -446,5 +526,40 @@ mod tests {
                 );
             }
         }
+    }
+
+    #[test]
+    fn memory_per_chain_counts_the_record_values() {
+        let plan = RunPlan {
+            integration: Integration { t_end: 1.0, ..Integration::default() },
+            observation: Observation {
+                probes: vec![1, 2],
+                sample_dt: 0.5,
+                snapshot_times: vec![0.5],
+                energy_dt: Some(0.25),
+            },
+        };
+        // 3 samples of time and two probes' v and psi, 5 energy rows of 4 values, one
+        // snapshot of 10 grains and its time.
+        assert_eq!(plan.memory_per_chain(10), RECORD_PEAK * 8.0 * (3.0 * 5.0 + 5.0 * 4.0 + 11.0));
+    }
+
+    #[test]
+    #[cfg(unix)]
+    fn a_record_larger_than_the_machine_is_refused_naming_the_sampling() {
+        let chain = Chain::new(&ChainSpec::default()).unwrap();
+        let mut plan = RunPlan::default();
+        plan.validate_for(&chain).expect("the default run fits");
+        plan.integration.t_end = 1e12;
+        let e = plan.validate_for(&chain).expect_err("1e14 samples do not fit").to_string();
+        assert!(e.starts_with("invalid sample-dt: the run would hold"), "{e}");
+        assert!(e.contains("1e14 samples") && e.contains("--sample-dt") && e.contains("--t-end"), "{e}");
+        // Chains that fit one by one but not together.
+        plan.integration.t_end = 1e4;
+        plan.validate_for(&chain).expect("one chain of 1e6 samples fits");
+        let memory = physical_memory().expect("a unix machine says its memory");
+        let chains = (2.0 * memory / plan.memory_per_chain(chain.grains())).ceil() as usize;
+        let e = plan.validate_memory(vec![chain.grains(); chains]).expect_err("twice the memory").to_string();
+        assert!(e.contains(&format!("each of {chains} chain(s)")), "{e}");
     }
 }
