@@ -225,11 +225,9 @@ impl RunPlan {
     /// energy, dissipated and drive work, and the snapshots), held until the run ends, and
     /// the results' arrays gathered from it ([`RECORD_PEAK`]).
     pub fn memory_per_chain(&self, grains: usize) -> f64 {
-        let (i, o) = (&self.integration, &self.observation);
-        // In f64 throughout: a mistyped t_end makes counts beyond usize.
-        let count = |interval: f64| (i.t_end / interval * (1.0 + 1e-12)).floor() + 1.0;
-        let samples = count(o.sample_dt);
-        let energies = o.energy_dt.map_or(0.0, count);
+        let o = &self.observation;
+        let samples = self.moments(o.sample_dt);
+        let energies = o.energy_dt.map_or(0.0, |e| self.moments(e));
         let snapshots = o.snapshot_times.len() as f64;
         let values = samples * (1.0 + 2.0 * o.probes.len() as f64)
             + 4.0 * energies
@@ -252,7 +250,7 @@ impl RunPlan {
             return Ok(());
         }
         let o = &self.observation;
-        let samples = (self.integration.t_end / o.sample_dt).floor() + 1.0;
+        let samples = self.moments(o.sample_dt);
         // A power of ten that would fit with room to spare (and is a whole number of any
         // decimal step).
         let coarser = 10f64.powf((o.sample_dt * (2.0 * needed / memory).max(2.0)).log10().ceil());
@@ -348,8 +346,13 @@ impl RunPlan {
 
     /// Number of sample times, `0, sample_dt, ...` up to `t_end`.
     pub fn sample_count(&self) -> usize {
-        let o = &self.observation;
-        (self.integration.t_end / o.sample_dt * (1.0 + 1e-12)).floor() as usize + 1
+        self.moments(self.observation.sample_dt) as usize
+    }
+
+    /// Number of times `0, interval, ...` up to `t_end` (past rounding noise), in f64: a
+    /// mistyped t_end makes counts beyond usize.
+    fn moments(&self, interval: f64) -> f64 {
+        (self.integration.t_end / interval * (1.0 + 1e-12)).floor() + 1.0
     }
 
     /// The ordered moments to stop at: samples, snapshots, energies and the end, one event
@@ -388,7 +391,7 @@ impl RunPlan {
             .map(|(idx, &t)| Event { snapshot: Some(idx), ..blank(at(t)) })
             .collect();
         snapshots.sort_by(|a, b| a.time.total_cmp(&b.time));
-        let energies = o.energy_dt.map_or(0, |e| (i.t_end / e * (1.0 + 1e-12)).floor() as usize + 1);
+        let energies = o.energy_dt.map_or(0, |e| self.moments(e) as usize);
         let energy_dt = o.energy_dt.unwrap_or(0.0);
         let energies = (0..energies).map(move |k| Event { energy: true, ..blank(at(k as f64 * energy_dt)) });
         let end_step = self.end_step();
