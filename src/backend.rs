@@ -3,13 +3,14 @@
 //! The choice is explained in [`Chosen::notes`], never printed: the caller decides
 //! whether to show it.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::Ordering;
 
 use serde::Serialize;
 
 use crate::error::{Error, Result};
 use crate::gpu::{gpu_supports, AdapterChoice, GpuContext, GpuRun};
 use crate::model::Chain;
+use crate::progress::Watch;
 use crate::real::Precision;
 use crate::simulate::{cpu, ChainRecord, Integration, RunPlan};
 
@@ -133,16 +134,11 @@ impl Backend {
     /// Runs `chains` under `plan`; records in ensemble order. Once `stop` is set the run
     /// ends within a recording interval (CPU) or a dispatch (GPU) with
     /// [`Error::Interrupted`].
-    pub fn run(
-        &self,
-        chains: &[Chain],
-        plan: &RunPlan,
-        stop: Option<&AtomicBool>,
-    ) -> Result<Vec<ChainRecord>> {
+    pub fn run(&self, chains: &[Chain], plan: &RunPlan, watch: Watch<'_>) -> Result<Vec<ChainRecord>> {
         match self {
-            Backend::Cpu => cpu::run_ensemble_until(chains, plan, stop),
+            Backend::Cpu => cpu::run_ensemble_until(chains, plan, watch),
             Backend::Gpu(_, failed) if failed.load(Ordering::SeqCst) => {
-                cpu::run_ensemble_until(chains, plan, stop)
+                cpu::run_ensemble_until(chains, plan, watch)
             }
             Backend::Gpu(ctx, failed) => {
                 // A GPU fault (out of memory, a lost device) is retried once with batches
@@ -152,7 +148,7 @@ impl Backend {
                 for attempt in 0..2 {
                     let mut run = GpuRun::new(ctx);
                     run.max_chains_per_batch = cap;
-                    run.stop = stop;
+                    run.watch = watch;
                     match run.run(chains, plan) {
                         Ok(records) => {
                             log::info!(
@@ -178,7 +174,7 @@ impl Backend {
                         Err(e) => return Err(e),
                     }
                 }
-                cpu::run_ensemble_until(chains, plan, stop)
+                cpu::run_ensemble_until(chains, plan, watch)
             }
         }
     }

@@ -1,5 +1,9 @@
 //! [`Progress`]: how long-running library calls report how far they are, without
-//! printing. The command line shows it as a bar; Python or a test may ignore it.
+//! printing. The command line shows it as a bar; Python or a test may ignore it. The
+//! integrators count how far a unit of work has come in an [`UnderWay`], which the
+//! durable driver reports as [`Progress::part`] while the unit runs.
+
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
 /// Receives progress reports of a long-running call (a durable run, a sweep).
 pub trait Progress: Sync {
@@ -9,6 +13,12 @@ pub trait Progress: Sync {
     fn advance(&self, done: usize, status: &str);
     /// The work is over (finished or stopped).
     fn finish(&self);
+    /// The `items` of the unit of work under way (those of the next
+    /// [`Progress::advance`]) are `share` (0 to 1) done: a report while it runs, such as
+    /// one long chain.
+    fn part(&self, items: usize, share: f64) {
+        let _ = (items, share);
+    }
 }
 
 /// Reports nowhere.
@@ -18,4 +28,69 @@ impl Progress for Silent {
     fn start(&self, _: usize, _: &str) {}
     fn advance(&self, _: usize, _: &str) {}
     fn finish(&self) {}
+}
+
+/// How far the chains of a unit of work under way have come, for a report while it runs
+/// (a long chain is one unit): the integrators add each chain's progress in millionths of
+/// the run's end time as they go, from whichever thread runs it, and
+/// [`UnderWay::share`] reads it from another.
+#[derive(Debug, Default)]
+pub struct UnderWay(AtomicU64);
+
+impl UnderWay {
+    const WHOLE: u64 = 1_000_000;
+
+    /// `chains` chains have each gone from `from` to `to`, as fractions of the end time.
+    pub fn advanced(&self, chains: usize, from: f64, to: f64) {
+        let part = |x: f64| (x.clamp(0.0, 1.0) * Self::WHOLE as f64).round() as u64;
+        self.0.fetch_add(chains as u64 * part(to).saturating_sub(part(from)), Ordering::Relaxed);
+    }
+
+    /// The share done of the runs of `chains` chains, from 0 to 1.
+    pub fn share(&self, chains: usize) -> f64 {
+        let whole = (chains.max(1) as u64 * Self::WHOLE) as f64;
+        (self.0.load(Ordering::Relaxed) as f64 / whole).min(1.0)
+    }
+}
+
+/// What a running ensemble is watched by: a flag that stops it at its next stop to
+/// record, and a count of how far it has come. Either may be absent.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Watch<'a> {
+    pub stop: Option<&'a AtomicBool>,
+    pub under_way: Option<&'a UnderWay>,
+}
+
+impl Watch<'_> {
+    /// Whether the stop flag is set.
+    pub fn stopped(&self) -> bool {
+        self.stop.is_some_and(|s| s.load(Ordering::Relaxed))
+    }
+
+    /// [`UnderWay::advanced`], where there is a count.
+    pub fn advanced(&self, chains: usize, from: f64, to: f64) {
+        if let Some(u) = self.under_way {
+            u.advanced(chains, from, to);
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn under_way_counts_each_chains_share_of_its_end_time() {
+        let u = UnderWay::default();
+        assert_eq!(u.share(2), 0.0);
+        u.advanced(2, 0.0, 0.25);
+        assert_eq!(u.share(2), 0.25);
+        // One chain's steps past its end, by rounding, count as its end.
+        u.advanced(1, 0.25, 1.0 + 1e-9);
+        assert_eq!(u.share(2), 0.625);
+        u.advanced(1, 0.25, 1.0 - 1e-9);
+        assert_eq!(u.share(2), 1.0);
+        u.advanced(2, 0.0, 1.0);
+        assert_eq!(u.share(2), 1.0, "never past the whole");
+    }
 }

@@ -7,6 +7,7 @@ use common::*;
 use gchain::gpu::GpuRun;
 use gchain::integrate::Method;
 use gchain::model::{Bottom, Chain, ChainSpec, Forces, Impurities};
+use gchain::progress::UnderWay;
 use gchain::simulate::{cpu, ChainRecord, RunPlan};
 use gchain::Precision;
 
@@ -307,8 +308,11 @@ fn heterogeneous_ensemble_chains_each_equal_their_single_chain_cpu_run() {
     let chains = cpu::prepare(&specs, &plan).unwrap();
     let mut run = GpuRun::new(&ctx);
     run.max_chains_per_batch = Some(12);
+    let under_way = UnderWay::default();
+    run.watch.under_way = Some(&under_way);
     let records = run.run(&chains, &plan).unwrap();
     assert!(run.timings.batches >= 5, "expected several batches, got {}", run.timings.batches);
+    assert_eq!(under_way.share(chains.len()), 1.0, "every chain of every batch counted to its end");
     // Within each kernel's group of chains, batches are as equal as they can be: the
     // groups of 16 chains run as 8 + 8, not 12 + 4.
     for (key, _) in &run.batches {

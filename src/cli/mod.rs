@@ -70,34 +70,60 @@ pub fn resume_hint() -> String {
     args.join(" ")
 }
 
-/// A progress bar on stderr, shown when stderr is a terminal and not `--quiet`.
-pub struct Bar(indicatif::ProgressBar);
+/// A progress bar on stderr, shown when stderr is a terminal and not `--quiet`. It counts
+/// in thousandths of an item, so that a unit of work under way (one long chain) moves it
+/// and gives it an ETA; the items finished are counted apart, and shown.
+pub struct Bar {
+    bar: indicatif::ProgressBar,
+    finished: std::sync::atomic::AtomicU64,
+}
+
+/// The parts of an item the bar counts in.
+const PARTS: u64 = 1000;
 
 impl Bar {
     pub fn new(quiet: bool) -> Bar {
         let shown = !quiet && std::io::stderr().is_terminal();
-        Bar(if shown { indicatif::ProgressBar::new(0) } else { indicatif::ProgressBar::hidden() })
+        let bar = if shown { indicatif::ProgressBar::new(0) } else { indicatif::ProgressBar::hidden() };
+        Bar { bar, finished: Default::default() }
     }
 }
 
 impl gchain::progress::Progress for Bar {
     fn start(&self, total: usize, unit: &str) {
-        self.0.set_length(total as u64);
-        self.0.set_style(
+        self.bar.set_length(total as u64 * PARTS);
+        let whole = |f: fn(&indicatif::ProgressState) -> u64| {
+            move |s: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
+                let _ = write!(w, "{}", f(s) / PARTS);
+            }
+        };
+        self.bar.set_style(
             indicatif::ProgressStyle::with_template(&format!(
-                "{{bar:40}} {{pos}}/{{len}} {unit}, {{msg}} [{{elapsed}} elapsed, eta {{eta}}]"
+                "{{bar:40}} {{done}}/{{total}} {unit}, {{msg}} [{{elapsed}} elapsed, eta {{eta}}]"
             ))
-            .expect("the progress template is valid"),
+            .expect("the progress template is valid")
+            .with_key("done", whole(|s| s.pos()))
+            .with_key("total", whole(|s| s.len().unwrap_or(0))),
         );
     }
 
     fn advance(&self, done: usize, status: &str) {
-        self.0.inc(done as u64);
-        self.0.set_message(status.to_string());
+        let finished =
+            self.finished.fetch_add(done as u64, std::sync::atomic::Ordering::Relaxed) + done as u64;
+        self.bar.set_position(finished * PARTS);
+        self.bar.set_message(status.to_string());
+    }
+
+    fn part(&self, items: usize, share: f64) {
+        let finished = self.finished.load(std::sync::atomic::Ordering::Relaxed);
+        self.bar.set_position(finished * PARTS + (share * (items as u64 * PARTS) as f64) as u64);
+        if self.bar.message().is_empty() {
+            self.bar.set_message("under way");
+        }
     }
 
     fn finish(&self) {
-        self.0.finish_and_clear();
+        self.bar.finish_and_clear();
     }
 }
 

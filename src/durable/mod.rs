@@ -26,7 +26,7 @@ use sha2::{Digest, Sha256};
 
 use crate::error::{Error, Result};
 use crate::io::write_atomically;
-use crate::progress::Progress;
+use crate::progress::{Progress, UnderWay};
 
 /// SHA-256 of `bytes`, hex.
 pub fn hash_hex(bytes: &[u8]) -> String {
@@ -439,14 +439,16 @@ impl Durable<'_> {
     /// The one durable loop. Opens the folder for `job`, keeps the finished items whose
     /// hash (`hash(index)`) still matches, splits the pending items of the shard into
     /// units of work (`units`), runs each through `work`, appends what it finished to
-    /// the log (synced) and hands every finished item so far to `checkpoint`.
+    /// the log (synced) and hands every finished item so far to `checkpoint`. While a
+    /// unit runs, how far `work` has counted it in the [`UnderWay`] it is handed goes to
+    /// [`Progress::part`].
     pub fn drive<R: Serialize + DeserializeOwned>(
         &self,
         job: &Job,
         unit: &str,
         hash: impl Fn(usize) -> String,
         units: impl FnOnce(&[usize]) -> Vec<Vec<usize>>,
-        mut work: impl FnMut(&[usize]) -> Result<Done<R>>,
+        mut work: impl FnMut(&[usize], &UnderWay) -> Result<Done<R>>,
         mut checkpoint: impl FnMut(&BTreeMap<usize, R>) -> Result<()>,
     ) -> Result<Finished<R>> {
         let manifest = Manifest::new(job.kind, job.config, self.shard, job.items);
@@ -471,7 +473,8 @@ impl Durable<'_> {
                 interrupted = true;
                 break;
             }
-            let done = work(&batch)?;
+            let under_way = UnderWay::default();
+            let done = self.reporting(&under_way, batch.len(), || work(&batch, &under_way))?;
             grain_steps += done.grain_steps;
             let lines: Vec<Line<&R>> = done
                 .items
@@ -496,5 +499,89 @@ impl Durable<'_> {
             interrupted,
             manifest: folder.manifest,
         })
+    }
+
+    /// Runs `work`, the unit of work of `items` items, and meanwhile reports the share of
+    /// it done that `under_way` counts, every quarter of a second (a unit of a few
+    /// milliseconds never reports); the unit's end wakes the reporter, so that the next
+    /// unit does not wait for it.
+    fn reporting<T>(&self, under_way: &UnderWay, items: usize, work: impl FnOnce() -> T) -> T {
+        let progress = self.progress;
+        let finished = AtomicBool::new(false);
+        std::thread::scope(|s| {
+            let reporter = s.spawn(|| loop {
+                std::thread::park_timeout(std::time::Duration::from_millis(250));
+                if finished.load(Ordering::Acquire) {
+                    break;
+                }
+                let share = under_way.share(items);
+                if share > 0.0 {
+                    progress.part(items, share);
+                }
+            });
+            let out = work();
+            finished.store(true, Ordering::Release);
+            reporter.thread().unpark();
+            out
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::sync::Mutex;
+
+    /// The reports of a unit of work under way, as they came.
+    #[derive(Default)]
+    struct Parts(Mutex<Vec<(usize, f64)>>);
+
+    impl Progress for Parts {
+        fn start(&self, _: usize, _: &str) {}
+        fn advance(&self, _: usize, _: &str) {}
+        fn finish(&self) {}
+        fn part(&self, items: usize, share: f64) {
+            self.0.lock().unwrap().push((items, share));
+        }
+    }
+
+    #[test]
+    fn a_unit_of_work_reports_its_share_done_while_it_runs() {
+        let dir = tempfile::tempdir().unwrap();
+        let parts = Parts::default();
+        let durable = Durable {
+            dir: dir.path().to_path_buf(),
+            resume: false,
+            shard: Shard::WHOLE,
+            stop: None,
+            progress: &parts,
+            format: crate::io::Format::Csv,
+        };
+        let job = Job { kind: "run", config_file: "run.toml", config: "x = 1\n", items: 2 };
+        let started = Instant::now();
+        let finished = durable
+            .drive(
+                &job,
+                "chains",
+                |i| i.to_string(),
+                |todo| vec![todo.to_vec()],
+                |unit, under_way| {
+                    // Both chains a quarter further every 0.2 s, 0.8 s in all.
+                    for quarter in 0..4 {
+                        std::thread::sleep(std::time::Duration::from_millis(200));
+                        under_way.advanced(unit.len(), quarter as f64 / 4.0, (quarter + 1) as f64 / 4.0);
+                    }
+                    Ok(Done { items: unit.iter().map(|&i| (i, i as u64)).collect(), grain_steps: 0.0 })
+                },
+                |_| Ok(()),
+            )
+            .unwrap();
+        assert_eq!(finished.items.len(), 2);
+        let parts = parts.0.into_inner().unwrap();
+        assert!(!parts.is_empty(), "a unit of 0.8 s reports while it runs");
+        assert!(parts.iter().all(|&(items, share)| items == 2 && share > 0.0 && share <= 1.0), "{parts:?}");
+        assert!(parts.windows(2).all(|w| w[0].1 <= w[1].1), "{parts:?}");
+        // The reporter, woken at the unit's end, holds nothing up.
+        assert!(started.elapsed().as_secs_f64() < 1.5, "{:?}", started.elapsed());
     }
 }

@@ -57,8 +57,8 @@ impl DurableRun<'_> {
             "chains",
             hash,
             |todo| todo.chunks(self.batch.max(1)).map(<[usize]>::to_vec).collect(),
-            |batch| {
-                let records = ensemble.run_batch(backend, chains, batch)?;
+            |batch, under_way| {
+                let records = ensemble.run_batch(backend, chains, batch, Some(under_way))?;
                 let grain_steps =
                     records.iter().map(|r| r.stats.steps as f64 * chains[r.chain].grains() as f64).sum();
                 Ok(Done { items: records.into_iter().map(|r| (r.chain, r)).collect(), grain_steps })

@@ -17,6 +17,7 @@ use crate::backend::{Backend, BackendChoice, BackendInfo, Chosen};
 use crate::error::Result;
 use crate::integrate::Method;
 use crate::model::{Chain, ChainSpec};
+use crate::progress::{UnderWay, Watch};
 use crate::real::Precision;
 use crate::simulate::verify::{pick_chains, verify_chain, Verification};
 use crate::simulate::{cpu, ChainRecord, RunPlan};
@@ -152,7 +153,7 @@ impl Ensemble {
         self.plan.validate_memory(chains.iter().map(Chain::grains))?;
         let start = Instant::now();
         let all: Vec<usize> = (0..chains.len()).collect();
-        let records = self.run_batch(backend, chains, &all)?;
+        let records = self.run_batch(backend, chains, &all, None)?;
         let wall = start.elapsed().as_secs_f64();
         let verification = self.verification(chains, &records);
         let mut results = self.results(records, backend.info(&self.plan.integration), wall);
@@ -160,16 +161,18 @@ impl Ensemble {
         Ok(results)
     }
 
-    /// Runs the chains `indices` (of the prepared `chains`) on `backend`; each record
-    /// carries its ensemble index.
+    /// Runs the chains `indices` (of the prepared `chains`) on `backend`, counting how far
+    /// they have come in `under_way`; each record carries its ensemble index.
     pub fn run_batch(
         &self,
         backend: &Backend,
         chains: &[Chain],
         indices: &[usize],
+        under_way: Option<&UnderWay>,
     ) -> Result<Vec<ChainRecord>> {
         let batch: Vec<Chain> = indices.iter().map(|&i| chains[i].clone()).collect();
-        let mut records = backend.run(&batch, &self.plan, self.stop.as_deref())?;
+        let watch = Watch { stop: self.stop.as_deref(), under_way };
+        let mut records = backend.run(&batch, &self.plan, watch)?;
         for (record, &i) in records.iter_mut().zip(indices) {
             record.chain = i;
         }

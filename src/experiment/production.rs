@@ -62,7 +62,8 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
         "points",
         |i| point_hash(sweep, &setups[i]),
         |todo| sweep.groups(&setups, todo),
-        |group| {
+        // The points of a group run through the sweep's own passes, which count nothing.
+        |group, _| {
             // Made here, once the durable folder is open (and checked, and not refused):
             // before it, an --out that is a file failed as `series: Not a directory`.
             std::fs::create_dir_all(&series_dir).map_err(|e| crate::Error::io(&series_dir, e))?;

@@ -9,7 +9,6 @@
 //! dispatch runs (a ring of two readback slots, so the device does not wait for the
 //! host), and the whole state only at snapshot and energy times.
 
-use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
 use bytemuck::{Pod, Zeroable};
@@ -19,6 +18,7 @@ use crate::gpu::context::{GpuContext, Kernel, KernelTimer};
 use crate::gpu::shaders::{edge_values, halo_workgroup_bytes, KernelKey};
 use crate::integrate::Method;
 use crate::model::{Chain, ContactLaw, Forces, Signal, SmallStrain};
+use crate::progress::Watch;
 use crate::real::{Precision, Real};
 use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{recorded_energy, ChainRecord, Failure};
@@ -208,8 +208,9 @@ pub struct GpuRun<'a> {
     pub timings: GpuTimings,
     /// The kernel and the number of chains of each batch run so far.
     pub batches: Vec<(KernelKey, usize)>,
-    /// Checked between dispatches: once set, the run ends with [`Error::Interrupted`].
-    pub stop: Option<&'a AtomicBool>,
+    /// Its stop flag is checked between dispatches (once set, the run ends with
+    /// [`Error::Interrupted`]); each dispatch counts its steps in it.
+    pub watch: Watch<'a>,
 }
 
 /// Most grains a thread keeps in registers; longer chains use the global-memory kernels.
@@ -294,7 +295,7 @@ impl<'a> GpuRun<'a> {
             workgroup_halo: false,
             timings: GpuTimings::default(),
             batches: Vec::new(),
-            stop: None,
+            watch: Watch::default(),
         }
     }
 
@@ -534,7 +535,7 @@ impl<'a> GpuRun<'a> {
         let mut in_flight: Option<InFlight> = None;
         for event in stops {
             while step < event.step {
-                if self.stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+                if self.watch.stopped() {
                     return Err(Error::Interrupted);
                 }
                 let steps = (event.step - step).min(self.steps_per_dispatch(plan));
@@ -559,6 +560,8 @@ impl<'a> GpuRun<'a> {
                         &mut failed_at,
                     )?;
                 }
+                let end = plan.end_step() as f64;
+                self.watch.advanced(chains.len(), step as f64 / end, (step + steps) as f64 / end);
                 step += steps;
             }
             if let Some(done) = in_flight.take() {

@@ -1,14 +1,13 @@
 //! The native CPU driver: integrates each chain of an ensemble on its own, in parallel
 //! across cores (rayon), stopping at the plan's events to record.
 
-use std::sync::atomic::{AtomicBool, Ordering};
-
 use rayon::prelude::*;
 
 use crate::error::{Error, Result};
 use crate::integrate::bulirsch_stoer::BsFailure;
 use crate::integrate::{BulirschStoer, FixedStep, Method, Rk4, State, Verlet};
 use crate::model::{Chain, ChainSpec, Forces};
+use crate::progress::Watch;
 use crate::real::Real;
 use crate::simulate::plan::{Event, RunPlan};
 use crate::simulate::record::{recorded_energy, ChainRecord, Failure};
@@ -28,20 +27,18 @@ pub fn prepare(specs: &[ChainSpec], plan: &RunPlan) -> Result<Vec<Chain>> {
 
 /// Runs every chain on the CPU, in parallel; records come back in ensemble order.
 pub fn run_ensemble(chains: &[Chain], plan: &RunPlan) -> Vec<ChainRecord> {
-    run_ensemble_until(chains, plan, None).expect("a run without a stop flag is never interrupted")
+    run_ensemble_until(chains, plan, Watch::default())
+        .expect("a run without a stop flag is never interrupted")
 }
 
-/// [`run_ensemble`], stopping every chain at its next recording event once `stop` is
-/// set (then [`Error::Interrupted`]).
-pub fn run_ensemble_until(
-    chains: &[Chain],
-    plan: &RunPlan,
-    stop: Option<&AtomicBool>,
-) -> Result<Vec<ChainRecord>> {
+/// [`run_ensemble`], stopping every chain at its next recording event once the watch's
+/// stop flag is set (then [`Error::Interrupted`]), and counting how far the chains have
+/// come in its [`crate::progress::UnderWay`].
+pub fn run_ensemble_until(chains: &[Chain], plan: &RunPlan, watch: Watch<'_>) -> Result<Vec<ChainRecord>> {
     let records: Option<Vec<ChainRecord>> = chains
         .par_iter()
         .enumerate()
-        .map(|(i, chain)| crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, i, stop)))
+        .map(|(i, chain)| crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, i, watch)))
         .collect();
     records.ok_or(Error::Interrupted)
 }
@@ -75,7 +72,7 @@ fn record_event<T: Real>(
 
 /// Runs one chain in the plan's precision.
 pub fn run_chain(chain: &Chain, plan: &RunPlan, index: usize) -> ChainRecord {
-    crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, index, None))
+    crate::with_real!(plan.integration.precision, T => run_chain_in::<T>(chain, plan, index, Watch::default()))
         .expect("a run without a stop flag is never interrupted")
 }
 
@@ -105,12 +102,13 @@ pub fn forces_taken(method: Method, precision: crate::real::Precision, asked: Fo
     }
 }
 
-/// Runs one chain in precision `T`; `None` if `stop` was set before it finished.
+/// Runs one chain in precision `T`; `None` if the watch's stop flag was set before it
+/// finished. Each stop to record counts the chain's progress in the watch.
 pub fn run_chain_in<T: Real>(
     chain: &Chain,
     plan: &RunPlan,
     index: usize,
-    stop: Option<&AtomicBool>,
+    watch: Watch<'_>,
 ) -> Option<ChainRecord> {
     let integration = &plan.integration;
     let constants =
@@ -128,8 +126,11 @@ pub fn run_chain_in<T: Real>(
     };
     let mut record = ChainRecord::new(index, &plan.observation.probes);
     let (mut step, mut time) = (0u64, 0.0f64);
+    // Counted every thousandth of the way (and at the end): an atomic shared by the
+    // threads at every sample of a short chain would cost it a few percent.
+    let (t_end, mut counted) = (integration.t_end, 0.0);
     for event in plan.events() {
-        if stop.is_some_and(|s| s.load(Ordering::Relaxed)) {
+        if watch.stopped() {
             return None;
         }
         let outcome = match &mut stepper {
@@ -159,10 +160,42 @@ pub fn run_chain_in<T: Real>(
             break;
         }
         record_event(&mut record, chain, &state, &event, time, plan);
+        if time / t_end >= counted + 1e-3 {
+            watch.advanced(1, counted, time / t_end);
+            counted = time / t_end;
+        }
     }
+    watch.advanced(1, counted, time / t_end);
     record.stats = match &stepper {
         Stepper::Fixed(s) => s.stats(),
         Stepper::Adaptive(bs) => bs.stats(),
     };
     Some(record)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::progress::UnderWay;
+
+    #[test]
+    fn a_finished_run_has_counted_each_chain_to_its_end_and_a_stopped_one_ends_at_once() {
+        let specs = vec![ChainSpec { grains: 40, ..ChainSpec::default_small() }; 3];
+        for method in [Method::Verlet, Method::Bs] {
+            let mut plan = RunPlan::default();
+            plan.integration.method = method;
+            plan.integration.t_end = 0.5;
+            plan.observation.probes = vec![10];
+            let chains = prepare(&specs, &plan).unwrap();
+            let under_way = UnderWay::default();
+            let watch = Watch { stop: None, under_way: Some(&under_way) };
+            run_ensemble_until(&chains, &plan, watch).unwrap();
+            assert_eq!(under_way.share(chains.len()), 1.0, "{method:?}");
+            let stop = std::sync::atomic::AtomicBool::new(true);
+            let stopped = UnderWay::default();
+            let watch = Watch { stop: Some(&stop), under_way: Some(&stopped) };
+            assert!(matches!(run_ensemble_until(&chains, &plan, watch), Err(Error::Interrupted)));
+            assert_eq!(stopped.share(chains.len()), 0.0, "{method:?}: stopped before its first stop");
+        }
+    }
 }
