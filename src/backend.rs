@@ -131,9 +131,10 @@ impl Backend {
         }
     }
 
-    /// Runs `chains` under `plan`; records in ensemble order. Once `stop` is set the run
-    /// ends within a recording interval (CPU) or a dispatch (GPU) with
-    /// [`Error::Interrupted`].
+    /// Runs `chains` under `plan`; records in ensemble order. Once the watch's stop flag is
+    /// set the run ends within a recording interval (CPU) or a dispatch (GPU) with
+    /// [`Error::Interrupted`]; meanwhile it counts how far the chains have come in the
+    /// watch (a GPU fault's retry counts its chains again, up to the whole).
     pub fn run(&self, chains: &[Chain], plan: &RunPlan, watch: Watch<'_>) -> Result<Vec<ChainRecord>> {
         match self {
             Backend::Cpu => cpu::run_ensemble_until(chains, plan, watch),

@@ -533,6 +533,7 @@ impl<'a> GpuRun<'a> {
         });
         // The host reads a dispatch's results while the next one runs.
         let mut in_flight: Option<InFlight> = None;
+        let end = plan.end_step() as f64;
         for event in stops {
             while step < event.step {
                 if self.watch.stopped() {
@@ -560,7 +561,6 @@ impl<'a> GpuRun<'a> {
                         &mut failed_at,
                     )?;
                 }
-                let end = plan.end_step() as f64;
                 self.watch.advanced(chains.len(), step as f64 / end, (step + steps) as f64 / end);
                 step += steps;
             }
