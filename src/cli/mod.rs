@@ -91,6 +91,10 @@ impl Bar {
 
 impl gchain::progress::Progress for Bar {
     fn start(&self, total: usize, unit: &str) {
+        // From nothing at each start: `locate` starts the bar again for each round of
+        // candidates, after finishing the one before.
+        self.finished.store(0, std::sync::atomic::Ordering::Relaxed);
+        self.bar.reset();
         self.bar.set_length(total as u64 * PARTS);
         let whole = |f: fn(&indicatif::ProgressState) -> u64| {
             move |s: &indicatif::ProgressState, w: &mut dyn std::fmt::Write| {
