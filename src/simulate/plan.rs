@@ -391,9 +391,9 @@ impl RunPlan {
             .map(|(idx, &t)| Event { snapshot: Some(idx), ..blank(at(t)) })
             .collect();
         snapshots.sort_by(|a, b| a.time.total_cmp(&b.time));
-        let energies = o.energy_dt.map_or(0, |e| self.moments(e) as usize);
-        let energy_dt = o.energy_dt.unwrap_or(0.0);
-        let energies = (0..energies).map(move |k| Event { energy: true, ..blank(at(k as f64 * energy_dt)) });
+        let energies = o.energy_dt.into_iter().flat_map(move |e| {
+            (0..self.moments(e) as usize).map(move |k| Event { energy: true, ..blank(at(k as f64 * e)) })
+        });
         let end_step = self.end_step();
         let end = blank(if fixed { (end_step, end_step as f64 * dt) } else { (0, i.t_end) });
         // In the order a stable sort by time keeps the events of one time in.
