@@ -22,9 +22,10 @@ import json
 import os
 import warnings
 from dataclasses import dataclass, field
-from typing import Any, Dict, Iterable, List, Optional, Sequence, Tuple, Union
+from typing import Any, Callable, Dict, Iterable, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
+import numpy.typing as npt
 
 from . import _gchain
 from ._gchain import GpuError
@@ -32,12 +33,12 @@ from ._gchain import GpuError
 __version__ = _gchain.__version__
 __all__ = ["run", "scatter", "fit", "locate", "info", "bench", "Result", "Table", "Located", "GpuError", "__version__"]
 
-Axis = Union[float, int, Sequence[float], np.ndarray]
+Axis = Union[float, int, Sequence[float], npt.NDArray[Any]]
 
 _SCATTER_COLUMNS, _FIT_COLUMNS = _gchain.table_columns()
 
 
-def _values(name: str, value: Axis) -> np.ndarray:
+def _values(name: str, value: Axis) -> npt.NDArray[Any]:
     if isinstance(value, (str, bytes)) or value is None:
         raise ValueError(f"invalid {name}: {value!r}; give a number or a list of numbers")
     a = np.atleast_1d(np.asarray(value))
@@ -113,15 +114,15 @@ class Result:
         notes: what the choice of backend means (why ``auto`` used the CPU, ...).
     """
 
-    t: np.ndarray
-    v: np.ndarray
-    psi: np.ndarray
-    probes: np.ndarray
-    samples: np.ndarray
+    t: npt.NDArray[np.float64]
+    v: npt.NDArray[np.floating[Any]]
+    psi: npt.NDArray[np.floating[Any]]
+    probes: npt.NDArray[np.uint64]
+    samples: npt.NDArray[np.uint64]
     chains: Dict[str, Any]
-    energy: Dict[str, np.ndarray]
-    snapshots: Dict[str, np.ndarray]
-    verification: Dict[str, np.ndarray]
+    energy: Dict[str, npt.NDArray[Any]]
+    snapshots: Dict[str, npt.NDArray[Any]]
+    verification: Dict[str, npt.NDArray[Any]]
     info: Dict[str, Any]
     notes: List[str] = field(default_factory=list)
 
@@ -135,9 +136,13 @@ class Result:
         """Whether every verified chain passed (True when none was verified)."""
         return bool(np.all(self.verification["pass"]))
 
-    def probes_long(self) -> Dict[str, np.ndarray]:
+    def probes_long(self) -> Dict[str, npt.NDArray[Any]]:
         """probes.csv's columns (``chain``, ``grain``, ``t``, ``v``, ``psi``), long format."""
-        chain, grain, t, v, psi = [], [], [], [], []
+        chain: List[npt.NDArray[Any]] = []
+        grain: List[npt.NDArray[Any]] = []
+        t: List[npt.NDArray[Any]] = []
+        v: List[npt.NDArray[Any]] = []
+        psi: List[npt.NDArray[Any]] = []
         for c in range(self.v.shape[0]):
             n = int(self.samples[c])
             for p, g in enumerate(self.probes):
@@ -146,7 +151,10 @@ class Result:
                 t.append(self.t[:n])
                 v.append(self.v[c, p, :n])
                 psi.append(self.psi[c, p, :n])
-        cat = lambda xs, dtype: np.concatenate(xs) if xs else np.empty(0, dtype)  # noqa: E731
+
+        def cat(xs: List[npt.NDArray[Any]], dtype: Any) -> npt.NDArray[Any]:
+            return np.concatenate(xs) if xs else np.empty(0, dtype)
+
         return {
             "chain": cat(chain, np.int64),
             "grain": cat(grain, np.uint64),
@@ -155,12 +163,12 @@ class Result:
             "psi": cat(psi, self.psi.dtype),
         }
 
-    def to_pandas(self, table: str = "probes"):
+    def to_pandas(self, table: str = "probes") -> Any:
         """One table as a pandas DataFrame: "probes" (long format, as probes.csv),
         "chains", "energy", "snapshots" or "verification". Needs pandas."""
         import pandas as pd
 
-        tables = {
+        tables: Dict[str, Callable[[], Dict[str, Any]]] = {
             "probes": self.probes_long,
             "chains": lambda: self.chains,
             "energy": lambda: self.energy,
@@ -176,7 +184,7 @@ class Table:
     """A table of named columns (scatter.csv's or fit.csv's): ``t["r22"]`` is a numpy
     array (NaN where a value was not measured), ``t.columns`` the names in file order."""
 
-    def __init__(self, columns: Dict[str, Any], native: Any = None):
+    def __init__(self, columns: Dict[str, Any], native: Optional[_gchain.NativeTable] = None) -> None:
         self._columns = columns
         self._native = native
 
@@ -184,26 +192,28 @@ class Table:
     def columns(self) -> List[str]:
         return list(self._columns)
 
-    def __getitem__(self, name: str):
+    def __getitem__(self, name: str) -> Any:
         if name not in self._columns:
             raise KeyError(f"{name!r}; the columns are {', '.join(self._columns)}")
         return self._columns[name]
 
     def __len__(self) -> int:
-        first = next(iter(self._columns.values()), [])
+        first: Any = next(iter(self._columns.values()), [])
         return len(first)
 
     def __repr__(self) -> str:
         return f"<gchain.Table: {len(self)} rows, columns {', '.join(self._columns)}>"
 
-    def series(self, point: int):
+    def series(
+        self, point: int
+    ) -> Tuple[npt.NDArray[np.float64], npt.NDArray[np.float64], Optional[npt.NDArray[np.float64]]]:
         """The probe series behind row ``point`` of a sweep: ``(t, v, v_twin)``, with
         ``v_twin`` None for the raw separation."""
         if self._native is None:
             raise ValueError("invalid point: this table holds no series")
         return self._native.series(point)
 
-    def to_pandas(self):
+    def to_pandas(self) -> Any:
         """The table as a pandas DataFrame. Needs pandas."""
         import pandas as pd
 
@@ -475,9 +485,9 @@ class Located:
     noise_fit: float
     quiet_until: float
     samples: int
-    candidates: Dict[str, np.ndarray]
-    best_fit: np.ndarray
-    clean_fit: np.ndarray
+    candidates: Dict[str, npt.NDArray[Any]]
+    best_fit: npt.NDArray[np.float64]
+    clean_fit: npt.NDArray[np.float64]
 
 
 def locate(
@@ -565,7 +575,8 @@ def info() -> List[Dict[str, Any]]:
     """The adapters wgpu sees, as ``gchain info`` lists them: name, description,
     hardware (used by ``backend="auto"``), small_strain_kernels (whether
     ``forces="auto"`` takes them there), shader_f64, subgroup sizes and limits."""
-    return json.loads(_gchain.info())
+    adapters: List[Dict[str, Any]] = json.loads(_gchain.info())
+    return adapters
 
 
 def bench(
@@ -593,7 +604,7 @@ def bench(
     }
     rows = json.loads(_gchain.bench(kw))
     names = list(rows[0]) if rows else []
-    columns = {}
+    columns: Dict[str, Any] = {}
     for name in names:
         values = [r[name] for r in rows]
         if all(isinstance(x, str) for x in values):

@@ -391,19 +391,19 @@ def test_a_driven_damped_chain_runs_on_the_gpu_as_on_the_cpu():
     assert np.max(np.abs(np.asarray(gpu.energy["work"]) - work)) < 1e-12 * work[-1]
 
 
-def test_the_shipped_stubs_declare_each_function_with_the_modules_parameters():
-    import ast
-    import inspect
+def test_the_package_type_checks_strictly_with_its_annotations_and_the_native_stubs():
+    # The settings of python/pyproject.toml ([tool.mypy]: strict), on the package's source.
+    python_dir = Path(__file__).resolve().parents[1]
+    done = subprocess.run(
+        [sys.executable, "-m", "mypy", "-p", "gchain"], cwd=python_dir, capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
 
-    stub = ast.parse(Path(gchain.__file__).with_suffix(".pyi").read_text())
-    declared = {n.name: n for n in stub.body if isinstance(n, ast.FunctionDef)}
-    public = [
-        name
-        for name, f in vars(gchain).items()
-        if inspect.isfunction(f) and not name.startswith("_") and f.__module__ == "gchain"
-    ]
-    assert public and set(public) <= set(declared), set(public) - set(declared)
-    for name in public:
-        a = declared[name].args
-        in_stub = [p.arg for p in a.posonlyargs + a.args + a.kwonlyargs]
-        assert in_stub == list(inspect.signature(getattr(gchain, name)).parameters), name
+
+def test_the_native_stubs_match_the_built_module():
+    # stubtest imports the installed module and compares every name, parameter and class
+    # flag with gchain/_gchain.pyi as installed beside it.
+    done = subprocess.run(
+        [sys.executable, "-m", "mypy.stubtest", "gchain._gchain"], capture_output=True, text=True
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
