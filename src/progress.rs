@@ -34,8 +34,17 @@ impl Progress for Silent {
 /// (a long chain is one unit): the integrators add each chain's progress in millionths of
 /// the run's end time as they go, from whichever thread runs it, and
 /// [`UnderWay::share`] reads it from another.
-#[derive(Debug, Default)]
-pub struct UnderWay(AtomicU64);
+#[derive(Debug)]
+pub struct UnderWay {
+    done: AtomicU64,
+    chains_per_item: AtomicU64,
+}
+
+impl Default for UnderWay {
+    fn default() -> UnderWay {
+        UnderWay { done: AtomicU64::new(0), chains_per_item: AtomicU64::new(1) }
+    }
+}
 
 impl UnderWay {
     const WHOLE: u64 = 1_000_000;
@@ -43,13 +52,19 @@ impl UnderWay {
     /// `chains` chains have each gone from `from` to `to`, as fractions of the end time.
     pub fn advanced(&self, chains: usize, from: f64, to: f64) {
         let part = |x: f64| (x.clamp(0.0, 1.0) * Self::WHOLE as f64).round() as u64;
-        self.0.fetch_add(chains as u64 * part(to).saturating_sub(part(from)), Ordering::Relaxed);
+        self.done.fetch_add(chains as u64 * part(to).saturating_sub(part(from)), Ordering::Relaxed);
     }
 
-    /// The share done of the runs of `chains` chains, from 0 to 1.
-    pub fn share(&self, chains: usize) -> f64 {
-        let whole = (chains.max(1) as u64 * Self::WHOLE) as f64;
-        (self.0.load(Ordering::Relaxed) as f64 / whole).min(1.0)
+    /// Each item of the unit runs as `chains` chains of the same end time (a scatter
+    /// point beside its impurity-free twin: 2); one unless set.
+    pub fn set_chains_per_item(&self, chains: usize) {
+        self.chains_per_item.store(chains.max(1) as u64, Ordering::Relaxed);
+    }
+
+    /// The share done of a unit of `items` items, from 0 to 1.
+    pub fn share(&self, items: usize) -> f64 {
+        let chains = items.max(1) as u64 * self.chains_per_item.load(Ordering::Relaxed);
+        (self.done.load(Ordering::Relaxed) as f64 / (chains * Self::WHOLE) as f64).min(1.0)
     }
 }
 
@@ -92,5 +107,15 @@ mod tests {
         assert_eq!(u.share(2), 1.0);
         u.advanced(2, 0.0, 1.0);
         assert_eq!(u.share(2), 1.0, "never past the whole");
+    }
+
+    #[test]
+    fn under_way_counts_an_item_of_two_chains_done_when_both_are() {
+        let u = UnderWay::default();
+        u.set_chains_per_item(2);
+        u.advanced(2, 0.0, 0.5);
+        assert_eq!(u.share(2), 0.25);
+        u.advanced(3, 0.5, 1.0);
+        assert_eq!(u.share(2), 0.625);
     }
 }

@@ -3,20 +3,25 @@
 mod common;
 
 use std::process::Command;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
+use std::time::{Duration, Instant};
 
 use gchain::backend::Backend;
+use gchain::durable::{Durable, Shard};
 use gchain::experiment::arrival::Arrivals;
 use gchain::experiment::peaks::leading_peak;
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::model::general::Listed;
 use gchain::model::{ChainSpec, Impurities, Profile};
+use gchain::progress::Progress;
 
 #[test]
 fn ratios_are_independent_of_impulse_in_the_linear_regime() {
     let sweep = |v: f64| {
         Sweep { impurity_depth: vec![300, 600], impulse: vec![v], ..Sweep::default() }
-            .run(&Backend::Cpu)
+            .run(&Backend::Cpu, None)
             .unwrap()
     };
     let (a, b, c) = (sweep(0.1), sweep(0.01), sweep(0.001));
@@ -47,7 +52,7 @@ fn paper_fig4_timing_incident_near_2_reflected_within_9_and_10() {
         impulse: vec![15.0],
         ..Sweep::default()
     }
-    .run(&Backend::Cpu)
+    .run(&Backend::Cpu, None)
     .unwrap();
     let r = &out.rows[0];
     println!("{r:?}");
@@ -70,8 +75,8 @@ fn raw_method_flags_overlapping_windows_that_the_twin_method_resolves() {
         impulse: vec![0.1],
         ..Sweep::default()
     };
-    let raw = Sweep { separation: Separation::Raw, ..base.clone() }.run(&Backend::Cpu).unwrap();
-    let twin = base.run(&Backend::Cpu).unwrap();
+    let raw = Sweep { separation: Separation::Raw, ..base.clone() }.run(&Backend::Cpu, None).unwrap();
+    let twin = base.run(&Backend::Cpu, None).unwrap();
     assert_eq!(raw.rows[0].flags, "", "shallow impurities separate cleanly");
     assert!(raw.rows[1].flags.contains("overlap"), "raw at d_imp 1100: {:?}", raw.rows[1]);
     assert_eq!(twin.rows[1].flags, "", "twin at d_imp 1100: {:?}", twin.rows[1]);
@@ -277,4 +282,61 @@ fn scatter_runs_horizontal_chains_of_other_grains_and_refuses_an_unloaded_one() 
     assert_eq!(o.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&o.stderr).contains("invalid precompression"));
     assert!(!out.exists());
+}
+
+/// The reports of the unit of work under way, as they came.
+#[derive(Default)]
+struct Parts(Mutex<Vec<(usize, f64)>>);
+
+impl Progress for Parts {
+    fn start(&self, _: usize, _: &str) {}
+    fn advance(&self, _: usize, _: &str) {}
+    fn finish(&self) {}
+    fn part(&self, items: usize, share: f64) {
+        self.0.lock().unwrap().push((items, share));
+    }
+}
+
+#[test]
+fn a_durable_sweeps_group_reports_its_share_done_while_it_runs_each_point_with_its_twin() {
+    let dir = tempfile::tempdir().unwrap();
+    let parts = Parts::default();
+    let durable = Durable {
+        dir: dir.path().to_path_buf(),
+        resume: false,
+        shard: Shard::WHOLE,
+        stop: None,
+        progress: &parts,
+        format: gchain::io::Format::Csv,
+    };
+    // One point, its chain and twin one group of about 1.5 s on 2 cores.
+    let sweep = Sweep { impurity_depth: vec![10_000], impulse: vec![1.0], ..Sweep::default() };
+    let finished = gchain::experiment::production::run(&sweep, &durable, &Backend::Cpu).unwrap();
+    assert_eq!(finished.items.len(), 1);
+    let parts = parts.0.into_inner().unwrap();
+    println!("{parts:?}");
+    assert!(parts.len() >= 2, "a group of seconds reports while it runs: {parts:?}");
+    assert!(parts.iter().all(|&(items, share)| items == 1 && share > 0.0 && share <= 1.0), "{parts:?}");
+    assert!(parts.windows(2).all(|w| w[0].1 <= w[1].1), "{parts:?}");
+    // Counted as one chain a point, the twin's progress would fill the share by half time.
+    let full = parts.iter().filter(|p| p.1 >= 0.95).count();
+    assert!(full <= 1, "the share is of both chains of the point: {parts:?}");
+}
+
+#[test]
+fn a_sweep_in_memory_ends_soon_once_its_stop_flag_is_set() {
+    // Uninterrupted, this point takes about 6 s on 2 cores.
+    let sweep = Sweep { impurity_depth: vec![20_000], impulse: vec![1.0], ..Sweep::default() };
+    let stop = AtomicBool::new(false);
+    let (result, stopped_for) = std::thread::scope(|s| {
+        s.spawn(|| {
+            std::thread::sleep(Duration::from_millis(300));
+            stop.store(true, Ordering::SeqCst);
+        });
+        let started = Instant::now();
+        let result = sweep.run(&Backend::Cpu, Some(&stop));
+        (result, started.elapsed().as_secs_f64() - 0.3)
+    });
+    assert!(matches!(result, Err(gchain::Error::Interrupted)), "{:?}", result.map(|t| t.rows.len()));
+    assert!(stopped_for < 1.0, "{stopped_for:.2} s from the flag to the end of the sweep");
 }

@@ -472,7 +472,8 @@ fn scatter(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<NativeTable> {
         .map_err(py_err)?;
     let stop = Arc::new(AtomicBool::new(false));
     let backend = chosen.backend;
-    let table = interruptible(py, stop, || sweep.run(&backend))?;
+    let flag = stop.clone();
+    let table = interruptible(py, stop, move || sweep.run(&backend, Some(&flag)))?;
     Ok(NativeTable { table })
 }
 
@@ -595,6 +596,7 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
         }
     }
     let stop = Arc::new(AtomicBool::new(false));
+    let flag = stop.clone();
     let rows: Vec<Measurement> = interruptible(py, stop, move || {
         let ctx = if plan.iter().any(|r| r.0 == "gpu") {
             Some(gchain::gpu::GpuContext::open(gchain::gpu::AdapterChoice::Any, None)?)
@@ -603,6 +605,10 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
         };
         let mut rows = Vec::new();
         for (b, precision, method, chains, grains, steps) in plan {
+            // A measurement is a budget of work that runs to its end (a second or so).
+            if flag.load(Ordering::SeqCst) {
+                return Err(gchain::Error::Interrupted);
+            }
             rows.push(match (b.as_str(), &ctx) {
                 ("gpu", Some(ctx)) => {
                     let tuning = GpuTuning { steps_per_dispatch: 2000, ..GpuTuning::default() };

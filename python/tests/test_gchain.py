@@ -155,11 +155,20 @@ def test_gpu_errors_raise_gpu_error():
             gchain.run(backend="gpu", **SMALL)
 
 
-def test_ctrl_c_raises_keyboard_interrupt_within_a_second_and_leaves_no_thread():
+# Each call runs for many seconds uninterrupted.
+LONG_CALLS = {
+    "run": "gchain.run(grains=20000, impurity_depth=10000, probes=100, t_end=500, backend='cpu')",
+    "scatter": "gchain.scatter(impurity_depth=[20000, 30000], impulse=1.0, backend='cpu')",
+    "bench": "gchain.bench(grains=[1000] * 60, chains=1, precision='f64', method='rk4', budget=5e7)",
+}
+
+
+@pytest.mark.parametrize("call", LONG_CALLS)
+def test_ctrl_c_raises_keyboard_interrupt_within_a_second_and_leaves_no_thread(call):
     code = (
         "import gchain, threading, sys\n"
         "try:\n"
-        "    gchain.run(grains=20000, impurity_depth=10000, probes=100, t_end=500, backend='cpu')\n"
+        f"    {LONG_CALLS[call]}\n"
         "except KeyboardInterrupt:\n"
         "    print('interrupted', threading.active_count(), flush=True)\n"
         "    sys.exit(3)\n"

@@ -138,22 +138,29 @@ impl Ensemble {
     pub fn run(mut self) -> Result<Results> {
         let chains = self.prepare()?;
         let chosen = self.open_backend(&chains)?;
-        let mut results = self.run_prepared(&chosen.backend, &chains)?;
+        let mut results = self.run_prepared(&chosen.backend, &chains, self.own_watch())?;
         results.notes = chosen.notes;
         Ok(results)
     }
 
     /// Like [`Ensemble::run`], on a backend already open.
     pub fn run_on(&self, backend: &Backend) -> Result<Results> {
-        let chains = self.prepare()?;
-        self.run_prepared(backend, &chains)
+        self.run_watched(backend, self.own_watch())
     }
 
-    fn run_prepared(&self, backend: &Backend, chains: &[Chain]) -> Result<Results> {
+    /// Like [`Ensemble::run_on`], watched by `watch` (its stop flag and its count) in place
+    /// of the ensemble's own stop flag: how a loop that runs ensembles one after another
+    /// (a sweep's groups) passes on its own.
+    pub fn run_watched(&self, backend: &Backend, watch: Watch<'_>) -> Result<Results> {
+        let chains = self.prepare()?;
+        self.run_prepared(backend, &chains, watch)
+    }
+
+    fn run_prepared(&self, backend: &Backend, chains: &[Chain], watch: Watch<'_>) -> Result<Results> {
         self.plan.validate_memory(chains.iter().map(Chain::grains))?;
         let start = Instant::now();
         let all: Vec<usize> = (0..chains.len()).collect();
-        let records = self.run_batch(backend, chains, &all, None)?;
+        let records = self.run_chains(backend, chains, &all, watch)?;
         let wall = start.elapsed().as_secs_f64();
         let verification = self.verification(chains, &records);
         let mut results = self.results(records, backend.info(&self.plan.integration), wall);
@@ -170,8 +177,22 @@ impl Ensemble {
         indices: &[usize],
         under_way: Option<&UnderWay>,
     ) -> Result<Vec<ChainRecord>> {
+        self.run_chains(backend, chains, indices, Watch { under_way, ..self.own_watch() })
+    }
+
+    /// What a run of the ensemble's own is watched by: its stop flag.
+    fn own_watch(&self) -> Watch<'_> {
+        Watch { stop: self.stop.as_deref(), under_way: None }
+    }
+
+    fn run_chains(
+        &self,
+        backend: &Backend,
+        chains: &[Chain],
+        indices: &[usize],
+        watch: Watch<'_>,
+    ) -> Result<Vec<ChainRecord>> {
         let batch: Vec<Chain> = indices.iter().map(|&i| chains[i].clone()).collect();
-        let watch = Watch { stop: self.stop.as_deref(), under_way };
         let mut records = backend.run(&batch, &self.plan, watch)?;
         for (record, &i) in records.iter_mut().zip(indices) {
             record.chain = i;

@@ -18,6 +18,7 @@ use crate::error::Result;
 use crate::experiment::files::{write_point_series, write_scatter};
 use crate::experiment::scatter::{ScatterRow, ScatterSetup, Separation};
 use crate::experiment::sweep::{ResolvedConfig, Sweep};
+use crate::progress::Watch;
 use crate::real::Precision;
 
 /// A sweep folder's `run.json`.
@@ -62,14 +63,16 @@ pub fn run(sweep: &Sweep, durable: &Durable, backend: &Backend) -> Result<Finish
         "points",
         |i| point_hash(sweep, &setups[i]),
         |todo| sweep.groups(&setups, todo),
-        // The points of a group run through the sweep's own passes, which count nothing.
-        |group, _| {
+        // The group in flight runs to its end once the durable stop flag is set (it is
+        // checked between groups), counted as it goes.
+        |group, under_way| {
             // Made here, once the durable folder is open (and checked, and not refused):
             // before it, an --out that is a file failed as `series: Not a directory`.
             std::fs::create_dir_all(&series_dir).map_err(|e| crate::Error::io(&series_dir, e))?;
             let mut items = Vec::new();
             let mut grain_steps = 0.0;
-            for (i, row, series) in sweep.run_group(backend, &setups, group)? {
+            let watch = Watch { stop: None, under_way: Some(under_way) };
+            for (i, row, series) in sweep.run_group(backend, &setups, group, watch)? {
                 write_point_series(&series_dir, i, &series, durable.format)?;
                 let s = &setups[i];
                 grain_steps += per_point * s.spec.grains as f64 * (s.t_end / sweep.integration.dt);

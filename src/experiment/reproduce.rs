@@ -59,7 +59,7 @@ fn impulses(quick: bool) -> Vec<f64> {
 }
 
 fn run_sweep(sweep: &Sweep, backend: &Backend, dir: &Path, format: Format) -> Result<ScatterTable> {
-    let out = sweep.run(backend)?;
+    let out = sweep.run(backend, None)?;
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     write_sweep_table(dir, &out, format)?;
     Ok(out)

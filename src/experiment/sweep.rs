@@ -4,6 +4,7 @@
 //! [`ScatterTable`]. [`ResolvedConfig`] is a sweep's canonical form (`sweep.toml`).
 
 use std::collections::BTreeMap;
+use std::sync::atomic::AtomicBool;
 
 use serde::Serialize;
 
@@ -14,6 +15,7 @@ use crate::experiment::scatter::{
     separate_raw, separate_twin, ScatterPoint, ScatterRow, ScatterSetup, Separation,
 };
 use crate::model::{Chain, ChainSpec};
+use crate::progress::Watch;
 use crate::simulate::{Integration, Observation, RunPlan};
 
 /// Most parameter sets one sweep may hold.
@@ -159,13 +161,15 @@ impl Sweep {
         Backend::choose(choice, adapter, false, &chains, &mut plan)
     }
 
-    /// Runs the whole sweep on `backend`.
-    pub fn run(&self, backend: &Backend) -> Result<ScatterTable> {
+    /// Runs the whole sweep on `backend`; once `stop` is set, it ends soon with
+    /// [`Error::Interrupted`].
+    pub fn run(&self, backend: &Backend, stop: Option<&AtomicBool>) -> Result<ScatterTable> {
         let setups = self.setups()?;
         let all: Vec<usize> = (0..setups.len()).collect();
         let mut found: Vec<Option<(ScatterRow, PointSeries)>> = vec![None; setups.len()];
+        let watch = Watch { stop, under_way: None };
         for group in self.groups(&setups, &all) {
-            for (i, row, series) in self.run_group(backend, &setups, &group)? {
+            for (i, row, series) in self.run_group(backend, &setups, &group, watch)? {
                 found[i] = Some((row, series));
             }
         }
@@ -184,13 +188,15 @@ impl Sweep {
         groups.into_values().collect()
     }
 
-    /// Runs one group of points (of [`Sweep::groups`]) as an ensemble, each chain with
-    /// its impurity-free twin beside it for the twin separation, and measures them.
+    /// Runs one group of points (of [`Sweep::groups`]) as an ensemble watched by `watch`,
+    /// each chain with its impurity-free twin beside it for the twin separation, and
+    /// measures them. A count in `watch` is told how many chains a point runs as.
     pub fn run_group(
         &self,
         backend: &Backend,
         setups: &[ScatterSetup],
         group: &[usize],
+        watch: Watch<'_>,
     ) -> Result<Vec<Measured>> {
         let twin = self.separation == Separation::Twin;
         let first = &setups[group[0]];
@@ -208,7 +214,10 @@ impl Sweep {
             first.probe,
             first.t_end
         );
-        let results = Ensemble::of_chains(specs).plan(plan).run_on(backend)?;
+        if let Some(under_way) = watch.under_way {
+            under_way.set_chains_per_item(if twin { 2 } else { 1 });
+        }
+        let results = Ensemble::of_chains(specs).plan(plan).run_watched(backend, watch)?;
         if let Some(bad) = results.chains.iter().find(|c| !c.is_complete()) {
             let f = bad.failure.as_ref().expect("incomplete chains carry their failure");
             return Err(Error::NonFinite {
