@@ -39,18 +39,19 @@ fn main() -> ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or(level))
         .target(env_logger::Target::Stderr)
         .init();
-    // Ctrl-C: finish the group in flight, save, and print how to resume.
+    // Ctrl-C: a command with a folder to resume finishes the group in flight, saves, and
+    // prints how to resume; the others keep nothing a stop could save, and end at once.
+    let resumable = resumable(&cli.command);
     let flag = Arc::new(AtomicBool::new(false));
     let stop: &AtomicBool = &flag;
     let handler = flag.clone();
     let _ = ctrlc::set_handler(move || {
         let stop: &AtomicBool = &handler;
-        if stop.swap(true, Ordering::SeqCst) {
+        if !resumable || stop.swap(true, Ordering::SeqCst) {
             std::process::exit(130);
         }
         eprintln!("gchain: stopping after the current group (Ctrl-C again to abort)");
     });
-    let resumable = resumable(&cli.command);
     let result = match cli.command {
         Some(Command::Run(args)) => run(&args, &explicit_in(&matches, "run"), cli.quiet, stop),
         Some(Command::Verify(args)) => {

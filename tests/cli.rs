@@ -1021,3 +1021,24 @@ fn general_sections_of_run_and_sweep_files_reach_the_chains_and_round_trip() {
     assert_eq!(o.status.code(), Some(2));
     assert!(stderr(&o).contains("invalid damping") && stderr(&o).contains("bad.toml:2"), "{}", stderr(&o));
 }
+
+#[test]
+fn ctrl_c_ends_a_command_with_no_folder_to_resume_at_once() {
+    // A measurement of a minute or more: bench keeps nothing that a stop after it could save.
+    let args = ["bench", "--backend", "cpu", "--chains", "1", "--grains", "1000000", "--budget", "2e10"];
+    let args = [&args[..], &["--precision", "f64", "--method", "rk4"]].concat();
+    let child = Command::new(env!("CARGO_BIN_EXE_gchain"))
+        .args(args)
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("gchain runs");
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let sent = std::time::Instant::now();
+    let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
+    assert!(status.success());
+    let o = child.wait_with_output().unwrap();
+    let took = sent.elapsed().as_secs_f64();
+    assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
+    assert!(!stderr(&o).contains("stopping after"), "{}", stderr(&o));
+    assert!(took < 1.0, "{took:.2} s from Ctrl-C to the end");
+}
