@@ -1,7 +1,8 @@
 //! [`Progress`]: how long-running library calls report how far they are, without
 //! printing. The command line shows it as a bar; Python or a test may ignore it. The
 //! integrators count how far a unit of work has come in an [`UnderWay`], which the
-//! durable driver reports as [`Progress::part`] while the unit runs.
+//! drivers of units of work (durable folders, a search's rounds) report as
+//! [`Progress::part`] while the unit runs ([`reporting`]).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 
@@ -66,6 +67,35 @@ impl UnderWay {
         let chains = items.max(1) as u64 * self.chains_per_item.load(Ordering::Relaxed);
         (self.done.load(Ordering::Relaxed) as f64 / (chains * Self::WHOLE) as f64).min(1.0)
     }
+}
+
+/// Runs `work`, the unit of work of `items` items, and meanwhile reports to `progress` the
+/// share of it done that `under_way` counts, every quarter of a second (a unit of a few
+/// milliseconds never reports); the unit's end wakes the reporter, so that the next unit
+/// does not wait for it.
+pub fn reporting<T>(
+    progress: &dyn Progress,
+    under_way: &UnderWay,
+    items: usize,
+    work: impl FnOnce() -> T,
+) -> T {
+    let finished = AtomicBool::new(false);
+    std::thread::scope(|s| {
+        let reporter = s.spawn(|| loop {
+            std::thread::park_timeout(std::time::Duration::from_millis(250));
+            if finished.load(Ordering::Acquire) {
+                break;
+            }
+            let share = under_way.share(items);
+            if share > 0.0 {
+                progress.part(items, share);
+            }
+        });
+        let out = work();
+        finished.store(true, Ordering::Release);
+        reporter.thread().unpark();
+        out
+    })
 }
 
 /// What a running ensemble is watched by: a flag that stops it at its next stop to

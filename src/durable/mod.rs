@@ -26,7 +26,7 @@ use sha2::{Digest, Sha256};
 
 use crate::error::{Error, Result};
 use crate::io::write_atomically;
-use crate::progress::{Progress, UnderWay};
+use crate::progress::{reporting, Progress, UnderWay};
 
 /// SHA-256 of `bytes`, hex.
 pub fn hash_hex(bytes: &[u8]) -> String {
@@ -474,7 +474,7 @@ impl Durable<'_> {
                 break;
             }
             let under_way = UnderWay::default();
-            let done = self.reporting(&under_way, batch.len(), || work(&batch, &under_way))?;
+            let done = reporting(self.progress, &under_way, batch.len(), || work(&batch, &under_way))?;
             grain_steps += done.grain_steps;
             let lines: Vec<Line<&R>> = done
                 .items
@@ -498,31 +498,6 @@ impl Durable<'_> {
             grain_steps,
             interrupted,
             manifest: folder.manifest,
-        })
-    }
-
-    /// Runs `work`, the unit of work of `items` items, and meanwhile reports the share of
-    /// it done that `under_way` counts, every quarter of a second (a unit of a few
-    /// milliseconds never reports); the unit's end wakes the reporter, so that the next
-    /// unit does not wait for it.
-    fn reporting<T>(&self, under_way: &UnderWay, items: usize, work: impl FnOnce() -> T) -> T {
-        let progress = self.progress;
-        let finished = AtomicBool::new(false);
-        std::thread::scope(|s| {
-            let reporter = s.spawn(|| loop {
-                std::thread::park_timeout(std::time::Duration::from_millis(250));
-                if finished.load(Ordering::Acquire) {
-                    break;
-                }
-                let share = under_way.share(items);
-                if share > 0.0 {
-                    progress.part(items, share);
-                }
-            });
-            let out = work();
-            finished.store(true, Ordering::Release);
-            reporter.thread().unpark();
-            out
         })
     }
 }

@@ -37,7 +37,7 @@ use crate::error::{Error, Result};
 use crate::experiment::arrival::{carries_linear_waves, Arrivals};
 use crate::integrate::Method;
 use crate::model::{Chain, ChainSpec, Impurities};
-use crate::progress::Progress;
+use crate::progress::{reporting, Progress, UnderWay, Watch};
 use crate::real::max_abs;
 use crate::simulate::plan::is_whole_multiple;
 use crate::simulate::{Integration, Observation, RunPlan};
@@ -578,9 +578,13 @@ impl Search<'_> {
         self.progress.start(new.len(), "candidates");
         for chunk in new.chunks(256) {
             let specs: Vec<ChainSpec> = chunk.iter().map(|&(d, c, m)| self.locate.spec(d, c, m)).collect();
-            let mut ensemble = Ensemble::of_chains(specs).plan(self.plan.clone());
-            ensemble.stop = self.stop.clone();
-            let results = ensemble.run_on(self.backend).inspect_err(|_| self.progress.finish())?;
+            let ensemble = Ensemble::of_chains(specs).plan(self.plan.clone());
+            let under_way = UnderWay::default();
+            let watch = Watch { stop: self.stop.as_deref(), under_way: Some(&under_way) };
+            let results = reporting(self.progress, &under_way, chunk.len(), || {
+                ensemble.run_watched(self.backend, watch)
+            })
+            .inspect_err(|_| self.progress.finish())?;
             let mut lines = Vec::new();
             for (row, &(d, c, m)) in chunk.iter().enumerate() {
                 let model = results.v.series(row, 0);
