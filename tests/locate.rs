@@ -10,7 +10,7 @@ use std::process::Command;
 use gchain::backend::Backend;
 use gchain::experiment::locate::{Locate, Record};
 use gchain::model::{ChainSpec, Damping, DampingLaw, Impurities, Profile};
-use gchain::progress::{Progress, Silent};
+use gchain::progress::Silent;
 use gchain::simulate::Integration;
 use gchain::Ensemble;
 use rand::{rngs::StdRng, SeedableRng};
@@ -284,31 +284,13 @@ fn a_search_cut_short_continues_from_its_log_to_the_same_answer() {
     assert!(err.contains("another configuration"), "{err}");
 }
 
-/// What a search reports: each round's start, and the share done while a batch runs.
-#[derive(Default)]
-struct Reports {
-    rounds: std::sync::Mutex<Vec<usize>>,
-    parts: std::sync::Mutex<Vec<(usize, f64)>>,
-}
-
-impl Progress for Reports {
-    fn start(&self, total: usize, _: &str) {
-        self.rounds.lock().unwrap().push(total);
-    }
-    fn advance(&self, _: usize, _: &str) {}
-    fn finish(&self) {}
-    fn part(&self, items: usize, share: f64) {
-        self.parts.lock().unwrap().push((items, share));
-    }
-}
-
 #[test]
 fn a_search_reports_how_far_its_batch_of_candidates_has_come_while_it_runs() {
     // The first round of 612 candidates runs in batches of 256, about a second each.
     let (t, v) = simulate(Impurities { count: 3, mass: 0.3, depth: 150 });
-    let reports = Reports::default();
+    let reports = common::Reports::default();
     search(3).run(&Record::new(t, v).unwrap(), &Backend::Cpu, &reports, None).unwrap();
-    let (rounds, parts) = (reports.rounds.into_inner().unwrap(), reports.parts.into_inner().unwrap());
+    let (rounds, parts) = (reports.starts.into_inner().unwrap(), reports.parts.into_inner().unwrap());
     println!("rounds {rounds:?}, parts {parts:?}");
     assert!(parts.len() >= 2, "batches of a second report while they run: {parts:?}");
     assert!(parts.iter().all(|&(items, share)| items <= 256 && share > 0.0 && share <= 1.0), "{parts:?}");

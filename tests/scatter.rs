@@ -4,7 +4,6 @@ mod common;
 
 use std::process::Command;
 use std::sync::atomic::{AtomicBool, Ordering};
-use std::sync::Mutex;
 use std::time::{Duration, Instant};
 
 use gchain::backend::Backend;
@@ -15,7 +14,6 @@ use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::model::general::Listed;
 use gchain::model::{ChainSpec, Impurities, Profile};
-use gchain::progress::Progress;
 
 #[test]
 fn ratios_are_independent_of_impulse_in_the_linear_regime() {
@@ -284,36 +282,23 @@ fn scatter_runs_horizontal_chains_of_other_grains_and_refuses_an_unloaded_one() 
     assert!(!out.exists());
 }
 
-/// The reports of the unit of work under way, as they came.
-#[derive(Default)]
-struct Parts(Mutex<Vec<(usize, f64)>>);
-
-impl Progress for Parts {
-    fn start(&self, _: usize, _: &str) {}
-    fn advance(&self, _: usize, _: &str) {}
-    fn finish(&self) {}
-    fn part(&self, items: usize, share: f64) {
-        self.0.lock().unwrap().push((items, share));
-    }
-}
-
 #[test]
 fn a_durable_sweeps_group_reports_its_share_done_while_it_runs_each_point_with_its_twin() {
     let dir = tempfile::tempdir().unwrap();
-    let parts = Parts::default();
+    let reports = common::Reports::default();
     let durable = Durable {
         dir: dir.path().to_path_buf(),
         resume: false,
         shard: Shard::WHOLE,
         stop: None,
-        progress: &parts,
+        progress: &reports,
         format: gchain::io::Format::Csv,
     };
     // One point, its chain and twin one group of about 1.5 s on 2 cores.
     let sweep = Sweep { impurity_depth: vec![10_000], impulse: vec![1.0], ..Sweep::default() };
     let finished = gchain::experiment::production::run(&sweep, &durable, &Backend::Cpu).unwrap();
     assert_eq!(finished.items.len(), 1);
-    let parts = parts.0.into_inner().unwrap();
+    let parts = reports.parts.into_inner().unwrap();
     println!("{parts:?}");
     assert!(parts.len() >= 2, "a group of seconds reports while it runs: {parts:?}");
     assert!(parts.iter().all(|&(items, share)| items == 1 && share > 0.0 && share <= 1.0), "{parts:?}");

@@ -95,3 +95,22 @@ pub fn scratch(name: &str) -> (tempfile::TempDir, std::path::PathBuf) {
     let path = root.path().join(name);
     (root, path)
 }
+
+/// What a long-running call reports: the totals of its starts, and the share done of each
+/// unit of work while it runs ([`gchain::progress::Progress::part`]), as they came.
+#[derive(Default)]
+pub struct Reports {
+    pub starts: std::sync::Mutex<Vec<usize>>,
+    pub parts: std::sync::Mutex<Vec<(usize, f64)>>,
+}
+
+impl gchain::progress::Progress for Reports {
+    fn start(&self, total: usize, _: &str) {
+        self.starts.lock().unwrap().push(total);
+    }
+    fn advance(&self, _: usize, _: &str) {}
+    fn finish(&self) {}
+    fn part(&self, items: usize, share: f64) {
+        self.parts.lock().unwrap().push((items, share));
+    }
+}
