@@ -134,7 +134,8 @@ impl Backend {
     /// Runs `chains` under `plan`; records in ensemble order. Once the watch's stop flag is
     /// set the run ends within a recording interval (CPU) or a dispatch (GPU) with
     /// [`Error::Interrupted`]; meanwhile it counts how far the chains have come in the
-    /// watch (a GPU fault's retry counts its chains again, up to the whole).
+    /// watch (once: what an attempt that met a GPU fault counted is taken back before
+    /// its chains run again).
     pub fn run(&self, chains: &[Chain], plan: &RunPlan, watch: Watch<'_>) -> Result<Vec<ChainRecord>> {
         match self {
             Backend::Cpu => cpu::run_ensemble_until(chains, plan, watch),
@@ -146,6 +147,7 @@ impl Backend {
                 // half as large, then the chains run on the CPU; nothing finished is lost,
                 // since results are only handed on once a whole ensemble has run.
                 let mut cap: Option<usize> = None;
+                let mark = watch.mark();
                 for attempt in 0..2 {
                     let mut run = GpuRun::new(ctx);
                     run.max_chains_per_batch = cap;
@@ -161,6 +163,7 @@ impl Backend {
                             return Ok(records);
                         }
                         Err(e @ Error::Gpu(_)) => {
+                            watch.rewind(mark);
                             let smaller = (chains.len() / 2).max(1);
                             if attempt == 0 {
                                 log::warn!("{e}; retrying with at most {smaller} chains per batch");

@@ -62,6 +62,18 @@ impl UnderWay {
         self.chains_per_item.store(chains.max(1) as u64, Ordering::Relaxed);
     }
 
+    /// How far the count has come, to go back to with [`UnderWay::rewind`].
+    pub fn mark(&self) -> u64 {
+        self.done.load(Ordering::Relaxed)
+    }
+
+    /// Takes back what was counted since `mark`: an attempt that failed (a GPU fault) and
+    /// runs its chains again counts them once.
+    pub fn rewind(&self, mark: u64) {
+        let since = self.done.load(Ordering::Relaxed).saturating_sub(mark);
+        self.done.fetch_sub(since, Ordering::Relaxed);
+    }
+
     /// The share done of a unit of `items` items, from 0 to 1.
     pub fn share(&self, items: usize) -> f64 {
         let chains = items.max(1) as u64 * self.chains_per_item.load(Ordering::Relaxed);
@@ -118,6 +130,18 @@ impl Watch<'_> {
             u.advanced(chains, from, to);
         }
     }
+
+    /// [`UnderWay::mark`], where there is a count (0 where there is none).
+    pub fn mark(&self) -> u64 {
+        self.under_way.map_or(0, UnderWay::mark)
+    }
+
+    /// [`UnderWay::rewind`], where there is a count.
+    pub fn rewind(&self, mark: u64) {
+        if let Some(u) = self.under_way {
+            u.rewind(mark);
+        }
+    }
 }
 
 #[cfg(test)]
@@ -137,6 +161,18 @@ mod tests {
         assert_eq!(u.share(2), 1.0);
         u.advanced(2, 0.0, 1.0);
         assert_eq!(u.share(2), 1.0, "never past the whole");
+    }
+
+    #[test]
+    fn a_rewound_count_forgets_what_an_attempt_counted_and_only_that() {
+        let u = UnderWay::default();
+        u.advanced(1, 0.0, 0.5);
+        let mark = u.mark();
+        u.advanced(2, 0.5, 0.75);
+        u.rewind(mark);
+        assert_eq!(u.share(2), 0.25);
+        u.advanced(2, 0.5, 1.0);
+        assert_eq!(u.share(2), 0.75, "the attempt run again is counted once");
     }
 
     #[test]
