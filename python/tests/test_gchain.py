@@ -400,11 +400,13 @@ def test_a_driven_damped_chain_runs_on_the_gpu_as_on_the_cpu():
     assert np.max(np.abs(np.asarray(gpu.energy["work"]) - work)) < 1e-12 * work[-1]
 
 
-def test_the_package_type_checks_strictly_with_its_annotations_and_the_native_stubs():
-    # The settings of python/pyproject.toml ([tool.mypy]: strict), on the package's source.
+def test_the_package_and_its_examples_type_check_strictly_with_the_native_stubs():
+    # The settings of python/pyproject.toml ([tool.mypy]: strict), on the package's source
+    # and on the example scripts, which use it as a user would.
     python_dir = Path(__file__).resolve().parents[1]
+    examples = python_dir.parent / "examples" / "python"
     done = subprocess.run(
-        [sys.executable, "-m", "mypy", "-p", "gchain"], cwd=python_dir, capture_output=True, text=True
+        [sys.executable, "-m", "mypy", "gchain", str(examples)], cwd=python_dir, capture_output=True, text=True
     )
     assert done.returncode == 0, done.stdout + done.stderr
 
