@@ -40,17 +40,23 @@ fn main() -> ExitCode {
         .target(env_logger::Target::Stderr)
         .init();
     // Ctrl-C: a command with a folder to resume finishes the group in flight, saves, and
-    // prints how to resume; the others keep nothing a stop could save, and end at once.
+    // prints how to resume; bench finishes its measurement in flight and writes those
+    // done; the others keep nothing a stop could save, and end at once.
     let resumable = resumable(&cli.command);
+    let unit_in_flight = match &cli.command {
+        Some(Command::Bench(_)) => Some("measurement"),
+        _ if resumable => Some("group"),
+        _ => None,
+    };
     let flag = Arc::new(AtomicBool::new(false));
     let stop: &AtomicBool = &flag;
     let handler = flag.clone();
     let _ = ctrlc::set_handler(move || {
         let stop: &AtomicBool = &handler;
-        if !resumable || stop.swap(true, Ordering::SeqCst) {
+        let Some(unit) = unit_in_flight.filter(|_| !stop.swap(true, Ordering::SeqCst)) else {
             std::process::exit(130);
-        }
-        eprintln!("gchain: stopping after the current group (Ctrl-C again to abort)");
+        };
+        eprintln!("gchain: stopping after the current {unit} (Ctrl-C again to abort)");
     });
     let result = match cli.command {
         Some(Command::Run(args)) => run(&args, &explicit_in(&matches, "run"), cli.quiet, stop),
@@ -87,8 +93,11 @@ fn main() -> ExitCode {
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Bench(args)) => cli::resolve::BenchConfig::from_args(&args)
-            .and_then(|config| cli::bench::execute(&config, cli.quiet))
-            .map(|()| ExitCode::SUCCESS)
+            .and_then(|config| cli::bench::execute(&config, cli.quiet, stop))
+            .map(|o| match o {
+                cli::bench::BenchOutcome::Done => ExitCode::SUCCESS,
+                cli::bench::BenchOutcome::Interrupted => ExitCode::from(130),
+            })
             .map_err(Into::into),
         None => {
             eprintln!("gchain: no command given: running the paper's Fig. 1 setup (`gchain run` defaults)");

@@ -1022,23 +1022,52 @@ fn general_sections_of_run_and_sweep_files_reach_the_chains_and_round_trip() {
     assert!(stderr(&o).contains("invalid damping") && stderr(&o).contains("bad.toml:2"), "{}", stderr(&o));
 }
 
-#[test]
-fn ctrl_c_ends_a_command_with_no_folder_to_resume_at_once() {
-    // A measurement of a minute or more: bench keeps nothing that a stop after it could save.
-    let args = ["bench", "--backend", "cpu", "--chains", "1", "--grains", "1000000", "--budget", "2e10"];
-    let args = [&args[..], &["--precision", "f64", "--method", "rk4"]].concat();
+/// `gchain ARGS` interrupted (SIGINT) `after` into its run: its output, and the seconds
+/// from the signal to its end.
+fn interrupted(args: &[&str], after: std::time::Duration) -> (Output, f64) {
     let child = Command::new(env!("CARGO_BIN_EXE_gchain"))
         .args(args)
+        .stdout(std::process::Stdio::piped())
         .stderr(std::process::Stdio::piped())
         .spawn()
         .expect("gchain runs");
-    std::thread::sleep(std::time::Duration::from_millis(500));
+    std::thread::sleep(after);
     let sent = std::time::Instant::now();
     let status = Command::new("kill").args(["-INT", &child.id().to_string()]).status().unwrap();
     assert!(status.success());
     let o = child.wait_with_output().unwrap();
-    let took = sent.elapsed().as_secs_f64();
+    (o, sent.elapsed().as_secs_f64())
+}
+
+#[test]
+fn ctrl_c_ends_a_command_with_no_folder_to_resume_at_once() {
+    // The paper's whole reproduction, minutes long; it keeps nothing a stop could save.
+    let (_guard, dir) = common::scratch("reproduce");
+    let (o, took) =
+        interrupted(&["reproduce", "--out", dir.to_str().unwrap()], std::time::Duration::from_millis(500));
     assert_eq!(o.status.code(), Some(130), "{}", stderr(&o));
     assert!(!stderr(&o).contains("stopping after"), "{}", stderr(&o));
     assert!(took < 1.0, "{took:.2} s from Ctrl-C to the end");
+}
+
+#[test]
+fn ctrl_c_stops_bench_after_the_measurement_in_flight_and_writes_those_done() {
+    // Thirty measurements of about 0.15 s each.
+    let (_guard, dir) = common::scratch("bench");
+    let csv = dir.with_extension("csv");
+    let grains = vec!["1000"; 30].join(",");
+    let args = ["bench", "--backend", "cpu", "--chains", "1", "--grains", &grains, "--precision", "f64"];
+    let args = [&args[..], &["--method", "rk4", "--out", csv.to_str().unwrap()]].concat();
+    let (o, took) = interrupted(&args, std::time::Duration::from_millis(1000));
+    let err = stderr(&o);
+    assert_eq!(o.status.code(), Some(130), "{err}");
+    assert!(
+        err.contains("stopping after the current measurement") && err.contains("interrupted after"),
+        "{err}"
+    );
+    assert!(took < 2.0, "{took:.2} s from Ctrl-C to the end");
+    let rows = std::fs::read_to_string(&csv).unwrap().lines().count() - 1;
+    let printed = String::from_utf8_lossy(&o.stdout).lines().filter(|l| l.starts_with("cpu")).count();
+    assert!((1..30).contains(&rows), "{rows} measurements written");
+    assert_eq!(rows, printed, "the file holds the measurements printed");
 }

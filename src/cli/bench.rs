@@ -1,5 +1,7 @@
 //! `gchain bench`: a throughput table on stdout and in a CSV file.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use gchain::gpu::{AdapterChoice, GpuContext};
 use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
 use gchain::{Precision, Result};
@@ -24,9 +26,17 @@ pub fn open_gpu(a: &BenchConfig, quiet: bool) -> Result<Option<GpuContext>> {
     }
 }
 
-pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
+/// Whether a bench ran every measurement, or was stopped (Ctrl-C) after the one in flight.
+pub enum BenchOutcome {
+    Done,
+    Interrupted,
+}
+
+/// Measures every combination of `a`; once `stop` is set, the measurement in flight is
+/// the last, and those done are written as usual.
+pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<BenchOutcome> {
     if a.compare {
-        return crate::cli::compare::execute(a, quiet);
+        return crate::cli::compare::execute(a, quiet, stop);
     }
     let backends = &a.backends;
     let ctx = open_gpu(a, quiet)?;
@@ -47,11 +57,16 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         "dispatches",
         "overhead"
     );
-    for &backend in backends {
+    let mut interrupted = false;
+    'all: for &backend in backends {
         for &precision in &a.precisions {
             for &method in &a.methods {
                 for &chains in &a.chains {
                     for &grains in &a.grains {
+                        if stop.load(Ordering::SeqCst) {
+                            interrupted = true;
+                            break 'all;
+                        }
                         let steps = a.steps(chains, grains);
                         let measured: Vec<Measurement> = match backend {
                             BenchBackend::Cpu => vec![measure_cpu_ensemble(
@@ -139,5 +154,14 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         Ok(())
     })?;
     crate::cli::summary(quiet, format_args!("wrote {}", path.display()));
-    Ok(())
+    Ok(ending(interrupted, rows.len()))
+}
+
+/// How a stopped or finished bench of `done` measurements ends, said on stderr.
+pub fn ending(interrupted: bool, done: usize) -> BenchOutcome {
+    if !interrupted {
+        return BenchOutcome::Done;
+    }
+    eprintln!("gchain: interrupted after {done} measurement(s), written as above");
+    BenchOutcome::Interrupted
 }

@@ -1,6 +1,8 @@
 //! `gchain bench --compare`: the plain scalar loop, the native CPU path and the GPU
 //! kernels measured side by side on one machine, with ratios, appended to a results file.
 
+use std::sync::atomic::{AtomicBool, Ordering};
+
 use gchain::integrate::Method;
 use gchain::model::Forces;
 use gchain::simulate::cpu;
@@ -10,10 +12,13 @@ use gchain::throughput::{
 };
 use gchain::{Precision, Result};
 
+use crate::cli::bench::BenchOutcome;
 use crate::cli::cpu_model;
 use crate::cli::resolve::BenchConfig;
 
-pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
+/// The side-by-side sets of `a`, one per precision; once `stop` is set, the set in flight
+/// is the last (its ratios need all of it), and the sets done are appended as usual.
+pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<BenchOutcome> {
     let threads = rayon::current_num_threads();
     // `--backend cpu` leaves the GPU out; the CPU rows are the baseline of every ratio.
     let gpu = crate::cli::bench::open_gpu(a, quiet)?;
@@ -35,7 +40,12 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         "x plain loop",
         "x cpu (all)"
     );
+    let mut interrupted = false;
     for &precision in &a.precisions {
+        if stop.load(Ordering::SeqCst) {
+            interrupted = true;
+            break;
+        }
         // The baseline is the plain loop of the same step, flush included; the loop as
         // users write it (no flush) is shown beside it.
         let plain = measure_plain(precision, grains, steps(1, grains), true)?;
@@ -244,7 +254,7 @@ pub fn execute(a: &BenchConfig, quiet: bool) -> Result<()> {
         Ok(())
     })?;
     crate::cli::summary(quiet, format_args!("appended {} rows to {}", rows.len(), path.display()));
-    Ok(())
+    Ok(crate::cli::bench::ending(interrupted, rows.len()))
 }
 
 /// What the general chain costs per grain-step against the uniform one with the same
