@@ -67,10 +67,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Scatter(args)) => ScatterConfig::from_args(&args, &explicit_in(&matches, "scatter"))
             .and_then(|config| cli::scatter::execute(&config, cli.quiet, stop))
-            .map(|o| match o {
-                cli::scatter::ScatterOutcome::Done => ExitCode::SUCCESS,
-                cli::scatter::ScatterOutcome::Interrupted => ExitCode::from(130),
-            })
+            .map(cli::Ending::exit_code)
             .map_err(Into::into),
         Some(Command::Merge(args)) => {
             cli::merge::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
@@ -80,10 +77,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Locate(args)) => cli::locate::LocateConfig::from_args(&args)
             .and_then(|config| cli::locate::execute(&config, cli.quiet, flag.clone()))
-            .map(|ending| match ending {
-                cli::locate::Ending::Done => ExitCode::SUCCESS,
-                cli::locate::Ending::Interrupted => ExitCode::from(130),
-            })
+            .map(cli::Ending::exit_code)
             .map_err(Into::into),
         Some(Command::Reproduce(args)) => {
             cli::reproduce::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
@@ -94,10 +88,7 @@ fn main() -> ExitCode {
         }
         Some(Command::Bench(args)) => cli::resolve::BenchConfig::from_args(&args)
             .and_then(|config| cli::bench::execute(&config, cli.quiet, stop))
-            .map(|o| match o {
-                cli::bench::BenchOutcome::Done => ExitCode::SUCCESS,
-                cli::bench::BenchOutcome::Interrupted => ExitCode::from(130),
-            })
+            .map(cli::Ending::exit_code)
             .map_err(Into::into),
         None => {
             eprintln!("gchain: no command given: running the paper's Fig. 1 setup (`gchain run` defaults)");
@@ -149,9 +140,5 @@ fn run(
     stop: &AtomicBool,
 ) -> anyhow::Result<ExitCode> {
     let config = RunConfig::from_args(args, explicit)?;
-    Ok(match cli::run::execute(config, quiet, stop)? {
-        cli::run::Ending::Success => ExitCode::SUCCESS,
-        cli::run::Ending::Failed => ExitCode::from(1),
-        cli::run::Ending::Interrupted => ExitCode::from(130),
-    })
+    Ok(cli::run::execute(config, quiet, stop)?.exit_code())
 }

@@ -8,6 +8,7 @@ use gchain::{Precision, Result};
 
 use crate::cli::args::BenchBackend;
 use crate::cli::resolve::BenchConfig;
+use crate::cli::Ending;
 
 /// The GPU the measurements take: none unless the backends include it; where it does not
 /// open, none if the backends were left at their default (both), an error if `--backend
@@ -26,15 +27,9 @@ pub fn open_gpu(a: &BenchConfig, quiet: bool) -> Result<Option<GpuContext>> {
     }
 }
 
-/// Whether a bench ran every measurement, or was stopped (Ctrl-C) after the one in flight.
-pub enum BenchOutcome {
-    Done,
-    Interrupted,
-}
-
 /// Measures every combination of `a`; once `stop` is set, the measurement in flight is
 /// the last, and those done are written as usual.
-pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<BenchOutcome> {
+pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending> {
     if a.compare {
         return crate::cli::compare::execute(a, quiet, stop);
     }
@@ -158,10 +153,10 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<BenchO
 }
 
 /// How a stopped or finished bench of `done` measurements ends, said on stderr.
-pub fn ending(interrupted: bool, done: usize) -> BenchOutcome {
+pub fn ending(interrupted: bool, done: usize) -> Ending {
     if !interrupted {
-        return BenchOutcome::Done;
+        return Ending::Done;
     }
     eprintln!("gchain: interrupted after {done} measurement(s), written as above");
-    BenchOutcome::Interrupted
+    Ending::Interrupted
 }

@@ -12,13 +12,12 @@ use gchain::throughput::{
 };
 use gchain::{Precision, Result};
 
-use crate::cli::bench::BenchOutcome;
-use crate::cli::cpu_model;
 use crate::cli::resolve::BenchConfig;
+use crate::cli::{cpu_model, Ending};
 
 /// The side-by-side sets of `a`, one per precision; once `stop` is set, the set in flight
 /// is the last (its ratios need all of it), and the sets done are appended as usual.
-pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<BenchOutcome> {
+pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending> {
     let threads = rayon::current_num_threads();
     // `--backend cpu` leaves the GPU out; the CPU rows are the baseline of every ratio.
     let gpu = crate::cli::bench::open_gpu(a, quiet)?;

@@ -12,7 +12,7 @@ use gchain::{Error, Result};
 
 use crate::cli::args::LocateArgs;
 use crate::cli::resolve::{engine, one_chain, OneChain};
-use crate::cli::{summary, Bar};
+use crate::cli::{summary, Bar, Ending};
 
 /// A validated `gchain locate`.
 pub struct LocateConfig {
@@ -91,11 +91,6 @@ impl LocateConfig {
 }
 
 /// How a locate ended, for the exit code.
-pub enum Ending {
-    Done,
-    Interrupted,
-}
-
 pub fn execute(c: &LocateConfig, quiet: bool, stop: Arc<AtomicBool>) -> Result<Ending> {
     gchain::io::prepare_dir(&c.out)?;
     let l = &c.locate;

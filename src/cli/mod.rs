@@ -43,6 +43,26 @@ fn cpu_model_of(cpuinfo: &str) -> Option<String> {
     })
 }
 
+/// How a command that can be stopped ended, for its exit code.
+pub enum Ending {
+    /// Everything ran (and every verified chain passed).
+    Done,
+    /// A chain failed, or a verification did (`run`, `verify`).
+    Failed,
+    /// Stopped by Ctrl-C after saving what was finished.
+    Interrupted,
+}
+
+impl Ending {
+    pub fn exit_code(self) -> std::process::ExitCode {
+        match self {
+            Ending::Done => std::process::ExitCode::SUCCESS,
+            Ending::Failed => std::process::ExitCode::from(1),
+            Ending::Interrupted => std::process::ExitCode::from(130),
+        }
+    }
+}
+
 /// A summary line on stderr ("wrote ...", "merged ..."), which `--quiet` silences. Errors
 /// and the resume hint of an interrupted run are printed regardless.
 pub fn summary(quiet: bool, message: std::fmt::Arguments) {

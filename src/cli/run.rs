@@ -9,16 +9,7 @@ use gchain::simulate::verify::{Verification, PULSE_FLOOR};
 use gchain::{Error, Result, Results};
 
 use crate::cli::resolve::RunConfig;
-use crate::cli::{summary, Bar};
-
-/// How a finished run ended, for the exit code.
-pub enum Ending {
-    /// Every chain ran to the end and every verified chain passed.
-    Success,
-    /// A chain failed, or a verification did.
-    Failed,
-    Interrupted,
-}
+use crate::cli::{summary, Bar, Ending};
 
 pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending> {
     let chains = config.ensemble.prepare()?;
@@ -81,7 +72,7 @@ pub fn execute(mut config: RunConfig, quiet: bool, stop: &AtomicBool) -> Result<
     for f in &done.files {
         summary(quiet, format_args!("wrote {}", f.display()));
     }
-    Ok(if done.results.is_complete() && done.results.verified() { Ending::Success } else { Ending::Failed })
+    Ok(if done.results.is_complete() && done.results.verified() { Ending::Done } else { Ending::Failed })
 }
 
 /// What [`ChainResult::energy_drift`](gchain::ensemble::ChainResult::energy_drift) measures for `spec`.

@@ -12,16 +12,10 @@ use gchain::experiment::reproduce::ratio_panel;
 use gchain::Result;
 
 use crate::cli::resolve::ScatterConfig;
-use crate::cli::{summary, Bar};
+use crate::cli::{summary, Bar, Ending};
 
 /// What `gchain scatter` ended with.
-pub enum ScatterOutcome {
-    Done,
-    /// Stopped by a signal after saving every finished group.
-    Interrupted,
-}
-
-pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<ScatterOutcome> {
+pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending> {
     let sweep = &c.sweep;
     let chosen = sweep.choose_backend(c.backend, c.adapter.as_deref())?;
     crate::cli::notes(quiet, &chosen.notes);
@@ -58,7 +52,7 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Scat
             c.out.display(),
             crate::cli::resume_hint()
         );
-        return Ok(ScatterOutcome::Interrupted);
+        return Ok(Ending::Interrupted);
     }
     if c.shard == Shard::WHOLE {
         let table = read_scatter(&c.out.join("scatter.csv"))?;
@@ -99,5 +93,5 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Scat
             ),
         );
     }
-    Ok(ScatterOutcome::Done)
+    Ok(Ending::Done)
 }
