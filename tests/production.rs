@@ -6,6 +6,8 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output, Stdio};
 use std::time::{Duration, Instant};
 
+use gchain::durable::{Done, Job};
+
 fn gchain() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_gchain"));
     c.env_remove("SLURM_ARRAY_TASK_ID").env_remove("SLURM_ARRAY_TASK_COUNT");
@@ -569,4 +571,37 @@ fn a_runs_own_record_runs_again_as_a_run_file_and_flags_vary_it() {
     assert_eq!(chains.lines().count(), 2, "--damping replaces the record's two values: {chains}");
     let record = std::fs::read_to_string(varied.join("run.toml")).unwrap();
     assert!(record.contains("damping = [0.002]") && record.contains("taper = [0.001]"), "{record}");
+}
+
+#[test]
+fn a_durable_unit_of_work_reports_its_share_done_while_it_runs() {
+    let dir = tempfile::tempdir().unwrap();
+    let reports = common::Reports::default();
+    let durable = common::durable(dir.path(), &reports);
+    let job = Job { kind: "run", config_file: "run.toml", config: "x = 1\n", items: 2 };
+    let started = Instant::now();
+    let finished = durable
+        .drive(
+            &job,
+            "chains",
+            |i| i.to_string(),
+            |todo| vec![todo.to_vec()],
+            |unit, under_way| {
+                // Both chains a quarter further every 0.2 s, 0.8 s in all.
+                for quarter in 0..4 {
+                    std::thread::sleep(Duration::from_millis(200));
+                    under_way.advanced(unit.len(), quarter as f64 / 4.0, (quarter + 1) as f64 / 4.0);
+                }
+                Ok(Done { items: unit.iter().map(|&i| (i, i as u64)).collect(), grain_steps: 0.0 })
+            },
+            |_| Ok(()),
+        )
+        .unwrap();
+    assert_eq!(finished.items.len(), 2);
+    let parts = reports.parts.into_inner().unwrap();
+    assert!(!parts.is_empty(), "a unit of 0.8 s reports while it runs");
+    assert!(parts.iter().all(|&(items, share)| items == 2 && share > 0.0 && share <= 1.0), "{parts:?}");
+    assert!(parts.windows(2).all(|w| w[0].1 <= w[1].1), "{parts:?}");
+    // The reporter, woken at the unit's end, holds nothing up.
+    assert!(started.elapsed().as_secs_f64() < 1.5, "{:?}", started.elapsed());
 }

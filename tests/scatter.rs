@@ -7,7 +7,6 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::{Duration, Instant};
 
 use gchain::backend::Backend;
-use gchain::durable::{Durable, Shard};
 use gchain::experiment::arrival::Arrivals;
 use gchain::experiment::peaks::leading_peak;
 use gchain::experiment::scatter::Separation;
@@ -286,14 +285,7 @@ fn scatter_runs_horizontal_chains_of_other_grains_and_refuses_an_unloaded_one() 
 fn a_durable_sweeps_group_reports_its_share_done_while_it_runs_each_point_with_its_twin() {
     let dir = tempfile::tempdir().unwrap();
     let reports = common::Reports::default();
-    let durable = Durable {
-        dir: dir.path().to_path_buf(),
-        resume: false,
-        shard: Shard::WHOLE,
-        stop: None,
-        progress: &reports,
-        format: gchain::io::Format::Csv,
-    };
+    let durable = common::durable(dir.path(), &reports);
     // One point, its chain and twin one group of about 1.5 s on 2 cores.
     let sweep = Sweep { impurity_depth: vec![10_000], impulse: vec![1.0], ..Sweep::default() };
     let finished = gchain::experiment::production::run(&sweep, &durable, &Backend::Cpu).unwrap();

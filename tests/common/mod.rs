@@ -114,3 +114,18 @@ impl gchain::progress::Progress for Reports {
         self.parts.lock().unwrap().push((items, share));
     }
 }
+
+/// A fresh (not resumed) durable folder `dir` of the whole job, reporting to `progress`.
+pub fn durable<'a>(
+    dir: &std::path::Path,
+    progress: &'a dyn gchain::progress::Progress,
+) -> gchain::durable::Durable<'a> {
+    gchain::durable::Durable {
+        dir: dir.to_path_buf(),
+        resume: false,
+        shard: gchain::durable::Shard::WHOLE,
+        stop: None,
+        progress,
+        format: gchain::io::Format::Csv,
+    }
+}
