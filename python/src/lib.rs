@@ -228,27 +228,34 @@ fn array<'py, T: numpy::Element>(py: Python<'py>, values: Vec<T>) -> Bound<'py, 
 }
 
 /// Probe series `[chain][probe][sample]`, in f32 for an f32 run (the values are f32's).
-fn probe_array<'py>(
-    py: Python<'py>,
-    a: &gchain::ensemble::ProbeArray,
+/// An f64 array takes the series' memory as it is; an f32 one is a new array of half the
+/// size, the f64 values freed once it is made.
+fn probe_array(
+    py: Python<'_>,
+    a: gchain::ensemble::ProbeArray,
     precision: Precision,
-) -> PyResult<Bound<'py, PyAny>> {
+) -> PyResult<Bound<'_, PyAny>> {
     let shape = a.shape();
+    let values = a.into_vec();
     Ok(match precision {
-        Precision::F64 => array(py, a.as_slice().to_vec()).reshape(shape)?.into_any(),
+        Precision::F64 => array(py, values).reshape(shape)?.into_any(),
         Precision::F32 => {
-            array(py, a.as_slice().iter().map(|&x| x as f32).collect()).reshape(shape)?.into_any()
+            array(py, values.into_iter().map(|x| x as f32).collect()).reshape(shape)?.into_any()
         }
     })
 }
 
-fn results_dict<'py>(py: Python<'py>, r: &Results) -> PyResult<Bound<'py, PyDict>> {
+/// The Python form of `r`, which it consumes: the probe series, most of a large run's
+/// memory, become numpy arrays without a copy.
+fn results_dict(py: Python<'_>, mut r: Results) -> PyResult<Bound<'_, PyDict>> {
+    // Before the series are taken from `r`.
+    let info = gchain::io::run::run_json(&r, Vec::new());
     let d = PyDict::new(py);
     let precision = r.plan.integration.precision;
-    d.set_item("t", array(py, r.t.clone()))?;
+    d.set_item("t", array(py, std::mem::take(&mut r.t)))?;
     d.set_item("probes", array(py, r.probes.iter().map(|&p| p as u64).collect()))?;
-    d.set_item("v", probe_array(py, &r.v, precision)?)?;
-    d.set_item("psi", probe_array(py, &r.psi, precision)?)?;
+    d.set_item("v", probe_array(py, std::mem::take(&mut r.v), precision)?)?;
+    d.set_item("psi", probe_array(py, std::mem::take(&mut r.psi), precision)?)?;
     d.set_item("samples", array(py, r.chains.iter().map(|c| c.samples as u64).collect()))?;
 
     let specs = &r.specs;
@@ -325,7 +332,7 @@ fn results_dict<'py>(py: Python<'py>, r: &Results) -> PyResult<Bound<'py, PyDict
         .set_item("probes_compared", array(py, vs.iter().map(|v| v.probes_compared as u64).collect()))?;
     verification.set_item("pass", array(py, vs.iter().map(|v| v.pass).collect()))?;
     d.set_item("verification", verification)?;
-    d.set_item("info", gchain::io::run::run_json(r, Vec::new()))?;
+    d.set_item("info", info)?;
     d.set_item("notes", PyList::new(py, &r.notes)?)?;
     Ok(d)
 }
@@ -336,7 +343,7 @@ fn run<'py>(py: Python<'py>, kw: &Bound<'py, PyDict>) -> PyResult<Bound<'py, PyD
     let stop = Arc::new(AtomicBool::new(false));
     let ensemble = ensemble_of(kw)?.stop_on(stop.clone());
     let results = interruptible(py, stop, move || ensemble.run())?;
-    results_dict(py, &results)
+    results_dict(py, results)
 }
 
 /// A sweep's measured table, kept native so that `fit` works on it as `gchain fit` does.

@@ -19,8 +19,10 @@ pub struct ProbeArray {
 }
 
 impl ProbeArray {
-    fn filled(shape: [usize; 3]) -> ProbeArray {
-        ProbeArray { shape, data: vec![f64::NAN; shape.iter().product()] }
+    /// An array of `shape` whose rows [`ProbeArray::set_series`] writes. Zeros, which the
+    /// system maps only as rows are written ([`Results::assemble`]).
+    fn zeroed(shape: [usize; 3]) -> ProbeArray {
+        ProbeArray { shape, data: vec![0.0; shape.iter().product()] }
     }
 
     /// `[chains, probes, samples]`.
@@ -33,15 +35,27 @@ impl ProbeArray {
         &self.data
     }
 
+    /// The values, `[chain][probe][sample]` row-major, handed over without a copy (the
+    /// Python module's arrays take them so, where a copy would double a large run's
+    /// memory at its end).
+    pub fn into_vec(self) -> Vec<f64> {
+        self.data
+    }
+
     /// The series of probe `probe` (its index in [`Results::probes`]) of row `row`.
     pub fn series(&self, row: usize, probe: usize) -> &[f64] {
         let n = self.shape[2];
         &self.data[(row * self.shape[1] + probe) * n..][..n]
     }
 
-    fn series_mut(&mut self, row: usize, probe: usize) -> &mut [f64] {
+    /// Writes the series of probe `probe` of row `row`: `values`, then NaN for the
+    /// samples its chain did not reach.
+    fn set_series(&mut self, row: usize, probe: usize, values: &[f64]) {
         let n = self.shape[2];
-        &mut self.data[(row * self.shape[1] + probe) * n..][..n]
+        let (recorded, unreached) =
+            self.data[(row * self.shape[1] + probe) * n..][..n].split_at_mut(values.len());
+        recorded.copy_from_slice(values);
+        unreached.fill(f64::NAN);
     }
 }
 
@@ -141,17 +155,21 @@ impl Results {
         provenance: Provenance,
     ) -> Results {
         records.sort_by_key(|r| r.chain);
-        let longest = records.iter().max_by_key(|r| r.times.len());
-        let t = longest.map(|r| r.times.clone()).unwrap_or_default();
+        // Each series is freed once it is copied, and the longest record's times become
+        // the shared ones, so that the results grow as the records shrink: a run's memory
+        // at its end is about that of its records, not twice it.
+        let samples: Vec<usize> = records.iter().map(|r| r.times.len()).collect();
+        let longest = (0..records.len()).max_by_key(|&row| samples[row]);
+        let t = longest.map(|row| std::mem::take(&mut records[row].times)).unwrap_or_default();
         let probes = plan.observation.probes.clone();
         let shape = [records.len(), probes.len(), t.len()];
-        let (mut v, mut psi) = (ProbeArray::filled(shape), ProbeArray::filled(shape));
+        let (mut v, mut psi) = (ProbeArray::zeroed(shape), ProbeArray::zeroed(shape));
         let mut chains = Vec::with_capacity(records.len());
-        for (row, r) in records.into_iter().enumerate() {
-            let samples = r.times.len();
+        for (row, mut r) in records.into_iter().enumerate() {
+            let samples = samples[row];
             for p in 0..probes.len() {
-                v.series_mut(row, p)[..samples].copy_from_slice(&r.probe_v[p]);
-                psi.series_mut(row, p)[..samples].copy_from_slice(&r.probe_psi[p]);
+                v.set_series(row, p, &std::mem::take(&mut r.probe_v[p]));
+                psi.set_series(row, p, &std::mem::take(&mut r.probe_psi[p]));
             }
             chains.push(ChainResult {
                 chain: r.chain,
