@@ -808,6 +808,34 @@ fn parquet_files_hold_the_csv_values_typed() {
     );
 }
 
+/// A run's tables are written in parts of about 65536 rows (`src/io/run.rs`); a series
+/// longer than that is split within itself. The files still hold every sample once and
+/// in order, and the Parquet file the CSV's values.
+#[test]
+fn tables_written_in_parts_hold_every_sample_once_in_order() {
+    let ((_csv, csv_dir), (_pq, pq_dir)) = (common::scratch("parts-csv"), common::scratch("parts-parquet"));
+    let run = ["run", "--backend", "cpu", "--grains", "20", "--impurity-depth", "10", "--probe", "10"];
+    let run = [&run[..], &["--t-end", "700", "--impulse", "0.1,3", "--energy-dt", "0.01"]].concat();
+    for (dir, format) in [(&csv_dir, "csv"), (&pq_dir, "parquet")] {
+        let o = gchain(&[&run[..], &["--format", format, "--out", dir.to_str().unwrap()]].concat());
+        assert!(o.status.success(), "{}", stderr(&o));
+    }
+    let samples = 70_001;
+    for table in ["probes", "energy"] {
+        let (rows, col) = read_table(&csv_dir.join(format!("{table}.csv")));
+        assert_eq!(rows.len(), 2 * samples, "{table}: one row per sample of each chain");
+        for (chain, rows) in rows.chunks(samples).enumerate() {
+            for (i, row) in rows.iter().enumerate() {
+                assert_eq!(row[col("chain")], chain.to_string(), "{table}: row {i} of chain {chain}");
+                let t: f64 = row[col("t")].parse().unwrap();
+                assert!((t - i as f64 * 0.01).abs() < 1e-9, "{table}: chain {chain}'s row {i} is at t = {t}");
+            }
+        }
+        let (_, cells) = parquet_cells(&pq_dir.join(format!("{table}.parquet")));
+        assert!(cells == csv_cells(&csv_dir.join(format!("{table}.csv"))), "{table}: Parquet and CSV differ");
+    }
+}
+
 #[test]
 fn bench_refuses_empty_ensembles_and_impossible_budgets() {
     for (args, needle) in [

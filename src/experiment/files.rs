@@ -28,7 +28,7 @@ pub fn write_point_series(dir: &Path, index: usize, s: &PointSeries, format: For
         Column::Real("v", s.with_impurities.clone()),
         Column::MaybeReal("v_twin", twin),
     ];
-    write_table(dir, &format!("point-{index}"), columns, format)
+    write_table(dir, &format!("point-{index}"), [columns], format)
 }
 
 /// scatter.csv and series/ (in `format`) of a whole table into `dir`.

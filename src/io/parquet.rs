@@ -78,37 +78,55 @@ impl Column {
     }
 }
 
-/// Writes `columns` as `name.csv` or `name.parquet` in `dir`; returns the path.
-pub fn write_table(dir: &Path, name: &str, columns: Vec<Column>, format: Format) -> Result<PathBuf> {
+/// Writes a table as `name.csv` or `name.parquet` in `dir`, its rows given in parts (each
+/// the same columns, of any length), each written as it comes: a run's probe table is
+/// several times the size of the series it is made from, and is never whole in memory.
+/// Returns the path.
+pub fn write_table(
+    dir: &Path,
+    name: &str,
+    parts: impl IntoIterator<Item = Vec<Column>>,
+    format: Format,
+) -> Result<PathBuf> {
     let path = format.path(dir, name);
+    let mut parts = parts.into_iter();
+    let first = parts.next().unwrap_or_default();
     match format {
         Format::Csv => {
-            let header: Vec<&str> = columns.iter().map(Column::name).collect();
-            let rows = columns.first().map_or(0, Column::len);
+            let header: Vec<&str> = first.iter().map(Column::name).collect();
             write_csv(&path, &header, |w| {
-                for i in 0..rows {
-                    for c in &columns {
-                        c.write_cell(w, i)?;
+                for part in std::iter::once(first).chain(parts) {
+                    for i in 0..part.first().map_or(0, Column::len) {
+                        for c in &part {
+                            c.write_cell(w, i)?;
+                        }
+                        w.write_record(None::<&[u8]>)?;
                     }
-                    w.write_record(None::<&[u8]>)?;
                 }
                 Ok(())
             })?;
         }
-        Format::Parquet => write_parquet(&path, columns)?,
+        Format::Parquet => write_parquet(&path, first, parts)?,
     }
     Ok(path)
 }
 
-/// Writes `columns` (of equal lengths) as one Parquet file, atomically.
-pub fn write_parquet(path: &Path, columns: Vec<Column>) -> Result<()> {
+/// Writes the parts of a table (`first`, then `rest`) as one Parquet file, atomically. The
+/// writer gathers them into row groups of its own size, whatever the parts' sizes.
+fn write_parquet(path: &Path, first: Vec<Column>, rest: impl Iterator<Item = Vec<Column>>) -> Result<()> {
     let parquet_err = |e: parquet::errors::ParquetError| Error::io(path, std::io::Error::other(e));
-    let batch = RecordBatch::try_from_iter(columns.into_iter().map(Column::named))
-        .map_err(|e| Error::io(path, std::io::Error::other(e)))?;
+    let batch = |columns: Vec<Column>| {
+        RecordBatch::try_from_iter(columns.into_iter().map(Column::named))
+            .map_err(|e| Error::io(path, std::io::Error::other(e)))
+    };
+    let first = batch(first)?;
     let props = WriterProperties::builder().set_compression(Compression::SNAPPY).build();
     write_atomically(path, |w| {
-        let mut writer = ArrowWriter::try_new(w, batch.schema(), Some(props)).map_err(parquet_err)?;
-        writer.write(&batch).map_err(parquet_err)?;
+        let mut writer = ArrowWriter::try_new(w, first.schema(), Some(props)).map_err(parquet_err)?;
+        writer.write(&first).map_err(parquet_err)?;
+        for part in rest {
+            writer.write(&batch(part)?).map_err(parquet_err)?;
+        }
         writer.close().map_err(parquet_err)?;
         Ok(())
     })

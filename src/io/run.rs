@@ -5,12 +5,13 @@
 //! (resolved parameters, version, backend, integrator statistics, timings).
 
 use std::io::Write;
+use std::ops::Range;
 use std::path::{Path, PathBuf};
 
 use serde::Serialize;
 
 use crate::backend::BackendInfo;
-use crate::ensemble::Results;
+use crate::ensemble::{ChainResult, Results};
 use crate::error::{Error, Result};
 use crate::integrate::Stats;
 use crate::io::parquet::{write_table, Column};
@@ -44,9 +45,26 @@ struct RunJson<'a> {
 pub fn write_run(dir: &Path, results: &Results, format: Format) -> Result<Vec<PathBuf>> {
     std::fs::create_dir_all(dir).map_err(|e| Error::io(dir, e))?;
     let mut files = vec![
-        write_table(dir, "probes", probes(results), format)?,
-        write_table(dir, "snapshots", snapshots(results), format)?,
-        write_table(dir, "energy", energy(results), format)?,
+        write_table(
+            dir,
+            "probes",
+            grouped(probe_pieces(results), |p| p.samples.len()).iter().map(|part| probes(results, part)),
+            format,
+        )?,
+        write_table(
+            dir,
+            "snapshots",
+            chain_parts(results, |c| c.snapshots.iter().map(|(_, values)| values.len()).sum())
+                .iter()
+                .map(|rows| snapshots(results, rows)),
+            format,
+        )?,
+        write_table(
+            dir,
+            "energy",
+            chain_parts(results, |c| c.energy.len()).iter().map(|rows| energy(results, rows)),
+            format,
+        )?,
         write_chains(dir, &results.specs)?,
     ];
     if !results.verification.is_empty() {
@@ -88,19 +106,67 @@ pub fn run_json(results: &Results, files: Vec<String>) -> String {
     serde_json::to_string_pretty(&json).expect("run.json serialises")
 }
 
-/// probes.csv's columns: every recorded sample of every probe of every chain.
-fn probes(r: &Results) -> Vec<Column> {
+/// How many table rows a part of a run's table holds, about: enough that a part costs
+/// little to write, few enough that it is small beside the results.
+const PART_ROWS: usize = 1 << 16;
+
+/// `pieces` (of `rows` table rows each) in consecutive groups of about [`PART_ROWS`]
+/// rows, the parts a table is written in; one empty group for no pieces, so that a table
+/// of none still has its header.
+fn grouped<P>(pieces: impl IntoIterator<Item = P>, rows: impl Fn(&P) -> usize) -> Vec<Vec<P>> {
+    let mut groups = vec![Vec::new()];
+    let mut in_last = 0;
+    for piece in pieces {
+        if in_last >= PART_ROWS {
+            groups.push(Vec::new());
+            in_last = 0;
+        }
+        in_last += rows(&piece);
+        let last = groups.len() - 1;
+        groups[last].push(piece);
+    }
+    groups
+}
+
+/// A run of probes.csv's rows: samples `samples` of probe `probe` (its index) of the
+/// results' row `row`.
+struct ProbePiece {
+    row: usize,
+    probe: usize,
+    samples: Range<usize>,
+}
+
+/// probes.csv's rows in pieces of at most [`PART_ROWS`], in the table's order, so that a
+/// long series too is written in parts.
+fn probe_pieces(r: &Results) -> impl Iterator<Item = ProbePiece> + '_ {
+    r.chains.iter().enumerate().flat_map(move |(row, c)| {
+        (0..r.probes.len()).flat_map(move |probe| {
+            (0..c.samples).step_by(PART_ROWS).map(move |s| ProbePiece {
+                row,
+                probe,
+                samples: s..(s + PART_ROWS).min(c.samples),
+            })
+        })
+    })
+}
+
+/// The results' rows in parts, `rows_of` a chain's rows in the table.
+fn chain_parts(r: &Results, rows_of: impl Fn(&ChainResult) -> usize) -> Vec<Vec<usize>> {
+    grouped(0..r.chains.len(), |&row| rows_of(&r.chains[row]))
+}
+
+/// probes.csv's columns for `pieces`: every recorded sample of every probe of every chain,
+/// the pieces taken together.
+fn probes(r: &Results, pieces: &[ProbePiece]) -> Vec<Column> {
     let (mut chain, mut grain, mut t, mut v, mut psi) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for (row, c) in r.chains.iter().enumerate() {
-        for (p, &g) in r.probes.iter().enumerate() {
-            let n = c.samples;
-            chain.extend(std::iter::repeat_n(c.chain as u64, n));
-            grain.extend(std::iter::repeat_n(g as u64, n));
-            t.extend_from_slice(&r.t[..n]);
-            v.extend_from_slice(&r.v.series(row, p)[..n]);
-            psi.extend_from_slice(&r.psi.series(row, p)[..n]);
-        }
+    for ProbePiece { row, probe, samples } in pieces {
+        let (row, probe, n) = (*row, *probe, samples.len());
+        chain.extend(std::iter::repeat_n(r.chains[row].chain as u64, n));
+        grain.extend(std::iter::repeat_n(r.probes[probe] as u64, n));
+        t.extend_from_slice(&r.t[samples.clone()]);
+        v.extend_from_slice(&r.v.series(row, probe)[samples.clone()]);
+        psi.extend_from_slice(&r.psi.series(row, probe)[samples.clone()]);
     }
     vec![
         Column::Whole("chain", chain),
@@ -111,10 +177,11 @@ fn probes(r: &Results) -> Vec<Column> {
     ]
 }
 
-/// snapshots.csv's columns: the velocity of every grain at each snapshot.
-fn snapshots(r: &Results) -> Vec<Column> {
+/// snapshots.csv's columns for the results' rows `rows`: the velocity of every grain at
+/// each snapshot.
+fn snapshots(r: &Results, rows: &[usize]) -> Vec<Column> {
     let (mut chain, mut t, mut grain, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for c in &r.chains {
+    for c in rows.iter().map(|&row| &r.chains[row]) {
         for (time, values) in &c.snapshots {
             chain.extend(std::iter::repeat_n(c.chain as u64, values.len()));
             t.extend(std::iter::repeat_n(*time, values.len()));
@@ -130,13 +197,13 @@ fn snapshots(r: &Results) -> Vec<Column> {
     ]
 }
 
-/// energy.csv's columns.
+/// energy.csv's columns for the results' rows `rows`.
 /// `dissipated` is the work taken by dampers and drag so far, `work` (driven ensembles
 /// only) the drive's: E + dissipated - work stays E(0).
-fn energy(r: &Results) -> Vec<Column> {
+fn energy(r: &Results, rows: &[usize]) -> Vec<Column> {
     let (mut chain, mut t, mut e, mut w, mut d) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for c in &r.chains {
+    for c in rows.iter().map(|&row| &r.chains[row]) {
         chain.extend(std::iter::repeat_n(c.chain as u64, c.energy.len()));
         t.extend_from_slice(&c.energy_times);
         e.extend_from_slice(&c.energy);
