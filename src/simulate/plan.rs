@@ -82,10 +82,14 @@ pub fn default_snapshots(t_end: f64) -> Vec<f64> {
 const GIB: f64 = (1u64 << 30) as f64;
 
 /// A run's peak memory over its records' numbers: the records, the growth of their
-/// vectors, and the results' arrays and file tables made from them at the end. Measured
-/// with valgrind's massif (2026-12-23): 61.6 MB at the peak of a `gchain run` whose one
-/// record holds 24.3 MB of numbers (1e6 samples of one probe).
-const RECORD_PEAK: f64 = 2.5;
+/// vectors, and the results' arrays gathered from them as they are freed at the end (the
+/// file tables are written in parts). Measured as the peak resident memory of `gchain run`
+/// (`/usr/bin/time`, dev-epyc, 2026-12-24; BENCHMARKS.md, "Memory at a run's end"): 1.30x
+/// for one chain of 1e7 samples of one probe, 1.01x and 1.04x for 16 chains of 8 probes
+/// (CSV, Parquet) and 1.25x and 1.34x on lavapipe beyond its own 88 MB, where the results
+/// copied whole and the tables made whole had taken 2.45x to 3.5x. Twice, for what a run holds
+/// that was not measured: a verification's reference runs, sweeps' twins.
+const RECORD_PEAK: f64 = 2.0;
 
 /// This machine's physical memory in bytes, where the system says.
 fn physical_memory() -> Option<f64> {
