@@ -15,7 +15,7 @@ pub mod run;
 
 use std::collections::BTreeMap;
 use std::fs::{self, OpenOptions};
-use std::io::Write;
+use std::io::{BufRead, Write};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -121,23 +121,29 @@ pub struct Line<R> {
     pub item: R,
 }
 
+/// The intact lines of the log at `path` (up to a torn or unreadable one, which a crash
+/// mid-write leaves) and their length in bytes. Read line by line: resuming a large run
+/// holds one line of its log at a time beside the records read from it, not the whole
+/// log (1.1 GB of text for 435 MB of records).
 fn read_log<R: DeserializeOwned>(path: &Path) -> Result<(Vec<Line<R>>, u64)> {
-    let text = match fs::read(path) {
-        Ok(t) => t,
+    let file = match fs::File::open(path) {
+        Ok(f) => f,
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok((vec![], 0)),
         Err(e) => return Err(Error::io(path, e)),
     };
-    let mut out = Vec::new();
-    let mut intact = 0u64;
-    for chunk in text.split_inclusive(|&b| b == b'\n') {
-        if !chunk.ends_with(b"\n") {
+    let mut reader = std::io::BufReader::new(file);
+    let (mut out, mut intact, mut line) = (Vec::new(), 0u64, Vec::new());
+    loop {
+        line.clear();
+        let n = reader.read_until(b'\n', &mut line).map_err(|e| Error::io(path, e))?;
+        if n == 0 || !line.ends_with(b"\n") {
             break;
         }
-        match serde_json::from_slice::<Line<R>>(chunk) {
-            Ok(line) => out.push(line),
+        match serde_json::from_slice::<Line<R>>(&line) {
+            Ok(item) => out.push(item),
             Err(_) => break,
         }
-        intact += chunk.len() as u64;
+        intact += n as u64;
     }
     Ok((out, intact))
 }
