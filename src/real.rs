@@ -50,13 +50,6 @@ pub trait Real:
     /// In f32 the error against f64 stayed the same size (6.5e-6 against 7.1e-6).
     const TINY: Self;
 
-    /// Whether the fixed-step loops run faster in 512-bit (AVX-512) than in 256-bit (AVX2)
-    /// vectors, where the processor has both. Measured on the development machine's
-    /// Xeon (criterion, one 1000-grain chain): f32 Verlet 2.00e9 against 1.62e9 and RK4
-    /// 4.74e8 against 4.27e8 grain-steps/s; f64 Verlet 6.33e8 against 6.77e8, since the
-    /// 512-bit divide and square root there deliver no more values per cycle. So f32 only.
-    const PREFERS_512_BIT_VECTORS: bool;
-
     /// `self`, or zero where `|self| < TINY`. NaN stays NaN.
     #[inline(always)]
     fn flush_tiny(self) -> Self {
@@ -242,13 +235,11 @@ impl<T: Real> From<Vec<T>> for Stream<T> {
 impl Real for f32 {
     const PRECISION: Precision = Precision::F32;
     const TINY: f32 = 1.0842022e-19;
-    const PREFERS_512_BIT_VECTORS: bool = true;
 }
 
 impl Real for f64 {
     const PRECISION: Precision = Precision::F64;
     const TINY: f64 = 1.4916681462400413e-154;
-    const PREFERS_512_BIT_VECTORS: bool = false;
 }
 
 /// Arithmetic precision of an integration.

@@ -401,13 +401,16 @@ pub fn measure_sqrt_div_ceiling(precision: Precision, passes: u64) -> Measuremen
         let mut out = vec![T::zero(); n];
         let start = Instant::now();
         for _ in 0..passes {
-            crate::integrate::simd::dispatch!(T::PREFERS_512_BIT_VECTORS, {
-                // Every slice cut to n: a bounds check left on one keeps the loop scalar.
-                let (u, d, sd, out) = (&u[..n], &c.delta[..n], &c.sqrt_delta[..n], &mut out[..n]);
-                for k in 0..n {
-                    out[k] = u[k] / ((d[k] + u[k]).sqrt() + sd[k]);
+            crate::integrate::simd::dispatch!(
+                crate::integrate::simd::exact_loops_prefer_512_bit_vectors(T::PRECISION),
+                {
+                    // Every slice cut to n: a bounds check left on one keeps the loop scalar.
+                    let (u, d, sd, out) = (&u[..n], &c.delta[..n], &c.sqrt_delta[..n], &mut out[..n]);
+                    for k in 0..n {
+                        out[k] = u[k] / ((d[k] + u[k]).sqrt() + sd[k]);
+                    }
                 }
-            });
+            );
             std::hint::black_box(&mut out);
         }
         start.elapsed().as_secs_f64()

@@ -172,10 +172,12 @@ fn chains_with_an_unloaded_contact_or_another_law_take_the_exact_forces() {
 #[test]
 fn auto_forces_take_the_polynomial_only_where_it_measured_faster() {
     // BENCHMARKS.md, "Small-strain forces": the polynomial paid in f64 on an AVX-512 Xeon
-    // and lost on an AVX2 Zen 3 and in f32 on both; forces named are taken as named, but
-    // Bulirsch-Stoer, the reference, keeps the exact forms.
+    // and lost on an AVX2 Zen 3, on Zen 5 (512-bit exact loops) and in f32 on all; forces
+    // named are taken as named, but Bulirsch-Stoer, the reference, keeps the exact forms.
+    use gchain::integrate::{has_512_bit_vectors, has_full_width_512_bit_divider};
     use gchain::simulate::cpu::forces_taken;
-    let f64_auto = if gchain::integrate::has_512_bit_vectors() { Forces::SmallStrain } else { Forces::Exact };
+    let polynomial_pays = has_512_bit_vectors() && !has_full_width_512_bit_divider();
+    let f64_auto = if polynomial_pays { Forces::SmallStrain } else { Forces::Exact };
     for method in [Method::Verlet, Method::Rk4] {
         assert_eq!(forces_taken(method, Precision::F64, Forces::Auto), f64_auto, "{method}");
         assert_eq!(forces_taken(method, Precision::F32, Forces::Auto), Forces::Exact, "{method}");

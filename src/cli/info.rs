@@ -2,7 +2,7 @@
 //! sees, their features and the limits that matter here.
 
 use gchain::gpu::context::adapter_summaries;
-use gchain::integrate::{has_512_bit_vectors, Method};
+use gchain::integrate::{has_512_bit_vectors, has_full_width_512_bit_divider, Method};
 use gchain::model::Forces;
 use gchain::simulate::cpu::forces_taken;
 use gchain::Precision;
@@ -13,7 +13,11 @@ pub fn execute() {
         "cpu: {}, {} threads, 512-bit vectors: {}; --forces auto takes the {} forces in f64, the {} in f32",
         crate::cli::cpu_model(),
         rayon::current_num_threads(),
-        if has_512_bit_vectors() { "yes" } else { "no" },
+        match (has_512_bit_vectors(), has_full_width_512_bit_divider()) {
+            (true, true) => "yes, with a full-width divider (f64 exact loops at 512 bits)",
+            (true, false) => "yes",
+            (false, _) => "no",
+        },
         auto(Precision::F64),
         auto(Precision::F32)
     );

@@ -17,7 +17,7 @@ use crate::real::{Real, Stream};
 
 pub use bulirsch_stoer::{BulirschStoer, Tolerance};
 pub use rk4::Rk4;
-pub use simd::has_512_bit_vectors;
+pub use simd::{has_512_bit_vectors, has_full_width_512_bit_divider};
 pub use verlet::Verlet;
 
 /// The state of one chain: displacements from equilibrium and velocities, by grain.

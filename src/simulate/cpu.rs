@@ -83,17 +83,22 @@ enum Stepper<T: Real> {
 
 /// The forces a CPU run with `method` in `precision` evaluates when `asked` is asked for.
 /// Bulirsch-Stoer, the reference, keeps the exact forms. [`Forces::Auto`] takes the
-/// polynomial only in f64 on a processor with 512-bit vectors, the one kind of CPU where
-/// it measured faster: on an AVX-512 Xeon f64 Verlet gained 1.26-1.58x from it (RK4
-/// 1.09-1.13x), while f32 (whose exact loops run 16 lanes in one pass) lost, and on an AVX2
-/// Zen 3, whose square root and division nearly keep up with its fused multiply-adds, f64
-/// Verlet ran 0.97-1.05x (weak pulses) and 0.94x (strong) with it (BENCHMARKS.md, "Forces
-/// chosen by the hardware").
+/// polynomial only in f64 on a processor with 512-bit vectors whose divider is not
+/// full-width, the one kind of CPU where it measured faster: on an AVX-512 Xeon f64 Verlet
+/// gained 1.26-1.58x from it (RK4 1.09-1.13x), while f32 (whose exact loops run 16 lanes
+/// in one pass) lost, and on an AVX2 Zen 3, whose square root and division nearly keep up
+/// with its fused multiply-adds, f64 Verlet ran 0.97-1.05x (weak pulses) and 0.94x
+/// (strong) with it (BENCHMARKS.md, "Forces chosen by the hardware"). On Zen 5, whose
+/// exact f64 loops run at 512 bits ([`crate::integrate::has_full_width_512_bit_divider`]),
+/// the exact forms' whole runs took 0.85x (Verlet) and 0.61x (RK4) of the polynomial's
+/// time.
 pub fn forces_taken(method: Method, precision: crate::real::Precision, asked: Forces) -> Forces {
     match asked {
         _ if method == Method::Bs => Forces::Exact,
         Forces::Auto
-            if precision == crate::real::Precision::F64 && crate::integrate::has_512_bit_vectors() =>
+            if precision == crate::real::Precision::F64
+                && crate::integrate::has_512_bit_vectors()
+                && !crate::integrate::has_full_width_512_bit_divider() =>
         {
             Forces::SmallStrain
         }
