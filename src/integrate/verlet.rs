@@ -129,8 +129,9 @@ impl<T: Real> Verlet<T> {
     /// Each pass takes the moving grains and the first resting one ([`rest`]).
     #[inline(always)]
     fn run(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
-        // Staged in f64 only: measured on dev-epyc, f64 ran 1.18x faster staged, f32 as
-        // fast (BENCHMARKS.md, "The conservative pass staged").
+        // Staged in f64 only, where a pass is long enough (`chain::STAGED_FROM`):
+        // measured on dev-epyc, f64 ran 1.18x faster staged, f32 as fast (BENCHMARKS.md,
+        // "The conservative pass staged"; dev-zen5 gave f32 staged no steady gain).
         if T::PRECISION == Precision::F64 {
             self.run_with::<AHEAD>(chain, state, steps);
         } else {

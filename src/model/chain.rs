@@ -306,6 +306,14 @@ pub const TALLY_PASSES: u64 = 32;
 /// is (16 lanes: f32 at 512 bits); 8 ran as fast in f64 at 256 bits.
 pub const AHEAD: usize = 16;
 
+/// The fewest grains a staged conservative pass takes: shorter passes take the single
+/// loop, where the staged one's leading and closing loops (`2 A` contacts each) cost more
+/// than its stages save. On dev-zen5 (512-bit vectors) the single loop ran 1.07-1.16x
+/// faster in f64 Verlet at 40 to 300 grains and the staged one 1.02-1.07x faster from 500
+/// (f64) and 640 (f32) grains on (BENCHMARKS.md, "The conservative pass staged by its
+/// length").
+pub const STAGED_FROM: usize = 400;
+
 /// The displacements or velocities a general pass reads: a slice, or cells that the
 /// pass's `then` overwrites grain by grain. The pass calls `then(j, ..)` after its last
 /// read of grain j, so a scheme can write the next stage over the one being read, and
@@ -444,9 +452,10 @@ impl<T: Real> ChainConstants<T> {
     /// contact below is then evaluated with the grain under it where it lies, at zero
     /// (`integrate::rest`).
     ///
-    /// With exact forces and `A > 0`, the pass runs in stages `A` contacts apart
-    /// ([`ChainConstants::for_each_acceleration_staged`]), its roots and forces kept in
-    /// `scratch`; `A = 0` is the single loop.
+    /// With exact forces and `A > 0`, a pass over [`STAGED_FROM`] grains or more runs in
+    /// stages `A` contacts apart ([`ChainConstants::for_each_acceleration_staged`]), its
+    /// roots and forces kept in `scratch`; `A = 0` and shorter passes take the single
+    /// loop.
     #[inline(always)]
     pub fn for_each_acceleration<L: Law<T>, const A: usize>(
         &self,
@@ -457,7 +466,7 @@ impl<T: Real> ChainConstants<T> {
     ) {
         match &self.small_strain {
             Some(ss) => self.for_each_acceleration_small_strain(x, law, ss, then),
-            None if A == 0 => self.for_each_acceleration_exact(x, law, then),
+            None if A == 0 || x.len() < STAGED_FROM => self.for_each_acceleration_exact(x, law, then),
             None => {
                 scratch.fit(self);
                 let n = x.len();
@@ -1271,11 +1280,21 @@ mod tests {
                 plain[j] = a;
                 *x_j = spoil(j);
             });
+            // The staged pass itself: `for_each_acceleration` takes it from STAGED_FROM
+            // grains only.
             let mut scratch = ForceScratch::default();
-            c.for_each_acceleration::<L, AHEAD>(&mut x2, law, &mut scratch, |j, a, x_j| {
-                staged[j] = a;
-                *x_j = spoil(j);
-            });
+            scratch.fit(c);
+            let ForceScratch { forces, roots, .. } = &mut scratch;
+            c.for_each_acceleration_staged::<L, AHEAD>(
+                &mut x2,
+                law,
+                &mut roots[..n],
+                &mut forces[..n + 1],
+                |j, a, x_j| {
+                    staged[j] = a;
+                    *x_j = spoil(j);
+                },
+            );
             let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&staged), bits(&plain), "{n} grains");
             assert!(plain.iter().all(|a| a.is_finite()));
