@@ -75,8 +75,9 @@ impl<T: Real> Rk4<T> {
         }
     }
 
+    /// `steps` steps of [`Rk4::rk4_general_step`], its passes staged `A` apart.
     #[inline(always)]
-    fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+    fn run_general<const A: usize>(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let n = chain.grains();
         let mut r = rest::resting_from(chain, &[&state.psi, &state.v]);
         let reach = rest::RK4_GENERAL_REACH;
@@ -84,7 +85,7 @@ impl<T: Real> Rk4<T> {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
                 let moving = rest::moving(r, reach, n);
-                self.rk4_general_step(chain, moving, state, t, law);
+                self.rk4_general_step::<_, A>(chain, moving, state, t, law);
                 r = rest::advanced(r, reach, n, &state.psi, &state.v);
                 // Four passes a step, their power tallied with the weights of the stages.
                 if (s + 1) % (TALLY_PASSES / 4) == 0 || s + 1 == steps {
@@ -100,12 +101,13 @@ impl<T: Real> Rk4<T> {
     /// power tallied per grain, stage 2 and 3 twice, [`ForceScratch::take_tally`]). Fused like
     /// [`fused_step`]: each pass writes the next stage's displacements and velocities
     /// once the contact below a grain is done, over the stage it reads once it has read
-    /// the grain's ([`crate::model::chain::Values`]). The passes are staged `AHEAD` apart in
-    /// both precisions, as Verlet's: on dev-zen1 f32 ran 1.13x faster staged than unstaged
-    /// (BENCHMARKS.md, "The general chain on Zen 1"), where dev-epyc had measured it 0.97x
-    /// before the staged ends were vectorised.
+    /// the grain's ([`crate::model::chain::Values`]). The passes are staged `A` apart
+    /// ([`FixedStep::advance`] chooses by the vectors' width): in 256-bit vectors on
+    /// dev-zen1 f32 ran 1.13x faster staged than unstaged (BENCHMARKS.md, "The general chain
+    /// on Zen 1"), where dev-epyc had measured it 0.97x before the staged ends were
+    /// vectorised.
     #[inline(always)]
-    fn rk4_general_step<L: Law<T>>(
+    fn rk4_general_step<L: Law<T>, const A: usize>(
         &mut self,
         chain: &ChainConstants<T>,
         moving: usize,
@@ -122,7 +124,7 @@ impl<T: Real> Rk4<T> {
         let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let drive1 = chain.general_pass_into::<_, AHEAD, _, 1>(
+        let drive1 = chain.general_pass_into::<_, A, _, 1>(
             general,
             (psi, v),
             t,
@@ -136,7 +138,7 @@ impl<T: Real> Rk4<T> {
             },
         );
         let (sp, sv) = (cells(sp), cells(sv));
-        let drive2 = chain.general_pass_into::<_, AHEAD, _, 2>(
+        let drive2 = chain.general_pass_into::<_, A, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -149,7 +151,7 @@ impl<T: Real> Rk4<T> {
                 sv[j].set(v[j] + h2 * a);
             },
         );
-        let drive3 = chain.general_pass_into::<_, AHEAD, _, 2>(
+        let drive3 = chain.general_pass_into::<_, A, _, 2>(
             general,
             (sp, sv),
             t + h2.f64(),
@@ -164,7 +166,7 @@ impl<T: Real> Rk4<T> {
         );
         let (sp, sv) = (&self.stage_psi[..n], &self.stage_v[..n]);
         let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let drive4 = chain.general_pass_into::<_, AHEAD, _, 1>(
+        let drive4 = chain.general_pass_into::<_, A, _, 1>(
             general,
             (sp, sv),
             t + h.f64(),
@@ -254,7 +256,15 @@ impl<T: Real> FixedStep<T> for Rk4<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let wide = crate::integrate::simd::prefers_512_bit_vectors(chain);
         if chain.general.is_some() {
-            crate::integrate::simd::dispatch!(wide, self.run_general(chain, state, steps));
+            // Unstaged in 512-bit vectors, staged `AHEAD` apart in narrower ones: on
+            // dev-zen5 (AVX-512) the unstaged passes ran 1.05-1.42x faster from 64 grains on,
+            // where on dev-epyc (AVX2) they lost 8-14% (BENCHMARKS.md, "RK4's general passes
+            // by the vectors' width").
+            if wide && crate::integrate::has_512_bit_vectors() {
+                crate::integrate::simd::dispatch!(true, self.run_general::<0>(chain, state, steps));
+            } else {
+                crate::integrate::simd::dispatch!(false, self.run_general::<AHEAD>(chain, state, steps));
+            }
         } else {
             crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps));
         }
