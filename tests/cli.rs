@@ -3,7 +3,7 @@
 
 mod common;
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use gchain::integrate::Method;
@@ -746,15 +746,25 @@ fn csv_cells(path: &Path) -> Vec<Vec<String>> {
     r.records().map(|rec| rec.unwrap().iter().map(value).collect()).collect()
 }
 
-#[test]
-fn parquet_files_hold_the_csv_values_typed() {
-    let ((_csv, csv_dir), (_pq, pq_dir)) = (common::scratch("format-csv"), common::scratch("format-parquet"));
-    let run = ["run", "--backend", "cpu", "--grains", "200", "--impurity-depth", "100", "--probe", "30,90"];
-    let run = [&run[..], &["--t-end", "2", "--impulse", "0.1,3", "--snapshot-at", "1,2"]].concat();
-    for (dir, format) in [(&csv_dir, "csv"), (&pq_dir, "parquet")] {
-        let o = gchain(&[&run[..], &["--format", format, "--out", dir.to_str().unwrap()]].concat());
+/// `gchain` with `args` into a scratch folder in each format, CSV first, each run checked
+/// to succeed.
+fn run_in_both_formats(tag: &str, args: &[&str]) -> Scratch2 {
+    let (csv, parquet) = (common::scratch(&format!("{tag}-csv")), common::scratch(&format!("{tag}-parquet")));
+    for ((_, dir), format) in [(&csv, "csv"), (&parquet, "parquet")] {
+        let o = gchain(&[args, &["--format", format, "--out", dir.to_str().unwrap()]].concat());
         assert!(o.status.success(), "{}", stderr(&o));
     }
+    (csv, parquet)
+}
+
+/// Two scratch folders, each with the guard that removes it.
+type Scratch2 = ((tempfile::TempDir, PathBuf), (tempfile::TempDir, PathBuf));
+
+#[test]
+fn parquet_files_hold_the_csv_values_typed() {
+    let run = ["run", "--backend", "cpu", "--grains", "200", "--impurity-depth", "100", "--probe", "30,90"];
+    let run = [&run[..], &["--t-end", "2", "--impulse", "0.1,3", "--snapshot-at", "1,2"]].concat();
+    let ((_csv, csv_dir), (_pq, pq_dir)) = run_in_both_formats("format", &run);
     for (table, types) in [
         ("probes", vec!["UInt64", "UInt64", "Float64", "Float64", "Float64"]),
         ("snapshots", vec!["UInt64", "Float64", "UInt64", "Float64"]),
@@ -813,13 +823,9 @@ fn parquet_files_hold_the_csv_values_typed() {
 /// in order, and the Parquet file the CSV's values.
 #[test]
 fn tables_written_in_parts_hold_every_sample_once_in_order() {
-    let ((_csv, csv_dir), (_pq, pq_dir)) = (common::scratch("parts-csv"), common::scratch("parts-parquet"));
     let run = ["run", "--backend", "cpu", "--grains", "20", "--impurity-depth", "10", "--probe", "10"];
     let run = [&run[..], &["--t-end", "700", "--impulse", "0.1,3", "--energy-dt", "0.01"]].concat();
-    for (dir, format) in [(&csv_dir, "csv"), (&pq_dir, "parquet")] {
-        let o = gchain(&[&run[..], &["--format", format, "--out", dir.to_str().unwrap()]].concat());
-        assert!(o.status.success(), "{}", stderr(&o));
-    }
+    let ((_csv, csv_dir), (_pq, pq_dir)) = run_in_both_formats("parts", &run);
     let samples = 70_001;
     for table in ["probes", "energy"] {
         let (rows, col) = read_table(&csv_dir.join(format!("{table}.csv")));
