@@ -99,6 +99,7 @@ pub fn has_full_width_512_bit_divider() -> bool {
 
 /// [`has_full_width_512_bit_divider`] for CPUID's vendor registers (leaf 0: ebx, edx,
 /// ecx) and signature (leaf 1: eax) of a processor with AVX-512.
+#[cfg(any(target_arch = "x86_64", test))]
 fn divider_is_full_width(vendor: [u32; 3], signature: u32) -> bool {
     let amd = vendor.map(u32::to_le_bytes).concat() == b"AuthenticAMD";
     amd && family(signature) >= 26
@@ -106,6 +107,7 @@ fn divider_is_full_width(vendor: [u32; 3], signature: u32) -> bool {
 
 /// The processor family of CPUID's signature: the base family, plus the extended family
 /// where the base family is 15 (Intel's and AMD's rule).
+#[cfg(any(target_arch = "x86_64", test))]
 fn family(signature: u32) -> u32 {
     let base = (signature >> 8) & 0xf;
     if base == 0xf {
