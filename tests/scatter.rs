@@ -286,9 +286,9 @@ fn a_durable_sweeps_group_reports_its_share_done_while_it_runs_each_point_with_i
     let dir = tempfile::tempdir().unwrap();
     let reports = common::Reports::default();
     let durable = common::durable(dir.path(), &reports);
-    // One point, its chain and twin one group of about 1.4 s on dev-zen5's 2 cores (6 s
-    // on dev-epyc's), several of the reporter's quarter seconds on any of them: at the
-    // default dt it ran 0.35 s there, one report.
+    // One point, its chain and twin one group, at four times the default's steps: about
+    // 1.3 s on dev-zen5's 2 cores, several of the reporter's quarter seconds, where at the
+    // default dt it took 0.35 s there and the reporter spoke once.
     let integration = gchain::simulate::Integration { dt: 2.5e-4, ..Default::default() };
     let sweep = Sweep { impurity_depth: vec![10_000], impulse: vec![1.0], integration, ..Sweep::default() };
     let finished = gchain::experiment::production::run(&sweep, &durable, &Backend::Cpu).unwrap();

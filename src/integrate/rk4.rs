@@ -257,7 +257,7 @@ impl<T: Real> FixedStep<T> for Rk4<T> {
         let wide = crate::integrate::simd::prefers_512_bit_vectors(chain);
         if chain.general.is_some() {
             // Unstaged in 512-bit vectors, staged `AHEAD` apart in narrower ones: on
-            // dev-zen5 (AVX-512) the unstaged passes ran 1.05-1.42x faster from 64 grains on,
+            // dev-zen5 (AVX-512) the unstaged passes ran 1.04-1.47x faster from 64 grains on,
             // where on dev-epyc (AVX2) they lost 8-14% (BENCHMARKS.md, "RK4's general passes
             // by the vectors' width").
             if wide && crate::integrate::has_512_bit_vectors() {

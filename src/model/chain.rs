@@ -309,9 +309,8 @@ pub const AHEAD: usize = 16;
 /// The fewest grains a staged conservative pass takes: shorter passes take the single
 /// loop, where the staged one's leading and closing loops (`2 A` contacts each) cost more
 /// than its stages save. On dev-zen5 (512-bit vectors) the single loop ran 1.07-1.16x
-/// faster in f64 Verlet at 40 to 300 grains and the staged one 1.02-1.07x faster from 500
-/// (f64) and 640 (f32) grains on (BENCHMARKS.md, "The conservative pass staged by its
-/// length").
+/// faster in f64 Verlet at 40 to 300 grains, and the staged one 0.99-1.06x as fast from
+/// 500 grains on (BENCHMARKS.md, "The conservative pass staged by its length").
 pub const STAGED_FROM: usize = 400;
 
 /// The displacements or velocities a general pass reads: a slice, or cells that the
