@@ -1,5 +1,6 @@
 //! Fixed-step classical fourth-order Runge-Kutta for `psi'' = a(psi)`. CPU twin of the
-//! `rk4` kernel: the stage arithmetic below is the kernel's, term for term.
+//! `rk4` kernel: the stage arithmetic below is the kernel's, term for term (where the
+//! general step reads a stage velocity, the kernel computes the same sum again).
 
 use crate::integrate::{rest, FixedStep, State, Stats};
 use crate::model::chain::{cells, AHEAD, TALLY_PASSES};
@@ -101,11 +102,13 @@ impl<T: Real> Rk4<T> {
     /// power tallied per grain, stage 2 and 3 twice, [`ForceScratch::take_tally`]). Fused like
     /// [`fused_step`]: each pass writes the next stage's displacements and velocities
     /// once the contact below a grain is done, over the stage it reads once it has read
-    /// the grain's ([`crate::model::chain::Values`]). The passes are staged `A` apart
-    /// ([`FixedStep::advance`] chooses by the vectors' width): in 256-bit vectors on
-    /// dev-zen1 f32 ran 1.13x faster staged than unstaged (BENCHMARKS.md, "The general chain
-    /// on Zen 1"), where dev-epyc had measured it 0.97x before the staged ends were
-    /// vectorised.
+    /// the grain's ([`crate::model::chain::Values`]). The stage velocity `v + c a` a pass
+    /// reads is the `x` that the next stage's displacement and the step's update need, so
+    /// they read it too rather than `v` and `a` again (the same number). The passes are
+    /// staged `A` apart ([`FixedStep::advance`] chooses by the vectors' width): in 256-bit
+    /// vectors on dev-zen1 f32 ran 1.13x faster staged than unstaged (BENCHMARKS.md, "The
+    /// general chain on Zen 1"), where dev-epyc had measured it 0.97x before the staged
+    /// ends were vectorised.
     #[inline(always)]
     fn rk4_general_step<L: Law<T>, const A: usize>(
         &mut self,
@@ -147,7 +150,7 @@ impl<T: Real> Rk4<T> {
             #[inline(always)]
             |j, a| {
                 a2[j] = a;
-                sp[j].set(psi[j] + h2 * (v[j] + h2 * a1[j]));
+                sp[j].set(psi[j] + h2 * sv[j].get());
                 sv[j].set(v[j] + h2 * a);
             },
         );
@@ -160,7 +163,7 @@ impl<T: Real> Rk4<T> {
             #[inline(always)]
             |j, a| {
                 a3[j] = a;
-                sp[j].set(psi[j] + h * (v[j] + h2 * a2[j]));
+                sp[j].set(psi[j] + h * sv[j].get());
                 sv[j].set(v[j] + h * a);
             },
         );
@@ -176,7 +179,7 @@ impl<T: Real> Rk4<T> {
             |j, a4| {
                 let x2 = v[j] + h2 * a1[j];
                 let x3 = v[j] + h2 * a2[j];
-                let x4 = v[j] + h * a3[j];
+                let x4 = sv[j];
                 psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
                 v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
             },

@@ -248,8 +248,9 @@ pub struct Power {
 pub struct ForceScratch<T> {
     /// `g[k]`, the dynamic force of contact k (1-based), as
     /// [`ChainConstants::contact_forces`] writes them: N + 1 entries, `g[0]` the top's.
-    /// A general pass leaves each contact's total force here, damper included; a staged
-    /// conservative pass, those of the contacts between the grains it took.
+    /// A staged general pass leaves each contact's total force here, damper included (an
+    /// unstaged one keeps them in registers); a staged conservative pass, those of the
+    /// contacts between the grains it took.
     pub forces: Stream<T>,
     /// The power the dampers and drag take at each grain (its contact below, its drag and,
     /// for the first grain, a driven top wall's damper) at the last general pass that
@@ -897,9 +898,38 @@ impl<T: Real> ChainConstants<T> {
         power: &mut [T],
         then: &mut impl FnMut(usize, T),
     ) -> T {
+        if A == 0 {
+            return self.inner_contacts_unstaged::<L, HERTZ, S, W>(c, law, forces[0], power, then);
+        }
         with_schedule!(A, c.psi.count() - 1, s => {
             self.inner_contacts_in::<L, HERTZ, A, S, W, _>(c, law, s, roots, forces, power, then)
         })
+    }
+
+    /// [`ChainConstants::inner_contacts`] unstaged (`A = 0`), from the force `g_top` above
+    /// the first grain: each contact's root and force stay in registers, where the staged
+    /// form stores them for the iteration `A` contacts on. On dev-zen5 the two stores a
+    /// vector left out made RK4's general passes 1.29x (f32) and 1.31x (f64) faster
+    /// (BENCHMARKS.md, "RK4's unstaged general passes without their stores").
+    #[inline(always)]
+    fn inner_contacts_unstaged<L: Law<T>, const HERTZ: bool, S: Values<T>, const W: u32>(
+        &self,
+        c: &Contacts<'_, T, S>,
+        law: L,
+        g_top: T,
+        power: &mut [T],
+        then: &mut impl FnMut(usize, T),
+    ) -> T {
+        let n = c.psi.count();
+        let (power, inv_mass) = (&mut power[..n], &self.inv_mass[..n]);
+        let mut g_above = g_top;
+        for j in 0..n - 1 {
+            let (g, p) = c.finish::<L, HERTZ>(law, j, c.root(law, j));
+            power[j] = tallied::<T, W>(power[j], p);
+            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
+            g_above = g;
+        }
+        g_above
     }
 
     /// [`ChainConstants::inner_contacts`] in the stages of `s`.
@@ -1223,7 +1253,10 @@ mod tests {
             );
             let drag = gen.drag * v[j];
             let what = format!("grain {j} of {n}");
-            assert_eq!(forces[j + 1].to_bits(), g.to_bits(), "force, {what}");
+            // Unstaged, the forces stay in registers.
+            if A > 0 {
+                assert_eq!(forces[j + 1].to_bits(), g.to_bits(), "force, {what}");
+            }
             assert_eq!(power[j].to_bits(), drag.mul_add(v[j], p).to_bits(), "power, {what}");
             assert_eq!(
                 staged[j].to_bits(),
@@ -1237,7 +1270,7 @@ mod tests {
 
     /// The staged pass at lengths on both sides of each stage's distance, over whole
     /// chains and first grains, both damping laws, two contact laws, and displacements
-    /// that open some contacts; one case at distance 0 (A = 0).
+    /// that open some contacts; each case staged and unstaged (A = 0).
     #[test]
     fn staged_contacts_equal_contact_by_contact_evaluation_bit_for_bit() {
         use crate::model::forces::{HalfInteger, Hertz};
@@ -1253,10 +1286,22 @@ mod tests {
                 for n in stage_lengths(grains) {
                     let (psi, v) = (&psi[..n], &v[..n]);
                     match (exponent == 1.5, law == DampingLaw::Hertz) {
-                        (true, true) => staged_equals_plain::<_, true, AHEAD>(&c, Hertz, psi, v),
-                        (true, false) => staged_equals_plain::<_, false, AHEAD>(&c, Hertz, psi, v),
-                        (false, true) => staged_equals_plain::<_, true, AHEAD>(&c, HalfInteger(5), psi, v),
-                        (false, false) => staged_equals_plain::<_, false, 0>(&c, HalfInteger(5), psi, v),
+                        (true, true) => {
+                            staged_equals_plain::<_, true, AHEAD>(&c, Hertz, psi, v);
+                            staged_equals_plain::<_, true, 0>(&c, Hertz, psi, v);
+                        }
+                        (true, false) => {
+                            staged_equals_plain::<_, false, AHEAD>(&c, Hertz, psi, v);
+                            staged_equals_plain::<_, false, 0>(&c, Hertz, psi, v);
+                        }
+                        (false, true) => {
+                            staged_equals_plain::<_, true, AHEAD>(&c, HalfInteger(5), psi, v);
+                            staged_equals_plain::<_, true, 0>(&c, HalfInteger(5), psi, v);
+                        }
+                        (false, false) => {
+                            staged_equals_plain::<_, false, AHEAD>(&c, HalfInteger(5), psi, v);
+                            staged_equals_plain::<_, false, 0>(&c, HalfInteger(5), psi, v);
+                        }
                     }
                 }
             }
