@@ -56,7 +56,7 @@ pub struct GpuTuning {
     /// Most steps per dispatch ([`GpuRun::max_steps_per_dispatch`]).
     pub steps_per_dispatch: u64,
     /// Target grains per thread ([`GpuRun::grains_per_thread`]); `None`: the engine's
-    /// default for the adapter.
+    /// default for the adapter and the chain's path.
     pub grains_per_thread: Option<u32>,
     /// The global-memory kernels even where the chain fits in registers
     /// ([`GpuRun::force_global`]).
@@ -242,9 +242,7 @@ pub fn measure_gpu(
     warm.observation.sample_dt = warm.integration.t_end;
     let tuned = || {
         let mut run = GpuRun::new(ctx);
-        if let Some(g) = tuning.grains_per_thread {
-            run.grains_per_thread = g.max(1);
-        }
+        run.grains_per_thread = tuning.grains_per_thread.map(|g| g.max(1));
         run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
         run.force_global = tuning.force_global;
         run.workgroup_halo = tuning.workgroup_halo;
@@ -281,7 +279,7 @@ pub fn measure_gpu_ceiling(
     tuning: GpuTuning,
 ) -> Result<Measurement> {
     let target =
-        tuning.grains_per_thread.unwrap_or_else(|| crate::gpu::engine::default_grains_per_thread(ctx));
+        tuning.grains_per_thread.unwrap_or_else(|| crate::gpu::engine::default_grains_per_thread(ctx, false));
     let range = crate::gpu::engine::threads_per_chain(ctx);
     let (threads, g) = crate::gpu::engine::layout_for(grains, range, target);
     let workgroups = u32::try_from(chains).unwrap_or(u32::MAX);

@@ -111,7 +111,7 @@ fn gpu_results_do_not_depend_on_the_kernel_layout() {
             .into_iter()
             .map(|g| {
                 let mut run = GpuRun::new(&ctx);
-                run.grains_per_thread = g;
+                run.grains_per_thread = Some(g);
                 let record = run.run(&chains, &plan).expect("GPU run").remove(0);
                 (run.batches[0].0.layout_name(), record)
             })
@@ -161,7 +161,7 @@ fn resident_kernels_at_the_largest_grains_per_thread_match_the_cpu() {
             let plan = probes_plan(method, precision, 2.5);
             let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
             let mut run = GpuRun::new(&ctx);
-            run.grains_per_thread = max;
+            run.grains_per_thread = Some(max);
             let gpu = run.run(&chains, &plan).unwrap().remove(0);
             assert_eq!(run.batches[0].0.layout_name(), format!("32x{max}"), "{method} {precision}");
             let cpu = cpu::run_chain(&chains[0], &plan, 0);
@@ -210,7 +210,7 @@ fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
             let chains = cpu::prepare(std::slice::from_ref(spec), &plan).unwrap();
             let run_with = |workgroup_halo: bool| {
                 let mut run = GpuRun::new(&ctx);
-                run.grains_per_thread = 32;
+                run.grains_per_thread = Some(32);
                 run.workgroup_halo = workgroup_halo;
                 let record = run.run(&chains, &plan).unwrap().remove(0);
                 (run.batches[0].0.layout_name(), record)

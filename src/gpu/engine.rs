@@ -200,8 +200,9 @@ pub struct GpuRun<'a> {
     /// on lavapipe).
     pub small_strain_kernels: bool,
     /// About how many grains each thread keeps in registers (a tuning knob: fewer means
-    /// more threads per chain and more halo exchange, more means more registers).
-    pub grains_per_thread: u32,
+    /// more threads per chain and more halo exchange, more means more registers); `None`:
+    /// the adapter's default for each chain's path ([`default_grains_per_thread`]).
+    pub grains_per_thread: Option<u32>,
     /// Exchange halos through workgroup memory even where one subgroup holds the chain
     /// (by default such chains use subgroup shuffles, with no barrier).
     pub workgroup_halo: bool,
@@ -234,12 +235,25 @@ pub const GRAINS_PER_THREAD: u32 = 8;
 /// It is also the most there is ([`MAX_RESIDENT_GRAINS_PER_THREAD`]).
 pub const CPU_ADAPTER_GRAINS_PER_THREAD: u32 = 32;
 
-/// The default grains per thread for the adapter of `ctx`.
-pub fn default_grains_per_thread(ctx: &GpuContext) -> u32 {
-    if ctx.info.device_type == wgpu::DeviceType::Cpu {
-        CPU_ADAPTER_GRAINS_PER_THREAD
-    } else {
-        GRAINS_PER_THREAD
+/// The default of [`GpuRun::grains_per_thread`] for the general path (damping, drag, a
+/// drive) on a CPU adapter: its kernels keep two more arrays a grain (the velocities the
+/// forces see, the dampers' coefficients), and at 32 grains a thread they ran far slower
+/// than at 16 to 20. On lavapipe 22.3 (dev-zen5), the general bench chain, 256 and 4096
+/// chains, both schemes and precisions, two runs each: 16 a thread was faster than 32 at
+/// 1000 and 2000 grains in all 16 cases (f32 Verlet at 256 chains of 1000 by 1.46x, the
+/// median 1.13x); at 5000 grains, where 16 gives 10 a thread, 20 a thread was faster in
+/// 6 of 8 (BENCHMARKS.md, "General kernels on lavapipe: fewer grains a thread"). This
+/// target gives 16, 16 and 20 there.
+pub const CPU_ADAPTER_GENERAL_GRAINS_PER_THREAD: u32 = 24;
+
+/// The default grains per thread for the adapter of `ctx`, for chains on the general path
+/// (`general`) or the conservative one. Hardware GPUs take one default for both (not yet
+/// measured on one).
+pub fn default_grains_per_thread(ctx: &GpuContext, general: bool) -> u32 {
+    match (ctx.info.device_type == wgpu::DeviceType::Cpu, general) {
+        (true, false) => CPU_ADAPTER_GRAINS_PER_THREAD,
+        (true, true) => CPU_ADAPTER_GENERAL_GRAINS_PER_THREAD,
+        (false, _) => GRAINS_PER_THREAD,
     }
 }
 
@@ -291,7 +305,7 @@ impl<'a> GpuRun<'a> {
             max_chains_per_batch: None,
             force_global: false,
             small_strain_kernels: ctx.skips_untaken_branches(),
-            grains_per_thread: default_grains_per_thread(ctx),
+            grains_per_thread: None,
             workgroup_halo: false,
             timings: GpuTimings::default(),
             batches: Vec::new(),
@@ -357,7 +371,9 @@ impl<'a> GpuRun<'a> {
             let drive = drive_of(c).map(|(end, kind)| (end as u8, kind as u8));
             (twice_p(c.law), damping_of(c).map(|l| l as u8), drive, small_strain[i], c.grains())
         });
-        let (force_global, target) = (self.force_global, self.grains_per_thread);
+        let (force_global, asked, ctx) = (self.force_global, self.grains_per_thread, self.ctx);
+        let target =
+            |c: &Chain| asked.unwrap_or_else(|| default_grains_per_thread(ctx, damping_of(c).is_some()));
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
         let key_of = |i: usize| {
             // The general path's halo edges carry velocities too, so fewer of its threads
@@ -365,7 +381,7 @@ impl<'a> GpuRun<'a> {
             let edges = edge_values(damping_of(&chains[i]));
             let range =
                 halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edges);
-            let (threads, g) = layout_for(chains[i].grains(), range, target);
+            let (threads, g) = layout_for(chains[i].grains(), range, target(&chains[i]));
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
                 method: plan.integration.method,
