@@ -239,11 +239,11 @@ pub const CPU_ADAPTER_GRAINS_PER_THREAD: u32 = 32;
 /// drive) on a CPU adapter: its kernels keep two more arrays a grain (the velocities the
 /// forces see, the dampers' coefficients), and at 32 grains a thread they ran far slower
 /// than at 16 to 20. On lavapipe 22.3 (dev-zen5), the general bench chain, 256 and 4096
-/// chains, both schemes and precisions, two runs each: 16 a thread was faster than 32 at
-/// 1000 and 2000 grains in all 16 cases (f32 Verlet at 256 chains of 1000 by 1.46x, the
-/// median 1.13x); at 5000 grains, where 16 gives 10 a thread, 20 a thread was faster in
-/// 6 of 8 (BENCHMARKS.md, "General kernels on lavapipe: fewer grains a thread"). This
-/// target gives 16, 16 and 20 there.
+/// chains, both schemes and precisions, best of two runs: 16 a thread was faster than 32
+/// at 1000 and 2000 grains in all 16 cases (1.02-1.48x, the median 1.14x); at 5000
+/// grains, where 16 gives 10 a thread, 20 a thread was faster in 6 of 8 (BENCHMARKS.md,
+/// "General kernels on lavapipe: fewer grains a thread"). This target gives 16, 16 and 20
+/// there.
 pub const CPU_ADAPTER_GENERAL_GRAINS_PER_THREAD: u32 = 24;
 
 /// The default grains per thread for the adapter of `ctx`, for chains on the general path
