@@ -95,6 +95,30 @@ fn gpu_f64_verlet_and_rk4_match_the_cpu_same_scheme_to_1e_12() {
     }
 }
 
+/// The engine's default layouts: on a CPU adapter (lavapipe) a damped chain takes about
+/// 24 grains a thread and a conservative one 32 (`CPU_ADAPTER_GENERAL_GRAINS_PER_THREAD`,
+/// measured there: BENCHMARKS.md), on a hardware GPU both 8; one run holds both kinds.
+#[test]
+fn damped_chains_take_fewer_grains_a_thread_on_a_cpu_adapter() {
+    let Some(ctx) = gpu() else { return };
+    use gchain::model::{Damping, DampingLaw};
+    let uniform = ChainSpec { impulse: 1.0, ..ChainSpec::default() };
+    let damped = ChainSpec {
+        damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
+        ..uniform.clone()
+    };
+    let plan = probes_plan(Method::Verlet, Precision::F32, 0.05);
+    let chains = cpu::prepare(&[uniform, damped], &plan).unwrap();
+    let mut run = GpuRun::new(&ctx);
+    run.run(&chains, &plan).unwrap();
+    let mut layouts: Vec<(bool, String)> =
+        run.batches.iter().map(|(k, _)| (k.damping.is_some(), k.layout_name())).collect();
+    layouts.sort();
+    let (conservative, general) = if ctx.is_hardware() { ("128x8", "128x8") } else { ("32x32", "64x16") };
+    let expected = [(false, conservative), (true, general)].map(|(d, l)| (d, l.to_string()));
+    assert_eq!(layouts, expected, "{}", ctx.describe());
+}
+
 #[test]
 fn gpu_results_do_not_depend_on_the_kernel_layout() {
     // Each grain's arithmetic is the same whatever the threads per chain and grains per
