@@ -1,9 +1,10 @@
 //! Fixed-step classical fourth-order Runge-Kutta for `psi'' = a(psi)`. CPU twin of the
-//! `rk4` kernel: the stage arithmetic below is the kernel's, term for term (where the
-//! general step reads a stage velocity, the kernel computes the same sum again).
+//! `rk4` kernel: the stage arithmetic below is the kernel's, term for term (the general
+//! step computes its stage velocities where it reads them, the kernel where it stores
+//! them).
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, AHEAD, TALLY_PASSES};
+use crate::model::chain::{cells, Stage, AHEAD, TALLY_PASSES};
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Real, Stream};
@@ -14,8 +15,7 @@ pub struct Rk4<T> {
     sixth_dt: T,
     stage_psi: Stream<T>,
     a: [Stream<T>; 3],
-    /// The general path's stage velocities, and the passes' arrays.
-    stage_v: Stream<T>,
+    /// The general path's passes' arrays.
     scratch: ForceScratch<T>,
     stats: Stats,
 }
@@ -30,7 +30,6 @@ impl<T: Real> Rk4<T> {
             sixth_dt: T::of(dt / 6.0),
             stage_psi: z(),
             a: [z(), z(), z()],
-            stage_v: z(),
             scratch: ForceScratch::default(),
             stats: Stats::default(),
         }
@@ -100,15 +99,19 @@ impl<T: Real> Rk4<T> {
     /// (damping, drag, a drive), from time `t`; the dampers' and drive's work is a fifth
     /// and sixth component of the state, integrated by the same stages (the dampers'
     /// power tallied per grain, stage 2 and 3 twice, [`ForceScratch::take_tally`]). Fused like
-    /// [`fused_step`]: each pass writes the next stage's displacements and velocities
-    /// once the contact below a grain is done, over the stage it reads once it has read
-    /// the grain's ([`crate::model::chain::Values`]). The stage velocity `v + c a` a pass
-    /// reads is the `x` that the next stage's displacement and the step's update need, so
-    /// they read it too rather than `v` and `a` again (the same number). The passes are
-    /// staged `A` apart ([`FixedStep::advance`] chooses by the vectors' width): in 256-bit
-    /// vectors on dev-zen1 f32 ran 1.13x faster staged than unstaged (BENCHMARKS.md, "The
-    /// general chain on Zen 1"), where dev-epyc had measured it 0.97x before the staged
-    /// ends were vectorised.
+    /// [`fused_step`]: each pass computes its stage's accelerations and, once the contact
+    /// below a grain is done, the grain's displacement in the next stage (passes 2 and 3;
+    /// pass 3 writes it over the stage it reads: [`crate::model::chain::Values`]) or the
+    /// step's update (pass 4).
+    /// The stage velocities `v + c a` and the second stage's displacements `psi + dt/2 v`
+    /// are not stored: the pass that reads them computes them from `psi`, `v` and the
+    /// accelerations the step keeps anyway ([`Stage`]), bit for bit the numbers the
+    /// kernel stores. On dev-zen5 that made damped whole runs 2-3% faster (BENCHMARKS.md,
+    /// "RK4's stage velocities where they are read"). The passes are staged `A` apart
+    /// ([`FixedStep::advance`] chooses by the vectors' width): in 256-bit vectors on
+    /// dev-zen1 f32 ran 1.13x faster staged than unstaged (BENCHMARKS.md, "The general
+    /// chain on Zen 1"), where dev-epyc had measured it 0.97x before the staged ends were
+    /// vectorised.
     #[inline(always)]
     fn rk4_general_step<L: Law<T>, const A: usize>(
         &mut self,
@@ -124,64 +127,66 @@ impl<T: Real> Rk4<T> {
         let two = T::of(2.0);
         let [a1, a2, a3] = &mut self.a;
         let (a1, a2, a3) = (&mut a1[..n], &mut a2[..n], &mut a3[..n]);
-        let (sp, sv) = (&mut self.stage_psi[..n], &mut self.stage_v[..n]);
+        let sp = &mut self.stage_psi[..n];
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let drive1 = chain.general_pass_into::<_, A, _, 1>(
+        let drive1 = chain.general_pass_into::<_, A, _, _, 1>(
             general,
             (psi, v),
             t,
             scratch,
             law,
             #[inline(always)]
-            |j, a| {
-                a1[j] = a;
-                sp[j] = psi[j] + h2 * v[j];
-                sv[j] = v[j] + h2 * a;
-            },
+            |j, a| a1[j] = a,
         );
-        let (sp, sv) = (cells(sp), cells(sv));
-        let drive2 = chain.general_pass_into::<_, A, _, 2>(
+        let sp = cells(sp);
+        let drive2 = {
+            let (psi2, x2) = (Stage { base: psi, slope: v, c: h2 }, Stage { base: v, slope: &*a1, c: h2 });
+            chain.general_pass_into::<_, A, _, _, 2>(
+                general,
+                (psi2, x2),
+                t + h2.f64(),
+                scratch,
+                law,
+                #[inline(always)]
+                |j, a| {
+                    a2[j] = a;
+                    sp[j].set(psi[j] + h2 * (v[j] + h2 * a1[j]));
+                },
+            )
+        };
+        let drive3 = {
+            let x3 = Stage { base: v, slope: &*a2, c: h2 };
+            chain.general_pass_into::<_, A, _, _, 2>(
+                general,
+                (sp, x3),
+                t + h2.f64(),
+                scratch,
+                law,
+                #[inline(always)]
+                |j, a| {
+                    a3[j] = a;
+                    sp[j].set(psi[j] + h * (v[j] + h2 * a2[j]));
+                },
+            )
+        };
+        let sp = &self.stage_psi[..n];
+        let (psi, v) = (&mut state.psi[..n], cells(&mut state.v[..n]));
+        let x4 = Stage { base: v, slope: &*a3, c: h };
+        let drive4 = chain.general_pass_into::<_, A, _, _, 1>(
             general,
-            (sp, sv),
-            t + h2.f64(),
-            scratch,
-            law,
-            #[inline(always)]
-            |j, a| {
-                a2[j] = a;
-                sp[j].set(psi[j] + h2 * sv[j].get());
-                sv[j].set(v[j] + h2 * a);
-            },
-        );
-        let drive3 = chain.general_pass_into::<_, A, _, 2>(
-            general,
-            (sp, sv),
-            t + h2.f64(),
-            scratch,
-            law,
-            #[inline(always)]
-            |j, a| {
-                a3[j] = a;
-                sp[j].set(psi[j] + h * sv[j].get());
-                sv[j].set(v[j] + h * a);
-            },
-        );
-        let (sp, sv) = (&self.stage_psi[..n], &self.stage_v[..n]);
-        let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
-        let drive4 = chain.general_pass_into::<_, A, _, 1>(
-            general,
-            (sp, sv),
+            (sp, x4),
             t + h.f64(),
             scratch,
             law,
             #[inline(always)]
             |j, a4| {
-                let x2 = v[j] + h2 * a1[j];
-                let x3 = v[j] + h2 * a2[j];
-                let x4 = sv[j];
-                psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
-                v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
+                let vj = v[j].get();
+                let x2 = vj + h2 * a1[j];
+                let x3 = vj + h2 * a2[j];
+                let x4 = vj + h * a3[j];
+                psi[j] = (psi[j] + h6 * (vj + two * (x2 + x3) + x4)).flush_tiny();
+                v[j].set((vj + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny());
             },
         );
         state.work += h6.f64() * (drive1 + 2.0 * (drive2 + drive3) + drive4);

@@ -88,7 +88,7 @@ impl<T: Real> Verlet<T> {
                 let (psi, pred) = (cells(&mut state.psi[..moving]), cells(&mut self.pred[..moving]));
                 let v = &mut state.v[..moving];
                 if s < steps {
-                    let drive = chain.general_pass_into::<_, AHEAD, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let drive = chain.general_pass_into::<_, AHEAD, _, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let kick = half_kick(h, a);
                         let (v_half, psi_j, pred_j) = drift_and_predict(v[j] + kick, psi[j].get(), kick, dt);
                         v[j] = v_half;
@@ -103,7 +103,7 @@ impl<T: Real> Verlet<T> {
                     self.power.drive = drive;
                 } else {
                     let acc = &mut self.acc[..moving];
-                    let power = chain.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration::<_, AHEAD, _, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         acc[j] = a;
                         v[j] += half_kick(h, a);
                     });

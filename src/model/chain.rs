@@ -355,6 +355,32 @@ impl<T: Copy> Values<T> for &[Cell<T>] {
     }
 }
 
+/// A stage's values `base + c slope`, computed grain by grain where a pass reads them
+/// from arrays a scheme keeps anyway, rather than stored by the pass before (RK4's stage
+/// velocities `v + c a`, and its second stage's displacements `psi + dt/2 v`): the same
+/// numbers as a stored `base[k] + c * slope[k]`, bit for bit.
+#[derive(Clone, Copy)]
+pub struct Stage<B, S, T> {
+    pub base: B,
+    pub slope: S,
+    pub c: T,
+}
+
+impl<T: Real, B: Values<T>, S: Values<T>> Values<T> for Stage<B, S, T> {
+    #[inline(always)]
+    fn count(self) -> usize {
+        self.base.count()
+    }
+    #[inline(always)]
+    fn at(self, k: usize) -> T {
+        self.base.at(k) + self.c * self.slope.at(k)
+    }
+    #[inline(always)]
+    fn first(self, n: usize) -> Self {
+        Stage { base: self.base.first(n), slope: self.slope.first(n), c: self.c }
+    }
+}
+
 /// `x` as cells, for a general pass whose `then` writes over what it reads ([`Values`]).
 #[inline(always)]
 pub fn cells<T>(x: &mut [T]) -> &[Cell<T>] {
@@ -726,7 +752,7 @@ impl<T: Real> ChainConstants<T> {
                 let n = self.grains();
                 let (psi, v, acc) = (&psi[..n], &v[..n], &mut acc[..n]);
                 crate::model::forces::with_law!(self, law => {
-                    self.for_each_general_acceleration::<_, AHEAD, _>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
+                    self.for_each_general_acceleration::<_, AHEAD, _, _>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
                 })
             }
         }
@@ -745,17 +771,17 @@ impl<T: Real> ChainConstants<T> {
     /// Like [`ChainConstants::for_each_acceleration`], `x` may be the first grains only,
     /// the chain below them at rest.
     #[inline(always)]
-    pub fn for_each_general_acceleration<L: Law<T>, const A: usize, S: Values<T>>(
+    pub fn for_each_general_acceleration<L: Law<T>, const A: usize, P: Values<T>, V: Values<T>>(
         &self,
         gen: &GeneralConstants<T>,
-        x: (S, S),
+        x: (P, V),
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
         then: impl FnMut(usize, T),
     ) -> Power {
         let n = x.0.count();
-        let drive = self.general_pass_into::<L, A, S, 0>(gen, x, t, scratch, law, then);
+        let drive = self.general_pass_into::<L, A, P, V, 0>(gen, x, t, scratch, law, then);
         // Summed as the whole chain's powers would be: the resting grains' are zero, and a
         // sum over whole chunks of lanes takes them in the same order.
         let summed =
@@ -771,10 +797,10 @@ impl<T: Real> ChainConstants<T> {
     /// many passes. Returns the drive's power. The damping law is a constant of the loop,
     /// so that it carries no test of it.
     #[inline(always)]
-    pub fn general_pass_into<L: Law<T>, const A: usize, S: Values<T>, const W: u32>(
+    pub fn general_pass_into<L: Law<T>, const A: usize, P: Values<T>, V: Values<T>, const W: u32>(
         &self,
         gen: &GeneralConstants<T>,
-        x: (S, S),
+        x: (P, V),
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
@@ -782,17 +808,24 @@ impl<T: Real> ChainConstants<T> {
     ) -> f64 {
         scratch.fit(self);
         match gen.damping_law {
-            DampingLaw::Hertz => self.general_pass::<L, true, A, S, W>(gen, x, t, scratch, law, then),
-            DampingLaw::Linear => self.general_pass::<L, false, A, S, W>(gen, x, t, scratch, law, then),
+            DampingLaw::Hertz => self.general_pass::<L, true, A, P, V, W>(gen, x, t, scratch, law, then),
+            DampingLaw::Linear => self.general_pass::<L, false, A, P, V, W>(gen, x, t, scratch, law, then),
         }
     }
 
     /// [`ChainConstants::general_pass_into`] for one damping law.
     #[inline(always)]
-    fn general_pass<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>, const W: u32>(
+    fn general_pass<
+        L: Law<T>,
+        const HERTZ: bool,
+        const A: usize,
+        P: Values<T>,
+        V: Values<T>,
+        const W: u32,
+    >(
         &self,
         gen: &GeneralConstants<T>,
-        (psi, v): (S, S),
+        (psi, v): (P, V),
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
@@ -829,7 +862,7 @@ impl<T: Real> ChainConstants<T> {
         };
         forces[0] = g_top;
         let c = self.contacts(gen, (psi, v));
-        let g_above = self.inner_contacts::<L, HERTZ, A, S, W>(
+        let g_above = self.inner_contacts::<L, HERTZ, A, P, V, W>(
             &c,
             law,
             &mut roots[..n],
@@ -864,11 +897,11 @@ impl<T: Real> ChainConstants<T> {
 
     /// What a general pass over the grains of `x` reads, cut to them.
     #[inline(always)]
-    fn contacts<'a, S: Values<T>>(
+    fn contacts<'a, P: Values<T>, V: Values<T>>(
         &'a self,
         gen: &'a GeneralConstants<T>,
-        (psi, v): (S, S),
-    ) -> Contacts<'a, T, S> {
+        (psi, v): (P, V),
+    ) -> Contacts<'a, T, P, V> {
         let n = psi.count();
         Contacts {
             psi,
@@ -889,9 +922,16 @@ impl<T: Real> ChainConstants<T> {
     /// arguments of their own so that LLVM knows they alias nothing else.
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
-    fn inner_contacts<L: Law<T>, const HERTZ: bool, const A: usize, S: Values<T>, const W: u32>(
+    fn inner_contacts<
+        L: Law<T>,
+        const HERTZ: bool,
+        const A: usize,
+        P: Values<T>,
+        V: Values<T>,
+        const W: u32,
+    >(
         &self,
-        c: &Contacts<'_, T, S>,
+        c: &Contacts<'_, T, P, V>,
         law: L,
         roots: &mut [T],
         forces: &mut [T],
@@ -899,10 +939,10 @@ impl<T: Real> ChainConstants<T> {
         then: &mut impl FnMut(usize, T),
     ) -> T {
         if A == 0 {
-            return self.inner_contacts_unstaged::<L, HERTZ, S, W>(c, law, forces[0], power, then);
+            return self.inner_contacts_unstaged::<L, HERTZ, P, V, W>(c, law, forces[0], power, then);
         }
         with_schedule!(A, c.psi.count() - 1, s => {
-            self.inner_contacts_in::<L, HERTZ, A, S, W, _>(c, law, s, roots, forces, power, then)
+            self.inner_contacts_in::<L, HERTZ, A, P, V, W, _>(c, law, s, roots, forces, power, then)
         })
     }
 
@@ -912,9 +952,9 @@ impl<T: Real> ChainConstants<T> {
     /// vector left out made RK4's general passes 1.29x (f32) and 1.31x (f64) faster
     /// (BENCHMARKS.md, "RK4's unstaged general passes without their stores").
     #[inline(always)]
-    fn inner_contacts_unstaged<L: Law<T>, const HERTZ: bool, S: Values<T>, const W: u32>(
+    fn inner_contacts_unstaged<L: Law<T>, const HERTZ: bool, P: Values<T>, V: Values<T>, const W: u32>(
         &self,
-        c: &Contacts<'_, T, S>,
+        c: &Contacts<'_, T, P, V>,
         law: L,
         g_top: T,
         power: &mut [T],
@@ -939,12 +979,13 @@ impl<T: Real> ChainConstants<T> {
         L: Law<T>,
         const HERTZ: bool,
         const A: usize,
-        S: Values<T>,
+        P: Values<T>,
+        V: Values<T>,
         const W: u32,
         const LONG: bool,
     >(
         &self,
-        c: &Contacts<'_, T, S>,
+        c: &Contacts<'_, T, P, V>,
         law: L,
         s: Schedule<A, LONG>,
         roots: &mut [T],
@@ -1088,9 +1129,9 @@ impl<T: Real> Exact<'_, T> {
 
 /// What a general pass reads ([`ChainConstants::contacts`]), cut to the grains it takes so
 /// that the loops of [`ChainConstants::inner_contacts`] carry no bounds checks.
-struct Contacts<'a, T, S> {
-    psi: S,
-    v: S,
+struct Contacts<'a, T, P, V> {
+    psi: P,
+    v: V,
     eta: &'a [T],
     delta: &'a [T],
     sqrt_delta: &'a [T],
@@ -1099,7 +1140,7 @@ struct Contacts<'a, T, S> {
     drag: T,
 }
 
-impl<T: Real, S: Values<T>> Contacts<'_, T, S> {
+impl<T: Real, P: Values<T>, V: Values<T>> Contacts<'_, T, P, V> {
     /// Contact `k`'s constants, by the grain above it.
     #[inline(always)]
     fn contact(&self, k: usize) -> Contact<T> {
@@ -1239,10 +1280,14 @@ mod tests {
         forces[0] = 0.25;
         let mut staged = vec![f64::NAN; n];
         let contacts = c.contacts(gen, (psi, v));
-        let last =
-            c.inner_contacts::<L, HERTZ, A, &[f64], 0>(&contacts, law, roots, forces, power, &mut |j, a| {
-                staged[j] = a
-            });
+        let last = c.inner_contacts::<L, HERTZ, A, &[f64], &[f64], 0>(
+            &contacts,
+            law,
+            roots,
+            forces,
+            power,
+            &mut |j, a| staged[j] = a,
+        );
         let mut g_above = 0.25;
         for j in 0..n - 1 {
             let (g, p) = damped_force::<f64, L, HERTZ>(
@@ -1370,7 +1415,7 @@ mod tests {
             let (pc, vc) = (cells(&mut psi), cells(&mut v));
             let mut spoiled = vec![f64::NAN; pc.len()];
             let gen = c.general.as_ref().unwrap();
-            let power = c.for_each_general_acceleration::<_, A, _>(
+            let power = c.for_each_general_acceleration::<_, A, _, _>(
                 gen,
                 (pc, vc),
                 0.5,
@@ -1395,7 +1440,7 @@ mod tests {
                 let (psi, v) = (&psi[..n], &v[..n]);
                 let mut read = vec![f64::NAN; n];
                 let mut scratch = ForceScratch::default();
-                let p_read = c.for_each_general_acceleration::<_, AHEAD, _>(
+                let p_read = c.for_each_general_acceleration::<_, AHEAD, _, _>(
                     gen,
                     (psi, v),
                     0.5,
@@ -1412,6 +1457,23 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// A [`Stage`] reads what a pass would have stored, `base[k] + c * slope[k]`, bit for
+    /// bit, and its first values are those of its arrays' first values.
+    #[test]
+    fn a_stage_reads_the_values_a_pass_would_have_stored() {
+        let base: Vec<f64> = (0..7).map(|j| 0.1 * j as f64 - 0.25).collect();
+        let slope: Vec<f64> = (0..7).map(|j| (j as f64).sqrt() * 1e-3).collect();
+        let c = 0.5 * 1e-3;
+        let stored: Vec<f64> = base.iter().zip(&slope).map(|(b, s)| b + c * s).collect();
+        let stage = Stage { base: &base[..], slope: &slope[..], c };
+        let first = stage.first(4);
+        assert_eq!((stage.count(), first.count()), (7, 4));
+        for (k, x) in stored.iter().enumerate() {
+            assert_eq!(stage.at(k).to_bits(), x.to_bits());
+        }
+        assert_eq!(first.at(3).to_bits(), stored[3].to_bits());
     }
 
     #[test]
@@ -1432,7 +1494,7 @@ mod tests {
         let v: Vec<f64> = (0..c.grains()).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
         let mut scratch = ForceScratch::default();
         let (mut written, mut tallied) = (vec![0.0; c.grains()], vec![0.0; c.grains()]);
-        let power = c.for_each_general_acceleration::<_, AHEAD, _>(
+        let power = c.for_each_general_acceleration::<_, AHEAD, _, _>(
             gen,
             (&psi[..], &v[..]),
             0.4,
@@ -1442,7 +1504,7 @@ mod tests {
         );
         assert!(power.dissipated > 0.0 && power.drive != 0.0, "{power:?}");
         for _ in 0..2 {
-            let drive = c.general_pass_into::<_, AHEAD, _, 2>(
+            let drive = c.general_pass_into::<_, AHEAD, _, _, 2>(
                 gen,
                 (&psi[..], &v[..]),
                 0.4,
