@@ -4,7 +4,7 @@
 //! them).
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, Stage, AHEAD, TALLY_PASSES};
+use crate::model::chain::{cells, Stage, Values, AHEAD, TALLY_PASSES};
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Real, Stream};
@@ -102,11 +102,10 @@ impl<T: Real> Rk4<T> {
     /// [`fused_step`]: each pass computes its stage's accelerations and, once the contact
     /// below a grain is done, the grain's displacement in the next stage (passes 2 and 3;
     /// pass 3 writes it over the stage it reads: [`crate::model::chain::Values`]) or the
-    /// step's update (pass 4).
-    /// The stage velocities `v + c a` and the second stage's displacements `psi + dt/2 v`
-    /// are not stored: the pass that reads them computes them from `psi`, `v` and the
-    /// accelerations the step keeps anyway ([`Stage`]), bit for bit the numbers the
-    /// kernel stores. On dev-zen5 that made damped whole runs 2-3% faster (BENCHMARKS.md,
+    /// step's update (pass 4). The stage velocities `v + c a` and the second stage's
+    /// displacements `psi + dt/2 v` are not stored: the pass that reads them computes them
+    /// from `psi`, `v` and the accelerations the step keeps anyway ([`Stage`]), and so do
+    /// the next stage's displacements, bit for bit the numbers the kernel stores. On dev-zen5 that made damped whole runs 2-3% faster (BENCHMARKS.md,
     /// "RK4's stage velocities where they are read"). The passes are staged `A` apart
     /// ([`FixedStep::advance`] chooses by the vectors' width): in 256-bit vectors on
     /// dev-zen1 f32 ran 1.13x faster staged than unstaged (BENCHMARKS.md, "The general
@@ -151,7 +150,7 @@ impl<T: Real> Rk4<T> {
                 #[inline(always)]
                 |j, a| {
                     a2[j] = a;
-                    sp[j].set(psi[j] + h2 * (v[j] + h2 * a1[j]));
+                    sp[j].set(psi[j] + h2 * x2.at(j));
                 },
             )
         };
@@ -166,7 +165,7 @@ impl<T: Real> Rk4<T> {
                 #[inline(always)]
                 |j, a| {
                     a3[j] = a;
-                    sp[j].set(psi[j] + h * (v[j] + h2 * a2[j]));
+                    sp[j].set(psi[j] + h * x3.at(j));
                 },
             )
         };
@@ -184,7 +183,7 @@ impl<T: Real> Rk4<T> {
                 let vj = v[j].get();
                 let x2 = vj + h2 * a1[j];
                 let x3 = vj + h2 * a2[j];
-                let x4 = vj + h * a3[j];
+                let x4 = x4.at(j);
                 psi[j] = (psi[j] + h6 * (vj + two * (x2 + x3) + x4)).flush_tiny();
                 v[j].set((vj + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny());
             },

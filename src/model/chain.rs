@@ -1313,6 +1313,17 @@ mod tests {
         assert_eq!(last.to_bits(), g_above.to_bits());
     }
 
+    /// [`staged_equals_plain`] staged `AHEAD` apart and unstaged.
+    fn staged_and_unstaged_equal_plain<L: Law<f64>, const HERTZ: bool>(
+        c: &ChainConstants<f64>,
+        law: L,
+        psi: &[f64],
+        v: &[f64],
+    ) {
+        staged_equals_plain::<L, HERTZ, AHEAD>(c, law, psi, v);
+        staged_equals_plain::<L, HERTZ, 0>(c, law, psi, v);
+    }
+
     /// The staged pass at lengths on both sides of each stage's distance, over whole
     /// chains and first grains, both damping laws, two contact laws, and displacements
     /// that open some contacts; each case staged and unstaged (A = 0).
@@ -1331,21 +1342,13 @@ mod tests {
                 for n in stage_lengths(grains) {
                     let (psi, v) = (&psi[..n], &v[..n]);
                     match (exponent == 1.5, law == DampingLaw::Hertz) {
-                        (true, true) => {
-                            staged_equals_plain::<_, true, AHEAD>(&c, Hertz, psi, v);
-                            staged_equals_plain::<_, true, 0>(&c, Hertz, psi, v);
-                        }
-                        (true, false) => {
-                            staged_equals_plain::<_, false, AHEAD>(&c, Hertz, psi, v);
-                            staged_equals_plain::<_, false, 0>(&c, Hertz, psi, v);
-                        }
+                        (true, true) => staged_and_unstaged_equal_plain::<_, true>(&c, Hertz, psi, v),
+                        (true, false) => staged_and_unstaged_equal_plain::<_, false>(&c, Hertz, psi, v),
                         (false, true) => {
-                            staged_equals_plain::<_, true, AHEAD>(&c, HalfInteger(5), psi, v);
-                            staged_equals_plain::<_, true, 0>(&c, HalfInteger(5), psi, v);
+                            staged_and_unstaged_equal_plain::<_, true>(&c, HalfInteger(5), psi, v)
                         }
                         (false, false) => {
-                            staged_equals_plain::<_, false, AHEAD>(&c, HalfInteger(5), psi, v);
-                            staged_equals_plain::<_, false, 0>(&c, HalfInteger(5), psi, v);
+                            staged_and_unstaged_equal_plain::<_, false>(&c, HalfInteger(5), psi, v)
                         }
                     }
                 }
