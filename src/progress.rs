@@ -5,6 +5,7 @@
 //! [`Progress::part`] while the unit runs ([`reporting`]).
 
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::time::Duration;
 
 /// Receives progress reports of a long-running call (a durable run, a sweep).
 pub trait Progress: Sync {
@@ -19,6 +20,12 @@ pub trait Progress: Sync {
     /// one long chain.
     fn part(&self, items: usize, share: f64) {
         let _ = (items, share);
+    }
+    /// How long a unit of work runs between two [`Progress::part`] reports: a quarter of
+    /// a second, about as often as a person reads a bar; a receiver that checks the
+    /// reports (a test) may ask for them more often, so that a unit of any speed reports.
+    fn period(&self) -> Duration {
+        Duration::from_millis(250)
     }
 }
 
@@ -82,8 +89,8 @@ impl UnderWay {
 }
 
 /// Runs `work`, the unit of work of `items` items, and meanwhile reports to `progress` the
-/// share of it done that `under_way` counts, every quarter of a second (a unit of a few
-/// milliseconds never reports); the unit's end wakes the reporter, so that the next unit
+/// share of it done that `under_way` counts, every [`Progress::period`] (a unit shorter
+/// than that never reports); the unit's end wakes the reporter, so that the next unit
 /// does not wait for it.
 pub fn reporting<T>(
     progress: &dyn Progress,
@@ -93,8 +100,9 @@ pub fn reporting<T>(
 ) -> T {
     let finished = AtomicBool::new(false);
     std::thread::scope(|s| {
-        let reporter = s.spawn(|| loop {
-            std::thread::park_timeout(std::time::Duration::from_millis(250));
+        let (period, finished) = (progress.period(), &finished);
+        let reporter = s.spawn(move || loop {
+            std::thread::park_timeout(period);
             if finished.load(Ordering::Acquire) {
                 break;
             }
@@ -173,6 +181,27 @@ mod tests {
         assert_eq!(u.share(2), 0.25);
         u.advanced(2, 0.5, 1.0);
         assert_eq!(u.share(2), 0.75, "the attempt run again is counted once");
+    }
+
+    /// Reports every minute.
+    struct Patient;
+
+    impl Progress for Patient {
+        fn start(&self, _: usize, _: &str) {}
+        fn advance(&self, _: usize, _: &str) {}
+        fn finish(&self) {}
+        fn period(&self) -> Duration {
+            Duration::from_secs(60)
+        }
+    }
+
+    #[test]
+    fn a_unit_of_work_ends_without_waiting_for_its_reporters_period() {
+        let started = std::time::Instant::now();
+        let out = reporting(&Patient, &UnderWay::default(), 1, || 7);
+        assert_eq!(out, 7);
+        let waited = started.elapsed();
+        assert!(waited < Duration::from_secs(30), "the unit's end wakes the reporter: {waited:?}");
     }
 
     #[test]

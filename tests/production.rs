@@ -579,7 +579,6 @@ fn a_durable_unit_of_work_reports_its_share_done_while_it_runs() {
     let reports = common::Reports::default();
     let durable = common::durable(dir.path(), &reports);
     let job = Job { kind: "run", config_file: "run.toml", config: "x = 1\n", items: 2 };
-    let started = Instant::now();
     let finished = durable
         .drive(
             &job,
@@ -587,9 +586,9 @@ fn a_durable_unit_of_work_reports_its_share_done_while_it_runs() {
             |i| i.to_string(),
             |todo| vec![todo.to_vec()],
             |unit, under_way| {
-                // Both chains a quarter further every 0.2 s, 0.8 s in all.
+                // Both chains a quarter further every 50 ms, 0.2 s in all.
                 for quarter in 0..4 {
-                    std::thread::sleep(Duration::from_millis(200));
+                    std::thread::sleep(Duration::from_millis(50));
                     under_way.advanced(unit.len(), quarter as f64 / 4.0, (quarter + 1) as f64 / 4.0);
                 }
                 Ok(Done { items: unit.iter().map(|&i| (i, i as u64)).collect(), grain_steps: 0.0 })
@@ -599,9 +598,7 @@ fn a_durable_unit_of_work_reports_its_share_done_while_it_runs() {
         .unwrap();
     assert_eq!(finished.items.len(), 2);
     let parts = reports.parts.into_inner().unwrap();
-    assert!(!parts.is_empty(), "a unit of 0.8 s reports while it runs");
+    assert!(parts.len() >= 2, "a unit of 0.2 s reports while it runs: {parts:?}");
     assert!(parts.iter().all(|&(items, share)| items == 2 && share > 0.0 && share <= 1.0), "{parts:?}");
     assert!(parts.windows(2).all(|w| w[0].1 <= w[1].1), "{parts:?}");
-    // The reporter, woken at the unit's end, holds nothing up.
-    assert!(started.elapsed().as_secs_f64() < 1.5, "{:?}", started.elapsed());
 }

@@ -286,11 +286,9 @@ fn a_durable_sweeps_group_reports_its_share_done_while_it_runs_each_point_with_i
     let dir = tempfile::tempdir().unwrap();
     let reports = common::Reports::default();
     let durable = common::durable(dir.path(), &reports);
-    // One point, its chain and twin one group, at four times the default's steps: about
-    // 1.3 s on dev-zen5's 2 cores, several of the reporter's quarter seconds, where at the
-    // default dt it took 0.35 s there and the reporter spoke once.
-    let integration = gchain::simulate::Integration { dt: 2.5e-4, ..Default::default() };
-    let sweep = Sweep { impurity_depth: vec![10_000], impulse: vec![1.0], integration, ..Sweep::default() };
+    // One point, its chain and twin one group: about 0.35 s on dev-zen5's 2 cores, many
+    // of the test receiver's 10 ms periods.
+    let sweep = Sweep { impurity_depth: vec![10_000], impulse: vec![1.0], ..Sweep::default() };
     let finished = gchain::experiment::production::run(&sweep, &durable, &Backend::Cpu).unwrap();
     assert_eq!(finished.items.len(), 1);
     let parts = reports.parts.into_inner().unwrap();
@@ -298,9 +296,10 @@ fn a_durable_sweeps_group_reports_its_share_done_while_it_runs_each_point_with_i
     assert!(parts.len() >= 2, "a group of seconds reports while it runs: {parts:?}");
     assert!(parts.iter().all(|&(items, share)| items == 1 && share > 0.0 && share <= 1.0), "{parts:?}");
     assert!(parts.windows(2).all(|w| w[0].1 <= w[1].1), "{parts:?}");
-    // Counted as one chain a point, the twin's progress would fill the share by half time.
+    // Counted as one chain a point, the twin's progress would fill the share by half the
+    // point's steps, and most reports would be at the cap.
     let full = parts.iter().filter(|p| p.1 >= 0.95).count();
-    assert!(full <= 1, "the share is of both chains of the point: {parts:?}");
+    assert!(4 * full < parts.len(), "the share is of both chains of the point: {parts:?}");
 }
 
 #[test]

@@ -113,6 +113,12 @@ impl gchain::progress::Progress for Reports {
     fn part(&self, items: usize, share: f64) {
         self.parts.lock().unwrap().push((items, share));
     }
+    /// Often enough that a unit of a tenth of a second reports several times on any
+    /// machine, where the default quarter second left the tests' count of reports to the
+    /// speed of the processor.
+    fn period(&self) -> std::time::Duration {
+        std::time::Duration::from_millis(10)
+    }
 }
 
 /// A fresh (not resumed) durable folder `dir` of the whole job, reporting to `progress`.
