@@ -3,6 +3,7 @@
 
 use std::sync::atomic::{AtomicBool, Ordering};
 
+use gchain::gpu::GpuContext;
 use gchain::integrate::Method;
 use gchain::model::Forces;
 use gchain::simulate::cpu;
@@ -23,9 +24,6 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending
     let gpu = crate::cli::bench::open_gpu(a, quiet)?;
     let machine = format!("{}, {} threads", cpu_model(), threads);
     let card = gpu.as_ref().map(|g| g.describe()).unwrap_or_else(|| "none".into());
-    let grains = 1000;
-    let steps = |chains: usize, g: usize| a.steps(chains, g);
-    let mut rows: Vec<(Measurement, Option<f64>, Option<f64>)> = Vec::new();
     println!("machine: {machine}\ncard: {card}\n");
     println!(
         "{:19} {:4} {:6} {:>6} {:>6} {:>14} {:>14} {:>12} {:>11}",
@@ -39,183 +37,251 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending
         "x plain loop",
         "x cpu (all)"
     );
+    let mut rows = Vec::new();
     let mut interrupted = false;
     for &precision in &a.precisions {
         if stop.load(Ordering::SeqCst) {
             interrupted = true;
             break;
         }
-        // The baseline is the plain loop of the same step, flush included; the loop as
-        // users write it (no flush) is shown beside it.
-        let plain = measure_plain(precision, grains, steps(1, grains), true)?;
-        let base = plain.rate();
-        // The ceiling: one core doing nothing but each grain-step's sqrt and division.
-        let ceiling = measure_sqrt_div_ceiling(precision, steps(1, grains));
-        let per_core_ceiling = ceiling.rate();
-        let mut set = vec![measure_plain(precision, grains, steps(1, grains), false)?, plain, ceiling];
-        // The forces the native CPU path takes by default on this processor, and the
-        // forces measured: both in f64, the exact forms alone in f32, whose CPU loops no
-        // processor measured faster with the polynomial.
-        let cpu_default = cpu::forces_taken(Method::Verlet, precision, Forces::Auto);
-        let cpu_forces: &[Forces] = match precision {
-            Precision::F64 => &[Forces::Exact, Forces::SmallStrain],
-            Precision::F32 => &[Forces::Exact],
-        };
-        // And the small-strain path's ceiling: one core doing nothing but each grain-step's
-        // polynomial, in fused multiply-adds.
-        let per_core_fma_ceiling = cpu_forces.contains(&Forces::SmallStrain).then(|| {
-            let fma_ceiling = measure_small_strain_ceiling(precision, steps(1, grains));
-            let rate = fma_ceiling.rate();
-            set.push(fma_ceiling);
-            rate
-        });
         let gpu = gpu.as_ref().filter(|ctx| precision == Precision::F32 || ctx.supports_f64());
-        let tuning = GpuTuning {
-            steps_per_dispatch: a.steps_per_dispatch,
-            grains_per_thread: a.grains_per_thread.first().copied().flatten(),
-            force_global: a.global_kernel,
-            workgroup_halo: a.workgroup_halo,
-        };
-        for method in [Method::Verlet, Method::Rk4] {
-            // Each path with the exact forces (the previous code) beside the small-strain
-            // ones, measured one after the other.
-            for &forces in cpu_forces {
-                // The one-thread row is the numerator of the per-core ratio: timed like
-                // its denominator, the plain loop, as the fastest of three runs.
-                set.push(fastest(3, || {
-                    measure_cpu_ensemble(
-                        (BenchChain::Uniform, precision, method, forces),
-                        32,
-                        grains,
-                        steps(32, grains),
-                        1,
-                    )
-                })?);
-                set.push(measure_cpu_ensemble(
-                    (BenchChain::Uniform, precision, method, forces),
-                    64 * threads,
-                    grains,
-                    steps(64 * threads, grains),
-                    threads,
-                )?);
-            }
-            // The general chain, whose passes keep the exact forms, beside the uniform
-            // one's exact rows: one thread timed as those are, and the kernels at 256 x 1000.
-            set.push(fastest(3, || {
-                measure_cpu_ensemble(
-                    (BenchChain::General, precision, method, Forces::Exact),
-                    32,
-                    grains,
-                    steps(32, grains),
-                    1,
-                )
-            })?);
-            if let Some(ctx) = gpu {
-                for (chains, g) in [(256, 1000), (4096, 2000)] {
-                    for forces in [Forces::Exact, Forces::SmallStrain] {
-                        let shape = (chains, g, steps(chains, g));
-                        set.push(measure_gpu(
-                            ctx,
-                            (BenchChain::Uniform, precision, method, forces),
-                            shape,
-                            tuning,
-                        )?);
-                    }
-                }
-                let shape = (256, grains, steps(256, grains));
-                set.push(measure_gpu(
-                    ctx,
-                    (BenchChain::General, precision, method, Forces::Exact),
-                    shape,
-                    tuning,
-                )?);
-            }
-        }
-        // The card's ceiling in the layout of the largest ensemble: the sqrt and division
-        // of each grain-step, and nothing else.
-        let gpu_ceiling = match gpu {
-            Some(ctx) => {
-                let m = measure_gpu_ceiling(ctx, precision, (4096, 2000, steps(4096, 2000)), tuning)?;
-                let rate = m.device_rate_or_rate();
-                set.push(m);
-                Some(rate)
-            }
-            None => None,
-        };
-        let gpu_verlet = row(&set, &backend_name("gpu", Forces::Exact), Method::Verlet, Some(4096), None)
-            .map(|m| (m.device_rate_or_rate(), m.device_rate().is_some()));
-        // Ratios: to the plain Verlet loop (Verlet rows), and to the native CPU on all
-        // threads with the same scheme.
-        let cpu_rate = |forces: Forces, method: Method, n: usize| {
-            row(&set, &backend_name("cpu", forces), method, None, Some(&cpu_device(n))).map(|m| m.rate())
-        };
-        let cpu_all =
-            [cpu_rate(cpu_default, Method::Verlet, threads), cpu_rate(cpu_default, Method::Rk4, threads)];
-        let one_thread_verlet = cpu_rate(Forces::Exact, Method::Verlet, 1);
-        let general_costs: Vec<String> =
-            [Method::Verlet, Method::Rk4].into_iter().map(|method| general_cost(&set, method)).collect();
-        let one_thread_small_strain =
-            per_core_fma_ceiling.zip(cpu_rate(Forces::SmallStrain, Method::Verlet, 1));
-        for m in set {
-            let to_plain = if m.method == Method::Verlet { Some(m.rate() / base) } else { None };
-            let to_cpu = cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r);
-            let path = match m.backend.as_str() {
-                cpu if cpu.starts_with("cpu") => {
-                    format!("{cpu} x{}", if m.device == cpu_device(threads) { threads } else { 1 })
-                }
-                other => other.to_string(),
-            };
-            let f = |x: Option<f64>| x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
-            println!(
-                "{:19} {:4} {:6} {:>6} {:>6} {:>14.3e} {:>14} {:>12} {:>11}",
-                path,
-                m.precision.name(),
-                m.method.name(),
-                m.chains,
-                m.grains,
-                m.rate(),
-                m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into()),
-                f(to_plain),
-                f(to_cpu)
-            );
-            rows.push((m, to_plain, to_cpu));
-        }
-        if let Some(r) = one_thread_verlet {
-            println!(
-                "{precision}: native Verlet on one thread, exact forces, reaches {:.0}% of the one-core sqrt+division ceiling",
-                100.0 * r / per_core_ceiling
-            );
-        }
-        // Where the CPU measured both forms, which one runs take here; else they keep one.
-        match one_thread_small_strain {
-            Some((ceiling, r)) => {
-                println!(
-                    "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
-                    100.0 * r / ceiling
-                );
-                println!(
-                    "{precision}: native CPU runs on this processor take the {} forces by default",
-                    cpu_default.name()
-                );
-            }
-            None => println!(
-                "{precision}: native CPU runs keep the {} forms (measured faster there); small-strain rows are the GPU's",
-                cpu_default.name()
-            ),
-        }
-        for line in &general_costs {
-            println!("{precision}: {line}");
-        }
-        if let (Some(ceiling), Some((r, timed))) = (gpu_ceiling, gpu_verlet) {
-            println!(
-                "{precision}: the exact-force Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
-                100.0 * r / ceiling,
-                if timed { "kernel time" } else { "wall time" }
-            );
-        }
-        println!();
+        let set = measure(a, precision, gpu, threads)?;
+        rows.extend(report(&set, threads));
     }
-    let path = &a.results;
+    append(&a.results, &machine, &card, &rows)?;
+    crate::cli::summary(quiet, format_args!("appended {} rows to {}", rows.len(), a.results.display()));
+    Ok(crate::cli::bench::ending(interrupted, rows.len()))
+}
+
+/// The grains of every chain of a set but the largest kernels'.
+const GRAINS: usize = 1000;
+
+/// One precision's measurements, and the rates their ratios and summary lines are taken
+/// against.
+struct Set {
+    precision: Precision,
+    measurements: Vec<Measurement>,
+    /// The plain scalar loop of the same step, flush included: the Verlet rows' baseline.
+    plain: f64,
+    /// One core doing nothing but each grain-step's sqrt and division.
+    ceiling: f64,
+    /// One core doing nothing but each grain-step's small-strain polynomial, where the
+    /// CPU rows take those forces.
+    fma_ceiling: Option<f64>,
+    /// The card's sqrt and division in the layout of the largest ensemble.
+    gpu_ceiling: Option<f64>,
+    /// The forces native CPU runs take by default on this processor.
+    cpu_default: Forces,
+}
+
+/// A measurement as a row of the results file, with its ratios to the plain loop (Verlet
+/// rows) and to the native CPU on all threads with the same scheme.
+struct Row {
+    measurement: Measurement,
+    to_plain: Option<f64>,
+    to_cpu: Option<f64>,
+}
+
+/// Every path of `precision` measured one after the other: the plain loops and the
+/// ceilings, then for each scheme the native CPU path and the kernels of `gpu`.
+fn measure(a: &BenchConfig, precision: Precision, gpu: Option<&GpuContext>, threads: usize) -> Result<Set> {
+    let steps = |chains: usize, g: usize| a.steps(chains, g);
+    // The loop as users write it (no flush) beside the baseline.
+    let plain = measure_plain(precision, GRAINS, steps(1, GRAINS), true)?;
+    let ceiling = measure_sqrt_div_ceiling(precision, steps(1, GRAINS));
+    let (plain_rate, ceiling_rate) = (plain.rate(), ceiling.rate());
+    let mut measurements = vec![measure_plain(precision, GRAINS, steps(1, GRAINS), false)?, plain, ceiling];
+    // Both forces in f64, the exact forms alone in f32, whose CPU loops no processor
+    // measured faster with the polynomial.
+    let cpu_forces: &[Forces] = match precision {
+        Precision::F64 => &[Forces::Exact, Forces::SmallStrain],
+        Precision::F32 => &[Forces::Exact],
+    };
+    let fma_ceiling = cpu_forces.contains(&Forces::SmallStrain).then(|| {
+        let m = measure_small_strain_ceiling(precision, steps(1, GRAINS));
+        let rate = m.rate();
+        measurements.push(m);
+        rate
+    });
+    let tuning = GpuTuning {
+        steps_per_dispatch: a.steps_per_dispatch,
+        grains_per_thread: a.grains_per_thread.first().copied().flatten(),
+        force_global: a.global_kernel,
+        workgroup_halo: a.workgroup_halo,
+    };
+    for method in [Method::Verlet, Method::Rk4] {
+        measurements.extend(measure_cpu(a, (precision, method), cpu_forces, threads)?);
+        if let Some(ctx) = gpu {
+            measurements.extend(measure_kernels(a, ctx, (precision, method), tuning)?);
+        }
+    }
+    let gpu_ceiling = match gpu {
+        Some(ctx) => {
+            let m = measure_gpu_ceiling(ctx, precision, (4096, 2000, steps(4096, 2000)), tuning)?;
+            let rate = m.device_rate_or_rate();
+            measurements.push(m);
+            Some(rate)
+        }
+        None => None,
+    };
+    Ok(Set {
+        precision,
+        measurements,
+        plain: plain_rate,
+        ceiling: ceiling_rate,
+        fma_ceiling,
+        gpu_ceiling,
+        cpu_default: cpu::forces_taken(Method::Verlet, precision, Forces::Auto),
+    })
+}
+
+/// The native CPU rows of one scheme: the uniform chain with each of `forces` on one
+/// thread and on all `threads`, then the general chain (exact forces) on one thread.
+fn measure_cpu(
+    a: &BenchConfig,
+    (precision, method): (Precision, Method),
+    forces: &[Forces],
+    threads: usize,
+) -> Result<Vec<Measurement>> {
+    // A one-thread row is the numerator of a per-core ratio: timed like its denominator,
+    // the plain loop, as the fastest of three runs.
+    let one_thread = |chain: BenchChain, forces: Forces| {
+        fastest(3, || {
+            measure_cpu_ensemble((chain, precision, method, forces), 32, GRAINS, a.steps(32, GRAINS), 1)
+        })
+    };
+    let mut rows = Vec::new();
+    for &forces in forces {
+        rows.push(one_thread(BenchChain::Uniform, forces)?);
+        let chains = 64 * threads;
+        rows.push(measure_cpu_ensemble(
+            (BenchChain::Uniform, precision, method, forces),
+            chains,
+            GRAINS,
+            a.steps(chains, GRAINS),
+            threads,
+        )?);
+    }
+    rows.push(one_thread(BenchChain::General, Forces::Exact)?);
+    Ok(rows)
+}
+
+/// The kernels' rows of one scheme: the uniform chain at 256 x 1000 and 4096 x 2000 with
+/// both forces, then the general chain (exact forces) at 256 x 1000.
+fn measure_kernels(
+    a: &BenchConfig,
+    ctx: &GpuContext,
+    (precision, method): (Precision, Method),
+    tuning: GpuTuning,
+) -> Result<Vec<Measurement>> {
+    let shape = |chains: usize, grains: usize| (chains, grains, a.steps(chains, grains));
+    let mut rows = Vec::new();
+    for (chains, grains) in [(256, GRAINS), (4096, 2000)] {
+        for forces in [Forces::Exact, Forces::SmallStrain] {
+            rows.push(measure_gpu(
+                ctx,
+                (BenchChain::Uniform, precision, method, forces),
+                shape(chains, grains),
+                tuning,
+            )?);
+        }
+    }
+    rows.push(measure_gpu(
+        ctx,
+        (BenchChain::General, precision, method, Forces::Exact),
+        shape(256, GRAINS),
+        tuning,
+    )?);
+    Ok(rows)
+}
+
+/// Prints `set`'s table rows and its summary lines, and returns its rows with their
+/// ratios.
+fn report(set: &Set, threads: usize) -> Vec<Row> {
+    let ms = &set.measurements;
+    let cpu_rate = |forces: Forces, method: Method, n: usize| {
+        row(ms, &backend_name("cpu", forces), method, None, Some(&cpu_device(n))).map(|m| m.rate())
+    };
+    let cpu_all =
+        [cpu_rate(set.cpu_default, Method::Verlet, threads), cpu_rate(set.cpu_default, Method::Rk4, threads)];
+    let rows: Vec<Row> = ms
+        .iter()
+        .map(|m| Row {
+            measurement: m.clone(),
+            to_plain: (m.method == Method::Verlet).then(|| m.rate() / set.plain),
+            to_cpu: cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r),
+        })
+        .collect();
+    for r in &rows {
+        print_row(r, threads);
+    }
+    let precision = set.precision;
+    if let Some(r) = cpu_rate(Forces::Exact, Method::Verlet, 1) {
+        println!(
+            "{precision}: native Verlet on one thread, exact forces, reaches {:.0}% of the one-core sqrt+division ceiling",
+            100.0 * r / set.ceiling
+        );
+    }
+    // Where the CPU measured both forms, which one runs take here; else they keep one.
+    match set.fma_ceiling.zip(cpu_rate(Forces::SmallStrain, Method::Verlet, 1)) {
+        Some((ceiling, r)) => {
+            println!(
+                "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
+                100.0 * r / ceiling
+            );
+            println!(
+                "{precision}: native CPU runs on this processor take the {} forces by default",
+                set.cpu_default.name()
+            );
+        }
+        None => println!(
+            "{precision}: native CPU runs keep the {} forms (measured faster there); small-strain rows are the GPU's",
+            set.cpu_default.name()
+        ),
+    }
+    for method in [Method::Verlet, Method::Rk4] {
+        println!("{precision}: {}", general_cost(ms, method));
+    }
+    let gpu_verlet = row(ms, &backend_name("gpu", Forces::Exact), Method::Verlet, Some(4096), None);
+    if let (Some(ceiling), Some(m)) = (set.gpu_ceiling, gpu_verlet) {
+        println!(
+            "{precision}: the exact-force Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
+            100.0 * m.device_rate_or_rate() / ceiling,
+            if m.device_rate().is_some() { "kernel time" } else { "wall time" }
+        );
+    }
+    println!();
+    rows
+}
+
+/// One line of the table: the path (a CPU path with its threads), the rates and the
+/// ratios.
+fn print_row(r: &Row, threads: usize) {
+    let m = &r.measurement;
+    let path = match m.backend.as_str() {
+        cpu if cpu.starts_with("cpu") => {
+            format!("{cpu} x{}", if m.device == cpu_device(threads) { threads } else { 1 })
+        }
+        other => other.to_string(),
+    };
+    let f = |x: Option<f64>| x.map(|x| format!("{x:.2}")).unwrap_or_else(|| "-".into());
+    println!(
+        "{:19} {:4} {:6} {:>6} {:>6} {:>14.3e} {:>14} {:>12} {:>11}",
+        path,
+        m.precision.name(),
+        m.method.name(),
+        m.chains,
+        m.grains,
+        m.rate(),
+        m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into()),
+        f(r.to_plain),
+        f(r.to_cpu)
+    );
+}
+
+/// Appends `rows` to the results file `path`, each with the date, the build's commit, the
+/// machine and the card.
+fn append(path: &std::path::Path, machine: &str, card: &str, rows: &[Row]) -> Result<()> {
     let header = [
         "date",
         "commit",
@@ -238,9 +304,9 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending
     let date = humantime::format_rfc3339_seconds(std::time::SystemTime::now()).to_string();
     let opt = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
     gchain::io::append_csv(path, &header, |w| {
-        for (m, to_plain, to_cpu) in &rows {
+        for Row { measurement: m, to_plain, to_cpu } in rows {
             let provenance =
-                [date.clone(), env!("GCHAIN_GIT_COMMIT").to_string(), machine.clone(), card.clone()];
+                [date.clone(), env!("GCHAIN_GIT_COMMIT").to_string(), machine.into(), card.into()];
             w.write_record(provenance.into_iter().chain(m.identity()).chain([
                 m.rate().to_string(),
                 opt(m.device_rate()),
@@ -251,9 +317,7 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending
             ]))?;
         }
         Ok(())
-    })?;
-    crate::cli::summary(quiet, format_args!("appended {} rows to {}", rows.len(), path.display()));
-    Ok(crate::cli::bench::ending(interrupted, rows.len()))
+    })
 }
 
 /// What the general chain costs per grain-step against the uniform one with the same
