@@ -77,8 +77,18 @@ pub fn load(path: &Path, base: Sweep) -> Result<(Sweep, RunSection)> {
 }
 
 /// Applies a parsed file on top of `base`; impossible values name key, file and line.
-pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Result<(Sweep, RunSection)> {
+pub fn apply(file: &SweepFile, path: &Path, text: &str, sweep: Sweep) -> Result<(Sweep, RunSection)> {
     let src = Source { path, text };
+    let sweep = apply_sweep_axes(&src, &file.sweep, sweep)?;
+    let sweep = apply_sweep_chain(&src, &file.chain, sweep)?;
+    let sweep = apply_sweep_general(&src, &file.general, path, sweep)?;
+    let sweep = apply_measure(&src, &file.measure, sweep)?;
+    let sweep = apply_sweep_integrator(&src, &file.integrator, sweep)?;
+    Ok((sweep, file.run.clone()))
+}
+
+/// `[sweep]`: the axes of the scattering sweep and how they are zipped.
+fn apply_sweep_axes(src: &Source, s: &SweepSection, mut sweep: Sweep) -> Result<Sweep> {
     let axis = |key: &str, a: &Option<Spanned<Axis>>| src.axis(key, a);
     let whole =
         |key: &str, (v, span): (Vec<f64>, std::ops::Range<usize>), min: usize| -> Result<Vec<usize>> {
@@ -92,7 +102,6 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
                 })
                 .collect()
         };
-    let s = &file.sweep;
     if let Some(v) = axis("impurity_depth", &s.impurity_depth)? {
         sweep.impurity_depth = whole("impurity_depth", v, 1)?;
     }
@@ -130,8 +139,12 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
             return src.err("zip", z.span(), why);
         }
     }
+    Ok(sweep)
+}
+
+/// `[chain]`: the column every point shares.
+fn apply_sweep_chain(src: &Source, c: &ChainSection, mut sweep: Sweep) -> Result<Sweep> {
     let positive = |key: &str, v: &Option<Spanned<f64>>, zero_ok: bool| src.positive(key, v, zero_ok);
-    let c = &file.chain;
     if let Some(x) = positive("eta", &c.eta, false)? {
         sweep.base.eta = x;
     }
@@ -150,8 +163,14 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
     if let Some(x) = positive("t_end", &c.t_end, false)? {
         sweep.t_end = Some(x);
     }
-    let g = file.general.read(&src, path.parent().unwrap_or(Path::new(".")))?;
-    for (key, x) in g.single_values(&src)? {
+    Ok(sweep)
+}
+
+/// `[general]`: one value of each of its numbers (a sweep's axes are its own) and one
+/// profile, on every point's chain.
+fn apply_sweep_general(src: &Source, s: &GeneralSection, path: &Path, mut sweep: Sweep) -> Result<Sweep> {
+    let g = s.read(src, path.parent().unwrap_or(Path::new(".")))?;
+    for (key, x) in g.single_values(src)? {
         let b = &mut sweep.base;
         match key {
             "taper" => b.profile.taper = x,
@@ -176,7 +195,12 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
         }
     }
     g.apply_base(&mut sweep.base);
-    let m = &file.measure;
+    Ok(sweep)
+}
+
+/// `[measure]`: how the scattered waves are separated and sampled.
+fn apply_measure(src: &Source, m: &MeasureSection, mut sweep: Sweep) -> Result<Sweep> {
+    let positive = |key: &str, v: &Option<Spanned<f64>>| src.positive(key, v, false);
     if let Some(sep) = &m.separation {
         sweep.separation = match sep.get_ref().as_str() {
             "twin" => Separation::Twin,
@@ -184,16 +208,20 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
             other => return src.err("separation", sep.span(), format!("{other:?}: use \"twin\" or \"raw\"")),
         };
     }
-    if let Some(x) = positive("noise", &m.noise, false)? {
+    if let (Some(x), Some(noise)) = (positive("noise", &m.noise)?, &m.noise) {
         if x >= 1.0 {
-            return src.err("noise", m.noise.as_ref().unwrap().span(), format!("{x} must be below 1"));
+            return src.err("noise", noise.span(), format!("{x} must be below 1"));
         }
         sweep.noise = x;
     }
-    if let Some(x) = positive("sample_dt", &m.sample_dt, false)? {
+    if let Some(x) = positive("sample_dt", &m.sample_dt)? {
         sweep.sample_dt = x;
     }
-    let i = &file.integrator;
+    Ok(sweep)
+}
+
+/// `[integrator]`: the scheme, step, precision and forces of every point.
+fn apply_sweep_integrator(src: &Source, i: &IntegratorSection, mut sweep: Sweep) -> Result<Sweep> {
     if let Some(method) = &i.method {
         sweep.integration.method = match method.get_ref().as_str() {
             "verlet" => Method::Verlet,
@@ -207,7 +235,7 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
             }
         };
     }
-    if let Some(x) = positive("dt", &i.dt, false)? {
+    if let Some(x) = src.positive("dt", &i.dt, false)? {
         sweep.integration.dt = x;
     }
     if let Some(p) = &i.precision {
@@ -216,5 +244,5 @@ pub fn apply(file: &SweepFile, path: &Path, text: &str, mut sweep: Sweep) -> Res
     if let Some(f) = &i.forces {
         sweep.integration.forces = src.forces(f)?;
     }
-    Ok((sweep, file.run.clone()))
+    Ok(sweep)
 }
