@@ -489,6 +489,148 @@ pub fn measure_cpu_ensemble(
     ))
 }
 
+/// Where a measurement of a [`BenchGrid`] runs.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BenchBackend {
+    /// The native CPU integrators on [`BenchGrid::threads`] threads.
+    Cpu,
+    /// The GPU engine, once per layout of [`BenchGrid::grains_per_thread`].
+    Gpu,
+}
+
+/// Every combination `gchain bench` and Python's `gchain.bench` measure: each backend,
+/// precision, scheme, ensemble size and chain length in that order, each a measurement of
+/// about `budget` grain-steps.
+#[derive(Clone, Debug)]
+pub struct BenchGrid {
+    pub backends: Vec<BenchBackend>,
+    pub precisions: Vec<Precision>,
+    pub methods: Vec<Method>,
+    pub chains: Vec<usize>,
+    pub grains: Vec<usize>,
+    pub chain: BenchChain,
+    pub forces: Forces,
+    /// Grain-steps a measurement integrates ([`budget_steps`]).
+    pub budget: f64,
+    /// The GPU layouts measured, one after the other: `None` is the engine's default for
+    /// the adapter and the chain's path.
+    pub grains_per_thread: Vec<Option<u32>>,
+    /// The rest of the GPU engine's tuning (its `grains_per_thread` is each of the
+    /// above in turn).
+    pub tuning: GpuTuning,
+    /// Threads of the native CPU measurements.
+    pub threads: usize,
+}
+
+impl BenchGrid {
+    /// Checks that every measurement has a possible size, before any runs.
+    pub fn validate(&self) -> Result<()> {
+        for &chains in &self.chains {
+            for &grains in &self.grains {
+                budget_steps(self.budget, chains, grains)?;
+            }
+        }
+        Ok(())
+    }
+
+    /// Measures every combination, handing each measurement to `each` as it is done. The
+    /// GPU's are left out without `gpu`, and in f64 where it has no f64 shaders. Once
+    /// `stop` is set the measurement in flight is the last: [`Error::Interrupted`], after
+    /// `each` has had all that were done.
+    pub fn run(
+        &self,
+        gpu: Option<&GpuContext>,
+        stop: Option<&std::sync::atomic::AtomicBool>,
+        mut each: impl FnMut(Measurement),
+    ) -> Result<()> {
+        self.validate()?;
+        for &backend in &self.backends {
+            for &precision in &self.precisions {
+                for &method in &self.methods {
+                    for &chains in &self.chains {
+                        for &grains in &self.grains {
+                            let path = (self.chain, precision, method, self.forces);
+                            let steps = budget_steps(self.budget, chains, grains)?;
+                            let stopped =
+                                || stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
+                            match backend {
+                                BenchBackend::Cpu => {
+                                    if stopped() {
+                                        return Err(Error::Interrupted);
+                                    }
+                                    each(measure_cpu_ensemble(path, chains, grains, steps, self.threads)?);
+                                }
+                                BenchBackend::Gpu => {
+                                    let Some(ctx) =
+                                        gpu.filter(|c| precision == Precision::F32 || c.supports_f64())
+                                    else {
+                                        continue;
+                                    };
+                                    for &grains_per_thread in &self.grains_per_thread {
+                                        if stopped() {
+                                            return Err(Error::Interrupted);
+                                        }
+                                        let tuning = GpuTuning { grains_per_thread, ..self.tuning };
+                                        each(measure_gpu(ctx, path, (chains, grains, steps), tuning)?);
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        Ok(())
+    }
+}
+
+/// A measurement as a row of `gchain bench`'s table and of `gchain.bench`'s columns.
+#[derive(Clone, Debug, Default, Serialize)]
+pub struct BenchRow {
+    /// The measured path ([`BenchChain::path`]).
+    pub backend: String,
+    pub device: String,
+    pub precision: String,
+    pub method: String,
+    pub chains: usize,
+    pub grains: usize,
+    pub steps: u64,
+    /// The GPU kernel layout; empty on the CPU.
+    pub layout: String,
+    /// \[s\]
+    pub wall_s: f64,
+    /// Kernel time \[s\], where measured.
+    pub device_s: Option<f64>,
+    pub grain_steps_per_s: f64,
+    /// Per second of kernel time, where measured.
+    pub device_grain_steps_per_s: Option<f64>,
+    pub dispatches: u64,
+    /// The share of wall time the kernels did not run, where kernel time is measured.
+    pub overhead: Option<f64>,
+}
+
+impl Measurement {
+    /// This measurement as a [`BenchRow`].
+    pub fn row(&self) -> BenchRow {
+        BenchRow {
+            backend: self.backend.clone(),
+            device: self.device.clone(),
+            precision: self.precision.name().into(),
+            method: self.method.name().into(),
+            chains: self.chains,
+            grains: self.grains,
+            steps: self.steps,
+            layout: self.layout.clone(),
+            wall_s: self.wall_s,
+            device_s: self.device_s,
+            grain_steps_per_s: self.rate(),
+            device_grain_steps_per_s: self.device_rate(),
+            dispatches: self.dispatches,
+            overhead: self.overhead(),
+        }
+    }
+}
+
 /// A measured path's name: `cpu`, `gpu` with the forces left to the path
 /// ([`Forces::Auto`]), `cpu-small-strain`, `gpu-exact`, ... with the forces named.
 pub fn backend_name(backend: &str, forces: Forces) -> String {

@@ -24,9 +24,7 @@ use gchain::model::general::{Disorder, DisorderLaw, DisorderOf};
 use gchain::model::{Bottom, ChainSpec, Damping, DampingLaw, Forces, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
-use gchain::throughput::{
-    budget_steps, measure_cpu_ensemble, measure_gpu, BenchChain, GpuTuning, Measurement,
-};
+use gchain::throughput::{BenchBackend, BenchChain, BenchGrid, BenchRow, GpuTuning};
 use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Results};
 
 create_exception!(
@@ -570,10 +568,11 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
     let backends: Vec<String> = get(kw, "backend")?;
     let precisions: Vec<String> = get(kw, "precision")?;
     let methods: Vec<String> = get(kw, "method")?;
-    let chains: Vec<usize> = get(kw, "chains")?;
-    let grains: Vec<usize> = get(kw, "grains")?;
-    let budget: f64 = get(kw, "budget")?;
-    let chain = if get::<bool>(kw, "general")? { BenchChain::General } else { BenchChain::Uniform };
+    let parse_backend = |b: &str| match b {
+        "cpu" => Ok(BenchBackend::Cpu),
+        "gpu" => Ok(BenchBackend::Gpu),
+        other => Err(PyValueError::new_err(format!("invalid backend: {other:?}; use cpu or gpu"))),
+    };
     let parse_precision = |p: &str| match p {
         "f32" => Ok(Precision::F32),
         "f64" => Ok(Precision::F64),
@@ -586,69 +585,33 @@ fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
             Err(PyValueError::new_err(format!("invalid method: {other:?}; bench measures verlet or rk4")))
         }
     };
-    let mut plan = Vec::new();
-    for b in &backends {
-        if b != "cpu" && b != "gpu" {
-            return Err(PyValueError::new_err(format!("invalid backend: {b:?}; use cpu or gpu")));
-        }
-        for p in &precisions {
-            for m in &methods {
-                for &c in &chains {
-                    for &g in &grains {
-                        let steps = budget_steps(budget, c, g).map_err(py_err)?;
-                        plan.push((b.clone(), parse_precision(p)?, parse_method(m)?, c, g, steps));
-                    }
-                }
-            }
-        }
-    }
+    let grid = BenchGrid {
+        backends: backends.iter().map(|b| parse_backend(b)).collect::<PyResult<_>>()?,
+        precisions: precisions.iter().map(|p| parse_precision(p)).collect::<PyResult<_>>()?,
+        methods: methods.iter().map(|m| parse_method(m)).collect::<PyResult<_>>()?,
+        chains: get(kw, "chains")?,
+        grains: get(kw, "grains")?,
+        chain: if get::<bool>(kw, "general")? { BenchChain::General } else { BenchChain::Uniform },
+        forces: Forces::Auto,
+        budget: get(kw, "budget")?,
+        grains_per_thread: vec![None],
+        tuning: GpuTuning::default(),
+        threads: rayon_threads(),
+    };
+    grid.validate().map_err(py_err)?;
     let stop = Arc::new(AtomicBool::new(false));
     let flag = stop.clone();
-    let rows: Vec<Measurement> = interruptible(py, stop, move || {
-        let ctx = if plan.iter().any(|r| r.0 == "gpu") {
+    let rows: Vec<BenchRow> = interruptible(py, stop, move || {
+        let ctx = if grid.backends.contains(&BenchBackend::Gpu) {
             Some(gchain::gpu::GpuContext::open(gchain::gpu::AdapterChoice::Any, None)?)
         } else {
             None
         };
         let mut rows = Vec::new();
-        for (b, precision, method, chains, grains, steps) in plan {
-            // A measurement is a budget of work that runs to its end (a second or so).
-            if flag.load(Ordering::SeqCst) {
-                return Err(gchain::Error::Interrupted);
-            }
-            rows.push(match (b.as_str(), &ctx) {
-                ("gpu", Some(ctx)) => {
-                    let tuning = GpuTuning { steps_per_dispatch: 2000, ..GpuTuning::default() };
-                    measure_gpu(
-                        ctx,
-                        (chain, precision, method, Forces::Auto),
-                        (chains, grains, steps),
-                        tuning,
-                    )?
-                }
-                _ => measure_cpu_ensemble(
-                    (chain, precision, method, Forces::Auto),
-                    chains,
-                    grains,
-                    steps,
-                    rayon_threads(),
-                )?,
-            });
-        }
+        grid.run(ctx.as_ref(), Some(&flag), |m| rows.push(m.row()))?;
         Ok(rows)
     })?;
-    let json: Vec<serde_json::Value> = rows
-        .iter()
-        .map(|m| {
-            serde_json::json!({
-                "backend": m.backend, "device": m.device, "precision": m.precision, "method": m.method,
-                "chains": m.chains, "grains": m.grains, "steps": m.steps, "layout": m.layout,
-                "wall_s": m.wall_s, "device_s": m.device_s, "grain_steps_per_s": m.rate(),
-                "device_grain_steps_per_s": m.device_rate(), "dispatches": m.dispatches, "overhead": m.overhead(),
-            })
-        })
-        .collect();
-    Ok(serde_json::to_string(&json).expect("rows serialise"))
+    Ok(serde_json::to_string(&rows).expect("rows serialise"))
 }
 
 fn rayon_threads() -> usize {

@@ -646,6 +646,15 @@ impl From<MethodArg> for gchain::integrate::Method {
     }
 }
 
+impl From<BenchBackend> for gchain::throughput::BenchBackend {
+    fn from(b: BenchBackend) -> Self {
+        match b {
+            BenchBackend::Cpu => gchain::throughput::BenchBackend::Cpu,
+            BenchBackend::Gpu => gchain::throughput::BenchBackend::Gpu,
+        }
+    }
+}
+
 impl From<FixedMethodArg> for gchain::integrate::Method {
     fn from(m: FixedMethodArg) -> Self {
         use gchain::integrate::Method;

@@ -1,12 +1,11 @@
 //! `gchain bench`: a throughput table on stdout and in a CSV file.
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::AtomicBool;
 
 use gchain::gpu::{AdapterChoice, GpuContext};
-use gchain::throughput::{measure_cpu_ensemble, measure_gpu, GpuTuning, Measurement};
-use gchain::{Precision, Result};
+use gchain::throughput::{BenchBackend, BenchRow};
+use gchain::{Error, Result};
 
-use crate::cli::args::BenchBackend;
 use crate::cli::resolve::BenchConfig;
 use crate::cli::Ending;
 
@@ -14,7 +13,7 @@ use crate::cli::Ending;
 /// open, none if the backends were left at their default (both), an error if `--backend
 /// gpu` was asked for (the plain table and `--compare` alike).
 pub fn open_gpu(a: &BenchConfig, quiet: bool) -> Result<Option<GpuContext>> {
-    if !a.backends.contains(&BenchBackend::Gpu) {
+    if !a.grid.backends.contains(&BenchBackend::Gpu) {
         return Ok(None);
     }
     match GpuContext::open(AdapterChoice::Any, a.adapter.as_deref()) {
@@ -27,16 +26,13 @@ pub fn open_gpu(a: &BenchConfig, quiet: bool) -> Result<Option<GpuContext>> {
     }
 }
 
-/// Measures every combination of `a`; once `stop` is set, the measurement in flight is
-/// the last, and those done are written as usual.
+/// Measures every combination of `a`, each row printed as it comes; once `stop` is set,
+/// the measurement in flight is the last, and those done are written as usual.
 pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending> {
     if a.compare {
         return crate::cli::compare::execute(a, quiet, stop);
     }
-    let backends = &a.backends;
     let ctx = open_gpu(a, quiet)?;
-    let targets = &a.grains_per_thread;
-    let mut rows: Vec<Measurement> = Vec::new();
     println!(
         "{:16} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10} {:>14} {:>14} {:>10} {:>8}",
         "backend",
@@ -52,104 +48,39 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending
         "dispatches",
         "overhead"
     );
-    let mut interrupted = false;
-    'all: for &backend in backends {
-        for &precision in &a.precisions {
-            for &method in &a.methods {
-                for &chains in &a.chains {
-                    for &grains in &a.grains {
-                        if stop.load(Ordering::SeqCst) {
-                            interrupted = true;
-                            break 'all;
-                        }
-                        let steps = a.steps(chains, grains);
-                        let measured: Vec<Measurement> = match backend {
-                            BenchBackend::Cpu => vec![measure_cpu_ensemble(
-                                (a.chain, precision, method, a.forces),
-                                chains,
-                                grains,
-                                steps,
-                                rayon::current_num_threads(),
-                            )?],
-                            BenchBackend::Gpu => match &ctx {
-                                Some(ctx) if precision == Precision::F64 && !ctx.supports_f64() => continue,
-                                Some(ctx) => targets
-                                    .iter()
-                                    .map(|&g| {
-                                        let tuning = GpuTuning {
-                                            steps_per_dispatch: a.steps_per_dispatch,
-                                            grains_per_thread: g,
-                                            force_global: a.global_kernel,
-                                            workgroup_halo: a.workgroup_halo,
-                                        };
-                                        measure_gpu(
-                                            ctx,
-                                            (a.chain, precision, method, a.forces),
-                                            (chains, grains, steps),
-                                            tuning,
-                                        )
-                                    })
-                                    .collect::<Result<_>>()?,
-                                None => continue,
-                            },
-                        };
-                        for m in measured {
-                            println!(
-                                "{:16} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10.4} {:>14.3e} {:>14} {:>10} {:>8}",
-                                m.backend,
-                                m.precision.name(),
-                                m.method.name(),
-                                m.chains,
-                                m.grains,
-                                m.steps,
-                                if m.layout.is_empty() { "-" } else { &m.layout },
-                                m.wall_s,
-                                m.rate(),
-                                m.device_rate().map(|r| format!("{r:.3e}")).unwrap_or_else(|| "-".into()),
-                                m.dispatches,
-                                m.overhead().map(|o| format!("{:.1}%", 100.0 * o)).unwrap_or_else(|| "-".into())
-                            );
-                            rows.push(m);
-                        }
-                    }
-                }
-            }
-        }
+    let mut rows: Vec<BenchRow> = Vec::new();
+    let done = a.grid.run(ctx.as_ref(), Some(stop), |m| {
+        let row = m.row();
+        print_row(&row);
+        rows.push(row);
+    });
+    let interrupted = matches!(done, Err(Error::Interrupted));
+    if !interrupted {
+        done?;
     }
-    let path = &a.out;
-    let header = [
-        "backend",
-        "device",
-        "precision",
-        "method",
-        "chains",
-        "grains",
-        "steps",
-        "layout",
-        "wall_s",
-        "device_s",
-        "grain_steps_per_s",
-        "device_grain_steps_per_s",
-        "dispatches",
-        "overhead",
-    ];
-    let opt = |x: Option<f64>| x.map(|x| x.to_string()).unwrap_or_default();
-    gchain::io::write_csv(path, &header, |w| {
-        for m in &rows {
-            w.write_record(m.identity().into_iter().chain([
-                m.layout.clone(),
-                m.wall_s.to_string(),
-                opt(m.device_s),
-                m.rate().to_string(),
-                opt(m.device_rate()),
-                m.dispatches.to_string(),
-                opt(m.overhead()),
-            ]))?;
-        }
-        Ok(())
-    })?;
-    crate::cli::summary(quiet, format_args!("wrote {}", path.display()));
+    gchain::io::write_rows(&a.out, &rows)?;
+    crate::cli::summary(quiet, format_args!("wrote {}", a.out.display()));
     Ok(ending(interrupted, rows.len()))
+}
+
+/// One line of the table, as the file's row has it.
+fn print_row(r: &BenchRow) {
+    let or_dash = |x: Option<String>| x.unwrap_or_else(|| "-".into());
+    println!(
+        "{:16} {:4} {:6} {:>6} {:>6} {:>6} {:>9} {:>10.4} {:>14.3e} {:>14} {:>10} {:>8}",
+        r.backend,
+        r.precision,
+        r.method,
+        r.chains,
+        r.grains,
+        r.steps,
+        if r.layout.is_empty() { "-" } else { &r.layout },
+        r.wall_s,
+        r.grain_steps_per_s,
+        or_dash(r.device_grain_steps_per_s.map(|x| format!("{x:.3e}"))),
+        r.dispatches,
+        or_dash(r.overhead.map(|o| format!("{:.1}%", 100.0 * o)))
+    );
 }
 
 /// How a stopped or finished bench of `done` measurements ends, said on stderr.

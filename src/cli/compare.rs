@@ -39,7 +39,7 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending
     );
     let mut rows = Vec::new();
     let mut interrupted = false;
-    for &precision in &a.precisions {
+    for &precision in &a.grid.precisions {
         if stop.load(Ordering::SeqCst) {
             interrupted = true;
             break;
@@ -103,12 +103,8 @@ fn measure(a: &BenchConfig, precision: Precision, gpu: Option<&GpuContext>, thre
         measurements.push(m);
         rate
     });
-    let tuning = GpuTuning {
-        steps_per_dispatch: a.steps_per_dispatch,
-        grains_per_thread: a.grains_per_thread.first().copied().flatten(),
-        force_global: a.global_kernel,
-        workgroup_halo: a.workgroup_halo,
-    };
+    let tuning =
+        GpuTuning { grains_per_thread: a.grid.grains_per_thread.first().copied().flatten(), ..a.grid.tuning };
     for method in [Method::Verlet, Method::Rk4] {
         measurements.extend(measure_cpu(a, (precision, method), cpu_forces, threads)?);
         if let Some(ctx) = gpu {

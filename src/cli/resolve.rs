@@ -10,18 +10,15 @@ use gchain::config;
 use gchain::config::general;
 use gchain::durable::Shard;
 use gchain::experiment::sweep::Sweep;
-use gchain::integrate::Method;
 use gchain::io::Format;
 use gchain::model::general::Disorder;
 use gchain::model::{ChainSpec, Damping, Drive, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
 use gchain::simulate::{Integration, Observation, RunPlan};
-use gchain::throughput::{budget_steps, BenchChain};
-use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Precision, Result};
+use gchain::throughput::{budget_steps, BenchBackend, BenchChain, BenchGrid, GpuTuning};
+use gchain::{BackendChoice, Ensemble, EnsembleSpec, Error, Result};
 
-use crate::cli::args::{
-    BackendArg, BenchArgs, BenchBackend, ChainArgs, EngineArgs, GeneralArgs, RunArgs, ScatterArgs,
-};
+use crate::cli::args::{BackendArg, BenchArgs, ChainArgs, EngineArgs, GeneralArgs, RunArgs, ScatterArgs};
 
 /// Whether the flag with this clap id was given on the command line.
 pub type Explicit<'a> = &'a dyn Fn(&str) -> bool;
@@ -252,21 +249,11 @@ impl RunConfig {
 /// A validated `gchain bench`.
 #[derive(Clone, Debug)]
 pub struct BenchConfig {
-    pub backends: Vec<BenchBackend>,
+    /// What a plain `bench` measures; `--compare` takes its precisions, budget and GPU
+    /// tuning (the first layout) and measures its own sizes.
+    pub grid: BenchGrid,
     /// Whether the backends were named (then a GPU that does not open is an error).
     pub backends_named: bool,
-    pub precisions: Vec<Precision>,
-    pub methods: Vec<Method>,
-    pub chains: Vec<usize>,
-    pub grains: Vec<usize>,
-    pub chain: BenchChain,
-    pub budget: f64,
-    /// The layouts to sweep: `None` is the engine's default for the adapter.
-    pub grains_per_thread: Vec<Option<u32>>,
-    pub steps_per_dispatch: u64,
-    pub global_kernel: bool,
-    pub workgroup_halo: bool,
-    pub forces: gchain::model::Forces,
     pub adapter: Option<String>,
     pub out: PathBuf,
     pub compare: bool,
@@ -275,36 +262,39 @@ pub struct BenchConfig {
 
 impl BenchConfig {
     pub fn from_args(a: &BenchArgs) -> Result<BenchConfig> {
-        // Every measurement's size, checked before any runs (--compare measures its own
-        // sizes, of at least one chain of 1000 grains, from the same budget).
-        budget_steps(a.budget, 1, 1000)?;
-        for &chains in &a.chains {
-            for &grains in &a.grains {
-                budget_steps(a.budget, chains, grains)?;
-            }
-        }
-        Ok(BenchConfig {
+        let grid = BenchGrid {
             backends: if a.backend.is_empty() {
                 vec![BenchBackend::Cpu, BenchBackend::Gpu]
             } else {
-                a.backend.clone()
+                a.backend.iter().map(|&b| b.into()).collect()
             },
-            backends_named: !a.backend.is_empty(),
             precisions: a.precision.iter().map(|&p| p.into()).collect(),
             methods: a.method.iter().map(|&m| m.into()).collect(),
             chains: a.chains.clone(),
             grains: a.grains.clone(),
             chain: if a.general { BenchChain::General } else { BenchChain::Uniform },
+            forces: a.forces.into(),
             budget: a.budget,
             grains_per_thread: if a.grains_per_thread.is_empty() {
                 vec![None]
             } else {
                 a.grains_per_thread.iter().map(|&g| Some(g)).collect()
             },
-            steps_per_dispatch: a.steps_per_dispatch,
-            global_kernel: a.global_kernel,
-            workgroup_halo: a.workgroup_halo,
-            forces: a.forces.into(),
+            tuning: GpuTuning {
+                steps_per_dispatch: a.steps_per_dispatch,
+                grains_per_thread: None,
+                force_global: a.global_kernel,
+                workgroup_halo: a.workgroup_halo,
+            },
+            threads: rayon::current_num_threads(),
+        };
+        // Every measurement's size, checked before any runs (--compare measures its own
+        // sizes, of at least one chain of 1000 grains, from the same budget).
+        budget_steps(a.budget, 1, 1000)?;
+        grid.validate()?;
+        Ok(BenchConfig {
+            grid,
+            backends_named: !a.backend.is_empty(),
             adapter: a.adapter.clone(),
             out: a.out.clone(),
             compare: a.compare,
@@ -314,7 +304,7 @@ impl BenchConfig {
 
     /// Steps of a measurement of `chains` x `grains` (sizes checked by `from_args`).
     pub fn steps(&self, chains: usize, grains: usize) -> u64 {
-        budget_steps(self.budget, chains, grains).expect("bench sizes are checked when resolved")
+        budget_steps(self.grid.budget, chains, grains).expect("bench sizes are checked when resolved")
     }
 }
 
