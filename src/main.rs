@@ -49,7 +49,6 @@ fn main() -> ExitCode {
         _ => None,
     };
     let flag = Arc::new(AtomicBool::new(false));
-    let stop: &AtomicBool = &flag;
     let handler = flag.clone();
     let _ = ctrlc::set_handler(move || {
         let stop: &AtomicBool = &handler;
@@ -58,64 +57,78 @@ fn main() -> ExitCode {
         };
         eprintln!("gchain: stopping after the current {unit} (Ctrl-C again to abort)");
     });
-    let result = match cli.command {
-        Some(Command::Run(args)) => run(&args, &explicit_in(&matches, "run"), cli.quiet, stop),
+    match execute(cli.command, &matches, cli.quiet, &flag) {
+        Ok(code) => code,
+        Err(err) => failure(&err, resumable),
+    }
+}
+
+/// Runs `command` (the paper's Fig. 1 setup where none was given) until done or stopped.
+fn execute(
+    command: Option<Command>,
+    matches: &clap::ArgMatches,
+    quiet: bool,
+    flag: &Arc<AtomicBool>,
+) -> anyhow::Result<ExitCode> {
+    let stop: &AtomicBool = flag;
+    match command {
+        Some(Command::Run(args)) => run(&args, &explicit_in(matches, "run"), quiet, stop),
         Some(Command::Verify(args)) => {
             let mut run_args = args.run.clone();
             run_args.verify = args.chains.max(1);
-            run(&run_args, &explicit_in(&matches, "verify"), cli.quiet, stop)
+            run(&run_args, &explicit_in(matches, "verify"), quiet, stop)
         }
-        Some(Command::Scatter(args)) => ScatterConfig::from_args(&args, &explicit_in(&matches, "scatter"))
-            .and_then(|config| cli::scatter::execute(&config, cli.quiet, stop))
+        Some(Command::Scatter(args)) => ScatterConfig::from_args(&args, &explicit_in(matches, "scatter"))
+            .and_then(|config| cli::scatter::execute(&config, quiet, stop))
             .map(cli::Ending::exit_code)
             .map_err(Into::into),
         Some(Command::Merge(args)) => {
-            cli::merge::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::merge::execute(&args, quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Fit(args)) => {
-            cli::fit::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::fit::execute(&args, quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Locate(args)) => cli::locate::LocateConfig::from_args(&args)
-            .and_then(|config| cli::locate::execute(&config, cli.quiet, flag.clone()))
+            .and_then(|config| cli::locate::execute(&config, quiet, flag.clone()))
             .map(cli::Ending::exit_code)
             .map_err(Into::into),
         Some(Command::Reproduce(args)) => {
-            cli::reproduce::execute(&args, cli.quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
+            cli::reproduce::execute(&args, quiet).map(|()| ExitCode::SUCCESS).map_err(Into::into)
         }
         Some(Command::Info) => {
             cli::info::execute();
             Ok(ExitCode::SUCCESS)
         }
         Some(Command::Bench(args)) => cli::resolve::BenchConfig::from_args(&args)
-            .and_then(|config| cli::bench::execute(&config, cli.quiet, stop))
+            .and_then(|config| cli::bench::execute(&config, quiet, stop))
             .map(cli::Ending::exit_code)
             .map_err(Into::into),
         None => {
             eprintln!("gchain: no command given: running the paper's Fig. 1 setup (`gchain run` defaults)");
-            run(&RunArgs::default(), &|_| false, cli.quiet, stop)
-        }
-    };
-    match result {
-        Ok(code) => code,
-        Err(err) => {
-            // gchain's errors state their cause in their own message (Python shows only
-            // that), so printing the chain after it would repeat the cause.
-            let user_must_act = match err.downcast_ref::<gchain::Error>() {
-                Some(e) => {
-                    eprintln!("gchain: error: {e}");
-                    if e.is_disk_full() && resumable {
-                        eprintln!("gchain: once there is room, continue with:\n  {}", cli::resume_hint());
-                    }
-                    e.user_must_act()
-                }
-                None => {
-                    eprintln!("gchain: error: {err:#}");
-                    false
-                }
-            };
-            ExitCode::from(if user_must_act { 2 } else { 1 })
+            run(&RunArgs::default(), &|_| false, quiet, stop)
         }
     }
+}
+
+/// Says what failed on stderr, with how to resume where a full disk stopped a command
+/// that can, and gives the exit code: 2 where the user must act, 1 otherwise.
+fn failure(err: &anyhow::Error, resumable: bool) -> ExitCode {
+    // gchain's errors state their cause in their own message (Python shows only that),
+    // so printing the chain after it would repeat the cause.
+    let user_must_act = match err.downcast_ref::<gchain::Error>() {
+        Some(e) => {
+            eprintln!("gchain: error: {e}");
+            if e.is_disk_full() && resumable {
+                eprintln!("gchain: once there is room, continue with:\n  {}", cli::resume_hint());
+            }
+            e.user_must_act()
+        }
+        None => {
+            eprintln!("gchain: error: {err:#}");
+            false
+        }
+    };
+    ExitCode::from(if user_must_act { 2 } else { 1 })
 }
 
 /// Whether the command keeps its results in a folder that `--resume` continues.
