@@ -153,6 +153,57 @@ struct Slot {
     timer: Option<KernelTimer>,
 }
 
+/// One ring slot of a batch on `kernel`: its dispatch uniform and drive signal, bound
+/// with the batch's `shared` buffers (in the order of `BINDINGS`, `None` at the slot's own
+/// two), and readback buffers of `(samples, status)` bytes.
+fn slot(
+    ctx: &GpuContext,
+    kernel: &Kernel,
+    shared: [Option<&wgpu::Buffer>; 10],
+    (samples_bytes, status_bytes): (u64, u64),
+    drive_bytes: u64,
+) -> Slot {
+    let device = &ctx.device;
+    let uniform = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("dispatch"),
+        size: std::mem::size_of::<DispatchParams>() as u64,
+        usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let drive_signal = device.create_buffer(&wgpu::BufferDescriptor {
+        label: Some("drive_signal"),
+        size: drive_bytes,
+        usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
+        mapped_at_creation: false,
+    });
+    let at = |name: &str| BINDINGS.iter().position(|b| b.name == name).expect("a binding of the table");
+    let mut buffers = shared;
+    buffers[at("run")] = Some(&uniform);
+    buffers[at("drive_signal")] = Some(&drive_signal);
+    let entries: Vec<wgpu::BindGroupEntry> = BINDINGS
+        .iter()
+        .zip(buffers)
+        .filter(|(b, _)| bindings_for(&kernel.key).any(|bound| bound == **b))
+        .map(|(b, buffer)| wgpu::BindGroupEntry {
+            binding: b.number,
+            resource: buffer.expect("the kernel's buffers exist").as_entire_binding(),
+        })
+        .collect();
+    let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some("chains"),
+        layout: &kernel.layout,
+        entries: &entries,
+    });
+    Slot {
+        uniform,
+        drive_signal,
+        bind_group,
+        samples: ctx.readback("samples readback", samples_bytes),
+        status: ctx.readback("status readback", status_bytes),
+        timer: KernelTimer::new(ctx),
+    }
+}
+
 /// A dispatch submitted and not yet read back: steps `step + 1 ..= step + steps`.
 struct InFlight {
     slot: usize,
@@ -643,57 +694,22 @@ impl<'a> GpuRun<'a> {
                 mapped_at_creation: false,
             })
         });
-        let slots: Vec<Slot> = (0..RING)
-            .map(|_| {
-                let uniform = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("dispatch"),
-                    size: std::mem::size_of::<DispatchParams>() as u64,
-                    usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                let drive_signal = device.create_buffer(&wgpu::BufferDescriptor {
-                    label: Some("drive_signal"),
-                    size: drive_table_len as u64 * size,
-                    usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_DST,
-                    mapped_at_creation: false,
-                });
-                // In the order of BINDINGS.
-                let buffers = [
-                    Some(&uniform),
-                    Some(&coeffs_buf),
-                    Some(&chain_u32_buf),
-                    Some(&eta_buf),
-                    Some(&const_buf),
-                    Some(&state_buf),
-                    Some(&samples_buf),
-                    Some(&status_buf),
-                    scratch_buf.as_ref(),
-                    Some(&drive_signal),
-                ];
-                let entries: Vec<wgpu::BindGroupEntry> = BINDINGS
-                    .iter()
-                    .zip(buffers)
-                    .filter(|(b, _)| bindings_for(&key).any(|bound| bound == **b))
-                    .map(|(b, buffer)| wgpu::BindGroupEntry {
-                        binding: b.number,
-                        resource: buffer.expect("the kernel's buffers exist").as_entire_binding(),
-                    })
-                    .collect();
-                let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
-                    label: Some("chains"),
-                    layout: &kernel.layout,
-                    entries: &entries,
-                });
-                Slot {
-                    uniform,
-                    drive_signal,
-                    bind_group,
-                    samples: ctx.readback("samples readback", samples_bytes),
-                    status: ctx.readback("status readback", (nc * 4) as u64),
-                    timer: KernelTimer::new(ctx),
-                }
-            })
-            .collect();
+        // In the order of BINDINGS, the slot's own uniform and drive signal left out.
+        let shared = [
+            None,
+            Some(&coeffs_buf),
+            Some(&chain_u32_buf),
+            Some(&eta_buf),
+            Some(&const_buf),
+            Some(&state_buf),
+            Some(&samples_buf),
+            Some(&status_buf),
+            scratch_buf.as_ref(),
+            None,
+        ];
+        let readbacks = (samples_bytes, (nc * 4) as u64);
+        let drive_bytes = drive_table_len as u64 * size;
+        let slots = (0..RING).map(|_| slot(ctx, kernel, shared, readbacks, drive_bytes)).collect();
         Buffers {
             state: state_buf,
             samples: samples_buf,
