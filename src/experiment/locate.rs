@@ -297,6 +297,14 @@ impl Locate {
 
     /// Checks the search against the chain and the record; errors name the parameter.
     pub fn validate(&self, record: &Record) -> Result<()> {
+        self.validate_ranges()?;
+        self.validate_sampling(record)?;
+        self.validate_record_length(record)
+    }
+
+    /// The chain carries linear waves, and the probe and the ranges searched fit in it,
+    /// every candidate block below the probe.
+    fn validate_ranges(&self) -> Result<()> {
         if !carries_linear_waves(&self.chain) {
             return Err(Error::invalid(
                 "gravity",
@@ -343,6 +351,12 @@ impl Locate {
                 format!("a block of {chi} around grain {hi} does not fit in the chain of {n} grains"),
             ));
         }
+        Ok(())
+    }
+
+    /// The models can be sampled at the record's times, resolve its drive, and make a
+    /// valid plan.
+    fn validate_sampling(&self, record: &Record) -> Result<()> {
         let (sample_dt, dt) = (record.sample_dt(), self.integration.dt);
         // A step that is no number at all is the plan's to refuse, below.
         let fixed_step = self.integration.method != Method::Bs && dt.is_finite() && dt > 0.0;
@@ -370,10 +384,15 @@ impl Locate {
                 ),
             ));
         }
-        plan.validate()?;
-        // The record must reach the earliest return of a reflection from the deepest
-        // candidate, plus the time the reflection takes to rise.
-        let arrivals = Arrivals::new(&self.chain, n);
+        plan.validate()
+    }
+
+    /// The record reaches the earliest return of a reflection from the deepest candidate,
+    /// plus the time the reflection takes to rise.
+    fn validate_record_length(&self, record: &Record) -> Result<()> {
+        let (lo, hi) = self.depth_range;
+        let clo = self.count_range.0;
+        let arrivals = Arrivals::new(&self.chain, self.chain.grains);
         let needed =
             |d: usize| arrivals.reflected(first_grain(d, clo).max(1) as usize, self.probe) * 1.1 + 1.0;
         if needed(hi) > record.t_end() {
