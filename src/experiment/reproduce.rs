@@ -333,8 +333,9 @@ struct Measured {
     snapshots: Vec<(f64, Vec<f64>)>,
 }
 
+/// The report: the exponents and the ratios (Figs. 2, 3, 5), the strong impulse (Fig. 4),
+/// the raw windows at large depth (Figs. 6, 7), then the snapshots (Fig. 1).
 fn report(r: &Reproduction, m: &Measured) -> String {
-    let Measured { main, fits, deep_fits, raw, raw_twin, fig4, fig7, .. } = m;
     let mut s = String::new();
     let _ = writeln!(s, "# gchain reproduction of Xu, impulse scattering off light impurities\n");
     let _ = writeln!(
@@ -346,10 +347,21 @@ fn report(r: &Reproduction, m: &Measured) -> String {
         r.integration.precision,
         r.integration.dt
     );
+    report_exponents(&mut s, r, m);
+    let _ = writeln!(s, "## Fig. 2: ratios against depth\n\n![Fig. 2](fig2_ratios.png)\n");
+    report_strong_impulse(&mut s, &m.fig4);
+    report_raw_windows(&mut s, m);
+    let _ = writeln!(s, "\n## Fig. 1: snapshots\n\n![Fig. 1](fig1_snapshots.png)");
+    s
+}
+
+/// Figs. 3 and 5: the fitted exponents over all depths and the deep ones, beside the
+/// paper's, and the rows without a usable peak.
+fn report_exponents(s: &mut String, r: &Reproduction, m: &Measured) {
     let _ = writeln!(s, "## Exponents (Figs. 3 and 5)\n");
     let _ = writeln!(s, "Paper: beta = 0.19 +- 0.01 (d = 100) and 0.23 +- 0.01 (d = 200) for small v_i; beta' ~ 0.2; beta peaks near v_i = 5 (d = 100) and 10 (d = 200).\n");
     for (table, range) in
-        [(fits, "all depths 300-1100".to_string()), (deep_fits, format!("d_imp >= {DEEP_FIT_FROM}"))]
+        [(&m.fits, "all depths 300-1100".to_string()), (&m.deep_fits, format!("d_imp >= {DEEP_FIT_FROM}"))]
     {
         let _ = writeln!(s, "Fits over {range}:\n");
         let _ = writeln!(s, "| v_i | beta (r22), d = 100 | beta (r22), d = 200 | beta' (r21), d = 200 | beta (r11), d = 200 |");
@@ -366,7 +378,8 @@ fn report(r: &Reproduction, m: &Measured) -> String {
         }
         let _ = writeln!(s);
     }
-    let flagged: Vec<String> = main
+    let flagged: Vec<String> = m
+        .main
         .rows
         .iter()
         .filter(|r| !r.flags.is_empty())
@@ -379,23 +392,31 @@ fn report(r: &Reproduction, m: &Measured) -> String {
         if flagged.is_empty() { "none".into() } else { flagged.join("; ") }
     );
     let _ = writeln!(s, "![Fig. 3](fig3_beta.png) ![Fig. 5](fig5_beta_prime.png)\n");
-    let _ = writeln!(s, "## Fig. 2: ratios against depth\n\n![Fig. 2](fig2_ratios.png)\n");
-    if let Some(f4) = fig4.rows.first() {
-        let _ = writeln!(s, "## Fig. 4: a strong impulse (d_imp = 300, n = 100, v_i = 15)\n");
-        let _ = writeln!(
-            s,
-            "Paper: incident peak near t = 2, reflected impulse within 9 < t < 10. gchain: incident leading peak {:.3} at t = {:.3}; \
-             reflected first peak {:+.3} at t = {:.3}, second {:+.3} at t = {:.3}; incident second peak: {}.\n",
-            f4.inc1.unwrap_or(f64::NAN),
-            f4.inc1_t.unwrap_or(f64::NAN),
-            f4.ref1.unwrap_or(f64::NAN),
-            f4.ref1_t.unwrap_or(f64::NAN),
-            f4.ref2.unwrap_or(f64::NAN),
-            f4.ref2_t.unwrap_or(f64::NAN),
-            f4.inc2.map(|v| format!("{v:+.3}")).unwrap_or_else(|| "below the noise threshold (the paper: no evident second peak)".into())
-        );
-        let _ = writeln!(s, "![Fig. 4](fig4_strong_impulse.png)\n");
-    }
+}
+
+/// Fig. 4: the peaks of the strong impulse against the paper's description.
+fn report_strong_impulse(s: &mut String, fig4: &ScatterTable) {
+    let Some(f4) = fig4.rows.first() else { return };
+    let _ = writeln!(s, "## Fig. 4: a strong impulse (d_imp = 300, n = 100, v_i = 15)\n");
+    let _ = writeln!(
+        s,
+        "Paper: incident peak near t = 2, reflected impulse within 9 < t < 10. gchain: incident leading peak {:.3} at t = {:.3}; \
+         reflected first peak {:+.3} at t = {:.3}, second {:+.3} at t = {:.3}; incident second peak: {}.\n",
+        f4.inc1.unwrap_or(f64::NAN),
+        f4.inc1_t.unwrap_or(f64::NAN),
+        f4.ref1.unwrap_or(f64::NAN),
+        f4.ref1_t.unwrap_or(f64::NAN),
+        f4.ref2.unwrap_or(f64::NAN),
+        f4.ref2_t.unwrap_or(f64::NAN),
+        f4.inc2.map(|v| format!("{v:+.3}")).unwrap_or_else(|| "below the noise threshold (the paper: no evident second peak)".into())
+    );
+    let _ = writeln!(s, "![Fig. 4](fig4_strong_impulse.png)\n");
+}
+
+/// Figs. 6 and 7: the raw method's windows at large depth against the twin's, and the
+/// overlap series.
+fn report_raw_windows(s: &mut String, m: &Measured) {
+    let Measured { raw, raw_twin, fig7, .. } = m;
     let _ = writeln!(s, "## Figs. 6 and 7: raw windows at large depth\n");
     let overlaps = raw.rows.iter().filter(|r| r.flags.contains("overlap")).count();
     let _ = writeln!(
@@ -431,7 +452,5 @@ fn report(r: &Reproduction, m: &Measured) -> String {
             r.r11.unwrap_or(f64::NAN)
         );
     }
-    let _ =
-        writeln!(s, "\n![Fig. 7](fig7_overlap.png)\n\n## Fig. 1: snapshots\n\n![Fig. 1](fig1_snapshots.png)");
-    s
+    let _ = writeln!(s, "\n![Fig. 7](fig7_overlap.png)");
 }
