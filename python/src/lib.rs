@@ -20,6 +20,7 @@ use gchain::experiment::locate::{Locate, Record};
 use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::integrate::Method;
+use gchain::io::parquet::Column;
 use gchain::model::general::{Disorder, DisorderLaw, DisorderOf};
 use gchain::model::{Bottom, ChainSpec, Damping, DampingLaw, Forces, Impurities, Kick, Profile};
 use gchain::simulate::plan::default_snapshots;
@@ -243,6 +244,23 @@ fn probe_array(
     })
 }
 
+/// A table's columns as a dict of numpy arrays (lists for text), the file's names.
+fn columns_dict(py: Python<'_>, columns: Vec<Column>) -> PyResult<Bound<'_, PyDict>> {
+    let d = PyDict::new(py);
+    for column in columns {
+        match column {
+            Column::Whole(name, v) => d.set_item(name, array(py, v))?,
+            Column::Real(name, v) => d.set_item(name, array(py, v))?,
+            Column::MaybeReal(name, v) => {
+                d.set_item(name, array(py, v.into_iter().map(|x| x.unwrap_or(f64::NAN)).collect()))?
+            }
+            Column::Text(name, v) => d.set_item(name, PyList::new(py, v)?)?,
+            Column::Flag(name, v) => d.set_item(name, array(py, v))?,
+        }
+    }
+    Ok(d)
+}
+
 /// The Python form of `r`, which it consumes: the probe series, most of a large run's
 /// memory, become numpy arrays without a copy.
 fn results_dict(py: Python<'_>, mut r: Results) -> PyResult<Bound<'_, PyDict>> {
@@ -282,42 +300,9 @@ fn results_dict(py: Python<'_>, mut r: Results) -> PyResult<Bound<'_, PyDict>> {
     chains.set_item("drag", column(&|s| s.damping.drag))?;
     d.set_item("chains", chains)?;
 
-    let (mut chain, mut t, mut e, mut w, mut work) =
-        (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for c in &r.chains {
-        for (i, (time, energy)) in c.energy_times.iter().zip(&c.energy).enumerate() {
-            chain.push(c.chain as u64);
-            t.push(*time);
-            e.push(*energy);
-            w.push(c.dissipated.get(i).copied().unwrap_or(0.0));
-            work.push(c.work.get(i).copied().unwrap_or(0.0));
-        }
-    }
-    let energy = PyDict::new(py);
-    energy.set_item("chain", array(py, chain))?;
-    energy.set_item("t", array(py, t))?;
-    energy.set_item("energy", array(py, e))?;
-    energy.set_item("dissipated", array(py, w))?;
-    energy.set_item("work", array(py, work))?;
-    d.set_item("energy", energy)?;
-
-    let (mut chain, mut t, mut grain, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
-    for c in &r.chains {
-        for (time, values) in &c.snapshots {
-            for (j, x) in values.iter().enumerate() {
-                chain.push(c.chain as u64);
-                t.push(*time);
-                grain.push(j as u64 + 1);
-                v.push(*x);
-            }
-        }
-    }
-    let snapshots = PyDict::new(py);
-    snapshots.set_item("chain", array(py, chain))?;
-    snapshots.set_item("t", array(py, t))?;
-    snapshots.set_item("grain", array(py, grain))?;
-    snapshots.set_item("v", array(py, v))?;
-    d.set_item("snapshots", snapshots)?;
+    let every: Vec<usize> = (0..r.chains.len()).collect();
+    d.set_item("energy", columns_dict(py, gchain::io::run::energy_table(&r, &every, true))?)?;
+    d.set_item("snapshots", columns_dict(py, gchain::io::run::snapshot_table(&r, &every))?)?;
 
     let verification = PyDict::new(py);
     let vs = &r.verification;

@@ -56,13 +56,15 @@ pub fn write_run(dir: &Path, results: &Results, format: Format) -> Result<Vec<Pa
             "snapshots",
             chain_parts(results, |c| c.snapshots.iter().map(|(_, values)| values.len()).sum())
                 .iter()
-                .map(|rows| snapshots(results, rows)),
+                .map(|rows| snapshot_table(results, rows)),
             format,
         )?,
         write_table(
             dir,
             "energy",
-            chain_parts(results, |c| c.energy.len()).iter().map(|rows| energy(results, rows)),
+            chain_parts(results, |c| c.energy.len())
+                .iter()
+                .map(|rows| energy_table(results, rows, results.specs.iter().any(|s| s.drive.is_some()))),
             format,
         )?,
         write_chains(dir, &results.specs)?,
@@ -179,7 +181,7 @@ fn probes(r: &Results, pieces: &[ProbePiece]) -> Vec<Column> {
 
 /// snapshots.csv's columns for the results' rows `rows`: the velocity of every grain at
 /// each snapshot.
-fn snapshots(r: &Results, rows: &[usize]) -> Vec<Column> {
+pub fn snapshot_table(r: &Results, rows: &[usize]) -> Vec<Column> {
     let (mut chain, mut t, mut grain, mut v) = (Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for c in rows.iter().map(|&row| &r.chains[row]) {
         for (time, values) in &c.snapshots {
@@ -198,9 +200,10 @@ fn snapshots(r: &Results, rows: &[usize]) -> Vec<Column> {
 }
 
 /// energy.csv's columns for the results' rows `rows`.
-/// `dissipated` is the work taken by dampers and drag so far, `work` (driven ensembles
-/// only) the drive's: E + dissipated - work stays E(0).
-fn energy(r: &Results, rows: &[usize]) -> Vec<Column> {
+/// `dissipated` is the work taken by dampers and drag so far, `work` (with `work`: the
+/// file has it for driven ensembles, Python's table always) the drive's: E + dissipated -
+/// work stays E(0).
+pub fn energy_table(r: &Results, rows: &[usize], work: bool) -> Vec<Column> {
     let (mut chain, mut t, mut e, mut w, mut d) =
         (Vec::new(), Vec::new(), Vec::new(), Vec::new(), Vec::new());
     for c in rows.iter().map(|&row| &r.chains[row]) {
@@ -225,7 +228,7 @@ fn energy(r: &Results, rows: &[usize]) -> Vec<Column> {
         Column::Real("energy", e),
         Column::Real("dissipated", w),
     ];
-    if r.specs.iter().any(|s| s.drive.is_some()) {
+    if work {
         columns.push(Column::Real("work", d));
     }
     columns
