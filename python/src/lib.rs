@@ -304,17 +304,9 @@ fn results_dict(py: Python<'_>, mut r: Results) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("energy", columns_dict(py, gchain::io::run::energy_table(&r, &every, true))?)?;
     d.set_item("snapshots", columns_dict(py, gchain::io::run::snapshot_table(&r, &every))?)?;
 
-    let verification = PyDict::new(py);
-    let vs = &r.verification;
-    verification.set_item("chain", array(py, vs.iter().map(|v| v.chain as u64).collect()))?;
-    verification.set_item("deviation", array(py, vs.iter().map(|v| v.deviation).collect()))?;
-    verification.set_item("expected", array(py, vs.iter().map(|v| v.expected).collect()))?;
-    verification.set_item("truncation", array(py, vs.iter().map(|v| v.truncation).collect()))?;
-    verification.set_item("allowed", array(py, vs.iter().map(|v| v.allowed).collect()))?;
-    verification
-        .set_item("probes_compared", array(py, vs.iter().map(|v| v.probes_compared as u64).collect()))?;
-    verification.set_item("pass", array(py, vs.iter().map(|v| v.pass).collect()))?;
-    d.set_item("verification", verification)?;
+    let names = names_of::<gchain::simulate::verify::Verification>();
+    let names: Vec<&str> = names.iter().map(String::as_str).collect();
+    d.set_item("verification", columns(py, &r.verification, &names)?)?;
     d.set_item("info", info)?;
     d.set_item("notes", PyList::new(py, &r.notes)?)?;
     Ok(d)
@@ -335,8 +327,9 @@ struct NativeTable {
     table: ScatterTable,
 }
 
-/// The columns of a table of serde rows (scatter.csv's or fit.csv's), as numpy arrays
-/// (floats with NaN for an unmeasured value, whole numbers as int64) and lists of str.
+/// The columns of a table of serde rows (scatter.csv's, fit.csv's, verify.csv's), as
+/// numpy arrays (floats with NaN for an unmeasured value, whole numbers as int64, flags
+/// as bool) and lists of str.
 fn columns<'py, R: serde::Serialize>(
     py: Python<'py>,
     rows: &[R],
@@ -349,6 +342,8 @@ fn columns<'py, R: serde::Serialize>(
         let cells: Vec<&serde_json::Value> = values.iter().map(|v| &v[name]).collect();
         if cells.iter().all(|c| c.is_string()) && !cells.is_empty() {
             d.set_item(name, PyList::new(py, cells.iter().map(|c| c.as_str().unwrap_or("")))?)?;
+        } else if cells.iter().all(|c| c.is_boolean()) && !cells.is_empty() {
+            d.set_item(name, array(py, cells.iter().map(|c| c.as_bool().unwrap_or(false)).collect()))?;
         } else if cells.iter().all(|c| c.is_u64() || c.is_i64()) && !cells.is_empty() {
             d.set_item(name, array(py, cells.iter().map(|c| c.as_i64().unwrap_or(0)).collect()))?;
         } else {
