@@ -55,32 +55,7 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Endi
         return Ok(Ending::Interrupted);
     }
     if c.shard == Shard::WHOLE {
-        let table = read_scatter(&c.out.join("scatter.csv"))?;
-        let fits = fit(&table, 0);
-        crate::cli::fit::note_if_none(quiet, &fits);
-        write_fits(&c.out.join("fit.csv"), &fits)?;
-        let mut panels = Vec::new();
-        for &d in &sweep.probe_distance {
-            for &v in &sweep.impulse {
-                let title = format!("d = {d}, v_i = {v}, {} separation", sweep.separation.name());
-                let ratios = [("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2"), ("r21", "v_ref2/v_inc1")];
-                panels.push(ratio_panel(&title, &table.rows, &fits, d, v, &ratios));
-            }
-        }
-        if panels.len() <= 12 {
-            figure(&c.out.join("ratios"), &panels)?;
-        }
-        let flagged = table.rows.iter().filter(|r| !r.flags.is_empty()).count();
-        summary(
-            quiet,
-            format_args!(
-                "{} rows ({} resumed), {} flagged (see the flags column); wrote {}",
-                table.rows.len(),
-                outcome.resumed,
-                flagged,
-                c.out.display()
-            ),
-        );
+        finish_whole_sweep(c, quiet, outcome.resumed)?;
     } else {
         summary(
             quiet,
@@ -94,4 +69,35 @@ pub fn execute(c: &ScatterConfig, quiet: bool, stop: &AtomicBool) -> Result<Endi
         );
     }
     Ok(Ending::Done)
+}
+
+/// The whole sweep in one folder: its fits (fit.csv) and, for up to 12 (distance,
+/// impulse) pairs, the ratio figures, then the summary (`resumed` points were there).
+fn finish_whole_sweep(c: &ScatterConfig, quiet: bool, resumed: usize) -> Result<()> {
+    let sweep = &c.sweep;
+    let table = read_scatter(&c.out.join("scatter.csv"))?;
+    let fits = fit(&table, 0);
+    crate::cli::fit::note_if_none(quiet, &fits);
+    write_fits(&c.out.join("fit.csv"), &fits)?;
+    let mut panels = Vec::new();
+    for &d in &sweep.probe_distance {
+        for &v in &sweep.impulse {
+            let title = format!("d = {d}, v_i = {v}, {} separation", sweep.separation.name());
+            let ratios = [("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2"), ("r21", "v_ref2/v_inc1")];
+            panels.push(ratio_panel(&title, &table.rows, &fits, d, v, &ratios));
+        }
+    }
+    if panels.len() <= 12 {
+        figure(&c.out.join("ratios"), &panels)?;
+    }
+    let flagged = table.rows.iter().filter(|r| !r.flags.is_empty()).count();
+    summary(
+        quiet,
+        format_args!(
+            "{} rows ({resumed} resumed), {flagged} flagged (see the flags column); wrote {}",
+            table.rows.len(),
+            c.out.display()
+        ),
+    );
+    Ok(())
 }
