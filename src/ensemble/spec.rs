@@ -45,28 +45,28 @@ pub struct EnsembleSpec {
     pub impurity_mass: Vec<f64>,
     pub impurity_depth: Vec<usize>,
     pub impulse: Vec<f64>,
-    /// Taper Q of the radii (PHYSICS.md, "General chains"). Default [0].
+    /// Taper Q of the radii (PHYSICS.md, "General chains"). Default `[0]`.
     #[serde(default = "zero", skip_serializing_if = "is_zero")]
     pub taper: Vec<f64>,
-    /// Radius ratio of even to odd grains. Default [1].
+    /// Radius ratio of even to odd grains. Default `[1]`.
     #[serde(default = "one", skip_serializing_if = "is_one")]
     pub decoration: Vec<f64>,
-    /// Spread of the random disorder (`base.profile.disorder` says of what and how). Default [0].
+    /// Spread of the random disorder (`base.profile.disorder` says of what and how). Default `[0]`.
     #[serde(default = "zero", skip_serializing_if = "is_zero")]
     pub disorder: Vec<f64>,
-    /// Seeds of the disorder's realisations. Default [0].
+    /// Seeds of the disorder's realisations. Default `[0]`.
     #[serde(default = "seed", skip_serializing_if = "is_seed")]
     pub disorder_seed: Vec<u64>,
     /// Profiles read from files; empty = none.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub profile: Vec<Listed>,
-    /// Static precompression F0. Default [0].
+    /// Static precompression F0. Default `[0]`.
     #[serde(default = "zero", skip_serializing_if = "is_zero")]
     pub precompression: Vec<f64>,
-    /// Contact damping coefficient (`base.damping.law` says which law). Default [0].
+    /// Contact damping coefficient (`base.damping.law` says which law). Default `[0]`.
     #[serde(default = "zero", skip_serializing_if = "is_zero")]
     pub damping: Vec<f64>,
-    /// On-site drag zeta. Default [0].
+    /// On-site drag zeta. Default `[0]`.
     #[serde(default = "zero", skip_serializing_if = "is_zero")]
     pub drag: Vec<f64>,
     pub zip: Vec<Vec<String>>,

@@ -59,7 +59,7 @@ macro_rules! dispatch {
 
 pub(crate) use dispatch;
 
-/// Whether this processor has 512-bit vectors (AVX-512F), which [`dispatch!`] takes where
+/// Whether this processor has 512-bit vectors (AVX-512F), which `dispatch!` takes where
 /// a loop gains from them.
 pub fn has_512_bit_vectors() -> bool {
     #[cfg(target_arch = "x86_64")]

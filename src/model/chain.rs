@@ -479,7 +479,7 @@ impl<T: Real> ChainConstants<T> {
     /// (`integrate::rest`).
     ///
     /// With exact forces and `A > 0`, a pass over [`STAGED_FROM`] grains or more runs in
-    /// stages `A` contacts apart ([`ChainConstants::for_each_acceleration_staged`]), its
+    /// stages `A` contacts apart (`ChainConstants::for_each_acceleration_staged`), its
     /// roots and forces kept in `scratch`; `A = 0` and shorter passes take the single
     /// loop.
     #[inline(always)]
@@ -1199,8 +1199,8 @@ impl<T: Real, P: Values<T>, V: Values<T>> Contacts<'_, T, P, V> {
 /// damping law (the damper scaled by the overlap^(p-1)) over the linear one. An open
 /// contact's damper coefficient is zeroed, where the kernel selects the elastic force:
 /// the same force (-L_k) for any finite `du`, one select fewer. The damper's force is
-/// added with a fused multiply-add, as the drag is in [`Contacts::finish`] and
-/// [`Contacts::acceleration`]: the general pass is bound by its count of operations more
+/// added with a fused multiply-add, as the drag is in `Contacts::finish` and
+/// `Contacts::acceleration`: the general pass is bound by its count of operations more
 /// than by the divider on processors with 128-bit units (on dev-zen1 the three a vector
 /// these save gained f64 Verlet 4%; BENCHMARKS.md, "The general pass's fused
 /// multiply-adds").

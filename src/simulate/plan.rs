@@ -227,7 +227,7 @@ impl RunPlan {
     /// Bytes a run holds at its peak for one chain of `grains`: its record (the sample
     /// times, each probe's velocity and displacement at them, the energy series of time,
     /// energy, dissipated and drive work, and the snapshots), held until the run ends, and
-    /// the results' arrays gathered from it ([`RECORD_PEAK`]).
+    /// the results' arrays gathered from it (`RECORD_PEAK`).
     pub fn memory_per_chain(&self, grains: usize) -> f64 {
         let o = &self.observation;
         let samples = self.moments(o.sample_dt);
