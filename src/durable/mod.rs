@@ -111,6 +111,12 @@ impl Manifest {
             git_commit: env!("GCHAIN_GIT_COMMIT").into(),
         }
     }
+
+    /// Whether `other` records the same job: kind, configuration and shard (whichever
+    /// build wrote it).
+    pub fn same_job(&self, other: &Manifest) -> bool {
+        self.kind == other.kind && self.config_hash == other.config_hash && self.shard == other.shard
+    }
 }
 
 /// One finished item of the log.
@@ -178,10 +184,7 @@ impl Folder {
         let log_path = dir.join("results.jsonl");
         let old = read_manifest(dir)?;
         // The complete results of this very configuration are simply reused.
-        let same = |m: &Manifest| {
-            m.kind == manifest.kind && m.config_hash == manifest.config_hash && m.shard == manifest.shard
-        };
-        let complete = old.as_ref().is_some_and(same) && {
+        let complete = old.as_ref().is_some_and(|m| m.same_job(&manifest)) && {
             let in_shard = (0..manifest.total_items).filter(|&i| manifest.shard.contains(i)).count();
             read_log::<serde::de::IgnoredAny>(&log_path)?.0.len() >= in_shard
         };
@@ -189,46 +192,8 @@ impl Folder {
             // A typo in --out would otherwise start a second run without a word.
             log::warn!("{} holds no earlier results, so --resume starts the run afresh there", dir.display());
         }
-        match old {
-            Some(ref m) if !resume && !complete && same(m) => {
-                return Err(Error::invalid(
-                    "out",
-                    format!(
-                        "{} already holds results; pass --resume to continue them, or choose another --out",
-                        dir.display()
-                    ),
-                ))
-            }
-            Some(ref m) if !resume && !same(m) => {
-                return Err(Error::invalid(
-                    "out",
-                    format!(
-                        "{} holds the results of another configuration or shard (config {}){}; choose another --out, \
-                         or remove the folder to start over",
-                        dir.display(),
-                        &m.config_hash[..12],
-                        differences(&dir.join(config_file), resolved_config)
-                    ),
-                ))
-            }
-            Some(old) if old.config_hash != manifest.config_hash || old.shard != manifest.shard || old.kind != manifest.kind => {
-                return Err(Error::invalid(
-                    "resume",
-                    format!(
-                        "refusing to resume: {} holds results of a different configuration or shard (config {}, shard {}/{}; \
-                         now config {}, shard {}/{}){}; use another --out",
-                        dir.display(),
-                        &old.config_hash[..12],
-                        old.shard.index,
-                        old.shard.count,
-                        &manifest.config_hash[..12],
-                        manifest.shard.index,
-                        manifest.shard.count,
-                        differences(&dir.join(config_file), resolved_config)
-                    ),
-                ))
-            }
-            _ => {}
+        if let Some(old) = &old {
+            refuse_foreign(dir, old, &manifest, complete, resume, (config_file, resolved_config))?;
         }
         let config_path = dir.join(config_file);
         write_atomically(&config_path, |w| {
@@ -270,6 +235,61 @@ impl Folder {
 /// as ": it differs in plan.integration.forces (\"small-strain\", now \"auto\"), ...", so
 /// that the refusal names what to change to continue it; empty where the file is missing
 /// or unreadable (the refusal stands on the hashes alone).
+/// Refuses to open `dir`, holding the results of `old`, for `manifest`: without
+/// `resume`, results of the same configuration not yet `complete` (they would be
+/// overwritten) or of another; with it, those of another configuration or shard. The
+/// errors say how the recorded configuration differs from `resolved_config`, the text
+/// of `config_file`.
+fn refuse_foreign(
+    dir: &Path,
+    old: &Manifest,
+    manifest: &Manifest,
+    complete: bool,
+    resume: bool,
+    (config_file, resolved_config): (&str, &str),
+) -> Result<()> {
+    let same = old.same_job(manifest);
+    if !resume && !complete && same {
+        return Err(Error::invalid(
+            "out",
+            format!(
+                "{} already holds results; pass --resume to continue them, or choose another --out",
+                dir.display()
+            ),
+        ));
+    }
+    if !resume && !same {
+        return Err(Error::invalid(
+            "out",
+            format!(
+                "{} holds the results of another configuration or shard (config {}){}; choose another --out, \
+                 or remove the folder to start over",
+                dir.display(),
+                &old.config_hash[..12],
+                differences(&dir.join(config_file), resolved_config)
+            ),
+        ));
+    }
+    if resume && !same {
+        return Err(Error::invalid(
+            "resume",
+            format!(
+                "refusing to resume: {} holds results of a different configuration or shard (config {}, shard {}/{}; \
+                 now config {}, shard {}/{}){}; use another --out",
+                dir.display(),
+                &old.config_hash[..12],
+                old.shard.index,
+                old.shard.count,
+                &manifest.config_hash[..12],
+                manifest.shard.index,
+                manifest.shard.count,
+                differences(&dir.join(config_file), resolved_config)
+            ),
+        ));
+    }
+    Ok(())
+}
+
 fn differences(old_file: &Path, now: &str) -> String {
     let parse = |text: &str| text.parse::<toml::Table>().ok();
     let Some((old, now)) = fs::read_to_string(old_file).ok().and_then(|t| parse(&t)).zip(parse(now)) else {
