@@ -401,81 +401,15 @@ impl<'a> GpuRun<'a> {
     }
 
     fn run_in<T: Real>(&mut self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
-        let limits = self.ctx.device.limits();
-        let threads_range = threads_per_chain(self.ctx);
-        let max_threads = threads_range.1;
-        let mut order: Vec<usize> = (0..chains.len()).collect();
-        // The general path (velocity- and time-dependent forces) and its damping law.
-        let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
-        let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
-        // Small-strain forces where asked for, or left to the engine on adapters where
-        // they pay, for the chains the CPU twin takes them for (`Chain::constants_for`);
-        // decided once per chain (it reads every static overlap), not in every comparison
-        // of the sort.
-        let polynomial = self.forces_taken(plan.integration.forces) == Forces::SmallStrain;
-        let small_strain: Vec<bool> = chains
-            .iter()
-            .map(|c| polynomial && c.takes_small_strain() && SmallStrain::<T>::for_law(c.law).is_some())
-            .collect();
-        order.sort_by_key(|&i| {
-            let c = &chains[i];
-            let drive = drive_of(c).map(|(end, kind)| (end as u8, kind as u8));
-            (twice_p(c.law), damping_of(c).map(|l| l as u8), drive, small_strain[i], c.grains())
-        });
-        let (force_global, asked, ctx) = (self.force_global, self.grains_per_thread, self.ctx);
-        let target =
-            |c: &Chain| asked.unwrap_or_else(|| default_grains_per_thread(ctx, damping_of(c).is_some()));
-        let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
-        let key_of = |i: usize| {
-            // The general path's halo edges carry velocities too, so fewer of its threads
-            // fit the workgroup memory.
-            let edges = edge_values(damping_of(&chains[i]));
-            let range =
-                halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edges);
-            let (threads, g) = layout_for(chains[i].grains(), range, target(&chains[i]));
-            let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
-            KernelKey {
-                method: plan.integration.method,
-                precision: T::PRECISION,
-                grains_per_thread: if resident { g } else { 1 },
-                workgroup_size: if resident { threads } else { max_threads.min(256) },
-                twice_p: twice_p(chains[i].law),
-                resident,
-                subgroup_halo: resident && subgroup == Some(threads),
-                damping: damping_of(&chains[i]),
-                drive: drive_of(&chains[i]),
-                small_strain: small_strain[i],
-            }
-        };
-        let size = std::mem::size_of::<T>() as u64;
-        let max_binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
-        let probes = plan.observation.probes.len().max(1) as u64;
-        let stride = plan.steps_per_sample();
-        let sample_capacity = self.steps_per_dispatch(plan) / stride + 1;
-
+        let (order, keys) = self.kernel_keys::<T>(chains, plan);
         let mut records: Vec<Option<ChainRecord>> = vec![None; chains.len()];
         let mut at = 0;
         while at < order.len() {
             // One group per kernel; chains are sorted by length, so the group's last chain
             // is its longest and sets what each chain may need.
-            let key = key_of(order[at]);
-            let group_end = (at..order.len()).find(|&i| key_of(order[i]) != key).unwrap_or(order.len());
-            let longest = chains[order[group_end - 1]].grains();
-            // The largest per-chain bindings: the constants, the state, the global
-            // kernels' scratch, and the samples.
-            let rows = key.scratch_rows().max(key.const_rows()).max(key.state_rows()) as u64;
-            let need = (rows * key.padded(longest) as u64 * size).max(probes * sample_capacity * 2 * size);
-            let mut fit =
-                (max_binding / need).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
-            if let Some(cap) = self.max_chains_per_batch {
-                fit = fit.min(cap);
-            }
-            if fit == 0 {
-                return Err(Error::Gpu(format!(
-                    "a chain of {longest} grains needs {need} bytes per buffer, more than the device's largest \
-                     binding ({max_binding} bytes); use --backend cpu"
-                )));
-            }
+            let key = keys[order[at]];
+            let group_end = (at..order.len()).find(|&i| keys[order[i]] != key).unwrap_or(order.len());
+            let fit = self.chains_per_batch::<T>(key, chains[order[group_end - 1]].grains(), plan)?;
             // Batches of equal size: a last batch of a few chains would take as long on the
             // device as a full one.
             let group = group_end - at;
@@ -492,6 +426,82 @@ impl<'a> GpuRun<'a> {
             at = group_end;
         }
         Ok(records.into_iter().map(|r| r.expect("every chain ran in a batch")).collect())
+    }
+
+    /// The order the chains run in, those of one kernel together and each kernel's by
+    /// length, and each chain's kernel (by its index in `chains`).
+    fn kernel_keys<T: Real>(&self, chains: &[Chain], plan: &RunPlan) -> (Vec<usize>, Vec<KernelKey>) {
+        let limits = self.ctx.device.limits();
+        let threads_range = threads_per_chain(self.ctx);
+        let max_threads = threads_range.1;
+        // The general path (velocity- and time-dependent forces) and its damping law.
+        let damping_of = |c: &Chain| c.spec.is_dissipative_or_driven().then_some(c.spec.damping.law);
+        let drive_of = |c: &Chain| c.spec.drive.as_ref().map(|d| (d.end, d.kind));
+        // Small-strain forces where asked for, or left to the engine on adapters where
+        // they pay, for the chains the CPU twin takes them for (`Chain::constants_for`);
+        // decided once per chain (it reads every static overlap).
+        let polynomial = self.forces_taken(plan.integration.forces) == Forces::SmallStrain;
+        let small_strain =
+            |c: &Chain| polynomial && c.takes_small_strain() && SmallStrain::<T>::for_law(c.law).is_some();
+        let (force_global, asked, ctx) = (self.force_global, self.grains_per_thread, self.ctx);
+        let target =
+            |c: &Chain| asked.unwrap_or_else(|| default_grains_per_thread(ctx, damping_of(c).is_some()));
+        let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
+        let key_of = |c: &Chain| {
+            // The general path's halo edges carry velocities too, so fewer of its threads
+            // fit the workgroup memory.
+            let edges = edge_values(damping_of(c));
+            let range =
+                halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edges);
+            let (threads, g) = layout_for(c.grains(), range, target(c));
+            let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
+            KernelKey {
+                method: plan.integration.method,
+                precision: T::PRECISION,
+                grains_per_thread: if resident { g } else { 1 },
+                workgroup_size: if resident { threads } else { max_threads.min(256) },
+                twice_p: twice_p(c.law),
+                resident,
+                subgroup_halo: resident && subgroup == Some(threads),
+                damping: damping_of(c),
+                drive: drive_of(c),
+                small_strain: small_strain(c),
+            }
+        };
+        let keys: Vec<KernelKey> = chains.iter().map(key_of).collect();
+        let mut order: Vec<usize> = (0..chains.len()).collect();
+        order.sort_by_key(|&i| {
+            let k = &keys[i];
+            let drive = k.drive.map(|(end, kind)| (end as u8, kind as u8));
+            (k.twice_p, k.damping.map(|l| l as u8), drive, k.small_strain, chains[i].grains())
+        });
+        (order, keys)
+    }
+
+    /// How many chains of kernel `key`, the longest of `longest` grains, one batch holds:
+    /// as many as the device's largest binding and dispatch allow (and
+    /// [`GpuRun::max_chains_per_batch`]); an error where not even one fits.
+    fn chains_per_batch<T: Real>(&self, key: KernelKey, longest: usize, plan: &RunPlan) -> Result<usize> {
+        let limits = self.ctx.device.limits();
+        let size = std::mem::size_of::<T>() as u64;
+        let max_binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
+        let probes = plan.observation.probes.len().max(1) as u64;
+        let sample_capacity = self.steps_per_dispatch(plan) / plan.steps_per_sample() + 1;
+        // The largest per-chain bindings: the constants, the state, the global kernels'
+        // scratch, and the samples.
+        let rows = key.scratch_rows().max(key.const_rows()).max(key.state_rows()) as u64;
+        let need = (rows * key.padded(longest) as u64 * size).max(probes * sample_capacity * 2 * size);
+        let mut fit = (max_binding / need).min(limits.max_compute_workgroups_per_dimension as u64) as usize;
+        if let Some(cap) = self.max_chains_per_batch {
+            fit = fit.min(cap);
+        }
+        if fit == 0 {
+            return Err(Error::Gpu(format!(
+                "a chain of {longest} grains needs {need} bytes per buffer, more than the device's largest \
+                 binding ({max_binding} bytes); use --backend cpu"
+            )));
+        }
+        Ok(fit)
     }
 
     /// Reads back the finished dispatch `done` from `slot` into the records.
