@@ -319,3 +319,26 @@ fn a_sweep_in_memory_ends_soon_once_its_stop_flag_is_set() {
     assert!(matches!(result, Err(gchain::Error::Interrupted)), "{:?}", result.map(|t| t.rows.len()));
     assert!(stopped_for < 1.0, "{stopped_for:.2} s from the flag to the end of the sweep");
 }
+
+#[test]
+fn sweeps_refuse_points_without_a_pulse_or_room_for_the_probe_naming_the_parameter() {
+    let refused = |sweep: Sweep| sweep.setups().err().map(|e| e.to_string()).unwrap_or_default();
+    // Grain 1 at rest or kicked up sends no pulse down the column (PHYSICS.md: grain 1
+    // gets v_i into the chain).
+    for v in [0.0, -1.0, f64::NAN] {
+        let e = refused(Sweep { impulse: vec![1.0, v], ..Sweep::default() });
+        assert!(e.contains("invalid impulse") && e.contains("v_i > 0"), "v_i = {v}: {e}");
+    }
+    // A block of 5 around grain 2 would start at grain 0, with no grain above it.
+    let e = refused(Sweep { impurity_depth: vec![2], probe_distance: vec![1], ..Sweep::default() });
+    assert!(e.contains("invalid impurity-depth") && e.contains("at least 4"), "{e}");
+    // Around grain 300 the block starts at 298: the probe is grain 1 to 297.
+    for d in [0, 2, 300] {
+        let e = refused(Sweep { impurity_depth: vec![300], probe_distance: vec![d], ..Sweep::default() });
+        assert!(e.contains("invalid probe-distance") && e.contains("choose 3 <= d <= 299"), "d = {d}: {e}");
+    }
+    for d in [3, 299] {
+        let sweep = Sweep { impurity_depth: vec![300], probe_distance: vec![d], ..Sweep::default() };
+        assert!(sweep.setups().is_ok(), "d = {d}: the advice's bounds are allowed");
+    }
+}

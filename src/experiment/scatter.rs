@@ -126,16 +126,30 @@ impl ScatterSetup {
         grains: Option<usize>,
         t_end: Option<f64>,
     ) -> Result<ScatterSetup> {
-        let first_impurity = point.impurity_depth as i64 - (point.impurity_count / 2) as i64;
+        let half = (point.impurity_count / 2) as i64;
+        let first_impurity = point.impurity_depth as i64 - half;
+        if first_impurity < 2 {
+            return Err(Error::invalid(
+                "impurity-depth",
+                format!(
+                    "a block of {} around grain {} starts at grain {first_impurity}, leaving no grain above it for \
+                     the probe; choose a depth of at least {}",
+                    point.impurity_count,
+                    point.impurity_depth,
+                    half + 2
+                ),
+            ));
+        }
         let probe = point.impurity_depth as i64 - point.probe_distance as i64;
-        if point.probe_distance == 0 || probe < 1 || probe >= first_impurity {
+        if probe < 1 || probe >= first_impurity {
             return Err(Error::invalid(
                 "probe-distance",
                 format!(
                     "d = {} puts the probe at grain {probe}, which must lie between grain 1 and the first impurity \
-                     (grain {first_impurity}); choose 0 < d <= {}",
+                     (grain {first_impurity}); choose {} <= d <= {}",
                     point.probe_distance,
-                    point.impurity_depth as i64 - 1,
+                    half + 1,
+                    point.impurity_depth - 1,
                 ),
             ));
         }

@@ -113,6 +113,13 @@ impl Sweep {
         if self.impurity_count.contains(&0) {
             return Err(Error::invalid("impurity-count", "a scattering run needs at least one impurity"));
         }
+        if let Some(v) = self.impulse.iter().find(|v| !(v.is_finite() && **v > 0.0)) {
+            // Grain 1 kicked up, or not at all, sends no pulse down to time the windows by.
+            return Err(Error::invalid(
+                "impulse",
+                format!("a scattering point needs a kick into the chain, v_i > 0 (the paper's run from 0.1 to 20), got {v}"),
+            ));
+        }
         let indices = crate::axes::product(&lens, &AXES, &self.zip, MAX_POINTS)
             .map_err(|(k, why)| Error::invalid(&k, why))?;
         Ok(indices
