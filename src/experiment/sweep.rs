@@ -117,7 +117,7 @@ impl Sweep {
             // Grain 1 kicked up, or not at all, sends no pulse down to time the windows by.
             return Err(Error::invalid(
                 "impulse",
-                format!("a scattering point needs a kick into the chain, v_i > 0 (the paper's run from 0.1 to 20), got {v}"),
+                format!("a scattering point needs a kick into the chain, v_i > 0 (the reproduction sweeps 0.01 to 20), got {v}"),
             ));
         }
         let indices = crate::axes::product(&lens, &AXES, &self.zip, MAX_POINTS)
