@@ -342,3 +342,36 @@ fn sweeps_refuse_points_without_a_pulse_or_room_for_the_probe_naming_the_paramet
         assert!(sweep.setups().is_ok(), "d = {d}: the advice's bounds are allowed");
     }
 }
+
+#[test]
+fn fit_refuses_a_file_that_is_not_a_scatter_table_naming_its_columns_or_the_cell() {
+    let (_guard, dir) = common::scratch("fit-bad");
+    std::fs::create_dir_all(&dir).unwrap();
+    let fit = |name: &str, text: &str| {
+        let path = dir.join(name);
+        std::fs::write(&path, text).unwrap();
+        let out = dir.join(format!("{name}.fit.csv"));
+        let o = Command::new(env!("CARGO_BIN_EXE_gchain"))
+            .arg("fit")
+            .arg(&path)
+            .arg("--out")
+            .arg(&out)
+            .output()
+            .unwrap();
+        assert_eq!(o.status.code(), Some(2), "{name}: {}", String::from_utf8_lossy(&o.stderr));
+        assert!(!out.exists(), "{name}: nothing written");
+        String::from_utf8_lossy(&o.stderr).into_owned()
+    };
+    // Another table (no rows): refused by its header, not fitted as an empty sweep.
+    let e = fit("other.csv", "t,v\n");
+    assert!(e.contains("invalid scatter") && e.contains("lacks the column(s) d_imp, d, v_i"), "{e}");
+    assert!(e.contains("give a file that `gchain scatter` wrote"), "{e}");
+    // A row with a cell that is no number: its line and column.
+    let header = "d_imp,d,v_i,m_imp,n_imp,exponent,grains,t_end,method,inc1,inc1_t,inc2,inc2_t,ref1,ref1_t,\
+                  ref2,ref2_t,r11,r22,r21,flags,probe,t_ref_estimate,t_split";
+    let e = fit(
+        "cell.csv",
+        &format!("{header}\n300,200,fast,0.1,5,1.5,600,16.6,twin,,,,,,,,,,,,,100,10.1,8.9\n"),
+    );
+    assert!(e.contains("invalid scatter") && e.contains("line 2, column v_i"), "{e}");
+}

@@ -45,7 +45,7 @@ pub fn write_sweep_table(dir: &Path, table: &ScatterTable, format: Format) -> Re
 
 /// Reads a scatter.csv written by `gchain scatter` (rows only, no series).
 pub fn read_scatter(path: &Path) -> Result<ScatterTable> {
-    Ok(ScatterTable { rows: read_rows(path)?, series: Vec::new() })
+    Ok(ScatterTable { rows: read_rows(path, "scatter", "`gchain scatter`")?, series: Vec::new() })
 }
 
 pub fn write_fits(path: &Path, fits: &Fits) -> Result<()> {

@@ -152,10 +152,44 @@ fn header_of<R: Serialize + Default>() -> Result<csv::StringRecord> {
     csv::Reader::from_reader(text.as_slice()).headers().cloned().map_err(csv_err(in_memory))
 }
 
-/// Reads serde rows from a CSV file with a header.
-pub fn read_rows<R: serde::de::DeserializeOwned>(path: &Path) -> Result<Vec<R>> {
+/// Reads serde rows from a CSV file with a header, the table that [`write_rows`] writes
+/// for rows of `R` and that `writer` (the command, for the message) makes. A file that
+/// cannot be read is an I/O error; one without the table's columns, or with a cell that
+/// is not its column's, is invalid input `key`.
+pub fn read_rows<R: serde::de::DeserializeOwned + Serialize + Default>(
+    path: &Path,
+    key: &str,
+    writer: &str,
+) -> Result<Vec<R>> {
     let mut reader = csv::Reader::from_path(path).map_err(csv_err(path))?;
-    reader.deserialize().collect::<std::result::Result<Vec<R>, _>>().map_err(csv_err(path))
+    let header = reader.headers().map_err(csv_err(path))?.clone();
+    let missing: Vec<String> = header_of::<R>()?
+        .iter()
+        .filter(|name| !header.iter().any(|h| h == *name))
+        .map(String::from)
+        .collect();
+    if !missing.is_empty() {
+        return Err(Error::invalid(
+            key,
+            format!(
+                "{} is not a table of {writer}: it lacks the column(s) {}; give a file that {writer} wrote",
+                path.display(),
+                missing.join(", ")
+            ),
+        ));
+    }
+    reader.deserialize().collect::<std::result::Result<Vec<R>, _>>().map_err(|e| {
+        // A cell that is not its column's, named by line and column.
+        let cell = match e.kind() {
+            csv::ErrorKind::Deserialize { pos, err } => {
+                let column = err.field().and_then(|i| header.get(i as usize)).unwrap_or("?");
+                let line = pos.as_ref().map_or(0, csv::Position::line);
+                Some(format!("line {line}, column {column}: {}", err.kind()))
+            }
+            _ => None,
+        };
+        Error::invalid(key, format!("{}: {}", path.display(), cell.unwrap_or_else(|| e.to_string())))
+    })
 }
 
 /// Writes `value` as pretty JSON with a final newline, atomically.
