@@ -329,22 +329,31 @@ struct NativeTable {
 
 /// The columns of a table of serde rows (scatter.csv's, fit.csv's, verify.csv's), as
 /// numpy arrays (floats with NaN for an unmeasured value, whole numbers as int64, flags
-/// as bool) and lists of str.
-fn columns<'py, R: serde::Serialize>(
+/// as bool) and lists of str; a column's kind is that of its cells, or of the default
+/// row's where the table has none, so that an empty table's arrays have their types.
+fn columns<'py, R: serde::Serialize + Default>(
     py: Python<'py>,
     rows: &[R],
     names: &[&str],
 ) -> PyResult<Bound<'py, PyDict>> {
     let values: Vec<serde_json::Value> =
         rows.iter().map(|r| serde_json::to_value(r).expect("rows serialise")).collect();
+    let prototype = serde_json::to_value(R::default()).expect("rows serialise");
     let d = PyDict::new(py);
     for &name in names {
         let cells: Vec<&serde_json::Value> = values.iter().map(|v| &v[name]).collect();
-        if cells.iter().all(|c| c.is_string()) && !cells.is_empty() {
+        let kind = |is: fn(&serde_json::Value) -> bool| {
+            if cells.is_empty() {
+                is(&prototype[name])
+            } else {
+                cells.iter().all(|c| is(c))
+            }
+        };
+        if kind(serde_json::Value::is_string) {
             d.set_item(name, PyList::new(py, cells.iter().map(|c| c.as_str().unwrap_or("")))?)?;
-        } else if cells.iter().all(|c| c.is_boolean()) && !cells.is_empty() {
+        } else if kind(serde_json::Value::is_boolean) {
             d.set_item(name, array(py, cells.iter().map(|c| c.as_bool().unwrap_or(false)).collect()))?;
-        } else if cells.iter().all(|c| c.is_u64() || c.is_i64()) && !cells.is_empty() {
+        } else if kind(|c| c.is_u64() || c.is_i64()) {
             d.set_item(name, array(py, cells.iter().map(|c| c.as_i64().unwrap_or(0)).collect()))?;
         } else {
             d.set_item(name, array(py, cells.iter().map(|c| c.as_f64().unwrap_or(f64::NAN)).collect()))?;

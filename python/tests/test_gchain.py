@@ -113,6 +113,11 @@ def test_verification_table_against_bulirsch_stoer():
     assert len(r.verification["chain"]) == 2
     assert r.verified
     assert (r.verification["deviation"] <= r.verification["allowed"]).all()
+    assert r.verification["pass"].dtype == bool and r.verification["chain"].dtype == np.int64
+    # Without verify the table is empty, its columns of the same types.
+    empty = gchain.run(impulse=0.1, backend="cpu", **SMALL).verification
+    assert all(len(c) == 0 for c in empty.values())
+    assert empty["pass"].dtype == bool and empty["chain"].dtype == np.int64
 
 
 @pytest.mark.parametrize(
