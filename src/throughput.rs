@@ -544,39 +544,52 @@ impl BenchGrid {
         mut each: impl FnMut(Measurement),
     ) -> Result<()> {
         self.validate()?;
+        let stopped = || stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
         for &backend in &self.backends {
             for &precision in &self.precisions {
                 for &method in &self.methods {
                     for &chains in &self.chains {
                         for &grains in &self.grains {
-                            let path = (self.chain, precision, method, self.forces);
-                            let steps = budget_steps(self.budget, chains, grains)?;
-                            let stopped =
-                                || stop.is_some_and(|s| s.load(std::sync::atomic::Ordering::SeqCst));
-                            match backend {
-                                BenchBackend::Cpu => {
-                                    if stopped() {
-                                        return Err(Error::Interrupted);
-                                    }
-                                    each(measure_cpu_ensemble(path, chains, grains, steps, self.threads)?);
-                                }
-                                BenchBackend::Gpu => {
-                                    let Some(ctx) =
-                                        gpu.filter(|c| precision == Precision::F32 || c.supports_f64())
-                                    else {
-                                        continue;
-                                    };
-                                    for &grains_per_thread in &self.grains_per_thread {
-                                        if stopped() {
-                                            return Err(Error::Interrupted);
-                                        }
-                                        let tuning = GpuTuning { grains_per_thread, ..self.tuning };
-                                        each(measure_gpu(ctx, path, (chains, grains, steps), tuning)?);
-                                    }
-                                }
-                            }
+                            let shape = (chains, grains, budget_steps(self.budget, chains, grains)?);
+                            self.measure_at(gpu, backend, (precision, method), shape, &stopped, &mut each)?;
                         }
                     }
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The measurements of one combination on `backend`: one on the CPU, one per layout
+    /// on the GPU (none without one, or in f64 where it has no f64 shaders), each after a
+    /// look at `stopped`.
+    fn measure_at(
+        &self,
+        gpu: Option<&GpuContext>,
+        backend: BenchBackend,
+        (precision, method): (Precision, Method),
+        (chains, grains, steps): (usize, usize, u64),
+        stopped: &dyn Fn() -> bool,
+        each: &mut impl FnMut(Measurement),
+    ) -> Result<()> {
+        let path = (self.chain, precision, method, self.forces);
+        match backend {
+            BenchBackend::Cpu => {
+                if stopped() {
+                    return Err(Error::Interrupted);
+                }
+                each(measure_cpu_ensemble(path, chains, grains, steps, self.threads)?);
+            }
+            BenchBackend::Gpu => {
+                let Some(ctx) = gpu.filter(|c| precision == Precision::F32 || c.supports_f64()) else {
+                    return Ok(());
+                };
+                for &grains_per_thread in &self.grains_per_thread {
+                    if stopped() {
+                        return Err(Error::Interrupted);
+                    }
+                    let tuning = GpuTuning { grains_per_thread, ..self.tuning };
+                    each(measure_gpu(ctx, path, (chains, grains, steps), tuning)?);
                 }
             }
         }
