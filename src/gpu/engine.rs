@@ -380,6 +380,12 @@ impl<'a> GpuRun<'a> {
         self.max_steps_per_dispatch.clamp(1, plan.end_step().max(1))
     }
 
+    /// The samples a probe of `plan` can record in one dispatch: the slots of the samples
+    /// buffer, a chain's probe at a time.
+    fn sample_capacity(&self, plan: &RunPlan) -> usize {
+        (self.steps_per_dispatch(plan) / plan.steps_per_sample() + 1) as usize
+    }
+
     /// Runs every chain; records come back in ensemble order.
     pub fn run(&mut self, chains: &[Chain], plan: &RunPlan) -> Result<Vec<ChainRecord>> {
         for chain in chains {
@@ -486,7 +492,7 @@ impl<'a> GpuRun<'a> {
         let size = std::mem::size_of::<T>() as u64;
         let max_binding = limits.max_storage_buffer_binding_size.min(limits.max_buffer_size);
         let probes = plan.observation.probes.len().max(1) as u64;
-        let sample_capacity = self.steps_per_dispatch(plan) / plan.steps_per_sample() + 1;
+        let sample_capacity = self.sample_capacity(plan) as u64;
         // The largest per-chain bindings: the constants, the state, the global kernels'
         // scratch, and the samples.
         let rows = key.scratch_rows().max(key.const_rows()).max(key.state_rows()) as u64;
@@ -576,7 +582,7 @@ impl<'a> GpuRun<'a> {
         let np = key.padded(chains.iter().map(|c| c.grains()).max().unwrap_or(1)) as usize;
         let probes = &plan.observation.probes;
         let stride = plan.steps_per_sample();
-        let sample_capacity = (self.steps_per_dispatch(plan) / stride + 1) as usize;
+        let sample_capacity = self.sample_capacity(plan);
         let (signals, drive_rows) = distinct_signals(chains);
         let packed = pack::<T>(chains, probes, np, &key, &drive_rows);
         // Without a drive the kernels still bind the table, but never read it.
