@@ -85,7 +85,16 @@ fn get<'py, T: FromPyObjectOwned<'py>>(kw: &Bound<'py, PyDict>, key: &str) -> Py
 
 /// A keyword naming one of `names`, as on the command line.
 fn choice<T: Copy>(kw: &Bound<'_, PyDict>, key: &str, names: &[(&str, T)]) -> PyResult<T> {
-    let name: String = get(kw, key)?;
+    named(key, &get::<String>(kw, key)?, names)
+}
+
+/// A keyword naming a list of `names`.
+fn choices<T: Copy>(kw: &Bound<'_, PyDict>, key: &str, names: &[(&str, T)]) -> PyResult<Vec<T>> {
+    get::<Vec<String>>(kw, key)?.iter().map(|name| named(key, name, names)).collect()
+}
+
+/// What `name`, the value of keyword `key`, names among `names`.
+fn named<T: Copy>(key: &str, name: &str, names: &[(&str, T)]) -> PyResult<T> {
     names.iter().find(|(n, _)| *n == name).map(|(_, v)| *v).ok_or_else(|| {
         let all: Vec<&str> = names.iter().map(|(n, _)| *n).collect();
         PyValueError::new_err(format!("invalid {key}: {name:?}; use one of {}", all.join(", ")))
@@ -100,8 +109,10 @@ fn forces(kw: &Bound<'_, PyDict>) -> PyResult<Forces> {
     choice(kw, "forces", &Forces::ALL.map(|f| (f.name(), f)))
 }
 
+const PRECISIONS: [(&str, Precision); 2] = [("f32", Precision::F32), ("f64", Precision::F64)];
+
 fn precision(kw: &Bound<'_, PyDict>) -> PyResult<Precision> {
-    choice(kw, "precision", &[("f32", Precision::F32), ("f64", Precision::F64)])
+    choice(kw, "precision", &PRECISIONS)
 }
 
 fn backend(kw: &Bound<'_, PyDict>) -> PyResult<BackendChoice> {
@@ -362,12 +373,10 @@ fn columns<'py, R: serde::Serialize + Default>(
     Ok(d)
 }
 
-/// The column names of a table of serde rows, in order: the header csv writes for them.
+/// The column names of a table of serde rows, in order: the header its files have
+/// ([`gchain::io::header_of`]).
 fn names_of<R: serde::Serialize + Default>() -> Vec<String> {
-    let mut w = csv::Writer::from_writer(Vec::new());
-    w.serialize(R::default()).expect("rows serialise");
-    let text = String::from_utf8(w.into_inner().expect("in memory")).expect("utf-8");
-    text.lines().next().unwrap_or("").split(',').map(String::from).collect()
+    gchain::io::header_of::<R>().expect("rows serialise").iter().map(String::from).collect()
 }
 
 #[pymethods]
@@ -554,30 +563,11 @@ fn info(py: Python<'_>) -> PyResult<String> {
 /// `gchain.bench`: throughput of each (backend, precision, method, chains, grains).
 #[pyfunction(name = "bench")]
 fn bench_rows(py: Python<'_>, kw: &Bound<'_, PyDict>) -> PyResult<String> {
-    let backends: Vec<String> = get(kw, "backend")?;
-    let precisions: Vec<String> = get(kw, "precision")?;
-    let methods: Vec<String> = get(kw, "method")?;
-    let parse_backend = |b: &str| match b {
-        "cpu" => Ok(BenchBackend::Cpu),
-        "gpu" => Ok(BenchBackend::Gpu),
-        other => Err(PyValueError::new_err(format!("invalid backend: {other:?}; use cpu or gpu"))),
-    };
-    let parse_precision = |p: &str| match p {
-        "f32" => Ok(Precision::F32),
-        "f64" => Ok(Precision::F64),
-        other => Err(PyValueError::new_err(format!("invalid precision: {other:?}; use f32 or f64"))),
-    };
-    let parse_method = |m: &str| match m {
-        "verlet" => Ok(Method::Verlet),
-        "rk4" => Ok(Method::Rk4),
-        other => {
-            Err(PyValueError::new_err(format!("invalid method: {other:?}; bench measures verlet or rk4")))
-        }
-    };
     let grid = BenchGrid {
-        backends: backends.iter().map(|b| parse_backend(b)).collect::<PyResult<_>>()?,
-        precisions: precisions.iter().map(|p| parse_precision(p)).collect::<PyResult<_>>()?,
-        methods: methods.iter().map(|m| parse_method(m)).collect::<PyResult<_>>()?,
+        backends: choices(kw, "backend", &[("cpu", BenchBackend::Cpu), ("gpu", BenchBackend::Gpu)])?,
+        precisions: choices(kw, "precision", &PRECISIONS)?,
+        // The fixed-step schemes, as `gchain bench --method` takes them.
+        methods: choices(kw, "method", &[("verlet", Method::Verlet), ("rk4", Method::Rk4)])?,
         chains: get(kw, "chains")?,
         grains: get(kw, "grains")?,
         chain: if get::<bool>(kw, "general")? { BenchChain::General } else { BenchChain::Uniform },

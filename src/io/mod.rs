@@ -143,8 +143,9 @@ pub fn write_rows<'a, R: Serialize + Default + 'a>(
     })
 }
 
-/// The CSV header serde gives rows of `R` (their field names).
-fn header_of<R: Serialize + Default>() -> Result<csv::StringRecord> {
+/// The CSV header serde gives rows of `R` (their field names), as [`write_rows`] writes
+/// it and [`read_rows`] expects it.
+pub fn header_of<R: Serialize + Default>() -> Result<csv::StringRecord> {
     let in_memory = Path::new("(in memory)");
     let mut w = csv::Writer::from_writer(Vec::new());
     w.serialize(R::default()).map_err(csv_err(in_memory))?;
