@@ -180,6 +180,8 @@ impl<T: Real> Rk4<T> {
             law,
             #[inline(always)]
             |j, a4| {
+                // x2 and x3 from the velocity read once: as `Stage`s over the cells, like
+                // x4, the pass ran up to 11% slower (f64, 120 grains, dev-zen5).
                 let vj = v[j].get();
                 let x2 = vj + h2 * a1[j];
                 let x3 = vj + h2 * a2[j];
