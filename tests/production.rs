@@ -204,6 +204,10 @@ fn malformed_sweep_files_name_the_key_file_and_line() {
     assert!(e.contains("invalid dt") && e.contains("bad.toml:7"), "{e}");
     let e = config_error(&format!("{head}zip = [[\"impulse\", \"impurity_depth\"]]\nimpulse = [1, 2, 3]\n"));
     assert!(e.contains("invalid zip") && e.contains("different lengths"), "{e}");
+    assert_eq!(e.matches("invalid zip").count(), 1, "said once: {e}");
+    // A value the sweep refuses is named as itself, not as the zip that holds its axis.
+    let e = config_error(&format!("{head}zip = [[\"impulse\", \"impurity_depth\"]]\nimpulse = [0, 1]\n"));
+    assert!(e.contains("invalid impulse") && !e.contains("zip"), "{e}");
 }
 
 #[test]

@@ -135,8 +135,11 @@ fn apply_sweep_axes(src: &Source, s: &SweepSection, mut sweep: Sweep) -> Result<
             }
         }
         sweep.zip = z.get_ref().clone();
-        if let Err(why) = sweep.points() {
-            return src.err("zip", z.span(), why);
+        // The product's error, said at the zip's line under the name it gives.
+        match sweep.combinations() {
+            Err(Error::InvalidParameter { name, message }) => return src.err(&name, z.span(), message),
+            Err(e) => return Err(e),
+            Ok(_) => {}
         }
     }
     Ok(sweep)

@@ -99,14 +99,6 @@ impl Sweep {
     /// Every point of the sweep, in a fixed order: the product over axes (and zipped
     /// groups) in the order of [`AXES`], the last fastest.
     pub fn points(&self) -> Result<Vec<ScatterPoint>> {
-        let lens = [
-            self.exponent.len(),
-            self.impurity_count.len(),
-            self.impurity_mass.len(),
-            self.probe_distance.len(),
-            self.impulse.len(),
-            self.impurity_depth.len(),
-        ];
         if !(self.noise > 0.0 && self.noise < 1.0) {
             return Err(Error::invalid("noise", format!("must lie in (0, 1), got {}", self.noise)));
         }
@@ -120,9 +112,8 @@ impl Sweep {
                 format!("a scattering point needs a kick into the chain, v_i > 0 (the reproduction sweeps 0.01 to 20), got {v}"),
             ));
         }
-        let indices = crate::axes::product(&lens, &AXES, &self.zip, MAX_POINTS)
-            .map_err(|(k, why)| Error::invalid(&k, why))?;
-        Ok(indices
+        Ok(self
+            .combinations()?
             .into_iter()
             .map(|i| ScatterPoint {
                 exponent: self.exponent[i[0]],
@@ -133,6 +124,20 @@ impl Sweep {
                 impurity_depth: self.impurity_depth[i[5]],
             })
             .collect())
+    }
+
+    /// The points' indices into the axes, in the order of [`AXES`]: the product of the
+    /// axes and zipped groups, whatever their values; errors name the axis or `zip`.
+    pub fn combinations(&self) -> Result<Vec<Vec<usize>>> {
+        let lens = [
+            self.exponent.len(),
+            self.impurity_count.len(),
+            self.impurity_mass.len(),
+            self.probe_distance.len(),
+            self.impulse.len(),
+            self.impurity_depth.len(),
+        ];
+        crate::axes::product(&lens, &AXES, &self.zip, MAX_POINTS).map_err(|(k, why)| Error::invalid(&k, why))
     }
 
     /// Sizes every point; errors name the offending parameter.
