@@ -74,6 +74,13 @@ pub struct ScatterPoint {
     pub exponent: f64,
 }
 
+impl ScatterPoint {
+    /// The point's impurity block.
+    pub fn impurities(&self) -> Impurities {
+        Impurities { count: self.impurity_count, mass: self.impurity_mass, depth: self.impurity_depth }
+    }
+}
+
 /// A parameter set made into a run: the chain, its probe, its end time and windows.
 #[derive(Clone, Debug, Serialize)]
 pub struct ScatterSetup {
@@ -126,8 +133,9 @@ impl ScatterSetup {
         grains: Option<usize>,
         t_end: Option<f64>,
     ) -> Result<ScatterSetup> {
-        let half = (point.impurity_count / 2) as i64;
-        let first_impurity = point.impurity_depth as i64 - half;
+        let (first_impurity, _) = point.impurities().span();
+        // The block's grains above its centre.
+        let half = point.impurity_depth as i64 - first_impurity;
         if first_impurity < 2 {
             return Err(Error::invalid(
                 "impurity-depth",
@@ -183,15 +191,7 @@ impl ScatterSetup {
                 }
             }
         };
-        let spec = ChainSpec {
-            grains,
-            impurities: Impurities {
-                count: point.impurity_count,
-                mass: point.impurity_mass,
-                depth: point.impurity_depth,
-            },
-            ..spec0
-        };
+        let spec = ChainSpec { grains, impurities: point.impurities(), ..spec0 };
         spec.validate()?;
         Ok(ScatterSetup {
             point,
