@@ -251,11 +251,6 @@ impl Located {
     }
 }
 
-/// `count` grains centred at `depth`: its first grain, as `Impurities::grains` places it.
-fn first_grain(depth: usize, count: usize) -> i64 {
-    depth as i64 - (count / 2) as i64
-}
-
 fn log_grid(lo: f64, hi: f64, points: usize) -> Vec<f64> {
     if points <= 1 || lo == hi {
         return vec![(lo * hi).sqrt()];
@@ -335,7 +330,7 @@ impl Locate {
         if !(mlo.is_finite() && mhi.is_finite() && mlo > 0.0 && mhi >= mlo) {
             return Err(Error::invalid("mass-range", format!("{mlo}:{mhi}: give A:B with 0 < A <= B")));
         }
-        if first_grain(lo, chi) <= self.probe as i64 {
+        if Impurities::first_of(lo, chi) <= self.probe as i64 {
             return Err(Error::invalid(
                 "depth-range",
                 format!(
@@ -345,7 +340,7 @@ impl Locate {
                 ),
             ));
         }
-        if first_grain(hi, chi) + chi as i64 - 1 > n as i64 {
+        if Impurities::first_of(hi, chi) + chi as i64 - 1 > n as i64 {
             return Err(Error::invalid(
                 "depth-range",
                 format!("a block of {chi} around grain {hi} does not fit in the chain of {n} grains"),
@@ -393,8 +388,9 @@ impl Locate {
         let (lo, hi) = self.depth_range;
         let clo = self.count_range.0;
         let arrivals = Arrivals::new(&self.chain, self.chain.grains);
-        let needed =
-            |d: usize| arrivals.reflected(first_grain(d, clo).max(1) as usize, self.probe) * 1.1 + 1.0;
+        let needed = |d: usize| {
+            arrivals.reflected(Impurities::first_of(d, clo).max(1) as usize, self.probe) * 1.1 + 1.0
+        };
         if needed(hi) > record.t_end() {
             let deepest = (lo..=hi).rev().find(|&d| needed(d) <= record.t_end());
             return Err(Error::invalid(
@@ -421,7 +417,7 @@ impl Locate {
     fn quiet_noise(&self, record: &Record, residual: &[f64]) -> Result<(f64, f64)> {
         let arrivals = Arrivals::new(&self.chain, self.chain.grains);
         let lo = self.depth_range.0;
-        let first = first_grain(lo, self.count_range.1).max(1) as usize;
+        let first = Impurities::first_of(lo, self.count_range.1).max(1) as usize;
         let quiet_until = arrivals.reflected(first, self.probe) * 0.9;
         // (residual, clean column's velocity) of each quiet sample.
         let quiet: Vec<(f64, f64)> = residual

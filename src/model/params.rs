@@ -48,8 +48,14 @@ impl Impurities {
     /// The first and last grain the block would occupy, before any check that they are
     /// in the chain.
     pub fn span(&self) -> (i64, i64) {
-        let first = self.depth as i64 - (self.count / 2) as i64;
+        let first = Impurities::first_of(self.depth, self.count);
         (first, first + self.count as i64 - 1)
+    }
+
+    /// The first grain of a block of `count` around grain `depth` (the middle one, or the
+    /// one below the middle for an even count), before any check that it is in a chain.
+    pub fn first_of(depth: usize, count: usize) -> i64 {
+        depth as i64 - (count / 2) as i64
     }
 
     /// The 1-based grain numbers of the impurities (empty when `count == 0`).
@@ -58,8 +64,7 @@ impl Impurities {
             #[allow(clippy::reversed_empty_ranges)]
             return 1..=0;
         }
-        let first = self.depth as i64 - (self.count / 2) as i64;
-        let first = first.max(0) as usize;
+        let first = self.span().0.max(0) as usize;
         first..=first + self.count - 1
     }
 }
