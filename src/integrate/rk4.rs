@@ -149,8 +149,12 @@ impl<T: Real> Rk4<T> {
                 law,
                 #[inline(always)]
                 |j, a| {
+                    // Read before the store to a2, which LLVM cannot tell from a1 and v:
+                    // then it is the pass's own x2, not computed again (2% faster, f32
+                    // and f64 on dev-zen5; BENCHMARKS.md).
+                    let x2_j = x2.at(j);
                     a2[j] = a;
-                    sp[j].set(psi[j] + h2 * x2.at(j));
+                    sp[j].set(psi[j] + h2 * x2_j);
                 },
             )
         };
@@ -164,8 +168,10 @@ impl<T: Real> Rk4<T> {
                 law,
                 #[inline(always)]
                 |j, a| {
+                    // Before the store, as in pass 2.
+                    let x3_j = x3.at(j);
                     a3[j] = a;
-                    sp[j].set(psi[j] + h * x3.at(j));
+                    sp[j].set(psi[j] + h * x3_j);
                 },
             )
         };
