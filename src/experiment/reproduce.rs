@@ -210,15 +210,75 @@ fn measure(r: &Reproduction, backend: &Backend) -> Result<Measured> {
     Ok(Measured { main, fits, deep_fits, raw, raw_twin, fig4, fig7, fig7_depths, snapshots })
 }
 
+/// Panel labels, in order.
+const LABELS: [&str; 4] = ["(a)", "(b)", "(c)", "(d)"];
+
 /// Draws the paper's figures from the measurements.
 fn draw(r: &Reproduction, m: &Measured) -> Result<Vec<PathBuf>> {
-    let dir = &r.out;
+    let figures = [
+        ("fig1_snapshots", snapshot_panels(m)),
+        (
+            "fig2_ratios",
+            vec![
+                ratio_panel(
+                    "Fig. 2(a): d = 200, v_i = 1",
+                    &m.main.rows,
+                    &m.fits,
+                    200,
+                    1.0,
+                    &[("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2")],
+                ),
+                ratio_panel(
+                    "Fig. 2(b): d = 200, v_i = 5",
+                    &m.main.rows,
+                    &m.fits,
+                    200,
+                    5.0,
+                    &[("r21", "v_ref2/v_inc1")],
+                ),
+            ],
+        ),
+        (
+            "fig3_beta",
+            vec![beta_panel(
+                "Fig. 3: exponent of v_ref2/v_inc2 vs v_i",
+                &m.fits,
+                &m.deep_fits,
+                "r22",
+                &[100, 200],
+                "beta",
+            )],
+        ),
+        (
+            "fig5_beta_prime",
+            vec![beta_panel(
+                "Fig. 5: exponent of v_ref2/v_inc1 vs v_i",
+                &m.fits,
+                &m.deep_fits,
+                "r21",
+                &[200],
+                "beta'",
+            )],
+        ),
+        (
+            "fig4_strong_impulse",
+            vec![series_panel("Fig. 4: d_imp = 300, n = 100, v_i = 15", &m.fig4, 0, true)],
+        ),
+        ("fig6_raw_large_depth", raw_depth_panels(m)),
+        ("fig7_overlap", overlap_panels(m)),
+    ];
     let mut files = Vec::new();
-    let labels = ["(a)", "(b)", "(c)", "(d)"];
-    let fig1_panels: Vec<Panel> = m
-        .snapshots
+    for (name, panels) in figures {
+        files.extend(figure(&r.out.join(name), &panels)?);
+    }
+    Ok(files)
+}
+
+/// Fig. 1: the default chain's velocities at the snapshot times.
+fn snapshot_panels(m: &Measured) -> Vec<Panel> {
+    m.snapshots
         .iter()
-        .zip(labels)
+        .zip(LABELS)
         .map(|((t, v), l)| {
             Panel::new(
                 format!("Fig. 1{l}: t = {t}, impurities at 498-502, v_i = 0.1"),
@@ -231,56 +291,13 @@ fn draw(r: &Reproduction, m: &Measured) -> Result<Vec<PathBuf>> {
                 Mark::Line,
             ))
         })
-        .collect();
-    files.extend(figure(&dir.join("fig1_snapshots"), &fig1_panels)?);
-    files.extend(figure(
-        &dir.join("fig2_ratios"),
-        &[
-            ratio_panel(
-                "Fig. 2(a): d = 200, v_i = 1",
-                &m.main.rows,
-                &m.fits,
-                200,
-                1.0,
-                &[("r11", "v_ref1/v_inc1"), ("r22", "v_ref2/v_inc2")],
-            ),
-            ratio_panel(
-                "Fig. 2(b): d = 200, v_i = 5",
-                &m.main.rows,
-                &m.fits,
-                200,
-                5.0,
-                &[("r21", "v_ref2/v_inc1")],
-            ),
-        ],
-    )?);
-    files.extend(figure(
-        &dir.join("fig3_beta"),
-        &[beta_panel(
-            "Fig. 3: exponent of v_ref2/v_inc2 vs v_i",
-            &m.fits,
-            &m.deep_fits,
-            "r22",
-            &[100, 200],
-            "beta",
-        )],
-    )?);
-    files.extend(figure(
-        &dir.join("fig5_beta_prime"),
-        &[beta_panel(
-            "Fig. 5: exponent of v_ref2/v_inc1 vs v_i",
-            &m.fits,
-            &m.deep_fits,
-            "r21",
-            &[200],
-            "beta'",
-        )],
-    )?);
-    files.extend(figure(
-        &dir.join("fig4_strong_impulse"),
-        &[series_panel("Fig. 4: d_imp = 300, n = 100, v_i = 15", &m.fig4, 0, true)],
-    )?);
-    let fig6_panels: Vec<Panel> = [6.0, 4.0]
+        .collect()
+}
+
+/// Fig. 6: v_ref1/v_inc1 against the impurity depth, by the paper's raw method and the
+/// twin's.
+fn raw_depth_panels(m: &Measured) -> Vec<Panel> {
+    [6.0, 4.0]
         .iter()
         .zip(["(a)", "(b)"])
         .map(|(&vi, l)| {
@@ -299,20 +316,21 @@ fn draw(r: &Reproduction, m: &Measured) -> Result<Vec<PathBuf>> {
             .with(Series::new("raw (paper's method)", pts(&m.raw.rows), Mark::LineAndPoints))
             .with(Series::new("twin", pts(&m.raw_twin.rows), Mark::LineAndPoints))
         })
-        .collect();
-    files.extend(figure(&dir.join("fig6_raw_large_depth"), &fig6_panels)?);
-    let fig7_panels: Vec<Panel> = (0..4)
+        .collect()
+}
+
+/// Fig. 7: the probe records of the four overlap depths.
+fn overlap_panels(m: &Measured) -> Vec<Panel> {
+    (0..4)
         .map(|i| {
             series_panel(
-                &format!("Fig. 7{}: d_imp = {}, n = d_imp - 100, v_i = 0.1", labels[i], m.fig7_depths[i]),
+                &format!("Fig. 7{}: d_imp = {}, n = d_imp - 100, v_i = 0.1", LABELS[i], m.fig7_depths[i]),
                 &m.fig7,
                 i,
                 true,
             )
         })
-        .collect();
-    files.extend(figure(&dir.join("fig7_overlap"), &fig7_panels)?);
-    Ok(files)
+        .collect()
 }
 
 fn fmt_fit(f: Option<&FitRow>) -> String {
