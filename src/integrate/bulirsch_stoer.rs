@@ -52,6 +52,14 @@ pub enum BsFailure {
     NonFinite { time: f64, grain: usize },
 }
 
+/// How one try of a step size ended ([`BulirschStoer::attempt`]).
+enum Attempt {
+    /// With this many columns of the extrapolation table beyond the first.
+    Accepted { columns: usize },
+    /// To be tried again with this step.
+    Rejected { retry: f64 },
+}
+
 pub struct BulirschStoer<T> {
     tol: Tolerance,
     n: usize,
@@ -260,82 +268,83 @@ impl<T: Real> BulirschStoer<T> {
             if h.is_nan() || h.abs() <= 8.0 * f64::EPSILON * t.abs().max(1.0) {
                 return Err(BsFailure::StepUnderflow { time: t, step: h });
             }
-            let mut reject = false;
-            let mut hnew = h;
-            let mut k_done = 0;
-            for k in 0..=self.k_targ + 1 {
-                k_done = k;
-                if k == 0 {
-                    self.modified_midpoint(chain, h, self.nseq[0], usize::MAX);
-                    continue;
+            match self.attempt(chain, h, last_step, &mut hopt, &mut work) {
+                Attempt::Accepted { columns } => {
+                    self.accept(columns, h, &hopt, &work);
+                    return Ok(h);
                 }
-                self.modified_midpoint(chain, h, self.nseq[k], k - 1);
-                self.extrapolate(k);
-                let err = self.error();
-                let expo = 1.0 / (2 * k + 1) as f64;
-                let facmin = STEPFAC3.powf(expo);
-                let fac = if err == 0.0 {
-                    1.0 / facmin
-                } else {
-                    (STEPFAC2 / (err / STEPFAC1).powf(expo)).clamp(facmin / STEPFAC4, 1.0 / facmin)
-                };
-                hopt[k] = (h * fac).abs();
-                work[k] = self.cost[k] / hopt[k];
-                if (self.first_step || last_step) && err <= 1.0 {
-                    break;
-                }
-                let kt = self.k_targ;
-                if k + 1 == kt && !self.prev_reject && !self.first_step && !last_step {
-                    if err <= 1.0 {
-                        break;
-                    }
-                    let r = (self.nseq[kt] * self.nseq[kt + 1]) as f64 / (self.nseq[0] * self.nseq[0]) as f64;
-                    if err > r * r {
-                        reject = true;
-                        self.k_targ = k;
-                        if self.k_targ > 1 && work[k - 1] < KFAC1 * work[k] {
-                            self.k_targ -= 1;
-                        }
-                        hnew = hopt[self.k_targ];
-                        break;
-                    }
-                }
-                if k == kt {
-                    if err <= 1.0 {
-                        break;
-                    }
-                    let r = self.nseq[k + 1] as f64 / self.nseq[0] as f64;
-                    if err > r * r {
-                        reject = true;
-                        if self.k_targ > 1 && work[k - 1] < KFAC1 * work[k] {
-                            self.k_targ -= 1;
-                        }
-                        hnew = hopt[self.k_targ];
-                        break;
-                    }
-                }
-                if k == kt + 1 {
-                    if err > 1.0 {
-                        reject = true;
-                        if self.k_targ > 1 && work[kt - 1] < KFAC1 * work[kt] {
-                            self.k_targ -= 1;
-                        }
-                        hnew = hopt[self.k_targ];
-                    }
-                    break;
+                Attempt::Rejected { retry } => {
+                    self.prev_reject = true;
+                    self.stats.rejected += 1;
+                    // A rejected step is no longer the clipped last step of a segment.
+                    h = retry;
+                    last_step = false;
                 }
             }
-            if reject {
-                self.prev_reject = true;
-                self.stats.rejected += 1;
-                // A rejected step is no longer the clipped last step of a segment.
-                h = hnew;
-                last_step = false;
-                continue;
-            }
-            self.accept(k_done, h, &hopt, &work);
-            return Ok(h);
         }
+    }
+
+    /// The extrapolation table of a step `h`, column by column, until the error estimate
+    /// accepts the step or rejects it within the order window around the target order
+    /// (the convergence monitor of Numerical Recipes' `StepperBS`); `hopt` and `work`
+    /// receive each column's optimal step and its cost.
+    #[inline(always)]
+    fn attempt(
+        &mut self,
+        chain: &ChainConstants<T>,
+        h: f64,
+        last_step: bool,
+        hopt: &mut [f64; IMAX],
+        work: &mut [f64; IMAX],
+    ) -> Attempt {
+        self.modified_midpoint(chain, h, self.nseq[0], usize::MAX);
+        let kt = self.k_targ;
+        for k in 1..=kt + 1 {
+            self.modified_midpoint(chain, h, self.nseq[k], k - 1);
+            self.extrapolate(k);
+            let err = self.error();
+            let expo = 1.0 / (2 * k + 1) as f64;
+            let facmin = STEPFAC3.powf(expo);
+            let fac = if err == 0.0 {
+                1.0 / facmin
+            } else {
+                (STEPFAC2 / (err / STEPFAC1).powf(expo)).clamp(facmin / STEPFAC4, 1.0 / facmin)
+            };
+            hopt[k] = (h * fac).abs();
+            work[k] = self.cost[k] / hopt[k];
+            if (self.first_step || last_step || k >= kt) && err <= 1.0 {
+                return Attempt::Accepted { columns: k };
+            }
+            if k + 1 == kt && !self.prev_reject && !self.first_step && !last_step {
+                if err <= 1.0 {
+                    return Attempt::Accepted { columns: k };
+                }
+                let r = (self.nseq[kt] * self.nseq[kt + 1]) as f64 / (self.nseq[0] * self.nseq[0]) as f64;
+                if err > r * r {
+                    self.k_targ = k;
+                    return self.rejected(hopt, work);
+                }
+            }
+            if k == kt {
+                let r = self.nseq[k + 1] as f64 / self.nseq[0] as f64;
+                if err > r * r {
+                    return self.rejected(hopt, work);
+                }
+            }
+            if k == kt + 1 {
+                return self.rejected(hopt, work);
+            }
+        }
+        unreachable!("the last column accepts or rejects")
+    }
+
+    /// A rejected step: the target order lowered where the one below costs less, and
+    /// that order's optimal step to try next.
+    fn rejected(&mut self, hopt: &[f64; IMAX], work: &[f64; IMAX]) -> Attempt {
+        if self.k_targ > 1 && work[self.k_targ - 1] < KFAC1 * work[self.k_targ] {
+            self.k_targ -= 1;
+        }
+        Attempt::Rejected { retry: hopt[self.k_targ] }
     }
 
     /// Order and step-size selection after an accepted step with `k` columns.
