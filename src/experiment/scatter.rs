@@ -124,6 +124,62 @@ pub struct ScatterRow {
     pub t_split: f64,
 }
 
+/// The probe's grain and the block's first grain for `point`: the probe must lie between
+/// grain 1 and the block, which must leave a grain above it.
+fn probe_and_first_impurity(point: &ScatterPoint) -> Result<(usize, usize)> {
+    let (first_impurity, _) = point.impurities().span();
+    // The block's grains above its centre.
+    let half = point.impurity_depth as i64 - first_impurity;
+    if first_impurity < 2 {
+        return Err(Error::invalid(
+            "impurity-depth",
+            format!(
+                "a block of {} around grain {} starts at grain {first_impurity}, leaving no grain above it for \
+                 the probe; choose a depth of at least {}",
+                point.impurity_count,
+                point.impurity_depth,
+                half + 2
+            ),
+        ));
+    }
+    let probe = point.impurity_depth as i64 - point.probe_distance as i64;
+    if probe < 1 || probe >= first_impurity {
+        return Err(Error::invalid(
+            "probe-distance",
+            format!(
+                "d = {} puts the probe at grain {probe}, which must lie between grain 1 and the first impurity \
+                 (grain {first_impurity}); choose {} <= d <= {}",
+                point.probe_distance,
+                half + 1,
+                point.impurity_depth - 1,
+            ),
+        ));
+    }
+    Ok((probe as usize, first_impurity as usize))
+}
+
+/// The shortest chain, in steps of 50 grains past the block, whose bottom's echo reaches
+/// the probe after 1.2 `t_end`: the run then ends before the bottom is heard.
+fn echo_free_length(
+    arrivals: &mut Arrivals,
+    spec0: &ChainSpec,
+    point: &ScatterPoint,
+    probe: usize,
+    t_end: f64,
+) -> usize {
+    let mut n = (point.impurity_depth + 50).div_ceil(50) * 50;
+    loop {
+        if n > arrivals.max_depth() {
+            *arrivals = Arrivals::new(spec0, 2 * n);
+        }
+        let echo = arrivals.incident(n) + arrivals.linear(n) - arrivals.linear(probe);
+        if echo > 1.2 * t_end {
+            return n;
+        }
+        n += 50;
+    }
+}
+
 impl ScatterSetup {
     /// Sizes the run for `point` on a chain otherwise like `base`; `grains` and `t_end`
     /// override the physics-based choices.
@@ -133,34 +189,7 @@ impl ScatterSetup {
         grains: Option<usize>,
         t_end: Option<f64>,
     ) -> Result<ScatterSetup> {
-        let (first_impurity, _) = point.impurities().span();
-        // The block's grains above its centre.
-        let half = point.impurity_depth as i64 - first_impurity;
-        if first_impurity < 2 {
-            return Err(Error::invalid(
-                "impurity-depth",
-                format!(
-                    "a block of {} around grain {} starts at grain {first_impurity}, leaving no grain above it for \
-                     the probe; choose a depth of at least {}",
-                    point.impurity_count,
-                    point.impurity_depth,
-                    half + 2
-                ),
-            ));
-        }
-        let probe = point.impurity_depth as i64 - point.probe_distance as i64;
-        if probe < 1 || probe >= first_impurity {
-            return Err(Error::invalid(
-                "probe-distance",
-                format!(
-                    "d = {} puts the probe at grain {probe}, which must lie between grain 1 and the first impurity \
-                     (grain {first_impurity}); choose {} <= d <= {}",
-                    point.probe_distance,
-                    half + 1,
-                    point.impurity_depth - 1,
-                ),
-            ));
-        }
+        let (probe, first) = probe_and_first_impurity(&point)?;
         if !carries_linear_waves(base) {
             return Err(Error::invalid(
                 "precompression",
@@ -168,29 +197,13 @@ impl ScatterSetup {
                  reflected pulse has no arrival to time the windows by; give --precompression F0 > 0",
             ));
         }
-        let (probe, first) = (probe as usize, first_impurity as usize);
         let spec0 = ChainSpec { exponent: point.exponent, impulse: point.impulse, ..base.clone() };
         let mut arrivals = Arrivals::new(&spec0, 4 * point.impurity_depth + 2000);
         let t_inc = arrivals.incident(probe);
         let t_hit = arrivals.incident(first);
         let t_ref = arrivals.reflected(first, probe);
         let t_end = t_end.unwrap_or(t_ref + 0.6 * (t_ref - t_inc) + 2.0);
-        let grains = match grains {
-            Some(n) => n,
-            None => {
-                let mut n = (point.impurity_depth + 50).div_ceil(50) * 50;
-                loop {
-                    if n > arrivals.max_depth() {
-                        arrivals = Arrivals::new(&spec0, 2 * n);
-                    }
-                    let echo = arrivals.incident(n) + arrivals.linear(n) - arrivals.linear(probe);
-                    if echo > 1.2 * t_end {
-                        break n;
-                    }
-                    n += 50;
-                }
-            }
-        };
+        let grains = grains.unwrap_or_else(|| echo_free_length(&mut arrivals, &spec0, &point, probe, t_end));
         let spec = ChainSpec { grains, impurities: point.impurities(), ..spec0 };
         spec.validate()?;
         Ok(ScatterSetup {
