@@ -101,8 +101,6 @@ fn measure_in<T: Real>(
     (threads, grains_per_thread): (u32, u32),
     steps: u32,
 ) -> Result<CeilingRun> {
-    let device = &ctx.device;
-    let (pipeline, layout) = ctx.compile(ENTRY_POINT, &source(T::PRECISION, grains_per_thread, threads))?;
     let grains = workgroups as usize * threads as usize * grains_per_thread as usize;
     let (start, consts): (Vec<T>, Vec<T>) = {
         let inputs: Vec<(f64, f64, f64)> = (0..grains).map(grain_inputs).collect();
@@ -111,24 +109,73 @@ fn measure_in<T: Real>(
             inputs.iter().flat_map(|&(_, d, sd)| [T::of(d), T::of(sd)]).collect(),
         )
     };
-    let bytes = (grains * std::mem::size_of::<T>()) as u64;
-    let max_binding = device.limits().max_storage_buffer_binding_size;
-    if 2 * bytes > max_binding {
-        return Err(Error::Gpu(format!(
-            "the ceiling kernel's {grains} grains need {} bytes, more than the device's largest binding ({max_binding})",
-            2 * bytes
-        )));
+    let kernel = CeilingKernel::new(ctx, workgroups, (threads, grains_per_thread), &start, &consts)?;
+    kernel.dispatch(ctx, 1)?;
+    let _: Vec<T> = GpuContext::take(&kernel.values_read)?;
+    // The timed run starts from the same values as the CPU twin.
+    ctx.queue.write_buffer(&kernel.values, 0, bytemuck::cast_slice(&start));
+    let (wall_s, device_s) = kernel.dispatch(ctx, steps)?;
+    let values: Vec<T> = GpuContext::take(&kernel.values_read)?;
+    Ok(CeilingRun { grains, steps, wall_s, device_s, values: values.iter().map(|v| v.f64()).collect() })
+}
+
+/// The ceiling kernel compiled for one layout, with its buffers.
+struct CeilingKernel {
+    pipeline: wgpu::ComputePipeline,
+    layout: wgpu::BindGroupLayout,
+    workgroups: u32,
+    consts: wgpu::Buffer,
+    values: wgpu::Buffer,
+    values_read: wgpu::Buffer,
+    bytes: u64,
+    timer: Option<KernelTimer>,
+}
+
+impl CeilingKernel {
+    /// Compiles the kernel and uploads the grains' start values and constants; refuses
+    /// values the device cannot bind.
+    fn new<T: Real>(
+        ctx: &GpuContext,
+        workgroups: u32,
+        (threads, grains_per_thread): (u32, u32),
+        start: &[T],
+        consts: &[T],
+    ) -> Result<CeilingKernel> {
+        let (pipeline, layout) =
+            ctx.compile(ENTRY_POINT, &source(T::PRECISION, grains_per_thread, threads))?;
+        let bytes = std::mem::size_of_val(start) as u64;
+        let max_binding = ctx.device.limits().max_storage_buffer_binding_size;
+        if 2 * bytes > max_binding {
+            return Err(Error::Gpu(format!(
+                "the ceiling kernel's {} grains need {} bytes, more than the device's largest binding ({max_binding})",
+                start.len(),
+                2 * bytes
+            )));
+        }
+        Ok(CeilingKernel {
+            pipeline,
+            layout,
+            workgroups,
+            consts: ctx.storage(
+                "ceiling constants",
+                bytemuck::cast_slice(consts),
+                wgpu::BufferUsages::empty(),
+            ),
+            values: ctx.storage(
+                "ceiling values",
+                bytemuck::cast_slice(start),
+                wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
+            ),
+            values_read: ctx.readback("ceiling values readback", bytes),
+            bytes,
+            timer: KernelTimer::new(ctx),
+        })
     }
-    let consts_buf =
-        ctx.storage("ceiling constants", bytemuck::cast_slice(&consts), wgpu::BufferUsages::empty());
-    let values_buf = ctx.storage(
-        "ceiling values",
-        bytemuck::cast_slice(&start),
-        wgpu::BufferUsages::COPY_SRC | wgpu::BufferUsages::COPY_DST,
-    );
-    let values_read = ctx.readback("ceiling values readback", bytes);
-    let timer = KernelTimer::new(ctx);
-    let run = |steps: u32| -> Result<(f64, Option<f64>)> {
+
+    /// Runs `steps` steps over the values in place and maps them for reading; returns
+    /// the wall time from submission and, where the adapter has timestamps, the kernel's.
+    fn dispatch(&self, ctx: &GpuContext, steps: u32) -> Result<(f64, Option<f64>)> {
+        let device = &ctx.device;
         // The uniform is padded to the 16 bytes a uniform binding may need.
         let params = device.create_buffer_init(&wgpu::util::BufferInitDescriptor {
             label: Some("ceiling params"),
@@ -137,43 +184,36 @@ fn measure_in<T: Real>(
         });
         let bind_group = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("ceiling"),
-            layout: &layout,
+            layout: &self.layout,
             entries: &[
                 wgpu::BindGroupEntry { binding: 0, resource: params.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 1, resource: consts_buf.as_entire_binding() },
-                wgpu::BindGroupEntry { binding: 2, resource: values_buf.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 1, resource: self.consts.as_entire_binding() },
+                wgpu::BindGroupEntry { binding: 2, resource: self.values.as_entire_binding() },
             ],
         });
         let mut encoder = device.create_command_encoder(&wgpu::CommandEncoderDescriptor { label: None });
         {
             let mut pass = encoder.begin_compute_pass(&wgpu::ComputePassDescriptor {
                 label: Some(ENTRY_POINT),
-                timestamp_writes: timer.as_ref().map(KernelTimer::pass_writes),
+                timestamp_writes: self.timer.as_ref().map(KernelTimer::pass_writes),
             });
-            pass.set_pipeline(&pipeline);
+            pass.set_pipeline(&self.pipeline);
             pass.set_bind_group(0, &bind_group, &[]);
-            pass.dispatch_workgroups(workgroups, 1, 1);
+            pass.dispatch_workgroups(self.workgroups, 1, 1);
         }
-        encoder.copy_buffer_to_buffer(&values_buf, 0, &values_read, 0, bytes);
-        if let Some(timer) = &timer {
+        encoder.copy_buffer_to_buffer(&self.values, 0, &self.values_read, 0, self.bytes);
+        if let Some(timer) = &self.timer {
             timer.resolve(&mut encoder);
         }
         let started = Instant::now();
         let submission = ctx.queue.submit([encoder.finish()]);
-        let mut mapped = vec![&values_read];
-        if let Some(timer) = &timer {
+        let mut mapped = vec![&self.values_read];
+        if let Some(timer) = &self.timer {
             mapped.push(&timer.read);
         }
         ctx.map_all(&mapped, submission)?;
         let wall_s = started.elapsed().as_secs_f64();
-        let device_s = timer.as_ref().map(|t| t.seconds(ctx)).transpose()?;
+        let device_s = self.timer.as_ref().map(|t| t.seconds(ctx)).transpose()?;
         Ok((wall_s, device_s))
-    };
-    run(1)?;
-    let _: Vec<T> = GpuContext::take(&values_read)?;
-    // The timed run starts from the same values as the CPU twin.
-    ctx.queue.write_buffer(&values_buf, 0, bytemuck::cast_slice(&start));
-    let (wall_s, device_s) = run(steps)?;
-    let values: Vec<T> = GpuContext::take(&values_read)?;
-    Ok(CeilingRun { grains, steps, wall_s, device_s, values: values.iter().map(|v| v.f64()).collect() })
+    }
 }
