@@ -82,6 +82,19 @@ impl Panel {
         self
     }
 
+    /// `series`'s points in the panel's coordinates: log10 on a log axis, where only
+    /// positive values can be drawn; non-finite points are left out.
+    fn plotted(&self, series: &Series) -> Vec<(f64, f64)> {
+        series
+            .points
+            .iter()
+            .filter(|p| {
+                p.0.is_finite() && p.1.is_finite() && (!self.log_x || p.0 > 0.0) && (!self.log_y || p.1 > 0.0)
+            })
+            .map(|&(x, y)| (if self.log_x { x.log10() } else { x }, if self.log_y { y.log10() } else { y }))
+            .collect()
+    }
+
     fn range(&self, axis: usize, log: bool) -> (f64, f64) {
         let vals =
             self.series.iter().flat_map(|s| s.points.iter().map(move |p| if axis == 0 { p.0 } else { p.1 }));
@@ -138,74 +151,54 @@ fn draw_panel<DB: DrawingBackend>(
     let (y0, y1) = panel.range(1, panel.log_y);
     let mut builder = ChartBuilder::on(area);
     builder.caption(&panel.title, ("sans-serif", 22)).margin(12).x_label_area_size(48).y_label_area_size(80);
-    macro_rules! body {
-        ($chart:expr) => {{
-            let mut chart = $chart.map_err(|e| e.to_string())?;
+    let mut chart = builder.build_cartesian_2d(x0..x1, y0..y1).map_err(|e| e.to_string())?;
+    chart
+        .configure_mesh()
+        .x_desc(panel.x_label.as_str())
+        .y_desc(panel.y_label.as_str())
+        .label_style(("sans-serif", 15))
+        .x_labels(10)
+        .y_labels(8)
+        .x_label_formatter(&|v| tick(if panel.log_x { 10f64.powf(*v) } else { *v }))
+        .y_label_formatter(&|v| tick(if panel.log_y { 10f64.powf(*v) } else { *v }))
+        .axis_desc_style(("sans-serif", 17))
+        .draw()
+        .map_err(|e| e.to_string())?;
+    for (i, s) in panel.series.iter().enumerate() {
+        let color = COLORS[i % COLORS.len()];
+        let pts = panel.plotted(s);
+        if matches!(s.mark, Mark::Line | Mark::LineAndPoints) {
             chart
-                .configure_mesh()
-                .x_desc(panel.x_label.as_str())
-                .y_desc(panel.y_label.as_str())
-                .label_style(("sans-serif", 15))
-                .x_labels(10)
-                .y_labels(8)
-                .x_label_formatter(&|v| tick(if panel.log_x { 10f64.powf(*v) } else { *v }))
-                .y_label_formatter(&|v| tick(if panel.log_y { 10f64.powf(*v) } else { *v }))
-                .axis_desc_style(("sans-serif", 17))
-                .draw()
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(|e| e.to_string())?
+                .label(s.label.as_str())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2)));
+        }
+        if matches!(s.mark, Mark::Points | Mark::LineAndPoints) {
+            let series = chart
+                .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
                 .map_err(|e| e.to_string())?;
-            for (i, s) in panel.series.iter().enumerate() {
-                let color = COLORS[i % COLORS.len()];
-                let pts: Vec<(f64, f64)> = s
-                    .points
-                    .iter()
-                    .cloned()
-                    .filter(|p| {
-                        p.0.is_finite()
-                            && p.1.is_finite()
-                            && (!panel.log_x || p.0 > 0.0)
-                            && (!panel.log_y || p.1 > 0.0)
-                    })
-                    .map(|(x, y)| {
-                        (if panel.log_x { x.log10() } else { x }, if panel.log_y { y.log10() } else { y })
-                    })
-                    .collect();
-                if matches!(s.mark, Mark::Line | Mark::LineAndPoints) {
-                    chart
-                        .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
-                        .map_err(|e| e.to_string())?
-                        .label(s.label.as_str())
-                        .legend(move |(x, y)| {
-                            PathElement::new(vec![(x, y), (x + 20, y)], color.stroke_width(2))
-                        });
-                }
-                if matches!(s.mark, Mark::Points | Mark::LineAndPoints) {
-                    let series = chart
-                        .draw_series(pts.iter().map(|&p| Circle::new(p, 4, color.filled())))
-                        .map_err(|e| e.to_string())?;
-                    if s.mark == Mark::Points {
-                        series
-                            .label(s.label.as_str())
-                            .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
-                    }
-                }
+            if s.mark == Mark::Points {
+                series
+                    .label(s.label.as_str())
+                    .legend(move |(x, y)| Circle::new((x + 10, y), 4, color.filled()));
             }
-            if panel.series.iter().any(|s| !s.label.is_empty()) {
-                chart
-                    .configure_series_labels()
-                    .position(if panel.legend_upper_left {
-                        SeriesLabelPosition::UpperLeft
-                    } else {
-                        SeriesLabelPosition::UpperRight
-                    })
-                    .background_style(WHITE.mix(0.85))
-                    .border_style(BLACK)
-                    .label_font(("sans-serif", 15))
-                    .draw()
-                    .map_err(|e| e.to_string())?;
-            }
-        }};
+        }
     }
-    body!(builder.build_cartesian_2d(x0..x1, y0..y1));
+    if panel.series.iter().any(|s| !s.label.is_empty()) {
+        chart
+            .configure_series_labels()
+            .position(if panel.legend_upper_left {
+                SeriesLabelPosition::UpperLeft
+            } else {
+                SeriesLabelPosition::UpperRight
+            })
+            .background_style(WHITE.mix(0.85))
+            .border_style(BLACK)
+            .label_font(("sans-serif", 15))
+            .draw()
+            .map_err(|e| e.to_string())?;
+    }
     Ok(())
 }
 
