@@ -1,7 +1,7 @@
 //! Fixed-step velocity Verlet (kick-drift-kick). CPU twin of the `verlet` kernel.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, Power, AHEAD, TALLY_PASSES};
+use crate::model::chain::{cells, Power, AHEAD, AHEAD_F64_FULL_WIDTH, TALLY_PASSES};
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Precision, Real, Stream};
 
@@ -54,8 +54,9 @@ impl<T: Real> Verlet<T> {
     /// step's overwrite them in place (the arithmetic is that of separate steps, which the
     /// GPU twin checks). Each pass takes the moving grains and the first resting one
     /// ([`rest`]).
+    /// Its passes are staged `A` contacts apart ([`FixedStep::advance`] chooses).
     #[inline(always)]
-    fn run_general(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+    fn run_general<const A: usize>(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let Some(general) = chain.general.as_ref() else { return };
         if steps == 0 {
             return;
@@ -88,7 +89,7 @@ impl<T: Real> Verlet<T> {
                 let (psi, pred) = (cells(&mut state.psi[..moving]), cells(&mut self.pred[..moving]));
                 let v = &mut state.v[..moving];
                 if s < steps {
-                    let drive = chain.general_pass_into::<_, AHEAD, _, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let drive = chain.general_pass_into::<_, A, _, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let kick = half_kick(h, a);
                         let (v_half, psi_j, pred_j) = drift_and_predict(v[j] + kick, psi[j].get(), kick, dt);
                         v[j] = v_half;
@@ -103,7 +104,7 @@ impl<T: Real> Verlet<T> {
                     self.power.drive = drive;
                 } else {
                     let acc = &mut self.acc[..moving];
-                    let power = chain.for_each_general_acceleration::<_, AHEAD, _, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration::<_, A, _, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         acc[j] = a;
                         v[j] += half_kick(h, a);
                     });
@@ -132,6 +133,8 @@ impl<T: Real> Verlet<T> {
         // Staged in f64 only, where a pass is long enough (`chain::STAGED_FROM`):
         // measured on dev-epyc, f64 ran 1.18x faster staged, f32 as fast (BENCHMARKS.md,
         // "The conservative pass staged"; dev-zen5 gave f32 staged no steady gain).
+        // On a full-width divider f64 takes `AHEAD_F64_FULL_WIDTH` instead
+        // (`FixedStep::advance`).
         if T::PRECISION == Precision::F64 {
             self.run_with::<AHEAD>(chain, state, steps);
         } else {
@@ -173,6 +176,12 @@ impl<T: Real> Verlet<T> {
     }
 }
 
+/// Whether the staged passes take [`AHEAD_F64_FULL_WIDTH`] rather than [`AHEAD`]: f64 in
+/// 512-bit vectors on a full-width divider, where both paths' passes run at that width.
+fn stages_far_ahead<T: Real>() -> bool {
+    T::PRECISION == Precision::F64 && crate::integrate::has_full_width_512_bit_divider()
+}
+
 /// The general path's half kick `dt/2 a`, flushed below [`Real::TINY`]: the velocities
 /// are sums of these and so never subnormal (each kick a multiple of its ulp, at least
 /// 2^-23 `TINY` in f32, 2^-52 `TINY` in f64), and a kick this small is dropped as the
@@ -196,10 +205,26 @@ fn drift_and_predict<T: Real>(v: T, psi: T, kick: T, dt: T) -> (T, T, T) {
 impl<T: Real> FixedStep<T> for Verlet<T> {
     fn advance(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
         let wide = crate::integrate::simd::prefers_512_bit_vectors(chain);
-        if chain.general.is_some() {
-            crate::integrate::simd::dispatch!(wide, self.run_general(chain, state, steps));
-        } else {
-            crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps));
+        // Each choice in a function of its own (each `dispatch!` is one): with the far
+        // stages beside the others in `run`, the f64 single loop (short chains) ran 3-6%
+        // slower on dev-zen5, the same instructions laid out otherwise.
+        match (chain.general.is_some(), stages_far_ahead::<T>()) {
+            (true, true) => {
+                crate::integrate::simd::dispatch!(
+                    wide,
+                    self.run_general::<AHEAD_F64_FULL_WIDTH>(chain, state, steps)
+                )
+            }
+            (true, false) => {
+                crate::integrate::simd::dispatch!(wide, self.run_general::<AHEAD>(chain, state, steps))
+            }
+            (false, true) => {
+                crate::integrate::simd::dispatch!(
+                    wide,
+                    self.run_with::<AHEAD_F64_FULL_WIDTH>(chain, state, steps)
+                )
+            }
+            (false, false) => crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps)),
         }
         self.stats.steps += steps;
         self.stats.force_evaluations += steps;

@@ -307,6 +307,14 @@ pub const TALLY_PASSES: u64 = 32;
 /// is (16 lanes: f32 at 512 bits); 8 ran as fast in f64 at 256 bits.
 pub const AHEAD: usize = 16;
 
+/// The staged passes' distance for f64 in 512-bit vectors on a full-width divide and
+/// square-root unit ([`crate::integrate::has_full_width_512_bit_divider`]): four vectors
+/// of 8 ahead where [`AHEAD`] is two, the f64 square root and division being slower
+/// there than the f32 ones. On dev-zen5 f64 Verlet ran 1.05-1.08x faster so in the
+/// uniform staged pass (500 to 5000 grains) and 1.03-1.05x in the general one; f32 kept
+/// [`AHEAD`] (0.97-1.02x at 32). BENCHMARKS.md, "f64 stages four vectors ahead".
+pub const AHEAD_F64_FULL_WIDTH: usize = 32;
+
 /// The fewest grains a staged conservative pass takes: shorter passes take the single
 /// loop, where the staged one's leading and closing loops (`2 A` contacts each) cost more
 /// than its stages save. On dev-zen5 (512-bit vectors) the single loop ran 1.07-1.16x
@@ -1259,9 +1267,19 @@ mod tests {
     }
 
     /// Pass lengths on both sides of each stage's distance, and the whole chain.
-    fn stage_lengths(grains: usize) -> [usize; 9] {
-        [1, 2, 3, AHEAD, AHEAD + 1, 2 * AHEAD, 2 * AHEAD + 1, 2 * AHEAD + 2, grains]
+    /// Pass lengths on both sides of each stage's distance, for both distances.
+    fn stage_lengths(grains: usize) -> Vec<usize> {
+        let around = |a: usize| [a, a + 1, 2 * a, 2 * a + 1, 2 * a + 2];
+        [1, 2, 3]
+            .into_iter()
+            .chain(around(AHEAD))
+            .chain(around(AHEAD_F64_FULL_WIDTH))
+            .chain([grains])
+            .collect()
     }
+
+    /// Grains enough for every length of [`stage_lengths`] and a few more.
+    const STAGED_TEST_GRAINS: usize = 3 * AHEAD_F64_FULL_WIDTH + 5;
 
     /// [`ChainConstants::inner_contacts`] over `psi` and `v` (the first grains of `c`)
     /// against the plain pass: for each contact in order, [`damped_force`] and the drag,
@@ -1313,7 +1331,7 @@ mod tests {
         assert_eq!(last.to_bits(), g_above.to_bits());
     }
 
-    /// [`staged_equals_plain`] staged `AHEAD` apart and unstaged.
+    /// [`staged_equals_plain`] staged at both distances and unstaged.
     fn staged_and_unstaged_equal_plain<L: Law<f64>, const HERTZ: bool>(
         c: &ChainConstants<f64>,
         law: L,
@@ -1321,6 +1339,7 @@ mod tests {
         v: &[f64],
     ) {
         staged_equals_plain::<L, HERTZ, AHEAD>(c, law, psi, v);
+        staged_equals_plain::<L, HERTZ, AHEAD_F64_FULL_WIDTH>(c, law, psi, v);
         staged_equals_plain::<L, HERTZ, 0>(c, law, psi, v);
     }
 
@@ -1334,7 +1353,7 @@ mod tests {
             for law in [DampingLaw::Hertz, DampingLaw::Linear] {
                 let damping = crate::model::Damping { coefficient: 3e-3, law, drag: 2e-3 };
                 let spec =
-                    ChainSpec { grains: 3 * AHEAD + 5, exponent, damping, ..ChainSpec::default_small() };
+                    ChainSpec { grains: STAGED_TEST_GRAINS, exponent, damping, ..ChainSpec::default_small() };
                 let c = Chain::new(&spec).unwrap().constants::<f64>();
                 let grains = c.grains();
                 let psi = displacements(&c, 1e-3);
@@ -1377,6 +1396,7 @@ mod tests {
             let mut scratch = ForceScratch::default();
             scratch.fit(c);
             let ForceScratch { forces, roots, .. } = &mut scratch;
+            let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
             c.for_each_acceleration_staged::<L, AHEAD>(
                 &mut x2,
                 law,
@@ -1387,12 +1407,23 @@ mod tests {
                     *x_j = spoil(j);
                 },
             );
-            let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
-            assert_eq!(bits(&staged), bits(&plain), "{n} grains");
+            assert_eq!(bits(&staged), bits(&plain), "{n} grains, {AHEAD} apart");
+            let (mut x3, mut far) = (x.to_vec(), vec![f64::NAN; n]);
+            c.for_each_acceleration_staged::<L, AHEAD_F64_FULL_WIDTH>(
+                &mut x3,
+                law,
+                &mut roots[..n],
+                &mut forces[..n + 1],
+                |j, a, x_j| {
+                    far[j] = a;
+                    *x_j = spoil(j);
+                },
+            );
+            assert_eq!(bits(&far), bits(&plain), "{n} grains, {AHEAD_F64_FULL_WIDTH} apart");
             assert!(plain.iter().all(|a| a.is_finite()));
         }
         for exponent in [1.5, 2.5, 1.3] {
-            let spec = ChainSpec { grains: 3 * AHEAD + 5, exponent, ..ChainSpec::default_small() };
+            let spec = ChainSpec { grains: STAGED_TEST_GRAINS, exponent, ..ChainSpec::default_small() };
             let c = Chain::new(&spec).unwrap().constants_for::<f64>(Forces::Exact);
             assert!(c.wall && c.small_strain.is_none());
             let x = displacements(&c, 1e-2);
@@ -1434,7 +1465,7 @@ mod tests {
         }
         for law in [DampingLaw::Hertz, DampingLaw::Linear] {
             let damping = crate::model::Damping { coefficient: 3e-3, law, drag: 2e-3 };
-            let spec = ChainSpec { grains: 3 * AHEAD + 5, damping, ..ChainSpec::default_small() };
+            let spec = ChainSpec { grains: STAGED_TEST_GRAINS, damping, ..ChainSpec::default_small() };
             let c = Chain::new(&spec).unwrap().constants::<f64>();
             let gen = c.general.as_ref().unwrap();
             let psi = displacements(&c, 1e-3);
@@ -1452,10 +1483,12 @@ mod tests {
                     |j, a| read[j] = a,
                 );
                 let bits = |x: &[f64]| x.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
-                for (staged, (spoiled, p)) in
-                    [(true, spoiling::<AHEAD>(&c, psi, v)), (false, spoiling::<0>(&c, psi, v))]
-                {
-                    assert_eq!(bits(&spoiled), bits(&read), "{law:?}, {n} grains, staged {staged}");
+                for (staged, (spoiled, p)) in [
+                    (AHEAD, spoiling::<AHEAD>(&c, psi, v)),
+                    (AHEAD_F64_FULL_WIDTH, spoiling::<AHEAD_F64_FULL_WIDTH>(&c, psi, v)),
+                    (0, spoiling::<0>(&c, psi, v)),
+                ] {
+                    assert_eq!(bits(&spoiled), bits(&read), "{law:?}, {n} grains, staged {staged} apart");
                     assert_eq!(p.dissipated.to_bits(), p_read.dissipated.to_bits());
                 }
             }
@@ -1489,8 +1522,12 @@ mod tests {
             signal: Signal::Gaussian { amplitude: 1e-3, center: 0.5, width: 0.2 },
         };
         let damping = crate::model::Damping { coefficient: 3e-3, law: DampingLaw::Hertz, drag: 2e-3 };
-        let spec =
-            ChainSpec { grains: 3 * AHEAD + 5, damping, drive: Some(drive), ..ChainSpec::default_small() };
+        let spec = ChainSpec {
+            grains: STAGED_TEST_GRAINS,
+            damping,
+            drive: Some(drive),
+            ..ChainSpec::default_small()
+        };
         let c = Chain::new(&spec).unwrap().constants::<f64>();
         let gen = c.general.as_ref().unwrap();
         let psi = displacements(&c, 1e-3);
