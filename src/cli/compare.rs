@@ -46,7 +46,7 @@ pub fn execute(a: &BenchConfig, quiet: bool, stop: &AtomicBool) -> Result<Ending
         }
         let gpu = gpu.as_ref().filter(|ctx| precision == Precision::F32 || ctx.supports_f64());
         let set = measure(a, precision, gpu, threads)?;
-        rows.extend(report(&set, threads));
+        rows.extend(report(set, threads));
     }
     append(&a.results, &machine, &card, &rows)?;
     crate::cli::summary(quiet, format_args!("appended {} rows to {}", rows.len(), a.results.display()));
@@ -192,62 +192,85 @@ fn measure_kernels(
 }
 
 /// Prints `set`'s table rows and its summary lines, and returns its rows with their
-/// ratios.
-fn report(set: &Set, threads: usize) -> Vec<Row> {
-    let ms = &set.measurements;
-    let cpu_rate = |forces: Forces, method: Method, n: usize| {
-        row(ms, &backend_name("cpu", forces), method, None, Some(&cpu_device(n))).map(|m| m.rate())
+/// ratios (the measurements moved into them).
+fn report(set: Set, threads: usize) -> Vec<Row> {
+    let ratios: Vec<(Option<f64>, Option<f64>)> = {
+        let ms = &set.measurements;
+        let cpu_all = [Method::Verlet, Method::Rk4].map(|method| {
+            row(ms, &backend_name("cpu", set.cpu_default), method, None, Some(&cpu_device(threads)))
+                .map(|m| m.rate())
+        });
+        ms.iter()
+            .map(|m| {
+                (
+                    (m.method == Method::Verlet).then(|| m.rate() / set.plain),
+                    cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r),
+                )
+            })
+            .collect()
     };
-    let cpu_all =
-        [cpu_rate(set.cpu_default, Method::Verlet, threads), cpu_rate(set.cpu_default, Method::Rk4, threads)];
-    let rows: Vec<Row> = ms
-        .iter()
-        .map(|m| Row {
-            measurement: m.clone(),
-            to_plain: (m.method == Method::Verlet).then(|| m.rate() / set.plain),
-            to_cpu: cpu_all[usize::from(m.method == Method::Rk4)].map(|r| m.rate() / r),
-        })
+    let summary = summary_lines(&set);
+    let rows: Vec<Row> = set
+        .measurements
+        .into_iter()
+        .zip(ratios)
+        .map(|(measurement, (to_plain, to_cpu))| Row { measurement, to_plain, to_cpu })
         .collect();
     for r in &rows {
         print_row(r, threads);
     }
-    let precision = set.precision;
-    if let Some(r) = cpu_rate(Forces::Exact, Method::Verlet, 1) {
-        println!(
-            "{precision}: native Verlet on one thread, exact forces, reaches {:.0}% of the one-core sqrt+division ceiling",
-            100.0 * r / set.ceiling
-        );
-    }
-    // Where the CPU measured both forms, which one runs take here; else they keep one.
-    match set.fma_ceiling.zip(cpu_rate(Forces::SmallStrain, Method::Verlet, 1)) {
-        Some((ceiling, r)) => {
-            println!(
-                "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
-                100.0 * r / ceiling
-            );
-            println!(
-                "{precision}: native CPU runs on this processor take the {} forces by default",
-                set.cpu_default.name()
-            );
-        }
-        None => println!(
-            "{precision}: native CPU runs keep the {} forms (measured faster there); small-strain rows are the GPU's",
-            set.cpu_default.name()
-        ),
-    }
-    for method in [Method::Verlet, Method::Rk4] {
-        println!("{precision}: {}", general_cost(ms, method));
-    }
-    let gpu_verlet = row(ms, &backend_name("gpu", Forces::Exact), Method::Verlet, Some(4096), None);
-    if let (Some(ceiling), Some(m)) = (set.gpu_ceiling, gpu_verlet) {
-        println!(
-            "{precision}: the exact-force Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
-            100.0 * m.device_rate_or_rate() / ceiling,
-            if m.device_rate().is_some() { "kernel time" } else { "wall time" }
-        );
+    for line in summary {
+        println!("{line}");
     }
     println!();
     rows
+}
+
+/// The summary lines below `set`'s table: the fractions of the ceilings reached, the
+/// forces CPU runs take, the general chain's cost and the kernel against the card's
+/// ceiling.
+fn summary_lines(set: &Set) -> Vec<String> {
+    let ms = &set.measurements;
+    let one_thread = |forces: Forces| {
+        row(ms, &backend_name("cpu", forces), Method::Verlet, None, Some(&cpu_device(1))).map(|m| m.rate())
+    };
+    let precision = set.precision;
+    let mut lines = Vec::new();
+    if let Some(r) = one_thread(Forces::Exact) {
+        lines.push(format!(
+            "{precision}: native Verlet on one thread, exact forces, reaches {:.0}% of the one-core sqrt+division ceiling",
+            100.0 * r / set.ceiling
+        ));
+    }
+    // Where the CPU measured both forms, which one runs take here; else they keep one.
+    match set.fma_ceiling.zip(one_thread(Forces::SmallStrain)) {
+        Some((ceiling, r)) => {
+            lines.push(format!(
+                "{precision}: native Verlet on one thread, small-strain forces, reaches {:.0}% of the one-core FMA ceiling",
+                100.0 * r / ceiling
+            ));
+            lines.push(format!(
+                "{precision}: native CPU runs on this processor take the {} forces by default",
+                set.cpu_default.name()
+            ));
+        }
+        None => lines.push(format!(
+            "{precision}: native CPU runs keep the {} forms (measured faster there); small-strain rows are the GPU's",
+            set.cpu_default.name()
+        )),
+    }
+    for method in [Method::Verlet, Method::Rk4] {
+        lines.push(format!("{precision}: {}", general_cost(ms, method)));
+    }
+    let gpu_verlet = row(ms, &backend_name("gpu", Forces::Exact), Method::Verlet, Some(4096), None);
+    if let (Some(ceiling), Some(m)) = (set.gpu_ceiling, gpu_verlet) {
+        lines.push(format!(
+            "{precision}: the exact-force Verlet kernel at 4096 x 2000 reaches {:.0}% of the card's sqrt+division ceiling ({})",
+            100.0 * m.device_rate_or_rate() / ceiling,
+            if m.device_rate().is_some() { "kernel time" } else { "wall time" }
+        ));
+    }
+    lines
 }
 
 /// One line of the table: the path (a CPU path with its threads), the rates and the
