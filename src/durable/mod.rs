@@ -338,7 +338,12 @@ fn differing(old: &toml::Value, now: &toml::Value, path: String, found: &mut Vec
 
 /// What kind of results `dir` holds ("run" or "scatter").
 pub fn kind_of(dir: &Path) -> Result<String> {
-    read_manifest(dir)?.map(|m| m.kind).ok_or_else(|| {
+    Ok(manifest_of(dir)?.kind)
+}
+
+/// The manifest of result folder `dir`, which must have one.
+fn manifest_of(dir: &Path) -> Result<Manifest> {
+    read_manifest(dir)?.ok_or_else(|| {
         Error::invalid("merge", format!("{} holds no manifest.json: not a result folder", dir.display()))
     })
 }
@@ -351,14 +356,24 @@ pub fn merge<R: DeserializeOwned>(
     config_file: &str,
     out: &Path,
 ) -> Result<(Manifest, BTreeMap<usize, R>)> {
+    let first = shared_manifest(dirs, kind)?;
+    let items = items_of(dirs)?;
+    refuse_missing(&first, &items)?;
+    fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
+    fs::copy(dirs[0].join(config_file), out.join(config_file))
+        .map_err(|e| Error::io(out.join(config_file), e))?;
+    Ok((first, items))
+}
+
+/// The manifest the shard folders `dirs` share: each holds `kind` results of one
+/// configuration and item count.
+fn shared_manifest(dirs: &[PathBuf], kind: &str) -> Result<Manifest> {
     if dirs.is_empty() {
         return Err(Error::invalid("merge", "name at least one shard folder"));
     }
     let mut manifests = Vec::new();
     for d in dirs {
-        let m = read_manifest(d)?.ok_or_else(|| {
-            Error::invalid("merge", format!("{} holds no manifest.json: not a result folder", d.display()))
-        })?;
+        let m = manifest_of(d)?;
         if m.kind != kind {
             return Err(Error::invalid(
                 "merge",
@@ -381,7 +396,12 @@ pub fn merge<R: DeserializeOwned>(
             ));
         }
     }
-    let mut by_index: BTreeMap<usize, (R, PathBuf)> = BTreeMap::new();
+    Ok(first)
+}
+
+/// Every item of the shards' logs by index; an index in two shards is refused.
+fn items_of<R: DeserializeOwned>(dirs: &[PathBuf]) -> Result<BTreeMap<usize, R>> {
+    let mut by_index: BTreeMap<usize, (R, &PathBuf)> = BTreeMap::new();
     let mut duplicated = Vec::new();
     for d in dirs {
         let (lines, _) = read_log::<R>(&d.join("results.jsonl"))?;
@@ -389,33 +409,36 @@ pub fn merge<R: DeserializeOwned>(
             if let Some((_, other)) = by_index.get(&line.index) {
                 duplicated.push(format!("item {} in {} and {}", line.index, other.display(), d.display()));
             } else {
-                by_index.insert(line.index, (line.item, d.clone()));
+                by_index.insert(line.index, (line.item, d));
             }
         }
     }
     if !duplicated.is_empty() {
         return Err(Error::invalid("merge", format!("duplicated points: {}", duplicated.join("; "))));
     }
-    let missing: Vec<usize> = (0..first.total_items).filter(|i| !by_index.contains_key(i)).collect();
-    if !missing.is_empty() {
-        let count = first.shard.count;
-        let shards: std::collections::BTreeSet<String> =
-            missing.iter().map(|&i| format!("{}/{count}", i % count)).collect();
-        return Err(Error::invalid(
-            "merge",
-            format!(
-                "{} of {} points are missing (first: {:?}); shards without them: {}",
-                missing.len(),
-                first.total_items,
-                &missing[..missing.len().min(8)],
-                shards.into_iter().collect::<Vec<_>>().join(", ")
-            ),
-        ));
+    Ok(by_index.into_iter().map(|(i, (r, _))| (i, r)).collect())
+}
+
+/// Refuses `items` that lack any of the job's items, naming the shards that should
+/// have held them.
+fn refuse_missing<R>(manifest: &Manifest, items: &BTreeMap<usize, R>) -> Result<()> {
+    let missing: Vec<usize> = (0..manifest.total_items).filter(|i| !items.contains_key(i)).collect();
+    if missing.is_empty() {
+        return Ok(());
     }
-    fs::create_dir_all(out).map_err(|e| Error::io(out, e))?;
-    fs::copy(dirs[0].join(config_file), out.join(config_file))
-        .map_err(|e| Error::io(out.join(config_file), e))?;
-    Ok((first, by_index.into_iter().map(|(i, (r, _))| (i, r)).collect()))
+    let count = manifest.shard.count;
+    let shards: std::collections::BTreeSet<String> =
+        missing.iter().map(|&i| format!("{}/{count}", i % count)).collect();
+    Err(Error::invalid(
+        "merge",
+        format!(
+            "{} of {} points are missing (first: {:?}); shards without them: {}",
+            missing.len(),
+            manifest.total_items,
+            &missing[..missing.len().min(8)],
+            shards.into_iter().collect::<Vec<_>>().join(", ")
+        ),
+    ))
 }
 
 /// What a durable job is: its kind, its resolved configuration (written as
