@@ -729,6 +729,23 @@ impl Search<'_> {
     }
 
     /// The best candidate with its profile-likelihood intervals, and the detection.
+    /// The depths whose profile likelihood (each depth's best chi2, any mass, blocks of
+    /// `count`) lies within [`INTERVAL_DELTA`] of the `best` chi2, rescaled by `scale`:
+    /// their least and greatest, or none.
+    fn depth_interval(&self, count: usize, best: f64, scale: f64) -> Option<[usize; 2]> {
+        let mut profile: BTreeMap<usize, f64> = BTreeMap::new();
+        for (&(d, c, _), (x, _)) in &self.tried {
+            if c == count {
+                let e = profile.entry(d).or_insert(f64::INFINITY);
+                *e = e.min(*x);
+            }
+        }
+        let mut inside =
+            profile.iter().filter(|(_, &x)| (x - best) * scale <= INTERVAL_DELTA).map(|(&d, _)| d);
+        let first = inside.next()?;
+        Some([first, inside.next_back().unwrap_or(first)])
+    }
+
     fn summarise(
         self,
         grid: &[f64],
@@ -741,17 +758,7 @@ impl Search<'_> {
         // intervals and the detection use it, so that a noise level the quiet part
         // under- or overestimates does not narrow or widen them.
         let scale = samples / best.max(f64::MIN_POSITIVE);
-        // Profile likelihood in depth: the best chi2 of each depth (any mass, same count).
-        let mut profile: BTreeMap<usize, f64> = BTreeMap::new();
-        for (&(d, c, _), (x, _)) in &self.tried {
-            if c == bc {
-                let e = profile.entry(d).or_insert(f64::INFINITY);
-                *e = e.min(*x);
-            }
-        }
-        let inside: Vec<usize> =
-            profile.iter().filter(|(_, &x)| (x - best) * scale <= INTERVAL_DELTA).map(|(&d, _)| d).collect();
-        let depth_interval = [*inside.iter().min().unwrap_or(&bd), *inside.iter().max().unwrap_or(&bd)];
+        let depth_interval = self.depth_interval(bc, best, scale).unwrap_or([bd, bd]);
         // Profile in mass over the last grid, the depths next to the best free.
         let points = mass_profile(&self.tried, bc, depths, grid);
         let (mass, mass_interval) = match parabola_interval(&points, best, INTERVAL_DELTA / scale) {
