@@ -185,11 +185,6 @@ fn write(
         Series::new("best fit", t.iter().copied().zip(found.best_fit.iter().copied()).collect(), Mark::Line);
     let residual: Vec<(f64, f64)> =
         t.iter().zip(c.record.v.iter().zip(&found.best_fit)).map(|(&t, (v, m))| (t, v - m)).collect();
-    let mut profile: std::collections::BTreeMap<usize, f64> = Default::default();
-    for cand in found.candidates.iter().filter(|x| x.count == found.count) {
-        let e = profile.entry(cand.depth).or_insert(f64::INFINITY);
-        *e = e.min(cand.misfit);
-    }
     let title = format!(
         "{}: depth {}, mass {:.3}, {} grains",
         if found.detected { "detected" } else { "not detected" },
@@ -204,7 +199,7 @@ fn write(
     )
     .with(Series::new(
         "candidates",
-        profile.into_iter().map(|(d, x)| (d as f64, x)).collect(),
+        found.depth_profile().into_iter().map(|(d, x)| (d as f64, x)).collect(),
         Mark::Points,
     ));
     misfit.log_y = true;

@@ -234,7 +234,25 @@ pub struct Located {
     pub clean_fit: Vec<f64>,
 }
 
+/// The least of the values given for each depth: a profile likelihood in depth from
+/// candidates' misfits (the other parameters free).
+fn least_by_depth(values: impl Iterator<Item = (usize, f64)>) -> BTreeMap<usize, f64> {
+    let mut profile = BTreeMap::new();
+    for (depth, x) in values {
+        let e = profile.entry(depth).or_insert(f64::INFINITY);
+        *e = e.min(x);
+    }
+    profile
+}
+
 impl Located {
+    /// The misfit against depth: at each depth tried, the least misfit of its candidates
+    /// with the best candidate's count (any mass), by depth.
+    pub fn depth_profile(&self) -> Vec<(usize, f64)> {
+        let of_count = self.candidates.iter().filter(|c| c.count == self.count);
+        least_by_depth(of_count.map(|c| (c.depth, c.misfit))).into_iter().collect()
+    }
+
     /// What to tell the user when the best model misses the record by more than its
     /// noise ([`MISFIT_WARNING`]): the intervals, which take the misfit as noise, are then
     /// narrower than the record supports.
@@ -733,13 +751,8 @@ impl Search<'_> {
     /// `count`) lies within [`INTERVAL_DELTA`] of the `best` chi2, rescaled by `scale`:
     /// their least and greatest, or none.
     fn depth_interval(&self, count: usize, best: f64, scale: f64) -> Option<[usize; 2]> {
-        let mut profile: BTreeMap<usize, f64> = BTreeMap::new();
-        for (&(d, c, _), (x, _)) in &self.tried {
-            if c == count {
-                let e = profile.entry(d).or_insert(f64::INFINITY);
-                *e = e.min(*x);
-            }
-        }
+        let profile =
+            least_by_depth(self.tried.iter().filter(|(k, _)| k.1 == count).map(|(k, (x, _))| (k.0, *x)));
         let mut inside =
             profile.iter().filter(|(_, &x)| (x - best) * scale <= INTERVAL_DELTA).map(|(&d, _)| d);
         let first = inside.next()?;
