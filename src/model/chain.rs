@@ -1382,43 +1382,39 @@ mod tests {
     #[test]
     fn staged_exact_pass_equals_the_single_loop_bit_for_bit() {
         use crate::model::forces::{General, HalfInteger, Hertz};
+        fn spoil(j: usize) -> f64 {
+            -1e3 * j as f64
+        }
+        // The staged pass itself: `for_each_acceleration` takes it from STAGED_FROM grains
+        // only.
+        fn staged<L: Law<f64>, const A: usize>(c: &ChainConstants<f64>, law: L, x: &[f64]) -> Vec<f64> {
+            let n = x.len();
+            let (mut x, mut out) = (x.to_vec(), vec![f64::NAN; n]);
+            let mut scratch = ForceScratch::default();
+            scratch.fit(c);
+            let ForceScratch { forces, roots, .. } = &mut scratch;
+            c.for_each_acceleration_staged::<L, A>(
+                &mut x,
+                law,
+                &mut roots[..n],
+                &mut forces[..n + 1],
+                |j, a, x_j| {
+                    out[j] = a;
+                    *x_j = spoil(j);
+                },
+            );
+            out
+        }
         fn both<L: Law<f64>>(c: &ChainConstants<f64>, law: L, x: &[f64]) {
             let n = x.len();
-            let (mut plain, mut staged) = (vec![f64::NAN; n], vec![f64::NAN; n]);
-            let (mut x1, mut x2) = (x.to_vec(), x.to_vec());
-            let spoil = |j: usize| -1e3 * j as f64;
+            let (mut plain, mut x1) = (vec![f64::NAN; n], x.to_vec());
             c.for_each_acceleration_exact(&mut x1, law, |j, a, x_j| {
                 plain[j] = a;
                 *x_j = spoil(j);
             });
-            // The staged pass itself: `for_each_acceleration` takes it from STAGED_FROM
-            // grains only.
-            let mut scratch = ForceScratch::default();
-            scratch.fit(c);
-            let ForceScratch { forces, roots, .. } = &mut scratch;
             let bits = |v: &[f64]| v.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
-            c.for_each_acceleration_staged::<L, AHEAD>(
-                &mut x2,
-                law,
-                &mut roots[..n],
-                &mut forces[..n + 1],
-                |j, a, x_j| {
-                    staged[j] = a;
-                    *x_j = spoil(j);
-                },
-            );
-            assert_eq!(bits(&staged), bits(&plain), "{n} grains, {AHEAD} apart");
-            let (mut x3, mut far) = (x.to_vec(), vec![f64::NAN; n]);
-            c.for_each_acceleration_staged::<L, AHEAD_F64_FULL_WIDTH>(
-                &mut x3,
-                law,
-                &mut roots[..n],
-                &mut forces[..n + 1],
-                |j, a, x_j| {
-                    far[j] = a;
-                    *x_j = spoil(j);
-                },
-            );
+            assert_eq!(bits(&staged::<L, AHEAD>(c, law, x)), bits(&plain), "{n} grains, {AHEAD} apart");
+            let far = staged::<L, AHEAD_F64_FULL_WIDTH>(c, law, x);
             assert_eq!(bits(&far), bits(&plain), "{n} grains, {AHEAD_F64_FULL_WIDTH} apart");
             assert!(plain.iter().all(|a| a.is_finite()));
         }
