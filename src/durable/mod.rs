@@ -231,10 +231,6 @@ impl Folder {
     }
 }
 
-/// Where the configuration a folder holds (`old_file`) and the one now asked for differ,
-/// as ": it differs in plan.integration.forces (\"small-strain\", now \"auto\"), ...", so
-/// that the refusal names what to change to continue it; empty where the file is missing
-/// or unreadable (the refusal stands on the hashes alone).
 /// Refuses to open `dir`, holding the results of `old`, for `manifest`: without
 /// `resume`, results of the same configuration not yet `complete` (they would be
 /// overwritten) or of another; with it, those of another configuration or shard. The
@@ -290,6 +286,10 @@ fn refuse_foreign(
     Ok(())
 }
 
+/// Where the configuration a folder holds (`old_file`) and the one now asked for differ,
+/// as ": it differs in plan.integration.forces (\"small-strain\", now \"auto\"), ...", so
+/// that the refusal names what to change to continue it; empty where the file is missing
+/// or unreadable (the refusal stands on the hashes alone).
 fn differences(old_file: &Path, now: &str) -> String {
     let parse = |text: &str| text.parse::<toml::Table>().ok();
     let Some((old, now)) = fs::read_to_string(old_file).ok().and_then(|t| parse(&t)).zip(parse(now)) else {

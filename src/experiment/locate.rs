@@ -746,7 +746,6 @@ impl Search<'_> {
         Ok((grid, depths))
     }
 
-    /// The best candidate with its profile-likelihood intervals, and the detection.
     /// The depths whose profile likelihood (each depth's best chi2, any mass, blocks of
     /// `count`) lies within [`INTERVAL_DELTA`] of the `best` chi2, rescaled by `scale`:
     /// their least and greatest, or none.
@@ -759,6 +758,7 @@ impl Search<'_> {
         Some([first, inside.next_back().unwrap_or(first)])
     }
 
+    /// The best candidate with its profile-likelihood intervals, and the detection.
     fn summarise(
         self,
         grid: &[f64],
