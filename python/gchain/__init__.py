@@ -35,8 +35,6 @@ __all__ = ["run", "scatter", "fit", "locate", "info", "bench", "Result", "Table"
 
 Axis = Union[float, int, Sequence[float], npt.NDArray[Any]]
 
-_SCATTER_COLUMNS, _FIT_COLUMNS = _gchain.table_columns()
-
 
 def _values(name: str, value: Axis) -> npt.NDArray[Any]:
     if isinstance(value, (str, bytes)) or value is None:
@@ -438,7 +436,7 @@ def scatter(
         **_one_chain(locals()),
     }
     native = _gchain.scatter(kw)
-    return Table(native.columns(_SCATTER_COLUMNS), native)
+    return Table(native.columns(), native)
 
 
 def fit(table: Union[Table, str, "os.PathLike[str]"], min_depth: int = 0) -> Table:
@@ -451,7 +449,7 @@ def fit(table: Union[Table, str, "os.PathLike[str]"], min_depth: int = 0) -> Tab
         native = table._native
     else:
         native = _gchain.read_table(os.fspath(table))
-    return Table(native.fit(_wholes("min_depth", min_depth)[0], _FIT_COLUMNS))
+    return Table(native.fit(_wholes("min_depth", min_depth)[0]))
 
 
 @dataclass

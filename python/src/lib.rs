@@ -315,9 +315,7 @@ fn results_dict(py: Python<'_>, mut r: Results) -> PyResult<Bound<'_, PyDict>> {
     d.set_item("energy", columns_dict(py, gchain::io::run::energy_table(&r, &every, true))?)?;
     d.set_item("snapshots", columns_dict(py, gchain::io::run::snapshot_table(&r, &every))?)?;
 
-    let names = names_of::<gchain::simulate::verify::Verification>();
-    let names: Vec<&str> = names.iter().map(String::as_str).collect();
-    d.set_item("verification", columns(py, &r.verification, &names)?)?;
+    d.set_item("verification", columns(py, &r.verification)?)?;
     d.set_item("info", info)?;
     d.set_item("notes", PyList::new(py, &r.notes)?)?;
     Ok(d)
@@ -342,16 +340,13 @@ struct NativeTable {
 /// numpy arrays (floats with NaN for an unmeasured value, whole numbers as int64, flags
 /// as bool) and lists of str; a column's kind is that of its cells, or of the default
 /// row's where the table has none, so that an empty table's arrays have their types.
-fn columns<'py, R: serde::Serialize + Default>(
-    py: Python<'py>,
-    rows: &[R],
-    names: &[&str],
-) -> PyResult<Bound<'py, PyDict>> {
+fn columns<'py, R: serde::Serialize + Default>(py: Python<'py>, rows: &[R]) -> PyResult<Bound<'py, PyDict>> {
     let values: Vec<serde_json::Value> =
         rows.iter().map(|r| serde_json::to_value(r).expect("rows serialise")).collect();
     let prototype = serde_json::to_value(R::default()).expect("rows serialise");
     let d = PyDict::new(py);
-    for &name in names {
+    for name in names_of::<R>() {
+        let name = name.as_str();
         let cells: Vec<&serde_json::Value> = values.iter().map(|v| &v[name]).collect();
         let kind = |is: fn(&serde_json::Value) -> bool| {
             if cells.is_empty() {
@@ -382,21 +377,14 @@ fn names_of<R: serde::Serialize + Default>() -> Vec<String> {
 #[pymethods]
 impl NativeTable {
     /// scatter.csv's columns.
-    fn columns<'py>(&self, py: Python<'py>, names: Vec<String>) -> PyResult<Bound<'py, PyDict>> {
-        let names: Vec<&str> = names.iter().map(String::as_str).collect();
-        columns(py, &self.table.rows, &names)
+    fn columns<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        columns(py, &self.table.rows)
     }
 
     /// fit.csv's columns for rows with `min_depth <= d_imp`.
-    fn fit<'py>(
-        &self,
-        py: Python<'py>,
-        min_depth: usize,
-        names: Vec<String>,
-    ) -> PyResult<Bound<'py, PyDict>> {
+    fn fit<'py>(&self, py: Python<'py>, min_depth: usize) -> PyResult<Bound<'py, PyDict>> {
         let fits: Fits = fit(&self.table, min_depth);
-        let names: Vec<&str> = names.iter().map(String::as_str).collect();
-        columns(py, &fits.rows, &names)
+        columns(py, &fits.rows)
     }
 
     /// The probe series behind row `point`: times, with impurities, and the twin's (or None).
@@ -547,12 +535,6 @@ fn read_table(path: std::path::PathBuf) -> PyResult<NativeTable> {
     Ok(NativeTable { table: read_scatter(&path).map_err(py_err)? })
 }
 
-/// The column names of scatter.csv and fit.csv.
-#[pyfunction]
-fn table_columns() -> (Vec<String>, Vec<String>) {
-    (names_of::<gchain::experiment::scatter::ScatterRow>(), names_of::<gchain::experiment::fit::FitRow>())
-}
-
 /// `gchain.info`: the adapters wgpu sees.
 #[pyfunction]
 fn info(py: Python<'_>) -> PyResult<String> {
@@ -605,7 +587,6 @@ fn _gchain(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scatter, m)?)?;
     m.add_function(wrap_pyfunction!(read_table, m)?)?;
     m.add_function(wrap_pyfunction!(locate, m)?)?;
-    m.add_function(wrap_pyfunction!(table_columns, m)?)?;
     m.add_function(wrap_pyfunction!(info, m)?)?;
     m.add_function(wrap_pyfunction!(bench_rows, m)?)?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
