@@ -433,3 +433,54 @@ fn passes_over_the_moving_grains_equal_whole_chain_steps_bit_for_bit() {
         check::<f64>(&spec, what);
     }
 }
+
+#[test]
+fn leaving_the_dissipated_work_out_steps_the_same_states_bit_for_bit() {
+    // A run that records no energy steps without the dampers' and drag's power
+    // (`without_dissipated_work`, chosen by the CPU driver): the power is read by nothing
+    // else, so displacements, velocities and the drive's work must come out bit for bit
+    // as with it, and the dissipated work untouched. Both damping laws, a damped driven top
+    // wall (its damper's power is the first grain's), precompression, drag, both schemes,
+    // both precisions, in calls of a few steps as runs make them.
+    use gchain::model::general::{Drive, DriveKind, End, Signal};
+    fn check<T: Real>(spec: &ChainSpec, what: &str) {
+        let chain = common::chain(spec);
+        let c = chain.constants::<T>();
+        let (psi, v) = chain.initial_state::<T>();
+        let start = State::new(psi, v);
+        let same = |mut with: Box<dyn FixedStep<T>>, mut without: Box<dyn FixedStep<T>>, scheme: &str| {
+            let (mut a, mut b) = (start.clone(), start.clone());
+            for _ in 0..40 {
+                with.advance(&c, &mut a, 9);
+                without.advance(&c, &mut b, 9);
+            }
+            let what = format!("{scheme} {} {what}", T::PRECISION);
+            assert!(a.dissipated > 0.0, "{what}: the dampers took no work");
+            assert_eq!(b.dissipated, 0.0, "{what}: work left out");
+            assert_eq!((&a.psi, &a.v, a.work), (&b.psi, &b.v, b.work), "{what}");
+        };
+        same(
+            Box::new(Verlet::new(&c, &start, 1e-3)),
+            Box::new(Verlet::new(&c, &start, 1e-3).without_dissipated_work()),
+            "Verlet",
+        );
+        same(Box::new(Rk4::new(&c, 2e-3)), Box::new(Rk4::new(&c, 2e-3).without_dissipated_work()), "RK4");
+    }
+    let general = |law| ChainSpec {
+        grains: 300,
+        impulse: 1.0,
+        impurities: gchain::model::Impurities { depth: 100, ..Default::default() },
+        precompression: 0.5,
+        damping: Damping { coefficient: 1e-2, law, drag: 1e-2 },
+        drive: Some(Drive {
+            end: End::Top,
+            kind: DriveKind::Displacement,
+            signal: Signal::Gaussian { amplitude: 1e-3, center: 0.1, width: 0.05 },
+        }),
+        ..ChainSpec::default()
+    };
+    for (law, what) in [(DampingLaw::Hertz, "hertz-damped"), (DampingLaw::Linear, "linearly damped")] {
+        check::<f32>(&general(law), what);
+        check::<f64>(&general(law), what);
+    }
+}

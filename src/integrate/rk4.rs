@@ -4,7 +4,7 @@
 //! them).
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, Stage, Values, AHEAD, TALLY_PASSES};
+use crate::model::chain::{cells, Stage, Values, AHEAD, TALLY_PASSES, UNTALLIED};
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Real, Stream};
@@ -17,6 +17,9 @@ pub struct Rk4<T> {
     a: [Stream<T>; 3],
     /// The general path's passes' arrays.
     scratch: ForceScratch<T>,
+    /// Whether the general path sums the dampers' and drag's work into
+    /// [`State::dissipated`] ([`Rk4::without_dissipated_work`]).
+    tallies: bool,
     stats: Stats,
 }
 
@@ -31,8 +34,18 @@ impl<T: Real> Rk4<T> {
             stage_psi: z(),
             a: [z(), z(), z()],
             scratch: ForceScratch::default(),
+            tallies: true,
             stats: Stats::default(),
         }
+    }
+
+    /// The same scheme for a run that records no energy: the general path leaves the
+    /// dampers' and drag's power out of its passes and [`State::dissipated`] stays as it
+    /// was; the states it steps are the same bit for bit. The drive's work is still
+    /// summed.
+    pub fn without_dissipated_work(mut self) -> Rk4<T> {
+        self.tallies = false;
+        self
     }
 
     /// One step. With `k_i = (x_i, a_i)` the stage slopes,
@@ -75,9 +88,16 @@ impl<T: Real> Rk4<T> {
         }
     }
 
-    /// `steps` steps of [`Rk4::rk4_general_step`], its passes staged `A` apart.
+    /// `steps` steps of [`Rk4::rk4_general_step`], its passes staged `A` apart, tallying
+    /// the dampers' power with the stages' weights (`W1`, `W2` = 1, 2) or not at all
+    /// ([`UNTALLIED`]).
     #[inline(always)]
-    fn run_general<const A: usize>(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+    fn run_general<const A: usize, const W1: u32, const W2: u32>(
+        &mut self,
+        chain: &ChainConstants<T>,
+        state: &mut State<T>,
+        steps: u64,
+    ) {
         let n = chain.grains();
         let mut r = rest::resting_from(chain, &[&state.psi, &state.v]);
         let reach = rest::RK4_GENERAL_REACH;
@@ -85,10 +105,10 @@ impl<T: Real> Rk4<T> {
             for s in 0..steps {
                 let t = (self.stats.steps + s) as f64 * self.dt.f64();
                 let moving = rest::moving(r, reach, n);
-                self.rk4_general_step::<_, A>(chain, moving, state, t, law);
+                self.rk4_general_step::<_, A, W1, W2>(chain, moving, state, t, law);
                 r = rest::advanced(r, reach, n, &state.psi, &state.v);
                 // Four passes a step, their power tallied with the weights of the stages.
-                if (s + 1) % (TALLY_PASSES / 4) == 0 || s + 1 == steps {
+                if W1 != UNTALLIED && ((s + 1) % (TALLY_PASSES / 4) == 0 || s + 1 == steps) {
                     state.dissipated += self.sixth_dt.f64() * self.scratch.take_tally();
                 }
             }
@@ -112,7 +132,7 @@ impl<T: Real> Rk4<T> {
     /// chain on Zen 1"), where dev-epyc had measured it 0.97x before the staged ends were
     /// vectorised.
     #[inline(always)]
-    fn rk4_general_step<L: Law<T>, const A: usize>(
+    fn rk4_general_step<L: Law<T>, const A: usize, const W1: u32, const W2: u32>(
         &mut self,
         chain: &ChainConstants<T>,
         moving: usize,
@@ -129,7 +149,7 @@ impl<T: Real> Rk4<T> {
         let sp = &mut self.stage_psi[..n];
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let drive1 = chain.general_pass_into::<_, A, _, _, 1>(
+        let drive1 = chain.general_pass_into::<_, A, _, _, W1>(
             general,
             (psi, v),
             t,
@@ -141,7 +161,7 @@ impl<T: Real> Rk4<T> {
         let sp = cells(sp);
         let drive2 = {
             let (psi2, x2) = (Stage { base: psi, slope: v, c: h2 }, Stage { base: v, slope: &*a1, c: h2 });
-            chain.general_pass_into::<_, A, _, _, 2>(
+            chain.general_pass_into::<_, A, _, _, W2>(
                 general,
                 (psi2, x2),
                 t + h2.f64(),
@@ -160,7 +180,7 @@ impl<T: Real> Rk4<T> {
         };
         let drive3 = {
             let x3 = Stage { base: v, slope: &*a2, c: h2 };
-            chain.general_pass_into::<_, A, _, _, 2>(
+            chain.general_pass_into::<_, A, _, _, W2>(
                 general,
                 (sp, x3),
                 t + h2.f64(),
@@ -178,7 +198,7 @@ impl<T: Real> Rk4<T> {
         let sp = &self.stage_psi[..n];
         let (psi, v) = (&mut state.psi[..n], cells(&mut state.v[..n]));
         let x4 = Stage { base: v, slope: &*a3, c: h };
-        let drive4 = chain.general_pass_into::<_, A, _, _, 1>(
+        let drive4 = chain.general_pass_into::<_, A, _, _, W1>(
             general,
             (sp, x4),
             t + h.f64(),
@@ -275,10 +295,24 @@ impl<T: Real> FixedStep<T> for Rk4<T> {
             // dev-zen5 (AVX-512) the unstaged passes ran 1.04-1.47x faster from 64 grains on,
             // where on dev-epyc (AVX2) they lost 8-14% (BENCHMARKS.md, "RK4's general passes
             // by the vectors' width").
-            if wide && crate::integrate::has_512_bit_vectors() {
-                crate::integrate::simd::dispatch!(true, self.run_general::<0>(chain, state, steps));
-            } else {
-                crate::integrate::simd::dispatch!(false, self.run_general::<AHEAD>(chain, state, steps));
+            match (wide && crate::integrate::has_512_bit_vectors(), self.tallies) {
+                (true, true) => {
+                    crate::integrate::simd::dispatch!(true, self.run_general::<0, 1, 2>(chain, state, steps))
+                }
+                (true, false) => crate::integrate::simd::dispatch!(
+                    true,
+                    self.run_general::<0, UNTALLIED, UNTALLIED>(chain, state, steps)
+                ),
+                (false, true) => {
+                    crate::integrate::simd::dispatch!(
+                        false,
+                        self.run_general::<AHEAD, 1, 2>(chain, state, steps)
+                    )
+                }
+                (false, false) => crate::integrate::simd::dispatch!(
+                    false,
+                    self.run_general::<AHEAD, UNTALLIED, UNTALLIED>(chain, state, steps)
+                ),
             }
         } else {
             crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps));

@@ -1,7 +1,7 @@
 //! Fixed-step velocity Verlet (kick-drift-kick). CPU twin of the `verlet` kernel.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, Power, AHEAD, AHEAD_F64_FULL_WIDTH, TALLY_PASSES};
+use crate::model::chain::{cells, Power, AHEAD, AHEAD_F64_FULL_WIDTH, TALLY_PASSES, UNTALLIED};
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Precision, Real, Stream};
 
@@ -26,6 +26,9 @@ pub struct Verlet<T> {
     /// The general path's predicted velocities `v + dt a`; empty until a general chain is
     /// advanced.
     pred: Stream<T>,
+    /// Whether the general path sums the dampers' and drag's work into
+    /// [`State::dissipated`] ([`Verlet::without_dissipated_work`]).
+    tallies: bool,
     stats: Stats,
 }
 
@@ -42,8 +45,18 @@ impl<T: Real> Verlet<T> {
             power,
             scratch,
             pred: Stream::default(),
+            tallies: true,
             stats: Stats { force_evaluations: 1, ..Stats::default() },
         }
+    }
+
+    /// The same scheme for a run that records no energy: the general path leaves the
+    /// dampers' and drag's power out of its passes and [`State::dissipated`] stays as it
+    /// was; the states it steps are the same bit for bit. The drive's work is still
+    /// summed.
+    pub fn without_dissipated_work(mut self) -> Verlet<T> {
+        self.tallies = false;
+        self
     }
 
     /// The general path, for chains whose forces depend on velocity or time, fused like
@@ -54,9 +67,16 @@ impl<T: Real> Verlet<T> {
     /// step's overwrite them in place (the arithmetic is that of separate steps, which the
     /// GPU twin checks). Each pass takes the moving grains and the first resting one
     /// ([`rest`]).
-    /// Its passes are staged `A` contacts apart ([`FixedStep::advance`] chooses).
+    /// Its passes are staged `A` contacts apart ([`FixedStep::advance`] chooses), and
+    /// take the dampers' power with weights `W` (passes within the steps) and `W_CLOSE`
+    /// (the closing one), 1 and 0, or neither ([`UNTALLIED`]).
     #[inline(always)]
-    fn run_general<const A: usize>(&mut self, chain: &ChainConstants<T>, state: &mut State<T>, steps: u64) {
+    fn run_general<const A: usize, const W: u32, const W_CLOSE: u32>(
+        &mut self,
+        chain: &ChainConstants<T>,
+        state: &mut State<T>,
+        steps: u64,
+    ) {
         let Some(general) = chain.general.as_ref() else { return };
         if steps == 0 {
             return;
@@ -81,7 +101,10 @@ impl<T: Real> Verlet<T> {
         // P_steps): the passes between the first and last evaluations tally their power
         // per grain, summed every TALLY_PASSES passes and after the last of them.
         let h64 = h.f64();
-        state.dissipated += h64 * self.power.dissipated;
+        let tallied = W != UNTALLIED;
+        if tallied {
+            state.dissipated += h64 * self.power.dissipated;
+        }
         crate::model::forces::with_law!(chain, law => {
             for s in 1..=steps {
                 let t = (t0 + s) as f64 * dt.f64();
@@ -89,7 +112,7 @@ impl<T: Real> Verlet<T> {
                 let (psi, pred) = (cells(&mut state.psi[..moving]), cells(&mut self.pred[..moving]));
                 let v = &mut state.v[..moving];
                 if s < steps {
-                    let drive = chain.general_pass_into::<_, A, _, _, 1>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let drive = chain.general_pass_into::<_, A, _, _, W>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         let kick = half_kick(h, a);
                         let (v_half, psi_j, pred_j) = drift_and_predict(v[j] + kick, psi[j].get(), kick, dt);
                         v[j] = v_half;
@@ -97,14 +120,14 @@ impl<T: Real> Verlet<T> {
                         pred[j].set(pred_j);
                     });
                     r = rest::advanced(r, rest::VERLET_REACH, n, &state.psi, &state.v);
-                    if s % TALLY_PASSES == 0 || s + 1 == steps {
+                    if tallied && (s % TALLY_PASSES == 0 || s + 1 == steps) {
                         state.dissipated += 2.0 * h64 * self.scratch.take_tally();
                     }
                     state.work += h64 * (self.power.drive + drive);
                     self.power.drive = drive;
                 } else {
                     let acc = &mut self.acc[..moving];
-                    let power = chain.for_each_general_acceleration::<_, A, _, _>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration::<_, A, _, _, W_CLOSE>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
                         acc[j] = a;
                         v[j] += half_kick(h, a);
                     });
@@ -208,23 +231,35 @@ impl<T: Real> FixedStep<T> for Verlet<T> {
         // Each choice in a function of its own (each `dispatch!` is one): with the far
         // stages beside the others in `run`, the f64 single loop (short chains) ran 3-6%
         // slower on dev-zen5, the same instructions laid out otherwise.
-        match (chain.general.is_some(), stages_far_ahead::<T>()) {
-            (true, true) => {
+        match (chain.general.is_some(), stages_far_ahead::<T>(), self.tallies) {
+            (true, true, true) => {
                 crate::integrate::simd::dispatch!(
                     wide,
-                    self.run_general::<AHEAD_F64_FULL_WIDTH>(chain, state, steps)
+                    self.run_general::<AHEAD_F64_FULL_WIDTH, 1, 0>(chain, state, steps)
                 )
             }
-            (true, false) => {
-                crate::integrate::simd::dispatch!(wide, self.run_general::<AHEAD>(chain, state, steps))
+            (true, true, false) => {
+                crate::integrate::simd::dispatch!(
+                    wide,
+                    self.run_general::<AHEAD_F64_FULL_WIDTH, UNTALLIED, UNTALLIED>(chain, state, steps)
+                )
             }
-            (false, true) => {
+            (true, false, true) => {
+                crate::integrate::simd::dispatch!(wide, self.run_general::<AHEAD, 1, 0>(chain, state, steps))
+            }
+            (true, false, false) => {
+                crate::integrate::simd::dispatch!(
+                    wide,
+                    self.run_general::<AHEAD, UNTALLIED, UNTALLIED>(chain, state, steps)
+                )
+            }
+            (false, true, _) => {
                 crate::integrate::simd::dispatch!(
                     wide,
                     self.run_with::<AHEAD_F64_FULL_WIDTH>(chain, state, steps)
                 )
             }
-            (false, false) => crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps)),
+            (false, false, _) => crate::integrate::simd::dispatch!(wide, self.run(chain, state, steps)),
         }
         self.stats.steps += steps;
         self.stats.force_evaluations += steps;

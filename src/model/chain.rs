@@ -299,6 +299,12 @@ impl<T: Real> ForceScratch<T> {
 /// tally adds few terms, each rounding at most 2^-24 of the tally.
 pub const TALLY_PASSES: u64 = 32;
 
+/// The weight of a general pass ([`ChainConstants::general_pass_into`]) that tallies no
+/// power, for runs whose dissipated work nothing reads (no energy recorded): the dampers'
+/// and drag's power, the tally's load and store, took 11-14% of the damped passes' time
+/// on dev-zen5 (BENCHMARKS.md, "The dissipated work where nothing reads it").
+pub const UNTALLIED: u32 = u32::MAX;
+
 /// How many contacts ahead of the grain it updates the general pass divides (and twice
 /// as many, takes the root): the square root and division, tens of cycles each, are then
 /// done by the time their force is needed, instead of holding up the grains' updates
@@ -760,7 +766,7 @@ impl<T: Real> ChainConstants<T> {
                 let n = self.grains();
                 let (psi, v, acc) = (&psi[..n], &v[..n], &mut acc[..n]);
                 crate::model::forces::with_law!(self, law => {
-                    self.for_each_general_acceleration::<_, AHEAD, _, _>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
+                    self.for_each_general_acceleration::<_, AHEAD, _, _, 0>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
                 })
             }
         }
@@ -773,13 +779,20 @@ impl<T: Real> ChainConstants<T> {
     /// in `x`, which `then` may overwrite when they are cells ([`Values`]). The loops have
     /// no branches (selects only) so that LLVM vectorises them; the power taken at each
     /// grain goes to `scratch.power` and is summed after, since a running sum would
-    /// serialise the loop. The pass is compiled once per damping
+    /// serialise the loop (`W = 0`), or is not taken ([`UNTALLIED`], the dissipated power
+    /// then reported 0). The pass is compiled once per damping
     /// law, so callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per
     /// grain.
     /// Like [`ChainConstants::for_each_acceleration`], `x` may be the first grains only,
     /// the chain below them at rest.
     #[inline(always)]
-    pub fn for_each_general_acceleration<L: Law<T>, const A: usize, P: Values<T>, V: Values<T>>(
+    pub fn for_each_general_acceleration<
+        L: Law<T>,
+        const A: usize,
+        P: Values<T>,
+        V: Values<T>,
+        const W: u32,
+    >(
         &self,
         gen: &GeneralConstants<T>,
         x: (P, V),
@@ -789,7 +802,10 @@ impl<T: Real> ChainConstants<T> {
         then: impl FnMut(usize, T),
     ) -> Power {
         let n = x.0.count();
-        let drive = self.general_pass_into::<L, A, P, V, 0>(gen, x, t, scratch, law, then);
+        let drive = self.general_pass_into::<L, A, P, V, W>(gen, x, t, scratch, law, then);
+        if W == UNTALLIED {
+            return Power { dissipated: 0.0, drive };
+        }
         // Summed as the whole chain's powers would be: the resting grains' are zero, and a
         // sum over whole chunks of lanes takes them in the same order.
         let summed =
@@ -799,8 +815,8 @@ impl<T: Real> ChainConstants<T> {
     }
 
     /// The pass of [`ChainConstants::for_each_general_acceleration`], the power taken at
-    /// each grain written to `scratch.power` (`W = 0`) or added `W` times to the scratch's
-    /// tally ([`ForceScratch::take_tally`]) and not summed: a sum over the grains at every
+    /// each grain written to `scratch.power` (`W = 0`), added `W` times to the scratch's
+    /// tally ([`ForceScratch::take_tally`]) or not taken ([`UNTALLIED`]), and not summed: a sum over the grains at every
     /// pass cost the f32 Verlet pass an eighth of its time, and a tally is summed once for
     /// many passes. Returns the drive's power. The damping law is a constant of the loop,
     /// so that it carries no test of it.
@@ -895,11 +911,15 @@ impl<T: Real> ChainConstants<T> {
             (f, power)
         };
         forces[n] = g_last;
-        power[last] = tallied::<T, W>(power[last], c.with_drag_power(last, wall_power));
+        if W != UNTALLIED {
+            power[last] = tallied::<T, W>(power[last], c.with_drag_power(last, wall_power));
+        }
         then(last, c.acceleration(last, g_above, g_last, self.inv_mass[last]));
         // The driven top wall's damper is the first grain's, as the kernels count it.
         // Added to the grain's own in either form: a tally counts it W times (exactly).
-        power[0] += T::of(W.max(1) as f64) * top_power;
+        if W != UNTALLIED {
+            power[0] += T::of(W.max(1) as f64) * top_power;
+        }
         drive.f64()
     }
 
@@ -973,7 +993,9 @@ impl<T: Real> ChainConstants<T> {
         let mut g_above = g_top;
         for j in 0..n - 1 {
             let (g, p) = c.finish::<L, HERTZ>(law, j, c.root(law, j));
-            power[j] = tallied::<T, W>(power[j], p);
+            if W != UNTALLIED {
+                power[j] = tallied::<T, W>(power[j], p);
+            }
             then(j, c.acceleration(j, g_above, g, inv_mass[j]));
             g_above = g;
         }
@@ -1010,7 +1032,9 @@ impl<T: Real> ChainConstants<T> {
         for k in s.first_forces() {
             let p;
             (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
-            power[k] = tallied::<T, W>(power[k], p);
+            if W != UNTALLIED {
+                power[k] = tallied::<T, W>(power[k], p);
+            }
         }
         let mut g_above = forces[0];
         for j in 0..s.steady() {
@@ -1018,7 +1042,9 @@ impl<T: Real> ChainConstants<T> {
             let k = j + A;
             let p;
             (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
-            power[k] = tallied::<T, W>(power[k], p);
+            if W != UNTALLIED {
+                power[k] = tallied::<T, W>(power[k], p);
+            }
             let g = forces[j + 1];
             then(j, c.acceleration(j, g_above, g, inv_mass[j]));
             g_above = g;
@@ -1026,7 +1052,9 @@ impl<T: Real> ChainConstants<T> {
         for k in s.last_forces() {
             let p;
             (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
-            power[k] = tallied::<T, W>(power[k], p);
+            if W != UNTALLIED {
+                power[k] = tallied::<T, W>(power[k], p);
+            }
         }
         for j in s.last_grains() {
             let g = forces[j + 1];
@@ -1038,7 +1066,8 @@ impl<T: Real> ChainConstants<T> {
 }
 
 /// `p` as a pass leaves it over `was`, the power at a grain: written (`W = 0`) or added
-/// `W` times to the tally, with a fused multiply-add where `W > 1`.
+/// `W` times to the tally, with a fused multiply-add where `W > 1`. A pass with weight
+/// [`UNTALLIED`] does not call it, and leaves out the operations that found `p`.
 #[inline(always)]
 fn tallied<T: Real, const W: u32>(was: T, p: T) -> T {
     match W {
@@ -1445,7 +1474,7 @@ mod tests {
             let (pc, vc) = (cells(&mut psi), cells(&mut v));
             let mut spoiled = vec![f64::NAN; pc.len()];
             let gen = c.general.as_ref().unwrap();
-            let power = c.for_each_general_acceleration::<_, A, _, _>(
+            let power = c.for_each_general_acceleration::<_, A, _, _, 0>(
                 gen,
                 (pc, vc),
                 0.5,
@@ -1470,7 +1499,7 @@ mod tests {
                 let (psi, v) = (&psi[..n], &v[..n]);
                 let mut read = vec![f64::NAN; n];
                 let mut scratch = ForceScratch::default();
-                let p_read = c.for_each_general_acceleration::<_, AHEAD, _, _>(
+                let p_read = c.for_each_general_acceleration::<_, AHEAD, _, _, 0>(
                     gen,
                     (psi, v),
                     0.5,
@@ -1530,7 +1559,7 @@ mod tests {
         let v: Vec<f64> = (0..c.grains()).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
         let mut scratch = ForceScratch::default();
         let (mut written, mut tallied) = (vec![0.0; c.grains()], vec![0.0; c.grains()]);
-        let power = c.for_each_general_acceleration::<_, AHEAD, _, _>(
+        let power = c.for_each_general_acceleration::<_, AHEAD, _, _, 0>(
             gen,
             (&psi[..], &v[..]),
             0.4,

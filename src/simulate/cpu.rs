@@ -120,9 +120,18 @@ pub fn run_chain_in<T: Real>(
         chain.constants_for::<T>(forces_taken(integration.method, T::PRECISION, integration.forces));
     let (psi, v) = chain.initial_state::<T>();
     let mut state = State::new(psi, v);
+    // Dampers' work is read only with the energy: where none is recorded the fixed-step
+    // passes leave it out (BENCHMARKS.md, "The dissipated work where nothing reads it").
+    let tallies = plan.observation.energy_dt.is_some();
     let mut stepper = match integration.method {
-        Method::Verlet => Stepper::Fixed(Box::new(Verlet::new(&constants, &state, integration.dt))),
-        Method::Rk4 => Stepper::Fixed(Box::new(Rk4::new(&constants, integration.dt))),
+        Method::Verlet => {
+            let verlet = Verlet::new(&constants, &state, integration.dt);
+            Stepper::Fixed(Box::new(if tallies { verlet } else { verlet.without_dissipated_work() }))
+        }
+        Method::Rk4 => {
+            let rk4 = Rk4::new(&constants, integration.dt);
+            Stepper::Fixed(Box::new(if tallies { rk4 } else { rk4.without_dissipated_work() }))
+        }
         Method::Bs => Stepper::Adaptive(Box::new(BulirschStoer::new(
             chain.grains(),
             plan.tolerance(chain.velocity_scale()),
