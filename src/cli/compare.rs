@@ -361,7 +361,7 @@ fn general_cost(set: &[Measurement], method: Method) -> String {
         parts.push(format!("{r:.2}x on the kernels at 256 chains"));
     }
     format!(
-        "{}: the general chain (damping, drag, taper, precompression) against the uniform one per grain-step, both with exact forces: {}",
+        "{}: the general chain (damping, drag, taper, precompression) against the uniform one per grain-step, both with exact forces and no energy recorded (so no dissipated work summed on the CPU): {}",
         method.name(),
         if parts.is_empty() { "-".to_string() } else { parts.join(", ") }
     )
