@@ -8,12 +8,16 @@ use gchain::integrate::{FixedStep, Rk4, State, Verlet};
 use gchain::model::{ChainConstants, ChainSpec, Damping, DampingLaw, ForceScratch};
 use gchain::Real;
 
+/// `spec`'s constants in precision `T` (exact forces) and its state at t = 0.
+fn constants_and_start<T: Real>(spec: &ChainSpec) -> (ChainConstants<T>, State<T>) {
+    let chain = common::chain(spec);
+    let (psi, v) = chain.initial_state::<T>();
+    (chain.constants::<T>(), State::new(psi, v))
+}
+
 fn compare<T: Real>() {
     let spec = ChainSpec { grains: 777, impulse: 2.0, ..ChainSpec::default() };
-    let chain = common::chain(&spec);
-    let c = chain.constants::<T>();
-    let (psi, v) = chain.initial_state::<T>();
-    let start = State::new(psi, v);
+    let (c, start) = constants_and_start::<T>(&spec);
 
     let (mut a, mut b) = (start.clone(), start.clone());
     let mut fast = Verlet::new(&c, &a, 1e-3);
@@ -339,10 +343,7 @@ fn passes_over_the_moving_grains_equal_whole_chain_steps_bit_for_bit() {
     // free bottom), both schemes, both precisions, the resting tail at every length.
     use gchain::model::general::{Drive, DriveKind, End, Kick, Signal};
     fn check<T: Real>(spec: &ChainSpec, what: &str) {
-        let chain = common::chain(spec);
-        let c = chain.constants::<T>();
-        let (psi, v) = chain.initial_state::<T>();
-        let start = State::new(psi, v);
+        let (c, start) = constants_and_start::<T>(spec);
         let general = c.general.is_some();
         let verlet = format!("Verlet {} {what}", T::PRECISION);
         let a = same_as_textbook(&c, &start, Verlet::new(&c, &start, 1e-3), (150, 7), &verlet, |b| {
@@ -444,10 +445,7 @@ fn leaving_the_dissipated_work_out_steps_the_same_states_bit_for_bit() {
     // both precisions, in calls of a few steps as runs make them.
     use gchain::model::general::{Drive, DriveKind, End, Signal};
     fn check<T: Real>(spec: &ChainSpec, what: &str) {
-        let chain = common::chain(spec);
-        let c = chain.constants::<T>();
-        let (psi, v) = chain.initial_state::<T>();
-        let start = State::new(psi, v);
+        let (c, start) = constants_and_start::<T>(spec);
         let same = |mut with: Box<dyn FixedStep<T>>, mut without: Box<dyn FixedStep<T>>, scheme: &str| {
             let (mut a, mut b) = (start.clone(), start.clone());
             for _ in 0..40 {
