@@ -105,6 +105,48 @@ fn default_run_writes_every_file_with_its_header() {
 }
 
 #[test]
+fn no_energy_records_no_series_and_the_same_probes_and_snapshots() {
+    // `--no-energy` (or `energy = false` in a run file's [observe]) records no energy
+    // series, and damped chains then step without summing their dissipated work: their
+    // probes and snapshots must be those of the run that records it, byte for byte.
+    let root = common::scratch_root();
+    let run = |name: &str, extra: &[&str]| {
+        let dir = root.path().join(name);
+        let mut args = vec!["run", "--backend", "cpu", "--grains", "200", "--impurity-depth", "100"];
+        args.extend_from_slice(&[
+            "--probe",
+            "50",
+            "--t-end",
+            "1",
+            "--damping",
+            "1e-3",
+            "--drag",
+            "1e-3",
+            "-q",
+        ]);
+        args.extend_from_slice(&["--out", dir.to_str().unwrap()]);
+        args.extend_from_slice(extra);
+        let o = gchain(&args);
+        assert!(o.status.success(), "{extra:?}: {}", stderr(&o));
+        move |file: &str| std::fs::read_to_string(dir.join(file)).unwrap()
+    };
+    let with = run("with", &[]);
+    let without = run("without", &["--no-energy"]);
+    assert_eq!(without("energy.csv"), "chain,t,energy,dissipated\n", "the header only");
+    assert!(with("energy.csv").lines().count() > 10);
+    for file in ["probes.csv", "snapshots.csv"] {
+        assert!(with(file) == without(file), "{file} differs without the energy");
+    }
+    let file = root.path().join("no_energy.toml");
+    std::fs::write(&file, "[observe]\nenergy = false\n").unwrap();
+    let from_file = run("file", &["--config", file.to_str().unwrap()]);
+    assert_eq!(from_file("energy.csv"), without("energy.csv"));
+    assert_rejected(&["--no-energy", "--energy-dt", "0.2"], "cannot be used with");
+    std::fs::write(&file, "[observe]\nenergy = false\nenergy_dt = 0.2\n").unwrap();
+    assert_rejected(&["--config", file.to_str().unwrap()], "invalid energy: ");
+}
+
+#[test]
 fn blow_up_stops_the_run_names_chain_time_and_grain_and_keeps_what_was_written() {
     let (_guard, dir) = common::scratch("nan");
     let o = gchain(&[

@@ -254,7 +254,7 @@ def run(
     t_end: float = 20.0,
     probes: Axis = 300,
     sample_dt: float = 0.01,
-    energy_dt: float = 0.1,
+    energy_dt: Optional[float] = 0.1,
     snapshot_at: Optional[Axis] = None,
     precision: str = "f64",
     backend: str = "auto",
@@ -272,7 +272,9 @@ def run(
     a horizontal chain), ``eta``, ``exponent`` (1.5 = Hertz). ``method`` is "verlet",
     "rk4" or "bs" (Bulirsch-Stoer, CPU only); ``backend`` "auto", "cpu" or "gpu" (any
     adapter, lavapipe included). ``probes`` are grain numbers, ``snapshot_at`` times of
-    whole-chain velocity snapshots (default 5, 10, 15, 20 within ``t_end``). With
+    whole-chain velocity snapshots (default 5, 10, 15, 20 within ``t_end``);
+    ``energy_dt=None`` records no energy series (``energy`` empty; damped chains then run
+    without summing their dissipated work on the CPU, as ``--no-energy``). With
     ``verify=K``, K chains are re-run on the CPU reference and compared. ``forces`` is
     "small-strain" (the polynomial where |u/delta| <= 1/16), "exact", or "auto" (the
     default: whichever measured faster on such hardware, the same results to rounding).
@@ -321,7 +323,7 @@ def run(
         "t_end": float(t_end),
         "probes": _wholes("probes", probes),
         "sample_dt": float(sample_dt),
-        "energy_dt": float(energy_dt),
+        "energy_dt": _optional_float("energy_dt", energy_dt),
         "snapshot_at": None if snapshot_at is None else [float(x) for x in np.atleast_1d(np.asarray(snapshot_at, float))],
         "precision": str(precision),
         "backend": str(backend),

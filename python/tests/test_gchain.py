@@ -382,6 +382,16 @@ def test_general_chain_keywords_reach_the_library_and_energy_balances():
         gchain.run(grains=80, impurity_count=0, kicks=[(81, 1.0)], backend="cpu", t_end=0.1)
 
 
+def test_energy_dt_none_records_no_energy_and_the_same_probes():
+    # As --no-energy: no series, and the damped chain's probes and snapshots unchanged.
+    kw = dict(grains=80, impurity_count=0, damping=1e-3, drag=0.01, t_end=1.0, probes=[10], backend="cpu")
+    with_energy = gchain.run(**kw)
+    without = gchain.run(energy_dt=None, **kw)
+    assert len(without.energy["energy"]) == 0 and len(with_energy.energy["energy"]) > 5
+    assert np.array_equal(with_energy.v, without.v) and np.array_equal(with_energy.psi, without.psi)
+    assert np.array_equal(with_energy.snapshots["v"], without.snapshots["v"])
+
+
 @pytest.mark.skipif(not has_adapter() and not os.environ.get("GCHAIN_REQUIRE_GPU"), reason="no wgpu adapter")
 def test_a_driven_damped_chain_runs_on_the_gpu_as_on_the_cpu():
     kw = dict(

@@ -586,6 +586,11 @@ pub struct RunArgs {
     /// Interval of the energy series (a multiple of dt for verlet/rk4).
     #[arg(long, default_value_t = 0.1, allow_negative_numbers = true)]
     pub energy_dt: f64,
+    /// Record no energy series: energy.csv holds its header only and the summary no
+    /// energy balance. Damped chains then run without summing their dissipated work on
+    /// the CPU, which is faster.
+    #[arg(long, conflicts_with = "energy_dt")]
+    pub no_energy: bool,
     /// Time of a whole-chain velocity snapshot (repeatable or comma-separated)
     /// [default: 5,10,15,20, those within --t-end].
     #[arg(long, value_delimiter = ',', allow_negative_numbers = true)]

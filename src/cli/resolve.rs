@@ -129,7 +129,7 @@ fn run_plan(a: &RunArgs) -> RunPlan {
             } else {
                 a.snapshot_at.clone()
             },
-            energy_dt: Some(a.energy_dt),
+            energy_dt: (!a.no_energy).then_some(a.energy_dt),
         },
     }
 }
@@ -217,6 +217,7 @@ impl RunConfig {
                     "probe" => p.observation.probes, flags_plan.observation.probes;
                     "sample_dt" => p.observation.sample_dt, flags_plan.observation.sample_dt;
                     "energy_dt" => p.observation.energy_dt, flags_plan.observation.energy_dt;
+                    "no_energy" => p.observation.energy_dt, flags_plan.observation.energy_dt;
                     "snapshot_at" => p.observation.snapshot_times, flags_plan.observation.snapshot_times;
                 }
                 (e, p, place(&run, path, explicit, flags_place)?)

@@ -58,6 +58,8 @@ pub struct ObserveSection {
     pub probe: Option<Spanned<Axis>>,
     pub sample_dt: Option<Spanned<f64>>,
     pub energy_dt: Option<Spanned<f64>>,
+    /// `false`: no energy series, as `--no-energy`.
+    pub energy: Option<Spanned<bool>>,
     pub snapshot_at: Option<Spanned<Axis>>,
 }
 
@@ -284,6 +286,16 @@ fn apply_run_observe(src: &Source, o: &ObserveSection, mut plan: RunPlan) -> Res
     }
     if let Some(x) = src.positive("energy_dt", &o.energy_dt, false)? {
         plan.observation.energy_dt = Some(x);
+    }
+    if let Some(energy) = o.energy.as_ref().filter(|e| !*e.get_ref()) {
+        if o.energy_dt.is_some() {
+            return src.err(
+                "energy",
+                energy.span(),
+                "energy = false records no series: drop energy_dt, or energy",
+            );
+        }
+        plan.observation.energy_dt = None;
     }
     // An empty list means no snapshots.
     if o.snapshot_at.as_ref().is_some_and(|s| matches!(s.get_ref(), Axis::List(v) if v.is_empty())) {
