@@ -438,7 +438,7 @@ fn passes_over_the_moving_grains_equal_whole_chain_steps_bit_for_bit() {
 #[test]
 fn leaving_the_dissipated_work_out_steps_the_same_states_bit_for_bit() {
     // A run that records no energy steps without the dampers' and drag's power
-    // (`without_dissipated_work`, chosen by the CPU driver): the power is read by nothing
+    // (`with_dissipated_work(false)`, chosen by the CPU driver): the power is read by nothing
     // else, so displacements, velocities and the drive's work must come out bit for bit
     // as with it, and the dissipated work untouched. Both damping laws, a damped driven top
     // wall (its damper's power is the first grain's), precompression, drag, both schemes,
@@ -459,10 +459,10 @@ fn leaving_the_dissipated_work_out_steps_the_same_states_bit_for_bit() {
         };
         same(
             Box::new(Verlet::new(&c, &start, 1e-3)),
-            Box::new(Verlet::new(&c, &start, 1e-3).without_dissipated_work()),
+            Box::new(Verlet::new(&c, &start, 1e-3).with_dissipated_work(false)),
             "Verlet",
         );
-        same(Box::new(Rk4::new(&c, 2e-3)), Box::new(Rk4::new(&c, 2e-3).without_dissipated_work()), "RK4");
+        same(Box::new(Rk4::new(&c, 2e-3)), Box::new(Rk4::new(&c, 2e-3).with_dissipated_work(false)), "RK4");
     }
     let general = |law| ChainSpec {
         grains: 300,

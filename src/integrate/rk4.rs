@@ -18,7 +18,7 @@ pub struct Rk4<T> {
     /// The general path's passes' arrays.
     scratch: ForceScratch<T>,
     /// Whether the general path sums the dampers' and drag's work into
-    /// [`State::dissipated`] ([`Rk4::without_dissipated_work`]).
+    /// [`State::dissipated`] ([`Rk4::with_dissipated_work`]).
     tallies: bool,
     stats: Stats,
 }
@@ -39,12 +39,13 @@ impl<T: Real> Rk4<T> {
         }
     }
 
-    /// The same scheme for a run that records no energy: the general path leaves the
-    /// dampers' and drag's power out of its passes and [`State::dissipated`] stays as it
-    /// was; the states it steps are the same bit for bit. The drive's work is still
-    /// summed.
-    pub fn without_dissipated_work(mut self) -> Rk4<T> {
-        self.tallies = false;
+    /// The same scheme summing the dampers' and drag's work into [`State::dissipated`]
+    /// (`on`, the default) or not, for a run that records no energy: the general path
+    /// then leaves their power out of its passes and [`State::dissipated`] stays as it
+    /// was; the states it steps are the same bit for bit. The drive's work is summed
+    /// either way.
+    pub fn with_dissipated_work(mut self, on: bool) -> Rk4<T> {
+        self.tallies = on;
         self
     }
 

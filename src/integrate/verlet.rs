@@ -27,7 +27,7 @@ pub struct Verlet<T> {
     /// advanced.
     pred: Stream<T>,
     /// Whether the general path sums the dampers' and drag's work into
-    /// [`State::dissipated`] ([`Verlet::without_dissipated_work`]).
+    /// [`State::dissipated`] ([`Verlet::with_dissipated_work`]).
     tallies: bool,
     stats: Stats,
 }
@@ -50,12 +50,13 @@ impl<T: Real> Verlet<T> {
         }
     }
 
-    /// The same scheme for a run that records no energy: the general path leaves the
-    /// dampers' and drag's power out of its passes and [`State::dissipated`] stays as it
-    /// was; the states it steps are the same bit for bit. The drive's work is still
-    /// summed.
-    pub fn without_dissipated_work(mut self) -> Verlet<T> {
-        self.tallies = false;
+    /// The same scheme summing the dampers' and drag's work into [`State::dissipated`]
+    /// (`on`, the default) or not, for a run that records no energy: the general path
+    /// then leaves their power out of its passes and [`State::dissipated`] stays as it
+    /// was; the states it steps are the same bit for bit. The drive's work is summed
+    /// either way.
+    pub fn with_dissipated_work(mut self, on: bool) -> Verlet<T> {
+        self.tallies = on;
         self
     }
 

@@ -802,6 +802,7 @@ impl<T: Real> ChainConstants<T> {
         then: impl FnMut(usize, T),
     ) -> Power {
         let n = x.0.count();
+        const { assert!(W == 0 || W == UNTALLIED, "the pass writes the power it sums, or takes none") };
         let drive = self.general_pass_into::<L, A, P, V, W>(gen, x, t, scratch, law, then);
         if W == UNTALLIED {
             return Power { dissipated: 0.0, drive };
@@ -1067,7 +1068,10 @@ impl<T: Real> ChainConstants<T> {
 
 /// `p` as a pass leaves it over `was`, the power at a grain: written (`W = 0`) or added
 /// `W` times to the tally, with a fused multiply-add where `W > 1`. A pass with weight
-/// [`UNTALLIED`] does not call it, and leaves out the operations that found `p`.
+/// [`UNTALLIED`] does not call it, and leaves out the operations that found `p`; the
+/// test stays at each call, around the store: a helper storing through the slot as
+/// `&mut T` cost energy-recording f32 RK4 runs 4-8% (BENCHMARKS.md, "The dissipated work
+/// where nothing reads it").
 #[inline(always)]
 fn tallied<T: Real, const W: u32>(was: T, p: T) -> T {
     match W {

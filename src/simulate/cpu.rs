@@ -124,13 +124,11 @@ pub fn run_chain_in<T: Real>(
     // passes leave it out (BENCHMARKS.md, "The dissipated work where nothing reads it").
     let tallies = plan.observation.energy_dt.is_some();
     let mut stepper = match integration.method {
-        Method::Verlet => {
-            let verlet = Verlet::new(&constants, &state, integration.dt);
-            Stepper::Fixed(Box::new(if tallies { verlet } else { verlet.without_dissipated_work() }))
-        }
+        Method::Verlet => Stepper::Fixed(Box::new(
+            Verlet::new(&constants, &state, integration.dt).with_dissipated_work(tallies),
+        )),
         Method::Rk4 => {
-            let rk4 = Rk4::new(&constants, integration.dt);
-            Stepper::Fixed(Box::new(if tallies { rk4 } else { rk4.without_dissipated_work() }))
+            Stepper::Fixed(Box::new(Rk4::new(&constants, integration.dt).with_dissipated_work(tallies)))
         }
         Method::Bs => Stepper::Adaptive(Box::new(BulirschStoer::new(
             chain.grains(),
