@@ -405,13 +405,21 @@ fn record(step: u32, psi: ptr<function, array<real, G>>, v: ptr<function, array<
     for (var q = 0u; q < run.probes; q++) {
         let j = chain_u32[info + 3u + q];
         if (j >= first_grain && j < first_grain + G) {
-            let out = ((chain_id * run.probes + q) * run.sample_capacity + sample) * 2u;
+            // The probe's grain by selects, then one store of each. A store under each
+            // grain's test cost lavapipe, which runs a test's body under a mask even
+            // where no lane takes it (and so at every step, sample or not), a loop over
+            // its lanes per grain and value (BENCHMARKS.md, "Probes recorded by
+            // selects"). Constant indices keep the arrays in registers on a GPU.
+            var probe_v = real(0.0);
+            var probe_psi = real(0.0);
             for (var i = 0u; i < G; i++) {
-                if (first_grain + i == j) {
-                    samples[out] = (*v)[i];
-                    samples[out + 1u] = (*psi)[i];
-                }
+                let here = first_grain + i == j;
+                probe_v = select(probe_v, (*v)[i], here);
+                probe_psi = select(probe_psi, (*psi)[i], here);
             }
+            let out = ((chain_id * run.probes + q) * run.sample_capacity + sample) * 2u;
+            samples[out] = probe_v;
+            samples[out + 1u] = probe_psi;
         }
     }
 }
