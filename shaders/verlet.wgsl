@@ -8,6 +8,20 @@
 // On that path the CPU drifts with a fused multiply-add; the driver may or may not
 // contract this drift into one.
 
+// dt and dt/2 from `coeffs`, read once by each thread (load_step_coefficients).
+var<private> step_dt: real;
+var<private> step_half_dt: real;
+
+// Read where the loops over grains used `coeffs[i]`, lavapipe loaded the value lane by
+// lane, with a bounds check, at every use (the loops write storage buffers, so the load
+// is not hoisted): 9-11% of the general Verlet kernels there. RK4's kernels read their
+// coefficients as before: its conservative kernel ran 7-11% slower with these copies
+// (BENCHMARKS.md, "Probes recorded by selects").
+fn load_step_coefficients() {
+    step_dt = coeffs[0];
+    step_half_dt = coeffs[1];
+}
+
 // A thread's work ledger on the general path: the work its grains' dampers and drag have
 // taken and its drive has given so far, and their powers at the last evaluation (the
 // trapezoidal rule's other end); in `state` rows 3 to 6 between dispatches.
@@ -29,8 +43,8 @@ fn load_ledger() -> Ledger {
 // One step's work by the trapezoidal rule, W += dt/2 (P_old + P_new), for the dampers'
 // and the drive's, ending at the evaluation's `power`.
 fn add_to_ledger(ledger: ptr<function, Ledger>, power: Power) {
-    (*ledger).dissipated = (*ledger).dissipated + coeffs[1] * ((*ledger).last.dissipated + power.dissipated);
-    (*ledger).work = (*ledger).work + coeffs[1] * ((*ledger).last.drive + power.drive);
+    (*ledger).dissipated = (*ledger).dissipated + step_half_dt * ((*ledger).last.dissipated + power.dissipated);
+    (*ledger).work = (*ledger).work + step_half_dt * ((*ledger).last.drive + power.drive);
     (*ledger).last = power;
 }
 
@@ -46,7 +60,7 @@ fn store_ledger(ledger: Ledger) {
 // The general path's half kick dt/2 a, flushed: the velocities, sums of these, are
 // never subnormal (verlet.rs's half_kick).
 fn half_kick(a: real) -> real {
-    return flush_tiny(coeffs[1] * a);
+    return flush_tiny(step_half_dt * a);
 }
 
 // The general path's opening of a step for this thread's grains, from their
@@ -57,13 +71,14 @@ fn open_general(psi: ptr<function, array<real, G>>, v: ptr<function, array<real,
     for (var i = 0u; i < G; i++) {
         let kick = half_kick((*acc)[i]);
         (*v)[i] = (*v)[i] + kick;
-        (*psi)[i] = flush_tiny((*psi)[i] + coeffs[0] * (*v)[i]);
+        (*psi)[i] = flush_tiny((*psi)[i] + step_dt * (*v)[i]);
         (*predicted)[i] = (*v)[i] + kick;
     }
 }
 
 @compute @workgroup_size(WG)
 fn verlet(inv: Invocation) {
+    load_step_coefficients();
     load_chain(inv.wid.x, thread_index(inv));
     var psi: array<real, G>;
     var v: array<real, G>;
@@ -71,8 +86,8 @@ fn verlet(inv: Invocation) {
     load_state(0u, &psi);
     load_state(1u, &v);
     load_state(2u, &acc);
-    let dt = coeffs[0];
-    let half_dt = coeffs[1];
+    let dt = step_dt;
+    let half_dt = step_half_dt;
     if (DAMPING != 0u) {
         // The closing half kick of a step and the opening half kick, drift and
         // prediction of the next share one loop, but at sample steps and the dispatch's
@@ -132,9 +147,9 @@ fn verlet(inv: Invocation) {
 // The opening half kick and drift of a step, from the accelerations in `state`.
 fn global_open(n: u32, psi0: u32, v0: u32, a0: u32) {
     for (var j = thread; j < n; j += WG) {
-        let v = state[v0 + j] + coeffs[1] * state[a0 + j];
+        let v = state[v0 + j] + step_half_dt * state[a0 + j];
         state[v0 + j] = v;
-        state[psi0 + j] = flush_tiny(state[psi0 + j] + coeffs[0] * v);
+        state[psi0 + j] = flush_tiny(state[psi0 + j] + step_dt * v);
     }
 }
 
@@ -145,7 +160,7 @@ fn global_open_general(n: u32, psi0: u32, v0: u32, a0: u32, pr0: u32) {
         let kick = half_kick(state[a0 + j]);
         let v = state[v0 + j] + kick;
         state[v0 + j] = v;
-        state[psi0 + j] = flush_tiny(state[psi0 + j] + coeffs[0] * v);
+        state[psi0 + j] = flush_tiny(state[psi0 + j] + step_dt * v);
         scratch[pr0 + j] = v + kick;
     }
 }
@@ -159,7 +174,7 @@ fn verlet_global_general(n: u32) {
     let a0 = v0 + run.padded;
     let g0 = chain_id * 2u * run.padded;
     let pr0 = g0 + run.padded;
-    let dt = coeffs[0];
+    let dt = step_dt;
     var ledger = load_ledger();
     global_open_general(n, psi0, v0, a0, pr0);
     storageBarrier();
@@ -203,6 +218,7 @@ fn verlet_global_general(n: u32) {
 
 @compute @workgroup_size(WG)
 fn verlet_global(inv: Invocation) {
+    load_step_coefficients();
     let n = load_chain_global(inv.wid.x, thread_index(inv));
     if (DAMPING != 0u) {
         verlet_global_general(n);
@@ -213,8 +229,8 @@ fn verlet_global(inv: Invocation) {
     let v0 = psi0 + run.padded;
     let a0 = v0 + run.padded;
     let g0 = chain_id * run.padded;
-    let dt = coeffs[0];
-    let half_dt = coeffs[1];
+    let dt = step_dt;
+    let half_dt = step_half_dt;
     global_open(n, psi0, v0, a0);
     storageBarrier();
     for (var s = 1u; s <= run.steps; s++) {
