@@ -279,7 +279,7 @@ pub fn measure_gpu_ceiling(
     tuning: GpuTuning,
 ) -> Result<Measurement> {
     let target =
-        tuning.grains_per_thread.unwrap_or_else(|| crate::gpu::engine::default_grains_per_thread(ctx, false));
+        tuning.grains_per_thread.unwrap_or_else(|| crate::gpu::engine::default_grains_per_thread(ctx));
     let range = crate::gpu::engine::threads_per_chain(ctx);
     let (threads, g) = crate::gpu::engine::layout_for(grains, range, target);
     let workgroups = u32::try_from(chains).unwrap_or(u32::MAX);

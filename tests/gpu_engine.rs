@@ -95,11 +95,12 @@ fn gpu_f64_verlet_and_rk4_match_the_cpu_same_scheme_to_1e_12() {
     }
 }
 
-/// The engine's default layouts: on a CPU adapter (lavapipe) a damped chain takes about
-/// 24 grains a thread and a conservative one 32 (`CPU_ADAPTER_GENERAL_GRAINS_PER_THREAD`,
-/// measured there: BENCHMARKS.md), on a hardware GPU both 8; one run holds both kinds.
+/// The engine's default layouts: 32 grains a thread on a CPU adapter (lavapipe), for a
+/// damped chain as for a conservative one (`CPU_ADAPTER_GRAINS_PER_THREAD`, measured
+/// there: BENCHMARKS.md), 8 on a hardware GPU; one run holds both kinds, each in a batch
+/// of its own kernel.
 #[test]
-fn damped_chains_take_fewer_grains_a_thread_on_a_cpu_adapter() {
+fn damped_and_conservative_chains_take_the_adapters_default_layout() {
     let Some(ctx) = gpu() else { return };
     use gchain::model::{Damping, DampingLaw};
     let uniform = ChainSpec { impulse: 1.0, ..ChainSpec::default() };
@@ -114,8 +115,8 @@ fn damped_chains_take_fewer_grains_a_thread_on_a_cpu_adapter() {
     let mut layouts: Vec<(bool, String)> =
         run.batches.iter().map(|(k, _)| (k.damping.is_some(), k.layout_name())).collect();
     layouts.sort();
-    let (conservative, general) = if ctx.is_hardware() { ("128x8", "128x8") } else { ("32x32", "64x16") };
-    let expected = [(false, conservative), (true, general)].map(|(d, l)| (d, l.to_string()));
+    let layout = if ctx.is_hardware() { "128x8" } else { "32x32" };
+    let expected = [(false, layout), (true, layout)].map(|(d, l)| (d, l.to_string()));
     assert_eq!(layouts, expected, "{}", ctx.describe());
 }
 

@@ -308,7 +308,7 @@ pub struct BenchArgs {
     pub steps_per_dispatch: u64,
     /// Target grains per GPU thread, a list to sweep the kernel layout (threads per
     /// chain follow from the chain length; --compare uses the first) [default: 8 on a
-    /// GPU; on a CPU adapter such as lavapipe 32, and 24 for the general chain].
+    /// GPU; on a CPU adapter such as lavapipe 32].
     #[arg(long, value_delimiter = ',', value_parser = clap::value_parser!(u32).range(1..=32))]
     pub grains_per_thread: Vec<u32>,
     /// Measure the global-memory kernels (made for chains too long to keep in registers)

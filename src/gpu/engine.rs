@@ -252,7 +252,7 @@ pub struct GpuRun<'a> {
     pub small_strain_kernels: bool,
     /// About how many grains each thread keeps in registers (a tuning knob: fewer means
     /// more threads per chain and more halo exchange, more means more registers); `None`:
-    /// the adapter's default for each chain's path ([`default_grains_per_thread`]).
+    /// the adapter's default ([`default_grains_per_thread`]).
     pub grains_per_thread: Option<u32>,
     /// Exchange halos through workgroup memory even where one subgroup holds the chain
     /// (by default such chains use subgroup shuffles, with no barrier).
@@ -283,28 +283,20 @@ pub const GRAINS_PER_THREAD: u32 = 8;
 /// exchange. Measured on lavapipe, 256 and 4096 chains of 1000, 2000 and 5000 grains,
 /// both schemes and precisions, two runs each (wall grain-steps/s): 32 per thread was
 /// faster than 16 in 44 of the 48 pairs, by 9% in the median, from -12% to +40%.
-/// It is also the most there is ([`MAX_RESIDENT_GRAINS_PER_THREAD`]).
+/// The general path (damping, drag, a drive) takes it too: against the 24 it had (16 a
+/// thread at 1000 and 2000 grains) 32 was faster in 14 of 16 cases once its kernels
+/// recorded probes by selects (lavapipe 22.3 on dev-zen5, two runs each; BENCHMARKS.md,
+/// "Probes recorded by selects"). It is also the most there is
+/// ([`MAX_RESIDENT_GRAINS_PER_THREAD`]).
 pub const CPU_ADAPTER_GRAINS_PER_THREAD: u32 = 32;
 
-/// The default of [`GpuRun::grains_per_thread`] for the general path (damping, drag, a
-/// drive) on a CPU adapter: its kernels keep two more arrays a grain (the velocities the
-/// forces see, the dampers' coefficients), and at 32 grains a thread they ran far slower
-/// than at 16 to 20. On lavapipe 22.3 (dev-zen5), the general bench chain, 256 and 4096
-/// chains, both schemes and precisions, best of two runs: 16 a thread was faster than 32
-/// at 1000 and 2000 grains in all 16 cases (1.02-1.48x, the median 1.14x); at 5000
-/// grains, where 16 gives 10 a thread, 20 a thread was faster in 6 of 8 (BENCHMARKS.md,
-/// "General kernels on lavapipe: fewer grains a thread"). This target gives 16, 16 and 20
-/// there.
-pub const CPU_ADAPTER_GENERAL_GRAINS_PER_THREAD: u32 = 24;
-
-/// The default grains per thread for the adapter of `ctx`, for chains on the general path
-/// (`general`) or the conservative one. Hardware GPUs take one default for both (not yet
-/// measured on one).
-pub fn default_grains_per_thread(ctx: &GpuContext, general: bool) -> u32 {
-    match (ctx.info.device_type == wgpu::DeviceType::Cpu, general) {
-        (true, false) => CPU_ADAPTER_GRAINS_PER_THREAD,
-        (true, true) => CPU_ADAPTER_GENERAL_GRAINS_PER_THREAD,
-        (false, _) => GRAINS_PER_THREAD,
+/// The default grains per thread for the adapter of `ctx`, on either path. Hardware
+/// GPUs take [`GRAINS_PER_THREAD`] (not yet measured on one).
+pub fn default_grains_per_thread(ctx: &GpuContext) -> u32 {
+    if ctx.info.device_type == wgpu::DeviceType::Cpu {
+        CPU_ADAPTER_GRAINS_PER_THREAD
+    } else {
+        GRAINS_PER_THREAD
     }
 }
 
@@ -450,8 +442,7 @@ impl<'a> GpuRun<'a> {
         let small_strain =
             |c: &Chain| polynomial && c.takes_small_strain() && SmallStrain::<T>::for_law(c.law).is_some();
         let (force_global, asked, ctx) = (self.force_global, self.grains_per_thread, self.ctx);
-        let target =
-            |c: &Chain| asked.unwrap_or_else(|| default_grains_per_thread(ctx, damping_of(c).is_some()));
+        let target = asked.unwrap_or_else(|| default_grains_per_thread(ctx));
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
         let key_of = |c: &Chain| {
             // The general path's halo edges carry velocities too, so fewer of its threads
@@ -459,7 +450,7 @@ impl<'a> GpuRun<'a> {
             let edges = edge_values(damping_of(c));
             let range =
                 halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edges);
-            let (threads, g) = layout_for(c.grains(), range, target(c));
+            let (threads, g) = layout_for(c.grains(), range, target);
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
                 method: plan.integration.method,
