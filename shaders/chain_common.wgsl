@@ -2,15 +2,16 @@
 // and the recording of probes. The engine prepends the constants
 //   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
 //   const TINY: real;  const DAMPING: u32;  const STATE_ROWS: u32;  const CONST_ROWS: u32;
-//   const DRIVE: u32;  const EVALUATIONS: u32;  const SMALL_STRAIN: bool;
+//   const DRIVE: u32;  const EVALUATIONS: u32;  const DISSIPATED_WORK: bool;  const SMALL_STRAIN: bool;
 //   const SS_RADIUS: real;  const SS_INNER_RADIUS: real;  fn small_strain_p(x: real) -> real;
 //   fn small_strain_inner_p(x: real) -> real;  alias edge = real | vec2<real>;
 //   fn edge_of(x: real, v: real) -> edge;  fn edge_x(e: edge) -> real;  fn edge_v(e: edge) -> real;
 // (G grains per thread, WG threads per chain, p = TWICE_P / 2, DAMPING 0 for the
 // conservative path, 1 for the general one with the hertz damping law, 2 with the linear
 // one; rows per chain of `state` and `grain_const`; DRIVE 0 for none, 1 top displacement,
-// 2 top force, 3 bottom displacement, 4 bottom force; force evaluations per step), see
-// src/gpu/shaders.rs.
+// 2 top force, 3 bottom displacement, 4 bottom force; force evaluations per step; whether
+// the general path sums its dampers' and drag's work, which only a run recording energy
+// reads: without it the powers below are dead code), see src/gpu/shaders.rs.
 //
 // One workgroup integrates one chain. Thread t owns grains t*G .. t*G+G-1 (0-based) and
 // keeps their state and constants in private arrays (registers). Each force evaluation

@@ -73,7 +73,9 @@ fn rk4(inv: Invocation) {
                 v[i] = next.y;
             }
             let step_work = stage_weighted_work(q1, q2, q3, q4);
-            dissipated = dissipated + step_work.dissipated;
+            if (DISSIPATED_WORK) {
+                dissipated = dissipated + step_work.dissipated;
+            }
             work = work + step_work.drive;
             record(run.first_step + s, &psi, &v);
         }
@@ -259,7 +261,9 @@ fn rk4_global_general(n: u32) {
             state[v0 + j] = next.y;
         }
         let step_work = stage_weighted_work(q1, q2, q3, q4);
-        dissipated = dissipated + step_work.dissipated;
+        if (DISSIPATED_WORK) {
+            dissipated = dissipated + step_work.dissipated;
+        }
         work = work + step_work.drive;
         storageBarrier();
         record_global(run.first_step + s);

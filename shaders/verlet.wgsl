@@ -41,11 +41,15 @@ fn load_ledger() -> Ledger {
 }
 
 // One step's work by the trapezoidal rule, W += dt/2 (P_old + P_new), for the dampers'
-// and the drive's, ending at the evaluation's `power`.
+// (where the kernel sums it: DISSIPATED_WORK) and the drive's, ending at the evaluation's
+// `power`.
 fn add_to_ledger(ledger: ptr<function, Ledger>, power: Power) {
-    (*ledger).dissipated = (*ledger).dissipated + step_half_dt * ((*ledger).last.dissipated + power.dissipated);
+    if (DISSIPATED_WORK) {
+        (*ledger).dissipated = (*ledger).dissipated + step_half_dt * ((*ledger).last.dissipated + power.dissipated);
+        (*ledger).last.dissipated = power.dissipated;
+    }
     (*ledger).work = (*ledger).work + step_half_dt * ((*ledger).last.drive + power.drive);
-    (*ledger).last = power;
+    (*ledger).last.drive = power.drive;
 }
 
 fn store_ledger(ledger: Ledger) {

@@ -714,6 +714,59 @@ fn driven_chains_match_their_cpu_twins_with_the_drives_work() {
 }
 
 #[test]
+fn kernels_without_the_dissipated_work_step_the_same_chains_as_with_it() {
+    // A run that records no energy takes kernels that leave the dampers' and drag's power
+    // out (`KernelKey::dissipated_work`), as the CPU schemes do: on both kinds of kernel
+    // its probes and snapshots are the run with energy's, and its CPU twin's within the
+    // twin bound.
+    let Some(ctx) = gpu() else { return };
+    use gchain::model::{Damping, DampingLaw, Drive, DriveKind, End, Signal};
+    let damped = ChainSpec {
+        grains: 200,
+        impulse: 0.5,
+        precompression: 1.0,
+        impurities: Impurities { depth: 100, count: 3, mass: 0.2 },
+        damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
+        ..ChainSpec::default()
+    };
+    let driven = ChainSpec {
+        damping: Damping { coefficient: 5.0, law: DampingLaw::Linear, drag: 0.01 },
+        drive: Some(Drive {
+            end: End::Bottom,
+            kind: DriveKind::Displacement,
+            signal: Signal::Sine { amplitude: 2e-4, frequency: 3.0 },
+        }),
+        ..damped.clone()
+    };
+    let specs = [damped, driven];
+    for (precision, method, force_global) in precisions_methods_and_kernels() {
+        let mut plan = with_precision(plan(method, 1e-3, 0.8, vec![1, 100, 200], 0.01), precision);
+        plan.observation.snapshot_times = vec![0.8];
+        let mut with_energy = plan.clone();
+        with_energy.observation.energy_dt = Some(0.4);
+        let chains = cpu::prepare(&specs, &with_energy).unwrap();
+        let mut run = gpu_run_of(&ctx, 333, force_global);
+        let tallied = run.run(&chains, &with_energy).unwrap();
+        assert!(run.batches.iter().all(|(key, _)| key.dissipated_work), "{:?}", run.batches);
+        let mut run = gpu_run_of(&ctx, 333, force_global);
+        let twins = against_cpu_twins(&mut run, &specs, &plan);
+        assert!(run.batches.iter().all(|(key, _)| !key.dissipated_work), "{:?}", run.batches);
+        for (Twin { gpu, dev, snap, .. }, with) in twins.iter().zip(&tallied) {
+            assert_within_twin_bound(precision, method, gpu.chain, *dev, *snap);
+            let same = record_deviation(gpu, with)
+                .max(relative_deviation(&with.snapshots[0].1, &gpu.snapshots[0].1));
+            println!(
+                "{method} {precision:?} global {force_global} chain {}: {dev:.2e} / {snap:.2e} from the CPU, \
+                 {same:.2e} from the run with energy",
+                gpu.chain
+            );
+            assert!(same <= 1e-12, "chain {}: {same:e} from the run with energy", gpu.chain);
+            assert!(gpu.dissipated.is_empty() && !with.dissipated.is_empty());
+        }
+    }
+}
+
+#[test]
 fn damped_driven_chains_too_long_for_registers_run_on_the_global_memory_kernel() {
     // Past what the register kernels hold the engine takes the global-memory kernels, on
     // the general path too (each of its terms is pinned against the CPU by the twin tests

@@ -33,6 +33,7 @@ fn every_kernel_variant_validates_with_naga() {
                     (h, Some((End::Bottom, DriveKind::Displacement)), false),
                     (l, Some((End::Bottom, DriveKind::Force)), false),
                 ];
+                // The general path with its dampers' work summed and without (alternately).
                 for (twice_p, &(damping, drive, small_strain)) in
                     [2, 3, 4, 5].into_iter().flat_map(|p| general.iter().map(move |d| (p, d)))
                 {
@@ -46,6 +47,7 @@ fn every_kernel_variant_validates_with_naga() {
                         subgroup_halo,
                         damping,
                         drive,
+                        dissipated_work: damping.is_some() && (twice_p + count) % 2 == 0,
                         small_strain,
                     };
                     let src = shaders::source(&key);
@@ -95,6 +97,7 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         subgroup_halo: false,
         damping: None,
         drive: None,
+        dissipated_work: false,
         small_strain: false,
     };
     assert!(key.workgroup_bytes() <= 32 * 1024, "{} bytes", key.workgroup_bytes());
@@ -124,6 +127,7 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
             subgroup_halo: false,
             damping: None,
             drive: None,
+            dissipated_work: false,
             small_strain: false,
         };
         let module = shaders::validate(&shaders::source(&key)).unwrap();
@@ -159,12 +163,14 @@ fn every_kernel_source() -> Vec<(String, String)> {
                 subgroup_halo,
                 damping: None,
                 drive: None,
+                dissipated_work: false,
                 small_strain: true,
             };
             sources.push((format!("{key:?}"), shaders::source(&key)));
             let general = KernelKey {
                 damping: Some(gchain::model::DampingLaw::Hertz),
                 drive: Some((gchain::model::End::Top, gchain::model::DriveKind::Displacement)),
+                dissipated_work: true,
                 small_strain: false,
                 ..key
             };
@@ -350,6 +356,7 @@ fn contract_keys() -> Vec<KernelKey> {
                     subgroup_halo,
                     damping: None,
                     drive: None,
+                    dissipated_work: false,
                     small_strain: true,
                 });
                 // The general path with a driven top wall (every row and binding in use),
@@ -359,6 +366,7 @@ fn contract_keys() -> Vec<KernelKey> {
                     keys.push(KernelKey {
                         damping: Some(gchain::model::DampingLaw::Hertz),
                         drive,
+                        dissipated_work: true,
                         small_strain: false,
                         ..conservative
                     });

@@ -44,6 +44,11 @@ pub struct KernelKey {
     /// A driven boundary (general path only): which end, prescribing what. Its signal
     /// comes from the host per dispatch, in `drive_signal`.
     pub drive: Option<(End, DriveKind)>,
+    /// Whether the general path sums the work its dampers and drag take (`state` rows 3
+    /// and 4), which only a run recording energy reads: without it the kernels leave the
+    /// powers out, as the CPU schemes' `with_dissipated_work(false)` do, and the rows keep
+    /// their values. False on the conservative path.
+    pub dissipated_work: bool,
     /// Small-strain forces (conservative path only): contacts with `|u/delta| <= r` take
     /// the polynomial of src/model/small_strain.rs, its coefficients compiled into the
     /// kernel, `1/delta` in a fifth constant row.
@@ -207,11 +212,12 @@ pub fn source(key: &KernelKey) -> String {
          alias real = {real};\nconst G: u32 = {g}u;\nconst WG: u32 = {wg}u;\nconst TWICE_P: u32 = {twice}u;\n\
          const TINY: real = {tiny};\nconst DAMPING: u32 = {damping}u;\nconst STATE_ROWS: u32 = {state_rows}u;\n\
          const CONST_ROWS: u32 = {const_rows}u;\nconst DRIVE: u32 = {drive}u;\n\
-         const EVALUATIONS: u32 = {evaluations}u;\n{small_strain}\n{edge}\n{COMMON}\n{halo}\n{body}",
+         const EVALUATIONS: u32 = {evaluations}u;\nconst DISSIPATED_WORK: bool = {dissipated_work};\n{small_strain}\n{edge}\n{COMMON}\n{halo}\n{body}",
         small_strain = small_strain_source(key),
         edge = edge_source(key),
         drive = key.drive_code(),
         evaluations = key.evaluations_per_step(),
+        dissipated_work = key.dissipated_work,
         damping = match key.damping {
             None => 0,
             Some(crate::model::DampingLaw::Hertz) => 1,
