@@ -9,6 +9,7 @@
 //! dispatch runs (a ring of two readback slots, so the device does not wait for the
 //! host), and the whole state only at snapshot and energy times.
 
+use std::sync::Arc;
 use std::time::Instant;
 
 use bytemuck::{Pod, Zeroable};
@@ -573,10 +574,50 @@ impl<'a> GpuRun<'a> {
         indices: &[usize],
         plan: &RunPlan,
     ) -> Result<Vec<ChainRecord>> {
+        let batch = self.prepare_batch::<T>(key, chains, plan)?;
+        let probes = &plan.observation.probes;
+        let mut records: Vec<ChainRecord> = indices.iter().map(|&i| ChainRecord::new(i, probes)).collect();
+        let mut failed_at = vec![false; chains.len()];
+        let mut step: u64 = 0;
+        // Samples are recorded by the kernel: the host stops only where it must read state.
+        let mut events = plan.events().peekable();
+        let stops = std::iter::from_fn(|| loop {
+            let e = events.next()?;
+            if events.peek().is_none() || e.step == 0 || e.energy || e.snapshot.is_some() {
+                return Some(e);
+            }
+        });
+        for event in stops {
+            self.advance_batch::<T>(&batch, plan, (step, event.step), &mut records, &mut failed_at)?;
+            step = step.max(event.step);
+            if event.sample && event.step == 0 {
+                record_initial_samples(chains, probes, &mut records);
+            }
+            if event.snapshot.is_some() || (event.energy && plan.observation.energy_dt.is_some()) {
+                self.read_state::<T>(
+                    &batch.buffers,
+                    chains,
+                    (batch.padded as usize, key.state_rows() as usize),
+                    &event,
+                    &mut records,
+                    &failed_at,
+                )?;
+            }
+        }
+        count_work(&mut records, plan, step);
+        Ok(records)
+    }
+
+    /// The batch of `chains` on kernel `key`: compiled, packed and uploaded.
+    fn prepare_batch<'c, T: Real>(
+        &mut self,
+        key: KernelKey,
+        chains: &[&'c Chain],
+        plan: &RunPlan,
+    ) -> Result<Batch<'c>> {
         let kernel = self.ctx.kernel(key)?;
         let np = key.padded(chains.iter().map(|c| c.grains()).max().unwrap_or(1)) as usize;
         let probes = &plan.observation.probes;
-        let stride = plan.steps_per_sample();
         let sample_capacity = self.sample_capacity(plan);
         let (signals, drive_rows) = distinct_signals(chains);
         let packed = pack::<T>(chains, probes, np, &key, &drive_rows);
@@ -592,75 +633,64 @@ impl<'a> GpuRun<'a> {
         };
         let buffers = self.upload(&kernel, &packed, plan.integration.dt, sample_capacity, table_len);
         let layout = SampleLayout {
-            stride,
+            stride: plan.steps_per_sample(),
             dt: plan.integration.dt,
             slots: packed.probe_slots,
             capacity: sample_capacity,
             probes: probes.len(),
         };
-        let mut records: Vec<ChainRecord> = indices.iter().map(|&i| ChainRecord::new(i, probes)).collect();
-        let mut failed_at = vec![false; chains.len()];
-        let mut step: u64 = 0;
-        // Samples are recorded by the kernel: the host stops only where it must read state.
-        let mut events = plan.events().peekable();
-        let stops = std::iter::from_fn(|| loop {
-            let e = events.next()?;
-            if events.peek().is_none() || e.step == 0 || e.energy || e.snapshot.is_some() {
-                return Some(e);
-            }
-        });
-        // The host reads a dispatch's results while the next one runs.
-        let mut in_flight: Option<InFlight> = None;
+        Ok(Batch {
+            kernel,
+            buffers,
+            layout,
+            signals,
+            padded: packed.padded as u32,
+            u32_stride: packed.u32_stride as u32,
+        })
+    }
+
+    /// Dispatches `batch` from step `from` to step `to`, each dispatch's samples and
+    /// status read back while the next one runs, the last read before it returns.
+    fn advance_batch<T: Real>(
+        &mut self,
+        batch: &Batch<'_>,
+        plan: &RunPlan,
+        (from, to): (u64, u64),
+        records: &mut [ChainRecord],
+        failed_at: &mut [bool],
+    ) -> Result<()> {
+        let (layout, key) = (&batch.layout, batch.kernel.key);
         let end = plan.end_step() as f64;
-        for event in stops {
-            while step < event.step {
-                if self.watch.stopped() {
-                    return Err(Error::Interrupted);
-                }
-                let steps = (event.step - step).min(self.steps_per_dispatch(plan));
-                let params = DispatchParams {
-                    steps: steps as u32,
-                    first_step: step as u32,
-                    sample_stride: stride as u32,
-                    first_sample: (step / stride + 1) as u32,
-                    sample_capacity: sample_capacity as u32,
-                    probes: probes.len() as u32,
-                    padded: packed.padded as u32,
-                    chain_u32_stride: packed.u32_stride as u32,
-                };
-                let table = drive_table::<T>(&signals, &key, step, steps, plan.integration.dt);
-                let this = self.dispatch(&kernel, &buffers, params, step, bytemuck::cast_slice(&table));
-                if let Some(done) = in_flight.replace(this) {
-                    self.collect::<T>(
-                        &buffers.slots[done.slot],
-                        &done,
-                        &layout,
-                        &mut records,
-                        &mut failed_at,
-                    )?;
-                }
-                self.watch.advanced(chains.len(), step as f64 / end, (step + steps) as f64 / end);
-                step += steps;
+        let mut in_flight: Option<InFlight> = None;
+        let mut step = from;
+        while step < to {
+            if self.watch.stopped() {
+                return Err(Error::Interrupted);
             }
-            if let Some(done) = in_flight.take() {
-                self.collect::<T>(&buffers.slots[done.slot], &done, &layout, &mut records, &mut failed_at)?;
+            let steps = (to - step).min(self.steps_per_dispatch(plan));
+            let params = DispatchParams {
+                steps: steps as u32,
+                first_step: step as u32,
+                sample_stride: layout.stride as u32,
+                first_sample: (step / layout.stride + 1) as u32,
+                sample_capacity: layout.capacity as u32,
+                probes: layout.probes as u32,
+                padded: batch.padded,
+                chain_u32_stride: batch.u32_stride,
+            };
+            let table = drive_table::<T>(&batch.signals, &key, step, steps, plan.integration.dt);
+            let this =
+                self.dispatch(&batch.kernel, &batch.buffers, params, step, bytemuck::cast_slice(&table));
+            if let Some(done) = in_flight.replace(this) {
+                self.collect::<T>(&batch.buffers.slots[done.slot], &done, layout, records, failed_at)?;
             }
-            if event.sample && event.step == 0 {
-                record_initial_samples(chains, probes, &mut records);
-            }
-            if event.snapshot.is_some() || (event.energy && plan.observation.energy_dt.is_some()) {
-                self.read_state::<T>(
-                    &buffers,
-                    chains,
-                    (packed.padded, key.state_rows() as usize),
-                    &event,
-                    &mut records,
-                    &failed_at,
-                )?;
-            }
+            self.watch.advanced(batch.buffers.chains, step as f64 / end, (step + steps) as f64 / end);
+            step += steps;
         }
-        count_work(&mut records, plan, step);
-        Ok(records)
+        if let Some(done) = in_flight.take() {
+            self.collect::<T>(&batch.buffers.slots[done.slot], &done, layout, records, failed_at)?;
+        }
+        Ok(())
     }
 
     /// Creates the batch's buffers from `packed` and one readback slot per ring entry.
@@ -954,6 +984,18 @@ fn drive_table<T: Real>(
         }
     }
     table
+}
+
+/// One batch on the device ([`GpuRun::prepare_batch`]): its kernel, its buffers, and what
+/// its dispatches are told.
+struct Batch<'c> {
+    kernel: Arc<Kernel>,
+    buffers: Buffers,
+    layout: SampleLayout,
+    /// The drives' distinct signals, a row of the drive table each.
+    signals: Vec<&'c Signal>,
+    padded: u32,
+    u32_stride: u32,
 }
 
 /// The device buffers of one batch that the host touches after upload.
