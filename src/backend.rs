@@ -126,7 +126,7 @@ impl Backend {
             Backend::Gpu(ctx, _) => BackendInfo {
                 backend: "gpu".into(),
                 device: ctx.describe(),
-                forces: GpuRun::new(ctx).forces_taken(forces).name().into(),
+                forces: crate::gpu::engine::forces_taken(ctx, forces).name().into(),
             },
         }
     }

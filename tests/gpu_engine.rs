@@ -869,7 +869,10 @@ fn auto_forces_take_the_small_strain_kernels_only_where_untaken_branches_are_ski
     assert_eq!(run.small_strain_kernels, ctx.skips_untaken_branches());
     let auto = if ctx.skips_untaken_branches() { Forces::SmallStrain } else { Forces::Exact };
     assert_eq!(run.forces_taken(Forces::Auto), auto);
+    // What run.json records of the GPU backend's forces is the engine's default choice.
+    assert_eq!(gchain::gpu::engine::forces_taken(&ctx, Forces::Auto), auto);
     for named in [Forces::SmallStrain, Forces::Exact] {
         assert_eq!(run.forces_taken(named), named);
+        assert_eq!(gchain::gpu::engine::forces_taken(&ctx, named), named);
     }
 }

@@ -301,6 +301,23 @@ pub fn default_grains_per_thread(ctx: &GpuContext) -> u32 {
     }
 }
 
+/// The forces a run's kernels take on the adapter of `ctx` when `asked` is asked for, with
+/// the engine's default choice ([`GpuRun::small_strain_kernels`]): the kernels' twin of
+/// `simulate::cpu::forces_taken`.
+pub fn forces_taken(ctx: &GpuContext, asked: Forces) -> Forces {
+    resolve_forces(ctx.skips_untaken_branches(), asked)
+}
+
+/// [`Forces::Auto`] as the small-strain forces where `small_strain_kernels`, else the
+/// exact ones; a named choice as named.
+fn resolve_forces(small_strain_kernels: bool, asked: Forces) -> Forces {
+    match asked {
+        Forces::Auto if small_strain_kernels => Forces::SmallStrain,
+        Forces::Auto => Forces::Exact,
+        named => named,
+    }
+}
+
 /// The fewest and the most threads a chain's workgroup may have on the device of `ctx`.
 /// The fewest is one subgroup, the lanes that run in lockstep (a warp of 32 on NVIDIA, 8
 /// vector lanes on lavapipe), but no more than 32: fewer threads would leave lanes idle,
@@ -360,11 +377,7 @@ impl<'a> GpuRun<'a> {
     /// The forces the kernels take when `asked` is asked for: [`Forces::Auto`] resolved
     /// by [`GpuRun::small_strain_kernels`], a named one as named.
     pub fn forces_taken(&self, asked: Forces) -> Forces {
-        match asked {
-            Forces::Auto if self.small_strain_kernels => Forces::SmallStrain,
-            Forces::Auto => Forces::Exact,
-            named => named,
-        }
+        resolve_forces(self.small_strain_kernels, asked)
     }
 
     /// The most steps one dispatch of `plan` runs: no more than the run has, so the
