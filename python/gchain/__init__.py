@@ -274,10 +274,11 @@ def run(
     adapter, lavapipe included). ``probes`` are grain numbers, ``snapshot_at`` times of
     whole-chain velocity snapshots (default 5, 10, 15, 20 within ``t_end``);
     ``energy_dt=None`` records no energy series (``energy`` empty; damped chains then run
-    without summing their dissipated work on the CPU, as ``--no-energy``). With
-    ``verify=K``, K chains are re-run on the CPU reference and compared. ``forces`` is
-    "small-strain" (the polynomial where |u/delta| <= 1/16), "exact", or "auto" (the
-    default: whichever measured faster on such hardware, the same results to rounding).
+    without summing their dissipated work, on the CPU and the GPU alike, as
+    ``--no-energy``). With ``verify=K``, K chains are re-run on the CPU reference and
+    compared. ``forces`` is "small-strain" (the polynomial where |u/delta| <= 1/16),
+    "exact", or "auto" (the default: whichever measured faster on such hardware, the same
+    results to rounding).
 
     General chains (PHYSICS.md, "General chains"; as ``gchain run``'s flags): ``kicks``
     further initial velocities ``[(grain, v), ...]`` beside ``impulse``;
