@@ -457,9 +457,7 @@ impl<'a> GpuRun<'a> {
             |c: &Chain| polynomial && c.takes_small_strain() && SmallStrain::<T>::for_law(c.law).is_some();
         let (force_global, asked, ctx) = (self.force_global, self.grains_per_thread, self.ctx);
         let target = asked.unwrap_or_else(|| default_grains_per_thread(ctx));
-        // The dampers' work is read only with the energy, as on the CPU
-        // (BENCHMARKS.md, "Kernels without the dissipated work").
-        let tallies = plan.observation.energy_dt.is_some();
+        let tallies = plan.sums_dissipated_work();
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
         let key_of = |c: &Chain| {
             // The general path's halo edges carry velocities too, so fewer of its threads

@@ -120,9 +120,7 @@ pub fn run_chain_in<T: Real>(
         chain.constants_for::<T>(forces_taken(integration.method, T::PRECISION, integration.forces));
     let (psi, v) = chain.initial_state::<T>();
     let mut state = State::new(psi, v);
-    // Dampers' work is read only with the energy: where none is recorded the fixed-step
-    // passes leave it out (BENCHMARKS.md, "The dissipated work where nothing reads it").
-    let tallies = plan.observation.energy_dt.is_some();
+    let tallies = plan.sums_dissipated_work();
     let mut stepper = match integration.method {
         Method::Verlet => Stepper::Fixed(Box::new(
             Verlet::new(&constants, &state, integration.dt).with_dissipated_work(tallies),

@@ -149,6 +149,14 @@ pub struct Event {
 }
 
 impl RunPlan {
+    /// Whether the run reads the work its dampers and drag take: only with the energy
+    /// series (energy.csv's `dissipated`). Where it does not, the CPU schemes and the GPU
+    /// kernels leave that power out of their passes, the states the same (BENCHMARKS.md,
+    /// "The dissipated work where nothing reads it", "Probes recorded by selects").
+    pub fn sums_dissipated_work(&self) -> bool {
+        self.observation.energy_dt.is_some()
+    }
+
     /// Steps of a fixed-step scheme per sample interval.
     pub fn steps_per_sample(&self) -> u64 {
         (self.observation.sample_dt / self.integration.dt).round() as u64
