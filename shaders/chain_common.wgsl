@@ -85,6 +85,10 @@ struct Dispatch {
 // exp).
 @group(0) @binding(9) var<storage, read> drive_signal: array<real>;
 
+// dt and dt/2 from `coeffs`, read once by each Verlet thread (load_step_coefficients).
+var<private> step_dt: real;
+var<private> step_half_dt: real;
+
 var<private> inv_mass: array<real, G>;
 var<private> delta: array<real, G>;
 var<private> sqrt_delta: array<real, G>;
@@ -113,6 +117,48 @@ var<private> thread: u32;
 var<private> first_grain: u32;
 var<private> last_contact: u32;
 var<private> exchanges: u32;
+
+// Read where the loops over grains used `coeffs[i]`, lavapipe loaded the value lane by
+// lane, with a bounds check, at every use (the loops write storage buffers, so the load
+// is not hoisted): 9-11% of the general Verlet kernels there. RK4's kernels read their
+// coefficients as before: its conservative kernel ran 7-11% slower with these copies
+// (BENCHMARKS.md, "Probes recorded by selects").
+fn load_step_coefficients() {
+    step_dt = coeffs[0];
+    step_half_dt = coeffs[1];
+}
+
+// Verlet's half kick dt/2 a on the general path, flushed: the velocities, sums of these,
+// are never subnormal (verlet.rs's half_kick). Here because damped_accelerations forms
+// Verlet's predicted velocities with it.
+fn half_kick(a: real) -> real {
+    return flush_tiny(step_half_dt * a);
+}
+
+// ---- Segments of a dispatch ---------------------------------------------------------
+// A resident kernel runs its dispatch's steps 1 ..= run.steps in segments, each ending at
+// a step whose state must be whole: a sample step, which `record` stores, or the
+// dispatch's last. The steps inside a segment take no test: lavapipe runs an untaken side
+// of a test under a mask, so a per-step test ran the whole step's closing kick, the
+// recording and the next opening at every step (on lavapipe the resident Verlet kernels
+// ran 1.3-1.4x faster in segments, BENCHMARKS.md "Dispatches in segments"). With
+// o = first_step mod stride steps since the last sample before the dispatch, segment w
+// ends at step (w + 1) stride - o, or the dispatch's last; written so that no
+// intermediate value passes o + run.steps (no u32 overflow for any stride).
+
+// How many segments this dispatch has.
+fn segment_count() -> u32 {
+    let through = run.first_step % run.sample_stride + run.steps;
+    return through / run.sample_stride + select(0u, 1u, through % run.sample_stride != 0u);
+}
+
+// The first and the last step of segment w, 1-based within the dispatch.
+fn segment_steps(w: u32) -> vec2<u32> {
+    let o = run.first_step % run.sample_stride;
+    let base = w * run.sample_stride;
+    let through = o + run.steps;
+    return vec2<u32>(max(base, o) - o + 1u, base + min(run.sample_stride, through - base) - o);
+}
 
 // Dynamic force eta [(delta+u)_+^p - delta^p] without cancellation, as in
 // src/model/forces.rs (hertz_force, half_integer_force): with s = sqrt(delta+u),
@@ -287,27 +333,35 @@ fn all_inner(psi: ptr<function, array<real, G>>, below: real) -> bool {
 
 // The total dynamic force of a damped contact and the power its damper takes, as
 // damped_force and ChainConstants::for_each_general_acceleration (src/model/chain.rs):
-// the elastic force plus c scale du while closed, never below -sf (never attractive). The
-// CPU adds the damper's force, and the drag's force and power, with fused multiply-adds;
+// the elastic force plus c scale du while closed, never below -sf (never attractive). As
+// there, an open contact's damper coefficient is zero, which makes its force the elastic
+// -sf for any finite du: with the hertz law and p > 1 the scale a^(p-1) is zero there
+// already, and no select is needed. The floor is a compare and a select, not `max`,
+// whose NaN rule cost lavapipe two instructions a contact; a NaN force stays NaN. The CPU
+// adds the damper's force, and the drag's force and power, with fused multiply-adds;
 // written unfused here, they are the driver's to contract (SPIR-V allows it), so the
 // twins agree to rounding, within the tests' bounds.
 fn damped_contact_force(u: real, du: real, d: real, sd: real, sf: real, e: real, c: real) -> vec2<real> {
     let a = d + u;
     let s = sqrt(max(a, real(0.0)));
     let elastic = contact_force_at(u, s, d, sd, sf, e);
-    var scale = real(1.0);
+    var coefficient = c;
     if (DAMPING == 1u) {
         // a^(p-1) = s^(2p-2).
-        scale = s;
+        var scale = s;
         if (TWICE_P != 3u) {
             scale = real(1.0);
             for (var m = 2u; m < TWICE_P; m++) {
                 scale = scale * s;
             }
         }
+        coefficient = c * scale;
     }
-    let total = max(elastic + c * scale * du, -sf);
-    let g = select(elastic, total, a > real(0.0));
+    if (DAMPING != 1u || TWICE_P <= 2u) {
+        coefficient = select(real(0.0), coefficient, a > real(0.0));
+    }
+    let damped = elastic + coefficient * du;
+    let g = select(damped, -sf, damped < -sf);
     return vec2<real>(g, (g - elastic) * du);
 }
 
@@ -319,19 +373,38 @@ fn drive_at(ev: u32) -> vec2<real> {
     return vec2<real>(drive_signal[at], drive_signal[at + 1u]);
 }
 
-// Accelerations of this thread's grains for displacements `psi` and velocities `vel`
-// at force evaluation `ev`, with damping, drag and drive; returns the power taken by
-// their contacts below and their drag (and by a driven top wall's damper) and the power
-// the drive gives them, summed per thread: only the chain's total is reported, and
-// per-grain powers would cost a private array of them. One halo exchange of
-// (displacement, velocity) edges. CPU twin: ChainConstants::for_each_general_acceleration.
+// The velocity the forces see at this thread's grain i (0, G - 1 or below G): `vel`'s, or
+// with `predict` (Verlet's general path) the predicted v + dt/2 a from the half-step
+// velocities `vel` and the last accelerations `acc`, formed where the forces read it and
+// before they overwrite acc[i]: Verlet keeps no private array of predicted velocities,
+// whose stores cost lavapipe a load and a blend each (BENCHMARKS.md, "Dispatches in
+// segments"). The same values either way.
+fn seen_velocity(vel: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>, i: u32,
+                 predict: bool) -> real {
+    if (predict) {
+        return (*vel)[i] + half_kick((*acc)[i]);
+    }
+    return (*vel)[i];
+}
+
+// Accelerations of this thread's grains for displacements `psi` and the velocities
+// seen_velocity(vel, acc, ., predict) at force evaluation `ev`, with damping, drag and
+// drive, into `acc`; returns the power taken by their contacts below and their drag (and
+// by a driven top wall's damper) and the power the drive gives them, summed per thread:
+// only the chain's total is reported, and per-grain powers would cost a private array of
+// them. One halo exchange of (displacement, velocity) edges. CPU twin:
+// ChainConstants::for_each_general_acceleration.
 fn damped_accelerations(
     psi: ptr<function, array<real, G>>,
     vel: ptr<function, array<real, G>>,
     acc: ptr<function, array<real, G>>,
+    predict: bool,
     ev: u32,
 ) -> Power {
-    let halo = exchange_edges(edge_of((*psi)[0], (*vel)[0]), edge_of((*psi)[G - 1u], (*vel)[G - 1u]));
+    // The velocity of grain i, carried from one grain to the next.
+    var v_here = seen_velocity(vel, acc, 0u, predict);
+    let halo = exchange_edges(edge_of((*psi)[0], v_here),
+                              edge_of((*psi)[G - 1u], seen_velocity(vel, acc, G - 1u, predict)));
     let above = vec2<real>(edge_x(halo.above), edge_v(halo.above));
     let below = vec2<real>(edge_x(halo.below), edge_v(halo.below));
     var signal = vec2<real>(real(0.0), real(0.0));
@@ -343,11 +416,11 @@ fn damped_accelerations(
     var dissipated = real(0.0);
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
-        g_above = damped_contact_force(above.x - (*psi)[0], above.y - (*vel)[0], halo_delta, halo_sqrt_delta,
+        g_above = damped_contact_force(above.x - (*psi)[0], above.y - v_here, halo_delta, halo_sqrt_delta,
                                        halo_static_force, halo_eta, halo_damp).x;
     }
     if (thread == 0u && DRIVE == 1u) {
-        let f = damped_contact_force(signal.x - (*psi)[0], signal.y - (*vel)[0], top_delta, top_sqrt_delta,
+        let f = damped_contact_force(signal.x - (*psi)[0], signal.y - v_here, top_delta, top_sqrt_delta,
                                      top_static_force, top_eta, top_damp);
         g_above = f.x;
         top_power = f.y;
@@ -355,11 +428,12 @@ fn damped_accelerations(
     }
     if (thread == 0u && DRIVE == 2u) {
         g_above = signal.x;
-        drive_power = signal.x * (*vel)[0];
+        drive_power = signal.x * v_here;
     }
     for (var i = 0u; i < G; i++) {
         var next = next_displacement(psi, below.x, i);
-        var vnext = next_displacement(vel, below.y, i);
+        let v_below = select(below.y, seen_velocity(vel, acc, min(i + 1u, G - 1u), predict), i + 1u < G);
+        var vnext = v_below;
         let bottom = first_grain + i + 1u == grains;
         if (DRIVE == 3u && bottom) {
             // The wall at -s below the last grain: u = psi + s, du = v + rate.
@@ -369,7 +443,7 @@ fn damped_accelerations(
         // A select, not a branch, as in accelerations: the padded grains' contacts are
         // evaluated and dropped.
         var f = select(vec2<real>(real(0.0), real(0.0)),
-                       damped_contact_force((*psi)[i] - next, (*vel)[i] - vnext, delta[i], sqrt_delta[i],
+                       damped_contact_force((*psi)[i] - next, v_here - vnext, delta[i], sqrt_delta[i],
                                             static_force[i], eta[i], damp[i]),
                        first_grain + i <= last_contact);
         if (DRIVE == 3u && bottom) {
@@ -377,12 +451,13 @@ fn damped_accelerations(
         }
         if (DRIVE == 4u && bottom) {
             f = vec2<real>(signal.x, real(0.0));
-            drive_power = -(signal.x * (*vel)[i]);
+            drive_power = -(signal.x * v_here);
         }
-        let d = drag * (*vel)[i];
-        dissipated = dissipated + (f.y + d * (*vel)[i]);
+        let d = drag * v_here;
+        dissipated = dissipated + (f.y + d * v_here);
         (*acc)[i] = (g_above - f.x - d) * inv_mass[i];
         g_above = f.x;
+        v_here = v_below;
     }
     return Power(dissipated + top_power, drive_power);
 }

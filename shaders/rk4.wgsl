@@ -7,6 +7,8 @@
 // (Rk4::rk4_general_step: damping, drag, a drive) the stages' forces see their velocities
 // v, x2, x3, x4 at t, t + dt/2, t + dt/2, t + dt, and each thread integrates the work its
 // grains' dampers and drag take, and its drive's, with the same weights.
+// The resident kernels run a dispatch in segments (chain_common.wgsl) and record at
+// each one's end, its only step that may be a sample step.
 
 // The step's update of one grain from its stage slopes: (psi, v) at the step's end.
 fn rk4_update(psi: real, v: real, a1: real, a2: real, a3: real, a4: real) -> vec2<real> {
@@ -49,35 +51,40 @@ fn rk4(inv: Invocation) {
         if (DRIVE != 0u) {
             work = load_thread_value(5u);
         }
-        for (var s = 1u; s <= run.steps; s++) {
-            let ev = (s - 1u) * EVALUATIONS;
-            let q1 = damped_accelerations(&psi, &v, &a1, ev);
-            for (var i = 0u; i < G; i++) {
-                sp[i] = psi[i] + h2 * v[i];
-                sv[i] = v[i] + h2 * a1[i];
+        let segments = segment_count();
+        for (var w = 0u; w < segments; w++) {
+            let span = segment_steps(w);
+            let end = span.y;
+            for (var s = span.x; s <= end; s++) {
+                let ev = (s - 1u) * EVALUATIONS;
+                let q1 = damped_accelerations(&psi, &v, &a1, false, ev);
+                for (var i = 0u; i < G; i++) {
+                    sp[i] = psi[i] + h2 * v[i];
+                    sv[i] = v[i] + h2 * a1[i];
+                }
+                let q2 = damped_accelerations(&sp, &sv, &a2, false, ev + 1u);
+                for (var i = 0u; i < G; i++) {
+                    sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
+                    sv[i] = v[i] + h2 * a2[i];
+                }
+                let q3 = damped_accelerations(&sp, &sv, &a3, false, ev + 1u);
+                for (var i = 0u; i < G; i++) {
+                    sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
+                    sv[i] = v[i] + h * a3[i];
+                }
+                let q4 = damped_accelerations(&sp, &sv, &a4, false, ev + 2u);
+                for (var i = 0u; i < G; i++) {
+                    let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
+                    psi[i] = next.x;
+                    v[i] = next.y;
+                }
+                let step_work = stage_weighted_work(q1, q2, q3, q4);
+                if (DISSIPATED_WORK) {
+                    dissipated = dissipated + step_work.dissipated;
+                }
+                work = work + step_work.drive;
             }
-            let q2 = damped_accelerations(&sp, &sv, &a2, ev + 1u);
-            for (var i = 0u; i < G; i++) {
-                sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
-                sv[i] = v[i] + h2 * a2[i];
-            }
-            let q3 = damped_accelerations(&sp, &sv, &a3, ev + 1u);
-            for (var i = 0u; i < G; i++) {
-                sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
-                sv[i] = v[i] + h * a3[i];
-            }
-            let q4 = damped_accelerations(&sp, &sv, &a4, ev + 2u);
-            for (var i = 0u; i < G; i++) {
-                let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
-                psi[i] = next.x;
-                v[i] = next.y;
-            }
-            let step_work = stage_weighted_work(q1, q2, q3, q4);
-            if (DISSIPATED_WORK) {
-                dissipated = dissipated + step_work.dissipated;
-            }
-            work = work + step_work.drive;
-            record(run.first_step + s, &psi, &v);
+            record(run.first_step + end, &psi, &v);
         }
         store_thread_value(3u, dissipated);
         if (DRIVE != 0u) {
@@ -88,26 +95,31 @@ fn rk4(inv: Invocation) {
         check_finite(&psi, &v);
         return;
     }
-    for (var s = 1u; s <= run.steps; s++) {
-        accelerations(&psi, &a1);
-        for (var i = 0u; i < G; i++) {
-            sp[i] = psi[i] + h2 * v[i];
+    let segments = segment_count();
+    for (var w = 0u; w < segments; w++) {
+        let span = segment_steps(w);
+        let end = span.y;
+        for (var s = span.x; s <= end; s++) {
+            accelerations(&psi, &a1);
+            for (var i = 0u; i < G; i++) {
+                sp[i] = psi[i] + h2 * v[i];
+            }
+            accelerations(&sp, &a2);
+            for (var i = 0u; i < G; i++) {
+                sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
+            }
+            accelerations(&sp, &a3);
+            for (var i = 0u; i < G; i++) {
+                sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
+            }
+            accelerations(&sp, &a4);
+            for (var i = 0u; i < G; i++) {
+                let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
+                psi[i] = next.x;
+                v[i] = next.y;
+            }
         }
-        accelerations(&sp, &a2);
-        for (var i = 0u; i < G; i++) {
-            sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
-        }
-        accelerations(&sp, &a3);
-        for (var i = 0u; i < G; i++) {
-            sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
-        }
-        accelerations(&sp, &a4);
-        for (var i = 0u; i < G; i++) {
-            let next = rk4_update(psi[i], v[i], a1[i], a2[i], a3[i], a4[i]);
-            psi[i] = next.x;
-            v[i] = next.y;
-        }
-        record(run.first_step + s, &psi, &v);
+        record(run.first_step + end, &psi, &v);
     }
     store_state(0u, &psi);
     store_state(1u, &v);

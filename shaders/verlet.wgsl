@@ -7,20 +7,11 @@
 // take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its drive's likewise.
 // On that path the CPU drifts with a fused multiply-add; the driver may or may not
 // contract this drift into one.
-
-// dt and dt/2 from `coeffs`, read once by each thread (load_step_coefficients).
-var<private> step_dt: real;
-var<private> step_half_dt: real;
-
-// Read where the loops over grains used `coeffs[i]`, lavapipe loaded the value lane by
-// lane, with a bounds check, at every use (the loops write storage buffers, so the load
-// is not hoisted): 9-11% of the general Verlet kernels there. RK4's kernels read their
-// coefficients as before: its conservative kernel ran 7-11% slower with these copies
-// (BENCHMARKS.md, "Probes recorded by selects").
-fn load_step_coefficients() {
-    step_dt = coeffs[0];
-    step_half_dt = coeffs[1];
-}
+//
+// The resident kernels run a dispatch in segments (chain_common.wgsl): inside one, the
+// closing half kick of a step and the opening half kick and drift of the next share one
+// loop; its last step closes alone, leaving the state whole to record or to store. The
+// same arithmetic as step by step.
 
 // A thread's work ledger on the general path: the work its grains' dampers and drag have
 // taken and its drive has given so far, and their powers at the last evaluation (the
@@ -61,22 +52,29 @@ fn store_ledger(ledger: Ledger) {
     }
 }
 
-// The general path's half kick dt/2 a, flushed: the velocities, sums of these, are
-// never subnormal (verlet.rs's half_kick).
-fn half_kick(a: real) -> real {
-    return flush_tiny(step_half_dt * a);
+// The opening of a step for this thread's grains, from their accelerations: the half
+// kick and the drift (global_open's twin; on the general path the half kick flushed, and
+// the velocity the forces see formed by damped_accelerations).
+fn open_step(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>,
+             acc: ptr<function, array<real, G>>) {
+    for (var i = 0u; i < G; i++) {
+        if (DAMPING != 0u) {
+            (*v)[i] = (*v)[i] + half_kick((*acc)[i]);
+        } else {
+            (*v)[i] = (*v)[i] + step_half_dt * (*acc)[i];
+        }
+        (*psi)[i] = flush_tiny((*psi)[i] + step_dt * (*v)[i]);
+    }
 }
 
-// The general path's opening of a step for this thread's grains, from their
-// accelerations: the half kick, the drift, and the velocity v + dt/2 a the forces see
-// (global_open_general's twin).
-fn open_general(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>,
-                predicted: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
+// The closing half kick of a step, which leaves the state whole.
+fn close_step(v: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
     for (var i = 0u; i < G; i++) {
-        let kick = half_kick((*acc)[i]);
-        (*v)[i] = (*v)[i] + kick;
-        (*psi)[i] = flush_tiny((*psi)[i] + step_dt * (*v)[i]);
-        (*predicted)[i] = (*v)[i] + kick;
+        if (DAMPING != 0u) {
+            (*v)[i] = (*v)[i] + half_kick((*acc)[i]);
+        } else {
+            (*v)[i] = (*v)[i] + step_half_dt * (*acc)[i];
+        }
     }
 }
 
@@ -92,49 +90,45 @@ fn verlet(inv: Invocation) {
     load_state(2u, &acc);
     let dt = step_dt;
     let half_dt = step_half_dt;
+    var ledger: Ledger;
     if (DAMPING != 0u) {
-        // The closing half kick of a step and the opening half kick, drift and
-        // prediction of the next share one loop, but at sample steps and the dispatch's
-        // last step, where the state must be whole (as in the global kernel): the same
-        // arithmetic, and on lavapipe 17% faster in f64, as fast in f32 (BENCHMARKS.md).
-        var predicted: array<real, G>;
-        var ledger = load_ledger();
-        open_general(&psi, &v, &predicted, &acc);
-        for (var s = 1u; s <= run.steps; s++) {
-            let power = damped_accelerations(&psi, &predicted, &acc, s - 1u);
-            add_to_ledger(&ledger, power);
-            let step = run.first_step + s;
-            let whole = step % run.sample_stride == 0u || s == run.steps;
-            if (whole) {
-                for (var i = 0u; i < G; i++) {
-                    v[i] = v[i] + half_kick(acc[i]);
-                }
-                record(step, &psi, &v);
-                if (s < run.steps) {
-                    open_general(&psi, &v, &predicted, &acc);
-                }
-            } else {
+        ledger = load_ledger();
+    }
+    open_step(&psi, &v, &acc);
+    let segments = segment_count();
+    for (var w = 0u; w < segments; w++) {
+        let span = segment_steps(w);
+        let end = span.y;
+        for (var s = span.x; s < end; s++) {
+            if (DAMPING != 0u) {
+                add_to_ledger(&ledger, damped_accelerations(&psi, &v, &acc, true, s - 1u));
                 for (var i = 0u; i < G; i++) {
                     let kick = half_kick(acc[i]);
                     v[i] = v[i] + kick + kick;
                     psi[i] = flush_tiny(psi[i] + dt * v[i]);
-                    predicted[i] = v[i] + kick;
+                }
+            } else {
+                accelerations(&psi, &acc);
+                for (var i = 0u; i < G; i++) {
+                    let closed = v[i] + half_dt * acc[i];
+                    v[i] = closed + half_dt * acc[i];
+                    psi[i] = flush_tiny(psi[i] + dt * v[i]);
                 }
             }
         }
-        store_ledger(ledger);
-    } else {
-        for (var s = 1u; s <= run.steps; s++) {
-            for (var i = 0u; i < G; i++) {
-                v[i] = v[i] + half_dt * acc[i];
-                psi[i] = flush_tiny(psi[i] + dt * v[i]);
-            }
+        if (DAMPING != 0u) {
+            add_to_ledger(&ledger, damped_accelerations(&psi, &v, &acc, true, end - 1u));
+        } else {
             accelerations(&psi, &acc);
-            for (var i = 0u; i < G; i++) {
-                v[i] = v[i] + half_dt * acc[i];
-            }
-            record(run.first_step + s, &psi, &v);
         }
+        close_step(&v, &acc);
+        record(run.first_step + end, &psi, &v);
+        if (w + 1u < segments) {
+            open_step(&psi, &v, &acc);
+        }
+    }
+    if (DAMPING != 0u) {
+        store_ledger(ledger);
     }
     store_state(0u, &psi);
     store_state(1u, &v);

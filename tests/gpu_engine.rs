@@ -713,6 +713,44 @@ fn driven_chains_match_their_cpu_twins_with_the_drives_work() {
     }
 }
 
+/// The resident kernels run a dispatch in segments that end at its sample steps and at its
+/// last step (`segment_steps` in chain_common.wgsl): whatever the dispatch length against
+/// the sampling stride (7 steps here: dispatches of 1 step, of 5, shorter than the stride,
+/// of 13, which starts each dispatch at another phase of it, and of the whole run), every
+/// sample is recorded at its step and the chain ends where its CPU twin does, on the
+/// conservative and on the general path.
+#[test]
+fn resident_kernels_record_every_sample_whatever_the_dispatch_length() {
+    let Some(ctx) = gpu() else { return };
+    use gchain::model::{Damping, DampingLaw};
+    let conservative = ChainSpec {
+        grains: 120,
+        impulse: 1.0,
+        impurities: Impurities { depth: 60, ..Impurities::default() },
+        ..ChainSpec::default()
+    };
+    let damped = ChainSpec {
+        damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
+        ..conservative.clone()
+    };
+    let specs = [conservative, damped];
+    for method in [Method::Verlet, Method::Rk4] {
+        let mut plan = plan(method, 1e-3, 0.2, vec![1, 60, 120], 0.007);
+        plan.observation.snapshot_times = vec![0.2];
+        for per_dispatch in [1, 5, 13, 200] {
+            let twins = against_cpu_twins(&mut gpu_run_of(&ctx, per_dispatch, false), &specs, &plan);
+            for Twin { gpu, cpu, dev, snap } in &twins {
+                println!(
+                    "{method} {per_dispatch} steps a dispatch, chain {}: {dev:.2e} / {snap:.2e}",
+                    gpu.chain
+                );
+                assert_eq!(gpu.times, cpu.times, "{method} {per_dispatch}: samples at other times");
+                assert_within_twin_bound(Precision::F64, method, gpu.chain, *dev, *snap);
+            }
+        }
+    }
+}
+
 #[test]
 fn kernels_without_the_dissipated_work_step_the_same_chains_as_with_it() {
     // A run that records no energy takes kernels that leave the dampers' and drag's power

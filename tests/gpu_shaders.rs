@@ -186,7 +186,10 @@ fn every_kernel_source() -> Vec<(String, String)> {
 /// u32::MAX (`gpu_supports` refuses longer runs) and `n`, a chain's grains, is far below it.
 #[test]
 fn loops_in_kernels_are_bounded_by_counts() {
-    const BOUNDS: [&str; 6] = ["G", "TWICE_P", "run.probes", "run.steps", "n", "params.steps"];
+    // `segments` and `end`: a dispatch's segments and a segment's last step
+    // (`segment_count`, `segment_steps` in chain_common.wgsl), counts of its steps.
+    const BOUNDS: [&str; 8] =
+        ["G", "TWICE_P", "run.probes", "run.steps", "n", "params.steps", "segments", "end"];
     for (key, src) in &every_kernel_source() {
         let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
         assert!(
