@@ -64,9 +64,9 @@ struct Dispatch {
 // [chain][padded]: eta_k of the contact below each grain
 @group(0) @binding(3) var<storage, read> contact_eta: array<real>;
 // [chain][CONST_ROWS][padded]: 1/m, delta, sqrt(delta), eta delta^p (contact below the
-// grain), and with small-strain forces 1/delta, or with damping the damper's coefficient
-// (gamma p eta_k or c) and the drag zeta (the chain's one value, read at grain 0)
-// (KernelKey::const_rows)
+// grain), and with small-strain forces 1/delta, or with damping the chain's damper scale
+// (gamma p or c: damp_of) and drag zeta in a row's first two entries, and with a top wall
+// driven in displacement its contact's constants in the next (KernelKey::const_rows)
 @group(0) @binding(4) var<storage, read> grain_const: array<real>;
 // [chain][STATE_ROWS][padded]: psi, v, a, and with damping the dissipated work W so far
 // and the power at the last evaluation (by the contacts below the grains and their drag),
@@ -95,8 +95,8 @@ var<private> sqrt_delta: array<real, G>;
 var<private> static_force: array<real, G>;
 var<private> inv_delta: array<real, G>;
 var<private> eta: array<real, G>;
-var<private> damp: array<real, G>;
-// The drag zeta, one for the whole chain.
+// The chain's damper scale (damp_of) and drag zeta.
+var<private> damp_scale: real;
 var<private> drag: real;
 // Constants of the contact above this thread's first grain.
 var<private> halo_delta: real;
@@ -104,13 +104,11 @@ var<private> halo_sqrt_delta: real;
 var<private> halo_static_force: real;
 var<private> halo_inv_delta: real;
 var<private> halo_eta: real;
-var<private> halo_damp: real;
 // Constants of a top wall's contact, when it is driven in displacement.
 var<private> top_eta: real;
 var<private> top_delta: real;
 var<private> top_sqrt_delta: real;
 var<private> top_static_force: real;
-var<private> top_damp: real;
 var<private> grains: u32;
 var<private> chain_id: u32;
 var<private> thread: u32;
@@ -218,17 +216,31 @@ fn is_finite(x: real) -> bool {
     return (bitcast<u32>(f32(x)) & 0x7f800000u) != 0x7f800000u;
 }
 
-// The driven top wall's contact, row 6 of `grain_const`: eta, delta, sqrt(delta), static
-// force, damper coefficient.
-fn load_top_wall() {
+// The general path's chain constants, row 4 of `grain_const`: the damper scale and the
+// drag; and a driven top wall's contact, row 5: eta, delta, sqrt(delta), static force.
+fn load_general_constants() {
+    if (DAMPING != 0u) {
+        let row = (chain_id * CONST_ROWS + 4u) * run.padded;
+        damp_scale = grain_const[row];
+        drag = grain_const[row + 1u];
+    }
     if (DRIVE == 1u) {
-        let top = (chain_id * CONST_ROWS + 6u) * run.padded;
+        let top = (chain_id * CONST_ROWS + 5u) * run.padded;
         top_eta = grain_const[top];
         top_delta = grain_const[top + 1u];
         top_sqrt_delta = grain_const[top + 2u];
         top_static_force = grain_const[top + 3u];
-        top_damp = grain_const[top + 4u];
     }
+}
+
+// The damper coefficient of a contact of eta e: the chain's scale gamma p times e under
+// the hertz law, the scale c itself under the linear one (GeneralConstants::damp, whose
+// values these are bit for bit).
+fn damp_of(e: real) -> real {
+    if (DAMPING == 1u) {
+        return damp_scale * e;
+    }
+    return damp_scale;
 }
 
 fn load_chain(chain: u32, t: u32) {
@@ -240,7 +252,7 @@ fn load_chain(chain: u32, t: u32) {
     last_contact = chain_u32[info + 1u];
     exchanges = 0u;
     let c = chain * CONST_ROWS * run.padded;
-    load_top_wall();
+    load_general_constants();
     for (var i = 0u; i < G; i++) {
         let j = first_grain + i;
         inv_mass[i] = grain_const[c + j];
@@ -251,19 +263,12 @@ fn load_chain(chain: u32, t: u32) {
         if (SMALL_STRAIN) {
             inv_delta[i] = grain_const[c + 4u * run.padded + j];
         }
-        if (DAMPING != 0u) {
-            damp[i] = grain_const[c + 4u * run.padded + j];
-        }
     }
     halo_delta = real(0.0);
     halo_sqrt_delta = real(0.0);
     halo_static_force = real(0.0);
     halo_eta = real(0.0);
     halo_inv_delta = real(0.0);
-    halo_damp = real(0.0);
-    if (DAMPING != 0u) {
-        drag = grain_const[c + 5u * run.padded];
-    }
     if (t > 0u) {
         let j = first_grain - 1u;
         halo_delta = grain_const[c + run.padded + j];
@@ -272,9 +277,6 @@ fn load_chain(chain: u32, t: u32) {
         halo_eta = contact_eta[chain * run.padded + j];
         if (SMALL_STRAIN) {
             halo_inv_delta = grain_const[c + 4u * run.padded + j];
-        }
-        if (DAMPING != 0u) {
-            halo_damp = grain_const[c + 4u * run.padded + j];
         }
     }
 }
@@ -417,11 +419,11 @@ fn damped_accelerations(
     var g_above = real(0.0);
     if (thread > 0u && first_grain - 1u <= last_contact) {
         g_above = damped_contact_force(above.x - (*psi)[0], above.y - v_here, halo_delta, halo_sqrt_delta,
-                                       halo_static_force, halo_eta, halo_damp).x;
+                                       halo_static_force, halo_eta, damp_of(halo_eta)).x;
     }
     if (thread == 0u && DRIVE == 1u) {
         let f = damped_contact_force(signal.x - (*psi)[0], signal.y - v_here, top_delta, top_sqrt_delta,
-                                     top_static_force, top_eta, top_damp);
+                                     top_static_force, top_eta, damp_of(top_eta));
         g_above = f.x;
         top_power = f.y;
         drive_power = f.x * signal.y;
@@ -444,7 +446,7 @@ fn damped_accelerations(
         // evaluated and dropped.
         var f = select(vec2<real>(real(0.0), real(0.0)),
                        damped_contact_force((*psi)[i] - next, v_here - vnext, delta[i], sqrt_delta[i],
-                                            static_force[i], eta[i], damp[i]),
+                                            static_force[i], eta[i], damp_of(eta[i])),
                        first_grain + i <= last_contact);
         if (DRIVE == 3u && bottom) {
             drive_power = f.x * signal.y;
@@ -586,10 +588,7 @@ fn load_chain_global(chain: u32, t: u32) -> u32 {
     let info = chain * run.chain_u32_stride;
     last_contact = chain_u32[info + 1u];
     grains = chain_u32[info];
-    load_top_wall();
-    if (DAMPING != 0u) {
-        drag = grain_const[chain * CONST_ROWS * run.padded + 5u * run.padded];
-    }
+    load_general_constants();
     return grains;
 }
 
@@ -620,10 +619,10 @@ fn global_damped_contact_forces(n: u32, x: vec2<u32>, v: vec2<u32>, g0: u32, sig
                 below = -signal.x;
                 v_below = -signal.y;
             }
+            let e = contact_eta[chain_id * run.padded + k];
             f = damped_contact_force(global_value(x, k) - below, global_value(v, k) - v_below,
                                      grain_const[c + run.padded + k], grain_const[c + 2u * run.padded + k],
-                                     grain_const[c + 3u * run.padded + k], contact_eta[chain_id * run.padded + k],
-                                     grain_const[c + 4u * run.padded + k]);
+                                     grain_const[c + 3u * run.padded + k], e, damp_of(e));
         }
         if (DRIVE == 4u && k + 1u == n) {
             f = vec2<real>(signal.x, real(0.0));
@@ -646,7 +645,7 @@ fn global_damped_acceleration(j: u32, g0: u32, x: real, vel: real, signal: vec2<
         g_above = scratch[g0 + j - 1u];
     } else if (DRIVE == 1u) {
         let f = damped_contact_force(signal.x - x, signal.y - vel, top_delta, top_sqrt_delta, top_static_force,
-                                     top_eta, top_damp);
+                                     top_eta, damp_of(top_eta));
         g_above = f.x;
         top_power = f.y;
         drive_power = f.x * signal.y;

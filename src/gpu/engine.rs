@@ -913,11 +913,10 @@ fn pack<T: Real>(
                 constants[4 * np..][..n].copy_from_slice(&k.inv_delta);
             }
             if let (Some(general), true) = (&k.general, const_rows > 4) {
-                constants[4 * np..][..n].copy_from_slice(&general.damp);
-                constants[5 * np..][..n].fill(general.drag);
-                if let (Some(top), true) = (&general.top, const_rows > 6) {
-                    let row = [top.eta, top.delta, top.sqrt_delta, top.static_force, top.damp];
-                    constants[6 * np..][..5].copy_from_slice(&row);
+                constants[4 * np..][..2].copy_from_slice(&[general.damp_scale, general.drag]);
+                if let (Some(top), true) = (&general.top, const_rows > 5) {
+                    let row = [top.eta, top.delta, top.sqrt_delta, top.static_force];
+                    constants[5 * np..][..4].copy_from_slice(&row);
                 }
             }
             let (psi, v) = chain.initial_state::<T>();

@@ -113,16 +113,19 @@ impl KernelKey {
     }
 
     /// Rows of `padded` values per chain in `grain_const`: 1/m, delta, sqrt(delta), the
-    /// static force; with small-strain forces 1/delta; on the general path the damper's
-    /// coefficient and the drag; with a top wall driven in displacement, the wall
-    /// contact's eta, delta, sqrt(delta), static force and damper coefficient in the first
-    /// five entries of a seventh row.
+    /// static force; with small-strain forces 1/delta; on the general path the chain's
+    /// damper scale (gamma p or c, a contact's coefficient being it times eta_k under the
+    /// hertz law) and drag in the first two entries of a fifth row, and with a top wall
+    /// driven in displacement the wall contact's eta, delta, sqrt(delta) and static force
+    /// in the first four of a sixth. The kernels keep the damper scale, not a private
+    /// array of coefficients: on lavapipe the general Verlet kernel ran 1.05x faster in
+    /// f32 (BENCHMARKS.md, "Dispatches in segments").
     pub fn const_rows(&self) -> u32 {
         match (self.damping, self.drive) {
             (None, _) if self.small_strain => 5,
             (None, _) => 4,
-            (Some(_), Some((End::Top, DriveKind::Displacement))) => 7,
-            (Some(_), _) => 6,
+            (Some(_), Some((End::Top, DriveKind::Displacement))) => 6,
+            (Some(_), _) => 5,
         }
     }
 

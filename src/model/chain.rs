@@ -172,14 +172,21 @@ impl Chain {
 
     fn general_constants<T: Real>(&self) -> GeneralConstants<T> {
         let d = &self.spec.damping;
-        let p = self.spec.exponent;
-        let damp = |eta: f64| match d.law {
-            DampingLaw::Hertz => T::of(d.coefficient * eta * p),
+        // A contact's coefficient is this scale times its eta_k (hertz law) or the scale
+        // itself (linear), rounded to T as the kernels form it from their eta_k, so that
+        // the twins' coefficients agree bit for bit.
+        let damp_scale = match d.law {
+            DampingLaw::Hertz => T::of(d.coefficient * self.spec.exponent),
             DampingLaw::Linear => T::of(d.coefficient),
+        };
+        let damp = |eta: f64| match d.law {
+            DampingLaw::Hertz => damp_scale * T::of(eta),
+            DampingLaw::Linear => damp_scale,
         };
         let drive = self.spec.drive.as_ref().map(|d| (d.end, d.kind, d.signal.clone()));
         GeneralConstants {
             damping_law: d.law,
+            damp_scale,
             damp: stream(self.eta.iter().map(|&e| damp(e))),
             drag: T::of(d.drag),
             top: self.top.map(|t| Contact {
@@ -415,7 +422,9 @@ pub struct Contact<T> {
 #[derive(Clone, Debug)]
 pub struct GeneralConstants<T> {
     pub damping_law: DampingLaw,
-    /// Per contact: gamma p eta_k (hertz law) or c (linear law).
+    /// The chain's damper scale: gamma p (hertz law) or c (linear law).
+    pub damp_scale: T,
+    /// Per contact: damp_scale eta_k (hertz law) or damp_scale (linear law).
     pub damp: Stream<T>,
     pub drag: T,
     pub top: Option<Contact<T>>,
