@@ -52,17 +52,21 @@ fn store_ledger(ledger: Ledger) {
     }
 }
 
+// A half kick dt/2 a of this kernel's path: flushed on the general one (half_kick).
+fn path_half_kick(a: real) -> real {
+    if (DAMPING != 0u) {
+        return half_kick(a);
+    }
+    return step_half_dt * a;
+}
+
 // The opening of a step for this thread's grains, from their accelerations: the half
-// kick and the drift (global_open's twin; on the general path the half kick flushed, and
-// the velocity the forces see formed by damped_accelerations).
+// kick and the drift (global_open's twin; on the general path the velocity the forces see
+// is formed by damped_accelerations).
 fn open_step(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>>,
              acc: ptr<function, array<real, G>>) {
     for (var i = 0u; i < G; i++) {
-        if (DAMPING != 0u) {
-            (*v)[i] = (*v)[i] + half_kick((*acc)[i]);
-        } else {
-            (*v)[i] = (*v)[i] + step_half_dt * (*acc)[i];
-        }
+        (*v)[i] = (*v)[i] + path_half_kick((*acc)[i]);
         (*psi)[i] = flush_tiny((*psi)[i] + step_dt * (*v)[i]);
     }
 }
@@ -70,11 +74,7 @@ fn open_step(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>
 // The closing half kick of a step, which leaves the state whole.
 fn close_step(v: ptr<function, array<real, G>>, acc: ptr<function, array<real, G>>) {
     for (var i = 0u; i < G; i++) {
-        if (DAMPING != 0u) {
-            (*v)[i] = (*v)[i] + half_kick((*acc)[i]);
-        } else {
-            (*v)[i] = (*v)[i] + step_half_dt * (*acc)[i];
-        }
+        (*v)[i] = (*v)[i] + path_half_kick((*acc)[i]);
     }
 }
 
