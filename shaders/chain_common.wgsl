@@ -1,5 +1,5 @@
-// Shared by every integrator kernel: bindings, the contact force law, the halo exchange
-// and the recording of probes. The engine prepends the constants
+// Shared by every integrator kernel: bindings, the contact force law, the halo exchange,
+// the segments of a dispatch and the recording of probes. The engine prepends the constants
 //   alias real = f32 | f64;  const G: u32;  const WG: u32;  const TWICE_P: u32;
 //   const TINY: real;  const DAMPING: u32;  const STATE_ROWS: u32;  const CONST_ROWS: u32;
 //   const DRIVE: u32;  const EVALUATIONS: u32;  const DISSIPATED_WORK: bool;  const SMALL_STRAIN: bool;
