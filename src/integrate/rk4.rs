@@ -4,7 +4,7 @@
 //! them).
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, Stage, Values, AHEAD, TALLY_PASSES, UNTALLIED};
+use crate::model::chain::{InPlace, Stage, AHEAD, TALLY_PASSES, UNTALLIED};
 use crate::model::forces::Law;
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Real, Stream};
@@ -150,71 +150,73 @@ impl<T: Real> Rk4<T> {
         let sp = &mut self.stage_psi[..n];
         let scratch = &mut self.scratch;
         let (psi, v) = (&state.psi[..n], &state.v[..n]);
-        let drive1 = chain.general_pass_into::<_, A, _, _, W1>(
+        let drive1 = chain.general_pass_into::<_, A, _, _, _, _, _, W1>(
             general,
             (psi, v),
+            (&mut *a1, (), ()),
             t,
             scratch,
             law,
             #[inline(always)]
-            |j, a| a1[j] = a,
+            |j, a, a1, _, _| a1[j] = a,
         );
-        let sp = cells(sp);
         let drive2 = {
             let (psi2, x2) = (Stage { base: psi, slope: v, c: h2 }, Stage { base: v, slope: &*a1, c: h2 });
-            chain.general_pass_into::<_, A, _, _, W2>(
+            chain.general_pass_into::<_, A, _, _, _, _, _, W2>(
                 general,
                 (psi2, x2),
+                (&mut *a2, &mut *sp, ()),
                 t + h2.f64(),
                 scratch,
                 law,
                 #[inline(always)]
-                |j, a| {
-                    // Read before the store to a2, which LLVM cannot tell from a1 and v:
-                    // then it is the pass's own x2, not computed again (2% faster, f32
-                    // and f64 on dev-zen5; BENCHMARKS.md).
-                    let x2_j = x2.at(j);
+                |j, a, a2, sp, _| {
+                    // x2 at j read before the store to a2, which LLVM cannot tell from a1
+                    // and v: then it is the pass's own x2, not computed again (2% faster,
+                    // f32 and f64 on dev-zen5; BENCHMARKS.md).
+                    let x2_j = v[j] + h2 * a1[j];
                     a2[j] = a;
-                    sp[j].set(psi[j] + h2 * x2_j);
+                    sp[j] = psi[j] + h2 * x2_j;
                 },
             )
         };
         let drive3 = {
             let x3 = Stage { base: v, slope: &*a2, c: h2 };
-            chain.general_pass_into::<_, A, _, _, W2>(
+            chain.general_pass_into::<_, A, _, _, _, _, _, W2>(
                 general,
-                (sp, x3),
+                (InPlace::<1>, x3),
+                (&mut *a3, &mut *sp, ()),
                 t + h2.f64(),
                 scratch,
                 law,
                 #[inline(always)]
-                |j, a| {
+                |j, a, a3, sp, _| {
                     // Before the store, as in pass 2.
-                    let x3_j = x3.at(j);
+                    let x3_j = v[j] + h2 * a2[j];
                     a3[j] = a;
-                    sp[j].set(psi[j] + h * x3_j);
+                    sp[j] = psi[j] + h * x3_j;
                 },
             )
         };
         let sp = &self.stage_psi[..n];
-        let (psi, v) = (&mut state.psi[..n], cells(&mut state.v[..n]));
-        let x4 = Stage { base: v, slope: &*a3, c: h };
-        let drive4 = chain.general_pass_into::<_, A, _, _, W1>(
+        let (psi, v) = (&mut state.psi[..n], &mut state.v[..n]);
+        let x4 = Stage { base: InPlace::<1>, slope: &*a3, c: h };
+        let drive4 = chain.general_pass_into::<_, A, _, _, _, _, _, W1>(
             general,
             (sp, x4),
+            (psi, v, ()),
             t + h.f64(),
             scratch,
             law,
             #[inline(always)]
-            |j, a4| {
-                // x2 and x3 from the velocity read once: as `Stage`s over the cells, like
-                // x4, the pass ran up to 11% slower (f64, 120 grains, dev-zen5).
-                let vj = v[j].get();
+            |j, a4, psi, v, _| {
+                // x2, x3 and x4 from the velocity read once.
+                let vj = v[j];
                 let x2 = vj + h2 * a1[j];
                 let x3 = vj + h2 * a2[j];
-                let x4 = x4.at(j);
+                let x4 = vj + h * a3[j];
                 psi[j] = (psi[j] + h6 * (vj + two * (x2 + x3) + x4)).flush_tiny();
-                v[j].set((vj + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny());
+                v[j] = (vj + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
             },
         );
         state.work += h6.f64() * (drive1 + 2.0 * (drive2 + drive3) + drive4);

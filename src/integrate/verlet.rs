@@ -1,7 +1,7 @@
 //! Fixed-step velocity Verlet (kick-drift-kick). CPU twin of the `verlet` kernel.
 
 use crate::integrate::{rest, FixedStep, State, Stats};
-use crate::model::chain::{cells, Power, AHEAD, AHEAD_F64_FULL_WIDTH, TALLY_PASSES, UNTALLIED};
+use crate::model::chain::{InPlace, Power, AHEAD, AHEAD_F64_FULL_WIDTH, TALLY_PASSES, UNTALLIED};
 use crate::model::{ChainConstants, ForceScratch};
 use crate::real::{Precision, Real, Stream};
 
@@ -110,15 +110,12 @@ impl<T: Real> Verlet<T> {
             for s in 1..=steps {
                 let t = (t0 + s) as f64 * dt.f64();
                 let moving = rest::moving(r, rest::VERLET_REACH, n);
-                let (psi, pred) = (cells(&mut state.psi[..moving]), cells(&mut self.pred[..moving]));
+                let (psi, pred) = (&mut state.psi[..moving], &mut self.pred[..moving]);
                 let v = &mut state.v[..moving];
                 if s < steps {
-                    let drive = chain.general_pass_into::<_, A, _, _, W>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let drive = chain.general_pass_into::<_, A, _, _, _, _, _, W>(general, (InPlace::<1>, InPlace::<2>), (v, psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a, v, psi, pred| {
                         let kick = half_kick(h, a);
-                        let (v_half, psi_j, pred_j) = drift_and_predict(v[j] + kick, psi[j].get(), kick, dt);
-                        v[j] = v_half;
-                        psi[j].set(psi_j);
-                        pred[j].set(pred_j);
+                        (v[j], psi[j], pred[j]) = drift_and_predict(v[j] + kick, psi[j], kick, dt);
                     });
                     r = rest::advanced(r, rest::VERLET_REACH, n, &state.psi, &state.v);
                     if tallied && (s % TALLY_PASSES == 0 || s + 1 == steps) {
@@ -128,7 +125,7 @@ impl<T: Real> Verlet<T> {
                     self.power.drive = drive;
                 } else {
                     let acc = &mut self.acc[..moving];
-                    let power = chain.for_each_general_acceleration::<_, A, _, _, W_CLOSE>(general, (psi, pred), t, &mut self.scratch, law, #[inline(always)] |j, a| {
+                    let power = chain.for_each_general_acceleration::<_, A, _, _, _, _, _, W_CLOSE>(general, (&*psi, &*pred), (acc, v, ()), t, &mut self.scratch, law, #[inline(always)] |j, a, acc, v, _| {
                         acc[j] = a;
                         v[j] += half_kick(h, a);
                     });

@@ -8,7 +8,6 @@ use crate::model::general::{radii, DampingLaw, DisorderOf, DriveKind, End, Signa
 use crate::model::params::{Bottom, ChainSpec};
 use crate::model::small_strain::{Forces, SmallStrain};
 use crate::real::{stream, zeros, Real, Stream};
-use std::cell::Cell;
 
 /// The contact above grain 1 of a chain whose top wall is driven in displacement.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -335,24 +334,64 @@ pub const AHEAD_F64_FULL_WIDTH: usize = 32;
 /// 500 grains on (BENCHMARKS.md, "The conservative pass staged by its length").
 pub const STAGED_FROM: usize = 400;
 
-/// The displacements or velocities a general pass reads: a slice, or cells that the
-/// pass's `then` overwrites grain by grain. The pass calls `then(j, ..)` after its last
-/// read of grain j, so a scheme can write the next stage over the one being read, and
-/// keeps one buffer per quantity instead of two that alternate.
+/// The arrays a general pass's `then` writes, as its pass sees them between two grains'
+/// updates ([`Out::seen`]): what [`InPlace`] values read.
+pub type Seen<'a, T> = [&'a [T]; 3];
+
+/// An array a general pass's `then` writes grain by grain (`&mut [T]`), or none (`()`).
+/// The pass takes each as an argument of its own and hands them to `then`, which captures
+/// none of them, and its loops take the constants as arguments too: Rust marks them all
+/// `noalias`, so LLVM knows that no two overlap and vectorises the loops without testing
+/// at run time that they do not, as it did before each loop while `then` captured what
+/// it writes (on dev-zen5 the f32 Verlet pass over 1000 grains ran 1.05-1.08x faster
+/// without; BENCHMARKS.md, "The general passes' arrays as arguments"). A pointer read
+/// from memory (a field of a struct) gets no such guarantee.
+pub trait Out<T>: Sized {
+    /// The first `n` values.
+    fn first(self, n: usize) -> Self;
+    /// The values, to read (none for `()`).
+    fn seen(&self) -> &[T];
+}
+
+impl<T> Out<T> for &mut [T] {
+    #[inline(always)]
+    fn first(self, n: usize) -> Self {
+        &mut self[..n]
+    }
+    #[inline(always)]
+    fn seen(&self) -> &[T] {
+        self
+    }
+}
+
+impl<T> Out<T> for () {
+    #[inline(always)]
+    fn first(self, _: usize) -> Self {}
+    #[inline(always)]
+    fn seen(&self) -> &[T] {
+        &[]
+    }
+}
+
+/// The displacements or velocities a general pass reads: a slice, one of the arrays its
+/// `then` writes ([`InPlace`]), or a stage of them ([`Stage`]), read through what the
+/// pass sees of its outputs ([`Seen`]). The pass calls `then(j, ..)` after its last read
+/// of grain j, so a scheme can write the next stage over the one being read, and keeps
+/// one buffer per quantity instead of two that alternate.
 pub trait Values<T>: Copy {
-    fn count(self) -> usize;
-    fn at(self, k: usize) -> T;
+    fn count(self, seen: Seen<'_, T>) -> usize;
+    fn at(self, seen: Seen<'_, T>, k: usize) -> T;
     /// The first `n` values.
     fn first(self, n: usize) -> Self;
 }
 
 impl<T: Copy> Values<T> for &[T] {
     #[inline(always)]
-    fn count(self) -> usize {
+    fn count(self, _: Seen<'_, T>) -> usize {
         self.len()
     }
     #[inline(always)]
-    fn at(self, k: usize) -> T {
+    fn at(self, _: Seen<'_, T>, k: usize) -> T {
         self[k]
     }
     #[inline(always)]
@@ -361,18 +400,23 @@ impl<T: Copy> Values<T> for &[T] {
     }
 }
 
-impl<T: Copy> Values<T> for &[Cell<T>] {
+/// The values of output `I` of the pass ([`Out`]), read before `then` overwrites them:
+/// the pass cuts its outputs to its grains itself.
+#[derive(Clone, Copy)]
+pub struct InPlace<const I: usize>;
+
+impl<T: Copy, const I: usize> Values<T> for InPlace<I> {
     #[inline(always)]
-    fn count(self) -> usize {
-        self.len()
+    fn count(self, seen: Seen<'_, T>) -> usize {
+        seen[I].len()
     }
     #[inline(always)]
-    fn at(self, k: usize) -> T {
-        self[k].get()
+    fn at(self, seen: Seen<'_, T>, k: usize) -> T {
+        seen[I][k]
     }
     #[inline(always)]
-    fn first(self, n: usize) -> Self {
-        &self[..n]
+    fn first(self, _: usize) -> Self {
+        self
     }
 }
 
@@ -389,23 +433,17 @@ pub struct Stage<B, S, T> {
 
 impl<T: Real, B: Values<T>, S: Values<T>> Values<T> for Stage<B, S, T> {
     #[inline(always)]
-    fn count(self) -> usize {
-        self.base.count()
+    fn count(self, seen: Seen<'_, T>) -> usize {
+        self.base.count(seen)
     }
     #[inline(always)]
-    fn at(self, k: usize) -> T {
-        self.base.at(k) + self.c * self.slope.at(k)
+    fn at(self, seen: Seen<'_, T>, k: usize) -> T {
+        self.base.at(seen, k) + self.c * self.slope.at(seen, k)
     }
     #[inline(always)]
     fn first(self, n: usize) -> Self {
         Stage { base: self.base.first(n), slope: self.slope.first(n), c: self.c }
     }
-}
-
-/// `x` as cells, for a general pass whose `then` writes over what it reads ([`Values`]).
-#[inline(always)]
-pub fn cells<T>(x: &mut [T]) -> &[Cell<T>] {
-    Cell::from_mut(x).as_slice_of_cells()
 }
 
 /// One contact's constants, as [`damped_force`] takes them.
@@ -775,44 +813,50 @@ impl<T: Real> ChainConstants<T> {
                 let n = self.grains();
                 let (psi, v, acc) = (&psi[..n], &v[..n], &mut acc[..n]);
                 crate::model::forces::with_law!(self, law => {
-                    self.for_each_general_acceleration::<_, AHEAD, _, _, 0>(general, (psi, v), t, scratch, law, #[inline(always)] |j, a| acc[j] = a)
+                    self.for_each_general_acceleration::<_, AHEAD, _, _, _, _, _, 0>(general, (psi, v), (acc, (), ()), t, scratch, law, #[inline(always)] |j, a, acc, _, _| acc[j] = a)
                 })
             }
         }
     }
 
     /// The general chain's accelerations in one pass over the grains, like
-    /// [`ChainConstants::for_each_acceleration`]: `then(j, a_j)` is called for each grain in
-    /// order right after the contact below it, each contact's total force carried to the
-    /// grain below, and after the pass's last read of grain j's displacement and velocity
-    /// in `x`, which `then` may overwrite when they are cells ([`Values`]). The loops have
-    /// no branches (selects only) so that LLVM vectorises them; the power taken at each
-    /// grain goes to `scratch.power` and is summed after, since a running sum would
-    /// serialise the loop (`W = 0`), or is not taken ([`UNTALLIED`], the dissipated power
-    /// then reported 0). The pass is compiled once per damping
-    /// law, so callers mark `then` `#[inline(always)]`: LLVM would otherwise call it per
-    /// grain.
+    /// [`ChainConstants::for_each_acceleration`]: `then(j, a_j, out..)` is called for each
+    /// grain in order right after the contact below it, each contact's total force carried
+    /// to the grain below, and after the pass's last read of grain j's displacement and
+    /// velocity in `x`, which `then` may overwrite when they are its outputs `out`
+    /// ([`Out`], read through [`InPlace`]). The loops have no branches (selects only) so
+    /// that LLVM vectorises them; the power taken at each grain goes to `scratch.power`
+    /// and is summed after, since a running sum would serialise the loop (`W = 0`), or is
+    /// not taken ([`UNTALLIED`], the dissipated power then reported 0). The pass is
+    /// compiled once per damping law, so callers mark `then` `#[inline(always)]`: LLVM
+    /// would otherwise call it per grain. `then` writes only through the outputs it is
+    /// handed and captures none of the arrays it writes ([`Out`]).
     /// Like [`ChainConstants::for_each_acceleration`], `x` may be the first grains only,
-    /// the chain below them at rest.
+    /// the chain below them at rest; the outputs are cut to as many grains.
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     pub fn for_each_general_acceleration<
         L: Law<T>,
         const A: usize,
         P: Values<T>,
         V: Values<T>,
+        O0: Out<T>,
+        O1: Out<T>,
+        O2: Out<T>,
         const W: u32,
     >(
         &self,
         gen: &GeneralConstants<T>,
         x: (P, V),
+        out: (O0, O1, O2),
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
-        then: impl FnMut(usize, T),
+        then: impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
     ) -> Power {
-        let n = x.0.count();
+        let n = x.0.count([out.0.seen(), out.1.seen(), out.2.seen()]);
         const { assert!(W == 0 || W == UNTALLIED, "the pass writes the power it sums, or takes none") };
-        let drive = self.general_pass_into::<L, A, P, V, W>(gen, x, t, scratch, law, then);
+        let drive = self.general_pass_into::<L, A, P, V, O0, O1, O2, W>(gen, x, out, t, scratch, law, then);
         if W == UNTALLIED {
             return Power { dissipated: 0.0, drive };
         }
@@ -831,41 +875,63 @@ impl<T: Real> ChainConstants<T> {
     /// many passes. Returns the drive's power. The damping law is a constant of the loop,
     /// so that it carries no test of it.
     #[inline(always)]
-    pub fn general_pass_into<L: Law<T>, const A: usize, P: Values<T>, V: Values<T>, const W: u32>(
+    #[allow(clippy::too_many_arguments)]
+    pub fn general_pass_into<
+        L: Law<T>,
+        const A: usize,
+        P: Values<T>,
+        V: Values<T>,
+        O0: Out<T>,
+        O1: Out<T>,
+        O2: Out<T>,
+        const W: u32,
+    >(
         &self,
         gen: &GeneralConstants<T>,
         x: (P, V),
+        (o0, o1, o2): (O0, O1, O2),
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
-        then: impl FnMut(usize, T),
+        then: impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
     ) -> f64 {
         scratch.fit(self);
         match gen.damping_law {
-            DampingLaw::Hertz => self.general_pass::<L, true, A, P, V, W>(gen, x, t, scratch, law, then),
-            DampingLaw::Linear => self.general_pass::<L, false, A, P, V, W>(gen, x, t, scratch, law, then),
+            DampingLaw::Hertz => self
+                .general_pass::<L, true, A, P, V, O0, O1, O2, W>(gen, x, o0, o1, o2, t, scratch, law, then),
+            DampingLaw::Linear => self
+                .general_pass::<L, false, A, P, V, O0, O1, O2, W>(gen, x, o0, o1, o2, t, scratch, law, then),
         }
     }
 
-    /// [`ChainConstants::general_pass_into`] for one damping law.
+    /// [`ChainConstants::general_pass_into`] for one damping law, its outputs arguments of
+    /// their own ([`Out`]).
     #[inline(always)]
+    #[allow(clippy::too_many_arguments)]
     fn general_pass<
         L: Law<T>,
         const HERTZ: bool,
         const A: usize,
         P: Values<T>,
         V: Values<T>,
+        O0: Out<T>,
+        O1: Out<T>,
+        O2: Out<T>,
         const W: u32,
     >(
         &self,
         gen: &GeneralConstants<T>,
         (psi, v): (P, V),
+        o0: O0,
+        o1: O1,
+        o2: O2,
         t: f64,
         scratch: &mut ForceScratch<T>,
         law: L,
-        mut then: impl FnMut(usize, T),
+        mut then: impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
     ) -> f64 {
-        let n = psi.count();
+        let n = psi.count([o0.seen(), o1.seen(), o2.seen()]);
+        let (mut o0, mut o1, mut o2) = (o0.first(n), o1.first(n), o2.first(n));
         // The whole chain, or its first n grains with an undriven contact below the last.
         let whole_chain = n == self.grains();
         let ForceScratch { forces, power, tally, roots } = scratch;
@@ -880,40 +946,48 @@ impl<T: Real> ChainConstants<T> {
             }
             None => (None, None, T::zero(), T::zero()),
         };
-        let g_top = match (end, kind) {
-            (Some(End::Top), Some(DriveKind::Force)) => {
-                drive += s * v.at(0);
-                s
-            }
-            (Some(End::Top), Some(DriveKind::Displacement)) => {
-                let top = gen.top.as_ref().expect("a top wall driven in displacement has a contact");
-                let (f, power) = damped_force::<T, L, HERTZ>(law, top, s - psi.at(0), rate - v.at(0));
-                top_power = power;
-                drive += f * rate;
-                f
-            }
-            _ => T::zero(),
+        let last = n - 1;
+        // The last grain's displacement and velocity, read before `then` may overwrite them.
+        let (g_top, below_last) = {
+            let seen = [o0.seen(), o1.seen(), o2.seen()];
+            let g_top = match (end, kind) {
+                (Some(End::Top), Some(DriveKind::Force)) => {
+                    drive += s * v.at(seen, 0);
+                    s
+                }
+                (Some(End::Top), Some(DriveKind::Displacement)) => {
+                    let top = gen.top.as_ref().expect("a top wall driven in displacement has a contact");
+                    let (f, power) =
+                        damped_force::<T, L, HERTZ>(law, top, s - psi.at(seen, 0), rate - v.at(seen, 0));
+                    top_power = power;
+                    drive += f * rate;
+                    f
+                }
+                _ => T::zero(),
+            };
+            (g_top, (psi.at(seen, last), v.at(seen, last)))
         };
         forces[0] = g_top;
-        let c = self.contacts(gen, (psi, v));
-        let g_above = self.inner_contacts::<L, HERTZ, A, P, V, W>(
+        let c = self.contacts(gen, (psi, v), n);
+        let g_above = self.inner_contacts::<L, HERTZ, A, P, V, O0, O1, O2, W>(
             &c,
             law,
             &mut roots[..n],
             &mut forces[..n + 1],
             &mut power[..n],
+            &mut o0,
+            &mut o1,
+            &mut o2,
             &mut then,
         );
-        let last = n - 1;
         let (g_last, wall_power) = if !self.contact_below(n) {
             (T::zero(), T::zero())
         } else if whole_chain && gen.bottom_piston {
-            drive -= s * v.at(last);
+            drive -= s * below_last.1;
             (s, T::zero())
         } else {
             let driven = whole_chain && end == Some(End::Bottom);
-            let (u, du) =
-                if driven { (psi.at(last) + s, v.at(last) + rate) } else { (psi.at(last), v.at(last)) };
+            let (u, du) = if driven { (below_last.0 + s, below_last.1 + rate) } else { below_last };
             let (f, power) = damped_force::<T, L, HERTZ>(law, &c.contact(last), u, du);
             if driven {
                 drive += f * rate;
@@ -922,9 +996,10 @@ impl<T: Real> ChainConstants<T> {
         };
         forces[n] = g_last;
         if W != UNTALLIED {
-            power[last] = tallied::<T, W>(power[last], c.with_drag_power(last, wall_power));
+            power[last] = tallied::<T, W>(power[last], c.with_drag_power(below_last.1, wall_power));
         }
-        then(last, c.acceleration(last, g_above, g_last, self.inv_mass[last]));
+        let a_last = c.acceleration(below_last.1, g_above, g_last, self.inv_mass[last]);
+        then(last, a_last, &mut o0, &mut o1, &mut o2);
         // The driven top wall's damper is the first grain's, as the kernels count it.
         // Added to the grain's own in either form: a tally counts it W times (exactly).
         if W != UNTALLIED {
@@ -933,14 +1008,14 @@ impl<T: Real> ChainConstants<T> {
         drive.f64()
     }
 
-    /// What a general pass over the grains of `x` reads, cut to them.
+    /// What a general pass over the first `n` grains reads, cut to them.
     #[inline(always)]
     fn contacts<'a, P: Values<T>, V: Values<T>>(
         &'a self,
         gen: &'a GeneralConstants<T>,
         (psi, v): (P, V),
+        n: usize,
     ) -> Contacts<'a, T, P, V> {
-        let n = psi.count();
         Contacts {
             psi,
             v: v.first(n),
@@ -956,8 +1031,9 @@ impl<T: Real> ChainConstants<T> {
     /// The contacts between the grains of `c`, each grain handed to `then` once the
     /// contact below it is done, as three stages a fixed distance apart: contact
     /// `j + 2 A`'s root, contact `j + A`'s force and power, then grain `j`. Returns
-    /// the force of the contact below the last grain but one. The scratch arrays come as
-    /// arguments of their own so that LLVM knows they alias nothing else.
+    /// the force of the contact below the last grain but one. The scratch arrays and the
+    /// outputs come as arguments of their own so that LLVM knows they alias nothing else
+    /// ([`Out`]).
     #[inline(always)]
     #[allow(clippy::too_many_arguments)]
     fn inner_contacts<
@@ -966,6 +1042,9 @@ impl<T: Real> ChainConstants<T> {
         const A: usize,
         P: Values<T>,
         V: Values<T>,
+        O0: Out<T>,
+        O1: Out<T>,
+        O2: Out<T>,
         const W: u32,
     >(
         &self,
@@ -974,105 +1053,164 @@ impl<T: Real> ChainConstants<T> {
         roots: &mut [T],
         forces: &mut [T],
         power: &mut [T],
-        then: &mut impl FnMut(usize, T),
+        o0: &mut O0,
+        o1: &mut O1,
+        o2: &mut O2,
+        then: &mut impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
     ) -> T {
+        let n = c.eta.len();
+        let Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp, drag } = *c;
+        let k = (eta, delta, sqrt_delta, static_force, damp, &self.inv_mass[..n]);
         if A == 0 {
-            return self.inner_contacts_unstaged::<L, HERTZ, P, V, W>(c, law, forces[0], power, then);
+            return inner_contacts_unstaged::<T, L, HERTZ, P, V, O0, O1, O2, W>(
+                psi, v, k.0, k.1, k.2, k.3, k.4, drag, k.5, law, forces[0], power, o0, o1, o2, then,
+            );
         }
-        with_schedule!(A, c.psi.count() - 1, s => {
-            self.inner_contacts_in::<L, HERTZ, A, P, V, W, _>(c, law, s, roots, forces, power, then)
+        with_schedule!(A, n - 1, s => {
+            inner_contacts_in::<T, L, HERTZ, A, P, V, O0, O1, O2, W, _>(psi, v, k.0, k.1, k.2, k.3, k.4, drag, k.5, law, s, roots, forces, power, o0, o1, o2, then)
         })
     }
+}
 
-    /// [`ChainConstants::inner_contacts`] unstaged (`A = 0`), from the force `g_top` above
-    /// the first grain: each contact's root and force stay in registers, where the staged
-    /// form stores them for the iteration `A` contacts on. On dev-zen5 the two stores a
-    /// vector left out made RK4's general passes 1.29x (f32) and 1.31x (f64) faster
-    /// (BENCHMARKS.md, "RK4's unstaged general passes without their stores").
-    #[inline(always)]
-    fn inner_contacts_unstaged<L: Law<T>, const HERTZ: bool, P: Values<T>, V: Values<T>, const W: u32>(
-        &self,
-        c: &Contacts<'_, T, P, V>,
-        law: L,
-        g_top: T,
-        power: &mut [T],
-        then: &mut impl FnMut(usize, T),
-    ) -> T {
-        let n = c.psi.count();
-        let (power, inv_mass) = (&mut power[..n], &self.inv_mass[..n]);
-        let mut g_above = g_top;
-        for j in 0..n - 1 {
-            let (g, p) = c.finish::<L, HERTZ>(law, j, c.root(law, j));
-            if W != UNTALLIED {
-                power[j] = tallied::<T, W>(power[j], p);
-            }
-            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
-            g_above = g;
+/// [`ChainConstants::inner_contacts`] unstaged (`A = 0`), from the force `g_top` above
+/// the first grain: each contact's root and force stay in registers, where the staged
+/// form stores them for the iteration `A` contacts on. On dev-zen5 the two stores a
+/// vector left out made RK4's general passes 1.29x (f32) and 1.31x (f64) faster
+/// (BENCHMARKS.md, "RK4's unstaged general passes without their stores"). Every array
+/// comes as an argument of its own ([`Out`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn inner_contacts_unstaged<
+    T: Real,
+    L: Law<T>,
+    const HERTZ: bool,
+    P: Values<T>,
+    V: Values<T>,
+    O0: Out<T>,
+    O1: Out<T>,
+    O2: Out<T>,
+    const W: u32,
+>(
+    psi: P,
+    v: V,
+    eta: &[T],
+    delta: &[T],
+    sqrt_delta: &[T],
+    static_force: &[T],
+    damp: &[T],
+    drag: T,
+    inv_mass: &[T],
+    law: L,
+    g_top: T,
+    power: &mut [T],
+    o0: &mut O0,
+    o1: &mut O1,
+    o2: &mut O2,
+    then: &mut impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
+) -> T {
+    let c = Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp, drag };
+    let n = c.eta.len();
+    let (power, inv_mass) = (&mut power[..n], &inv_mass[..n]);
+    let mut g_above = g_top;
+    for j in 0..n - 1 {
+        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        let (g, p) = c.finish::<L, HERTZ>(seen, law, j, c.root(seen, law, j));
+        if W != UNTALLIED {
+            power[j] = tallied::<T, W>(power[j], p);
         }
-        g_above
+        let a = c.acceleration(c.v.at(seen, j), g_above, g, inv_mass[j]);
+        then(j, a, o0, o1, o2);
+        g_above = g;
     }
+    g_above
+}
 
-    /// [`ChainConstants::inner_contacts`] in the stages of `s`.
-    #[inline(always)]
-    #[allow(clippy::too_many_arguments)]
-    fn inner_contacts_in<
-        L: Law<T>,
-        const HERTZ: bool,
-        const A: usize,
-        P: Values<T>,
-        V: Values<T>,
-        const W: u32,
-        const LONG: bool,
-    >(
-        &self,
-        c: &Contacts<'_, T, P, V>,
-        law: L,
-        s: Schedule<A, LONG>,
-        roots: &mut [T],
-        forces: &mut [T],
-        power: &mut [T],
-        then: &mut impl FnMut(usize, T),
-    ) -> T {
-        let n = c.psi.count();
-        let (roots, forces, power, inv_mass) =
-            (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &self.inv_mass[..n]);
+/// [`ChainConstants::inner_contacts`] in the stages of `s`, every array an argument of
+/// its own ([`Out`]).
+#[inline(always)]
+#[allow(clippy::too_many_arguments)]
+fn inner_contacts_in<
+    T: Real,
+    L: Law<T>,
+    const HERTZ: bool,
+    const A: usize,
+    P: Values<T>,
+    V: Values<T>,
+    O0: Out<T>,
+    O1: Out<T>,
+    O2: Out<T>,
+    const W: u32,
+    const LONG: bool,
+>(
+    psi: P,
+    v: V,
+    eta: &[T],
+    delta: &[T],
+    sqrt_delta: &[T],
+    static_force: &[T],
+    damp: &[T],
+    drag: T,
+    inv_mass: &[T],
+    law: L,
+    s: Schedule<A, LONG>,
+    roots: &mut [T],
+    forces: &mut [T],
+    power: &mut [T],
+    o0: &mut O0,
+    o1: &mut O1,
+    o2: &mut O2,
+    then: &mut impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
+) -> T {
+    let c = Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp, drag };
+    let n = c.eta.len();
+    let (roots, forces, power, inv_mass) =
+        (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &inv_mass[..n]);
+    {
+        let seen = [o0.seen(), o1.seen(), o2.seen()];
         for (k, root) in roots[s.first_roots()].iter_mut().enumerate() {
-            *root = c.root(law, k);
+            *root = c.root(seen, law, k);
         }
         for k in s.first_forces() {
             let p;
-            (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            (forces[k + 1], p) = c.finish::<L, HERTZ>(seen, law, k, roots[k]);
             if W != UNTALLIED {
                 power[k] = tallied::<T, W>(power[k], p);
             }
         }
-        let mut g_above = forces[0];
-        for j in 0..s.steady() {
-            roots[j + 2 * A] = c.root(law, j + 2 * A);
-            let k = j + A;
-            let p;
-            (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
-            if W != UNTALLIED {
-                power[k] = tallied::<T, W>(power[k], p);
-            }
-            let g = forces[j + 1];
-            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
-            g_above = g;
+    }
+    let mut g_above = forces[0];
+    for j in 0..s.steady() {
+        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        roots[j + 2 * A] = c.root(seen, law, j + 2 * A);
+        let k = j + A;
+        let p;
+        (forces[k + 1], p) = c.finish::<L, HERTZ>(seen, law, k, roots[k]);
+        if W != UNTALLIED {
+            power[k] = tallied::<T, W>(power[k], p);
         }
+        let g = forces[j + 1];
+        let a = c.acceleration(c.v.at(seen, j), g_above, g, inv_mass[j]);
+        then(j, a, o0, o1, o2);
+        g_above = g;
+    }
+    {
+        let seen = [o0.seen(), o1.seen(), o2.seen()];
         for k in s.last_forces() {
             let p;
-            (forces[k + 1], p) = c.finish::<L, HERTZ>(law, k, roots[k]);
+            (forces[k + 1], p) = c.finish::<L, HERTZ>(seen, law, k, roots[k]);
             if W != UNTALLIED {
                 power[k] = tallied::<T, W>(power[k], p);
             }
         }
-        for j in s.last_grains() {
-            let g = forces[j + 1];
-            then(j, c.acceleration(j, g_above, g, inv_mass[j]));
-            g_above = g;
-        }
-        g_above
     }
+    for j in s.last_grains() {
+        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        let g = forces[j + 1];
+        let a = c.acceleration(c.v.at(seen, j), g_above, g, inv_mass[j]);
+        then(j, a, o0, o1, o2);
+        g_above = g;
+    }
+    g_above
 }
 
 /// `p` as a pass leaves it over `was`, the power at a grain: written (`W = 0`) or added
@@ -1208,37 +1346,39 @@ impl<T: Real, P: Values<T>, V: Values<T>> Contacts<'_, T, P, V> {
     /// root's NaN) is read only under the contact's closed test, which selects its force
     /// and zeroes its damper, so the floor would be an operation a grain for nothing.
     #[inline(always)]
-    fn root<L: Law<T>>(&self, law: L, k: usize) -> T {
-        law.root(self.delta[k] + self.u(k))
+    fn root<L: Law<T>>(&self, seen: Seen<'_, T>, law: L, k: usize) -> T {
+        law.root(self.delta[k] + self.u(seen, k))
     }
 
     /// Contact `k`'s `u`: the grain above's displacement less the grain below's.
     #[inline(always)]
-    fn u(&self, k: usize) -> T {
-        self.psi.at(k) - self.psi.at(k + 1)
+    fn u(&self, seen: Seen<'_, T>, k: usize) -> T {
+        self.psi.at(seen, k) - self.psi.at(seen, k + 1)
     }
 
     /// Contact `k`'s total force and the power taken at grain `k` (its contact below and
     /// its drag), given the contact's root.
     #[inline(always)]
-    fn finish<L: Law<T>, const HERTZ: bool>(&self, law: L, k: usize, root: T) -> (T, T) {
-        let du = self.v.at(k) - self.v.at(k + 1);
-        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), self.u(k), du, root);
-        (g, self.with_drag_power(k, p))
+    fn finish<L: Law<T>, const HERTZ: bool>(&self, seen: Seen<'_, T>, law: L, k: usize, root: T) -> (T, T) {
+        let v_k = self.v.at(seen, k);
+        let du = v_k - self.v.at(seen, k + 1);
+        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), self.u(seen, k), du, root);
+        (g, self.with_drag_power(v_k, p))
     }
 
-    /// `p`, the power taken by grain `k`'s contact below, with its drag's added (a fused
-    /// multiply-add).
+    /// `p`, the power taken by a grain's contact below, with its drag's at its velocity
+    /// `v_k` added (a fused multiply-add).
     #[inline(always)]
-    fn with_drag_power(&self, k: usize, p: T) -> T {
-        (self.drag * self.v.at(k)).mul_add(self.v.at(k), p)
+    fn with_drag_power(&self, v_k: T, p: T) -> T {
+        (self.drag * v_k).mul_add(v_k, p)
     }
 
-    /// Grain `j`'s acceleration from the total forces of its contacts above and below,
-    /// its drag (taken off with a fused multiply-add) and its inverse mass.
+    /// A grain's acceleration from its velocity `v_j`, the total forces of its contacts
+    /// above and below, its drag (taken off with a fused multiply-add) and its inverse
+    /// mass.
     #[inline(always)]
-    fn acceleration(&self, j: usize, g_above: T, g: T, inv_mass: T) -> T {
-        (-self.drag).mul_add(self.v.at(j), g_above - g) * inv_mass
+    fn acceleration(&self, v_j: T, g_above: T, g: T, inv_mass: T) -> T {
+        (-self.drag).mul_add(v_j, g_above - g) * inv_mass
     }
 }
 
@@ -1339,14 +1479,17 @@ mod tests {
         let ForceScratch { forces, power, roots, .. } = &mut scratch;
         forces[0] = 0.25;
         let mut staged = vec![f64::NAN; n];
-        let contacts = c.contacts(gen, (psi, v));
-        let last = c.inner_contacts::<L, HERTZ, A, &[f64], &[f64], 0>(
+        let contacts = c.contacts(gen, (psi, v), n);
+        let last = c.inner_contacts::<L, HERTZ, A, &[f64], &[f64], &mut [f64], (), (), 0>(
             &contacts,
             law,
             roots,
             forces,
             power,
-            &mut |j, a| staged[j] = a,
+            &mut &mut staged[..],
+            &mut (),
+            &mut (),
+            &mut |j, a, staged, _, _| staged[j] = a,
         );
         let mut g_above = 0.25;
         for j in 0..n - 1 {
@@ -1475,28 +1618,29 @@ mod tests {
         }
     }
 
-    /// The contract of [`Values`]: a pass over cells whose `then` spoils grain j's
-    /// displacement and velocity (NaN) gives the accelerations and power of a pass over
-    /// slices bit for bit, so it never reads a grain after handing it over. Both damping
+    /// The contract of [`Values`]: a pass reading its outputs in place ([`InPlace`])
+    /// whose `then` spoils grain j's displacement and velocity there (NaN) gives the
+    /// accelerations and power of a pass over slices bit for bit, so it never reads a
+    /// grain after handing it over. Both damping
     /// laws, stages apart and at distance 0, whole chains and first grains.
     #[test]
     fn a_general_pass_reads_each_grain_before_handing_it_over() {
         use crate::model::forces::Hertz;
         fn spoiling<const A: usize>(c: &ChainConstants<f64>, psi: &[f64], v: &[f64]) -> (Vec<f64>, Power) {
             let (mut psi, mut v) = (psi.to_vec(), v.to_vec());
-            let (pc, vc) = (cells(&mut psi), cells(&mut v));
-            let mut spoiled = vec![f64::NAN; pc.len()];
+            let mut spoiled = vec![f64::NAN; psi.len()];
             let gen = c.general.as_ref().unwrap();
-            let power = c.for_each_general_acceleration::<_, A, _, _, 0>(
+            let power = c.for_each_general_acceleration::<_, A, _, _, _, _, _, 0>(
                 gen,
-                (pc, vc),
+                (InPlace::<1>, InPlace::<2>),
+                (&mut spoiled[..], &mut psi[..], &mut v[..]),
                 0.5,
                 &mut ForceScratch::default(),
                 Hertz,
-                |j, a| {
+                |j, a, spoiled, psi, v| {
                     spoiled[j] = a;
-                    pc[j].set(f64::NAN);
-                    vc[j].set(f64::NAN);
+                    psi[j] = f64::NAN;
+                    v[j] = f64::NAN;
                 },
             );
             (spoiled, power)
@@ -1512,13 +1656,14 @@ mod tests {
                 let (psi, v) = (&psi[..n], &v[..n]);
                 let mut read = vec![f64::NAN; n];
                 let mut scratch = ForceScratch::default();
-                let p_read = c.for_each_general_acceleration::<_, AHEAD, _, _, 0>(
+                let p_read = c.for_each_general_acceleration::<_, AHEAD, _, _, _, _, _, 0>(
                     gen,
                     (psi, v),
+                    (&mut read[..], (), ()),
                     0.5,
                     &mut scratch,
                     Hertz,
-                    |j, a| read[j] = a,
+                    |j, a, read, _, _| read[j] = a,
                 );
                 let bits = |x: &[f64]| x.iter().map(|a| a.to_bits()).collect::<Vec<_>>();
                 for (staged, (spoiled, p)) in [
@@ -1543,11 +1688,19 @@ mod tests {
         let stored: Vec<f64> = base.iter().zip(&slope).map(|(b, s)| b + c * s).collect();
         let stage = Stage { base: &base[..], slope: &slope[..], c };
         let first = stage.first(4);
-        assert_eq!((stage.count(), first.count()), (7, 4));
+        let none: Seen<'_, f64> = [&[]; 3];
+        assert_eq!((stage.count(none), first.count(none)), (7, 4));
         for (k, x) in stored.iter().enumerate() {
-            assert_eq!(stage.at(k).to_bits(), x.to_bits());
+            assert_eq!(stage.at(none, k).to_bits(), x.to_bits());
         }
-        assert_eq!(first.at(3).to_bits(), stored[3].to_bits());
+        assert_eq!(first.at(none, 3).to_bits(), stored[3].to_bits());
+        // Over an output read in place, the values the output holds.
+        let seen: Seen<'_, f64> = [&[], &base, &[]];
+        let in_place = Stage { base: InPlace::<1>, slope: &slope[..], c };
+        assert_eq!(in_place.count(seen), 7);
+        for (k, x) in stored.iter().enumerate() {
+            assert_eq!(in_place.at(seen, k).to_bits(), x.to_bits());
+        }
     }
 
     #[test]
@@ -1572,23 +1725,25 @@ mod tests {
         let v: Vec<f64> = (0..c.grains()).map(|j| 0.1 * ((j * 5 % 13) as f64 - 6.0)).collect();
         let mut scratch = ForceScratch::default();
         let (mut written, mut tallied) = (vec![0.0; c.grains()], vec![0.0; c.grains()]);
-        let power = c.for_each_general_acceleration::<_, AHEAD, _, _, 0>(
+        let power = c.for_each_general_acceleration::<_, AHEAD, _, _, _, _, _, 0>(
             gen,
             (&psi[..], &v[..]),
+            (&mut written[..], (), ()),
             0.4,
             &mut scratch,
             Hertz,
-            |j, a| written[j] = a,
+            |j, a, written, _, _| written[j] = a,
         );
         assert!(power.dissipated > 0.0 && power.drive != 0.0, "{power:?}");
         for _ in 0..2 {
-            let drive = c.general_pass_into::<_, AHEAD, _, _, 2>(
+            let drive = c.general_pass_into::<_, AHEAD, _, _, _, _, _, 2>(
                 gen,
                 (&psi[..], &v[..]),
+                (&mut tallied[..], (), ()),
                 0.4,
                 &mut scratch,
                 Hertz,
-                |j, a| tallied[j] = a,
+                |j, a, tallied, _, _| tallied[j] = a,
             );
             assert_eq!(drive.to_bits(), power.drive.to_bits());
             assert_eq!(tallied, written);
