@@ -45,6 +45,11 @@ fn bad_inputs_each_get_their_message() {
         &["--impurity-depth", "999"],
         "invalid impurity-depth: 5 impurities around depth 999 occupy grains 997..1001",
     );
+    // A short chain meets the default block unasked: the message says it is the default.
+    assert_rejected(
+        &["--grains", "100"],
+        "choose a depth between 3 and 98 (the default is 500), a longer chain, or --impurity-count 0",
+    );
     assert_rejected(&["--probe", "1001"], "invalid probe: grain 1001 is outside the chain 1..1000");
     assert_rejected(&["--probe", "0"], "invalid probe: grain 0 is outside the chain");
     assert_rejected(&["--gravity", "-1"], "invalid gravity: must be >= 0");

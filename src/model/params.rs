@@ -271,7 +271,12 @@ impl ChainSpec {
                 let (lo, hi) =
                     (1 + imp.count / 2, self.grains as i64 - (imp.count as i64 - 1 - (imp.count / 2) as i64));
                 let cure = if (lo as i64) <= hi {
-                    format!("choose a depth between {lo} and {hi}, or a longer chain")
+                    // The default block (depth 500) is what a short chain trips over unasked.
+                    let default = Impurities::default().depth;
+                    format!(
+                        "choose a depth between {lo} and {hi} (the default is {default}), a longer chain, \
+                         or --impurity-count 0 for no such block"
+                    )
                 } else {
                     format!(
                         "the block is longer than the chain: use --grains {} or more, or --impurity-count 0",
