@@ -373,6 +373,12 @@ impl<T> Out<T> for () {
     }
 }
 
+/// What a pass sees of its outputs ([`Seen`]).
+#[inline(always)]
+fn seen_of<'a, T, O0: Out<T>, O1: Out<T>, O2: Out<T>>(o0: &'a O0, o1: &'a O1, o2: &'a O2) -> Seen<'a, T> {
+    [o0.seen(), o1.seen(), o2.seen()]
+}
+
 /// The displacements or velocities a general pass reads: a slice, one of the arrays its
 /// `then` writes ([`InPlace`]), or a stage of them ([`Stage`]), read through what the
 /// pass sees of its outputs ([`Seen`]). The pass calls `then(j, ..)` after its last read
@@ -854,7 +860,7 @@ impl<T: Real> ChainConstants<T> {
         law: L,
         then: impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
     ) -> Power {
-        let n = x.0.count([out.0.seen(), out.1.seen(), out.2.seen()]);
+        let n = x.0.count(seen_of(&out.0, &out.1, &out.2));
         const { assert!(W == 0 || W == UNTALLIED, "the pass writes the power it sums, or takes none") };
         let drive = self.general_pass_into::<L, A, P, V, O0, O1, O2, W>(gen, x, out, t, scratch, law, then);
         if W == UNTALLIED {
@@ -930,7 +936,7 @@ impl<T: Real> ChainConstants<T> {
         law: L,
         mut then: impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
     ) -> f64 {
-        let n = psi.count([o0.seen(), o1.seen(), o2.seen()]);
+        let n = psi.count(seen_of(&o0, &o1, &o2));
         let (mut o0, mut o1, mut o2) = (o0.first(n), o1.first(n), o2.first(n));
         // The whole chain, or its first n grains with an undriven contact below the last.
         let whole_chain = n == self.grains();
@@ -949,7 +955,7 @@ impl<T: Real> ChainConstants<T> {
         let last = n - 1;
         // The last grain's displacement and velocity, read before `then` may overwrite them.
         let (g_top, below_last) = {
-            let seen = [o0.seen(), o1.seen(), o2.seen()];
+            let seen = seen_of(&o0, &o1, &o2);
             let g_top = match (end, kind) {
                 (Some(End::Top), Some(DriveKind::Force)) => {
                     drive += s * v.at(seen, 0);
@@ -1060,14 +1066,29 @@ impl<T: Real> ChainConstants<T> {
     ) -> T {
         let n = c.eta.len();
         let Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp, drag } = *c;
-        let k = (eta, delta, sqrt_delta, static_force, damp, &self.inv_mass[..n]);
+        let inv_mass = &self.inv_mass[..n];
         if A == 0 {
             return inner_contacts_unstaged::<T, L, HERTZ, P, V, O0, O1, O2, W>(
-                psi, v, k.0, k.1, k.2, k.3, k.4, drag, k.5, law, forces[0], power, o0, o1, o2, then,
+                psi,
+                v,
+                eta,
+                delta,
+                sqrt_delta,
+                static_force,
+                damp,
+                drag,
+                inv_mass,
+                law,
+                forces[0],
+                power,
+                o0,
+                o1,
+                o2,
+                then,
             );
         }
         with_schedule!(A, n - 1, s => {
-            inner_contacts_in::<T, L, HERTZ, A, P, V, O0, O1, O2, W, _>(psi, v, k.0, k.1, k.2, k.3, k.4, drag, k.5, law, s, roots, forces, power, o0, o1, o2, then)
+            inner_contacts_in::<T, L, HERTZ, A, P, V, O0, O1, O2, W, _>(psi, v, eta, delta, sqrt_delta, static_force, damp, drag, inv_mass, law, s, roots, forces, power, o0, o1, o2, then)
         })
     }
 }
@@ -1113,7 +1134,7 @@ fn inner_contacts_unstaged<
     let (power, inv_mass) = (&mut power[..n], &inv_mass[..n]);
     let mut g_above = g_top;
     for j in 0..n - 1 {
-        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        let seen = seen_of(o0, o1, o2);
         let (g, p) = c.finish::<L, HERTZ>(seen, law, j, c.root(seen, law, j));
         if W != UNTALLIED {
             power[j] = tallied::<T, W>(power[j], p);
@@ -1166,7 +1187,7 @@ fn inner_contacts_in<
     let (roots, forces, power, inv_mass) =
         (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &inv_mass[..n]);
     {
-        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        let seen = seen_of(o0, o1, o2);
         for (k, root) in roots[s.first_roots()].iter_mut().enumerate() {
             *root = c.root(seen, law, k);
         }
@@ -1180,7 +1201,7 @@ fn inner_contacts_in<
     }
     let mut g_above = forces[0];
     for j in 0..s.steady() {
-        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        let seen = seen_of(o0, o1, o2);
         roots[j + 2 * A] = c.root(seen, law, j + 2 * A);
         let k = j + A;
         let p;
@@ -1194,7 +1215,7 @@ fn inner_contacts_in<
         g_above = g;
     }
     {
-        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        let seen = seen_of(o0, o1, o2);
         for k in s.last_forces() {
             let p;
             (forces[k + 1], p) = c.finish::<L, HERTZ>(seen, law, k, roots[k]);
@@ -1204,7 +1225,7 @@ fn inner_contacts_in<
         }
     }
     for j in s.last_grains() {
-        let seen = [o0.seen(), o1.seen(), o2.seen()];
+        let seen = seen_of(o0, o1, o2);
         let g = forces[j + 1];
         let a = c.acceleration(c.v.at(seen, j), g_above, g, inv_mass[j]);
         then(j, a, o0, o1, o2);
