@@ -172,8 +172,8 @@ impl Chain {
     fn general_constants<T: Real>(&self) -> GeneralConstants<T> {
         let d = &self.spec.damping;
         // A contact's coefficient is this scale times its eta_k (hertz law) or the scale
-        // itself (linear), rounded to T as the kernels form it from their eta_k, so that
-        // the twins' coefficients agree bit for bit.
+        // itself (linear), each rounded to T, as the kernels and the passes form it from
+        // their eta_k, so that the twins' coefficients agree bit for bit.
         let damp_scale = match d.law {
             DampingLaw::Hertz => T::of(d.coefficient * self.spec.exponent),
             DampingLaw::Linear => T::of(d.coefficient),
@@ -186,7 +186,6 @@ impl Chain {
         GeneralConstants {
             damping_law: d.law,
             damp_scale,
-            damp: stream(self.eta.iter().map(|&e| damp(e))),
             drag: T::of(d.drag),
             top: self.top.map(|t| Contact {
                 eta: T::of(t.eta),
@@ -466,10 +465,14 @@ pub struct Contact<T> {
 #[derive(Clone, Debug)]
 pub struct GeneralConstants<T> {
     pub damping_law: DampingLaw,
-    /// The chain's damper scale: gamma p (hertz law) or c (linear law).
+    /// The chain's damper scale: gamma p (hertz law) or c (linear law). A contact's
+    /// coefficient is `damp_scale eta_k` (hertz) or `damp_scale` (linear), formed where
+    /// a pass reads it rather than read from an array of its own: one array fewer in the
+    /// passes' loops left LLVM registers for their pointers, where it had reloaded two to
+    /// four of them from the stack every vector (on dev-zen5 the f32 RK4 general step ran
+    /// 1.04-1.10x and the f64 steps 1.03-1.04x faster; BENCHMARKS.md, "The damper
+    /// coefficient formed in the loop").
     pub damp_scale: T,
-    /// Per contact: damp_scale eta_k (hertz law) or damp_scale (linear law).
-    pub damp: Stream<T>,
     pub drag: T,
     pub top: Option<Contact<T>>,
     pub bottom_piston: bool,
@@ -994,7 +997,7 @@ impl<T: Real> ChainConstants<T> {
         } else {
             let driven = whole_chain && end == Some(End::Bottom);
             let (u, du) = if driven { (below_last.0 + s, below_last.1 + rate) } else { below_last };
-            let (f, power) = damped_force::<T, L, HERTZ>(law, &c.contact(last), u, du);
+            let (f, power) = damped_force::<T, L, HERTZ>(law, &c.contact::<HERTZ>(last), u, du);
             if driven {
                 drive += f * rate;
             }
@@ -1029,7 +1032,7 @@ impl<T: Real> ChainConstants<T> {
             delta: &self.delta[..n],
             sqrt_delta: &self.sqrt_delta[..n],
             static_force: &self.static_force[..n],
-            damp: &gen.damp[..n],
+            damp_scale: gen.damp_scale,
             drag: gen.drag,
         }
     }
@@ -1065,7 +1068,7 @@ impl<T: Real> ChainConstants<T> {
         then: &mut impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
     ) -> T {
         let n = c.eta.len();
-        let Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp, drag } = *c;
+        let Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp_scale, drag } = *c;
         let inv_mass = &self.inv_mass[..n];
         if A == 0 {
             return inner_contacts_unstaged::<T, L, HERTZ, P, V, O0, O1, O2, W>(
@@ -1075,7 +1078,7 @@ impl<T: Real> ChainConstants<T> {
                 delta,
                 sqrt_delta,
                 static_force,
-                damp,
+                damp_scale,
                 drag,
                 inv_mass,
                 law,
@@ -1088,7 +1091,7 @@ impl<T: Real> ChainConstants<T> {
             );
         }
         with_schedule!(A, n - 1, s => {
-            inner_contacts_in::<T, L, HERTZ, A, P, V, O0, O1, O2, W, _>(psi, v, eta, delta, sqrt_delta, static_force, damp, drag, inv_mass, law, s, roots, forces, power, o0, o1, o2, then)
+            inner_contacts_in::<T, L, HERTZ, A, P, V, O0, O1, O2, W, _>(psi, v, eta, delta, sqrt_delta, static_force, damp_scale, drag, inv_mass, law, s, roots, forces, power, o0, o1, o2, then)
         })
     }
 }
@@ -1118,7 +1121,7 @@ fn inner_contacts_unstaged<
     delta: &[T],
     sqrt_delta: &[T],
     static_force: &[T],
-    damp: &[T],
+    damp_scale: T,
     drag: T,
     inv_mass: &[T],
     law: L,
@@ -1129,7 +1132,7 @@ fn inner_contacts_unstaged<
     o2: &mut O2,
     then: &mut impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
 ) -> T {
-    let c = Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp, drag };
+    let c = Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp_scale, drag };
     let n = c.eta.len();
     let (power, inv_mass) = (&mut power[..n], &inv_mass[..n]);
     let mut g_above = g_top;
@@ -1169,7 +1172,7 @@ fn inner_contacts_in<
     delta: &[T],
     sqrt_delta: &[T],
     static_force: &[T],
-    damp: &[T],
+    damp_scale: T,
     drag: T,
     inv_mass: &[T],
     law: L,
@@ -1182,7 +1185,7 @@ fn inner_contacts_in<
     o2: &mut O2,
     then: &mut impl FnMut(usize, T, &mut O0, &mut O1, &mut O2),
 ) -> T {
-    let c = Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp, drag };
+    let c = Contacts { psi, v, eta, delta, sqrt_delta, static_force, damp_scale, drag };
     let n = c.eta.len();
     let (roots, forces, power, inv_mass) =
         (&mut roots[..n], &mut forces[..n + 1], &mut power[..n], &inv_mass[..n]);
@@ -1345,20 +1348,21 @@ struct Contacts<'a, T, P, V> {
     delta: &'a [T],
     sqrt_delta: &'a [T],
     static_force: &'a [T],
-    damp: &'a [T],
+    damp_scale: T,
     drag: T,
 }
 
 impl<T: Real, P: Values<T>, V: Values<T>> Contacts<'_, T, P, V> {
-    /// Contact `k`'s constants, by the grain above it.
+    /// Contact `k`'s constants, by the grain above it, its damper coefficient for the
+    /// hertz (`HERTZ`) or the linear law ([`GeneralConstants::damp_scale`]).
     #[inline(always)]
-    fn contact(&self, k: usize) -> Contact<T> {
+    fn contact<const HERTZ: bool>(&self, k: usize) -> Contact<T> {
         Contact {
             eta: self.eta[k],
             delta: self.delta[k],
             sqrt_delta: self.sqrt_delta[k],
             static_force: self.static_force[k],
-            damp: self.damp[k],
+            damp: if HERTZ { self.damp_scale * self.eta[k] } else { self.damp_scale },
         }
     }
 
@@ -1383,7 +1387,8 @@ impl<T: Real, P: Values<T>, V: Values<T>> Contacts<'_, T, P, V> {
     fn finish<L: Law<T>, const HERTZ: bool>(&self, seen: Seen<'_, T>, law: L, k: usize, root: T) -> (T, T) {
         let v_k = self.v.at(seen, k);
         let du = v_k - self.v.at(seen, k + 1);
-        let (g, p) = damped_force_at::<T, L, HERTZ>(law, &self.contact(k), self.u(seen, k), du, root);
+        let (g, p) =
+            damped_force_at::<T, L, HERTZ>(law, &self.contact::<HERTZ>(k), self.u(seen, k), du, root);
         (g, self.with_drag_power(v_k, p))
     }
 
@@ -1516,7 +1521,7 @@ mod tests {
         for j in 0..n - 1 {
             let (g, p) = damped_force::<f64, L, HERTZ>(
                 law,
-                &contacts.contact(j),
+                &contacts.contact::<HERTZ>(j),
                 psi[j] - psi[j + 1],
                 v[j] - v[j + 1],
             );
