@@ -469,9 +469,9 @@ pub struct GeneralConstants<T> {
     /// coefficient is `damp_scale eta_k` (hertz) or `damp_scale` (linear), formed where
     /// a pass reads it rather than read from an array of its own: one array fewer in the
     /// passes' loops left LLVM registers for their pointers, where it had reloaded two to
-    /// four of them from the stack every vector (on dev-zen5 the f32 RK4 general step ran
-    /// 1.04-1.10x and the f64 steps 1.03-1.04x faster; BENCHMARKS.md, "The damper
-    /// coefficient formed in the loop").
+    /// four of them from the stack every vector (on dev-zen5 the general steps ran
+    /// 1.09-1.12x faster in f32 RK4, 1.06-1.07x in f64 RK4 and 1.03-1.04x in f64 Verlet;
+    /// BENCHMARKS.md, "The damper coefficient formed in the loop").
     pub damp_scale: T,
     pub drag: T,
     pub top: Option<Contact<T>>,
