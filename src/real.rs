@@ -51,14 +51,7 @@ pub trait Real:
     const TINY: Self;
 
     /// `self`, or zero where `|self| < TINY`. NaN stays NaN.
-    #[inline(always)]
-    fn flush_tiny(self) -> Self {
-        if self.abs() < Self::TINY {
-            Self::zero()
-        } else {
-            self
-        }
-    }
+    fn flush_tiny(self) -> Self;
 
     /// Converts from f64, rounding to nearest.
     #[inline(always)]
@@ -232,14 +225,42 @@ impl<T: Real> From<Vec<T>> for Stream<T> {
     }
 }
 
+// `|x| < TINY` exactly when the two highest bits of x's exponent field are clear (TINY is
+// 2^-63, biased exponent 64, in f32 and 2^-511, biased exponent 512, in f64), so the flush
+// tests those bits: one bit test into a mask register where `abs` and a compare were two
+// operations. The flush ends each grain's chain of dependent operations in the fixed-step
+// passes, where an operation saved counts most (f32 Verlet 1.03x faster general, 1.05x
+// uniform on dev-zen5: BENCHMARKS.md, "Shorter chains in the passes").
+
+/// The bits of an f32 exponent field at least one of which is set where `|x| >= 2^-63`.
+const F32_NOT_TINY: u32 = 0x6000_0000;
+/// The bits of an f64 exponent field at least one of which is set where `|x| >= 2^-511`.
+const F64_NOT_TINY: u64 = 0x6000_0000_0000_0000;
+
 impl Real for f32 {
     const PRECISION: Precision = Precision::F32;
     const TINY: f32 = 1.0842022e-19;
+    #[inline(always)]
+    fn flush_tiny(self) -> f32 {
+        if self.to_bits() & F32_NOT_TINY == 0 {
+            0.0
+        } else {
+            self
+        }
+    }
 }
 
 impl Real for f64 {
     const PRECISION: Precision = Precision::F64;
     const TINY: f64 = 1.4916681462400413e-154;
+    #[inline(always)]
+    fn flush_tiny(self) -> f64 {
+        if self.to_bits() & F64_NOT_TINY == 0 {
+            0.0
+        } else {
+            self
+        }
+    }
 }
 
 /// Arithmetic precision of an integration.
@@ -341,6 +362,30 @@ mod tests {
         assert_eq!(f32::TINY, 2f32.powi(-63));
         assert_eq!(f64::TINY, 2f64.powi(-511));
         assert!((f64::TINY * f64::TINY).is_normal() && (f32::TINY * f32::TINY).is_normal());
+    }
+
+    #[test]
+    fn flush_tiny_by_its_exponent_bits_zeroes_exactly_the_values_below_tiny() {
+        // The rule depends on the exponent field only, so every exponent with both signs
+        // and the extreme and middle mantissas covers every class of input: zeros,
+        // subnormals, the normals on both sides of TINY, infinities and NaNs.
+        fn check<T: Real>(bits: impl Fn(u64, u64, u64) -> T, exponents: u64, mantissas: [u64; 4]) {
+            for sign in [0, 1] {
+                for e in 0..exponents {
+                    for m in mantissas {
+                        let x = bits(sign, e, m);
+                        let want = if x.abs() < T::TINY { T::zero() } else { x };
+                        let got = x.flush_tiny();
+                        assert!(got == want || (got.is_nan() && want.is_nan()), "{x}: {got}");
+                        assert!(!(got == T::zero() && x.abs() >= T::TINY), "{x}");
+                    }
+                }
+            }
+        }
+        let f32_of = |s: u64, e: u64, m: u64| f32::from_bits(((s << 31) | (e << 23) | m) as u32);
+        check(f32_of, 256, [0, 1, 0x40_0000, 0x7f_ffff]);
+        let f64_of = |s: u64, e: u64, m: u64| f64::from_bits((s << 63) | (e << 52) | m);
+        check(f64_of, 2048, [0, 1, 1 << 51, (1 << 52) - 1]);
     }
 
     #[test]
