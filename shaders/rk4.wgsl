@@ -1,8 +1,10 @@
 // Classical fourth-order Runge-Kutta, one workgroup per chain. CPU twin: Rk4::rk4_step
 // (src/integrate/rk4.rs), term for term:
 //   a1 = A(psi), a2 = A(psi + dt/2 v), a3 = A(psi + dt/2 (v + dt/2 a1)),
-//   a4 = A(psi + dt (v + dt/2 a2)); with x2 = v + dt/2 a1, x3 = v + dt/2 a2, x4 = v + dt a3:
-//   psi += dt/6 (v + 2 (x2 + x3) + x4),  v += dt/6 (a1 + 2 (a2 + a3) + a4),
+//   a4 = A(psi + dt (v + dt/2 a2));
+//   psi += dt (v + dt/6 (a1 + a2 + a3)),  v += dt/6 (a1 + 2 (a2 + a3) + a4)
+// (the first is the textbook's dt/6 (v + 2 (x2 + x3) + x4) with the stage velocities
+// x2 = v + dt/2 a1, x3 = v + dt/2 a2, x4 = v + dt a3 written out; rk4_update),
 // each then flushed to zero below TINY (flush_tiny). On the general path
 // (Rk4::rk4_general_step: damping, drag, a drive) the stages' forces see their velocities
 // v, x2, x3, x4 at t, t + dt/2, t + dt/2, t + dt, and each thread integrates the work its
@@ -13,13 +15,10 @@
 // The step's update of one grain from its stage slopes: (psi, v) at the step's end.
 fn rk4_update(psi: real, v: real, a1: real, a2: real, a3: real, a4: real) -> vec2<real> {
     let h = coeffs[0];
-    let h2 = coeffs[1];
     let h6 = coeffs[2];
-    let x2 = v + h2 * a1;
-    let x3 = v + h2 * a2;
-    let x4 = v + h * a3;
-    return vec2<real>(flush_tiny(psi + h6 * (v + real(2.0) * (x2 + x3) + x4)),
-                      flush_tiny(v + h6 * (a1 + real(2.0) * (a2 + a3) + a4)));
+    let a23 = a2 + a3;
+    return vec2<real>(flush_tiny(psi + h * (v + h6 * (a1 + a23))),
+                      flush_tiny(fma(h6, a4, v + h6 * (a1 + real(2.0) * a23))));
 }
 
 // One step's work from its stages' powers, dt/6 (q1 + 2 (q2 + q3) + q4) as the CPU's
@@ -59,18 +58,18 @@ fn rk4(inv: Invocation) {
                 let ev = (s - 1u) * EVALUATIONS;
                 let q1 = damped_accelerations(&psi, &v, &a1, false, ev);
                 for (var i = 0u; i < G; i++) {
-                    sp[i] = psi[i] + h2 * v[i];
-                    sv[i] = v[i] + h2 * a1[i];
+                    sp[i] = fma(h2, v[i], psi[i]);
+                    sv[i] = fma(h2, a1[i], v[i]);
                 }
                 let q2 = damped_accelerations(&sp, &sv, &a2, false, ev + 1u);
                 for (var i = 0u; i < G; i++) {
-                    sp[i] = psi[i] + h2 * (v[i] + h2 * a1[i]);
-                    sv[i] = v[i] + h2 * a2[i];
+                    sp[i] = fma(h2, fma(h2, a1[i], v[i]), psi[i]);
+                    sv[i] = fma(h2, a2[i], v[i]);
                 }
                 let q3 = damped_accelerations(&sp, &sv, &a3, false, ev + 1u);
                 for (var i = 0u; i < G; i++) {
-                    sp[i] = psi[i] + h * (v[i] + h2 * a2[i]);
-                    sv[i] = v[i] + h * a3[i];
+                    sp[i] = fma(h, fma(h2, a2[i], v[i]), psi[i]);
+                    sv[i] = fma(h, a3[i], v[i]);
                 }
                 let q4 = damped_accelerations(&sp, &sv, &a4, false, ev + 2u);
                 for (var i = 0u; i < G; i++) {
@@ -210,8 +209,8 @@ fn rk4_global_general_middle(n: u32, rows: RowsRk4General, a_out: u32, a_prev: u
         scratch[a_out + j] = r.x;
         let psi = state[rows.psi0 + j];
         let v = state[rows.v0 + j];
-        scratch[sp0 + j] = psi + dt_next * (v + coeffs[1] * scratch[a_prev + j]);
-        scratch[sv0 + j] = v + dt_next * r.x;
+        scratch[sp0 + j] = fma(dt_next, fma(coeffs[1], scratch[a_prev + j], v), psi);
+        scratch[sv0 + j] = fma(dt_next, r.x, v);
     }
     storageBarrier();
     return power;
@@ -249,8 +248,8 @@ fn rk4_global_general(n: u32) {
             q1.dissipated = q1.dissipated + r.y;
             q1.drive = q1.drive + r.z;
             scratch[a1 + j] = r.x;
-            scratch[sp0 + j] = state[psi0 + j] + h2 * state[v0 + j];
-            scratch[sv0 + j] = state[v0 + j] + h2 * r.x;
+            scratch[sp0 + j] = fma(h2, state[v0 + j], state[psi0 + j]);
+            scratch[sv0 + j] = fma(h2, r.x, state[v0 + j]);
         }
         storageBarrier();
         if (DRIVE != 0u) {

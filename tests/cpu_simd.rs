@@ -179,6 +179,17 @@ fn flush_keeps_f32_within_its_own_rounding_error() {
     assert!(flushed <= 1.5 * unflushed, "flushed f32 error {flushed:e} vs unflushed {unflushed:e}");
 }
 
+/// RK4's update of one grain from its stage accelerations in the schemes' order of
+/// operations: `psi + dt/6 (v + 2 (x2 + x3) + x4)` with the stage velocities written out,
+/// `psi + dt (v + dt/6 (a1 + a2 + a3))`, and `v + dt/6 (a1 + 2 (a2 + a3) + a4)` with the
+/// last stage's term added last by a fused multiply-add.
+fn update<T: Real>(psi: T, v: T, [a1, a2, a3, a4]: [T; 4], (h, h6, two): (T, T, T)) -> (T, T) {
+    let a23 = a2 + a3;
+    let psi = psi + h * (v + h6 * (a1 + a23));
+    let v = h6.mul_add(a4, v + h6 * (a1 + two * a23));
+    (psi.flush_tiny(), v.flush_tiny())
+}
+
 /// RK4 as the textbook writes it: whole-chain stages, one after another.
 fn textbook_rk4<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
@@ -194,9 +205,7 @@ fn textbook_rk4<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps
         let sp: Vec<T> = (0..n).map(|j| s.psi[j] + h * (s.v[j] + h2 * a2[j])).collect();
         c.accelerations(&sp, &mut g, &mut a4);
         for j in 0..n {
-            let (x2, x3, x4) = (s.v[j] + h2 * a1[j], s.v[j] + h2 * a2[j], s.v[j] + h * a3[j]);
-            s.psi[j] = (s.psi[j] + h6 * (s.v[j] + two * (x2 + x3) + x4)).flush_tiny();
-            s.v[j] = (s.v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4[j])).flush_tiny();
+            (s.psi[j], s.v[j]) = update(s.psi[j], s.v[j], [a1[j], a2[j], a3[j], a4[j]], (h, h6, two));
         }
     }
 }
@@ -312,20 +321,20 @@ fn textbook_general_rk4<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f6
     for step in 0..steps {
         let t = step as f64 * h.f64();
         let (psi, v) = (s.psi.clone(), s.v.clone());
+        // The general path's stages are fused multiply-adds (integrate/rk4.rs).
         let p1 = c.dynamics(&psi, &v, t, &mut scratch, &mut a[0]);
-        let sp: Vec<T> = (0..n).map(|j| psi[j] + h2 * v[j]).collect();
-        let sv: Vec<T> = (0..n).map(|j| v[j] + h2 * a[0][j]).collect();
+        let sp: Vec<T> = (0..n).map(|j| h2.mul_add(v[j], psi[j])).collect();
+        let sv: Vec<T> = (0..n).map(|j| h2.mul_add(a[0][j], v[j])).collect();
         let p2 = c.dynamics(&sp, &sv, t + h2.f64(), &mut scratch, &mut a[1]);
-        let sp: Vec<T> = (0..n).map(|j| psi[j] + h2 * (v[j] + h2 * a[0][j])).collect();
-        let sv: Vec<T> = (0..n).map(|j| v[j] + h2 * a[1][j]).collect();
+        let sp: Vec<T> = (0..n).map(|j| h2.mul_add(h2.mul_add(a[0][j], v[j]), psi[j])).collect();
+        let sv: Vec<T> = (0..n).map(|j| h2.mul_add(a[1][j], v[j])).collect();
         let p3 = c.dynamics(&sp, &sv, t + h2.f64(), &mut scratch, &mut a[2]);
-        let sp: Vec<T> = (0..n).map(|j| psi[j] + h * (v[j] + h2 * a[1][j])).collect();
-        let sv: Vec<T> = (0..n).map(|j| v[j] + h * a[2][j]).collect();
+        let sp: Vec<T> = (0..n).map(|j| h.mul_add(h2.mul_add(a[1][j], v[j]), psi[j])).collect();
+        let sv: Vec<T> = (0..n).map(|j| h.mul_add(a[2][j], v[j])).collect();
         let p4 = c.dynamics(&sp, &sv, t + h.f64(), &mut scratch, &mut a[3]);
         for j in 0..n {
-            let (x2, x3, x4) = (v[j] + h2 * a[0][j], v[j] + h2 * a[1][j], v[j] + h * a[2][j]);
-            s.psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
-            s.v[j] = (v[j] + h6 * (a[0][j] + two * (a[1][j] + a[2][j]) + a[3][j])).flush_tiny();
+            let stages = [a[0][j], a[1][j], a[2][j], a[3][j]];
+            (s.psi[j], s.v[j]) = update(psi[j], v[j], stages, (h, h6, two));
         }
         let sixth = h6.f64();
         s.dissipated += sixth * (p1.dissipated + 2.0 * (p2.dissipated + p3.dissipated) + p4.dissipated);

@@ -51,7 +51,8 @@ impl<T: Real> Rk4<T> {
 
     /// One step. With `k_i = (x_i, a_i)` the stage slopes,
     /// `x_1 = v, x_2 = v + dt/2 a_1, x_3 = v + dt/2 a_2, x_4 = v + dt a_3`, and
-    /// `psi += dt/6 (x_1 + 2 x_2 + 2 x_3 + x_4)`, `v += dt/6 (a_1 + 2 a_2 + 2 a_3 + a_4)`.
+    /// `psi += dt/6 (x_1 + 2 x_2 + 2 x_3 + x_4)`, `v += dt/6 (a_1 + 2 a_2 + 2 a_3 + a_4)`
+    /// ([`rk4_update`] writes the stage velocities out of the first).
     #[inline(always)]
     pub fn rk4_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>) {
         self.rk4_step_of(chain.grains(), chain, state);
@@ -174,9 +175,9 @@ impl<T: Real> Rk4<T> {
                     // x2 at j read before the store to a2, which LLVM cannot tell from a1
                     // and v: then it is the pass's own x2, not computed again (2% faster,
                     // f32 and f64 on dev-zen5; BENCHMARKS.md).
-                    let x2_j = v[j] + h2 * a1[j];
+                    let x2_j = h2.mul_add(a1[j], v[j]);
                     a2[j] = a;
-                    sp[j] = psi[j] + h2 * x2_j;
+                    sp[j] = h2.mul_add(x2_j, psi[j]);
                 },
             )
         };
@@ -192,9 +193,9 @@ impl<T: Real> Rk4<T> {
                 #[inline(always)]
                 |j, a, a3, sp, _| {
                     // Before the store, as in pass 2.
-                    let x3_j = v[j] + h2 * a2[j];
+                    let x3_j = h2.mul_add(a2[j], v[j]);
                     a3[j] = a;
-                    sp[j] = psi[j] + h * x3_j;
+                    sp[j] = h.mul_add(x3_j, psi[j]);
                 },
             )
         };
@@ -210,17 +211,25 @@ impl<T: Real> Rk4<T> {
             law,
             #[inline(always)]
             |j, a4, psi, v, _| {
-                // x2, x3 and x4 from the velocity read once.
-                let vj = v[j];
-                let x2 = vj + h2 * a1[j];
-                let x3 = vj + h2 * a2[j];
-                let x4 = vj + h * a3[j];
-                psi[j] = (psi[j] + h6 * (vj + two * (x2 + x3) + x4)).flush_tiny();
-                v[j] = (vj + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
+                (psi[j], v[j]) = rk4_update(psi[j], v[j], [a1[j], a2[j], a3[j], a4], (h, h6, two));
             },
         );
         state.work += h6.f64() * (drive1 + 2.0 * (drive2 + drive3) + drive4);
     }
+}
+
+/// The step's update of one grain from its stage accelerations, each half flushed below
+/// [`Real::TINY`]: `psi + dt (v + dt/6 (a1 + a2 + a3))`, the textbook's
+/// `psi + dt/6 (v + 2 (x2 + x3) + x4)` with the stage velocities `x_i` written out, and
+/// `v + dt/6 (a1 + 2 (a2 + a3)) + dt/6 a4`, the last stage's term added last by a fused
+/// multiply-add. The kernels' `rk4_update` is its twin. The displacement's update takes
+/// five operations where the textbook's took ten, and the velocity's, which waits on the
+/// last pass's accelerations, two after them where it took three (BENCHMARKS.md,
+/// "Shorter chains in the passes").
+#[inline(always)]
+fn rk4_update<T: Real>(psi: T, v: T, [a1, a2, a3, a4]: [T; 4], (h, h6, two): (T, T, T)) -> (T, T) {
+    let a23 = a2 + a3;
+    ((psi + h * (v + h6 * (a1 + a23))).flush_tiny(), h6.mul_add(a4, v + h6 * (a1 + two * a23)).flush_tiny())
 }
 
 type Rows<'a, T> = (&'a mut [T], &'a mut [T], &'a mut [T], &'a mut [T]);
@@ -281,11 +290,7 @@ fn fused_step<T: Real, L: Law<T>>(
         scratch,
         #[inline(always)]
         |j, a4, _| {
-            let x2 = v[j] + h2 * a1[j];
-            let x3 = v[j] + h2 * a2[j];
-            let x4 = v[j] + h * a3[j];
-            psi[j] = (psi[j] + h6 * (v[j] + two * (x2 + x3) + x4)).flush_tiny();
-            v[j] = (v[j] + h6 * (a1[j] + two * (a2[j] + a3[j]) + a4)).flush_tiny();
+            (psi[j], v[j]) = rk4_update(psi[j], v[j], [a1[j], a2[j], a3[j], a4], (h, h6, two));
         },
     );
 }

@@ -427,8 +427,10 @@ impl<T: Copy, const I: usize> Values<T> for InPlace<I> {
 
 /// A stage's values `base + c slope`, computed grain by grain where a pass reads them
 /// from arrays a scheme keeps anyway, rather than stored by the pass before (RK4's stage
-/// velocities `v + c a`, and its second stage's displacements `psi + dt/2 v`): the same
-/// numbers as a stored `base[k] + c * slope[k]`, bit for bit.
+/// velocities `v + c a`, and its second stage's displacements `psi + dt/2 v`), each by a
+/// fused multiply-add: bit for bit the numbers a pass would store, as the kernels'
+/// passes store theirs (one operation where a multiply and an add were two,
+/// BENCHMARKS.md, "Shorter chains in the passes").
 #[derive(Clone, Copy)]
 pub struct Stage<B, S, T> {
     pub base: B,
@@ -443,7 +445,7 @@ impl<T: Real, B: Values<T>, S: Values<T>> Values<T> for Stage<B, S, T> {
     }
     #[inline(always)]
     fn at(self, seen: Seen<'_, T>, k: usize) -> T {
-        self.base.at(seen, k) + self.c * self.slope.at(seen, k)
+        self.c.mul_add(self.slope.at(seen, k), self.base.at(seen, k))
     }
     #[inline(always)]
     fn first(self, n: usize) -> Self {
