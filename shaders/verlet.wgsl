@@ -2,8 +2,8 @@
 // (src/integrate/verlet.rs), operation for operation:
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
 // On the general path (Verlet::run_general: damping, drag, a drive) the forces see the
-// predicted velocity v + dt/2 a at t + dt (the half kicks dt/2 a flushed like psi, as
-// there: half_kick), and each thread sums the work its grains' dampers and drag
+// predicted velocity v + dt/2 a at t + dt (the half kicks dt/2 a flushed, as there:
+// half_kick, and the displacements not: path_drift), and each thread sums the work its grains' dampers and drag
 // take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its drive's likewise.
 // On that path the CPU drifts with a fused multiply-add; the driver may or may not
 // contract this drift into one.
@@ -60,6 +60,16 @@ fn path_half_kick(a: real) -> real {
     return step_half_dt * a;
 }
 
+// A drift psi + dt v of this kernel's path: flushed on the conservative one only. On the
+// general one the velocities are sums of flushed half kicks, which keeps the
+// displacements out of subnormal range without a flush (verlet.rs's drift_and_predict).
+fn path_drift(psi: real, v: real) -> real {
+    if (DAMPING != 0u) {
+        return psi + step_dt * v;
+    }
+    return flush_tiny(psi + step_dt * v);
+}
+
 // The opening of a step for this thread's grains, from their accelerations: the half
 // kick and the drift (global_open's twin; on the general path the velocity the forces see
 // is formed by damped_accelerations).
@@ -67,7 +77,7 @@ fn open_step(psi: ptr<function, array<real, G>>, v: ptr<function, array<real, G>
              acc: ptr<function, array<real, G>>) {
     for (var i = 0u; i < G; i++) {
         (*v)[i] = (*v)[i] + path_half_kick((*acc)[i]);
-        (*psi)[i] = flush_tiny((*psi)[i] + step_dt * (*v)[i]);
+        (*psi)[i] = path_drift((*psi)[i], (*v)[i]);
     }
 }
 
@@ -105,7 +115,7 @@ fn verlet(inv: Invocation) {
                 for (var i = 0u; i < G; i++) {
                     let kick = half_kick(acc[i]);
                     v[i] = v[i] + kick + kick;
-                    psi[i] = flush_tiny(psi[i] + dt * v[i]);
+                    psi[i] = psi[i] + dt * v[i];
                 }
             } else {
                 accelerations(&psi, &acc);
@@ -158,7 +168,7 @@ fn global_open_general(n: u32, psi0: u32, v0: u32, a0: u32, pr0: u32) {
         let kick = half_kick(state[a0 + j]);
         let v = state[v0 + j] + kick;
         state[v0 + j] = v;
-        state[psi0 + j] = flush_tiny(state[psi0 + j] + step_dt * v);
+        state[psi0 + j] = state[psi0 + j] + step_dt * v;
         scratch[pr0 + j] = v + kick;
     }
 }
@@ -198,7 +208,7 @@ fn verlet_global_general(n: u32) {
             } else {
                 let v_next = v + kick;
                 state[v0 + j] = v_next;
-                state[psi0 + j] = flush_tiny(state[psi0 + j] + dt * v_next);
+                state[psi0 + j] = state[psi0 + j] + dt * v_next;
                 scratch[pr0 + j] = v_next + kick;
             }
         }

@@ -29,16 +29,18 @@ pub trait Real:
     /// The square root of the smallest normal number: 2^-63 in f32, 2^-511 in f64.
     ///
     /// The fixed-step schemes set state values smaller than this to zero after each step
-    /// ([`Real::flush_tiny`]), on the CPU and in the GPU kernels alike. Ahead of a pulse
+    /// ([`Real::flush_tiny`]), on the CPU and in the GPU kernels alike (Verlet's general
+    /// path its half kicks rather than its displacements, below). Ahead of a pulse
     /// the displacements fall off faster than exponentially with distance, so without the
     /// flush a band of grains holds subnormal numbers, which x86 processors compute
     /// through microcode assists: measured on a 1000-grain chain, Verlet ran 34% (f64) and
     /// 60% (f32) faster with the flush, RK4 30% and 65% (BENCHMARKS.md). Products of
     /// values above `TINY` are normal, so the band does not reappear. Where dampers or drag
     /// answer velocities (the general path), velocity differences carry the precursor too,
-    /// falling off only geometrically, so Verlet flushes its half kicks `dt/2 a` as well,
-    /// of which its velocities are sums (RK4 flushes both halves of the state on every
-    /// path): without that, whole runs of a damped f64 chain ran 1.55x slower, f32 1.8x
+    /// falling off only geometrically, so Verlet flushes its half kicks `dt/2 a`, of which
+    /// its velocities are sums, in place of its displacements, which such velocities keep
+    /// normal (`verlet.rs`'s `drift_and_predict`; RK4 flushes both halves of the state on
+    /// every path): without that, whole runs of a damped f64 chain ran 1.55x slower, f32 1.8x
     /// (BENCHMARKS.md, "Damped velocities flushed" and "The general pass: power tallied,
     /// half kicks flushed"). Zeroing values this far below the pulse changes results only
     /// at the level of the precision's own rounding error, as any reordering of the

@@ -287,7 +287,8 @@ fn rk4_fused_passes_equal_the_textbook_stage_order_bit_for_bit() {
 
 /// Velocity Verlet for a general chain as separate steps over the whole chain, each
 /// evaluation by `ChainConstants::dynamics` (the work by the trapezoidal rule, as the
-/// scheme documents it), the half kicks flushed as the scheme documents too.
+/// scheme documents it), the half kicks flushed and the displacements not, as the scheme
+/// documents too.
 fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt: f64, steps: u64) {
     let n = c.grains();
     let (h, h2) = (T::of(dt), T::of(0.5 * dt));
@@ -297,8 +298,9 @@ fn textbook_general_verlet<T: Real>(c: &ChainConstants<T>, s: &mut State<T>, dt:
         for j in 0..n {
             let kick = (h2 * a[j]).flush_tiny();
             s.v[j] += kick;
-            // The general path drifts with a fused multiply-add (integrate/verlet.rs).
-            s.psi[j] = h.mul_add(s.v[j], s.psi[j]).flush_tiny();
+            // The general path drifts with a fused multiply-add and leaves the
+            // displacements unflushed (integrate/verlet.rs).
+            s.psi[j] = h.mul_add(s.v[j], s.psi[j]);
             pred[j] = s.v[j] + kick;
         }
         // Times in the scheme's precision's dt, as the integrators take them.

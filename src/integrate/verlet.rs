@@ -13,9 +13,10 @@ use crate::real::{Precision, Real, Stream};
 /// `v + dt a` instead (the half-kicked velocity plus another half kick), so the error is
 /// still O(dt^3) per step: second order, measured in tests/general_chains.rs. The work
 /// of dampers and drive is summed by the trapezoidal rule over the same evaluations.
-/// There the half kicks `dt/2 a` are flushed below [`Real::TINY`] as the displacements
-/// are: dampers and drag spread velocity ahead of a pulse, where nothing else would keep
-/// it out of subnormal range.
+/// There the half kicks `dt/2 a` are flushed below [`Real::TINY`] instead of the
+/// displacements: dampers and drag spread velocity ahead of a pulse, where nothing else
+/// would keep it out of subnormal range, and velocities made of flushed kicks keep the
+/// displacements out of it too (`drift_and_predict`).
 pub struct Verlet<T> {
     dt: T,
     half_dt: T,
@@ -215,12 +216,24 @@ fn half_kick<T: Real>(h: T, a: T) -> T {
 
 /// The general path's opening of a step for one grain, given its velocity `v` at the
 /// start of the step and its half kick: the half-kicked velocity, the drifted
-/// displacement (flushed below [`Real::TINY`], the drift a fused multiply-add as the
-/// general pass's damper and drag are) and the predicted velocity `v_half + kick`.
+/// displacement (the drift a fused multiply-add as the general pass's damper and drag
+/// are) and the predicted velocity `v_half + kick`.
+///
+/// The displacement is not flushed, as the conservative path's is: it cannot become
+/// subnormal. A flushed half kick is zero or at least [`Real::TINY`], so a multiple of
+/// `ulp(TINY)` (2^-86 in f32, 2^-563 in f64), and so are the velocities, its sums (and
+/// any initial kick of at least `TINY`): rounded sums of multiples of a power of two stay
+/// multiples of it. Then every drift `dt v` is a multiple of `q = ulp(dt) ulp(TINY)`, and
+/// by the same rule so is every displacement, zero or at least `q`: a normal number for
+/// any `dt` in f64, and for `dt >= 2^-17` in f32 (below that subnormals could appear,
+/// which are slow, never wrong). Grains ahead of a pulse keep zero displacements while
+/// their velocities are zero, as [`rest`] needs. Without the flush each grain's chain of
+/// dependent operations in the fused pass is two shorter: f32 general Verlet ran
+/// 1.06-1.11x faster on dev-zen5 (BENCHMARKS.md, "Shorter chains in the passes").
 #[inline(always)]
 fn drift_and_predict<T: Real>(v: T, psi: T, kick: T, dt: T) -> (T, T, T) {
     let v_half = v + kick;
-    (v_half, dt.mul_add(v_half, psi).flush_tiny(), v_half + kick)
+    (v_half, dt.mul_add(v_half, psi), v_half + kick)
 }
 
 impl<T: Real> FixedStep<T> for Verlet<T> {
