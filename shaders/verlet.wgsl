@@ -3,8 +3,9 @@
 //   v += dt/2 a;  psi = flush_tiny(psi + dt v);  a = F(psi)/m;  v += dt/2 a.
 // On the general path (Verlet::run_general: damping, drag, a drive) the forces see the
 // predicted velocity v + dt/2 a at t + dt (the half kicks dt/2 a flushed, as there:
-// half_kick, and the displacements not: path_drift), and each thread sums the work its grains' dampers and drag
-// take by the trapezoidal rule, W += dt/2 (P_old + P_new), and its drive's likewise.
+// half_kick, and the displacements not: path_drift), and each thread sums the work its
+// grains' dampers and drag take by the trapezoidal rule, W += dt/2 (P_old + P_new), and
+// its drive's likewise.
 // On that path the CPU drifts with a fused multiply-add; the driver may or may not
 // contract this drift into one.
 //

@@ -52,7 +52,7 @@ impl<T: Real> Rk4<T> {
     /// One step. With `k_i = (x_i, a_i)` the stage slopes,
     /// `x_1 = v, x_2 = v + dt/2 a_1, x_3 = v + dt/2 a_2, x_4 = v + dt a_3`, and
     /// `psi += dt/6 (x_1 + 2 x_2 + 2 x_3 + x_4)`, `v += dt/6 (a_1 + 2 a_2 + 2 a_3 + a_4)`
-    /// ([`rk4_update`] writes the stage velocities out of the first).
+    /// (`rk4_update` writes the stage velocities out of the first).
     #[inline(always)]
     pub fn rk4_step(&mut self, chain: &ChainConstants<T>, state: &mut State<T>) {
         self.rk4_step_of(chain.grains(), chain, state);
