@@ -234,8 +234,8 @@ fn load_general_constants() {
 }
 
 // The damper coefficient of a contact of eta e: the chain's scale gamma p times e under
-// the hertz law, the scale c itself under the linear one (GeneralConstants::damp, whose
-// values these are bit for bit).
+// the hertz law, the scale c itself under the linear one (chain.rs's damper_coefficient,
+// whose values these are bit for bit).
 fn damp_of(e: real) -> real {
     if (DAMPING == 1u) {
         return damp_scale * e;

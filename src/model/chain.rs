@@ -178,10 +178,6 @@ impl Chain {
             DampingLaw::Hertz => T::of(d.coefficient * self.spec.exponent),
             DampingLaw::Linear => T::of(d.coefficient),
         };
-        let damp = |eta: f64| match d.law {
-            DampingLaw::Hertz => damp_scale * T::of(eta),
-            DampingLaw::Linear => damp_scale,
-        };
         let drive = self.spec.drive.as_ref().map(|d| (d.end, d.kind, d.signal.clone()));
         GeneralConstants {
             damping_law: d.law,
@@ -192,7 +188,7 @@ impl Chain {
                 delta: T::of(t.delta),
                 sqrt_delta: T::of(t.delta.sqrt()),
                 static_force: T::of(t.load),
-                damp: damp(t.eta),
+                damp: damper_coefficient(d.law == DampingLaw::Hertz, damp_scale, T::of(t.eta)),
             }),
             bottom_piston: self.has_bottom_piston(),
             drive,
@@ -461,6 +457,18 @@ pub struct Contact<T> {
     pub sqrt_delta: T,
     pub static_force: T,
     pub damp: T,
+}
+
+/// A contact's damper coefficient from the chain's damper scale
+/// ([`GeneralConstants::damp_scale`]) and its eta_k: `scale eta_k` under the hertz law
+/// (`hertz`), the scale itself under the linear one. The kernels' `damp_of` is its twin.
+#[inline(always)]
+fn damper_coefficient<T: Real>(hertz: bool, scale: T, eta: T) -> T {
+    if hertz {
+        scale * eta
+    } else {
+        scale
+    }
 }
 
 /// What only dissipative or driven chains have: their forces depend on velocity and time.
@@ -1364,7 +1372,7 @@ impl<T: Real, P: Values<T>, V: Values<T>> Contacts<'_, T, P, V> {
             delta: self.delta[k],
             sqrt_delta: self.sqrt_delta[k],
             static_force: self.static_force[k],
-            damp: if HERTZ { self.damp_scale * self.eta[k] } else { self.damp_scale },
+            damp: damper_coefficient(HERTZ, self.damp_scale, self.eta[k]),
         }
     }
 
