@@ -1,22 +1,63 @@
-// The halo exchange by subgroup shuffles, for a chain held by one subgroup: no workgroup
-// memory and no barrier, since a subgroup's lanes run in lockstep. The engine uses it only
-// where every subgroup of the adapter has exactly WG lanes, so the workgroup is one
-// subgroup. Grains follow the lane index, so that the lane above holds the grains above.
+// The halo exchange by subgroup shuffles, for an adapter whose subgroups all have SG lanes
+// (8 on lavapipe, 32 on NVIDIA) and a chain held by NSG = WG / SG of them: within a
+// subgroup the lanes exchange their edges by shuffles; only each subgroup's first and
+// last lanes reach the next subgroup's, through workgroup memory, double buffered, with
+// one barrier per exchange. A chain one subgroup holds needs neither. Grains follow the
+// subgroup and lane indices, so that the lane above holds the grains above. The engine
+// appends this file or halo_workgroup.wgsl after chain_common.wgsl.
+//
+// The loads across subgroups sit under their lane's test, not selected: lavapipe loads
+// workgroup memory at a lane-dependent address one lane at a time, each lane's value
+// passed through the stack into the vector, and under the test it loads for the one lane
+// that takes it instead of for all eight (the Verlet kernels at 32 threads ran 1.2-1.3x
+// faster so than through halo_workgroup.wgsl, BENCHMARKS.md "Halos by subgroup
+// shuffles"). On a GPU the test costs the subgroup one short divergent load.
 
 struct Invocation {
     @builtin(workgroup_id) wid: vec3<u32>,
+    @builtin(subgroup_id) subgroup: u32,
     @builtin(subgroup_invocation_id) lane: u32,
 }
 
-// The thread's place in its chain, below WG.
+const NSG: u32 = WG / SG;
+
+// This thread's subgroup in the workgroup and lane in the subgroup.
+var<private> subgroup_index: u32;
+var<private> lane_index: u32;
+
+// The thread's place in its chain, below WG: the lane is below SG, and the subgroup is
+// clamped below NSG so that no index into the edge arrays can pass their end (the kernels
+// run without naga's bounds checks); a workgroup of NSG full subgroups never needs it.
 fn thread_index(inv: Invocation) -> u32 {
-    return inv.lane;
+    subgroup_index = min(inv.subgroup, NSG - 1u);
+    lane_index = inv.lane;
+    return subgroup_index * SG + lane_index;
 }
 
+var<workgroup> edge_first: array<array<edge, NSG>, 2>;
+var<workgroup> edge_last: array<array<edge, NSG>, 2>;
+
 // As in halo_workgroup.wgsl. Every lane calls this at the same point of the same step, as
-// shuffles need.
+// shuffles and the barrier need.
 fn exchange_edges(first: edge, last: edge) -> Halo {
-    let above = subgroupShuffleUp(last, 1u);
-    let below = subgroupShuffleDown(first, 1u);
+    var above = subgroupShuffleUp(last, 1u);
+    var below = subgroupShuffleDown(first, 1u);
+    if (NSG > 1u) {
+        let p = exchanges & 1u;
+        exchanges += 1u;
+        if (lane_index == 0u) {
+            edge_first[p][subgroup_index] = first;
+        }
+        if (lane_index == SG - 1u) {
+            edge_last[p][subgroup_index] = last;
+        }
+        workgroupBarrier();
+        if (lane_index == 0u) {
+            above = edge_last[p][max(subgroup_index, 1u) - 1u];
+        }
+        if (lane_index == SG - 1u) {
+            below = edge_first[p][min(subgroup_index + 1u, NSG - 1u)];
+        }
+    }
     return Halo(above, select(edge(0.0), below, thread + 1u < WG));
 }

@@ -61,7 +61,7 @@ pub struct GpuTuning {
     /// The global-memory kernels even where the chain fits in registers
     /// ([`GpuRun::force_global`]).
     pub force_global: bool,
-    /// Workgroup memory for the halo exchange even where one subgroup holds the chain
+    /// Every thread's halo through workgroup memory, no subgroup shuffles
     /// ([`GpuRun::workgroup_halo`]).
     pub workgroup_halo: bool,
 }

@@ -420,9 +420,7 @@ fn verify_compares_with_bulirsch_stoer_and_passes_on_correct_results() {
 
 #[test]
 fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
-    if common::gpu().is_none() {
-        return;
-    }
+    let Some(ctx) = common::gpu() else { return };
     let (_guard, dir) = common::scratch("bench");
     std::fs::create_dir_all(&dir).unwrap();
     let out = dir.join("bench.csv");
@@ -452,7 +450,8 @@ fn bench_reports_each_measurement_with_its_dispatches_and_overhead() {
     assert_eq!(rows.len(), 6, "cpu, and gpu in two layouts, for verlet and rk4");
     let layouts: Vec<&str> = rows.iter().map(|r| &r[col("layout")]).collect();
     // 600 grains at about 3 and 5 per thread: 256 and 128 threads (powers of two).
-    assert_eq!(layouts, ["", "", "256x3", "128x5", "256x3", "128x5"]);
+    let (a, b) = (common::resident_layout(&ctx, 256, 3), common::resident_layout(&ctx, 128, 5));
+    assert_eq!(layouts, ["", "", &a, &b, &a, &b]);
     for row in &rows {
         assert_eq!(&row[col("steps")], "250", "6e5 grain-steps over 4 x 600 grains");
         let rate: f64 = row[col("grain_steps_per_s")].parse().unwrap();

@@ -115,8 +115,9 @@ fn damped_and_conservative_chains_take_the_adapters_default_layout() {
     let mut layouts: Vec<(bool, String)> =
         run.batches.iter().map(|(k, _)| (k.damping.is_some(), k.layout_name())).collect();
     layouts.sort();
-    let layout = if ctx.is_hardware() { "128x8" } else { "32x32" };
-    let expected = [(false, layout), (true, layout)].map(|(d, l)| (d, l.to_string()));
+    let layout =
+        if ctx.is_hardware() { resident_layout(&ctx, 128, 8) } else { resident_layout(&ctx, 32, 32) };
+    let expected = [(false, layout.clone()), (true, layout)];
     assert_eq!(layouts, expected, "{}", ctx.describe());
 }
 
@@ -142,11 +143,12 @@ fn gpu_results_do_not_depend_on_the_kernel_layout() {
             })
             .collect();
         let layouts: Vec<&str> = runs.iter().map(|(l, _)| l.as_str()).collect();
-        assert_eq!(layouts, ["256x3", "128x6", "64x11", "32x22"], "{method}");
+        let expected = [(256, 3), (128, 6), (64, 11), (32, 22)].map(|(t, g)| resident_layout(&ctx, t, g));
+        assert_eq!(layouts, expected, "{method}");
         for (layout, record) in &runs[1..] {
             let dev = record_deviation(record, &runs[0].1);
             let snap = relative_deviation(&runs[0].1.snapshots[0].1, &record.snapshots[0].1);
-            println!("{method} f64, layout {layout} vs 256x3: probes {dev:.2e}, snapshot {snap:.2e}");
+            println!("{method} f64, layout {layout} vs {}: probes {dev:.2e}, snapshot {snap:.2e}", runs[0].0);
             assert!(dev <= 1e-12 && snap <= 1e-12, "{method}: layout {layout} deviates {dev:e} / {snap:e}");
         }
     }
@@ -188,7 +190,11 @@ fn resident_kernels_at_the_largest_grains_per_thread_match_the_cpu() {
             let mut run = GpuRun::new(&ctx);
             run.grains_per_thread = Some(max);
             let gpu = run.run(&chains, &plan).unwrap().remove(0);
-            assert_eq!(run.batches[0].0.layout_name(), format!("32x{max}"), "{method} {precision}");
+            assert_eq!(
+                run.batches[0].0.layout_name(),
+                resident_layout(&ctx, 32, max),
+                "{method} {precision}"
+            );
             let cpu = cpu::run_chain(&chains[0], &plan, 0);
             let dev = record_deviation(&gpu, &cpu);
             let snap = relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1);
@@ -202,10 +208,12 @@ fn resident_kernels_at_the_largest_grains_per_thread_match_the_cpu() {
     }
 }
 
-/// A chain one subgroup holds exchanges halos by shuffles instead of workgroup memory and
-/// a barrier: the same arithmetic, so the same results as the workgroup exchange in the
-/// same layout and as the CPU, within the bounds of the tests above. A damped chain's
-/// edges carry velocities beside displacements, exchanged the same ways.
+/// The lanes of a subgroup exchange halos by shuffles, and only the subgroups' edge lanes
+/// through workgroup memory (a chain one subgroup holds needs no workgroup memory and no
+/// barrier): the same arithmetic, so the same results as the workgroup exchange in the
+/// same layout and as the CPU, within the bounds of the tests above, for a chain of one
+/// subgroup and one of four. A damped chain's edges carry velocities beside
+/// displacements, exchanged the same ways.
 #[test]
 fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
     let Some(ctx) = gpu() else { return };
@@ -215,54 +223,65 @@ fn subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu() {
         eprintln!("SKIPPED: {} has no subgroups of one size", ctx.describe());
         return;
     };
-    let grains = 25 * lanes as usize;
-    let impurities = Impurities { depth: grains / 2, ..Impurities::default() };
-    let uniform = ChainSpec { grains, impulse: 1.0, impurities, ..ChainSpec::default() };
     use gchain::model::{Damping, DampingLaw, Kick};
-    let damped = ChainSpec {
-        kicks: vec![Kick { grain: grains - 10, velocity: -0.5 }],
-        damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
-        ..uniform.clone()
-    };
-    for spec in [&uniform, &damped] {
-        for (precision, method) in [Precision::F32, Precision::F64]
-            .into_iter()
-            .flat_map(|p| [Method::Verlet, Method::Rk4].into_iter().map(move |m| (p, m)))
-        {
-            let probes = vec![1, grains / 4, grains / 2, grains];
-            let mut plan = with_precision(plan(method, 1e-3, 2.5, probes, 0.01), precision);
-            plan.observation.snapshot_times = vec![2.5];
-            let chains = cpu::prepare(std::slice::from_ref(spec), &plan).unwrap();
-            let run_with = |workgroup_halo: bool| {
-                let mut run = GpuRun::new(&ctx);
-                run.grains_per_thread = Some(32);
-                run.workgroup_halo = workgroup_halo;
-                let record = run.run(&chains, &plan).unwrap().remove(0);
-                (run.batches[0].0.layout_name(), record)
-            };
-            let (layout, shuffled) = run_with(false);
-            let (workgroup_layout, exchanged) = run_with(true);
-            assert_eq!(
-                (layout.as_str(), workgroup_layout),
-                (format!("{lanes}x25/sg").as_str(), format!("{lanes}x25"))
-            );
-            let cpu = cpu::run_chain(&chains[0], &plan, 0);
-            let bound = match precision {
-                Precision::F32 => 1e-4,
-                Precision::F64 => 1e-12,
-            };
-            for (against, other) in [("workgroup exchange", &exchanged), ("CPU", &cpu)] {
-                let dev = record_deviation(&shuffled, other);
-                let snap = relative_deviation(&other.snapshots[0].1, &shuffled.snapshots[0].1);
-                let what = if spec.damping.is_none() { "uniform" } else { "damped" };
-                println!(
+    // 25 grains a thread, the threads one subgroup or four.
+    for subgroups in [1, 4] {
+        let threads = subgroups * lanes;
+        let grains = 25 * threads as usize;
+        let impurities = Impurities { depth: grains / 2, ..Impurities::default() };
+        let uniform = ChainSpec { grains, impulse: 1.0, impurities, ..ChainSpec::default() };
+        let damped = ChainSpec {
+            kicks: vec![Kick { grain: grains - 10, velocity: -0.5 }],
+            damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
+            ..uniform.clone()
+        };
+        for spec in [uniform, damped] {
+            subgroup_halo_case(&ctx, &spec, threads);
+        }
+    }
+}
+
+/// One chain of [`subgroup_halo_exchange_matches_the_workgroup_one_and_the_cpu`], held by
+/// `threads` threads of 25 grains, in both schemes and precisions.
+fn subgroup_halo_case(ctx: &gchain::gpu::GpuContext, spec: &ChainSpec, threads: u32) {
+    let grains = spec.grains;
+    for (precision, method) in [Precision::F32, Precision::F64]
+        .into_iter()
+        .flat_map(|p| [Method::Verlet, Method::Rk4].into_iter().map(move |m| (p, m)))
+    {
+        let probes = vec![1, grains / 4, grains / 2, grains];
+        let mut plan = with_precision(plan(method, 1e-3, 2.5, probes, 0.01), precision);
+        plan.observation.snapshot_times = vec![2.5];
+        let chains = cpu::prepare(std::slice::from_ref(spec), &plan).unwrap();
+        let run_with = |workgroup_halo: bool| {
+            let mut run = GpuRun::new(ctx);
+            run.grains_per_thread = Some(32);
+            run.workgroup_halo = workgroup_halo;
+            let record = run.run(&chains, &plan).unwrap().remove(0);
+            (run.batches[0].0.layout_name(), record)
+        };
+        let (layout, shuffled) = run_with(false);
+        let (workgroup_layout, exchanged) = run_with(true);
+        assert_eq!(
+            (layout.as_str(), workgroup_layout),
+            (format!("{threads}x25/sg").as_str(), format!("{threads}x25"))
+        );
+        let cpu = cpu::run_chain(&chains[0], &plan, 0);
+        let bound = match precision {
+            Precision::F32 => 1e-4,
+            Precision::F64 => 1e-12,
+        };
+        for (against, other) in [("workgroup exchange", &exchanged), ("CPU", &cpu)] {
+            let dev = record_deviation(&shuffled, other);
+            let snap = relative_deviation(&other.snapshots[0].1, &shuffled.snapshots[0].1);
+            let what = if spec.damping.is_none() { "uniform" } else { "damped" };
+            println!(
                     "{what} {method} {precision}, {layout} against the {against}: probes {dev:.2e}, snapshot {snap:.2e}"
                 );
-                assert!(
-                    dev <= bound && snap <= bound,
-                    "{what} {method} {precision} vs {against}: {dev:e} / {snap:e}"
-                );
-            }
+            assert!(
+                dev <= bound && snap <= bound,
+                "{what} {method} {precision} vs {against}: {dev:e} / {snap:e}"
+            );
         }
     }
 }

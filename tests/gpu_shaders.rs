@@ -11,13 +11,16 @@ fn every_kernel_variant_validates_with_naga() {
     for method in [Method::Verlet, Method::Rk4] {
         for precision in [Precision::F32, Precision::F64] {
             for (workgroup_size, grains_per_thread, resident, subgroup_halo) in [
-                (32, 1, true, false),
-                (128, 8, true, false),
-                (1024, 5, true, false),
-                (256, 20, true, false),
-                (256, 1, false, false),
-                (8, 32, true, true),
-                (32, 32, true, true),
+                (32, 1, true, None),
+                (128, 8, true, None),
+                (1024, 5, true, None),
+                (256, 20, true, None),
+                (256, 1, false, None),
+                // One subgroup, and several (lavapipe's subgroups of 8, NVIDIA's of 32).
+                (8, 32, true, Some(8)),
+                (32, 32, true, Some(32)),
+                (32, 32, true, Some(8)),
+                (1024, 5, true, Some(32)),
             ] {
                 use gchain::model::{DampingLaw, DriveKind, End};
                 // The conservative path with exact and small-strain forces, and the general
@@ -63,7 +66,7 @@ fn every_kernel_variant_validates_with_naga() {
             }
         }
     }
-    assert_eq!(count, 2 * 2 * 4 * 7 * 8);
+    assert_eq!(count, 2 * 2 * 4 * 9 * 8);
     for precision in [Precision::F32, Precision::F64] {
         let src = gchain::gpu::ceiling::source(precision, 8, 128);
         let module = shaders::validate(&src).unwrap_or_else(|e| panic!("ceiling {precision}: {e}"));
@@ -94,7 +97,7 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
         workgroup_size: 1024,
         twice_p: 3,
         resident: true,
-        subgroup_halo: false,
+        subgroup_halo: None,
         damping: None,
         drive: None,
         dissipated_work: false,
@@ -124,7 +127,7 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
             workgroup_size: 128,
             twice_p: 3,
             resident: true,
-            subgroup_halo: false,
+            subgroup_halo: None,
             damping: None,
             drive: None,
             dissipated_work: false,
@@ -152,12 +155,12 @@ fn kernel_flush_threshold_is_exactly_the_cpu_one() {
 fn every_kernel_source() -> Vec<(String, String)> {
     let mut sources = vec![("ceiling".to_string(), gchain::gpu::ceiling::source(Precision::F64, 8, 128))];
     for method in [Method::Verlet, Method::Rk4] {
-        for (resident, subgroup_halo) in [(true, false), (true, true), (false, false)] {
+        for (resident, subgroup_halo) in [(true, None), (true, Some(32)), (true, Some(8)), (false, None)] {
             let key = KernelKey {
                 method,
                 precision: Precision::F64,
                 grains_per_thread: if resident { 8 } else { 1 },
-                workgroup_size: if subgroup_halo { 32 } else { 128 },
+                workgroup_size: if subgroup_halo == Some(32) { 32 } else { 128 },
                 twice_p: 5,
                 resident,
                 subgroup_halo,
@@ -236,10 +239,13 @@ fn loops_in_kernels_are_bounded_by_counts() {
 /// accesses are not checked here: the driver's robust buffer access bounds those.
 #[test]
 fn array_indices_in_kernels_are_in_bounds_by_construction() {
-    // Arrays of G values, and the edge arrays [2][WG] of the halo exchange.
+    // Arrays of G values, and the edge arrays of the halo exchanges: [2][WG] through
+    // workgroup memory, [2][NSG] by subgroups.
     const G_INDICES: [&str; 4] = ["i", "0", "G - 1u", "min(i + 1u, G - 1u)"];
     const PARITY_INDICES: [&str; 1] = ["p"];
     const THREAD_INDICES: [&str; 3] = ["thread", "max(thread, 1u) - 1u", "min(thread + 1u, WG - 1u)"];
+    const SUBGROUP_INDICES: [&str; 3] =
+        ["subgroup_index", "max(subgroup_index, 1u) - 1u", "min(subgroup_index + 1u, NSG - 1u)"];
     for (key, src) in &every_kernel_source() {
         let code: Vec<&str> = src.lines().map(|l| l.split("//").next().unwrap().trim()).collect();
         // Non-buffer arrays: module-scope private and workgroup ones, function locals, and
@@ -254,6 +260,8 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
                     arrays.push((name.to_string(), vec![&G_INDICES]));
                 } else if ty.starts_with("array<array<edge, WG>, 2>") {
                     arrays.push((name.to_string(), vec![&PARITY_INDICES, &THREAD_INDICES]));
+                } else if ty.starts_with("array<array<edge, NSG>, 2>") {
+                    arrays.push((name.to_string(), vec![&PARITY_INDICES, &SUBGROUP_INDICES]));
                 } else if ty.starts_with("ptr<function, array<real, G>>") {
                     arrays.push((format!("(*{name})"), vec![&G_INDICES]));
                 } else {
@@ -266,7 +274,8 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
         }
         assert!(arrays.len() >= 3, "{key}: the check found only {} arrays", arrays.len());
         // The indices it allows are in bounds because `i` counts only up to G, `p` is a
-        // parity and `thread` is the local invocation index, below WG.
+        // parity, `thread` is below WG (the local invocation index, or a subgroup below
+        // NSG times SG plus a lane below SG) and `subgroup_index` is clamped below NSG.
         for line in &code {
             if let Some(counter) = line.strip_prefix("for (var ") {
                 let name = counter.split(" = ").next().unwrap();
@@ -276,7 +285,9 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
                 );
             }
             assert!(!line.starts_with("i = ") && !line.contains("let i ") && !line.contains("var i:"));
-            for (name, value) in [("p", "exchanges & 1u"), ("thread", "t")] {
+            for (name, value) in
+                [("p", "exchanges & 1u"), ("thread", "t"), ("subgroup_index", "min(inv.subgroup, NSG - 1u)")]
+            {
                 if let Some(rest) = line.strip_prefix(&format!("let {name} = ")) {
                     assert_eq!(rest, format!("{value};"), "{key}: `{line}`");
                 }
@@ -285,16 +296,33 @@ fn array_indices_in_kernels_are_in_bounds_by_construction() {
                 }
             }
         }
-        let thread_from = code.windows(2).find(|w| w[0].starts_with("fn thread_index(")).map(|w| w[1]);
+        // thread_index's body: the local invocation id, or a subgroup's lane (the lane
+        // below SG by the subgroup builtins, the subgroup clamped above).
+        let body: Vec<&str> = code
+            .iter()
+            .skip_while(|l| !l.starts_with("fn thread_index("))
+            .skip(1)
+            .take_while(|l| **l != "}")
+            .copied()
+            .collect();
+        let by_subgroup = [
+            "subgroup_index = min(inv.subgroup, NSG - 1u);",
+            "lane_index = inv.lane;",
+            "return subgroup_index * SG + lane_index;",
+        ];
         let uses_thread = code.iter().any(|l| l.contains("thread"));
         assert!(
             !uses_thread
-                || matches!(thread_from, Some("return inv.lid.x;" | "return inv.lane;"))
+                || (body == ["return inv.lid.x;"] || body == by_subgroup)
                     && code
                         .iter()
                         .filter(|l| l.contains("load_chain"))
                         .all(|l| l.starts_with("fn ") || l.contains("(inv.wid.x, thread_index(inv))")),
-            "{key}: `thread` must be the local invocation id, or the lane in a workgroup of one subgroup"
+            "{key}: `thread` must be the local invocation id, or a subgroup's lane: {body:?}"
+        );
+        assert!(
+            !code.iter().any(|l| l.starts_with("lane_index = ")) || body == by_subgroup,
+            "{key}: lane_index is set only by thread_index"
         );
         let mut checked = 0;
         for line in &code {
@@ -346,9 +374,12 @@ fn contract_keys() -> Vec<KernelKey> {
     let mut keys = Vec::new();
     for method in [Method::Verlet, Method::Rk4] {
         for precision in [Precision::F32, Precision::F64] {
-            for (workgroup_size, grains_per_thread, resident, subgroup_halo) in
-                [(128, 8, true, false), (8, 32, true, true), (256, 1, false, false)]
-            {
+            for (workgroup_size, grains_per_thread, resident, subgroup_halo) in [
+                (128, 8, true, None),
+                (8, 32, true, Some(8)),
+                (128, 8, true, Some(32)),
+                (256, 1, false, None),
+            ] {
                 keys.push(KernelKey {
                     method,
                     precision,

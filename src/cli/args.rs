@@ -315,8 +315,9 @@ pub struct BenchArgs {
     /// on every chain length.
     #[arg(long)]
     pub global_kernel: bool,
-    /// Exchange halos through workgroup memory even for chains one subgroup holds (by
-    /// default those use subgroup shuffles, with no barrier).
+    /// Exchange every thread's halo through workgroup memory (by default, on an adapter
+    /// whose subgroups all have one size, a subgroup's lanes exchange theirs by shuffles,
+    /// and only its edge lanes through workgroup memory).
     #[arg(long)]
     pub workgroup_halo: bool,
     /// Contact forces of the measured runs (--compare measures both); small-strain takes

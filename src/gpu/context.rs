@@ -219,8 +219,8 @@ impl GpuContext {
     }
 
     /// The lanes of every subgroup, where the device has subgroup operations and all its
-    /// subgroups have one size (8 on lavapipe, 32 on NVIDIA): a workgroup of that many
-    /// threads is then one subgroup, and may exchange halos by shuffles.
+    /// subgroups have one size (8 on lavapipe, 32 on NVIDIA): a workgroup of a whole
+    /// number of them may then exchange halos by shuffles within each.
     pub fn subgroup_size(&self) -> Option<u32> {
         let (min, max) = (self.info.subgroup_min_size, self.info.subgroup_max_size);
         (self.device.features().contains(wgpu::Features::SUBGROUP) && min == max).then_some(min)

@@ -255,8 +255,9 @@ pub struct GpuRun<'a> {
     /// more threads per chain and more halo exchange, more means more registers); `None`:
     /// the adapter's default ([`default_grains_per_thread`]).
     pub grains_per_thread: Option<u32>,
-    /// Exchange halos through workgroup memory even where one subgroup holds the chain
-    /// (by default such chains use subgroup shuffles, with no barrier).
+    /// Exchange every thread's halo through workgroup memory (by default, on an adapter
+    /// whose subgroups all have one size, the lanes of a subgroup exchange theirs by
+    /// shuffles, and only each subgroup's edge lanes through workgroup memory).
     pub workgroup_halo: bool,
     pub timings: GpuTimings,
     /// The kernel and the number of chains of each batch run so far.
@@ -474,7 +475,7 @@ impl<'a> GpuRun<'a> {
                 workgroup_size: if resident { threads } else { max_threads.min(256) },
                 twice_p: twice_p(c.law),
                 resident,
-                subgroup_halo: resident && subgroup == Some(threads),
+                subgroup_halo: subgroup.filter(|&lanes| resident && threads.is_multiple_of(lanes)),
                 damping: damping_of(c),
                 drive: drive_of(c),
                 dissipated_work: damping_of(c).is_some() && tallies,

@@ -33,10 +33,12 @@ pub struct KernelKey {
     /// Chains kept in registers (`verlet`, `rk4`) or in global memory (`verlet_global`,
     /// `rk4_global`, for chains too long to keep resident; `grains_per_thread` is then 1).
     pub resident: bool,
-    /// Halo exchange by subgroup shuffles, without workgroup memory or barriers: only for
-    /// resident chains whose workgroup is one subgroup of the adapter (`workgroup_size`
-    /// lanes, see `GpuContext::subgroup_size`).
-    pub subgroup_halo: bool,
+    /// Halo exchange by subgroup shuffles, on an adapter whose subgroups all have this
+    /// many lanes (`GpuContext::subgroup_size`), for resident chains whose workgroup is a
+    /// whole number of them: only the subgroups' edge lanes exchange through workgroup
+    /// memory, and a chain one subgroup holds needs no workgroup memory and no barrier.
+    /// `None`: every thread's edges through workgroup memory.
+    pub subgroup_halo: Option<u32>,
     /// The general path: forces that depend on velocity and time, with this damping law,
     /// or `None` for a conservative chain. Driven chains take it too, with their damping
     /// (which may be zero).
@@ -60,7 +62,7 @@ impl KernelKey {
     /// exchange), or `global/256` for the global-memory kernels.
     pub fn layout_name(&self) -> String {
         if self.resident {
-            let halo = if self.subgroup_halo { "/sg" } else { "" };
+            let halo = if self.subgroup_halo.is_some() { "/sg" } else { "" };
             format!("{}x{}{halo}", self.workgroup_size, self.grains_per_thread)
         } else {
             format!("global/{}", self.workgroup_size)
@@ -175,14 +177,14 @@ impl KernelKey {
         edge_values(self.damping)
     }
 
-    /// Workgroup memory the kernel declares: two double-buffered edge arrays, or none with
-    /// the subgroup halo exchange.
+    /// Workgroup memory the kernel declares: two double-buffered edge arrays, with an
+    /// entry per thread, or with the subgroup halo exchange an entry per subgroup.
     pub fn workgroup_bytes(&self) -> u32 {
-        if self.subgroup_halo {
-            0
-        } else {
-            halo_workgroup_bytes(self.precision, self.edge_values(), self.workgroup_size)
-        }
+        let slots = match self.subgroup_halo {
+            Some(lanes) => self.workgroup_size / lanes,
+            None => self.workgroup_size,
+        };
+        halo_workgroup_bytes(self.precision, self.edge_values(), slots)
     }
 }
 
@@ -196,11 +198,12 @@ pub fn edge_values(damping: Option<crate::model::DampingLaw>) -> u32 {
     }
 }
 
-/// Workgroup memory of the workgroup halo exchange (`shaders/halo_workgroup.wgsl`) for
-/// `threads` threads and edges of `edge_values` reals: two double-buffered edge arrays.
-pub fn halo_workgroup_bytes(precision: Precision, edge_values: u32, threads: u32) -> u32 {
+/// Workgroup memory of a halo exchange with `slots` entries (threads with
+/// `shaders/halo_workgroup.wgsl`, subgroups with `shaders/halo_subgroup.wgsl`) and edges of
+/// `edge_values` reals: two double-buffered edge arrays.
+pub fn halo_workgroup_bytes(precision: Precision, edge_values: u32, slots: u32) -> u32 {
     let real = crate::with_real!(precision, T => std::mem::size_of::<T>()) as u32;
-    2 * 2 * threads * edge_values * real
+    2 * 2 * slots * edge_values * real
 }
 
 /// The complete WGSL source of the kernel `key`.
@@ -233,7 +236,10 @@ pub fn source(key: &KernelKey) -> String {
         g = key.grains_per_thread,
         wg = key.workgroup_size,
         twice = key.twice_p,
-        halo = if key.subgroup_halo { HALO_SUBGROUP } else { HALO_WORKGROUP },
+        halo = match key.subgroup_halo {
+            Some(lanes) => format!("const SG: u32 = {lanes}u;\n{HALO_SUBGROUP}"),
+            None => HALO_WORKGROUP.to_string(),
+        },
         // Exact hexadecimal literals of `Real::TINY` (tests/gpu_shaders.rs).
         tiny = match key.precision {
             Precision::F32 => "0x1p-63f",

@@ -57,6 +57,14 @@ pub fn peak_time(times: &[f64], v: &[f64]) -> (f64, f64) {
     (times[i] + shift * dt, b - 0.25 * (a - c) * shift)
 }
 
+/// The name the engine gives a resident layout of `threads` threads of `grains` grains on
+/// `ctx`'s adapter: marked `/sg` where its subgroups all have one size and the threads are
+/// a whole number of them (the halo exchange by subgroup shuffles).
+pub fn resident_layout(ctx: &gchain::gpu::GpuContext, threads: u32, grains: u32) -> String {
+    let shuffled = ctx.subgroup_size().is_some_and(|lanes| threads.is_multiple_of(lanes));
+    format!("{threads}x{grains}{}", if shuffled { "/sg" } else { "" })
+}
+
 /// Opens a GPU context on any adapter (lavapipe included). Without one the test is
 /// skipped with its reason printed, unless GCHAIN_REQUIRE_GPU is set (as in CI), where
 /// a missing adapter fails the test.
