@@ -13,6 +13,7 @@ use gchain::experiment::scatter::Separation;
 use gchain::experiment::sweep::{ScatterTable, Sweep};
 use gchain::model::general::Listed;
 use gchain::model::{ChainSpec, Impurities, Profile};
+use gchain::progress::{UnderWay, Watch};
 
 #[test]
 fn ratios_are_independent_of_impulse_in_the_linear_regime() {
@@ -304,20 +305,32 @@ fn a_durable_sweeps_group_reports_its_share_done_while_it_runs_each_point_with_i
 
 #[test]
 fn a_sweep_in_memory_ends_soon_once_its_stop_flag_is_set() {
-    // Uninterrupted, this point takes about 6 s on 2 cores.
+    // Uninterrupted, this point takes about 6 s on 2 cores. The flag goes up once its
+    // chains are stepping (their progress counted), so that what is timed is the flag to
+    // the end: set at a fixed time, it could land in the sweep's setup, which the tests
+    // running beside this one stretched past a second (1.02 s measured on dev-epyc).
     let sweep = Sweep { impurity_depth: vec![20_000], impulse: vec![1.0], ..Sweep::default() };
-    let stop = AtomicBool::new(false);
+    let setups = sweep.setups().unwrap();
+    let (stop, done, under_way) = (AtomicBool::new(false), AtomicBool::new(false), UnderWay::default());
     let (result, stopped_for) = std::thread::scope(|s| {
-        s.spawn(|| {
-            std::thread::sleep(Duration::from_millis(300));
+        let flagged = s.spawn(|| {
+            while under_way.share(1) == 0.0 && !done.load(Ordering::SeqCst) {
+                std::thread::sleep(Duration::from_millis(1));
+            }
             stop.store(true, Ordering::SeqCst);
+            Instant::now()
         });
-        let started = Instant::now();
-        let result = sweep.run(&Backend::Cpu, Some(&stop));
-        (result, started.elapsed().as_secs_f64() - 0.3)
+        let watch = Watch { stop: Some(&stop), under_way: Some(&under_way) };
+        let result = sweep.run_group(&Backend::Cpu, &setups, &[0], watch);
+        let ended = Instant::now();
+        done.store(true, Ordering::SeqCst);
+        (result, ended.duration_since(flagged.join().unwrap()).as_secs_f64())
     });
-    assert!(matches!(result, Err(gchain::Error::Interrupted)), "{:?}", result.map(|t| t.rows.len()));
+    assert!(matches!(result, Err(gchain::Error::Interrupted)), "{:?}", result.map(|m| m.len()));
+    println!("{stopped_for:.3} s from the flag to the end of the sweep");
     assert!(stopped_for < 1.0, "{stopped_for:.2} s from the flag to the end of the sweep");
+    // The whole sweep takes the same flag: already up, it ends the sweep at its first event.
+    assert!(matches!(sweep.run(&Backend::Cpu, Some(&stop)), Err(gchain::Error::Interrupted)));
 }
 
 #[test]
