@@ -9,9 +9,9 @@
 // The loads across subgroups sit under their lane's test, not selected: lavapipe loads
 // workgroup memory at a lane-dependent address one lane at a time, each lane's value
 // passed through the stack into the vector, and under the test it loads for the one lane
-// that takes it instead of for all eight (the Verlet kernels at 32 threads ran 1.2-1.3x
-// faster so than through halo_workgroup.wgsl, BENCHMARKS.md "Halos by subgroup
-// shuffles"). On a GPU the test costs the subgroup one short divergent load.
+// that takes it instead of for all eight (at 32 threads of 1000-grain chains the Verlet
+// kernels ran 1.10-1.29x faster so than through halo_workgroup.wgsl, BENCHMARKS.md "Halos
+// by subgroup shuffles"). On a GPU the test costs the subgroup one short divergent load.
 
 struct Invocation {
     @builtin(workgroup_id) wid: vec3<u32>,
