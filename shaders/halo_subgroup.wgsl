@@ -2,9 +2,10 @@
 // (8 on lavapipe, 32 on NVIDIA) and a chain held by NSG = WG / SG of them: within a
 // subgroup the lanes exchange their edges by shuffles; only each subgroup's first and
 // last lanes reach the next subgroup's, through workgroup memory, double buffered, with
-// one barrier per exchange. A chain one subgroup holds needs neither. Grains follow the
-// subgroup and lane indices, so that the lane above holds the grains above. The engine
-// appends this file or halo_workgroup.wgsl after chain_common.wgsl.
+// one barrier per exchange. A chain one subgroup holds takes neither (its one-entry arrays
+// are declared, never touched). Grains follow the subgroup and lane indices, so that the
+// lane above holds the grains above. The engine appends this file or halo_workgroup.wgsl
+// after chain_common.wgsl.
 //
 // The loads across subgroups sit under their lane's test, not selected: lavapipe loads
 // workgroup memory at a lane-dependent address one lane at a time, each lane's value

@@ -209,8 +209,8 @@ fn resident_kernels_at_the_largest_grains_per_thread_match_the_cpu() {
 }
 
 /// The lanes of a subgroup exchange halos by shuffles, and only the subgroups' edge lanes
-/// through workgroup memory (a chain one subgroup holds needs no workgroup memory and no
-/// barrier): the same arithmetic, so the same results as the workgroup exchange in the
+/// through workgroup memory (a chain one subgroup holds touches no workgroup memory and
+/// takes no barrier): the same arithmetic, so the same results as the workgroup exchange in the
 /// same layout and as the CPU, within the bounds of the tests above, for a chain of one
 /// subgroup and one of four. A damped chain's edges carry velocities beside
 /// displacements, exchanged the same ways.
@@ -276,8 +276,8 @@ fn subgroup_halo_case(ctx: &gchain::gpu::GpuContext, spec: &ChainSpec, threads: 
             let snap = relative_deviation(&other.snapshots[0].1, &shuffled.snapshots[0].1);
             let what = if spec.damping.is_none() { "uniform" } else { "damped" };
             println!(
-                    "{what} {method} {precision}, {layout} against the {against}: probes {dev:.2e}, snapshot {snap:.2e}"
-                );
+                "{what} {method} {precision}, {layout} against the {against}: probes {dev:.2e}, snapshot {snap:.2e}"
+            );
             assert!(
                 dev <= bound && snap <= bound,
                 "{what} {method} {precision} vs {against}: {dev:e} / {snap:e}"

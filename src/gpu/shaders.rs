@@ -36,7 +36,8 @@ pub struct KernelKey {
     /// Halo exchange by subgroup shuffles, on an adapter whose subgroups all have this
     /// many lanes (`GpuContext::subgroup_size`), for resident chains whose workgroup is a
     /// whole number of them: only the subgroups' edge lanes exchange through workgroup
-    /// memory, and a chain one subgroup holds needs no workgroup memory and no barrier.
+    /// memory, and a chain one subgroup holds takes no barrier and touches none of it
+    /// (its one-entry arrays are declared all the same).
     /// `None`: every thread's edges through workgroup memory.
     pub subgroup_halo: Option<u32>,
     /// The general path: forces that depend on velocity and time, with this damping law,
