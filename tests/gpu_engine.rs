@@ -519,6 +519,42 @@ fn chains_too_long_for_registers_run_on_the_global_memory_kernel() {
     assert!(dev <= 1e-4, "{dev:e}");
 }
 
+#[test]
+fn long_damped_f64_chains_keep_the_threads_the_subgroup_halo_fits_and_match_the_cpu() {
+    // The per-thread halo of a damped f64 chain needs 32 bytes a thread, so lavapipe's 32
+    // KiB fit 512 threads (16384 grains resident); the subgroup halo needs that a
+    // subgroup, and a chain of 20000 grains keeps 1024 threads in registers.
+    let Some(ctx) = gpu() else { return };
+    let Some(lanes) = ctx.subgroup_size() else { return };
+    use gchain::model::{Damping, DampingLaw};
+    let limits = ctx.device.limits();
+    let most = limits.max_compute_invocations_per_workgroup.min(limits.max_compute_workgroup_size_x);
+    let grains = 20_000;
+    let spec = ChainSpec {
+        grains,
+        impulse: 1.0,
+        damping: Damping { coefficient: 2e-3, law: DampingLaw::Hertz, drag: 0.01 },
+        ..ChainSpec::default()
+    };
+    let mut plan = with_precision(plan(Method::Verlet, 1e-3, 0.2, vec![1, 30, grains], 0.01), Precision::F64);
+    plan.observation.snapshot_times = vec![0.2];
+    let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+    let mut run = GpuRun::new(&ctx);
+    let gpu = run.run(&chains, &plan).unwrap().remove(0);
+    let (key, _) = run.batches[0];
+    let threads =
+        (grains as u32).div_ceil(gchain::gpu::engine::MAX_RESIDENT_GRAINS_PER_THREAD).next_power_of_two();
+    if threads <= most && threads.is_multiple_of(lanes) {
+        assert!(key.resident && key.subgroup_halo == Some(lanes) && key.workgroup_size >= threads, "{key:?}");
+        assert!(key.workgroup_bytes() <= limits.max_compute_workgroup_storage_size, "{key:?}");
+    }
+    let cpu = cpu::run_chain(&chains[0], &plan, 0);
+    let (dev, snap) =
+        (record_deviation(&gpu, &cpu), relative_deviation(&cpu.snapshots[0].1, &gpu.snapshots[0].1));
+    println!("{grains} damped grains, f64, {key:?}: deviation {dev:.2e} / {snap:.2e}");
+    assert!(dev <= 1e-12 && snap <= 1e-12, "{dev:e} / {snap:e}");
+}
+
 /// The ceiling kernel of `gchain bench --compare` must do the work it is timed for: every
 /// grain's value after its steps is the CPU twin's, and far from where it started. Vulkan
 /// lets a division and a square root each be off by 2.5 ulp, and the map's slope is at

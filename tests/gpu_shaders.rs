@@ -108,12 +108,17 @@ fn workgroup_memory_fits_the_smallest_driver_limit() {
     // threads there, so that they fit as well.
     use gchain::gpu::engine::halo_fitting;
     let lavapipe = ((8, 1024), 32 * 1024);
-    assert_eq!(halo_fitting(lavapipe.0, lavapipe.1, Precision::F64, 1), (8, 1024));
-    let (_, most) = halo_fitting(lavapipe.0, lavapipe.1, Precision::F64, 2);
+    assert_eq!(halo_fitting(lavapipe.0, lavapipe.1, Precision::F64, 1, 1), (8, 1024));
+    let (_, most) = halo_fitting(lavapipe.0, lavapipe.1, Precision::F64, 2, 1);
     assert_eq!(most, 512);
     let general = KernelKey { workgroup_size: most, damping: Some(gchain::model::DampingLaw::Hertz), ..key };
     assert!(general.workgroup_bytes() <= 32 * 1024, "{} bytes", general.workgroup_bytes());
-    assert_eq!(halo_fitting(lavapipe.0, lavapipe.1, Precision::F32, 2), (8, 1024));
+    assert_eq!(halo_fitting(lavapipe.0, lavapipe.1, Precision::F32, 2, 1), (8, 1024));
+    // The subgroup halo keeps an edge a subgroup: the general path's f64 chains keep all
+    // the threads, within the limit still.
+    assert_eq!(halo_fitting(lavapipe.0, lavapipe.1, Precision::F64, 2, 8), (8, 1024));
+    let shuffled = KernelKey { workgroup_size: 1024, subgroup_halo: Some(8), ..general };
+    assert!(shuffled.workgroup_bytes() <= 32 * 1024, "{} bytes", shuffled.workgroup_bytes());
 }
 
 #[test]

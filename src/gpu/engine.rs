@@ -333,17 +333,20 @@ pub fn threads_per_chain(ctx: &GpuContext) -> (u32, u32) {
 }
 
 /// `(fewest, most)` threads per chain ([`threads_per_chain`]) with the most halved until
-/// the workgroup halo exchange's arrays, edges of `edge_values` reals, fit `memory_bytes`
-/// of workgroup memory (chains too long for the threads left take the global-memory
-/// kernels).
+/// the halo exchange's arrays, edges of `edge_values` reals, fit `memory_bytes` of
+/// workgroup memory (chains too long for the threads left take the global-memory
+/// kernels). The exchange keeps an edge for every `threads_per_slot` threads: 1 through
+/// workgroup memory, a subgroup's lanes with the subgroup halo.
 pub fn halo_fitting(
     (fewest, most): (u32, u32),
     memory_bytes: u32,
     precision: Precision,
     edge_values: u32,
+    threads_per_slot: u32,
 ) -> (u32, u32) {
+    let slots = |threads: u32| threads.div_ceil(threads_per_slot.max(1));
     let mut most = most;
-    while most > fewest && halo_workgroup_bytes(precision, edge_values, most) > memory_bytes {
+    while most > fewest && halo_workgroup_bytes(precision, edge_values, slots(most)) > memory_bytes {
         most /= 2;
     }
     (fewest, most.max(fewest))
@@ -460,13 +463,25 @@ impl<'a> GpuRun<'a> {
         let target = asked.unwrap_or_else(|| default_grains_per_thread(ctx));
         let tallies = plan.sums_dissipated_work();
         let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
-        let key_of = |c: &Chain| {
-            // The general path's halo edges carry velocities too, so fewer of its threads
-            // fit the workgroup memory.
+        // The threads and grains per thread of a chain whose halo exchange keeps an edge
+        // for every `threads_per_slot` threads. The general path's edges carry velocities
+        // too, so fewer of its threads fit the workgroup memory of the per-thread exchange.
+        let memory = limits.max_compute_workgroup_storage_size;
+        let layout = |c: &Chain, threads_per_slot: u32| {
             let edges = edge_values(damping_of(c));
-            let range =
-                halo_fitting(threads_range, limits.max_compute_workgroup_storage_size, T::PRECISION, edges);
-            let (threads, g) = layout_for(c.grains(), range, target);
+            layout_for(
+                c.grains(),
+                halo_fitting(threads_range, memory, T::PRECISION, edges, threads_per_slot),
+                target,
+            )
+        };
+        let key_of = |c: &Chain| {
+            // The subgroup halo where its layout is a whole number of subgroups, else the
+            // layout the per-thread exchange fits.
+            let (threads, g) = match subgroup.map(|lanes| (lanes, layout(c, lanes))) {
+                Some((lanes, (threads, g))) if threads.is_multiple_of(lanes) => (threads, g),
+                _ => layout(c, 1),
+            };
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
                 method: plan.integration.method,
