@@ -75,7 +75,8 @@ struct Dispatch {
 @group(0) @binding(5) var<storage, read_write> state: array<real>;
 // [chain][probe][sample][2]: v, psi
 @group(0) @binding(6) var<storage, read_write> samples: array<real>;
-// Per chain: smallest 0-based grain whose state is not finite, 0xffffffff when none.
+// Per chain: smallest 0-based grain whose state is not finite, 0xffffffff when none;
+// then the batch's layout word (halo_subgroup.wgsl).
 @group(0) @binding(7) var<storage, read_write> status: array<atomic<u32>>;
 // Global-memory kernels only: [chain][rows][padded] contact forces and stage values
 // (KernelKey::scratch_rows).

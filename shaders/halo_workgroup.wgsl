@@ -13,6 +13,9 @@ fn thread_index(inv: Invocation) -> u32 {
     return inv.lid.x;
 }
 
+// The exchange assumes nothing of subgroups (halo_subgroup.wgsl checks its own).
+fn check_layout(inv: Invocation) {}
+
 var<workgroup> edge_first: array<array<edge, WG>, 2>;
 var<workgroup> edge_last: array<array<edge, WG>, 2>;
 

@@ -92,6 +92,7 @@ fn rk4(inv: Invocation) {
         store_state(0u, &psi);
         store_state(1u, &v);
         check_finite(&psi, &v);
+        check_layout(inv);
         return;
     }
     let segments = segment_count();
@@ -123,6 +124,7 @@ fn rk4(inv: Invocation) {
     store_state(0u, &psi);
     store_state(1u, &v);
     check_finite(&psi, &v);
+    check_layout(inv);
 }
 
 // The same scheme on a chain kept in global memory. `scratch` rows, 5 per chain: stage

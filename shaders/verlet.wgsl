@@ -145,6 +145,7 @@ fn verlet(inv: Invocation) {
     store_state(1u, &v);
     store_state(2u, &acc);
     check_finite(&psi, &v);
+    check_layout(inv);
 }
 
 // The same scheme on a chain kept in global memory (see chain_common.wgsl), with its

@@ -62,7 +62,7 @@ pub struct GpuTuning {
     /// ([`GpuRun::force_global`]).
     pub force_global: bool,
     /// Every thread's halo through workgroup memory, no subgroup shuffles
-    /// ([`GpuRun::workgroup_halo`]).
+    /// ([`HaloExchange::Workgroup`](crate::gpu::engine::HaloExchange::Workgroup)).
     pub workgroup_halo: bool,
 }
 
@@ -245,7 +245,9 @@ pub fn measure_gpu(
         run.grains_per_thread = tuning.grains_per_thread.map(|g| g.max(1));
         run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
         run.force_global = tuning.force_global;
-        run.workgroup_halo = tuning.workgroup_halo;
+        if tuning.workgroup_halo {
+            run.halo = crate::gpu::engine::HaloExchange::Workgroup;
+        }
         run
     };
     tuned().run(&prepared, &warm)?;

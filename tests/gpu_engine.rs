@@ -4,6 +4,7 @@
 mod common;
 
 use common::*;
+use gchain::gpu::engine::HaloExchange;
 use gchain::gpu::GpuRun;
 use gchain::integrate::Method;
 use gchain::model::{Bottom, Chain, ChainSpec, Forces, Impurities};
@@ -256,7 +257,9 @@ fn subgroup_halo_case(ctx: &gchain::gpu::GpuContext, spec: &ChainSpec, threads: 
         let run_with = |workgroup_halo: bool| {
             let mut run = GpuRun::new(ctx);
             run.grains_per_thread = Some(32);
-            run.workgroup_halo = workgroup_halo;
+            if workgroup_halo {
+                run.halo = HaloExchange::Workgroup;
+            }
             let record = run.run(&chains, &plan).unwrap().remove(0);
             (run.batches[0].0.layout_name(), record)
         };
@@ -283,6 +286,42 @@ fn subgroup_halo_case(ctx: &gchain::gpu::GpuContext, spec: &ChainSpec, threads: 
                 "{what} {method} {precision} vs {against}: {dev:e} / {snap:e}"
             );
         }
+    }
+}
+
+/// A kernel of the subgroup halo run in subgroups other than those it assumes (the
+/// adapter's lanes halved or doubled, as `HaloExchange::Subgroups` may guess wrong on an
+/// adapter that reports a range) fails the run with a GPU error naming the assumption,
+/// and returns no result; the adapter's own size runs and matches the CPU.
+#[test]
+fn kernels_run_in_subgroups_their_halo_does_not_assume_fail_and_return_no_result() {
+    let Some(ctx) = gpu() else { return };
+    let Some(lanes) = ctx.subgroup_size() else { return };
+    // Four subgroups of 32 grains a thread.
+    let grains = 32 * 4 * lanes as usize - 50;
+    let spec = ChainSpec { grains, impulse: 1.0, ..ChainSpec::default() };
+    for method in [Method::Verlet, Method::Rk4] {
+        let plan = with_precision(plan(method, 1e-3, 0.5, vec![1, grains / 2], 0.01), Precision::F32);
+        let chains = cpu::prepare(std::slice::from_ref(&spec), &plan).unwrap();
+        let run_assuming = |assumed: u32| {
+            let mut run = GpuRun::new(&ctx);
+            run.grains_per_thread = Some(32);
+            run.halo = HaloExchange::Subgroups(assumed);
+            run.run(&chains, &plan)
+        };
+        for assumed in [lanes / 2, lanes * 2].into_iter().filter(|&l| l > 0) {
+            match run_assuming(assumed) {
+                Err(gchain::Error::Gpu(message)) => {
+                    println!("{method}, {assumed} lanes assumed: {message}");
+                    assert!(message.contains(&format!("full ones of {assumed} lanes")), "{message}");
+                }
+                Err(e) => panic!("{method}, {assumed} lanes assumed: another error: {e}"),
+                Ok(_) => panic!("{method}, {assumed} lanes assumed where the adapter has {lanes}: it ran"),
+            }
+        }
+        let gpu = run_assuming(lanes).unwrap().remove(0);
+        let dev = record_deviation(&gpu, &cpu::run_chain(&chains[0], &plan, 0));
+        assert!(gpu.is_complete() && dev <= 1e-4, "{method}: {dev:e}");
     }
 }
 

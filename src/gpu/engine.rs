@@ -255,16 +255,32 @@ pub struct GpuRun<'a> {
     /// more threads per chain and more halo exchange, more means more registers); `None`:
     /// the adapter's default ([`default_grains_per_thread`]).
     pub grains_per_thread: Option<u32>,
-    /// Exchange every thread's halo through workgroup memory (by default, on an adapter
-    /// whose subgroups all have one size, the lanes of a subgroup exchange theirs by
-    /// shuffles, and only each subgroup's edge lanes through workgroup memory).
-    pub workgroup_halo: bool,
+    /// How the resident kernels' threads exchange their halo edges.
+    pub halo: HaloExchange,
     pub timings: GpuTimings,
     /// The kernel and the number of chains of each batch run so far.
     pub batches: Vec<(KernelKey, usize)>,
     /// Its stop flag is checked between dispatches (once set, the run ends with
     /// [`Error::Interrupted`]); each dispatch counts its steps in it.
     pub watch: Watch<'a>,
+}
+
+/// How the threads of a resident kernel exchange their halo edges
+/// ([`GpuRun::halo`]); the results are the same either way.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum HaloExchange {
+    /// By shuffles within subgroups where the adapter's subgroups all have one size
+    /// ([`GpuContext::subgroup_size`]), only each subgroup's edge lanes through workgroup
+    /// memory; else every thread's edges through workgroup memory.
+    #[default]
+    Auto,
+    /// Every thread's edges through workgroup memory.
+    Workgroup,
+    /// By shuffles within subgroups of this many lanes whatever sizes the adapter reports
+    /// (for one that reports a range but runs compute in one size). The kernels check the
+    /// subgroups they run in: where they are not full subgroups of this many lanes the run
+    /// fails with [`Error::Gpu`] and no result is kept.
+    Subgroups(u32),
 }
 
 /// Most grains a thread keeps in registers; longer chains use the global-memory kernels.
@@ -371,7 +387,7 @@ impl<'a> GpuRun<'a> {
             force_global: false,
             small_strain_kernels: ctx.skips_untaken_branches(),
             grains_per_thread: None,
-            workgroup_halo: false,
+            halo: HaloExchange::Auto,
             timings: GpuTimings::default(),
             batches: Vec::new(),
             watch: Watch::default(),
@@ -462,7 +478,11 @@ impl<'a> GpuRun<'a> {
         let (force_global, asked, ctx) = (self.force_global, self.grains_per_thread, self.ctx);
         let target = asked.unwrap_or_else(|| default_grains_per_thread(ctx));
         let tallies = plan.sums_dissipated_work();
-        let subgroup = if self.workgroup_halo { None } else { self.ctx.subgroup_size() };
+        let subgroup = match self.halo {
+            HaloExchange::Auto => self.ctx.subgroup_size(),
+            HaloExchange::Workgroup => None,
+            HaloExchange::Subgroups(lanes) => Some(lanes.max(1)),
+        };
         // The threads and grains per thread of a chain whose halo exchange keeps an edge
         // for every `threads_per_slot` threads. The general path's edges carry velocities
         // too, so fewer of its threads fit the workgroup memory of the per-thread exchange.
@@ -533,15 +553,15 @@ impl<'a> GpuRun<'a> {
         Ok(fit)
     }
 
-    /// Reads back the finished dispatch `done` from `slot` into the records.
+    /// Reads back the finished dispatch `done` of `batch` into the records.
     fn collect<T: Real>(
         &mut self,
-        slot: &Slot,
+        batch: &Batch<'_>,
         done: &InFlight,
-        layout: &SampleLayout,
         records: &mut [ChainRecord],
         failed_at: &mut [bool],
     ) -> Result<()> {
+        let (slot, layout) = (&batch.buffers.slots[done.slot], &batch.layout);
         let first_sample = done.step / layout.stride + 1;
         let last_sample = (done.step + done.steps) / layout.stride;
         let sampled = last_sample >= first_sample;
@@ -553,7 +573,17 @@ impl<'a> GpuRun<'a> {
             buffers.push(&timer.read);
         }
         self.ctx.map_all(&buffers, done.submission.clone())?;
-        let status: Vec<u32> = GpuContext::take(&slot.status)?;
+        let mut status: Vec<u32> = GpuContext::take(&slot.status)?;
+        if status.pop() != Some(NO_FAILURE) {
+            let key = batch.kernel.key;
+            return Err(Error::Gpu(format!(
+                "the {} kernel of layout {} ran in subgroups other than the full ones of {} lanes \
+                 that its halo exchange assumes; its results are discarded",
+                key.entry_point(),
+                key.layout_name(),
+                key.subgroup_halo.unwrap_or(0)
+            )));
+        }
         let samples: Vec<T> = if sampled { GpuContext::take(&slot.samples)? } else { Vec::new() };
         if let Some(timer) = &slot.timer {
             self.timings.device_s += timer.seconds(self.ctx)?;
@@ -709,13 +739,13 @@ impl<'a> GpuRun<'a> {
             let this =
                 self.dispatch(&batch.kernel, &batch.buffers, params, step, bytemuck::cast_slice(&table));
             if let Some(done) = in_flight.replace(this) {
-                self.collect::<T>(&batch.buffers.slots[done.slot], &done, layout, records, failed_at)?;
+                self.collect::<T>(batch, &done, records, failed_at)?;
             }
             self.watch.advanced(batch.buffers.chains, step as f64 / end, (step + steps) as f64 / end);
             step += steps;
         }
         if let Some(done) = in_flight.take() {
-            self.collect::<T>(&batch.buffers.slots[done.slot], &done, layout, records, failed_at)?;
+            self.collect::<T>(batch, &done, records, failed_at)?;
         }
         Ok(())
     }
@@ -749,7 +779,8 @@ impl<'a> GpuRun<'a> {
             usage: wgpu::BufferUsages::STORAGE | wgpu::BufferUsages::COPY_SRC,
             mapped_at_creation: false,
         });
-        let status_init = vec![NO_FAILURE; nc];
+        // The chains' words, then the batch's layout word.
+        let status_init = vec![NO_FAILURE; nc + 1];
         let status_buf =
             ctx.storage("status", bytemuck::cast_slice(&status_init), wgpu::BufferUsages::COPY_SRC);
         let state_bytes = packed.state.len() as u64 * size;
@@ -775,7 +806,7 @@ impl<'a> GpuRun<'a> {
             scratch_buf.as_ref(),
             None,
         ];
-        let readbacks = (samples_bytes, (nc * 4) as u64);
+        let readbacks = (samples_bytes, ((nc + 1) * 4) as u64);
         let drive_bytes = drive_table_len as u64 * size;
         let slots = (0..RING).map(|_| slot(ctx, kernel, shared, readbacks, drive_bytes)).collect();
         Buffers {
@@ -821,7 +852,7 @@ impl<'a> GpuRun<'a> {
         if (step + steps) / u64::from(params.sample_stride) >= u64::from(params.first_sample) {
             encoder.copy_buffer_to_buffer(&b.samples, 0, &slot.samples, 0, b.samples_bytes);
         }
-        encoder.copy_buffer_to_buffer(&b.status, 0, &slot.status, 0, (b.chains * 4) as u64);
+        encoder.copy_buffer_to_buffer(&b.status, 0, &slot.status, 0, ((b.chains + 1) * 4) as u64);
         if let Some(timer) = &slot.timer {
             timer.resolve(&mut encoder);
         }

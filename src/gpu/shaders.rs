@@ -199,6 +199,11 @@ pub fn edge_values(damping: Option<crate::model::DampingLaw>) -> u32 {
     }
 }
 
+/// What a kernel of the subgroup halo exchange writes into the batch's layout word, the
+/// word of `status` past the chains' ones, where it runs in subgroups other than the
+/// full ones of [`KernelKey::subgroup_halo`] lanes that its shuffles assume.
+pub const SUBGROUP_LAYOUT_FAULT: u32 = 0;
+
 /// Workgroup memory of a halo exchange with `slots` entries (threads with
 /// `shaders/halo_workgroup.wgsl`, subgroups with `shaders/halo_subgroup.wgsl`) and edges of
 /// `edge_values` reals: two double-buffered edge arrays.
@@ -238,7 +243,9 @@ pub fn source(key: &KernelKey) -> String {
         wg = key.workgroup_size,
         twice = key.twice_p,
         halo = match key.subgroup_halo {
-            Some(lanes) => format!("const SG: u32 = {lanes}u;\n{HALO_SUBGROUP}"),
+            Some(lanes) => {
+                format!("const SG: u32 = {lanes}u;\nconst LAYOUT_FAULT: u32 = {SUBGROUP_LAYOUT_FAULT}u;\n{HALO_SUBGROUP}")
+            }
             None => HALO_WORKGROUP.to_string(),
         },
         // Exact hexadecimal literals of `Real::TINY` (tests/gpu_shaders.rs).
