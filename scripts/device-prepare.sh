@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Prepares the carried files for scripts/device-check.sh, on the development machine:
+# Prepares the carried files for scripts/device-check.sh (and, with EARLIER=0,
+# scripts/device-general.sh), on the development machine:
 # the release binary and the GPU test binaries in .dev/, and the Vulkan loader's Debian
 # packages in .gl/ (the device machine may have neither a Rust toolchain nor a loader,
 # and reaches no registry). Both folders are in .gitignore, so they travel only when a
@@ -24,10 +25,13 @@ build_at() {
     cp target/release/gchain ".dev/gchain-$2"
     git worktree remove --force "/tmp/gchain-$2"
 }
-build_at a35f6f3 one-barrier
-build_at 5bb6d2c loop-bounded
-touch build.rs src/lib.rs
-cargo build --release
+# EARLIER=0 skips them (scripts/device-general.sh needs only this tree's binaries).
+if [ "${EARLIER:-1}" = 1 ]; then
+    build_at a35f6f3 one-barrier
+    build_at 5bb6d2c loop-bounded
+    touch build.rs src/lib.rs
+    cargo build --release
+fi
 
 for t in gpu_engine gpu_shaders; do
     exe=$(cargo test --release --no-run --message-format=json --test "$t" 2>/dev/null |
