@@ -277,7 +277,8 @@ pub enum HaloExchange {
     /// Every thread's edges through workgroup memory.
     Workgroup,
     /// By shuffles within subgroups of this many lanes whatever sizes the adapter reports
-    /// (for one that reports a range but runs compute in one size). The kernels check the
+    /// (for one that reports a range but runs compute in one size), on an adapter with
+    /// subgroup operations (elsewhere through workgroup memory). The kernels check the
     /// subgroups they run in: where they are not full subgroups of this many lanes the run
     /// fails with [`Error::Gpu`] and no result is kept.
     Subgroups(u32),
@@ -481,7 +482,9 @@ impl<'a> GpuRun<'a> {
         let subgroup = match self.halo {
             HaloExchange::Auto => self.ctx.subgroup_size(),
             HaloExchange::Workgroup => None,
-            HaloExchange::Subgroups(lanes) => Some(lanes.max(1)),
+            HaloExchange::Subgroups(lanes) => {
+                self.ctx.device.features().contains(wgpu::Features::SUBGROUP).then_some(lanes.max(1))
+            }
         };
         // The threads and grains per thread of a chain whose halo exchange keeps an edge
         // for every `threads_per_slot` threads. The general path's edges carry velocities
