@@ -14,21 +14,8 @@ OUT=${OUT:-out}
 BUDGET=${BUDGET:-2e11}
 GLOBAL_BUDGET=${GLOBAL_BUDGET:-5e10}
 COMPARE_BUDGET=${COMPARE_BUDGET:-2e10}
-mkdir -p "$OUT"
-if ! ldconfig -p | grep -q 'libvulkan.so.1 '; then
-    for f in .gl/*.deb; do dpkg -x "$f" /; done
-    ldconfig
-fi
-if [ -f /usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json ]; then
-    export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
-fi
-export GCHAIN_REQUIRE_GPU=1 WGPU_BACKEND=vulkan
 G=.dev/gchain
-{ nvidia-smi --query-gpu=name,driver_version,clocks.max.sm,memory.total --format=csv || true; $G info; } 2>&1 |
-    tee "$OUT/adapter.txt"
-for t in gpu_shaders gpu_engine; do
-    timeout 60 .dev/$t --test-threads 1 2>&1 | tee -a "$OUT/tests.log" | tail -3
-done
+source scripts/device-setup.sh
 timeout 160 $G bench --backend gpu --precision f32,f64 --method verlet,rk4 \
     --chains 256,4096 --grains 2000,5000 --grains-per-thread 4,8,16 --budget "$BUDGET" \
     --out "$OUT/bench.csv" 2>&1 | tee "$OUT/bench.txt"

@@ -18,22 +18,7 @@ CHAINS=${CHAINS:-4096}
 BUDGET=${BUDGET:-2e10}
 CALL_TIMEOUT=${CALL_TIMEOUT:-30}
 G=${G:-.dev/gchain}
-mkdir -p "$OUT"
-if ! ldconfig -p | grep -q 'libvulkan.so.1 '; then
-    for f in .gl/*.deb; do dpkg -x "$f" /; done
-    ldconfig
-fi
-if [ -f /usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json ]; then
-    export VK_DRIVER_FILES=/usr/local/nvidia/share/vulkan/icd.d/nvidia_icd.json
-fi
-export GCHAIN_REQUIRE_GPU=1 WGPU_BACKEND=vulkan
-{ nvidia-smi --query-gpu=name,driver_version,clocks.max.sm,memory.total --format=csv || true; $G info; } 2>&1 |
-    tee "$OUT/adapter.txt"
-if [ -x .dev/gpu_engine ]; then
-    for t in gpu_shaders gpu_engine; do
-        timeout 60 .dev/$t --test-threads 1 2>&1 | tee -a "$OUT/tests.log" | tail -3
-    done
-fi
+source scripts/device-setup.sh
 # CHAINS chains of 1000 and 5000 grains, both schemes and precisions, the uniform chain and
 # the general one (`bench --general`: hertz damping, drag, a taper, a precompression).
 rm -f /tmp/general-*.csv

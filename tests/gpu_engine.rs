@@ -4,8 +4,7 @@
 mod common;
 
 use common::*;
-use gchain::gpu::engine::HaloExchange;
-use gchain::gpu::GpuRun;
+use gchain::gpu::{GpuRun, HaloExchange};
 use gchain::integrate::Method;
 use gchain::model::{Bottom, Chain, ChainSpec, Forces, Impurities};
 use gchain::progress::UnderWay;

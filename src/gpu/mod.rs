@@ -10,4 +10,4 @@ pub mod engine;
 pub mod shaders;
 
 pub use context::{AdapterChoice, GpuContext};
-pub use engine::{gpu_supports, GpuRun};
+pub use engine::{gpu_supports, GpuRun, HaloExchange};
