@@ -223,7 +223,12 @@ impl GpuContext {
     /// number of them may then exchange halos by shuffles within each.
     pub fn subgroup_size(&self) -> Option<u32> {
         let (min, max) = (self.info.subgroup_min_size, self.info.subgroup_max_size);
-        (self.device.features().contains(wgpu::Features::SUBGROUP) && min == max).then_some(min)
+        (self.has_subgroups() && min == max).then_some(min)
+    }
+
+    /// Whether the device has subgroup operations (shuffles, the subgroup builtins).
+    pub fn has_subgroups(&self) -> bool {
+        self.device.features().contains(wgpu::Features::SUBGROUP)
     }
 
     pub fn describe(&self) -> String {

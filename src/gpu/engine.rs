@@ -482,9 +482,7 @@ impl<'a> GpuRun<'a> {
         let subgroup = match self.halo {
             HaloExchange::Auto => self.ctx.subgroup_size(),
             HaloExchange::Workgroup => None,
-            HaloExchange::Subgroups(lanes) => {
-                self.ctx.device.features().contains(wgpu::Features::SUBGROUP).then_some(lanes.max(1))
-            }
+            HaloExchange::Subgroups(lanes) => self.ctx.has_subgroups().then_some(lanes.max(1)),
         };
         // The threads and grains per thread of a chain whose halo exchange keeps an edge
         // for every `threads_per_slot` threads. The general path's edges carry velocities
@@ -501,9 +499,9 @@ impl<'a> GpuRun<'a> {
         let key_of = |c: &Chain| {
             // The subgroup halo where its layout is a whole number of subgroups, else the
             // layout the per-thread exchange fits.
-            let (threads, g) = match subgroup.map(|lanes| (lanes, layout(c, lanes))) {
-                Some((lanes, (threads, g))) if threads.is_multiple_of(lanes) => (threads, g),
-                _ => layout(c, 1),
+            let ((threads, g), halo_lanes) = match subgroup.map(|lanes| (lanes, layout(c, lanes))) {
+                Some((lanes, (threads, g))) if threads.is_multiple_of(lanes) => ((threads, g), Some(lanes)),
+                _ => (layout(c, 1), None),
             };
             let resident = g <= MAX_RESIDENT_GRAINS_PER_THREAD && !force_global;
             KernelKey {
@@ -513,7 +511,7 @@ impl<'a> GpuRun<'a> {
                 workgroup_size: if resident { threads } else { max_threads.min(256) },
                 twice_p: twice_p(c.law),
                 resident,
-                subgroup_halo: subgroup.filter(|&lanes| resident && threads.is_multiple_of(lanes)),
+                subgroup_halo: halo_lanes.filter(|_| resident),
                 damping: damping_of(c),
                 drive: drive_of(c),
                 dissipated_work: damping_of(c).is_some() && tallies,
@@ -809,7 +807,8 @@ impl<'a> GpuRun<'a> {
             scratch_buf.as_ref(),
             None,
         ];
-        let readbacks = (samples_bytes, ((nc + 1) * 4) as u64);
+        let status_bytes = std::mem::size_of_val(status_init.as_slice()) as u64;
+        let readbacks = (samples_bytes, status_bytes);
         let drive_bytes = drive_table_len as u64 * size;
         let slots = (0..RING).map(|_| slot(ctx, kernel, shared, readbacks, drive_bytes)).collect();
         Buffers {
@@ -817,6 +816,7 @@ impl<'a> GpuRun<'a> {
             samples: samples_buf,
             samples_bytes,
             status: status_buf,
+            status_bytes,
             state_read,
             state_bytes,
             chains: nc,
@@ -855,7 +855,7 @@ impl<'a> GpuRun<'a> {
         if (step + steps) / u64::from(params.sample_stride) >= u64::from(params.first_sample) {
             encoder.copy_buffer_to_buffer(&b.samples, 0, &slot.samples, 0, b.samples_bytes);
         }
-        encoder.copy_buffer_to_buffer(&b.status, 0, &slot.status, 0, ((b.chains + 1) * 4) as u64);
+        encoder.copy_buffer_to_buffer(&b.status, 0, &slot.status, 0, b.status_bytes);
         if let Some(timer) = &slot.timer {
             timer.resolve(&mut encoder);
         }
@@ -1064,6 +1064,8 @@ struct Buffers {
     samples: wgpu::Buffer,
     samples_bytes: u64,
     status: wgpu::Buffer,
+    /// The chains' status words and the batch's layout word.
+    status_bytes: u64,
     state_read: wgpu::Buffer,
     state_bytes: u64,
     chains: usize,
