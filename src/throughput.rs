@@ -6,7 +6,7 @@ use std::time::Instant;
 use serde::Serialize;
 
 use crate::error::{Error, Result};
-use crate::gpu::{GpuContext, GpuRun};
+use crate::gpu::{GpuContext, GpuRun, HaloExchange};
 use crate::integrate::{Method, State};
 use crate::model::{Chain, ChainConstants, ChainSpec, Forces, SmallStrain};
 use crate::real::{Precision, Real};
@@ -61,9 +61,8 @@ pub struct GpuTuning {
     /// The global-memory kernels even where the chain fits in registers
     /// ([`GpuRun::force_global`]).
     pub force_global: bool,
-    /// Every thread's halo through workgroup memory, no subgroup shuffles
-    /// ([`HaloExchange::Workgroup`](crate::gpu::engine::HaloExchange::Workgroup)).
-    pub workgroup_halo: bool,
+    /// How the resident kernels exchange their halo edges ([`GpuRun::halo`]).
+    pub halo: HaloExchange,
 }
 
 impl Default for GpuTuning {
@@ -72,7 +71,7 @@ impl Default for GpuTuning {
             steps_per_dispatch: crate::gpu::engine::STEPS_PER_DISPATCH,
             grains_per_thread: None,
             force_global: false,
-            workgroup_halo: false,
+            halo: HaloExchange::Auto,
         }
     }
 }
@@ -245,9 +244,7 @@ pub fn measure_gpu(
         run.grains_per_thread = tuning.grains_per_thread.map(|g| g.max(1));
         run.max_steps_per_dispatch = tuning.steps_per_dispatch.max(1);
         run.force_global = tuning.force_global;
-        if tuning.workgroup_halo {
-            run.halo = crate::gpu::engine::HaloExchange::Workgroup;
-        }
+        run.halo = tuning.halo;
         run
     };
     tuned().run(&prepared, &warm)?;

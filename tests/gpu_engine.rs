@@ -253,17 +253,15 @@ fn subgroup_halo_case(ctx: &gchain::gpu::GpuContext, spec: &ChainSpec, threads: 
         let mut plan = with_precision(plan(method, 1e-3, 2.5, probes, 0.01), precision);
         plan.observation.snapshot_times = vec![2.5];
         let chains = cpu::prepare(std::slice::from_ref(spec), &plan).unwrap();
-        let run_with = |workgroup_halo: bool| {
+        let run_with = |halo: HaloExchange| {
             let mut run = GpuRun::new(ctx);
             run.grains_per_thread = Some(32);
-            if workgroup_halo {
-                run.halo = HaloExchange::Workgroup;
-            }
+            run.halo = halo;
             let record = run.run(&chains, &plan).unwrap().remove(0);
             (run.batches[0].0.layout_name(), record)
         };
-        let (layout, shuffled) = run_with(false);
-        let (workgroup_layout, exchanged) = run_with(true);
+        let (layout, shuffled) = run_with(HaloExchange::Auto);
+        let (workgroup_layout, exchanged) = run_with(HaloExchange::Workgroup);
         assert_eq!(
             (layout.as_str(), workgroup_layout),
             (format!("{threads}x25/sg").as_str(), format!("{threads}x25"))

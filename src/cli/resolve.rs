@@ -10,6 +10,7 @@ use gchain::config;
 use gchain::config::general;
 use gchain::durable::Shard;
 use gchain::experiment::sweep::Sweep;
+use gchain::gpu::HaloExchange;
 use gchain::io::Format;
 use gchain::model::general::Disorder;
 use gchain::model::{ChainSpec, Damping, Drive, Impurities, Kick, Profile};
@@ -285,7 +286,7 @@ impl BenchConfig {
                 steps_per_dispatch: a.steps_per_dispatch,
                 grains_per_thread: None,
                 force_global: a.global_kernel,
-                workgroup_halo: a.workgroup_halo,
+                halo: if a.workgroup_halo { HaloExchange::Workgroup } else { HaloExchange::Auto },
             },
             threads: rayon::current_num_threads(),
         };
